@@ -1,0 +1,79 @@
+"""Named exceptions of bellmanrl.
+
+Every error a user can cause is a subclass of :class:`BellmanRLError`; the CLI turns
+each into one line on stderr and a non-zero exit. Messages say what was wrong and
+where (which state, action, row or field), in the spirit of pymdptoolbox's
+``StochasticError`` but raised, never asserted.
+"""
+
+from __future__ import annotations
+
+
+class BellmanRLError(Exception):
+    """Base class of every error bellmanrl raises on bad input."""
+
+
+class ModelError(BellmanRLError, ValueError):
+    """A Markov decision process or chain is malformed."""
+
+
+class ShapeError(ModelError):
+    """An array has the wrong number of dimensions or the wrong size."""
+
+
+class ProbabilityError(ModelError):
+    """A transition probability is negative, NaN or infinite."""
+
+
+class StochasticError(ModelError):
+    """A row of transition probabilities does not sum to one."""
+
+
+class DiscountError(ModelError):
+    """The discount factor lies outside [0, 1]."""
+
+
+class RewardError(ModelError):
+    """A reward is NaN or infinite."""
+
+
+class TerminalRewardError(ModelError):
+    """A terminal state has a non-zero reward on an outgoing transition."""
+
+
+class ModelFileError(BellmanRLError):
+    """A model, policy or episodes file cannot be read; the message names the row."""
+
+
+class PolicyError(BellmanRLError, ValueError):
+    """A policy does not fit the model (wrong length, unknown action, bad distribution)."""
+
+
+class ConfigError(BellmanRLError, ValueError):
+    """A configuration value is out of range or of the wrong type."""
+
+
+class UnknownEnvironmentError(BellmanRLError, KeyError):
+    """No environment, chain or preset is registered under that name."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; we want it plain.
+        return str(self.args[0]) if self.args else ""
+
+
+class UnknownAlgorithmError(BellmanRLError, KeyError):
+    """No algorithm is registered under that name."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class ImproperPolicyError(BellmanRLError):
+    """Under gamma = 1 a policy never reaches a terminal state, so its values diverge."""
+
+
+class ConvergenceError(BellmanRLError):
+    """A solver could not reach the asked accuracy within its iteration budget."""
+
+
+class CheckpointError(BellmanRLError):
+    """A checkpoint or run folder is missing, corrupt, or from another program."""

@@ -1,0 +1,552 @@
+"""The validated tabular Markov decision process shared by planning and simulation.
+
+One object holds the exact model of a finite problem: transition probabilities
+P(s'|s,a), rewards R(s,a,s'), the discount, terminal states and the initial-state
+distribution. Solvers read its vectorized Bellman operators; environments and
+compiled learners sample their steps from the very same arrays, so planning and
+simulation can never disagree.
+
+Conventions
+-----------
+- States and actions are integers ``0..S-1`` and ``0..A-1``; optional labels name them.
+- Transitions are stored once as a SciPy CSR matrix with ``S * A`` rows (row ``s * A + a``)
+  and ``S`` columns, with the reward of every stored transition aligned to ``data``.
+  Small models also keep dense ``(S, A, S)`` arrays (``sparse=False``).
+- A terminal state has value 0: the Bellman operators treat its row as absorbing with
+  no reward and give it value 0 as a successor, whatever row it was given (so
+  Gymnasium's self-loops work). Rewards for reaching it sit on the incoming transition.
+  A terminal state with a non-zero outgoing reward is rejected.
+- ``R(s)`` given as a vector is the reward received on *leaving* ``s`` (any action, any
+  successor); ``R(s, a)`` the reward of taking ``a`` in ``s``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from bellmanrl.mdp.layout import GridLayout
+from bellmanrl.errors import (
+    DiscountError,
+    ModelError,
+    ProbabilityError,
+    RewardError,
+    ShapeError,
+    StochasticError,
+    TerminalRewardError,
+)
+
+#: Rows whose probabilities differ from 1 by more than this are rejected.
+DEFAULT_ATOL = 1e-8
+#: Dense models above this many (s, a, s') entries are stored sparse by ``sparse="auto"``.
+AUTO_SPARSE_ENTRIES = 2_000_000
+
+
+def validate_gamma(gamma: float) -> float:
+    """Return ``gamma`` as a float, raising :class:`DiscountError` unless it lies in [0, 1]."""
+    try:
+        g = float(gamma)
+    except (TypeError, ValueError):
+        raise DiscountError(f"discount gamma must be a number in [0, 1], got {gamma!r}") from None
+    if not (0.0 <= g <= 1.0):  # also rejects NaN
+        raise DiscountError(f"discount gamma must lie in [0, 1], got {g}")
+    return g
+
+
+@dataclass(frozen=True)
+class SamplingArrays:
+    """Flat arrays a compiled kernel needs to sample ``(s', r)`` from ``(s, a)``.
+
+    Row ``s * n_actions + a`` spans ``indptr[row]:indptr[row + 1]`` of ``indices``
+    (successor states), ``cumprob`` (running sum of probabilities, last entry exactly 1)
+    and ``reward`` (reward of that transition).
+    """
+
+    n_states: int
+    n_actions: int
+    indptr: np.ndarray
+    indices: np.ndarray
+    cumprob: np.ndarray
+    reward: np.ndarray
+    terminal: np.ndarray
+    initial_cumprob: np.ndarray
+
+
+class TabularMDP:
+    """A finite Markov decision process, validated on construction.
+
+    Parameters
+    ----------
+    P : array_like or scipy.sparse matrix
+        Transition probabilities: a dense ``(S, A, S)`` array with ``P[s, a, s']``, or a
+        sparse matrix of shape ``(S * A, S)`` whose row ``s * A + a`` is P(.|s,a).
+    R : array_like or scipy.sparse matrix
+        Rewards as ``R(s, a, s')`` (``(S, A, S)`` dense, or sparse ``(S * A, S)`` with entries
+        where P is non-zero), ``R(s, a)`` (``(S, A)``) or ``R(s)`` (``(S,)``, received on leaving s).
+    gamma : float
+        Discount factor in [0, 1]. ``gamma = 1`` is meant for episodic problems.
+    terminal : sequence of int or bool mask, optional
+        Terminal states (value 0, no outgoing reward).
+    initial : array_like, optional
+        Initial-state distribution; defaults to uniform over the non-terminal states.
+    state_labels, action_labels : sequence of str, optional
+        Names used in messages, files and pictures.
+    sparse : {"auto", True, False}
+        Storage: dense arrays for small models, CSR for large ones; ``"auto"`` keeps a sparse
+        input sparse and stores a dense input sparse when it has more than
+        ``AUTO_SPARSE_ENTRIES`` entries.
+    atol : float
+        Tolerance for a probability row to sum to one.
+    name : str, optional
+        A name for messages and summaries.
+    layout : GridLayout, optional
+        Where states sit on a grid (grid environments set it), for printouts and pictures.
+
+    Raises
+    ------
+    ShapeError, ProbabilityError, StochasticError, DiscountError, RewardError, TerminalRewardError
+        With a message that names the offending state, action or entry.
+    """
+
+    def __init__(
+        self,
+        P: Any,
+        R: Any,
+        gamma: float,
+        *,
+        terminal: Sequence[int] | np.ndarray | None = None,
+        initial: Sequence[float] | np.ndarray | None = None,
+        state_labels: Sequence[str] | None = None,
+        action_labels: Sequence[str] | None = None,
+        sparse: bool | str = "auto",
+        atol: float = DEFAULT_ATOL,
+        name: str | None = None,
+        layout: "GridLayout | None" = None,
+    ) -> None:
+        self.layout = layout
+        self.gamma = validate_gamma(gamma)
+        self.atol = float(atol)
+        self.name = name
+        csr, S, A, dense_P = _as_transition_csr(P)
+        self.n_states, self.n_actions = S, A
+        self.state_labels = _labels(state_labels, S, "state")
+        self.action_labels = _labels(action_labels, A, "action")
+        self.terminal = _terminal_mask(terminal, S)
+
+        self._check_probabilities(csr)
+        csr = self._fill_terminal_rows(csr)
+        reward = _aligned_rewards(R, csr, S, A, self)
+        self._check_terminal_rewards(csr, reward)
+
+        self.P_csr: sp.csr_matrix = csr
+        self.reward_data: np.ndarray = reward
+        # Expected reward r(s, a) = sum_s' P(s'|s,a) R(s,a,s'), computed once.
+        row_of = np.repeat(np.arange(S * A), np.diff(csr.indptr))
+        self.r_sa: np.ndarray = np.bincount(row_of, weights=csr.data * reward, minlength=S * A).reshape(S, A)
+        self.r_sa[self.terminal] = 0.0
+        # Transitions the Bellman operators use: terminal rows and columns removed, so a
+        # terminal state has value 0 and contributes nothing as a successor.
+        keep_rows = np.repeat(~self.terminal, A).astype(np.float64)
+        keep_cols = (~self.terminal).astype(np.float64)
+        self._P_eff: sp.csr_matrix = (sp.diags(keep_rows, format="csr") @ csr @ sp.diags(keep_cols, format="csr")).tocsr()
+        self._P_eff.eliminate_zeros()
+        self._P_eff.sort_indices()
+
+        if sparse == "auto":
+            use_sparse = dense_P is None or S * A * S > AUTO_SPARSE_ENTRIES
+        elif isinstance(sparse, bool):
+            use_sparse = sparse
+        else:
+            raise ModelError(f"sparse must be 'auto', True or False, got {sparse!r}")
+        self.is_sparse = bool(use_sparse)
+        self._P_eff_dense: np.ndarray | None = None
+        if not self.is_sparse:
+            self._P_eff_dense = self._P_eff.toarray()
+        self.initial = self._initial(initial)
+        self._sampling: SamplingArrays | None = None
+
+    # ------------------------------------------------------------------ construction helpers
+    @classmethod
+    def from_gymnasium(cls, P_table: dict, n_states: int, n_actions: int, gamma: float, **kwargs: Any) -> "TabularMDP":
+        """Build from a Gymnasium toy-text ``P`` table ``{s: {a: [(p, s', r, done), ...]}}``.
+
+        States reached with ``done=True`` on every incoming transition that ends an episode are
+        marked terminal unless ``terminal`` is passed explicitly.
+        """
+        Pd = np.zeros((n_states, n_actions, n_states))
+        Rd = np.zeros((n_states, n_actions, n_states))
+        done_into = np.zeros(n_states, dtype=bool)
+        for s in range(n_states):
+            for a in range(n_actions):
+                for p, s2, r, done in P_table[s][a]:
+                    Pd[s, a, s2] += p
+                    Rd[s, a, s2] = r
+                    done_into[s2] |= bool(done)
+        kwargs.setdefault("terminal", np.flatnonzero(done_into))
+        return cls(Pd, Rd, gamma, **kwargs)
+
+    @classmethod
+    def from_pymdptoolbox(cls, P: Any, R: Any, gamma: float, **kwargs: Any) -> "TabularMDP":
+        """Build from pymdptoolbox's layout: ``P`` of shape ``(A, S, S)`` (or a list of ``A``
+        sparse ``(S, S)`` matrices) and ``R`` of shape ``(S, A)``, ``(S,)`` or ``(A, S, S)``."""
+        mats = [sp.csr_matrix(Pa) for Pa in P]
+        A, S = len(mats), mats[0].shape[0]
+        stacked = sp.vstack([sp.csr_matrix(m)[:, :] for m in mats]).tocsr()  # rows a*S + s
+        perm = np.arange(S * A).reshape(A, S).T.ravel()  # our row s*A+a <- their a*S+s
+        csr = stacked[perm]
+        R = np.asarray(R) if not sp.issparse(R) else R
+        if not sp.issparse(R) and np.ndim(R) == 3:
+            R = np.transpose(R, (1, 0, 2)).reshape(S * A, S)
+            R = sp.csr_matrix(R)
+        return cls(csr, R, gamma, **kwargs)
+
+    def with_gamma(self, gamma: float) -> "TabularMDP":
+        """The same model with another discount (arrays are shared, nothing is re-validated)."""
+        other = object.__new__(TabularMDP)
+        other.__dict__.update(self.__dict__)
+        other.gamma = validate_gamma(gamma)
+        return other
+
+    # ------------------------------------------------------------------ views
+    @property
+    def S(self) -> int:
+        """Number of states."""
+        return self.n_states
+
+    @property
+    def A(self) -> int:
+        """Number of actions."""
+        return self.n_actions
+
+    @property
+    def P(self) -> np.ndarray | sp.csr_matrix:
+        """Transition probabilities: dense ``(S, A, S)`` for a dense model, else the CSR matrix."""
+        if self.is_sparse:
+            return self.P_csr
+        return self.P_csr.toarray().reshape(self.n_states, self.n_actions, self.n_states)
+
+    def P_dense(self) -> np.ndarray:
+        """Dense ``(S, A, S)`` copy of the transition probabilities (small models only)."""
+        entries = self.n_states * self.n_actions * self.n_states
+        if entries > 50_000_000:
+            raise ModelError(f"model too large to densify ({entries:,} entries); use P_csr")
+        return self.P_csr.toarray().reshape(self.n_states, self.n_actions, self.n_states)
+
+    def R_dense(self) -> np.ndarray:
+        """Dense ``(S, A, S)`` rewards R(s, a, s') (zero where P is zero; small models only)."""
+        R = sp.csr_matrix((self.reward_data, self.P_csr.indices, self.P_csr.indptr), shape=self.P_csr.shape)
+        return R.toarray().reshape(self.n_states, self.n_actions, self.n_states)
+
+    @property
+    def nnz(self) -> int:
+        """Number of stored transitions (non-zero P(s'|s,a))."""
+        return int(self.P_csr.nnz)
+
+    def state_name(self, s: int) -> str:
+        """Label of state ``s`` for messages."""
+        return self.state_labels[s]
+
+    def transitions(self):
+        """Yield every stored transition as ``(s, a, s', p, r)``, the model-file row format."""
+        csr, A = self.P_csr, self.n_actions
+        for row in range(csr.shape[0]):
+            s, a = divmod(row, A)
+            for k in range(csr.indptr[row], csr.indptr[row + 1]):
+                yield s, a, int(csr.indices[k]), float(csr.data[k]), float(self.reward_data[k])
+
+    # ------------------------------------------------------------------ Bellman operators
+    def expected_next_value(self, V: np.ndarray) -> np.ndarray:
+        """``sum_s' P(s'|s,a) V(s')`` as an ``(S, A)`` array (zero for terminal states)."""
+        V = np.asarray(V, dtype=np.float64)
+        if self._P_eff_dense is not None:
+            flat = self._P_eff_dense @ V
+        else:
+            flat = self._P_eff @ V
+        return flat.reshape(self.n_states, self.n_actions)
+
+    def q_from_v(self, V: np.ndarray, gamma: float | None = None) -> np.ndarray:
+        """One-step lookahead ``Q(s,a) = r(s,a) + gamma sum_s' P(s'|s,a) V(s')`` (Sutton & Barto eq. 4.6)."""
+        g = self.gamma if gamma is None else gamma
+        return self.r_sa + g * self.expected_next_value(V)
+
+    def bellman_optimality(self, V: np.ndarray) -> np.ndarray:
+        """The optimality backup ``(T V)(s) = max_a Q(s, a)`` (Sutton & Barto eq. 4.10)."""
+        return self.q_from_v(V).max(axis=1)
+
+    def bellman_expectation(self, V: np.ndarray, policy: np.ndarray) -> np.ndarray:
+        """The expectation backup ``(T_pi V)(s) = sum_a pi(a|s) Q(s, a)`` (Sutton & Barto eq. 4.5).
+
+        ``policy`` is an ``(S, A)`` matrix of action probabilities or an ``(S,)`` array of actions.
+        """
+        Q = self.q_from_v(V)
+        pi = np.asarray(policy)
+        if pi.ndim == 1:
+            return Q[np.arange(self.n_states), pi.astype(np.int64)]
+        return np.einsum("sa,sa->s", pi, Q)
+
+    def policy_model(self, policy: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
+        """The Markov reward process a policy induces: ``(P_pi, r_pi)``.
+
+        ``P_pi`` is a sparse ``(S, S)`` matrix with zero rows at terminal states, so the
+        linear system ``(I - gamma P_pi) v = r_pi`` gives ``v = 0`` there.
+        """
+        S, A = self.n_states, self.n_actions
+        pi = policy_matrix(policy, S, A)
+        rows = np.repeat(np.arange(S), A)
+        cols = np.arange(S * A)
+        D = sp.csr_matrix((pi.ravel(), (rows, cols)), shape=(S, S * A))
+        P_pi = (D @ self._P_eff).tocsr()
+        r_pi = np.einsum("sa,sa->s", pi, self.r_sa)
+        return P_pi, r_pi
+
+    # ------------------------------------------------------------------ sampling
+    def sampling_arrays(self) -> SamplingArrays:
+        """Flat CSR arrays with cumulative probabilities, for compiled samplers (cached)."""
+        if self._sampling is None:
+            csr = self.P_csr
+            cum = np.empty_like(csr.data)
+            for row in range(csr.shape[0]):  # once per model; rows are short
+                lo, hi = csr.indptr[row], csr.indptr[row + 1]
+                if hi > lo:
+                    c = np.cumsum(csr.data[lo:hi])
+                    c[-1] = 1.0
+                    cum[lo:hi] = c
+            init = np.cumsum(self.initial)
+            init[-1] = 1.0
+            self._sampling = SamplingArrays(
+                self.n_states,
+                self.n_actions,
+                csr.indptr.astype(np.int64),
+                csr.indices.astype(np.int64),
+                cum,
+                self.reward_data.copy(),
+                self.terminal.copy(),
+                init,
+            )
+        return self._sampling
+
+    def sample_initial(self, rng: np.random.Generator) -> int:
+        """Draw a start state from the initial distribution."""
+        return int(np.searchsorted(self.sampling_arrays().initial_cumprob, rng.random(), side="right"))
+
+    def sample_step(self, s: int, a: int, rng: np.random.Generator) -> tuple[int, float]:
+        """Draw ``(s', r)`` from P(.|s,a) with the given generator."""
+        arr = self.sampling_arrays()
+        row = s * self.n_actions + a
+        lo, hi = arr.indptr[row], arr.indptr[row + 1]
+        k = lo + int(np.searchsorted(arr.cumprob[lo:hi], rng.random(), side="right"))
+        k = min(k, hi - 1)
+        return int(arr.indices[k]), float(arr.reward[k])
+
+    # ------------------------------------------------------------------ validation internals
+    def _where(self, s: int, a: int | None = None, s2: int | None = None) -> str:
+        parts = [f"s={s} ({self.state_labels[s]!s})"]
+        if a is not None:
+            parts.append(f"a={a} ({self.action_labels[a]!s})")
+        if s2 is not None:
+            parts.append(f"s'={s2} ({self.state_labels[s2]!s})")
+        return ", ".join(parts)
+
+    def _check_probabilities(self, csr: sp.csr_matrix) -> None:
+        data = csr.data
+        bad = ~np.isfinite(data) | (data < 0)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            row = int(np.searchsorted(csr.indptr, k, side="right") - 1)
+            s, a = divmod(row, self.n_actions)
+            kind = "NaN" if np.isnan(data[k]) else ("infinite" if not np.isfinite(data[k]) else "negative")
+            raise ProbabilityError(
+                f"transition probability P({self._where(s, a, int(csr.indices[k]))}) = {data[k]} is {kind}"
+            )
+        sums = np.asarray(csr.sum(axis=1)).ravel()
+        term_rows = np.repeat(self.terminal, self.n_actions)
+        ok = np.abs(sums - 1.0) <= self.atol
+        ok |= term_rows & (sums == 0.0)
+        if not ok.all():
+            row = int(np.flatnonzero(~ok)[0])
+            s, a = divmod(row, self.n_actions)
+            raise StochasticError(
+                f"transition probabilities of ({self._where(s, a)}) sum to {sums[row]:.12g}, "
+                f"not 1 (tolerance {self.atol:g})"
+            )
+
+    def _fill_terminal_rows(self, csr: sp.csr_matrix) -> sp.csr_matrix:
+        """Give empty terminal rows a self-loop so sampling from them is defined."""
+        empty = np.flatnonzero(np.diff(csr.indptr) == 0)
+        if empty.size == 0:
+            return csr
+        s = empty // self.n_actions
+        loops = sp.csr_matrix((np.ones(empty.size), (empty, s)), shape=csr.shape)
+        out = (csr + loops).tocsr()
+        out.sort_indices()
+        return out
+
+    def _check_terminal_rewards(self, csr: sp.csr_matrix, reward: np.ndarray) -> None:
+        if not self.terminal.any():
+            return
+        rows = np.repeat(np.arange(csr.shape[0]), np.diff(csr.indptr))
+        s_of = rows // self.n_actions
+        bad = self.terminal[s_of] & (reward != 0.0) & (csr.data > 0)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            s, a = divmod(int(rows[k]), self.n_actions)
+            raise TerminalRewardError(
+                f"terminal state {self._where(s)} has outgoing reward {reward[k]} "
+                f"(action {a}, to s'={int(csr.indices[k])}); terminal states must have no outgoing reward"
+            )
+
+    def _initial(self, initial: Any) -> np.ndarray:
+        S = self.n_states
+        if initial is None:
+            mask = ~self.terminal if (~self.terminal).any() else np.ones(S, dtype=bool)
+            return mask / mask.sum()
+        d = np.asarray(initial, dtype=np.float64).ravel()
+        if d.shape != (S,):
+            raise ShapeError(f"initial distribution has {d.size} entries, expected {S} (one per state)")
+        if not np.all(np.isfinite(d)) or (d < 0).any():
+            s = int(np.flatnonzero(~np.isfinite(d) | (d < 0))[0])
+            raise ProbabilityError(f"initial probability of {self._where(s)} is {d[s]}")
+        if abs(d.sum() - 1.0) > max(self.atol, 1e-8):
+            raise StochasticError(f"initial distribution sums to {d.sum():.12g}, not 1")
+        return d
+
+    def __repr__(self) -> str:
+        kind = "sparse" if self.is_sparse else "dense"
+        nm = f" {self.name!r}" if self.name else ""
+        return (
+            f"TabularMDP{nm}(S={self.n_states}, A={self.n_actions}, gamma={self.gamma}, "
+            f"terminal={int(self.terminal.sum())}, nnz={self.nnz}, {kind})"
+        )
+
+
+# ---------------------------------------------------------------------- module helpers
+def policy_matrix(policy: Any, n_states: int, n_actions: int) -> np.ndarray:
+    """Return a policy as an ``(S, A)`` matrix of probabilities.
+
+    Accepts an ``(S,)`` array of action indices (deterministic) or an ``(S, A)`` matrix
+    whose rows are distributions, and validates either.
+    """
+    from bellmanrl.errors import PolicyError
+
+    pi = np.asarray(policy)
+    if pi.ndim == 1:
+        if pi.shape[0] != n_states:
+            raise PolicyError(f"policy has {pi.shape[0]} entries, expected one action per state ({n_states})")
+        if not np.issubdtype(pi.dtype, np.integer):
+            if not np.all(np.equal(np.mod(pi, 1), 0)):
+                raise PolicyError("a deterministic policy must hold integer action indices")
+            pi = pi.astype(np.int64)
+        if (pi < 0).any() or (pi >= n_actions).any():
+            s = int(np.flatnonzero((pi < 0) | (pi >= n_actions))[0])
+            raise PolicyError(f"policy picks action {pi[s]} in state {s}; actions are 0..{n_actions - 1}")
+        out = np.zeros((n_states, n_actions))
+        out[np.arange(n_states), pi] = 1.0
+        return out
+    if pi.shape != (n_states, n_actions):
+        raise PolicyError(f"stochastic policy has shape {pi.shape}, expected ({n_states}, {n_actions})")
+    pi = pi.astype(np.float64)
+    if not np.all(np.isfinite(pi)) or (pi < 0).any():
+        s = int(np.flatnonzero((~np.isfinite(pi) | (pi < 0)).any(axis=1))[0])
+        raise PolicyError(f"policy row of state {s} has a negative or non-finite probability")
+    sums = pi.sum(axis=1)
+    if np.any(np.abs(sums - 1.0) > 1e-8):
+        s = int(np.flatnonzero(np.abs(sums - 1.0) > 1e-8)[0])
+        raise PolicyError(f"policy row of state {s} sums to {sums[s]:.12g}, not 1")
+    return pi
+
+
+def _labels(labels: Sequence[str] | None, n: int, what: str) -> tuple[str, ...]:
+    if labels is None:
+        return tuple(str(i) for i in range(n))
+    labels = tuple(str(x) for x in labels)
+    if len(labels) != n:
+        raise ShapeError(f"{len(labels)} {what} labels given for {n} {what}s")
+    if len(set(labels)) != n:
+        raise ShapeError(f"{what} labels must be unique")
+    return labels
+
+
+def _terminal_mask(terminal: Any, S: int) -> np.ndarray:
+    mask = np.zeros(S, dtype=bool)
+    if terminal is None:
+        return mask
+    t = np.asarray(terminal)
+    if t.dtype == bool:
+        if t.shape != (S,):
+            raise ShapeError(f"terminal mask has shape {t.shape}, expected ({S},)")
+        return t.copy()
+    t = t.astype(np.int64).ravel()
+    if t.size and ((t < 0).any() or (t >= S).any()):
+        bad = int(t[(t < 0) | (t >= S)][0])
+        raise ShapeError(f"terminal state {bad} is out of range 0..{S - 1}")
+    mask[t] = True
+    return mask
+
+
+def _as_transition_csr(P: Any) -> tuple[sp.csr_matrix, int, int, np.ndarray | None]:
+    """Normalize P to CSR ``(S*A, S)``; return it with S, A and the dense input if any."""
+    if sp.issparse(P):
+        csr = sp.csr_matrix(P, dtype=np.float64)
+        n_rows, S = csr.shape
+        if S == 0 or n_rows % S != 0:
+            raise ShapeError(
+                f"sparse P must have shape (S*A, S) with row s*A+a; got {csr.shape}, "
+                f"whose row count is not a multiple of the {S} columns"
+            )
+        csr.sum_duplicates()
+        csr.sort_indices()
+        return csr, S, n_rows // S, None
+    try:
+        arr = np.asarray(P, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"P must be a numeric (S, A, S) array: {exc}") from None
+    if arr.ndim != 3:
+        raise ShapeError(f"dense P must have 3 dimensions (S, A, S), got shape {arr.shape}")
+    S, A, S2 = arr.shape
+    if S != S2 or S == 0 or A == 0:
+        raise ShapeError(f"dense P must have shape (S, A, S), got {arr.shape}")
+    # CSR keeps every non-zero entry, NaN and negatives included, for validation to report.
+    csr = sp.csr_matrix(arr.reshape(S * A, S))
+    csr.sort_indices()
+    return csr, S, A, arr
+
+
+def _aligned_rewards(R: Any, csr: sp.csr_matrix, S: int, A: int, mdp: TabularMDP) -> np.ndarray:
+    """Rewards of the stored transitions, aligned with ``csr.data``."""
+    rows = np.repeat(np.arange(S * A), np.diff(csr.indptr))
+    cols = csr.indices
+    if sp.issparse(R):
+        Rc = sp.csr_matrix(R, dtype=np.float64)
+        if Rc.shape != (S * A, S):
+            raise ShapeError(f"sparse R must have shape (S*A, S) = ({S * A}, {S}), got {Rc.shape}")
+        out = np.asarray(Rc[rows, cols]).ravel() if rows.size else np.zeros(0)
+    else:
+        try:
+            Rd = np.asarray(R, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(f"R must be numeric: {exc}") from None
+        if Rd.shape == (S, A, S):
+            out = Rd.reshape(S * A, S)[rows, cols]
+            bad_full = ~np.isfinite(Rd)
+            if bad_full.any():
+                s, a, s2 = (int(x[0]) for x in np.nonzero(bad_full))
+                raise RewardError(f"reward R({mdp._where(s, a, s2)}) = {Rd[s, a, s2]} is not finite")
+        elif Rd.shape == (S, A):
+            out = Rd.ravel()[rows]
+        elif Rd.shape == (S,):
+            out = Rd[rows // A]
+        else:
+            raise ShapeError(
+                f"R must have shape (S, A, S) = ({S}, {A}, {S}), (S, A) = ({S}, {A}) or (S,) = ({S},); "
+                f"got {Rd.shape}"
+            )
+    out = np.asarray(out, dtype=np.float64).copy()
+    if not np.all(np.isfinite(out)):
+        k = int(np.flatnonzero(~np.isfinite(out))[0])
+        s, a = divmod(int(rows[k]), A)
+        raise RewardError(f"reward R({mdp._where(s, a, int(cols[k]))}) = {out[k]} is not finite")
+    return out
