@@ -1,1 +1,1 @@
-"""maintenance"""
+"""Predictive maintenance of machines whose components fail at Weibull-distributed times."""

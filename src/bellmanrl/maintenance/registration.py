@@ -1,0 +1,1 @@
+"""Registers the predictive-maintenance environments (filled in by the maintenance family)."""
