@@ -77,3 +77,7 @@ class ConvergenceError(BellmanRLError):
 
 class CheckpointError(BellmanRLError):
     """A checkpoint or run folder is missing, corrupt, or from another program."""
+
+
+class SpaceError(BellmanRLError, ValueError):
+    """An environment's observation or action space is not one the algorithm can use (e.g. continuous)."""

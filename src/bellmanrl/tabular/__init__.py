@@ -1,1 +1,43 @@
-"""tabular"""
+"""Model-free tabular learning: Monte Carlo, TD(0), SARSA, Q-learning and relatives.
+
+One entry point, :func:`learn`, runs any algorithm of :data:`ALGORITHMS` on a registered
+environment id, a Gymnasium environment, a factory, or a :class:`~bellmanrl.mdp.TabularMDP`,
+on the compiled fast path (when an exact model exists) or the generic Python loop.
+
+- ``updates``: the update rules as pure functions (``td0_update``, ``sarsa_update``, ...);
+- ``exploration`` and ``schedules``: epsilon-greedy, Boltzmann, UCB; decays and learning rates;
+- one file per algorithm (``q_learning.py``, ``sarsa.py``, ...), each the readable generic
+  loop, with its compiled twin in ``kernels.py``;
+- ``offline``: prediction from recorded episodes; ``exact``: V* and v_pi to compare against.
+"""
+
+from bellmanrl.tabular.api import ALGORITHMS, LearnResult, get_algorithm, learn
+from bellmanrl.tabular.config import TabularConfig
+from bellmanrl.tabular.updates import (
+    discounted_returns,
+    double_q_update,
+    expected_sarsa_update,
+    first_visit_flags,
+    mc_update,
+    q_learning_update,
+    sarsa_update,
+    td0_update,
+    td_target,
+)
+
+__all__ = [
+    "ALGORITHMS",
+    "LearnResult",
+    "TabularConfig",
+    "discounted_returns",
+    "double_q_update",
+    "expected_sarsa_update",
+    "first_visit_flags",
+    "get_algorithm",
+    "learn",
+    "mc_update",
+    "q_learning_update",
+    "sarsa_update",
+    "td0_update",
+    "td_target",
+]

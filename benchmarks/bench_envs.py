@@ -1,0 +1,81 @@
+"""Benchmark: bellmanrl's FrozenLake against Gymnasium's FrozenLake-v1, in one run.
+
+Three figures, each for both libraries and their ratio:
+
+1. raw steps per second of the unwrapped environment (random actions, resets on episode end);
+2. steps per second through ``make`` (the wrappers a user gets: time limit, order enforcing,
+   passive checker);
+3. time to build the exact model of a 64 x 64 random map (ours: ``make_mdp``; Gymnasium:
+   constructing ``FrozenLakeEnv`` fills its ``P`` table, then ``TabularMDP.from_gymnasium`` to
+   get arrays a planner can use).
+
+Run: ``.venv/bin/python benchmarks/bench_envs.py [--steps N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import gymnasium
+import numpy as np
+
+from bellmanrl.envs import make, make_mdp
+from bellmanrl.envs.frozen_lake import random_map
+from bellmanrl.mdp import TabularMDP
+
+
+def steps_per_second(env, n: int, seed: int = 0) -> float:
+    rng = np.random.default_rng(seed)
+    actions = rng.integers(0, 4, size=n)
+    env.reset(seed=seed)
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(int(a))
+        if term or trunc:
+            env.reset()
+    return n / (time.perf_counter() - t0)
+
+
+def best_of(fn, repeats: int = 3) -> float:
+    return min(_timed(fn) for _ in range(repeats))
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=200_000)
+    args = parser.parse_args()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"machine: {os.cpu_count()} CPUs, load average (1 min) {load:.1f}; gymnasium {gymnasium.__version__}")
+
+    for label, ours, peer in [
+        ("unwrapped env, 8x8 slippery", make("bellmanrl/FrozenLake-v0", map_name="8x8").unwrapped,
+         gymnasium.make("FrozenLake-v1", map_name="8x8").unwrapped),
+        ("through make(), 8x8 slippery", make("bellmanrl/FrozenLake-v0", map_name="8x8"),
+         gymnasium.make("FrozenLake-v1", map_name="8x8")),
+    ]:
+        a = steps_per_second(ours, args.steps)
+        b = steps_per_second(peer, args.steps)
+        print(f"{label:<32} bellmanrl {a:>10,.0f} steps/s   gymnasium {b:>10,.0f} steps/s   ratio {a / b:5.2f}x")
+
+    desc = list(random_map(64, 0.8, 0))
+    t_ours = best_of(lambda: make_mdp("bellmanrl/FrozenLake-v0", desc=desc))
+
+    def peer_model():
+        g = gymnasium.make("FrozenLake-v1", desc=desc).unwrapped
+        return TabularMDP.from_gymnasium(g.P, g.observation_space.n, 4, 1.0)
+
+    t_peer = best_of(peer_model, repeats=1)
+    print(f"{'model of a 64x64 random map':<32} bellmanrl {t_ours:>10.3f} s         gymnasium+from_gymnasium "
+          f"{t_peer:.3f} s   ratio {t_peer / t_ours:5.1f}x faster")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,47 @@
+"""``bellmanrl compare``: algorithms x seeds, a table with 95% intervals and learning curves."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from bellmanrl.cli.tune import add_backend_arguments, add_objective_arguments, backend_of, objective_spec, progress_echo
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="compare algorithms over seeds: 95%% intervals and learning curves (local or Ray)",
+        description="Run every algorithm of ALGOS for K seeds on ENV and report the mean with a 95%% interval "
+        "(t-based by default, --ci bootstrap for the percentile bootstrap) and overlaid learning curves.",
+    )
+    p.add_argument("algos", metavar="ALGO[,ALGO...]", help="comma-separated algorithms or labels of --params tables")
+    add_objective_arguments(p, default_seeds=5)
+    p.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
+                   help="parameters per label: [label] tables, with algo = NAME to reuse an algorithm")
+    p.add_argument("--ci", choices=["t", "bootstrap"], default="t", help="interval over seeds (default t-based)")
+    add_backend_arguments(p)
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from bellmanrl.cli.common import print_json
+    from bellmanrl.experiments.compare import compare, read_entries
+
+    labels = [a.strip() for a in args.algos.split(",") if a.strip()]
+    entries = read_entries(labels, args.params)
+    spec = objective_spec(args, entries[0].algo)
+    result = compare(
+        entries,
+        spec,
+        ci=args.ci,
+        backend=backend_of(args),
+        run_dir=args.run_dir,
+        echo=progress_echo(args),
+        command=["bellmanrl", *sys.argv[1:]],
+    )
+    if args.json:
+        print_json(result.to_json())
+    else:
+        print(result.summary, end="")
+    return 0

@@ -1,0 +1,31 @@
+"""``bellmanrl evaluate RUN_DIR``: mean, std and 95% interval of a trained policy's return."""
+
+from __future__ import annotations
+
+from bellmanrl.cli.common import print_json
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("evaluate", help="evaluate a trained run's policy",
+                              description="Run the policy of RUN_DIR's checkpoint for N episodes (seeds "
+                                          "config.seed+10000 onward unless --seed) and report the return.")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--episodes", type=int, default=20, metavar="N", help="episodes (default 20)")
+    p.add_argument("--stochastic", action="store_true", help="sample actions instead of the deterministic (greedy) ones")
+    p.add_argument("--seed", type=int, help="seed of the first evaluation episode")
+    p.add_argument("--json", action="store_true", help="print mean, std, ci95 and returns as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bellmanrl.deep.evaluation import evaluate
+
+    out = evaluate(args.run_dir, episodes=args.episodes, deterministic=not args.stochastic, seed=args.seed)
+    if args.json:
+        print_json(out)
+    else:
+        lo, hi = out["ci95"]
+        mode = "deterministic" if out["deterministic"] else "stochastic"
+        print(f"{out['algo']} on {out['env_id']} (checkpoint at step {out['step']}), {out['episodes']} {mode} episodes:")
+        print(f"  mean return {out['mean']:.2f}  std {out['std']:.2f}  95% interval of the mean [{lo:.2f}, {hi:.2f}]")
+    return 0

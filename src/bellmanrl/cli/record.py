@@ -1,0 +1,24 @@
+"""``bellmanrl record RUN_DIR --out episode.gif``: render one episode of a trained policy."""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("record", help="render an episode of a trained run to GIF/MP4",
+                              description="Render one episode of RUN_DIR's policy to a GIF (or MP4 with imageio-ffmpeg).")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--out", default="episode.gif", metavar="FILE", help="output .gif or .mp4 (default episode.gif)")
+    p.add_argument("--stochastic", action="store_true", help="sample actions instead of greedy ones")
+    p.add_argument("--seed", type=int, help="episode seed (default config.seed + 10000)")
+    p.add_argument("--max-steps", type=int, default=1000, metavar="N", help="stop after N steps (default 1000)")
+    p.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bellmanrl.deep.evaluation import record
+
+    out = record(args.run_dir, args.out, deterministic=not args.stochastic, seed=args.seed,
+                 max_steps=args.max_steps, fps=args.fps)
+    print(f"wrote {out['out']}: {out['frames']} frames, episode return {out['return']:.1f} in {out['length']} steps")
+    return 0

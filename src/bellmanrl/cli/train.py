@@ -1,0 +1,110 @@
+"""``bellmanrl train ALGO --env ENV_ID ...``: train a deep-RL algorithm into a run folder.
+
+Generic over :mod:`bellmanrl.deep.registry`: every registered algorithm is trainable here.
+The config is resolved as defaults < ``--preset`` (tuned when there is one) < ``--config
+FILE.toml`` < ``--set key=value`` < the explicit flags (``--timesteps``, ``--seed``,
+``--device``). ``--resume RUN_DIR`` continues a run from its checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+from dataclasses import replace
+from pathlib import Path
+
+from bellmanrl.cli.common import parse_kwargs, print_json
+from bellmanrl.errors import ConfigError
+
+
+def register(subparsers) -> None:
+    from bellmanrl.deep.registry import ALGORITHMS
+
+    p = subparsers.add_parser(
+        "train", help="train a deep-RL agent (dqn, ppo, a2c, ...) into a run folder",
+        description="Train a deep-RL algorithm. Writes config.toml, episodes.csv, scalars.jsonl, "
+                    "TensorBoard events (tb/) and checkpoint.pt into the run folder.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  bellmanrl train dqn --env CartPole-v1 --preset zoo --seed 1\n"
+               "  bellmanrl train dqn --env LunarLander-v3 --timesteps 200000 --set double=true\n"
+               "  bellmanrl train --resume runs/dqn-CartPole-v1-s0-20261213-140000")
+    p.add_argument("algo", nargs="?", metavar="ALGO", help=f"algorithm: {', '.join(ALGORITHMS)}")
+    p.add_argument("--env", dest="env_id", metavar="ENV_ID", help="gymnasium environment id (default: the algorithm's)")
+    p.add_argument("--timesteps", type=int, metavar="N", help="environment steps to train (with --resume: the new total)")
+    p.add_argument("--config", metavar="FILE.toml", help="TOML file of config fields (a [config] table or top level)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a config field (repeatable)")
+    p.add_argument("--preset", choices=["zoo", "tuned"], help="shipped hyperparameters (default: tuned if there is one)")
+    p.add_argument("--seed", type=int, help="the run's seed")
+    p.add_argument("--run-dir", metavar="DIR", help="run folder (default runs/ALGO-ENV-sSEED-TIME)")
+    p.add_argument("--device", choices=["cpu", "cuda"], help="torch device")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
+    p.add_argument("--checkpoint-every", type=int, default=10_000, metavar="N", help="steps between checkpoints (0: only at the end)")
+    p.add_argument("--save-replay", action="store_true", help="include the replay buffer in checkpoints (exact resume of learning)")
+    p.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard event files")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off anyway when stderr is not a terminal)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=run)
+
+
+def _default_run_dir(algo: str, env_id: str, seed: int) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / f"{algo}-{env_id.replace('/', '_')}-s{seed}-{stamp}"
+    path, k = base, 1
+    while path.exists():
+        path, k = Path(f"{base}-{k}"), k + 1
+    return path
+
+
+def run(args) -> int:
+    from bellmanrl.deep.envs import check_env_id
+    from bellmanrl.deep.registry import resolve_config
+    from bellmanrl.deep.run import Run
+
+    run_kwargs = dict(checkpoint_every=args.checkpoint_every, tensorboard=not args.no_tensorboard,
+                      save_replay=args.save_replay)
+    if args.checkpoint_every < 0:
+        raise ConfigError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
+    if args.resume:
+        given = [flag for flag, v in (("ALGO", args.algo), ("--env", args.env_id), ("--config", args.config),
+                                       ("--set", args.set), ("--preset", args.preset), ("--seed", args.seed),
+                                       ("--run-dir", args.run_dir), ("--device", args.device)) if v]
+        if given:
+            raise ConfigError(f"--resume continues a run with its own config; drop {', '.join(given)} "
+                              f"(only --timesteps may change)")
+        the_run, state, module, config = Run.resume(args.resume, **run_kwargs)
+        if args.timesteps is not None:
+            config = replace(config, total_timesteps=args.timesteps)
+            the_run.config = config
+        if int(state["step"]) >= config.total_timesteps:
+            the_run.close()
+            raise ConfigError(f"run {args.resume} is already at step {state['step']} of {config.total_timesteps}; "
+                              f"pass --timesteps N with a larger N to train further")
+        result = module.train(config, the_run, resume_state=state, progress=not args.no_progress)
+    else:
+        if not args.algo:
+            raise ConfigError("train needs ALGO (e.g. 'bellmanrl train dqn --env CartPole-v1') or --resume RUN_DIR")
+        overrides = parse_kwargs(args.set, flag="--set")
+        for key, value in (("total_timesteps", args.timesteps), ("seed", args.seed), ("device", args.device)):
+            if value is not None:
+                overrides[key] = value
+        module, config = resolve_config(args.algo, args.env_id, preset=args.preset,
+                                        config_file=args.config, overrides=overrides)
+        check_env_id(config.env_id)
+        run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(module.NAME, config.env_id, config.seed)
+        the_run = Run(run_dir, algo=module.NAME, config=config, **run_kwargs)
+        result = module.train(config, the_run, progress=not args.no_progress)
+    summary = {
+        "algo": module.NAME, "env_id": config.env_id, "steps": result.steps, "episodes": int(result.episode_returns.size),
+        "mean_return_last_20": result.mean_return(20), "seconds": round(result.seconds, 2),
+        "stop_reason": result.stop_reason, "run_dir": str(result.run_dir),
+    }
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"trained {module.NAME} on {config.env_id}: {result.steps} steps, {summary['episodes']} episodes, "
+              f"mean return of the last 20 {summary['mean_return_last_20']:.1f}, {result.seconds:.1f} s")
+        if result.stop_reason != "done":
+            print(f"stopped early: {result.stop_reason}")
+        print(f"run folder: {result.run_dir}")
+        print(f"next: bellmanrl evaluate {result.run_dir}   |   bellmanrl plot {result.run_dir}")
+    return 0 if result.stop_reason == "done" else 1

@@ -1,0 +1,195 @@
+"""Advantage actor-critic (A2C), the synchronous batched form of A3C (Mnih et al. 2016).
+
+Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.policies.ActorCritic`),
+the loop. Each iteration collects ``n_steps`` steps from ``n_envs`` vectorized environments and
+makes **one** gradient step on ``-A log pi(a|s) + vf_coef (V - R)^2 - ent_coef H``, where the
+target ``R`` is either
+
+* ``returns = "nstep"``: the ``n``-step return ``r_t + ... + gamma^(n-1) r_{t+n-1} + gamma^n V(s_{t+n})``
+  cut at the rollout end (``n = nstep``; ``nstep >= n_steps`` is the classic A2C target), or
+* ``returns = "gae"``: ``GAE(lambda) + V`` (Stable-Baselines3's A2C, ``gae_lambda = 1`` by default),
+
+and the advantage is ``A = R - V(s)``. A truncated episode bootstraps from ``V`` of its real
+last observation, a terminated one does not. The optimizer is RMSprop (alpha 0.99, eps 1e-5) as
+in the paper and SB3, or Adam.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from bellmanrl.deep import policy_gradient_math as pgm
+from bellmanrl.deep.policies import (ActorCritic, EpisodeTracker, Rollout, check_common, collect_rollout,
+                                     make_actor_fn, make_envs, space_info, spaces_of)
+from bellmanrl.deep.run import Run, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.errors import ConfigError
+
+NAME = "a2c"
+
+
+@dataclass(frozen=True)
+class Config:
+    """Hyperparameters of A2C; the defaults are Stable-Baselines3's with zoo's CartPole-v1 n_envs.
+
+    Attributes
+    ----------
+    env_id : Gymnasium environment id.
+    total_timesteps : Environment steps over all envs.
+    seed : The one seed: network init, action sampling, env resets.
+    device : Only "cpu" is supported by this family.
+    n_envs : Number of vectorized environments.
+    n_steps : Steps per environment per update.
+    gamma : Discount factor.
+    returns : Critic target: "gae" (GAE(lambda) + V) or "nstep" (n-step returns).
+    gae_lambda : GAE parameter (with returns = "gae"; 1.0 = Monte-Carlo within the rollout).
+    nstep : n of the n-step returns (with returns = "nstep").
+    learning_rate : Initial learning rate.
+    lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
+    optimizer : "rmsprop" (alpha 0.99, as SB3) or "adam".
+    optimizer_eps : Epsilon of the optimizer.
+    ent_coef : Weight of the entropy bonus.
+    vf_coef : Weight of the value loss.
+    max_grad_norm : Global gradient-norm clip.
+    normalize_advantage : Normalize advantages over each rollout.
+    hidden : Hidden layer sizes of the actor and of the critic.
+    activation : Activation of the hidden layers.
+    ortho_init : Orthogonal initialization (SB3 default).
+    log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
+    torch_threads : torch intra-op threads (None: leave torch's choice).
+    """
+
+    env_id: str = "CartPole-v1"
+    total_timesteps: int = 100_000
+    seed: int = 0
+    device: str = "cpu"
+    n_envs: int = 8
+    n_steps: int = 5
+    gamma: float = 0.99
+    returns: str = "gae"
+    gae_lambda: float = 1.0
+    nstep: int = 5
+    learning_rate: float = 7e-4
+    lr_schedule: str = "constant"
+    optimizer: str = "rmsprop"
+    optimizer_eps: float = 1e-5
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    normalize_advantage: bool = False
+    hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    ortho_init: bool = True
+    log_std_init: float = 0.0
+    torch_threads: int | None = 1
+
+    def __post_init__(self):
+        check_common(self)
+        if self.n_steps < 1:
+            raise ConfigError(f"n_steps must be >= 1, got {self.n_steps}")
+        if self.returns not in ("gae", "nstep"):
+            raise ConfigError(f"returns must be 'gae' or 'nstep', got {self.returns!r}")
+        if not 0.0 <= self.gae_lambda <= 1.0:
+            raise ConfigError(f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
+        if self.nstep < 1:
+            raise ConfigError(f"nstep must be >= 1, got {self.nstep}")
+        if self.lr_schedule not in ("constant", "linear"):
+            raise ConfigError(f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
+        if self.optimizer not in ("rmsprop", "adam"):
+            raise ConfigError(f"optimizer must be 'rmsprop' or 'adam', got {self.optimizer!r}")
+        if self.max_grad_norm <= 0:
+            raise ConfigError(f"max_grad_norm must be positive, got {self.max_grad_norm}")
+
+
+def build_model(config, info: tuple) -> ActorCritic:
+    """The actor-critic network of ``config`` for ``info = space_info(envs)``."""
+    obs_dim, discrete, act_dim, _, _ = info
+    return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
+                       ortho_init=config.ortho_init, log_std_init=config.log_std_init)
+
+
+def _optimizer(config, params) -> torch.optim.Optimizer:
+    if config.optimizer == "rmsprop":
+        return torch.optim.RMSprop(params, lr=config.learning_rate, alpha=0.99, eps=config.optimizer_eps,
+                                   foreach=True)
+    return torch.optim.Adam(params, lr=config.learning_rate, eps=config.optimizer_eps, foreach=True)
+
+
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
+    """Train A2C; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
+    run = run if run is not None else Run(None, algo=NAME, config=config)
+    set_torch_threads(config.torch_threads)
+    torch.manual_seed(config.seed)
+    step = int(resume_state["step"]) if resume_state else 0
+    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step)
+    info = space_info(envs)
+    obs_dim, discrete, act_dim, low, high = info
+    model = build_model(config, info)
+    opt = _optimizer(config, model.parameters())
+    gen = torch.Generator().manual_seed(config.seed)
+    if resume_state:
+        model.load_state_dict(resume_state["model"])
+        opt.load_state_dict(resume_state["optimizer"])
+        gen.set_state(resume_state["sampler_rng"])
+        restore_rng(resume_state["rng"], {})
+
+    def state_fn() -> dict:
+        return {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+                "sampler_rng": gen.get_state(), "rng": capture_rng({})}
+
+    T, N = config.n_steps, config.n_envs
+    buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
+    tracker = EpisodeTracker(N)
+    n_batch = T * N
+    params = list(model.parameters())
+    run.start(config.total_timesteps, progress=progress, start_step=step)
+    n_updates = 0
+    while step < config.total_timesteps and not run.should_stop:
+        obs, step = collect_rollout(envs, model, buf, obs, gen, tracker, run, step, low, high)
+        if config.lr_schedule == "linear":
+            for g in opt.param_groups:
+                g["lr"] = pgm.linear_schedule(config.learning_rate, 0.0, step / config.total_timesteps)
+        values = buf.values.numpy()
+        if config.returns == "gae":
+            adv, ret = pgm.gae(buf.rewards, values, buf.next_values(), buf.terminated, buf.truncated,
+                               config.gamma, config.gae_lambda)
+        else:
+            ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(),
+                                     config.gamma, config.nstep)
+            adv = ret - values
+        b_obs = buf.obs.reshape(n_batch, obs_dim)
+        b_act = buf.actions.reshape((n_batch,) if discrete else (n_batch, act_dim))
+        b_adv = torch.from_numpy(adv.reshape(n_batch).astype(np.float32))
+        b_ret = torch.from_numpy(ret.reshape(n_batch).astype(np.float32))
+        if config.normalize_advantage:
+            b_adv = pgm.normalize(b_adv)
+
+        logp, entropy = model.log_prob_entropy(b_obs, b_act)
+        pg_loss = -(b_adv * logp).mean()
+        v_loss = pgm.clipped_value_loss(model.value(b_obs), b_ret)
+        ent = entropy.mean()
+        loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * ent
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm, foreach=True)
+        opt.step()
+        n_updates += 1
+        loss_value = float(loss.detach())
+        if n_updates % 20 == 0 or not np.isfinite(loss_value):
+            run.log_scalars(step, {"loss": loss_value, "policy_loss": float(pg_loss.detach()), "value_loss": float(v_loss.detach()),
+                                   "entropy": float(ent.detach()), "learning_rate": opt.param_groups[0]["lr"]})
+        if not run.check_finite(step, loss_value):
+            break
+        run.maybe_checkpoint(step, state_fn)
+    envs.close()
+    return run.finish(step, state_fn)
+
+
+def make_policy(checkpoint_state: dict, config: Config):
+    """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
+    info = spaces_of(config.env_id)
+    model = build_model(config, info)
+    model.load_state_dict(checkpoint_state["model"])
+    return make_actor_fn(model, info[3], info[4], seed=config.seed)

@@ -1,0 +1,437 @@
+"""Deep Q-Network (Mnih et al. 2015) with Double DQN, Dueling heads, n-step returns and PER.
+
+Reads top to bottom: the config, the network, the acting rule, the update, the loop.
+
+* Replay: uniform (or prioritized, Schaul et al. 2016) over ``(s, a, G, discount, s')`` with
+  ``discount = gamma^k (1 - terminated)`` -- a truncated episode bootstraps from its real last
+  observation, a terminated one does not (:mod:`bellmanrl.deep.value_targets`).
+* Target network: copied every ``target_update_interval`` environment steps (``tau = 1``) or
+  moved by Polyak averaging ``theta' <- tau theta + (1 - tau) theta'``.
+* Schedule: epsilon falls linearly from ``exploration_initial_eps`` to ``exploration_final_eps``
+  over the first ``exploration_fraction`` of ``total_timesteps``; actions are uniform random
+  until ``learning_starts``.
+* Update: every ``train_freq`` vector steps, ``gradient_steps`` Adam steps on Huber (or squared)
+  TD errors, gradient norm clipped to ``max_grad_norm``. The counts follow Stable-Baselines3's
+  DQN so that rl-baselines3-zoo hyperparameters mean the same thing here.
+
+Speed: greedy actions are computed by a NumPy forward pass over views of the torch parameters
+(no copies: the optimizer updates them in place), so acting never crosses into torch; the
+minibatches of one training phase are gathered in one indexing operation; Adam is fused.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from bellmanrl.deep import envs as envs_mod
+from bellmanrl.deep.networks import DuelingHead, MLP, QNetwork
+from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer
+from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.deep.value_targets import double_q_target, linear_schedule, q_learning_target
+from bellmanrl.errors import CheckpointError, ConfigError
+
+NAME = "dqn"
+
+
+@dataclass(frozen=True)
+class Config:
+    """Hyperparameters of DQN; names and meanings follow Stable-Baselines3's ``DQN``."""
+
+    env_id: str = "CartPole-v1"
+    """Gymnasium environment id (discrete actions)."""
+    total_timesteps: int = 100_000
+    """Environment steps to train for, summed over all environments."""
+    seed: int = 0
+    """The one seed: environments, exploration, replay sampling and network init derive from it."""
+    device: str = "cpu"
+    """Torch device, ``cpu`` or ``cuda``."""
+    n_envs: int = 1
+    """Environments stepped together (a vector step adds ``n_envs`` transitions)."""
+    learning_rate: float = 1e-4
+    """Adam step size."""
+    buffer_size: int = 100_000
+    """Replay capacity in transitions."""
+    learning_starts: int = 1_000
+    """Environment steps of uniform random actions before learning begins."""
+    batch_size: int = 32
+    """Transitions per gradient step."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 1.0
+    """Target update coefficient: 1 copies (hard update), < 1 is Polyak averaging."""
+    target_update_interval: int = 10_000
+    """Environment steps between target updates."""
+    train_freq: int = 4
+    """Vector steps collected between training phases."""
+    gradient_steps: int = 1
+    """Gradient steps per training phase; -1 means as many as transitions collected."""
+    exploration_fraction: float = 0.1
+    """Fraction of training over which epsilon falls to its final value."""
+    exploration_initial_eps: float = 1.0
+    """Epsilon at the start."""
+    exploration_final_eps: float = 0.05
+    """Epsilon after the decay (also used by ``evaluate --stochastic``)."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer sizes of the Q network's MLP."""
+    activation: str = "relu"
+    """Hidden activation (relu, tanh, elu, gelu, silu)."""
+    loss: str = "huber"
+    """TD loss: ``huber`` (smooth L1, delta 1) or ``mse``."""
+    max_grad_norm: float = 10.0
+    """Clip the global gradient norm to this (<= 0: no clipping)."""
+    double: bool = False
+    """Double DQN target: online net selects, target net evaluates."""
+    dueling: bool = False
+    """Dueling head: Q = V + A - mean(A)."""
+    n_step: int = 1
+    """Length of the multi-step return in the target."""
+    prioritized: bool = False
+    """Proportional prioritized replay."""
+    per_alpha: float = 0.6
+    """Priority exponent alpha of prioritized replay."""
+    per_beta0: float = 0.4
+    """Initial importance-weight exponent beta, annealed linearly to 1 over training."""
+    per_eps: float = 1e-6
+    """Added to |TD error| so that no priority is zero."""
+    adam_eps: float = 1e-8
+    """Adam's epsilon."""
+    torch_threads: int = 1
+    """Torch intra-op threads (small networks run fastest on one)."""
+    log_interval: int = 1_000
+    """Environment steps between rows of training statistics."""
+
+    def __post_init__(self):
+        def need(cond: bool, msg: str):
+            if not cond:
+                raise ConfigError(f"dqn config: {msg}")
+
+        need(isinstance(self.env_id, str) and self.env_id != "", "env_id must be a non-empty string")
+        need(self.total_timesteps >= 1, f"total_timesteps must be >= 1, got {self.total_timesteps}")
+        need(self.device in ("cpu", "cuda") or self.device.startswith("cuda:"), f"device must be cpu or cuda, got {self.device!r}")
+        need(self.n_envs >= 1, f"n_envs must be >= 1, got {self.n_envs}")
+        need(self.learning_rate > 0, f"learning_rate must be > 0, got {self.learning_rate}")
+        need(self.buffer_size >= self.batch_size >= 1, f"need buffer_size >= batch_size >= 1, got {self.buffer_size}, {self.batch_size}")
+        need(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")
+        need(0.0 <= self.gamma <= 1.0, f"gamma must lie in [0, 1], got {self.gamma}")
+        need(0.0 < self.tau <= 1.0, f"tau must lie in (0, 1], got {self.tau}")
+        need(self.target_update_interval >= 1, f"target_update_interval must be >= 1, got {self.target_update_interval}")
+        need(self.train_freq >= 1, f"train_freq must be >= 1, got {self.train_freq}")
+        need(self.gradient_steps >= 1 or self.gradient_steps == -1, f"gradient_steps must be >= 1 or -1, got {self.gradient_steps}")
+        need(0.0 <= self.exploration_fraction <= 1.0, f"exploration_fraction must lie in [0, 1], got {self.exploration_fraction}")
+        for name in ("exploration_initial_eps", "exploration_final_eps"):
+            need(0.0 <= getattr(self, name) <= 1.0, f"{name} must lie in [0, 1], got {getattr(self, name)}")
+        need(len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), f"hidden sizes must be >= 1, got {self.hidden}")
+        need(self.loss in ("huber", "mse"), f"loss must be 'huber' or 'mse', got {self.loss!r}")
+        need(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
+        need(0.0 <= self.per_alpha <= 1.0, f"per_alpha must lie in [0, 1], got {self.per_alpha}")
+        need(0.0 <= self.per_beta0 <= 1.0, f"per_beta0 must lie in [0, 1], got {self.per_beta0}")
+        need(self.per_eps > 0, f"per_eps must be > 0, got {self.per_eps}")
+        need(self.torch_threads >= 1, f"torch_threads must be >= 1, got {self.torch_threads}")
+        need(self.log_interval >= 1, f"log_interval must be >= 1, got {self.log_interval}")
+        from bellmanrl.deep.networks import ACTIVATIONS
+
+        need(self.activation in ACTIVATIONS, f"activation must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
+
+
+# --------------------------------------------------------------------------- acting
+
+
+def _numpy_act_fn(q: QNetwork) -> Callable[[np.ndarray], np.ndarray] | None:
+    """A NumPy forward pass sharing memory with ``q``'s parameters, or None when not an MLP on CPU."""
+    if next(q.parameters()).device.type != "cpu" or not isinstance(q.body, MLP) or q.flat:
+        return None
+    acts = {torch.nn.ReLU: lambda h: np.maximum(h, 0.0, out=h), torch.nn.Tanh: lambda h: np.tanh(h, out=h)}
+    layers: list[tuple[np.ndarray, np.ndarray, Callable | None]] = []
+    mods = list(q.body)
+    for i, m in enumerate(mods):
+        if isinstance(m, torch.nn.Linear):
+            nxt = mods[i + 1] if i + 1 < len(mods) else None
+            if nxt is not None and type(nxt) not in acts:
+                return None
+            layers.append((m.weight.detach().numpy().T, m.bias.detach().numpy(), acts[type(nxt)] if nxt is not None else None))
+    head = q.head
+    if isinstance(head, DuelingHead):
+        if not isinstance(head.value, torch.nn.Linear):
+            return None
+        wv, bv = head.value.weight.detach().numpy().T, head.value.bias.detach().numpy()
+        wa, ba = head.advantage.weight.detach().numpy().T, head.advantage.bias.detach().numpy()
+    elif not isinstance(head, torch.nn.Identity):
+        return None
+
+    def forward(obs: np.ndarray) -> np.ndarray:
+        h = obs
+        for w, b, f in layers:
+            h = h @ w + b
+            if f is not None:
+                f(h)
+        if isinstance(head, DuelingHead):
+            adv = h @ wa + ba
+            return (h @ wv + bv) + adv - adv.mean(axis=-1, keepdims=True)
+        return h
+
+    return forward
+
+
+def epsilon_greedy_actions(q_values_fn, obs: np.ndarray, eps: float, n_actions: int, rng: np.random.Generator) -> np.ndarray:
+    """Per environment: a uniform random action with probability ``eps``, else argmax Q (lowest index on ties)."""
+    n = obs.shape[0]
+    explore = rng.random(n) < eps
+    if explore.all():
+        return rng.integers(0, n_actions, size=n)
+    actions = q_values_fn(obs).argmax(axis=-1)
+    if explore.any():
+        actions = np.where(explore, rng.integers(0, n_actions, size=n), actions)
+    return actions
+
+
+# --------------------------------------------------------------------------- building blocks
+
+
+def _spaces(envs) -> tuple[tuple[int, ...], int]:
+    import gymnasium as gym
+
+    act_space = envs.single_action_space
+    if not isinstance(act_space, gym.spaces.Discrete):
+        raise ConfigError(f"DQN needs discrete actions; this environment's action space is {act_space} "
+                          f"(use ppo, a2c or reinforce for continuous actions)")
+    return tuple(envs.single_observation_space.shape), int(act_space.n)
+
+
+def build_q(config: Config, obs_shape, n_actions: int) -> QNetwork:
+    """The Q network of ``config`` (its initialization draws from torch's seeded RNG)."""
+    return QNetwork(obs_shape, n_actions, config.hidden, config.activation, config.dueling)
+
+
+def make_optimizer(params, lr: float, eps: float) -> torch.optim.Optimizer:
+    """Adam, fused when the build supports it on this device (one kernel for all tensors), else foreach."""
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, eps=eps, fused=True)
+    except (RuntimeError, TypeError):
+        return torch.optim.Adam(params, lr=lr, eps=eps, foreach=True)
+
+
+def _check_device(device: str) -> torch.device:
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError("device 'cuda' asked for but torch sees no CUDA device (this build is CPU-only?)")
+    return torch.device(device)
+
+
+# --------------------------------------------------------------------------- training
+
+
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
+          env_fn: Callable | None = None) -> TrainResult:
+    """Train DQN as ``config`` says; log into ``run``; return the whole run's episodes.
+
+    ``env_fn`` (a zero-argument env factory) replaces ``gym.make(config.env_id)``; tests use it
+    for environments built to check one property.
+    """
+    run = run if run is not None else Run(None, algo=NAME, config=config)
+    if not run.algo:
+        run.algo, run.config = NAME, config
+    c = config
+    set_torch_threads(c.torch_threads)
+    device = _check_device(c.device)
+    torch.manual_seed(c.seed)
+    seeds = np.random.SeedSequence(c.seed).spawn(2)
+    rng_explore = np.random.default_rng(seeds[0])
+    rng_replay = np.random.default_rng(seeds[1])
+
+    envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_fn=env_fn)
+    obs_shape, n_actions = _spaces(envs)
+    q = build_q(c, obs_shape, n_actions).to(device)
+    q_target = build_q(c, obs_shape, n_actions).to(device)
+    q_target.load_state_dict(q.state_dict())
+    q_target.requires_grad_(False)
+    opt = make_optimizer(q.parameters(), c.learning_rate, c.adam_eps)
+    obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
+    if c.prioritized:
+        buffer: ReplayBuffer = PrioritizedReplayBuffer(c.buffer_size, obs_shape, rng_replay, alpha=c.per_alpha,
+                                                       eps=c.per_eps, obs_dtype=obs_dtype)
+    else:
+        buffer = ReplayBuffer(c.buffer_size, obs_shape, rng_replay, obs_dtype=obs_dtype)
+    windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None
+
+    step, vec_calls, n_updates = 0, 0, 0
+    if resume_state is not None:
+        try:
+            q.load_state_dict(resume_state["model"])
+            q_target.load_state_dict(resume_state["target"])
+            opt.load_state_dict(resume_state["optimizer"])
+            restore_rng(resume_state["rng"], {"explore": rng_explore, "replay": rng_replay})
+            step, vec_calls, n_updates = int(resume_state["step"]), int(resume_state["vec_calls"]), int(resume_state["n_updates"])
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise CheckpointError(f"checkpoint does not fit this DQN config: {exc}") from exc
+        if "replay" in resume_state:
+            buffer.load_state_dict(resume_state["replay"])
+
+    act_np = _numpy_act_fn(q)
+    if act_np is None:
+        def act_np(o: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                return q(torch.as_tensor(o, device=device)).cpu().numpy()
+
+    gradient_steps = c.gradient_steps if c.gradient_steps > 0 else c.train_freq * c.n_envs
+    target_every = max(c.target_update_interval // c.n_envs, 1)
+    huber = c.loss == "huber"
+    q_params = list(q.parameters())
+    t_params = list(q_target.parameters())
+    stats = envs_mod.EpisodeStats(c.n_envs)
+    obs = envs_mod.reset(envs, envs_mod.episode_seed(c.seed, step)).astype(obs_dtype, copy=False)
+    gamma = np.float32(c.gamma)
+    total = c.total_timesteps
+    next_log = (step // c.log_interval + 1) * c.log_interval
+    loss_sum, loss_n, q_sum = 0.0, 0, 0.0
+
+    def state_fn() -> dict:
+        state = {
+            "model": q.state_dict(), "target": q_target.state_dict(), "optimizer": opt.state_dict(),
+            "step": step, "vec_calls": vec_calls, "n_updates": n_updates,
+            "rng": capture_rng({"explore": rng_explore, "replay": rng_replay}),
+            "obs_shape": list(obs_shape), "n_actions": n_actions,
+        }
+        if run.save_replay:
+            state["replay"] = buffer.state_dict()
+        return state
+
+    def train_phase() -> tuple[float, float]:
+        """``gradient_steps`` Adam steps; returns (sum of losses, sum of mean Q)."""
+        nonlocal n_updates
+        losses = torch.zeros((), device=device)
+        qs = torch.zeros((), device=device)
+        if c.prioritized:
+            beta = linear_schedule(c.per_beta0, 1.0, 1.0, step / total)
+            batches = None
+        else:
+            idx = buffer.sample_indices(c.batch_size, gradient_steps)
+            batches = [torch.from_numpy(a).to(device) for a in buffer.take(idx)]
+            if not c.double:
+                # The target net does not move during a phase (it is updated on env steps), so
+                # the targets of all the phase's minibatches come from one forward pass.
+                o2_all = batches[4]
+                with torch.no_grad():
+                    q_next_all = q_target(o2_all.reshape(-1, *o2_all.shape[2:])).reshape(*o2_all.shape[:2], -1)
+                    batches[4] = q_learning_target(batches[2], batches[3], q_next_all)
+        for g in range(gradient_steps):
+            if batches is None:
+                idx_g, weights = buffer.sample(c.batch_size, beta)
+                o, a, r, d, o2 = (torch.from_numpy(x).to(device) for x in buffer.take(idx_g))
+            else:
+                o, a, r, d, o2 = (b[g] for b in batches)
+            if batches is not None and not c.double:
+                target = o2  # precomputed above
+            else:
+                with torch.no_grad():
+                    q_next = q_target(o2)
+                    if c.double:
+                        target = double_q_target(r, d, q_next, q(o2))
+                    else:
+                        target = q_learning_target(r, d, q_next)
+            q_sa = q(o).gather(1, a.unsqueeze(1)).squeeze(1)
+            if batches is None:
+                td = q_sa - target
+                per = F.smooth_l1_loss(q_sa, target, reduction="none") if huber else td * td
+                loss = (torch.from_numpy(weights).to(device) * per).mean()
+                buffer.update_priorities(idx_g, td.detach().cpu().numpy())
+            else:
+                loss = F.smooth_l1_loss(q_sa, target) if huber else F.mse_loss(q_sa, target)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if c.max_grad_norm > 0:
+                torch.nn.utils.clip_grad_norm_(q_params, c.max_grad_norm, foreach=True)
+            opt.step()
+            losses += loss.detach()
+            qs += q_sa.detach().mean()
+        n_updates += gradient_steps
+        return float(losses), float(qs)
+
+    run.start(total, progress=progress, start_step=step)
+    try:
+        while step < total and not run.should_stop:
+            for _ in range(c.train_freq):
+                if step < c.learning_starts:
+                    actions = rng_explore.integers(0, n_actions, size=c.n_envs)
+                else:
+                    eps = linear_schedule(c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction, step / total)
+                    actions = epsilon_greedy_actions(act_np, obs, eps, n_actions, rng_explore)
+                next_obs, rewards, terminated, truncated, info = envs.step(actions)
+                next_obs = next_obs.astype(obs_dtype, copy=False)
+                real_next = envs_mod.real_next_obs(next_obs, terminated, truncated, info)
+                if windows is None:
+                    buffer.add(obs, actions, rewards, gamma * (1.0 - terminated), real_next)
+                else:
+                    ready = windows.push(obs, actions, rewards, terminated, truncated, real_next)
+                    if ready is not None:
+                        buffer.add(*ready)
+                step += c.n_envs
+                vec_calls += 1
+                done = terminated | truncated
+                for ret, length in stats.update(rewards, done):
+                    run.log_episode(step, ret, length)
+                if vec_calls % target_every == 0:
+                    with torch.no_grad():
+                        if c.tau >= 1.0:
+                            for tp, p in zip(t_params, q_params):
+                                tp.copy_(p)
+                        else:
+                            torch._foreach_lerp_(t_params, q_params, c.tau)
+                obs = next_obs
+                if step >= total:
+                    break
+            if step > c.learning_starts and len(buffer) >= c.batch_size:
+                l_sum, q_s = train_phase()
+                if not run.check_finite(step, l_sum):
+                    break
+                loss_sum += l_sum
+                q_sum += q_s
+                loss_n += gradient_steps
+            if step >= next_log:
+                eps = linear_schedule(c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction, step / total)
+                row = {"epsilon": eps, "updates": n_updates}
+                if loss_n:
+                    row.update(loss=loss_sum / loss_n, q_mean=q_sum / loss_n)
+                run.log_scalars(next_log, row)
+                loss_sum, loss_n, q_sum = 0.0, 0, 0.0
+                next_log = (step // c.log_interval + 1) * c.log_interval
+            run.maybe_checkpoint(step, state_fn)
+    finally:
+        envs.close()
+    return run.finish(step, state_fn)
+
+
+# --------------------------------------------------------------------------- acting from a checkpoint
+
+
+def make_policy(checkpoint_state: dict, config: Config) -> Callable[[np.ndarray, bool], np.ndarray]:
+    """``act(obs_batch, deterministic)``: greedy Q actions, or epsilon-greedy with the final epsilon."""
+    set_torch_threads(config.torch_threads)
+    try:
+        obs_shape = tuple(int(d) for d in checkpoint_state["obs_shape"])
+        n_actions = int(checkpoint_state["n_actions"])
+        q = build_q(config, obs_shape, n_actions)
+        q.load_state_dict(checkpoint_state["model"])
+    except (KeyError, RuntimeError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint does not hold a DQN network that fits its config: {exc}") from exc
+    q.eval()
+    fwd = _numpy_act_fn(q)
+    if fwd is None:
+        def fwd(o):
+            with torch.no_grad():
+                return q(torch.as_tensor(o)).numpy()
+    rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7919]))
+    dtype = np.uint8 if len(obs_shape) == 3 else np.float32
+
+    def act(obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        obs = np.asarray(obs, dtype=dtype)
+        if deterministic:
+            return fwd(obs).argmax(axis=-1)
+        return epsilon_greedy_actions(fwd, obs, config.exploration_final_eps, n_actions, rng)
+
+    return act

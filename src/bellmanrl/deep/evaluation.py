@@ -1,0 +1,193 @@
+"""Evaluate, record and plot trained runs.
+
+* :func:`evaluate` runs the policy of a run folder's checkpoint for N episodes and reports the
+  mean return, its standard deviation and a 95% confidence interval of the mean
+  (Student t, ``n - 1`` degrees of freedom).
+* :func:`record` renders one episode to a GIF (or MP4 when imageio's ffmpeg plugin is there).
+* :func:`plot_learning_curves` draws return against environment steps, several runs overlaid;
+  runs sharing a label are averaged on a common step grid with a 95% interval across runs.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from bellmanrl.errors import ConfigError
+
+
+def summarize_returns(returns: Sequence[float]) -> dict:
+    """``mean``, ``std`` (population, as SB3 reports), ``ci95`` [low, high] of the mean, ``returns``."""
+    r = np.asarray(returns, dtype=np.float64)
+    n = r.size
+    if n == 0:
+        raise ConfigError("no episodes to summarize")
+    mean = float(r.mean())
+    if n > 1:
+        from scipy import stats
+
+        half = float(stats.t.ppf(0.975, n - 1) * r.std(ddof=1) / math.sqrt(n))
+    else:
+        half = float("inf")
+    return {"mean": mean, "std": float(r.std()), "ci95": [mean - half, mean + half], "episodes": int(n),
+            "returns": r.tolist()}
+
+
+def run_episodes(act: Callable[[np.ndarray, bool], np.ndarray], env_id: str, episodes: int, seed: int,
+                 deterministic: bool = True, env_fn: Callable | None = None, max_steps: int | None = None) -> tuple[list[float], list[int]]:
+    """Returns and lengths of ``episodes`` episodes (episode i reset with seed ``seed + i``)."""
+    from bellmanrl.deep.envs import make_env
+
+    env = env_fn() if env_fn is not None else make_env(env_id)
+    rets, lens = [], []
+    try:
+        for i in range(episodes):
+            obs, _ = env.reset(seed=int(seed) + i)
+            total, n, done = 0.0, 0, False
+            while not done:
+                action = act(np.asarray(obs)[None], deterministic)[0]
+                obs, r, term, trunc, _ = env.step(action.item() if np.ndim(action) == 0 else action)
+                total += float(r)
+                n += 1
+                done = term or trunc or (max_steps is not None and n >= max_steps)
+            rets.append(total)
+            lens.append(n)
+    finally:
+        env.close()
+    return rets, lens
+
+
+def evaluate(run_dir: str | Path, episodes: int = 20, deterministic: bool = True, seed: int | None = None) -> dict:
+    """Evaluate the checkpoint of ``run_dir``; seeds default to ``config.seed + 10_000`` onward
+    (episodes the agent did not train on)."""
+    from bellmanrl.deep.run import load_run
+
+    if episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {episodes}")
+    module, config, state = load_run(run_dir)
+    act = module.make_policy(state, config)
+    seed = config.seed + 10_000 if seed is None else seed
+    rets, lens = run_episodes(act, config.env_id, episodes, seed, deterministic)
+    out = summarize_returns(rets)
+    out.update(algo=module.NAME, env_id=config.env_id, step=int(state["step"]), deterministic=deterministic,
+               lengths=lens, seed=seed)
+    return out
+
+
+def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, seed: int | None = None,
+           max_steps: int = 1000, fps: int = 30) -> dict:
+    """Render one episode of ``run_dir``'s policy to ``out`` (``.gif``, or ``.mp4`` with ffmpeg)."""
+    import imageio.v2 as imageio
+
+    from bellmanrl.deep.envs import make_env
+    from bellmanrl.deep.run import load_run
+
+    out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ConfigError(f"--out must end in .gif or .mp4, got {out.name!r}")
+    if suffix == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise ConfigError("writing MP4 needs the imageio-ffmpeg package (pip install imageio-ffmpeg); "
+                              "write a .gif instead") from None
+    module, config, state = load_run(run_dir)
+    act = module.make_policy(state, config)
+    env = make_env(config.env_id, render_mode="rgb_array")
+    seed = config.seed + 10_000 if seed is None else seed
+    frames = []
+    try:
+        obs, _ = env.reset(seed=int(seed))
+        frames.append(env.render())
+        total, n, done = 0.0, 0, False
+        while not done and n < max_steps:
+            action = act(np.asarray(obs)[None], deterministic)[0]
+            obs, r, term, trunc, _ = env.step(action.item() if np.ndim(action) == 0 else action)
+            total += float(r)
+            n += 1
+            done = term or trunc
+            frames.append(env.render())
+    finally:
+        env.close()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".gif":
+        imageio.mimsave(out, frames, duration=1000.0 / fps, loop=0)
+    else:
+        imageio.mimsave(out, frames, fps=fps)
+    return {"out": str(out), "frames": len(frames), "return": total, "length": n}
+
+
+def _smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over up to ``window`` episodes (shorter at the start)."""
+    if window <= 1 or values.size == 0:
+        return values
+    c = np.cumsum(np.insert(values, 0, 0.0))
+    idx = np.arange(1, values.size + 1)
+    lo = np.maximum(idx - window, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def plot_learning_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str | Path,
+                         window: int = 20, title: str = "Learning curves") -> Path:
+    """Plot ``(label, steps, returns)`` curves into ``out`` (PNG/SVG/PDF by suffix).
+
+    Curves with the same label (seeds of one setting) are drawn as their mean on a common step
+    grid with a shaded 95% interval across runs (t interval), each run faintly behind it.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for label, steps, rets in curves:
+        if len(steps):
+            groups.setdefault(label, []).append((np.asarray(steps), _smooth(np.asarray(rets, dtype=float), window)))
+    if not groups:
+        raise ConfigError("no finished episodes to plot")
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for k, (label, runs) in enumerate(groups.items()):
+        color = f"C{k % 10}"
+        if len(runs) == 1:
+            s, r = runs[0]
+            ax.plot(s, r, color=color, label=label)
+            continue
+        end = min(s[-1] for s, _ in runs)
+        start = max(s[0] for s, _ in runs)
+        grid = np.linspace(start, end, 200)
+        ys = np.stack([np.interp(grid, s, r) for s, r in runs])
+        for s, r in runs:
+            ax.plot(s, r, color=color, alpha=0.2, lw=0.8)
+        from scipy import stats
+
+        m = ys.mean(0)
+        half = stats.t.ppf(0.975, len(runs) - 1) * ys.std(0, ddof=1) / math.sqrt(len(runs))
+        ax.plot(grid, m, color=color, label=f"{label} (mean of {len(runs)})")
+        ax.fill_between(grid, m - half, m + half, color=color, alpha=0.25, lw=0)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(f"episode return (mean of last {window})" if window > 1 else "episode return")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def run_label(run_dir: Path) -> str:
+    """Label of a run for plots: ``algo env`` from its config (seeds of one setting share it)."""
+    from bellmanrl.deep.run import read_run_config
+
+    try:
+        data = read_run_config(run_dir)
+        cfg = data.get("config", {})
+        return f"{data.get('algo', '?')} {cfg.get('env_id', '')}".strip()
+    except (FileNotFoundError, OSError):
+        return Path(run_dir).name

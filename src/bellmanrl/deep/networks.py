@@ -1,0 +1,154 @@
+"""Networks shared by the deep algorithms: an MLP, a small CNN for images, a dueling Q head.
+
+Kept deliberately plain (``nn.Sequential`` of ``nn.Linear`` and an activation) so that a reader
+sees the architecture at a glance and the forward pass costs as few Python calls as possible.
+Initialization is explicit: PyTorch's default, or orthogonal with a gain (the PPO
+implementation-details choice: gain sqrt(2) in hidden layers, a small gain on the policy head).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import torch
+from torch import nn
+
+from bellmanrl.errors import ConfigError
+
+ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "gelu": nn.GELU, "silu": nn.SiLU}
+
+
+def activation(name: str) -> type[nn.Module]:
+    """The activation class called ``name`` (relu, tanh, elu, gelu, silu)."""
+    try:
+        return ACTIVATIONS[name.lower()]
+    except KeyError:
+        raise ConfigError(f"unknown activation {name!r}; choose from {', '.join(ACTIVATIONS)}") from None
+
+
+def init_layer(layer: nn.Module, gain: float = math.sqrt(2.0), bias: float = 0.0) -> nn.Module:
+    """Orthogonal weights with ``gain`` and constant bias (Engstrom et al. 2020, PPO details)."""
+    nn.init.orthogonal_(layer.weight, gain)
+    nn.init.constant_(layer.bias, bias)
+    return layer
+
+
+class MLP(nn.Sequential):
+    """A multilayer perceptron ``in_dim -> hidden... -> out_dim``.
+
+    Parameters
+    ----------
+    in_dim, out_dim
+        Input features and outputs (``out_dim=0`` ends after the last hidden layer, for a
+        body to which heads attach; ``out_features`` is then the last hidden size).
+    hidden
+        Hidden layer sizes, e.g. ``(256, 256)``.
+    act
+        Activation name.
+    init
+        ``"default"`` (PyTorch's) or ``"orthogonal"``.
+    out_gain
+        Orthogonal gain of the output layer (only with ``init="orthogonal"``).
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, hidden: Sequence[int] = (64, 64), act: str = "relu",
+                 init: str = "default", out_gain: float = 1.0):
+        if in_dim < 1 or out_dim < 0 or any(h < 1 for h in hidden):
+            raise ConfigError(f"bad MLP sizes: in {in_dim}, hidden {tuple(hidden)}, out {out_dim}")
+        if init not in ("default", "orthogonal"):
+            raise ConfigError(f"init must be 'default' or 'orthogonal', got {init!r}")
+        act_cls = activation(act)
+        layers: list[nn.Module] = []
+        last = in_dim
+        for h in hidden:
+            lin = nn.Linear(last, h)
+            if init == "orthogonal":
+                init_layer(lin, math.sqrt(2.0))
+            layers += [lin, act_cls()]
+            last = h
+        if out_dim > 0:
+            lin = nn.Linear(last, out_dim)
+            if init == "orthogonal":
+                init_layer(lin, out_gain)
+            layers.append(lin)
+            last = out_dim
+        super().__init__(*layers)
+        self.in_features = in_dim
+        self.out_features = last
+
+
+class SmallCNN(nn.Module):
+    """The Nature-DQN convolutional body (Mnih et al. 2015) for ``(C, H, W)`` image observations.
+
+    Input is uint8 or float in [0, 255]; it is scaled to [0, 1] inside. ``out_features`` is the
+    size of the flat feature vector after a final linear layer.
+    """
+
+    def __init__(self, obs_shape: Sequence[int], features: int = 512):
+        super().__init__()
+        if len(obs_shape) != 3:
+            raise ConfigError(f"SmallCNN expects (C, H, W) observations, got shape {tuple(obs_shape)}")
+        c, h, w = obs_shape
+        self.conv = nn.Sequential(
+            nn.Conv2d(c, 32, 8, stride=4), nn.ReLU(),
+            nn.Conv2d(32, 64, 4, stride=2), nn.ReLU(),
+            nn.Conv2d(64, 64, 3, stride=1), nn.ReLU(),
+            nn.Flatten(),
+        )
+        with torch.no_grad():
+            n = self.conv(torch.zeros(1, c, h, w)).shape[1]
+        self.fc = nn.Sequential(nn.Linear(n, features), nn.ReLU())
+        self.out_features = features
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.conv(x.float() / 255.0))
+
+
+class DuelingHead(nn.Module):
+    """Q(s, a) = V(s) + A(s, a) - mean_a A(s, a)  (Wang et al. 2016, eq. 9)."""
+
+    def __init__(self, in_features: int, n_actions: int, hidden: int = 0):
+        super().__init__()
+        if hidden > 0:
+            self.value = nn.Sequential(nn.Linear(in_features, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+            self.advantage = nn.Sequential(nn.Linear(in_features, hidden), nn.ReLU(), nn.Linear(hidden, n_actions))
+        else:
+            self.value = nn.Linear(in_features, 1)
+            self.advantage = nn.Linear(in_features, n_actions)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        adv = self.advantage(features)
+        return self.value(features) + adv - adv.mean(dim=-1, keepdim=True)
+
+
+class QNetwork(nn.Module):
+    """A Q network: an MLP (flat observations) or SmallCNN (images) body, plain or dueling head."""
+
+    def __init__(self, obs_shape: Sequence[int], n_actions: int, hidden: Sequence[int] = (64, 64),
+                 act: str = "relu", dueling: bool = False):
+        super().__init__()
+        obs_shape = tuple(int(d) for d in obs_shape)
+        if len(obs_shape) == 3:
+            self.body: nn.Module = SmallCNN(obs_shape)
+            feat = self.body.out_features
+        else:
+            in_dim = int(math.prod(obs_shape))
+            if dueling:
+                self.body = MLP(in_dim, 0, hidden, act)
+                feat = self.body.out_features
+            else:
+                self.body = MLP(in_dim, n_actions, hidden, act)
+                feat = n_actions
+        self.flat = len(obs_shape) != 3 and len(obs_shape) != 1
+        if dueling:
+            self.head: nn.Module = DuelingHead(feat, n_actions)
+        elif len(obs_shape) == 3:
+            self.head = nn.Linear(feat, n_actions)
+        else:
+            self.head = nn.Identity()
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.flat:
+            obs = obs.flatten(1)
+        return self.head(self.body(obs))

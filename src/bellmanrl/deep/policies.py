@@ -1,0 +1,311 @@
+"""Actor heads, the actor-critic module, and on-policy rollout collection.
+
+Shared by REINFORCE, the one-step actor-critic, A2C and PPO:
+
+* :class:`ActorCritic` -- a policy network (softmax over discrete actions, or a diagonal
+  Gaussian with a state-independent learned ``log_std`` for ``Box`` actions) and, optionally,
+  a separate value network, both :class:`bellmanrl.deep.networks.MLP`.
+  Sampling and log-probabilities are written out by hand rather than through
+  ``torch.distributions``: the formulas are two lines each and skip argument validation that
+  costs more than the network on a CartPole-sized batch.
+* :class:`Rollout` and :func:`collect_rollout` -- ``T`` steps of ``N`` vectorized environments
+  into preallocated tensors, with ``terminated`` and ``truncated`` kept apart and the value of
+  the real last observation of each truncated episode (``info["final_obs"]`` of gymnasium's
+  SAME_STEP autoreset) stored for the bootstrap.
+* :class:`EpisodeTracker` -- running returns and lengths per environment, logged to the run
+  when an episode ends.
+
+Randomness: action sampling draws from an explicit ``torch.Generator``; network
+initialization from torch's global generator, seeded once by the algorithm.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from bellmanrl.deep.networks import MLP
+from bellmanrl.errors import ConfigError
+
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+# --------------------------------------------------------------------------- environments
+
+
+def make_envs(env_id: str, n_envs: int, seed: int, step: int = 0):
+    """``n_envs`` copies of ``env_id`` (D1's :func:`bellmanrl.deep.envs.make_vec_env`, SAME_STEP
+    autoreset), reset with the seed of global ``step`` (the run seed at step 0, a seed derived
+    from ``(seed, step)`` on resume). Returns ``(envs, first_obs)``."""
+    from bellmanrl.deep import envs as _envs
+
+    envs = _envs.make_vec_env(env_id, n_envs)
+    obs = _envs.reset(envs, _envs.episode_seed(seed, step))
+    return envs, obs
+
+
+def space_info(envs) -> tuple[int, bool, int, np.ndarray | None, np.ndarray | None]:
+    """``(obs_dim, discrete, n_actions_or_dim, low, high)`` of a vector env's single spaces."""
+    obs_space = envs.single_observation_space
+    act_space = envs.single_action_space
+    if not isinstance(obs_space, gym.spaces.Box):
+        raise ConfigError(f"policy-gradient algorithms need Box observations, got {obs_space}")
+    obs_dim = int(np.prod(obs_space.shape))
+    if isinstance(act_space, gym.spaces.Discrete):
+        return obs_dim, True, int(act_space.n), None, None
+    if isinstance(act_space, gym.spaces.Box):
+        return obs_dim, False, int(np.prod(act_space.shape)), act_space.low.astype(np.float32), act_space.high.astype(np.float32)
+    raise ConfigError(f"unsupported action space {act_space}: Discrete or Box only")
+
+
+def spaces_of(env_id: str) -> tuple[int, bool, int, np.ndarray | None, np.ndarray | None]:
+    """:func:`space_info` of one fresh ``env_id`` (for ``make_policy``, without a vector env)."""
+    from bellmanrl.deep import envs as _envs
+
+    envs = _envs.make_vec_env(env_id, 1)
+    try:
+        return space_info(envs)
+    finally:
+        envs.close()
+
+
+# --------------------------------------------------------------------------- the module
+
+
+class ActorCritic(nn.Module):
+    """Policy ``pi(a|s)`` and, when ``critic`` is true, state value ``V(s)``; separate MLPs.
+
+    Parameters
+    ----------
+    obs_dim
+        Size of the flat observation.
+    discrete
+        Softmax policy over ``act_dim`` actions when true, diagonal Gaussian of dimension
+        ``act_dim`` when false.
+    act_dim
+        Number of actions (discrete) or action dimension (continuous).
+    hidden, act
+        Hidden sizes and activation of both networks (zoo's default: ``(64, 64)``, tanh).
+    critic
+        Build the value network (REINFORCE without a learned baseline does not need one).
+    ortho_init
+        Orthogonal initialization (gain sqrt 2 hidden, 0.01 policy head, 1 value head), as in
+        SB3/baselines; else PyTorch's default.
+    log_std_init
+        Initial ``log sigma`` of the Gaussian policy.
+    """
+
+    def __init__(self, obs_dim: int, discrete: bool, act_dim: int, hidden: Sequence[int] = (64, 64),
+                 act: str = "tanh", critic: bool = True, ortho_init: bool = True, log_std_init: float = 0.0):
+        super().__init__()
+        init = "orthogonal" if ortho_init else "default"
+        self.discrete = bool(discrete)
+        self.act_dim = int(act_dim)
+        self.actor = MLP(obs_dim, act_dim, tuple(hidden), act, init=init, out_gain=0.01)
+        self.critic = MLP(obs_dim, 1, tuple(hidden), act, init=init, out_gain=1.0) if critic else None
+        if not self.discrete:
+            self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+
+    # -- values -------------------------------------------------------------------------
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """``V(s)`` of a batch, shape ``(B,)``."""
+        return self.critic(obs).squeeze(-1)
+
+    # -- the policy ----------------------------------------------------------------------
+    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Draw ``a ~ pi(.|s)`` for a batch; return ``(actions, log_probs)``.
+
+        Discrete: Gumbel-max, ``argmax(logits + Gumbel noise)``, one uniform draw per logit.
+        Continuous: ``mu + sigma * eps``; the unclipped action is returned (the env clips).
+        """
+        out = self.actor(obs)
+        if self.discrete:
+            log_p = torch.log_softmax(out, dim=-1)
+            u = torch.rand(out.shape, generator=generator).clamp_(min=1e-20)
+            a = torch.argmax(log_p - torch.log(-torch.log(u)), dim=-1)
+            return a, log_p.gather(-1, a.unsqueeze(-1)).squeeze(-1)
+        eps = torch.randn(out.shape, generator=generator)
+        a = out + torch.exp(self.log_std) * eps
+        logp = (-0.5 * eps.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
+        return a, logp
+
+    def log_prob_entropy(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``log pi(a|s)`` and the policy's entropy at ``s``, both shape ``(B,)``, with gradients."""
+        out = self.actor(obs)
+        if self.discrete:
+            log_p = torch.log_softmax(out, dim=-1)
+            logp = log_p.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
+            entropy = -(log_p.exp() * log_p).sum(-1)
+            return logp, entropy
+        z = (actions - out) * torch.exp(-self.log_std)
+        logp = (-0.5 * z.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
+        entropy = (0.5 + _LOG_SQRT_2PI + self.log_std).sum(-1).expand(logp.shape[0])
+        return logp, entropy
+
+    def mode(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic action: argmax of the logits, or the Gaussian mean."""
+        out = self.actor(obs)
+        return torch.argmax(out, dim=-1) if self.discrete else out
+
+
+def env_actions(actions: torch.Tensor, discrete: bool, low, high) -> np.ndarray:
+    """Torch actions to what ``envs.step`` takes: ints, or floats clipped to the Box bounds."""
+    a = actions.numpy()
+    if discrete:
+        return a
+    return np.clip(a, low, high)
+
+
+def make_actor_fn(model: ActorCritic, low=None, high=None, seed: int = 0):
+    """``act(obs_batch, deterministic) -> actions`` (NumPy in and out) for evaluate/record."""
+    gen = torch.Generator().manual_seed(int(seed))
+    model.eval()
+
+    def act(obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        with torch.no_grad():
+            x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(len(obs), -1)
+            a = model.mode(x) if deterministic else model.sample(x, gen)[0]
+        return env_actions(a, model.discrete, low, high)
+
+    return act
+
+
+# --------------------------------------------------------------------------- episodes
+
+
+class EpisodeTracker:
+    """Running return and length of each of ``n`` environments; reports finished episodes."""
+
+    def __init__(self, n: int):
+        self.ret = np.zeros(n)
+        self.len = np.zeros(n, dtype=np.int64)
+
+    def step(self, rewards: np.ndarray, done: np.ndarray, run, step: int) -> None:
+        """Add one vector step; log every episode that ended (``done = term | trunc``)."""
+        self.ret += rewards
+        self.len += 1
+        if done.any():
+            for i in np.flatnonzero(done):
+                run.log_episode(step, self.ret[i], self.len[i])
+            self.ret[done] = 0.0
+            self.len[done] = 0
+
+
+# --------------------------------------------------------------------------- rollouts
+
+
+@dataclass
+class Rollout:
+    """``T`` steps of ``N`` environments, preallocated; ``[t, i]`` is env ``i`` at step ``t``.
+
+    ``values[t] = V(s_t)``; ``final_values[t]`` is ``V`` of the real last observation where
+    step ``t`` was truncated (0 elsewhere); ``last_values = V(s_T)`` of the observation after
+    the rollout. :meth:`next_values` assembles ``V(s_{t+1})`` for the return functions.
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    log_probs: torch.Tensor
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    values: torch.Tensor
+    final_values: np.ndarray
+    last_values: np.ndarray | None = None
+
+    @classmethod
+    def empty(cls, T: int, N: int, obs_dim: int, discrete: bool, act_dim: int) -> "Rollout":
+        act_shape = (T, N) if discrete else (T, N, act_dim)
+        return cls(
+            obs=torch.zeros((T, N, obs_dim)),
+            actions=torch.zeros(act_shape, dtype=torch.long if discrete else torch.float32),
+            log_probs=torch.zeros((T, N)),
+            rewards=np.zeros((T, N)),
+            terminated=np.zeros((T, N)),
+            truncated=np.zeros((T, N)),
+            values=torch.zeros((T, N)),
+            final_values=np.zeros((T, N)),
+        )
+
+    def next_values(self) -> np.ndarray:
+        """``V(s_{t+1})`` per step: the next stored value, ``last_values`` after the last step,
+        and the final observation's value where an episode was truncated."""
+        v = self.values.numpy()
+        nxt = np.empty_like(v, dtype=np.float64)
+        nxt[:-1] = v[1:]
+        nxt[-1] = self.last_values
+        return np.where(self.truncated > 0, self.final_values, nxt)
+
+
+def _final_obs(info: dict, mask: np.ndarray, obs_shape) -> np.ndarray:
+    """The real last observations of the environments in ``mask`` (SAME_STEP autoreset)."""
+    final = info["final_obs"]
+    return np.stack([np.asarray(final[i], dtype=np.float32).reshape(obs_shape) for i in np.flatnonzero(mask)])
+
+
+def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, generator: torch.Generator,
+                    tracker: EpisodeTracker, run, step: int, low=None, high=None) -> tuple[np.ndarray, int]:
+    """Fill ``buf`` with ``T`` steps of ``envs`` under ``model``; return ``(next_obs, step)``.
+
+    ``step`` counts environment steps over all envs (``N`` per vector step). Finished
+    episodes are logged to ``run`` through ``tracker``.
+    """
+    T, N = buf.rewards.shape
+    discrete = model.discrete
+    with torch.no_grad():
+        for t in range(T):
+            obs_t = torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))
+            a, logp = model.sample(obs_t, generator)
+            buf.obs[t] = obs_t
+            buf.actions[t] = a
+            buf.log_probs[t] = logp
+            buf.values[t] = model.value(obs_t)
+            obs, r, term, trunc, info = envs.step(env_actions(a, discrete, low, high))
+            step += N
+            buf.rewards[t] = r
+            buf.terminated[t] = term
+            buf.truncated[t] = trunc
+            done = term | trunc
+            if done.any():
+                buf.final_values[t] = 0.0
+                cut = trunc & ~term
+                if cut.any():
+                    fo = torch.from_numpy(_final_obs(info, cut, (-1,)))
+                    buf.final_values[t, cut] = model.value(fo).numpy()
+            else:
+                buf.final_values[t] = 0.0
+            tracker.step(r, done, run, step)
+        buf.last_values = model.value(torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))).numpy()
+    return obs, step
+
+
+def generator_state(gen: torch.Generator) -> torch.Tensor:
+    """The state of a torch generator as a tensor (checkpoint-safe)."""
+    return gen.get_state()
+
+
+def check_common(cfg) -> None:
+    """Validate the fields every policy-gradient Config shares; raise ConfigError naming the field."""
+    if cfg.total_timesteps < 1:
+        raise ConfigError(f"total_timesteps must be >= 1, got {cfg.total_timesteps}")
+    if cfg.n_envs < 1:
+        raise ConfigError(f"n_envs must be >= 1, got {cfg.n_envs}")
+    if not 0.0 <= cfg.gamma <= 1.0:
+        raise ConfigError(f"gamma must lie in [0, 1], got {cfg.gamma}")
+    if cfg.learning_rate <= 0:
+        raise ConfigError(f"learning_rate must be positive, got {cfg.learning_rate}")
+    if not cfg.hidden or any(int(h) < 1 for h in cfg.hidden):
+        raise ConfigError(f"hidden must be a non-empty list of positive sizes, got {cfg.hidden}")
+    if cfg.device not in ("cpu", "cuda"):
+        raise ConfigError(f"device must be 'cpu' or 'cuda', got {cfg.device!r}")
+    if cfg.device == "cuda":
+        raise ConfigError("the policy-gradient algorithms run on the CPU only (their small MLPs and "
+                          "per-step acting are faster there); use --device cpu")
+    if cfg.torch_threads is not None and cfg.torch_threads < 1:
+        raise ConfigError(f"torch_threads must be >= 1, got {cfg.torch_threads}")

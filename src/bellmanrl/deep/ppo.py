@@ -1,0 +1,222 @@
+"""Proximal policy optimization with the clipped surrogate (Schulman et al. 2017).
+
+Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.policies.ActorCritic`),
+the loop. Each iteration collects ``n_steps`` steps from ``n_envs`` vectorized environments,
+computes GAE advantages (truncated episodes bootstrap from ``V`` of their real last
+observation, terminated ones do not), then runs ``n_epochs`` passes of shuffled minibatches
+of the loss ``ppo_clip_loss + vf_coef * value_loss - ent_coef * entropy`` with gradient-norm
+clipping. Learning rate and clip range can be annealed linearly to zero, as rl-baselines3-zoo's
+``lin_`` schedules do (progress measured after each rollout, like Stable-Baselines3).
+
+Speed: actions are sampled in torch and stepped in NumPy without copies beyond the
+rollout buffer; advantages are computed once per rollout in NumPy; the optimizer is Adam
+with the fused (or foreach) kernel; torch threads are set deliberately (1 by default).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from bellmanrl.deep import policy_gradient_math as pgm
+from bellmanrl.deep.policies import (ActorCritic, EpisodeTracker, Rollout, check_common, collect_rollout,
+                                     make_actor_fn, make_envs, space_info, spaces_of)
+from bellmanrl.deep.run import Run, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.errors import ConfigError
+
+NAME = "ppo"
+
+
+@dataclass(frozen=True)
+class Config:
+    """Hyperparameters of PPO; the defaults are rl-baselines3-zoo's CartPole-v1 values.
+
+    Attributes
+    ----------
+    env_id : Gymnasium environment id.
+    total_timesteps : Environment steps over all envs (the loop stops at the first rollout end past it).
+    seed : The one seed: network init, action sampling, minibatch order, env resets.
+    device : Only "cpu" is supported by this family.
+    n_envs : Number of vectorized environments.
+    n_steps : Steps per environment per rollout (rollout size = n_envs * n_steps).
+    batch_size : Minibatch size of the gradient steps.
+    n_epochs : Passes over each rollout.
+    gamma : Discount factor.
+    gae_lambda : GAE parameter lambda.
+    learning_rate : Initial Adam learning rate.
+    lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
+    clip_range : Initial clip epsilon of the surrogate.
+    clip_schedule : "constant" or "linear" (anneal to 0).
+    clip_range_vf : Clip of the value update around the old values (None: no clipping).
+    ent_coef : Weight of the entropy bonus.
+    vf_coef : Weight of the value loss.
+    max_grad_norm : Global gradient-norm clip.
+    normalize_advantage : Normalize advantages per minibatch.
+    target_kl : Stop the epochs of an update early when the approximate KL exceeds 1.5x this (None: never).
+    hidden : Hidden layer sizes of the actor and of the critic.
+    activation : Activation of the hidden layers.
+    ortho_init : Orthogonal initialization (SB3/baselines default).
+    log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
+    adam_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
+    torch_threads : torch intra-op threads (None: leave torch's choice).
+    """
+
+    env_id: str = "CartPole-v1"
+    total_timesteps: int = 100_000
+    seed: int = 0
+    device: str = "cpu"
+    n_envs: int = 8
+    n_steps: int = 32
+    batch_size: int = 256
+    n_epochs: int = 20
+    gamma: float = 0.98
+    gae_lambda: float = 0.8
+    learning_rate: float = 1e-3
+    lr_schedule: str = "linear"
+    clip_range: float = 0.2
+    clip_schedule: str = "linear"
+    clip_range_vf: float | None = None
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    normalize_advantage: bool = True
+    target_kl: float | None = None
+    hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    ortho_init: bool = True
+    log_std_init: float = 0.0
+    adam_eps: float = 1e-5
+    torch_threads: int | None = 1
+
+    def __post_init__(self):
+        check_common(self)
+        if self.n_steps < 1:
+            raise ConfigError(f"n_steps must be >= 1, got {self.n_steps}")
+        if not 1 <= self.batch_size <= self.n_steps * self.n_envs:
+            raise ConfigError(f"batch_size must lie in [1, n_envs * n_steps = {self.n_steps * self.n_envs}], "
+                              f"got {self.batch_size}")
+        if self.n_epochs < 1:
+            raise ConfigError(f"n_epochs must be >= 1, got {self.n_epochs}")
+        if not 0.0 <= self.gae_lambda <= 1.0:
+            raise ConfigError(f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
+        if self.clip_range <= 0:
+            raise ConfigError(f"clip_range must be positive, got {self.clip_range}")
+        for name in ("lr_schedule", "clip_schedule"):
+            if getattr(self, name) not in ("constant", "linear"):
+                raise ConfigError(f"{name} must be 'constant' or 'linear', got {getattr(self, name)!r}")
+        if self.max_grad_norm <= 0:
+            raise ConfigError(f"max_grad_norm must be positive, got {self.max_grad_norm}")
+
+
+def _optimizer(params, lr: float, eps: float) -> torch.optim.Optimizer:
+    """Adam with the fused CPU kernel when this torch has it, else foreach."""
+    try:
+        return torch.optim.Adam(params, lr=lr, eps=eps, fused=True)
+    except (RuntimeError, TypeError):  # pragma: no cover - older torch
+        return torch.optim.Adam(params, lr=lr, eps=eps, foreach=True)
+
+
+def build_model(config, envs_or_info) -> ActorCritic:
+    """The actor-critic network of ``config`` for the spaces of a vector env (or its ``space_info``)."""
+    info = envs_or_info if isinstance(envs_or_info, tuple) else space_info(envs_or_info)
+    obs_dim, discrete, act_dim, _, _ = info
+    return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
+                       ortho_init=config.ortho_init, log_std_init=config.log_std_init)
+
+
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
+    """Train PPO; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
+    run = run if run is not None else Run(None, algo=NAME, config=config)
+    set_torch_threads(config.torch_threads)
+    torch.manual_seed(config.seed)
+    step = int(resume_state["step"]) if resume_state else 0
+    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step)
+    info = space_info(envs)
+    obs_dim, discrete, act_dim, low, high = info
+    model = build_model(config, info)
+    opt = _optimizer(model.parameters(), config.learning_rate, config.adam_eps)
+    gen = torch.Generator().manual_seed(config.seed)
+    if resume_state:
+        model.load_state_dict(resume_state["model"])
+        opt.load_state_dict(resume_state["optimizer"])
+        gen.set_state(resume_state["sampler_rng"])
+        restore_rng(resume_state["rng"], {})
+
+    def state_fn() -> dict:
+        return {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+                "sampler_rng": gen.get_state(), "rng": capture_rng({})}
+
+    T, N = config.n_steps, config.n_envs
+    buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
+    tracker = EpisodeTracker(N)
+    n_batch = T * N
+    run.start(config.total_timesteps, progress=progress, start_step=step)
+    params = list(model.parameters())
+    while step < config.total_timesteps and not run.should_stop:
+        obs, step = collect_rollout(envs, model, buf, obs, gen, tracker, run, step, low, high)
+        progress_done = step / config.total_timesteps  # SB3's 1 - progress_remaining
+        lr = pgm.linear_schedule(config.learning_rate, 0.0, progress_done) if config.lr_schedule == "linear" \
+            else config.learning_rate
+        clip = pgm.linear_schedule(config.clip_range, 0.0, progress_done) if config.clip_schedule == "linear" \
+            else config.clip_range
+        for g in opt.param_groups:
+            g["lr"] = lr
+
+        adv, ret = pgm.gae(buf.rewards, buf.values.numpy(), buf.next_values(), buf.terminated, buf.truncated,
+                           config.gamma, config.gae_lambda)
+        b_obs = buf.obs.reshape(n_batch, obs_dim)
+        b_act = buf.actions.reshape((n_batch,) if discrete else (n_batch, act_dim))
+        b_logp = buf.log_probs.reshape(n_batch)
+        b_val = buf.values.reshape(n_batch)
+        b_adv = torch.from_numpy(adv.reshape(n_batch).astype(np.float32))
+        b_ret = torch.from_numpy(ret.reshape(n_batch).astype(np.float32))
+
+        stats = torch.zeros(5)  # loss, policy loss, value loss, entropy, clip fraction
+        n_mb = 0
+        approx_kl = 0.0
+        clip_eff = max(clip, 1e-8)  # a clip annealed to exactly 0 still defines the loss
+        for _epoch in range(config.n_epochs):
+            perm = torch.randperm(n_batch, generator=gen)
+            kls = []
+            for start in range(0, n_batch, config.batch_size):
+                idx = perm[start:start + config.batch_size]
+                logp, entropy = model.log_prob_entropy(b_obs[idx], b_act[idx])
+                mb_adv = b_adv[idx]
+                if config.normalize_advantage and idx.numel() > 1:
+                    mb_adv = pgm.normalize(mb_adv)
+                pg_loss = pgm.ppo_clip_loss(logp, b_logp[idx], mb_adv, clip_eff)
+                v = model.value(b_obs[idx])
+                v_loss = pgm.clipped_value_loss(v, b_ret[idx], b_val[idx], config.clip_range_vf)
+                ent = entropy.mean()
+                loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * ent
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm, foreach=True)
+                opt.step()
+                with torch.no_grad():
+                    log_ratio = logp - b_logp[idx]
+                    kls.append(((log_ratio.exp() - 1) - log_ratio).mean())
+                    frac = ((log_ratio.exp() - 1.0).abs() > clip_eff).float().mean()
+                    stats += torch.stack([loss.detach(), pg_loss.detach(), v_loss.detach(), ent.detach(), frac])
+                n_mb += 1
+            approx_kl = float(torch.stack(kls).mean())
+            if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
+                break
+        s = (stats / max(n_mb, 1)).tolist()
+        run.log_scalars(step, {"loss": s[0], "policy_loss": s[1], "value_loss": s[2], "entropy": s[3],
+                               "clip_fraction": s[4], "approx_kl": approx_kl, "learning_rate": lr, "clip_range": clip})
+        if not run.check_finite(step, s[0]):
+            break
+        run.maybe_checkpoint(step, state_fn)
+    envs.close()
+    return run.finish(step, state_fn)
+
+
+def make_policy(checkpoint_state: dict, config: Config):
+    """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
+    info = spaces_of(config.env_id)
+    model = build_model(config, info)
+    model.load_state_dict(checkpoint_state["model"])
+    return make_actor_fn(model, info[3], info[4], seed=config.seed)

@@ -1,0 +1,133 @@
+"""Value-learning targets and losses as small pure functions (the rlax ``value_learning`` idea).
+
+They take arrays (NumPy or torch: only arithmetic, ``max``/``argmax`` and gathering are used)
+and return arrays, so each can be checked against numbers computed by hand.
+
+Terminal handling is carried by the discount: ``discount_t = gamma * (1 - terminated_t)``. A
+*terminated* transition (the MDP reached a terminal state) has discount 0 and does not
+bootstrap; a *truncated* one (a time limit cut the episode) keeps discount gamma and bootstraps
+from the value of its real last observation. Truncation never zeroes the discount.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+
+def _take_along_last(values, index):
+    """``values[..., index]`` for NumPy arrays and torch tensors alike."""
+    if isinstance(values, np.ndarray):
+        return np.take_along_axis(values, np.asarray(index)[..., None], axis=-1)[..., 0]
+    return values.gather(-1, index.unsqueeze(-1)).squeeze(-1)
+
+
+def _max_last(values):
+    if isinstance(values, np.ndarray):
+        return values.max(axis=-1)
+    return values.max(dim=-1).values
+
+
+def _argmax_last(values):
+    if isinstance(values, np.ndarray):
+        return values.argmax(axis=-1)
+    return values.argmax(dim=-1)
+
+
+def discount(terminated, gamma: float):
+    """``gamma * (1 - terminated)``: zero after termination, gamma otherwise (truncation too)."""
+    return gamma * (1.0 - terminated * 1.0)
+
+
+def td_target(r_t, discount_t, v_t):
+    """One-step TD target ``r_t + discount_t * v(s_{t+1})`` (Sutton & Barto eq. 6.2)."""
+    return r_t + discount_t * v_t
+
+
+def q_learning_target(r_t, discount_t, q_t):
+    """Q-learning / DQN target ``r_t + discount_t * max_a q(s_{t+1}, a)`` (Mnih et al. 2015)."""
+    return td_target(r_t, discount_t, _max_last(q_t))
+
+
+def double_q_target(r_t, discount_t, q_t_value, q_t_selector):
+    """Double-DQN target: the online net picks ``a* = argmax q_t_selector``, the target net values it.
+
+    ``r_t + discount_t * q_t_value[a*]`` (van Hasselt et al. 2016, eq. 4).
+    """
+    return td_target(r_t, discount_t, _take_along_last(q_t_value, _argmax_last(q_t_selector)))
+
+
+def n_step_return(rewards: Sequence[float], gamma: float, terminated: bool) -> tuple[float, float]:
+    """``(G, discount)`` of a window of k <= n rewards ending at the bootstrap observation.
+
+    ``G = sum_j gamma^j r_j`` and ``discount = gamma^k``, or 0 when the window ended because the
+    episode terminated (no bootstrap). A window cut by truncation keeps ``gamma^k`` and
+    bootstraps from the final observation. The n-step target is then ``G + discount * v``.
+    """
+    g = 0.0
+    for r in reversed(list(rewards)):
+        g = float(r) + gamma * g
+    return g, 0.0 if terminated else float(gamma) ** len(rewards)
+
+
+def n_step_returns(rewards: np.ndarray, terminated: np.ndarray, truncated: np.ndarray, gamma: float,
+                   n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n-step returns of every start index of one environment's trajectory.
+
+    Parameters
+    ----------
+    rewards, terminated, truncated
+        Arrays of length T for consecutive steps of one environment (episodes may follow each
+        other; a window never crosses an episode end).
+    gamma, n
+        Discount and the largest window length.
+
+    Returns
+    -------
+    G, discount, boot
+        For each start t: the discounted reward sum over the window, the bootstrap discount
+        (``gamma^k`` or 0 on termination) and the index of the step whose *next* observation
+        is bootstrapped from (``t + k - 1``). Windows still open at T are cut at T - 1 and
+        bootstrap like a truncation.
+    """
+    T = len(rewards)
+    G = np.zeros(T)
+    disc = np.zeros(T)
+    boot = np.zeros(T, dtype=np.int64)
+    for t in range(T):
+        g, scale = 0.0, 1.0
+        k = 0
+        ended_term = False
+        while k < n and t + k < T:
+            g += scale * float(rewards[t + k])
+            scale *= gamma
+            k += 1
+            if terminated[t + k - 1]:
+                ended_term = True
+                break
+            if truncated[t + k - 1]:
+                break
+        G[t] = g
+        disc[t] = 0.0 if ended_term else gamma ** k
+        boot[t] = t + k - 1
+    return G, disc, boot
+
+
+def huber(x, delta: float = 1.0):
+    """Huber loss ``0.5 x^2`` for ``|x| <= delta``, ``delta (|x| - delta/2)`` beyond (elementwise)."""
+    if isinstance(x, np.ndarray):
+        ax = np.abs(x)
+        return np.where(ax <= delta, 0.5 * x * x, delta * (ax - 0.5 * delta))
+    ax = x.abs()
+    return (ax <= delta) * (0.5 * x * x) + (ax > delta) * (delta * (ax - 0.5 * delta))
+
+
+def linear_schedule(start: float, end: float, fraction: float, progress: float) -> float:
+    """Value that moves linearly from ``start`` to ``end`` over the first ``fraction`` of training.
+
+    ``progress`` is the fraction of training done, in [0, 1] (SB3's ``get_linear_fn``).
+    """
+    if fraction <= 0.0 or progress >= fraction:
+        return end
+    return start + (end - start) * progress / fraction

@@ -1,0 +1,464 @@
+"""How an algorithm, an environment and a set of hyperparameters become one number.
+
+A trial of ``bellmanrl tune`` and a cell of ``bellmanrl compare`` both run one algorithm with
+fixed parameters on one environment for several seeds, and score each seed:
+
+- ``measure="exact"`` (the default where the environment carries its model): the exact value
+  of the learned greedy policy, ``v_pi . initial`` under the *problem's* discount
+  (``mdp.gamma``, not the learner's ``gamma``, which is a hyperparameter like any other). It
+  has no sampling noise, so a tuner compares parameters, not luck in evaluation.
+- ``measure="return"``: the mean return of the last episodes of training (the learner's own
+  ``final_returns``), for environments without a model and for deep algorithms.
+
+The trial's value is the mean over seeds. Everything here is a plain function of picklable
+data (:class:`ObjectiveSpec`, a params dict, a seed), so the same code runs in this process,
+in a pool of worker processes and as a Ray task on another machine.
+
+Algorithms are found by name: a tabular learner (``bellmanrl.tabular.ALGORITHMS``), a deep one
+(``bellmanrl.deep.registry``), or any importable ``module:function`` with the signature
+``f(params: dict, seed: int, spec: ObjectiveSpec) -> float | (float, curve)``, so users can tune
+their own code with the same commands.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+from scipy.sparse.linalg import spsolve
+
+from bellmanrl.errors import ConfigError, UnknownAlgorithmError, UnknownEnvironmentError
+
+MEASURES = ("auto", "exact", "return")
+#: Fraction of the last episodes whose mean is the "final return" when a learner reports none.
+FINAL_FRACTION = 0.1
+
+
+@dataclass(frozen=True)
+class ObjectiveSpec:
+    """Everything but the hyperparameters and the seed: what a worker needs to run a seed."""
+
+    algo: str | Callable[..., Any]
+    """Algorithm name (tabular or deep), ``"module:function"``, or a callable objective."""
+    env: str
+    """Environment id (Gymnasium registry, ``bellmanrl/...`` included)."""
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """Keyword arguments for the environment (``--env-kwarg``)."""
+    seeds: int = 3
+    """Seeds per trial; the trial's value is their mean."""
+    base_seed: int = 0
+    """Seed ``i`` of a trial is ``base_seed + i``: every trial sees the same seeds."""
+    episodes: int | None = None
+    """Training episodes (tabular), when the parameters do not set ``episodes`` themselves."""
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    """Parameters fixed for every trial (``--param k=v``); the search space cannot override them."""
+    measure: str = "auto"
+    """``"auto"``, ``"exact"`` or ``"return"`` (see the module docstring)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.seeds, int) or isinstance(self.seeds, bool) or self.seeds < 1:
+            raise ConfigError(f"seeds must be a positive integer, got {self.seeds!r}")
+        if self.episodes is not None and (not isinstance(self.episodes, int) or self.episodes < 1):
+            raise ConfigError(f"episodes must be a positive integer, got {self.episodes!r}")
+        if self.measure not in MEASURES:
+            raise ConfigError(f"measure must be one of {', '.join(MEASURES)}, got {self.measure!r}")
+
+    @property
+    def algo_name(self) -> str:
+        """A printable name of the algorithm."""
+        if callable(self.algo):
+            return f"{self.algo.__module__}:{self.algo.__qualname__}"
+        return str(self.algo)
+
+    def seed_list(self) -> list[int]:
+        """The seeds of one trial."""
+        return [self.base_seed + i for i in range(self.seeds)]
+
+    def settings(self) -> dict[str, Any]:
+        """Plain data for the run folder's settings file."""
+        return {
+            "algo": self.algo_name,
+            "env": self.env,
+            "env_kwargs": dict(self.env_kwargs),
+            "seeds": self.seed_list(),
+            "episodes": self.episodes,
+            "fixed": dict(self.fixed),
+            "measure": self.measure,
+        }
+
+
+@dataclass
+class SeedOutcome:
+    """The score of one seed, with the learning curve behind it."""
+
+    value: float
+    """The seed's score (exact greedy value or final return)."""
+    measure: str
+    """``"exact"``, ``"return"`` or ``"custom"``: what ``value`` is."""
+    curve: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Return of every training episode, in order (may be empty for custom objectives)."""
+    env_steps: int = 0
+    """Environment steps taken in training."""
+    seconds: float = 0.0
+    """Wall time of this seed."""
+
+
+# --------------------------------------------------------------------------- algorithms
+
+
+def algorithm_family(algo: str | Callable[..., Any]) -> str:
+    """``"custom"``, ``"tabular"`` or ``"deep"``; raises :class:`UnknownAlgorithmError` otherwise."""
+    if callable(algo) or (isinstance(algo, str) and ":" in algo):
+        return "custom"
+    names = known_algorithms()
+    key = str(algo).strip().lower().replace("_", "-")
+    if key in names["tabular"]:
+        return "tabular"
+    if key in names["deep"]:
+        return "deep"
+    every = names["tabular"] + names["deep"]
+    raise UnknownAlgorithmError(
+        f"unknown algorithm {algo!r}; known: {', '.join(every) or 'none yet'} (or module:function for your own objective)"
+    )
+
+
+def known_algorithms() -> dict[str, list[str]]:
+    """Algorithm names by family, as far as those families are installed."""
+    out: dict[str, list[str]] = {"tabular": [], "deep": []}
+    try:
+        from bellmanrl.tabular import ALGORITHMS as tab
+
+        out["tabular"] = list(tab)
+    except ImportError:
+        pass
+    try:
+        from bellmanrl.deep.registry import ALGORITHMS as deep
+
+        out["deep"] = list(deep)
+    except ImportError:
+        pass
+    return out
+
+
+def config_fields(algo: str | Callable[..., Any]) -> list[str]:
+    """Names of the hyperparameters an algorithm's config accepts (for default spaces)."""
+    family = algorithm_family(algo)
+    if family == "tabular":
+        from bellmanrl.tabular import TabularConfig
+
+        return [f.name for f in dataclasses.fields(TabularConfig)]
+    if family == "deep":
+        from bellmanrl.deep.registry import get_algorithm
+
+        return [f.name for f in dataclasses.fields(get_algorithm(str(algo)).Config)]
+    return []
+
+
+def load_custom(algo: str | Callable[..., Any]) -> Callable[..., Any]:
+    """The callable behind ``"module:function"`` (or ``algo`` itself when it is callable)."""
+    if callable(algo):
+        return algo
+    module_name, _, attr = str(algo).partition(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise UnknownAlgorithmError(f"cannot import {module_name!r} for objective {algo!r}: {exc}") from None
+    for part in attr.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            raise UnknownAlgorithmError(f"{module_name!r} has no {attr!r} (objective {algo!r})")
+    if not callable(obj):
+        raise UnknownAlgorithmError(f"objective {algo!r} is not callable")
+    return obj
+
+
+# --------------------------------------------------------------------------- environments
+
+
+def _register_envs() -> None:
+    """Import the families that register environments (each is optional)."""
+    for name in ("bellmanrl.envs", "bellmanrl.maintenance", "bellmanrl.maintenance.registration"):
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass
+
+
+def check_env(env_id: str) -> None:
+    """Raise :class:`UnknownEnvironmentError` (with close matches) unless ``env_id`` is registered."""
+    import gymnasium
+
+    _register_envs()
+    registry = gymnasium.envs.registration.registry
+    if env_id in registry:
+        return
+    try:
+        from bellmanrl.envs.registry import unknown
+
+        raise unknown(env_id, sorted(registry))
+    except ImportError:
+        raise UnknownEnvironmentError(f"unknown environment {env_id!r} (`bellmanrl envs` lists them all)") from None
+
+
+@dataclass(frozen=True)
+class EnvModel:
+    """The exact model of an environment when it has one, with its time limit."""
+
+    mdp: Any | None
+    """A :class:`~bellmanrl.mdp.TabularMDP`, or ``None`` for environments without a model."""
+    horizon: int | None
+    """``max_episode_steps`` of the environment (``None``: no time limit)."""
+
+
+@lru_cache(maxsize=16)
+def _env_model_cached(env_id: str, kwargs_items: tuple) -> EnvModel:
+    import gymnasium
+
+    kwargs = dict(kwargs_items)
+    _register_envs()
+    try:
+        from bellmanrl.envs import make as make_env  # applies argument-dependent time limits
+    except ImportError:
+        make_env = gymnasium.make
+    env = make_env(env_id, **kwargs)
+    try:
+        horizon = env.spec.max_episode_steps if env.spec is not None else None
+        base = env.unwrapped
+        mdp = getattr(base, "mdp", None)
+        if mdp is None and isinstance(getattr(base, "P", None), dict):
+            from bellmanrl.mdp import TabularMDP
+
+            # Gymnasium's toy-text tables carry no discount: score them undiscounted (for
+            # FrozenLake, the probability of reaching the goal), from the env's own start states.
+            mdp = TabularMDP.from_gymnasium(
+                base.P,
+                int(env.observation_space.n),
+                int(env.action_space.n),
+                gamma=1.0,
+                initial=getattr(base, "initial_state_distrib", None),
+                name=env_id,
+            )
+    finally:
+        env.close()
+    return EnvModel(mdp, horizon)
+
+
+def env_model(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> EnvModel:
+    """The exact model (if any) and time limit of an environment, cached per process."""
+    items = tuple(sorted((k, _hashable(v)) for k, v in dict(env_kwargs or {}).items()))
+    return _env_model_cached(env_id, items)
+
+
+def _hashable(v: Any) -> Any:
+    if isinstance(v, list):
+        return tuple(_hashable(x) for x in v)
+    if isinstance(v, dict):
+        return tuple(sorted((k, _hashable(x)) for k, x in v.items()))
+    return v
+
+
+# --------------------------------------------------------------------------- exact scores
+
+
+def policy_value(mdp, policy: np.ndarray, horizon: int | None = None) -> float:
+    """Expected return ``sum_s initial(s) v_pi(s)`` of a policy under the model's own discount.
+
+    For ``gamma < 1`` this solves ``(I - gamma P_pi) v = r_pi`` exactly. For ``gamma = 1`` a
+    state from which the episode never ends (it cannot reach a terminal state under ``pi``)
+    has value 0 when no reward is collected there, and the rest is solved exactly; if reward
+    *is* collected forever the infinite-horizon value diverges, and the ``horizon``-step
+    value (the environment's time limit, as the episode is really played) is returned
+    instead. With no horizon, that case raises :class:`ConfigError`.
+    """
+    P_pi, r_pi = mdp.policy_model(policy)
+    P_pi = sp.csr_matrix(P_pi)
+    S = P_pi.shape[0]
+    gamma = float(mdp.gamma)
+    if gamma < 1.0:
+        v = spsolve((sp.identity(S, format="csc") - gamma * P_pi).tocsc(), r_pi)
+        return float(np.dot(mdp.initial, np.atleast_1d(v)))
+    # gamma = 1: find the states that can reach a "leak" (probability mass leaving to a terminal).
+    leak = 1.0 - np.asarray(P_pi.sum(axis=1)).ravel() > 1e-12
+    reach = _can_reach(P_pi, leak)
+    stuck = ~reach
+    if np.any(np.abs(r_pi[stuck]) > 0.0):
+        if horizon is None:
+            raise ConfigError("the greedy policy collects reward forever under gamma = 1 and the environment has no time limit")
+        v = np.zeros(S)
+        for _ in range(int(horizon)):
+            v = r_pi + P_pi @ v
+        return float(np.dot(mdp.initial, v))
+    v = np.zeros(S)
+    idx = np.flatnonzero(reach)
+    if idx.size:
+        sub = P_pi[idx][:, idx]
+        v[idx] = np.atleast_1d(spsolve((sp.identity(idx.size, format="csc") - sub).tocsc(), r_pi[idx]))
+    return float(np.dot(mdp.initial, v))
+
+
+def _can_reach(P: sp.csr_matrix, target: np.ndarray) -> np.ndarray:
+    """States with a path (positive-probability edges) to any ``target`` state, targets included."""
+    S = P.shape[0]
+    if not target.any():
+        return np.zeros(S, dtype=bool)
+    # Breadth-first search on the reversed graph from a virtual sink joined to every target.
+    G = sp.csr_matrix((np.ones(P.nnz), P.indices, P.indptr), shape=(S, S)).T.tocsr()
+    sink = sp.csr_matrix((np.ones(int(target.sum())), (np.full(int(target.sum()), S), np.flatnonzero(target))), shape=(S + 1, S + 1))
+    G = sp.bmat([[G, None], [None, sp.csr_matrix((1, 1))]], format="csr") + sink
+    order = csgraph.breadth_first_order(G, S, directed=True, return_predecessors=False)
+    reach = np.zeros(S + 1, dtype=bool)
+    reach[order] = True
+    return reach[:S]
+
+
+def greedy_value(mdp, Q: np.ndarray, horizon: int | None = None) -> float:
+    """:func:`policy_value` of the greedy policy of ``Q`` (lowest-index tie rule)."""
+    from bellmanrl.mdp import greedy
+
+    return policy_value(mdp, greedy(np.asarray(Q)), horizon)
+
+
+# --------------------------------------------------------------------------- one seed
+
+
+def run_seed(spec: ObjectiveSpec, params: Mapping[str, Any], seed: int) -> SeedOutcome:
+    """Train ``spec.algo`` with ``params`` (plus ``spec.fixed``) for one seed and score it."""
+    t0 = time.perf_counter()
+    merged = {**dict(params), **dict(spec.fixed)}
+    family = algorithm_family(spec.algo)
+    if family == "custom":
+        out = _run_custom(spec, merged, seed)
+    elif family == "tabular":
+        out = _run_tabular(spec, merged, seed)
+    else:
+        out = _run_deep(spec, merged, seed)
+    if not math.isfinite(out.value):
+        raise ConfigError(f"seed {seed} scored {out.value}: the objective must be finite")
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _run_custom(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
+    func = load_custom(spec.algo)
+    got = func(params, seed, spec)
+    if isinstance(got, SeedOutcome):
+        return got
+    if isinstance(got, tuple):
+        value, curve = got
+        return SeedOutcome(float(value), "custom", np.asarray(curve, dtype=float))
+    return SeedOutcome(float(got), "custom")
+
+
+def _run_tabular(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
+    from bellmanrl.tabular import TabularConfig, learn
+
+    kwargs = dict(params)
+    if spec.episodes is not None and "episodes" not in kwargs:
+        kwargs["episodes"] = spec.episodes
+    kwargs["seed"] = seed
+    config = TabularConfig.from_dict(kwargs)  # ConfigError names an unknown or bad field
+    # One thread per seed: parallelism comes from the backend's workers, and two workers each
+    # spreading a seed over both cores would only fight for them.
+    result = learn(str(spec.algo), spec.env, config, seeds=1, env_kwargs=dict(spec.env_kwargs) or None, threads=1)
+    if result.Q is None:
+        raise ConfigError(f"{spec.algo_name} is a prediction algorithm (it learns V for a fixed policy): tune or compare control algorithms")
+    returns = np.asarray(result.returns, dtype=float)
+    curve = returns[0] if returns.ndim == 2 else returns.ravel()
+    model = env_model(spec.env, spec.env_kwargs)
+    measure = _measure(spec, model)
+    if measure == "exact":
+        Q = np.asarray(result.Q_per_seed[0] if result.Q_per_seed is not None else result.Q)
+        if Q.shape != (model.mdp.n_states, model.mdp.n_actions):
+            raise ConfigError(f"learned table has shape {Q.shape}, the model {model.mdp.n_states}x{model.mdp.n_actions}: use --measure return")
+        value = greedy_value(model.mdp, Q, model.horizon)
+    else:
+        value = _final_return(result, curve)
+    return SeedOutcome(float(value), measure, curve, int(result.env_steps))
+
+
+def _run_deep(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
+    from bellmanrl.deep.registry import resolve_config
+
+    if spec.episodes is not None:
+        raise ConfigError("deep algorithms count their budget in environment steps: use --param total_timesteps=N, not --episodes")
+    overrides = {**params, "seed": seed, "env_id": spec.env}
+    module, config = resolve_config(str(spec.algo), spec.env, overrides=overrides)
+    result = module.train(config)
+    curve = np.asarray(result.episode_returns, dtype=float)
+    last = max(1, int(round(FINAL_FRACTION * curve.size)))
+    value = float(curve[-last:].mean()) if curve.size else float("nan")
+    return SeedOutcome(value, "return", curve, int(result.steps))
+
+
+def _measure(spec: ObjectiveSpec, model: EnvModel) -> str:
+    if spec.measure == "exact" and model.mdp is None:
+        raise ConfigError(f"{spec.env} carries no exact model: use --measure return")
+    if spec.measure == "auto":
+        return "exact" if model.mdp is not None else "return"
+    return spec.measure
+
+
+def _final_return(result: Any, curve: np.ndarray) -> float:
+    final = getattr(result, "final_returns", None)
+    if final is not None and np.size(final):
+        return float(np.ravel(final)[0])
+    last = max(1, int(round(FINAL_FRACTION * curve.size)))
+    return float(curve[-last:].mean()) if curve.size else float("nan")
+
+
+# --------------------------------------------------------------------------- one trial
+
+
+@dataclass
+class TrialOutcome:
+    """All seeds of one parameter set."""
+
+    value: float
+    """Mean of the seeds' values: what the tuner maximizes."""
+    seeds: list[int]
+    """The seeds that ran."""
+    seed_values: list[float]
+    """Each seed's value, in seed order."""
+    measure: str
+    """What the values are (``"exact"``, ``"return"``, ``"custom"``)."""
+    env_steps: int = 0
+    """Environment steps over all seeds."""
+    seconds: float = 0.0
+    """Wall time of the trial."""
+
+
+class Pruned(Exception):
+    """Raised by a ``report`` callback to stop a trial early (the tuner turns it into Optuna's)."""
+
+
+def run_trial(
+    spec: ObjectiveSpec,
+    params: Mapping[str, Any],
+    report: Callable[[int, float], None] | None = None,
+) -> TrialOutcome:
+    """Run every seed of one parameter set in turn.
+
+    After seed ``k`` (1-based) ``report(k, mean of the first k seeds)`` is called: these are
+    the intermediate values a pruner compares between trials, so a parameter set that is
+    clearly worse stops after one seed instead of ``spec.seeds``. ``report`` may raise to stop.
+    """
+    t0 = time.perf_counter()
+    values: list[float] = []
+    steps, measure = 0, "custom"
+    for k, seed in enumerate(spec.seed_list(), start=1):
+        out = run_seed(spec, params, seed)
+        values.append(out.value)
+        steps += out.env_steps
+        measure = out.measure
+        if report is not None and k < spec.seeds:
+            report(k, float(np.mean(values)))
+    return TrialOutcome(float(np.mean(values)), spec.seed_list(), values, measure, steps, time.perf_counter() - t0)

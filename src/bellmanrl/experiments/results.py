@@ -1,0 +1,224 @@
+"""The run folder every tuning or comparison writes, so results outlive the terminal.
+
+Layout (one folder per call; ``runs/<kind>-<algo>-<env>-<stamp>`` unless ``--run-dir``)::
+
+    settings.json     resolved settings: command, objective, space, backend, versions
+    study.db          (tune) the Optuna study, SQLite, when no --storage is given
+    trials.csv        (tune) one row per trial of the study, earlier calls' included
+    seeds.csv         (compare) one row per (algorithm, seed)
+    curves.csv        (compare) one row per (algorithm, seed, episode): the learning curves
+    *.png             figures
+    summary.txt       a short text summary, also printed
+
+Figures use Matplotlib's non-interactive Agg backend, so runs work on machines without a
+display (and inside Ray workers).
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import json
+import platform
+import re
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bellmanrl.cli.common import to_jsonable
+
+
+def slug(text: str) -> str:
+    """A file-name-safe version of an algorithm or environment name."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "run"
+
+
+def new_run_dir(kind: str, *names: str, root: str | Path = "runs") -> Path:
+    """A fresh ``runs/<kind>-<names>-YYYYmmdd-HHMMSS`` folder (suffixed when it exists), created."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path(root) / "-".join([kind, *(slug(n) for n in names), stamp])
+    path, k = base, 1
+    while path.exists():
+        path = Path(f"{base}-{k}")
+        k += 1
+    path.mkdir(parents=True)
+    return path
+
+
+def versions() -> dict[str, str]:
+    """Versions of what produced the numbers, for the settings file."""
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for name in ("bellmanrl", "numpy", "optuna", "ray", "gymnasium"):
+        mod = sys.modules.get(name)
+        if mod is not None:
+            out[name] = str(getattr(mod, "__version__", "?"))
+    return out
+
+
+def write_json(path: Path, obj: Any) -> Path:
+    """Write ``obj`` as indented JSON (NumPy values converted)."""
+    path.write_text(json.dumps(to_jsonable(obj), indent=2, sort_keys=False) + "\n", encoding="utf-8")
+    return path
+
+
+def write_csv(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None) -> Path:
+    """Write dict rows as CSV; columns default to the union of keys in first-seen order."""
+    if columns is None:
+        seen: dict[str, None] = {}
+        for row in rows:
+            for k in row:
+                seen.setdefault(k, None)
+        columns = list(seen)
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: _cell(row.get(k)) for k in columns})
+    return path
+
+
+def _cell(v: Any) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, (dict, list, tuple)):
+        return json.dumps(to_jsonable(v))
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    """Read a CSV written by :func:`write_csv` (values stay strings)."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_history(path: Path, numbers: Sequence[int], values: Sequence[float], title: str) -> Path:
+    """Optimization history: each finished trial's value and the best so far (maximizing)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    n = np.asarray(numbers)
+    v = np.asarray(values, dtype=float)
+    order = np.argsort(n)
+    n, v = n[order], v[order]
+    ax.scatter(n, v, s=18, color="tab:blue", label="trial value", zorder=3)
+    if v.size:
+        ax.step(n, np.maximum.accumulate(v), where="post", color="tab:red", label="best so far")
+    ax.set_xlabel("trial number")
+    ax.set_ylabel("objective (higher is better)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_importance(path: Path, importances: Mapping[str, float], title: str) -> Path:
+    """Parameter importances (fANOVA) as horizontal bars, most important on top."""
+    plt = _pyplot()
+    names = list(importances)[::-1]
+    vals = [importances[k] for k in names]
+    fig, ax = plt.subplots(figsize=(6.4, 0.5 * len(names) + 1.5))
+    ax.barh(names, vals, color="tab:green")
+    ax.set_xlabel("importance (fraction of the objective's variance)")
+    ax.set_title(title)
+    ax.set_xlim(0, max(1e-9, max(vals)) * 1.1)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_curves(
+    path: Path,
+    curves: Mapping[str, Sequence[np.ndarray]],
+    title: str,
+    band: float = 0.95,
+    window: int | None = None,
+) -> Path:
+    """Overlay of learning curves: per algorithm the mean over seeds of the smoothed episode
+    return, with a t-based band of the given coverage around it."""
+    from scipy import stats as sps
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    for algo, per_seed in curves.items():
+        per_seed = [np.asarray(c, dtype=float) for c in per_seed if np.size(c)]
+        if not per_seed:
+            continue
+        length = min(c.size for c in per_seed)
+        M = np.stack([c[:length] for c in per_seed])
+        w = window or max(1, length // 50)
+        M = smooth(M, w)
+        x = np.arange(M.shape[1]) + w
+        mean = M.mean(axis=0)
+        (line,) = ax.plot(x, mean, label=f"{algo} ({len(per_seed)} seeds)")
+        if M.shape[0] > 1:
+            half = sps.t.ppf(0.5 + band / 2, M.shape[0] - 1) * M.std(axis=0, ddof=1) / np.sqrt(M.shape[0])
+            ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+    ax.set_xlabel("episode")
+    ax.set_ylabel("episode return (moving average)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_comparison(path: Path, rows: Sequence[Mapping[str, Any]], title: str) -> Path:
+    """Per algorithm: every seed's value as a dot and the mean with its interval as a bar."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 0.6 * len(rows) + 1.8))
+    for y, r in enumerate(rows):
+        vals = np.asarray(r.get("values") or [], dtype=float)
+        ax.scatter(vals, np.full(vals.size, y), s=16, color="0.5", zorder=2)
+        if r.get("mean") is not None:
+            lo, hi = r["ci95"]
+            if np.isfinite(lo) and np.isfinite(hi):
+                ax.errorbar(r["mean"], y, xerr=[[r["mean"] - lo], [hi - r["mean"]]], fmt="o", color="tab:red", capsize=5, zorder=3)
+            else:
+                ax.plot(r["mean"], y, "o", color="tab:red", zorder=3)
+    ax.set_yticks(range(len(rows)), [r["algo"] for r in rows])
+    ax.invert_yaxis()
+    ax.set_xlabel("value per seed (grey), mean and interval (red)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def smooth(M: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average over the last axis (valid part only: length - window + 1)."""
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    if window <= 1 or M.shape[1] < window:
+        return M
+    c = np.cumsum(np.pad(M, ((0, 0), (1, 0))), axis=1)
+    return (c[:, window:] - c[:, :-window]) / window
+
+
+def write_summary(path: Path, lines: Iterable[str]) -> str:
+    """Write the text summary and return it."""
+    text = "\n".join(lines).rstrip() + "\n"
+    path.write_text(text, encoding="utf-8")
+    return text

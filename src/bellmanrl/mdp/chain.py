@@ -1,0 +1,355 @@
+"""Markov chains and Markov reward processes: the model before actions enter.
+
+A :class:`MarkovChain` holds a row-stochastic matrix ``P[i, j] = P(X_{t+1} = j | X_t = i)``,
+validated like :class:`~bellmanrl.mdp.TabularMDP`. It propagates distributions
+(``pi_k = pi_0 P^k``), finds the stationary distribution and samples trajectories with
+an explicit generator. A :class:`MarkovRewardProcess` adds a reward per state and a
+discount, and computes values by a linear solve and by iteration.
+
+Stationary distributions
+------------------------
+``pi P = pi`` with ``sum(pi) = 1`` has exactly one solution when the chain has exactly one
+closed communicating class (every stationary distribution lives on the closed classes).
+:meth:`MarkovChain.stationary` always returns a :class:`Stationary` result: ``unique`` says
+whether the distribution is unique; when it is not (a reducible chain with two or more
+closed classes), ``distribution`` is ``None`` and ``per_class`` holds the stationary
+distribution of each closed class -- every stationary distribution is a mixture of them.
+``period`` tells whether ``pi_k`` converges at all (it does from every start only when
+the closed class is aperiodic, period 1).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from bellmanrl.errors import ConvergenceError, ModelError, ProbabilityError, ShapeError, StochasticError
+from bellmanrl.mdp.model import DEFAULT_ATOL, validate_gamma
+
+__all__ = ["MarkovChain", "MarkovRewardProcess", "Stationary", "MRPValue"]
+
+
+@dataclass(frozen=True)
+class Stationary:
+    """The stationary distribution(s) of a chain.
+
+    Attributes
+    ----------
+    distribution : numpy.ndarray or None
+        The unique stationary distribution, or ``None`` when it is not unique.
+    unique : bool
+        True when the chain has exactly one closed communicating class.
+    closed_classes : list of list of int
+        The closed (recurrent) communicating classes, each a sorted list of states.
+    per_class : list of numpy.ndarray
+        For each closed class, the stationary distribution supported on it (length ``S``).
+    periods : list of int
+        Period of each closed class (1 = aperiodic: ``pi_k`` converges to it).
+    """
+
+    distribution: np.ndarray | None
+    unique: bool
+    closed_classes: list[list[int]]
+    per_class: list[np.ndarray]
+    periods: list[int]
+
+
+def _validate_stochastic(P: Any, atol: float, labels: Sequence[str]) -> np.ndarray:
+    try:
+        P = np.array(P, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"transition matrix must be numeric: {exc}") from None
+    if P.ndim != 2 or P.shape[0] != P.shape[1] or P.shape[0] == 0:
+        raise ShapeError(f"transition matrix must be square (S, S), got shape {P.shape}")
+    bad = ~np.isfinite(P) | (P < 0)
+    if bad.any():
+        i, j = (int(x[0]) for x in np.nonzero(bad))
+        raise ProbabilityError(f"P({labels[j]} | {labels[i]}) = P[{i}, {j}] = {P[i, j]} is not a probability")
+    sums = P.sum(axis=1)
+    off = np.abs(sums - 1.0) > atol
+    if off.any():
+        i = int(np.flatnonzero(off)[0])
+        raise StochasticError(f"row {i} ({labels[i]}) of the transition matrix sums to {sums[i]:.12g}, not 1 (tolerance {atol:g})")
+    return P
+
+
+def _labels(labels: Sequence[str] | None, n: int) -> tuple[str, ...]:
+    if labels is None:
+        return tuple(str(i) for i in range(n))
+    out = tuple(str(x) for x in labels)
+    if len(out) != n:
+        raise ShapeError(f"{len(out)} state labels given for {n} states")
+    if len(set(out)) != n:
+        raise ShapeError("state labels must be unique")
+    return out
+
+
+def _period(P: np.ndarray, states: list[int]) -> int:
+    """Period of a closed class: gcd of ``level(i) + 1 - level(j)`` over its edges (BFS levels)."""
+    level = {states[0]: 0}
+    queue = [states[0]]
+    inside = set(states)
+    g = 0
+    while queue:
+        i = queue.pop(0)
+        for j in np.flatnonzero(P[i] > 0):
+            j = int(j)
+            if j not in inside:
+                continue
+            if j not in level:
+                level[j] = level[i] + 1
+                queue.append(j)
+            else:
+                g = math.gcd(g, level[i] + 1 - level[j])
+    return abs(g) or 1
+
+
+class MarkovChain:
+    """A finite, time-homogeneous Markov chain.
+
+    Parameters
+    ----------
+    P : array_like
+        ``(S, S)`` row-stochastic matrix, ``P[i, j] = P(next = j | now = i)``.
+    state_labels : sequence of str, optional
+    name : str, optional
+    atol : float
+        Tolerance for a row to sum to one.
+
+    Raises
+    ------
+    ShapeError, ProbabilityError, StochasticError
+        Naming the offending row (and entry).
+    """
+
+    def __init__(self, P: Any, state_labels: Sequence[str] | None = None, name: str | None = None,
+                 atol: float = DEFAULT_ATOL) -> None:
+        try:
+            n = len(P)
+        except TypeError:
+            n = 0
+        self.state_labels = _labels(state_labels, n)
+        self.P = _validate_stochastic(P, atol, self.state_labels)
+        self.P.setflags(write=False)
+        self.name = name
+
+    @property
+    def n_states(self) -> int:
+        """Number of states."""
+        return int(self.P.shape[0])
+
+    def index(self, state: int | str) -> int:
+        """A state's index from its index or label."""
+        if isinstance(state, str) and state in self.state_labels:
+            return self.state_labels.index(state)
+        try:
+            i = int(state)
+        except (TypeError, ValueError):
+            raise ModelError(f"unknown state {state!r}; states are {', '.join(self.state_labels)}") from None
+        if not 0 <= i < self.n_states:
+            raise ModelError(f"state {i} is out of range 0..{self.n_states - 1}")
+        return i
+
+    def initial_distribution(self, initial: Any = None) -> np.ndarray:
+        """A validated distribution: ``None`` is uniform, a state (index or label) is a point mass."""
+        S = self.n_states
+        if initial is None:
+            return np.full(S, 1.0 / S)
+        if isinstance(initial, (str, int, np.integer)):
+            d = np.zeros(S)
+            d[self.index(initial)] = 1.0
+            return d
+        d = np.asarray(initial, dtype=np.float64).ravel()
+        if d.shape != (S,):
+            raise ShapeError(f"initial distribution has {d.size} entries, the chain has {S} states")
+        if not np.all(np.isfinite(d)) or (d < 0).any():
+            i = int(np.flatnonzero(~np.isfinite(d) | (d < 0))[0])
+            raise ProbabilityError(f"initial probability of state {i} ({self.state_labels[i]}) is {d[i]}")
+        if abs(d.sum() - 1.0) > 1e-8:
+            raise StochasticError(f"initial distribution sums to {d.sum():.12g}, not 1")
+        return d
+
+    def distribution(self, initial: Any = None, steps: int = 1) -> np.ndarray:
+        """The state distribution after ``steps`` steps, ``pi_k = pi_0 P^k``."""
+        return self.distributions(initial, steps)[-1]
+
+    def distributions(self, initial: Any = None, steps: int = 1) -> np.ndarray:
+        """``(steps + 1, S)`` array of ``pi_0, pi_1, ..., pi_k`` (row ``k`` is ``pi_0 P^k``)."""
+        k = int(steps)
+        if k < 0:
+            raise ModelError(f"steps must be >= 0, got {steps}")
+        out = np.empty((k + 1, self.n_states))
+        out[0] = self.initial_distribution(initial)
+        for t in range(k):
+            out[t + 1] = out[t] @ self.P
+        return out
+
+    def classes(self) -> tuple[list[list[int]], list[bool]]:
+        """Communicating classes (sorted lists of states) and whether each is closed."""
+        n, labels = connected_components(self.P > 0, directed=True, connection="strong")
+        groups = [sorted(np.flatnonzero(labels == c).tolist()) for c in range(n)]
+        groups.sort(key=lambda g: g[0])
+        closed = []
+        for g in groups:
+            outside = np.ones(self.n_states, dtype=bool)
+            outside[g] = False
+            closed.append(not (self.P[np.ix_(g, np.flatnonzero(outside))] > 0).any())
+        return groups, closed
+
+    def is_irreducible(self) -> bool:
+        """Whether every state reaches every other (one communicating class)."""
+        return len(self.classes()[0]) == 1
+
+    def stationary(self) -> Stationary:
+        """Stationary distribution(s): solve ``pi P = pi``, ``sum(pi) = 1`` on each closed class.
+
+        The distribution is unique exactly when there is one closed class; see the module
+        docstring for what is returned otherwise.
+        """
+        groups, closed = self.classes()
+        closed_classes = [g for g, c in zip(groups, closed) if c]
+        per_class, periods = [], []
+        for g in closed_classes:
+            Pc = self.P[np.ix_(g, g)]
+            m = len(g)
+            # pi (P - I) = 0 with one equation replaced by sum(pi) = 1: a regular system on a closed class.
+            M = (Pc - np.eye(m)).T
+            M[-1, :] = 1.0
+            b = np.zeros(m)
+            b[-1] = 1.0
+            pc = np.linalg.solve(M, b)
+            pc = np.clip(pc, 0.0, None)
+            pi = np.zeros(self.n_states)
+            pi[g] = pc / pc.sum()
+            per_class.append(pi)
+            periods.append(_period(self.P, g))
+        unique = len(closed_classes) == 1
+        return Stationary(per_class[0] if unique else None, unique, closed_classes, per_class, periods)
+
+    def stationary_distribution(self) -> np.ndarray:
+        """The unique stationary distribution; raises :class:`ModelError` naming the closed classes if not unique."""
+        st = self.stationary()
+        if not st.unique:
+            names = ["{" + ", ".join(self.state_labels[i] for i in g) + "}" for g in st.closed_classes]
+            raise ModelError(f"the stationary distribution is not unique: {len(names)} closed classes {' '.join(names)}")
+        return st.distribution
+
+    def sample(self, steps: int, rng: np.random.Generator, start: Any = None) -> np.ndarray:
+        """A trajectory ``x_0, ..., x_steps`` (``steps + 1`` states); ``x_0`` drawn from ``start``."""
+        if not isinstance(rng, np.random.Generator):
+            raise ModelError("sample needs an explicit numpy.random.Generator (np.random.default_rng(seed))")
+        cum = np.cumsum(self.P, axis=1)
+        cum[:, -1] = 1.0
+        init = np.cumsum(self.initial_distribution(start))
+        init[-1] = 1.0
+        u = rng.random(int(steps) + 1)
+        out = np.empty(int(steps) + 1, dtype=np.int64)
+        out[0] = np.searchsorted(init, u[0], side="right")
+        for t in range(1, out.size):
+            out[t] = np.searchsorted(cum[out[t - 1]], u[t], side="right")
+        return out
+
+    def with_rewards(self, rewards: Any, gamma: float) -> "MarkovRewardProcess":
+        """The Markov reward process of this chain with per-state ``rewards`` and discount ``gamma``."""
+        return MarkovRewardProcess(self.P, rewards, gamma, state_labels=self.state_labels, name=self.name)
+
+    def __repr__(self) -> str:
+        nm = f" {self.name!r}" if self.name else ""
+        return f"MarkovChain{nm}(S={self.n_states}, states={list(self.state_labels)})"
+
+
+@dataclass(frozen=True)
+class MRPValue:
+    """Result of iterative evaluation of a Markov reward process."""
+
+    values: np.ndarray
+    iterations: int
+    residual: float
+    converged: bool
+
+
+class MarkovRewardProcess(MarkovChain):
+    """A Markov chain with rewards: ``v = r + gamma P v`` (Sutton & Barto eq. 3.14 without actions).
+
+    Parameters
+    ----------
+    P : array_like
+        ``(S, S)`` row-stochastic matrix.
+    rewards : array_like
+        ``(S,)`` expected reward received on leaving each state, or ``(S, S)`` rewards
+        ``R[i, j]`` of the transition ``i -> j`` (reduced to ``r_i = sum_j P[i, j] R[i, j]``).
+    gamma : float
+        Discount in [0, 1].
+    terminal : sequence of int, optional
+        Absorbing states with value 0 (their rows and rewards are ignored), so ``gamma = 1``
+        works for episodic processes.
+    """
+
+    def __init__(self, P: Any, rewards: Any, gamma: float, *, terminal: Sequence[int] | None = None,
+                 state_labels: Sequence[str] | None = None, name: str | None = None, atol: float = DEFAULT_ATOL) -> None:
+        super().__init__(P, state_labels, name, atol)
+        self.gamma = validate_gamma(gamma)
+        R = np.asarray(rewards, dtype=np.float64)
+        S = self.n_states
+        if R.shape == (S, S):
+            r = (self.P * R).sum(axis=1)
+        elif R.shape == (S,):
+            r = R.copy()
+        else:
+            raise ShapeError(f"rewards must have shape ({S},) or ({S}, {S}), got {R.shape}")
+        if not np.all(np.isfinite(r)):
+            from bellmanrl.errors import RewardError
+
+            i = int(np.flatnonzero(~np.isfinite(r))[0])
+            raise RewardError(f"reward of state {i} ({self.state_labels[i]}) is {r[i]}")
+        self.terminal = np.zeros(S, dtype=bool)
+        if terminal is not None:
+            self.terminal[[self.index(t) for t in terminal]] = True
+        r[self.terminal] = 0.0
+        self.r = r
+        self._P_eff = self.P.copy()
+        self._P_eff[self.terminal] = 0.0  # terminal: value 0, nothing flows out
+
+    def value(self) -> np.ndarray:
+        """Values by the linear solve ``(I - gamma P) v = r``.
+
+        Raises
+        ------
+        ModelError
+            When ``I - gamma P`` is singular (``gamma = 1`` on a process that never terminates).
+        """
+        A = np.eye(self.n_states) - self.gamma * self._P_eff
+        try:
+            v = np.linalg.solve(A, self.r)
+        except np.linalg.LinAlgError:
+            raise ModelError(
+                "I - gamma P is singular: with gamma = 1 the process must reach a terminal state from every state"
+            ) from None
+        if not np.all(np.isfinite(v)) or np.linalg.cond(A) > 1e12:
+            raise ModelError("I - gamma P is (nearly) singular: use gamma < 1 or mark terminal states")
+        return v
+
+    def value_iteration(self, theta: float = 1e-10, max_iterations: int = 100_000, v0: Any = None) -> MRPValue:
+        """Values by iterating ``v_{k+1} = r + gamma P v_k`` until ``max |v_{k+1} - v_k| < theta``.
+
+        Raises
+        ------
+        ConvergenceError
+            When ``max_iterations`` sweeps do not reach ``theta`` (e.g. gamma = 1 without termination).
+        """
+        v = np.zeros(self.n_states) if v0 is None else np.asarray(v0, dtype=np.float64).copy()
+        residual = math.inf
+        for k in range(1, int(max_iterations) + 1):
+            v_new = self.r + self.gamma * (self._P_eff @ v)
+            residual = float(np.max(np.abs(v_new - v)))
+            v = v_new
+            if residual < theta:
+                return MRPValue(v, k, residual, True)
+        raise ConvergenceError(
+            f"MRP value iteration did not reach theta={theta:g} in {max_iterations} iterations (residual {residual:.3g})"
+        )

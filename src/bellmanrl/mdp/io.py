@@ -1,0 +1,436 @@
+"""Model, chain and policy files: human-writable JSON or TOML for small models, ``.npz`` for large.
+
+Model file (JSON or TOML; keys are the same)::
+
+    name = "machine"                 # optional
+    gamma = 0.9
+    states = ["ok", "worn", "broken"]   # labels, or a count: states = 3
+    actions = ["run", "repair"]         # labels, or a count
+    terminal = []                    # optional: labels or indices
+    initial = "ok"                   # optional: one state, a list of states (uniform over them),
+                                     # or S probabilities summing to 1 (default: uniform over non-terminal)
+    transitions = [                  # one row per (s, a, s'): [s, a, s', p] or [s, a, s', p, r]
+      ["ok",   "run",    "ok",     0.8, 10.0],
+      ["ok",   "run",    "worn",   0.2, 10.0],
+      ...
+    ]
+
+``s``, ``a`` and ``s'`` are labels or indices. Rows are numbered from 1 in error messages
+(``row 7: probability -0.2 ...``); the probabilities of each ``(s, a)`` must sum to 1 and
+terminal states need no rows. Errors the model's own validation finds come back with the
+file name and, where it applies, the rows involved.
+
+``.npz`` files hold the CSR arrays of :class:`~bellmanrl.mdp.TabularMDP` (``indptr``,
+``indices``, ``data``, ``reward``) and ``gamma``, ``terminal``, ``initial``, the labels.
+
+Chain file: ``states = [...]`` and ``P = [[...], ...]`` (rows sum to 1), optional ``name``.
+
+Policy file (:func:`load_policy`): a JSON list of actions (indices or labels), a JSON list
+of distributions (one list of action probabilities per state), either optionally under a
+``"policy"`` key; or a text file of arrows/letters (``LDRU...``, as ``parse_policy`` reads).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from bellmanrl.errors import ModelError, ModelFileError, PolicyError
+from bellmanrl.mdp.model import AUTO_SPARSE_ENTRIES, DEFAULT_ATOL, TabularMDP, policy_matrix
+
+__all__ = ["FORMAT", "load_chain", "load_model", "load_policy", "read_table", "save_model"]
+
+#: ``format`` tag written into model files (optional when reading).
+FORMAT = "bellmanrl-mdp-1"
+TEXT_SUFFIXES = (".json", ".toml")
+
+
+# ---------------------------------------------------------------------- reading the table
+def read_table(path: str | Path) -> dict[str, Any]:
+    """Parse a JSON or TOML file into a dict (by suffix; JSON is tried for other suffixes)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such file")
+    text = path.read_text(encoding="utf-8")
+    if path.suffix.lower() == ".toml":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ModelFileError(f"{path}: not valid TOML: {exc}") from None
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ModelFileError(f"{path}: not valid JSON: line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    if not isinstance(data, dict):
+        raise ModelFileError(f"{path}: expected a table/object at the top level, got {type(data).__name__}")
+    return data
+
+
+def _names(value: Any, key: str, path: Path) -> tuple[str, ...]:
+    if value is None:
+        raise ModelFileError(f"{path}: missing key {key!r} (a list of labels or a count)")
+    if isinstance(value, bool):
+        raise ModelFileError(f"{path}: {key!r} must be a list of labels or a count, got {value!r}")
+    if isinstance(value, int):
+        if value < 1:
+            raise ModelFileError(f"{path}: {key!r} count must be >= 1, got {value}")
+        return tuple(str(i) for i in range(value))
+    if isinstance(value, list) and value:
+        labels = tuple(str(v) for v in value)
+        if len(set(labels)) != len(labels):
+            dup = next(x for x in labels if labels.count(x) > 1)
+            raise ModelFileError(f"{path}: {key!r} repeats the label {dup!r}")
+        return labels
+    raise ModelFileError(f"{path}: {key!r} must be a non-empty list of labels or a count, got {value!r}")
+
+
+def _resolver(labels: Sequence[str], what: str):
+    lookup = {lab: i for i, lab in enumerate(labels)}
+    n = len(labels)
+
+    def resolve(x: Any) -> int:
+        if isinstance(x, str):
+            if x in lookup:
+                return lookup[x]
+            raise ValueError(f"unknown {what} {x!r} (known: {', '.join(labels[:10])}{', ...' if n > 10 else ''})")
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or (isinstance(x, float) and not x.is_integer()):
+            raise ValueError(f"{what} must be a label or an index, got {x!r}")
+        i = int(x)
+        if not 0 <= i < n:
+            raise ValueError(f"{what} index {i} is out of range 0..{n - 1}")
+        return i
+
+    return resolve
+
+
+def _number(x: Any, what: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise ValueError(f"{what} must be a number, got {x!r}")
+    return float(x)
+
+
+def _state_set(value: Any, resolve, key: str, path: Path) -> list[int]:
+    items = value if isinstance(value, list) else [value]
+    try:
+        return [resolve(x) for x in items]
+    except ValueError as exc:
+        raise ModelFileError(f"{path}: {key}: {exc}") from None
+
+
+def _initial(value: Any, S: int, resolve, path: Path) -> np.ndarray | None:
+    if value is None:
+        return None
+    if isinstance(value, dict):
+        d = np.zeros(S)
+        for k, p in value.items():
+            try:
+                try:
+                    i = resolve(k)  # a label (TOML/JSON keys are strings)
+                except ValueError:
+                    if not k.isdigit():
+                        raise
+                    i = resolve(int(k))
+                d[i] = _number(p, "initial probability")
+            except ValueError as exc:
+                raise ModelFileError(f"{path}: initial: {exc}") from None
+        return d
+    numeric = isinstance(value, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+    if numeric and len(value) == S and all(0 <= x <= 1 for x in value) and abs(sum(value) - 1.0) <= 1e-8:
+        return np.asarray(value, dtype=np.float64)  # probabilities per state
+    starts = _state_set(value, resolve, "initial", path)  # one state or a list of states: uniform over them
+    d = np.zeros(S)
+    d[starts] = 1.0 / len(starts)
+    return d
+
+
+def load_model(path: str | Path) -> TabularMDP:
+    """Read a :class:`TabularMDP` from a ``.json``, ``.toml`` or ``.npz`` model file.
+
+    Raises
+    ------
+    ModelFileError
+        With the file name and the offending row (``row 7: probability -0.2 ... is negative``),
+        key, or the model-validation message.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".npz":
+        return _load_npz(path)
+    data = read_table(path)
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise ModelFileError(f"{path}: format {fmt!r} is not {FORMAT!r}")
+    states = _names(data.get("states"), "states", path)
+    actions = _names(data.get("actions"), "actions", path)
+    S, A = len(states), len(actions)
+    s_of, a_of = _resolver(states, "state"), _resolver(actions, "action")
+    if "gamma" not in data:
+        raise ModelFileError(f"{path}: missing key 'gamma' (the discount, in [0, 1])")
+    rows = data.get("transitions")
+    if not isinstance(rows, list) or not rows:
+        raise ModelFileError(f"{path}: missing or empty 'transitions' (rows [s, a, s', p] or [s, a, s', p, r])")
+    terminal = np.zeros(S, dtype=bool)
+    if data.get("terminal") is not None:
+        terminal[_state_set(data["terminal"], s_of, "terminal", path)] = True
+
+    seen: dict[tuple[int, int, int], int] = {}
+    rows_of: dict[tuple[int, int], list[int]] = {}
+    keys, probs, rewards = [], [], []
+    for n, row in enumerate(rows, start=1):
+        try:
+            if not isinstance(row, list) or len(row) not in (4, 5):
+                raise ValueError(f"expected [s, a, s', p] or [s, a, s', p, r], got {row!r}")
+            s, a, s2 = s_of(row[0]), a_of(row[1]), s_of(row[2])
+            p = _number(row[3], "probability")
+            r = _number(row[4], "reward") if len(row) == 5 else 0.0
+            where = f"({states[s]}, {actions[a]} -> {states[s2]})"
+            if math.isnan(p) or p < 0 or p > 1 + DEFAULT_ATOL:
+                raise ValueError(f"probability {p} of {where} is {'NaN' if math.isnan(p) else 'outside [0, 1]'}")
+            if not math.isfinite(r):
+                raise ValueError(f"reward {r} of {where} is not finite")
+            if terminal[s] and r != 0.0 and p > 0:
+                raise ValueError(f"terminal state {states[s]!r} has outgoing reward {r}; put it on the transition into it")
+            if (s, a, s2) in seen:
+                raise ValueError(f"{where} repeats row {seen[(s, a, s2)]}")
+        except ValueError as exc:
+            raise ModelFileError(f"{path}: row {n}: {exc}") from None
+        seen[(s, a, s2)] = n
+        rows_of.setdefault((s, a), []).append(n)
+        keys.append((s * A + a, s2))
+        probs.append(p)
+        rewards.append(r)
+
+    k = np.asarray(keys, dtype=np.int64)
+    P = sp.csr_matrix((np.asarray(probs), (k[:, 0], k[:, 1])), shape=(S * A, S))
+    R = sp.csr_matrix((np.asarray(rewards), (k[:, 0], k[:, 1])), shape=(S * A, S))
+    sums = np.asarray(P.sum(axis=1)).ravel()
+    for s in range(S):
+        if terminal[s]:
+            continue
+        for a in range(A):
+            if abs(sums[s * A + a] - 1.0) > DEFAULT_ATOL:
+                listed = rows_of.get((s, a))
+                which = f"rows {', '.join(map(str, listed))}" if listed else "no rows"
+                raise ModelFileError(
+                    f"{path}: {which} for (s={states[s]}, a={actions[a]}): probabilities sum to "
+                    f"{sums[s * A + a]:.12g}, not 1"
+                )
+    if S * A * S <= AUTO_SPARSE_ENTRIES:
+        P, R = P.toarray().reshape(S, A, S), R.toarray().reshape(S, A, S)
+    initial = _initial(data.get("initial"), S, s_of, path)
+    try:
+        return TabularMDP(P, R, data["gamma"], terminal=terminal, initial=initial, state_labels=states,
+                          action_labels=actions, name=data.get("name") or path.stem)
+    except ModelError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+
+
+def _load_npz(path: Path) -> TabularMDP:
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such file")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except Exception as exc:  # zipfile/np errors: not an npz of ours
+        raise ModelFileError(f"{path}: not a readable .npz file: {exc}") from None
+    need = ["n_states", "n_actions", "indptr", "indices", "data", "reward", "gamma"]
+    missing = [k for k in need if k not in z.files]
+    if missing:
+        raise ModelFileError(f"{path}: missing array(s) {', '.join(missing)} (a bellmanrl .npz model has {', '.join(need)})")
+    S, A = int(z["n_states"]), int(z["n_actions"])
+    indptr, indices = z["indptr"], z["indices"]
+    if indptr.shape != (S * A + 1,) or indices.shape != z["data"].shape or z["reward"].shape != z["data"].shape:
+        raise ModelFileError(f"{path}: CSR arrays do not fit S={S}, A={A} (indptr needs S*A+1 entries; data, indices, reward one per transition)")
+    P = sp.csr_matrix((z["data"], indices, indptr), shape=(S * A, S))
+    R = sp.csr_matrix((z["reward"], indices, indptr), shape=(S * A, S))
+    labels = {k: [str(x) for x in z[k]] if k in z.files else None for k in ("state_labels", "action_labels")}
+    try:
+        return TabularMDP(
+            P,
+            R,
+            float(z["gamma"]),
+            terminal=z["terminal"].astype(bool) if "terminal" in z.files else None,
+            initial=z["initial"] if "initial" in z.files else None,
+            state_labels=labels["state_labels"],
+            action_labels=labels["action_labels"],
+            name=str(z["name"]) if "name" in z.files else path.stem,
+        )
+    except ModelError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+
+
+# ---------------------------------------------------------------------- writing
+def _toml(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a TOML basic string
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} to TOML")
+
+
+def _is_default(labels: Sequence[str]) -> bool:
+    return tuple(labels) == tuple(str(i) for i in range(len(labels)))
+
+
+def model_table(mdp: TabularMDP) -> dict[str, Any]:
+    """The model as the dict a JSON/TOML model file holds (rows use labels unless they are indices)."""
+    st = list(mdp.state_labels)
+    ac = list(mdp.action_labels)
+    st_name = (lambda i: i) if _is_default(st) else (lambda i: st[i])
+    ac_name = (lambda i: i) if _is_default(ac) else (lambda i: ac[i])
+    rows = []
+    for s, a, s2, p, r in mdp.transitions():
+        if mdp.terminal[s]:
+            continue  # terminal rows are implicit
+        rows.append([st_name(s), ac_name(a), st_name(s2), p, r])
+    table: dict[str, Any] = {"format": FORMAT}
+    if mdp.name:
+        table["name"] = str(mdp.name)
+    table["gamma"] = mdp.gamma
+    table["states"] = mdp.n_states if _is_default(st) else st
+    table["actions"] = mdp.n_actions if _is_default(ac) else ac
+    table["terminal"] = [st_name(int(s)) for s in np.flatnonzero(mdp.terminal)]
+    table["initial"] = [float(x) for x in mdp.initial]
+    table["transitions"] = rows
+    return table
+
+
+def save_model(mdp: TabularMDP, path: str | Path) -> Path:
+    """Write ``mdp`` to ``path``: ``.json`` or ``.toml`` (readable rows) or ``.npz`` (CSR arrays).
+
+    Reading the file back with :func:`load_model` gives the same arrays (probabilities and
+    rewards are written with ``repr``, which round-trips floats exactly). The grid layout
+    is not stored.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        csr = mdp.P_csr
+        np.savez_compressed(
+            path,
+            format=np.array(FORMAT),
+            n_states=np.array(mdp.n_states),
+            n_actions=np.array(mdp.n_actions),
+            indptr=csr.indptr,
+            indices=csr.indices,
+            data=csr.data,
+            reward=mdp.reward_data,
+            gamma=np.array(mdp.gamma),
+            terminal=mdp.terminal,
+            initial=mdp.initial,
+            state_labels=np.array(mdp.state_labels, dtype=str),
+            action_labels=np.array(mdp.action_labels, dtype=str),
+            name=np.array(mdp.name or ""),
+        )
+        return path
+    table = model_table(mdp)
+    if suffix == ".json":
+        rows = table.pop("transitions")
+        head = json.dumps(table, indent=2)[:-2]  # drop the closing "\n}"
+        body = ",\n".join("    " + json.dumps(r) for r in rows)
+        path.write_text(f"{head},\n  \"transitions\": [\n{body}\n  ]\n}}\n", encoding="utf-8")
+    elif suffix == ".toml":
+        rows = table.pop("transitions")
+        lines = [f"{k} = {_toml(v)}" for k, v in table.items()]
+        lines.append("transitions = [")
+        lines += [f"  {_toml(r)}," for r in rows]
+        lines.append("]")
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    else:
+        raise ModelFileError(f"{path}: unknown model file type {path.suffix!r}; use .json, .toml or .npz")
+    return path
+
+
+# ---------------------------------------------------------------------- chains
+def load_chain(path: str | Path):
+    """Read a :class:`~bellmanrl.mdp.chain.MarkovChain` from JSON/TOML: ``states`` and ``P``."""
+    from bellmanrl.mdp.chain import MarkovChain
+
+    path = Path(path)
+    data = read_table(path)
+    P = data.get("P")
+    if P is None:
+        raise ModelFileError(f"{path}: missing key 'P' (the transition matrix, one list per state)")
+    states = data.get("states")
+    labels = list(_names(states, "states", path)) if states is not None else None
+    if not isinstance(P, list) or not all(isinstance(r, list) for r in P):
+        raise ModelFileError(f"{path}: 'P' must be a list of rows")
+    for i, row in enumerate(P, start=1):
+        if len(row) != len(P):
+            raise ModelFileError(f"{path}: row {i} of P has {len(row)} entries, expected {len(P)}")
+        for x in row:
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise ModelFileError(f"{path}: row {i} of P has {x!r}, not a number")
+    try:
+        return MarkovChain(P, state_labels=labels, name=data.get("name") or path.stem)
+    except ModelError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+
+
+# ---------------------------------------------------------------------- policies
+def load_policy(path: str | Path, mdp: TabularMDP) -> np.ndarray:
+    """Read a policy for ``mdp``: ``(S,)`` action indices, or an ``(S, A)`` matrix for a stochastic one.
+
+    JSON: a list of actions (indices, labels, or arrow letters) or of distributions, possibly
+    under ``"policy"``. Any other file: text of arrows or letters read by
+    :func:`bellmanrl.mdp.policy.parse_policy`; for a grid with solid cells the text may
+    include a character for each solid cell too (it is skipped).
+
+    Raises
+    ------
+    ModelFileError
+        Naming the file and what does not fit the model.
+    """
+    from bellmanrl.mdp.policy import parse_policy
+
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such file")
+    try:
+        if path.suffix.lower() in TEXT_SUFFIXES:
+            data = read_table(path) if path.suffix.lower() == ".toml" else json.loads(path.read_text(encoding="utf-8"))
+            if isinstance(data, dict):
+                if "policy" not in data:
+                    raise ModelFileError(f"{path}: expected a list or a 'policy' key")
+                data = data["policy"]
+            if not isinstance(data, list) or len(data) != mdp.n_states:
+                n = len(data) if isinstance(data, list) else "no"
+                raise ModelFileError(f"{path}: policy has {n} entries, the model has {mdp.n_states} states")
+            if all(isinstance(x, list) for x in data):
+                return policy_matrix(np.asarray(data, dtype=np.float64), mdp.n_states, mdp.n_actions)
+            out = []
+            resolve = _resolver(mdp.action_labels, "action")
+            for s, x in enumerate(data):
+                try:
+                    out.append(resolve(x))
+                except ValueError:
+                    if isinstance(x, str) and len(x) == 1:
+                        out.append(int(parse_policy(x, action_labels=mdp.action_labels)[0]))
+                    else:
+                        raise ModelFileError(f"{path}: entry {s} ({mdp.state_labels[s]}): unknown action {x!r}") from None
+            return policy_matrix(np.asarray(out, dtype=np.int64), mdp.n_states, mdp.n_actions).argmax(axis=1)
+        text = path.read_text(encoding="utf-8")
+        pi = parse_policy(text, action_labels=mdp.action_labels)
+        lay = mdp.layout
+        if lay is not None and pi.size == lay.rows * lay.cols != mdp.n_states:
+            keep = lay.cell_of_state[:, 0] * lay.cols + lay.cell_of_state[:, 1]
+            pi = pi[keep]
+        if pi.size != mdp.n_states:
+            raise ModelFileError(f"{path}: policy has {pi.size} moves, the model has {mdp.n_states} states")
+        return pi
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(f"{path}: not valid JSON: line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    except PolicyError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None

@@ -1,0 +1,329 @@
+"""Policy evaluation: iterative (synchronous or in-place) and exact (a sparse linear solve).
+
+Iterative evaluation repeats the expectation backup
+``v_{k+1}(s) = sum_a pi(a|s) sum_s' p(s'|s,a) [r + gamma v_k(s')]`` until
+``||v_{k+1} - v_k||_inf < theta`` (Sutton & Barto, section 4.1). The synchronous version keeps
+two arrays, so ``v_k`` are the lecture's tables; the in-place version (Gauss-Seidel) updates
+states in index order and reads the values already updated in the same sweep.
+
+Exact evaluation solves ``(I - gamma P_pi) v = r_pi``: a sparse LU factorization for small
+models, a Krylov solver (GMRES, warm-started, residual-checked) for large ones.
+
+Under ``gamma = 1`` a policy can be *improper*: from some states it never reaches a terminal
+state. Its values are finite only when it collects no reward where it loops forever; then
+they are 0 there. Otherwise :class:`~bellmanrl.errors.ImproperPolicyError` is raised before
+any iteration starts, naming a state, instead of looping or returning garbage.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+import scipy.sparse.linalg as spla
+
+from bellmanrl.errors import ConfigError, ConvergenceError, ImproperPolicyError
+from bellmanrl.mdp.model import TabularMDP, policy_matrix
+from bellmanrl.mdp.policy import greedy
+from bellmanrl.planning import kernels
+from bellmanrl.planning.result import SolverResult, value_error_bound
+
+#: Models with at most this many states are evaluated exactly by sparse LU, larger ones by GMRES.
+DIRECT_MAX_STATES = 2000
+#: Default sweep budget of iterative evaluation.
+DEFAULT_MAX_SWEEPS = 100_000
+EVALUATION_METHODS = ("synchronous", "in-place")
+
+
+# ---------------------------------------------------------------------- the policy's chain
+def policy_arrays(mdp: TabularMDP, policy: np.ndarray) -> kernels.CSRArrays:
+    """``P_pi`` and ``r_pi`` of a policy (``(S,)`` actions or ``(S, A)`` matrix) as kernel arrays."""
+    pi = np.asarray(policy)
+    if pi.ndim == 1:
+        policy_matrix(pi, mdp.n_states, mdp.n_actions)  # validates length and range
+        return kernels.deterministic_policy_arrays(kernels.effective_arrays(mdp), pi.astype(np.int64))
+    P_pi, r_pi = mdp.policy_model(pi)  # validates the matrix
+    return kernels.policy_arrays_from_csr(P_pi, r_pi)
+
+
+def _csr(pol: kernels.CSRArrays) -> sp.csr_matrix:
+    return sp.csr_matrix((pol.data, pol.indices, pol.indptr), shape=(pol.n_states, pol.n_states))
+
+
+def never_terminating(pol: kernels.CSRArrays, tol: float = 1e-12) -> np.ndarray:
+    """States from which the policy's chain can never reach a terminal state.
+
+    ``P_pi`` has terminal rows and columns removed, so a state "leaks" to termination when its
+    row sums to less than one. A state can terminate iff some leaking state is reachable from
+    it; the others form closed classes that loop forever.
+    """
+    S = pol.n_states
+    row_sum = np.add.reduceat(pol.data, pol.indptr[:-1]) if pol.data.size else np.zeros(S)
+    row_sum[np.diff(pol.indptr) == 0] = 0.0
+    leaking = row_sum < 1.0 - tol
+    # Reverse reachability from a virtual sink that every leaking state points to.
+    P = _csr(pol)
+    P = sp.csr_matrix((np.ones_like(P.data), P.indices, P.indptr), shape=P.shape)
+    sink_col = sp.csr_matrix((np.ones(int(leaking.sum())), (np.flatnonzero(leaking), np.zeros(int(leaking.sum()), dtype=np.int64))), shape=(S, 1))
+    G = sp.vstack([sp.hstack([P, sink_col]), sp.csr_matrix((1, S + 1))]).tocsr()
+    order = csgraph.breadth_first_order(G.T.tocsr(), S, directed=True, return_predecessors=False)
+    can_end = np.zeros(S + 1, dtype=bool)
+    can_end[order] = True
+    return ~can_end[:S]
+
+
+def check_proper(mdp: TabularMDP, pol: kernels.CSRArrays, gamma: float) -> np.ndarray:
+    """Under ``gamma = 1``, raise :class:`ImproperPolicyError` when values would diverge.
+
+    Returns the mask of never-terminating states (all False for ``gamma < 1``, where every
+    policy has finite values). Those states must collect no expected reward: their value is
+    then 0.
+    """
+    S = pol.n_states
+    if gamma < 1.0:
+        return np.zeros(S, dtype=bool)
+    loop = never_terminating(pol)
+    bad = loop & (np.abs(pol.reward) > 0.0)
+    if bad.any():
+        s = int(np.flatnonzero(bad)[0])
+        raise ImproperPolicyError(
+            f"under gamma = 1 the policy never reaches a terminal state from state {s} "
+            f"({mdp.state_labels[s]}) and collects reward {pol.reward[s]:g} per visit there, so its value "
+            f"diverges ({int(loop.sum())} state(s) never terminate); use gamma < 1 or a policy that terminates"
+        )
+    return loop
+
+
+# ---------------------------------------------------------------------- iterative evaluation
+def evaluate_policy(
+    mdp: TabularMDP,
+    policy: np.ndarray,
+    theta: float = 1e-8,
+    method: str = "synchronous",
+    max_iter: int | None = None,
+    return_history: bool = False,
+    V0: np.ndarray | None = None,
+) -> SolverResult:
+    """Iterative policy evaluation, stopping when ``||v_{k+1} - v_k||_inf < theta``.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+        The model (its ``gamma`` is used; see :meth:`TabularMDP.with_gamma`).
+    policy : array_like
+        ``(S,)`` actions or ``(S, A)`` action probabilities.
+    theta : float
+        Stopping threshold on the largest change of a value in one sweep.
+    method : {"synchronous", "in-place"}
+        Two arrays (the lecture's ``v_k`` tables) or Gauss-Seidel in state-index order.
+    max_iter : int, optional
+        Sweep budget (default 100,000); reaching it gives ``converged=False``.
+    return_history : bool
+        Keep ``v_0, v_1, ..., v_k`` in ``result.history``.
+    V0 : array_like, optional
+        Start values (default zeros; terminal states are always 0).
+
+    Returns
+    -------
+    SolverResult
+        ``V`` is ``v_k`` at the stop, ``residuals[k-1] = ||v_k - v_{k-1}||_inf``; ``residual``
+        is ``||T_pi V - V||_inf`` of the returned V and ``error_bound`` the implied bound
+        ``residual / (1 - gamma)`` on ``||V - v_pi||_inf``.
+
+    Raises
+    ------
+    ImproperPolicyError
+        Under gamma = 1 when the policy loops forever somewhere with non-zero reward.
+    ConfigError
+        For a bad ``theta``, ``method`` or ``max_iter``.
+    """
+    t0 = time.perf_counter()
+    if method not in EVALUATION_METHODS:
+        raise ConfigError(f"evaluation method must be one of {', '.join(EVALUATION_METHODS)}; got {method!r}")
+    theta = _positive(theta, "theta")
+    max_iter = DEFAULT_MAX_SWEEPS if max_iter is None else int(max_iter)
+    if max_iter < 1:
+        raise ConfigError(f"max_iter must be at least 1, got {max_iter}")
+    gamma = mdp.gamma
+    pol = policy_arrays(mdp, policy)
+    check_proper(mdp, pol, gamma)
+
+    V = _start_values(mdp, V0)
+    history = [V.copy()] if return_history else None
+    residuals: list[float] = []
+    buf = np.empty_like(V)
+    converged = False
+    for _ in range(max_iter):
+        if method == "synchronous":
+            delta = kernels.expectation_sweep(pol, V, gamma, buf)
+            V, buf = buf, V
+        else:
+            delta = kernels.gauss_seidel_expectation(pol, V, gamma)
+        residuals.append(delta)
+        if history is not None:
+            history.append(V.copy())
+        if delta < theta:
+            converged = True
+            break
+    k = len(residuals)
+    if converged:
+        reason = f"largest change {residuals[-1]:.3g} < theta {theta:g} after {k} sweeps"
+    else:
+        reason = f"sweep budget max_iter={max_iter} spent; last change {residuals[-1]:.3g} >= theta {theta:g}"
+    certificate = kernels.expectation_sweep(pol, V, gamma, buf)
+    Q = kernels.q_values(kernels.effective_arrays(mdp), V, gamma)
+    pi = np.asarray(policy)
+    return SolverResult(
+        V=V,
+        Q=Q,
+        policy=pi.astype(np.int64) if pi.ndim == 1 else greedy(Q),
+        iterations=k,
+        residuals=np.asarray(residuals),
+        converged=converged,
+        stop_reason=reason,
+        wall_time=time.perf_counter() - t0,
+        history=history,
+        algo=f"policy evaluation ({method})",
+        gamma=gamma,
+        epsilon=theta,
+        threshold=theta,
+        residual=certificate,
+        error_bound=value_error_bound(certificate, gamma),
+        evaluated_policy=policy_matrix(pi, mdp.n_states, mdp.n_actions),
+    )
+
+
+# ---------------------------------------------------------------------- exact evaluation
+def evaluate_exact(
+    mdp: TabularMDP,
+    policy: np.ndarray,
+    method: str = "auto",
+    tol: float = 1e-10,
+    V0: np.ndarray | None = None,
+) -> np.ndarray:
+    """``v_pi`` from the linear system ``(I - gamma P_pi) v = r_pi``.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    policy : array_like
+        ``(S,)`` actions or ``(S, A)`` action probabilities.
+    method : {"auto", "direct", "krylov"}
+        Sparse LU (SuperLU) or GMRES; ``"auto"`` takes LU up to ``DIRECT_MAX_STATES`` states.
+    tol : float
+        Largest accepted ``||r_pi + gamma P_pi v - v||_inf`` for the Krylov solve (also checked
+        after LU).
+    V0 : array_like, optional
+        Warm start for the Krylov solve.
+
+    Raises
+    ------
+    ImproperPolicyError
+        Under gamma = 1 when the policy loops forever with non-zero reward (the system is
+        singular or its solution meaningless).
+    ConvergenceError
+        When the Krylov solver cannot reach ``tol``.
+    """
+    pol = policy_arrays(mdp, policy)
+    V, _ = solve_policy_system(mdp, pol, method=method, tol=tol, V0=V0)
+    return V
+
+
+def solve_policy_system(
+    mdp: TabularMDP,
+    pol: kernels.CSRArrays,
+    method: str = "auto",
+    tol: float = 1e-10,
+    V0: np.ndarray | None = None,
+    gamma: float | None = None,
+) -> tuple[np.ndarray, dict]:
+    """Solve ``(I - gamma P_pi) v = r_pi`` for prepared policy arrays; return ``(v, info)``.
+
+    ``info`` holds ``method``, ``krylov_iterations`` and the checked ``residual``.
+    """
+    gamma = mdp.gamma if gamma is None else float(gamma)
+    if method not in ("auto", "direct", "krylov"):
+        raise ConfigError(f"exact evaluation method must be auto, direct or krylov; got {method!r}")
+    tol = _positive(tol, "tol")
+    S = pol.n_states
+    loop = check_proper(mdp, pol, gamma)
+    if method == "auto":
+        method = "direct" if S <= DIRECT_MAX_STATES else "krylov"
+    keep = np.flatnonzero(~loop)  # never-terminating states have value 0 (checked above)
+    V = np.zeros(S)
+    info = {"method": method, "krylov_iterations": 0}
+    if keep.size:
+        if method == "direct":
+            P = _csr(pol)
+            if loop.any():
+                P = P[keep][:, keep]
+            M = (sp.identity(keep.size, format="csc") - gamma * P).tocsc()
+            try:
+                V[keep] = spla.spsolve(M, pol.reward[keep])
+            except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
+                raise ImproperPolicyError(f"the policy's linear system is singular ({exc})") from None
+            if not np.all(np.isfinite(V)):
+                raise ImproperPolicyError("the policy's linear system is singular: its solution is not finite")
+        else:
+            x0 = _start_values(mdp, V0)
+            x0[loop] = 0.0
+            V, iters = _krylov(pol, gamma, tol, x0, loop)
+            info["krylov_iterations"] = iters
+    buf = np.empty(S)
+    residual = kernels.expectation_sweep(pol, V, gamma, buf)
+    info["residual"] = residual
+    if method == "krylov" and residual > tol:
+        raise ConvergenceError(f"GMRES reached residual {residual:.3g}, above the asked {tol:.3g}")
+    return V, info
+
+
+def _krylov(pol: kernels.CSRArrays, gamma: float, tol: float, x0: np.ndarray, loop: np.ndarray,
+            max_rounds: int = 8) -> tuple[np.ndarray, int]:
+    """GMRES on ``(I - gamma P_pi) v = r_pi``, restarted until the sup-norm residual is below tol.
+
+    GMRES controls the 2-norm of the residual; the sup norm is what the certificates need, so
+    each round asks for a 2-norm target, checks the sup norm exactly, and tightens if needed.
+    """
+    S = pol.n_states
+    b = pol.reward.copy()
+    b[loop] = 0.0
+    op = spla.LinearOperator((S, S), matvec=lambda x: kernels.apply_I_minus_gamma_P(pol, x, gamma), dtype=np.float64)
+    x = x0.copy()
+    target2 = tol * max(1.0, np.sqrt(S)) / 4.0
+    total = 0
+    for _ in range(max_rounds):
+        count = [0]
+
+        def cb(_):
+            count[0] += 1
+
+        x, _info = spla.gmres(op, b, x0=x, rtol=0.0, atol=target2, restart=40, maxiter=50,
+                              callback=cb, callback_type="pr_norm")
+        total += count[0]
+        res = np.max(np.abs(b - kernels.apply_I_minus_gamma_P(pol, x, gamma)))
+        if res <= tol:
+            break
+        target2 = min(target2 / 10.0, res / 10.0)
+    return x, total
+
+
+def _start_values(mdp: TabularMDP, V0: np.ndarray | None) -> np.ndarray:
+    if V0 is None:
+        return np.zeros(mdp.n_states)
+    V = np.array(V0, dtype=np.float64).ravel()
+    if V.shape != (mdp.n_states,):
+        raise ConfigError(f"start values have {V.size} entries, expected {mdp.n_states}")
+    V[mdp.terminal] = 0.0
+    return V
+
+
+def _positive(x: float, name: str) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a positive number, got {x!r}") from None
+    if not (v > 0.0 and np.isfinite(v)):
+        raise ConfigError(f"{name} must be a positive number, got {x!r}")
+    return v

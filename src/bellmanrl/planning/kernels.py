@@ -1,0 +1,351 @@
+"""Compiled CSR kernels for the Bellman backups of large models.
+
+Every solver of :mod:`bellmanrl.planning` runs its sweeps through these functions, so a
+1,000-state grid and a 1,000,000-state random model take the same code path. They work on
+the flat arrays of the model's effective transition matrix (CSR, row ``s * A + a``, terminal
+rows and columns removed, see :func:`effective_arrays`) and never allocate per state.
+
+Kernels over states are ``numba.njit(parallel=True, cache=True)`` with ``prange``; the
+maximum reductions are done per chunk of states (one partial maximum per chunk, combined in
+NumPy), which is deterministic whatever the thread count. Gauss-Seidel sweeps are serial by
+nature (each state reads the values already updated in this sweep).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from bellmanrl.mdp.model import TabularMDP
+
+#: States per chunk of a parallel sweep (one partial maximum per chunk).
+CHUNK = 4096
+
+
+@dataclass(frozen=True)
+class CSRArrays:
+    """The flat arrays of a CSR matrix plus the expected rewards of its rows.
+
+    ``indptr`` and ``indices`` are int64; rows are ``s * A + a`` for a model (``A`` actions)
+    or ``s`` for the matrix of a policy (``A = 1``).
+    """
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+    reward: np.ndarray
+    n_states: int
+    n_actions: int
+
+
+def effective_arrays(mdp: TabularMDP) -> CSRArrays:
+    """The arrays of the transitions the Bellman operators use (cached on the model).
+
+    Terminal rows and columns are removed (a terminal state has value 0), as in
+    :meth:`TabularMDP.expected_next_value`; ``reward`` is ``r(s, a)`` flattened.
+    """
+    cached = mdp.__dict__.get("_planning_arrays")
+    if cached is not None and cached[0] is mdp.r_sa:
+        return cached[1]
+    P = mdp._P_eff  # the model's terminal-free CSR; see bellmanrl.mdp.model
+    arrays = CSRArrays(
+        np.ascontiguousarray(P.indptr, dtype=np.int64),
+        np.ascontiguousarray(P.indices, dtype=np.int64),
+        np.ascontiguousarray(P.data, dtype=np.float64),
+        np.ascontiguousarray(mdp.r_sa.ravel(), dtype=np.float64),
+        mdp.n_states,
+        mdp.n_actions,
+    )
+    mdp.__dict__["_planning_arrays"] = (mdp.r_sa, arrays)
+    return arrays
+
+
+def _n_chunks(n: int) -> int:
+    return max(1, (n + CHUNK - 1) // CHUNK)
+
+
+# ---------------------------------------------------------------------- optimality backups
+#: Below this many (s, a) rows a sweep runs on one thread (thread start-up would dominate).
+PARALLEL_MIN_ROWS = 20_000
+
+
+@numba.njit(cache=True, inline="always")
+def _state_max(indptr, indices, data, reward, V, gamma, A, s):
+    best = -np.inf
+    for a in range(A):
+        row = s * A + a
+        acc = 0.0
+        for k in range(indptr[row], indptr[row + 1]):
+            acc += data[k] * V[indices[k]]
+        q = reward[row] + gamma * acc
+        if q > best:
+            best = q
+    return best
+
+
+@numba.njit(parallel=True, cache=True)
+def _optimality_sweep(indptr, indices, data, reward, V, gamma, A, V_out, chunk_max, chunk):
+    S = V.shape[0]
+    n_chunks = chunk_max.shape[0]
+    for c in numba.prange(n_chunks):
+        lo = c * chunk
+        hi = min(S, lo + chunk)
+        m = 0.0
+        for s in range(lo, hi):
+            best = _state_max(indptr, indices, data, reward, V, gamma, A, s)
+            V_out[s] = best
+            d = abs(best - V[s])
+            if d > m:
+                m = d
+        chunk_max[c] = m
+
+
+@numba.njit(cache=True)
+def _optimality_sweep_serial(indptr, indices, data, reward, V, gamma, A, V_out):
+    m = 0.0
+    for s in range(V.shape[0]):
+        best = _state_max(indptr, indices, data, reward, V, gamma, A, s)
+        V_out[s] = best
+        d = abs(best - V[s])
+        if d > m:
+            m = d
+    return m
+
+
+def optimality_sweep(arr: CSRArrays, V: np.ndarray, gamma: float, V_out: np.ndarray) -> float:
+    """One synchronous backup ``V_out = T V`` (max over actions); returns ``||T V - V||_inf``."""
+    if arr.n_states * arr.n_actions < PARALLEL_MIN_ROWS:
+        return float(_optimality_sweep_serial(arr.indptr, arr.indices, arr.data, arr.reward, V, float(gamma),
+                                              arr.n_actions, V_out))
+    chunk_max = np.zeros(_n_chunks(arr.n_states))
+    _optimality_sweep(arr.indptr, arr.indices, arr.data, arr.reward, V, float(gamma), arr.n_actions, V_out, chunk_max, CHUNK)
+    return float(chunk_max.max())
+
+
+@numba.njit(parallel=True, cache=True)
+def _q_values(indptr, indices, data, reward, V, gamma, Q_out):
+    n_rows = Q_out.shape[0]
+    for row in numba.prange(n_rows):
+        acc = 0.0
+        for k in range(indptr[row], indptr[row + 1]):
+            acc += data[k] * V[indices[k]]
+        Q_out[row] = reward[row] + gamma * acc
+
+
+@numba.njit(cache=True)
+def _q_values_serial(indptr, indices, data, reward, V, gamma, Q_out):
+    for row in range(Q_out.shape[0]):
+        acc = 0.0
+        for k in range(indptr[row], indptr[row + 1]):
+            acc += data[k] * V[indices[k]]
+        Q_out[row] = reward[row] + gamma * acc
+
+
+def q_values(arr: CSRArrays, V: np.ndarray, gamma: float) -> np.ndarray:
+    """``Q(s, a) = r(s, a) + gamma sum_s' P(s'|s,a) V(s')`` as an ``(S, A)`` array."""
+    Q = np.empty(arr.n_states * arr.n_actions)
+    kernel = _q_values_serial if Q.size < PARALLEL_MIN_ROWS else _q_values
+    kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma), Q)
+    return Q.reshape(arr.n_states, arr.n_actions)
+
+
+@numba.njit(cache=True)
+def _gauss_seidel_optimality(indptr, indices, data, reward, V, gamma, A):
+    S = V.shape[0]
+    m = 0.0
+    for s in range(S):
+        best = -np.inf
+        for a in range(A):
+            row = s * A + a
+            acc = 0.0
+            for k in range(indptr[row], indptr[row + 1]):
+                acc += data[k] * V[indices[k]]
+            q = reward[row] + gamma * acc
+            if q > best:
+                best = q
+        d = abs(best - V[s])
+        if d > m:
+            m = d
+        V[s] = best
+    return m
+
+
+def gauss_seidel_optimality(arr: CSRArrays, V: np.ndarray, gamma: float) -> float:
+    """One in-place (Gauss-Seidel) optimality sweep over states in index order.
+
+    Returns the largest change of a value in the sweep.
+    """
+    return float(_gauss_seidel_optimality(arr.indptr, arr.indices, arr.data, arr.reward, V, float(gamma), arr.n_actions))
+
+
+# ---------------------------------------------------------------------- policy (A = 1) kernels
+@numba.njit(parallel=True, cache=True)
+def _policy_rows(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward):
+    S = pi.shape[0]
+    for s in numba.prange(S):
+        row = s * A + pi[s]
+        lo = indptr[row]
+        dst = out_indptr[s]
+        for k in range(lo, indptr[row + 1]):
+            out_indices[dst + k - lo] = indices[k]
+            out_data[dst + k - lo] = data[k]
+        out_reward[s] = reward[row]
+
+
+@numba.njit(cache=True)
+def _policy_rows_serial(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward):
+    for s in range(pi.shape[0]):
+        row = s * A + pi[s]
+        lo = indptr[row]
+        dst = out_indptr[s]
+        for k in range(lo, indptr[row + 1]):
+            out_indices[dst + k - lo] = indices[k]
+            out_data[dst + k - lo] = data[k]
+        out_reward[s] = reward[row]
+
+
+def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray) -> CSRArrays:
+    """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``."""
+    pi = np.ascontiguousarray(policy, dtype=np.int64)
+    rows = np.arange(arr.n_states, dtype=np.int64) * arr.n_actions + pi
+    counts = arr.indptr[rows + 1] - arr.indptr[rows]
+    out_indptr = np.zeros(arr.n_states + 1, dtype=np.int64)
+    np.cumsum(counts, out=out_indptr[1:])
+    nnz = int(out_indptr[-1])
+    out_indices = np.empty(nnz, dtype=np.int64)
+    out_data = np.empty(nnz)
+    out_reward = np.empty(arr.n_states)
+    kernel = _policy_rows_serial if arr.n_states < PARALLEL_MIN_ROWS else _policy_rows
+    kernel(arr.indptr, arr.indices, arr.data, arr.reward, pi, arr.n_actions, out_indptr, out_indices, out_data, out_reward)
+    return CSRArrays(out_indptr, out_indices, out_data, out_reward, arr.n_states, 1)
+
+
+def policy_arrays_from_csr(P_pi: sp.csr_matrix, r_pi: np.ndarray) -> CSRArrays:
+    """Wrap a SciPy ``P_pi`` (e.g. of a stochastic policy) and ``r_pi`` for the kernels."""
+    P_pi = P_pi.tocsr()
+    P_pi.sort_indices()
+    return CSRArrays(
+        np.ascontiguousarray(P_pi.indptr, dtype=np.int64),
+        np.ascontiguousarray(P_pi.indices, dtype=np.int64),
+        np.ascontiguousarray(P_pi.data, dtype=np.float64),
+        np.ascontiguousarray(r_pi, dtype=np.float64),
+        P_pi.shape[0],
+        1,
+    )
+
+
+@numba.njit(parallel=True, cache=True)
+def _expectation_sweep(indptr, indices, data, reward, V, gamma, V_out, chunk_max, chunk):
+    S = V.shape[0]
+    n_chunks = chunk_max.shape[0]
+    for c in numba.prange(n_chunks):
+        lo = c * chunk
+        hi = min(S, lo + chunk)
+        m = 0.0
+        for s in range(lo, hi):
+            acc = 0.0
+            for k in range(indptr[s], indptr[s + 1]):
+                acc += data[k] * V[indices[k]]
+            v = reward[s] + gamma * acc
+            V_out[s] = v
+            d = abs(v - V[s])
+            if d > m:
+                m = d
+        chunk_max[c] = m
+
+
+@numba.njit(cache=True)
+def _expectation_sweep_serial(indptr, indices, data, reward, V, gamma, V_out):
+    m = 0.0
+    for s in range(V.shape[0]):
+        acc = 0.0
+        for k in range(indptr[s], indptr[s + 1]):
+            acc += data[k] * V[indices[k]]
+        v = reward[s] + gamma * acc
+        V_out[s] = v
+        d = abs(v - V[s])
+        if d > m:
+            m = d
+    return m
+
+
+def expectation_sweep(pol: CSRArrays, V: np.ndarray, gamma: float, V_out: np.ndarray) -> float:
+    """One synchronous backup ``V_out = r_pi + gamma P_pi V``; returns ``||V_out - V||_inf``."""
+    if pol.n_states < PARALLEL_MIN_ROWS:
+        return float(_expectation_sweep_serial(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out))
+    chunk_max = np.zeros(_n_chunks(pol.n_states))
+    _expectation_sweep(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out, chunk_max, CHUNK)
+    return float(chunk_max.max())
+
+
+@numba.njit(cache=True)
+def _gauss_seidel_expectation(indptr, indices, data, reward, V, gamma):
+    S = V.shape[0]
+    m = 0.0
+    for s in range(S):
+        acc = 0.0
+        for k in range(indptr[s], indptr[s + 1]):
+            acc += data[k] * V[indices[k]]
+        v = reward[s] + gamma * acc
+        d = abs(v - V[s])
+        if d > m:
+            m = d
+        V[s] = v
+    return m
+
+
+def gauss_seidel_expectation(pol: CSRArrays, V: np.ndarray, gamma: float) -> float:
+    """One in-place expectation sweep over states in index order; returns the largest change."""
+    return float(_gauss_seidel_expectation(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma)))
+
+
+@numba.njit(parallel=True, cache=True)
+def _residual_operator(indptr, indices, data, V, gamma, out):
+    # out = V - gamma * P V   (the matrix I - gamma P_pi applied to V)
+    S = V.shape[0]
+    for s in numba.prange(S):
+        acc = 0.0
+        for k in range(indptr[s], indptr[s + 1]):
+            acc += data[k] * V[indices[k]]
+        out[s] = V[s] - gamma * acc
+
+
+@numba.njit(cache=True)
+def _residual_operator_serial(indptr, indices, data, V, gamma, out):
+    for s in range(V.shape[0]):
+        acc = 0.0
+        for k in range(indptr[s], indptr[s + 1]):
+            acc += data[k] * V[indices[k]]
+        out[s] = V[s] - gamma * acc
+
+
+def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float) -> np.ndarray:
+    """``(I - gamma P_pi) V``, the operator of the policy's linear system."""
+    out = np.empty(pol.n_states)
+    kernel = _residual_operator_serial if pol.n_states < PARALLEL_MIN_ROWS else _residual_operator
+    kernel(pol.indptr, pol.indices, pol.data, np.ascontiguousarray(V, dtype=np.float64), float(gamma), out)
+    return out
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) every kernel on a two-state model."""
+    arr = CSRArrays(
+        np.array([0, 1, 2, 3, 4], dtype=np.int64),
+        np.array([0, 1, 1, 0], dtype=np.int64),
+        np.ones(4),
+        np.zeros(4),
+        2,
+        2,
+    )
+    V = np.zeros(2)
+    out = np.empty(2)
+    optimality_sweep(arr, V, 0.5, out)
+    q_values(arr, V, 0.5)
+    gauss_seidel_optimality(arr, V.copy(), 0.5)
+    pol = deterministic_policy_arrays(arr, np.array([0, 1]))
+    expectation_sweep(pol, V, 0.5, out)
+    gauss_seidel_expectation(pol, V.copy(), 0.5)
+    apply_I_minus_gamma_P(pol, V, 0.5)

@@ -1,0 +1,117 @@
+"""Restarted GMRES for the policy's linear system ``(I - gamma P_pi) v = r_pi``, checked in the sup norm.
+
+Why our own: the certificates of the planning solvers are sup-norm Bellman residuals, while
+GMRES minimizes the 2-norm; this version stops a cycle on a 2-norm estimate, then checks the
+true sup-norm residual and continues until it is below the asked tolerance. Orthogonalization
+is classical Gram-Schmidt done twice (CGS2, as stable as modified Gram-Schmidt) with the basis
+held as rows of one array, so every step is two BLAS matrix-vector products and one sparse
+product (Saad & Schultz 1986; Giraud et al. 2005 for CGS2).
+
+The operator ``I - gamma P_pi`` of a random model has one eigenvalue near ``1 - gamma`` (the
+constant direction) and the rest in a disk around 1, so GMRES needs a few dozen products
+where plain evaluation sweeps need thousands.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+
+def gmres(
+    matvec: Callable[[np.ndarray], np.ndarray],
+    b: np.ndarray,
+    x0: np.ndarray,
+    atol_inf: float,
+    restart: int = 30,
+    max_matvecs: int = 3000,
+) -> tuple[np.ndarray, float, int]:
+    """Solve ``A x = b`` until ``||b - A x||_inf <= atol_inf``.
+
+    Parameters
+    ----------
+    matvec : callable
+        ``x -> A x``.
+    b, x0 : numpy.ndarray
+        Right-hand side and start vector (warm start).
+    atol_inf : float
+        Sup-norm residual to reach.
+    restart : int
+        Krylov basis size per cycle.
+    max_matvecs : int
+        Budget of operator applications.
+
+    Returns
+    -------
+    x, residual_inf, matvecs
+        The solution, its checked sup-norm residual and the number of products used. The caller
+        compares the residual with ``atol_inf`` (it is above it only when the budget ran out).
+    """
+    n = b.shape[0]
+    x = np.array(x0, dtype=np.float64, copy=True)
+    m = max(1, min(int(restart), n))
+    basis = np.empty((m + 1, n))
+    H = np.zeros((m + 1, m))
+    cs, sn = np.zeros(m), np.zeros(m)
+    used = 0
+    # 2-norm target of a cycle: loose at first (sup norm is usually ~sqrt(n) times smaller),
+    # tightened whenever the checked sup norm says it was not enough.
+    slack = max(1.0, 0.25 * np.sqrt(n))
+    r = b - matvec(x)
+    used += 1
+    res_inf = float(np.max(np.abs(r))) if n else 0.0
+    while res_inf > atol_inf and used < max_matvecs:
+        beta = float(np.linalg.norm(r))
+        target = max(atol_inf * slack, 1e-300)
+        basis[0] = r / beta
+        g = np.zeros(m + 1)
+        g[0] = beta
+        H[:] = 0.0
+        j_done = 0
+        for j in range(m):
+            w = matvec(basis[j])
+            used += 1
+            h = basis[: j + 1] @ w
+            w -= h @ basis[: j + 1]
+            h2 = basis[: j + 1] @ w
+            w -= h2 @ basis[: j + 1]
+            h += h2
+            hn = float(np.linalg.norm(w))
+            col = np.empty(j + 2)
+            col[: j + 1] = h
+            col[j + 1] = hn
+            for i in range(j):  # previous Givens rotations
+                a, c = col[i], col[i + 1]
+                col[i] = cs[i] * a + sn[i] * c
+                col[i + 1] = -sn[i] * a + cs[i] * c
+            denom = np.hypot(col[j], col[j + 1])
+            cs[j], sn[j] = (1.0, 0.0) if denom == 0.0 else (col[j] / denom, col[j + 1] / denom)
+            col[j] = denom
+            col[j + 1] = 0.0
+            g[j + 1] = -sn[j] * g[j]
+            g[j] = cs[j] * g[j]
+            H[: j + 2, j] = col
+            j_done = j + 1
+            if abs(g[j + 1]) <= target or hn == 0.0 or used >= max_matvecs:
+                break
+            basis[j + 1] = w / hn
+        k = j_done
+        y = _upper_solve(H[:k, :k], g[:k])
+        x += y @ basis[:k]
+        r = b - matvec(x)
+        used += 1
+        new_inf = float(np.max(np.abs(r)))
+        if new_inf > atol_inf:
+            slack = max(1.0, slack * min(0.5, atol_inf / max(new_inf, 1e-300)) * 4.0) if abs(g[k]) <= target else slack
+        res_inf = new_inf
+    return x, res_inf, used
+
+
+def _upper_solve(R: np.ndarray, g: np.ndarray) -> np.ndarray:
+    k = R.shape[0]
+    y = np.zeros(k)
+    for i in range(k - 1, -1, -1):
+        d = R[i, i]
+        y[i] = 0.0 if d == 0.0 else (g[i] - R[i, i + 1:] @ y[i + 1:]) / d
+    return y

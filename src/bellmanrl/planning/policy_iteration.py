@@ -1,0 +1,206 @@
+"""Policy iteration: evaluate the policy exactly, improve it greedily, until it is stable.
+
+Howard's algorithm (Sutton & Barto, section 4.3). Evaluation solves ``(I - gamma P_pi) v = r_pi``
+by sparse LU on small models and by GMRES warm-started from the previous values on large ones
+(``evaluation="auto"``); each solve is checked in the sup norm. Improvement keeps an action
+unless another is better by more than a tolerance tied to the evaluation accuracy, so the loop
+ends on a stable policy (it cannot cycle on ties or on solver noise).
+
+Certificate: when the policy is stable, ``||T V - V||_inf`` of its values is at most the linear
+solve's residual plus the tie tolerance; ``converged`` is set only when it is below value
+iteration's threshold ``epsilon (1 - gamma) / (2 gamma)``, so the same epsilon-optimality
+guarantee holds (the solve is tightened if needed). This is the library's large-model solver:
+on a random 1,000,000-state model it needs a handful of improvements.
+
+Under ``gamma = 1`` policy iteration needs a proper start policy (one that terminates from
+every state that can terminate): the default start is a shortest-path-to-terminal policy.
+Evaluating an improper policy with reward on its loop raises
+:class:`~bellmanrl.errors.ImproperPolicyError` inside; the solver stops and reports it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from bellmanrl.errors import ConfigError, ConvergenceError, ImproperPolicyError, PolicyError
+from bellmanrl.mdp.model import TabularMDP
+from bellmanrl.mdp.policy import greedy
+from bellmanrl.planning import kernels
+from bellmanrl.planning.evaluation import policy_arrays, solve_policy_system
+from bellmanrl.planning.improvement import improve_policy
+from bellmanrl.planning.result import SolverResult, value_error_bound, vi_threshold
+
+EVALUATIONS = ("auto", "direct", "krylov")
+
+
+@dataclass(frozen=True)
+class PolicyIterationConfig:
+    """Settings of :func:`policy_iteration`, validated on construction."""
+
+    epsilon: float = 1e-6
+    """Accuracy asked for: the final values satisfy value iteration's epsilon-optimality test."""
+    max_iter: int = 1000
+    """Budget of improvement steps."""
+    evaluation: str = "auto"
+    """"direct" (sparse LU), "krylov" (GMRES) or "auto" (LU up to 2,000 states)."""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.epsilon, (int, float)) and self.epsilon > 0 and math.isfinite(self.epsilon)):
+            raise ConfigError(f"epsilon must be a positive number, got {self.epsilon!r}")
+        if int(self.max_iter) < 1:
+            raise ConfigError(f"max_iter must be at least 1, got {self.max_iter}")
+        if self.evaluation not in EVALUATIONS:
+            raise ConfigError(f"evaluation must be one of {', '.join(EVALUATIONS)}; got {self.evaluation!r}")
+
+
+def proper_start_policy(mdp: TabularMDP) -> np.ndarray:
+    """A policy that reaches a terminal state from every state that can reach one.
+
+    Breadth-first from the terminal states backwards: a state first reached at distance ``d``
+    takes the lowest-index action with a successor at distance ``d - 1``, so every step has a
+    positive probability of getting closer. States that cannot terminate take the action with
+    the largest immediate reward.
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    policy = greedy(mdp.r_sa)
+    reached = mdp.terminal.copy()
+    if not reached.any():
+        return policy
+    hits = sp.csr_matrix((np.ones(mdp.P_csr.nnz), mdp.P_csr.indices, mdp.P_csr.indptr), shape=mdp.P_csr.shape)
+    while True:
+        rows = (hits @ reached.astype(np.float64)).reshape(S, A) > 0
+        new = (~reached) & rows.any(axis=1)
+        if not new.any():
+            break
+        policy[new] = np.argmax(rows[new], axis=1)
+        reached |= new
+    return policy
+
+
+def policy_iteration(
+    mdp: TabularMDP,
+    policy0: np.ndarray | None = None,
+    epsilon: float = 1e-6,
+    max_iter: int = 1000,
+    evaluation: str = "auto",
+    return_history: bool = False,
+) -> SolverResult:
+    """Solve an MDP by policy iteration.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    policy0 : array_like of int, optional
+        Start policy; default greedy in ``r(s, a)`` (gamma < 1) or :func:`proper_start_policy`
+        (gamma = 1).
+    epsilon : float
+        Accuracy of the final values, in value iteration's sense.
+    max_iter : int
+        Budget of improvement steps.
+    evaluation : {"auto", "direct", "krylov"}
+        How each policy is evaluated.
+    return_history : bool
+        Keep the values of every evaluated policy in ``result.history``.
+
+    Returns
+    -------
+    SolverResult
+        ``V`` the values of the final policy, ``residuals[k]`` the Bellman optimality residual
+        of the k-th policy's values, ``extra["krylov_iterations"]`` and ``extra["changes"]``
+        (states that changed action per step).
+    """
+    t0 = time.perf_counter()
+    cfg = PolicyIterationConfig(epsilon=epsilon, max_iter=int(max_iter), evaluation=evaluation)
+    gamma = mdp.gamma
+    S = mdp.n_states
+    thr = vi_threshold(cfg.epsilon, gamma)
+    if gamma < 1.0:
+        lin_tol = thr / 4.0
+    else:
+        lin_tol = min(1e-10, cfg.epsilon / 4.0)
+    arr = kernels.effective_arrays(mdp)
+
+    if policy0 is None:
+        policy = proper_start_policy(mdp) if gamma >= 1.0 else greedy(mdp.r_sa)
+    else:
+        policy = np.asarray(policy0)
+        if policy.shape != (S,) or not np.issubdtype(policy.dtype, np.integer):
+            raise PolicyError(f"policy iteration needs a deterministic start policy of {S} actions, got shape {policy.shape}")
+        policy_arrays(mdp, policy)  # validates range
+        policy = policy.astype(np.int64)
+
+    V = np.zeros(S)
+    residuals: list[float] = []
+    changes: list[int] = []
+    history: list[np.ndarray] | None = [] if return_history else None
+    krylov_iters = 0
+    converged, reason = False, ""
+    Q = None
+    k = 0
+    while True:
+        k += 1
+        try:
+            V, info = solve_policy_system(mdp, kernels.deterministic_policy_arrays(arr, policy), method=cfg.evaluation,
+                                          tol=lin_tol, V0=V)
+        except ImproperPolicyError as exc:
+            if k == 1:
+                raise ImproperPolicyError(f"the start policy cannot be evaluated: {exc}") from None
+            reason = f"policy {k} cannot be evaluated: {exc}"
+            k -= 1
+            break
+        except ConvergenceError as exc:
+            reason = f"evaluation of policy {k} failed: {exc}"
+            k -= 1
+            break
+        krylov_iters += info["krylov_iterations"]
+        if history is not None:
+            history.append(V.copy())
+        Q = kernels.q_values(arr, V, gamma)
+        res = float(np.max(np.abs(Q.max(axis=1) - V))) if S else 0.0
+        residuals.append(res)
+        atol = min(thr / 4.0, 1e-9 * max(1.0, float(np.max(np.abs(V))) if S else 1.0)) if gamma < 1.0 else \
+            1e-12 * max(1.0, float(np.max(np.abs(V))) if S else 1.0)
+        step = improve_policy(mdp, V, policy, Q=Q, atol=atol)
+        changes.append(step.n_changed)
+        if not step.changed:
+            if gamma >= 1.0 or res <= thr:
+                converged = True
+                reason = f"policy stable after {k} evaluations; ||T V - V|| = {res:.3g}" + (
+                    f" < {thr:.3g}" if gamma < 1.0 else "")
+                break
+            if lin_tol > thr * 1e-4:  # stable but not yet certified: solve more accurately
+                lin_tol /= 10.0
+                continue
+            reason = f"policy stable but ||T V - V|| = {res:.3g} stays above {thr:.3g}"
+            break
+        if k >= cfg.max_iter:
+            reason = f"budget max_iter={cfg.max_iter} spent; {step.n_changed} states still change action"
+            break
+        policy = step.policy
+
+    if Q is None:  # pragma: no cover - only when the first evaluation failed, which raises above
+        Q = kernels.q_values(arr, V, gamma)
+    certificate = float(np.max(np.abs(Q.max(axis=1) - V))) if S else 0.0
+    return SolverResult(
+        V=V,
+        Q=Q,
+        policy=policy,
+        iterations=k,
+        residuals=np.asarray(residuals),
+        converged=converged,
+        stop_reason=reason,
+        wall_time=time.perf_counter() - t0,
+        history=history,
+        algo="policy iteration",
+        gamma=gamma,
+        epsilon=cfg.epsilon,
+        threshold=thr,
+        residual=certificate,
+        error_bound=value_error_bound(certificate, gamma),
+        extra={"evaluation": cfg.evaluation, "krylov_iterations": krylov_iters, "changes": changes},
+    )

@@ -1,0 +1,142 @@
+"""What every planning solver returns, and the stopping bounds they share.
+
+A :class:`SolverResult` carries the values, the greedy Q and policy, the residual of every
+iteration and an honest verdict: ``converged`` is true only when the promised accuracy was
+certified, and ``stop_reason`` says in words why the solver stopped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+def vi_threshold(epsilon: float, gamma: float) -> float:
+    """Residual below which value iteration stops: ``epsilon (1 - gamma) / (2 gamma)``.
+
+    If ``||V_{k+1} - V_k||_inf`` is below it, ``V_{k+1}`` is within ``epsilon / 2`` of ``V*``
+    and its greedy policy is ``epsilon``-optimal (Puterman 1994, Theorem 6.3.1). For
+    ``gamma = 1`` there is no contraction to lean on and the threshold is ``epsilon`` itself
+    (see :func:`bellmanrl.planning.value_iteration`); for ``gamma = 0`` one backup is exact.
+    """
+    if gamma >= 1.0:
+        return float(epsilon)
+    if gamma <= 0.0:
+        return float("inf")
+    return float(epsilon) * (1.0 - gamma) / (2.0 * gamma)
+
+
+def value_error_bound(residual: float, gamma: float) -> float:
+    """Bound on ``||V - V*||_inf`` from the Bellman residual ``||T V - V||_inf`` of V.
+
+    ``||V - V*|| <= ||T V - V|| / (1 - gamma)`` because T is a gamma-contraction; infinite
+    (no bound) for ``gamma = 1``.
+    """
+    if gamma >= 1.0:
+        return float("inf")
+    return float(residual) / (1.0 - gamma)
+
+
+def greedy_loss_bound(residual: float, gamma: float) -> float:
+    """Bound on ``||V* - V_pi||_inf`` for the policy pi greedy with respect to V.
+
+    ``2 gamma ||T V - V|| / (1 - gamma)`` (Williams & Baird 1993); infinite for ``gamma = 1``.
+    """
+    if gamma >= 1.0:
+        return float("inf")
+    return 2.0 * gamma * float(residual) / (1.0 - gamma)
+
+
+@dataclass
+class SolverResult:
+    """The outcome of a planning solver.
+
+    Attributes
+    ----------
+    V : numpy.ndarray
+        ``(S,)`` state values in the model's state order.
+    Q : numpy.ndarray
+        ``(S, A)`` one-step lookahead values ``Q(s, a) = r(s, a) + gamma E[V(s')]`` of ``V``.
+    policy : numpy.ndarray
+        ``(S,)`` actions: the greedy policy of ``Q`` (lowest index on ties) for the optimality
+        solvers and policy iteration's final policy; for evaluation, the evaluated policy when
+        it is deterministic, else greedy in ``Q`` (see ``evaluated_policy``).
+    iterations : int
+        Outer iterations done (sweeps for value iteration and evaluation, policy changes
+        plus one for policy iteration).
+    residuals : numpy.ndarray
+        Per iteration: ``||V_{k+1} - V_k||_inf`` (value iteration, evaluation, modified policy
+        iteration) or the Bellman optimality residual of ``V_pi`` (policy iteration).
+    converged : bool
+        True only when the requested accuracy was reached and checked.
+    stop_reason : str
+        Why the solver stopped, in words.
+    wall_time : float
+        Seconds spent in the solver.
+    history : list of numpy.ndarray or None
+        ``V_0, V_1, ..., V_k`` when asked for (``return_history=True``).
+    algo : str
+        Which solver produced it.
+    gamma : float
+        The discount used.
+    epsilon : float or None
+        The accuracy asked for (``theta`` for evaluation).
+    threshold : float or None
+        The residual the stopping rule compared against.
+    residual : float
+        The final certificate: ``||T V - V||_inf`` for the optimality solvers (T the Bellman
+        optimality operator), ``||T_pi V - V||_inf`` for evaluation, computed on the returned V.
+    error_bound : float
+        Bound on ``||V - V*||_inf`` (``||V - V_pi||`` for evaluation) implied by ``residual``;
+        ``inf`` when gamma = 1.
+    extra : dict
+        Solver-specific figures (linear-solver iterations, evaluation sweeps, ...).
+    """
+
+    V: np.ndarray
+    Q: np.ndarray
+    policy: np.ndarray
+    iterations: int
+    residuals: np.ndarray
+    converged: bool
+    stop_reason: str
+    wall_time: float
+    history: list[np.ndarray] | None = None
+    algo: str = ""
+    gamma: float = 1.0
+    epsilon: float | None = None
+    threshold: float | None = None
+    residual: float = float("nan")
+    error_bound: float = float("inf")
+    evaluated_policy: np.ndarray | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> str:
+        """One line: algorithm, iterations, final residual, verdict."""
+        verdict = "converged" if self.converged else "NOT converged"
+        return (
+            f"{self.algo}: {verdict} after {self.iterations} iterations "
+            f"(residual {self.residual:.3g}, {self.wall_time:.3f} s): {self.stop_reason}"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for ``--json`` (NumPy arrays left for the JSON printer to convert)."""
+        return {
+            "algo": self.algo,
+            "V": self.V,
+            "Q": self.Q,
+            "policy": self.policy,
+            "iterations": int(self.iterations),
+            "converged": bool(self.converged),
+            "stop_reason": self.stop_reason,
+            "residual": float(self.residual),
+            "residuals": self.residuals,
+            "threshold": self.threshold,
+            "epsilon": self.epsilon,
+            "error_bound": self.error_bound,
+            "gamma": self.gamma,
+            "wall_time": self.wall_time,
+            **{k: v for k, v in self.extra.items() if np.isscalar(v) or isinstance(v, (list, str))},
+        }

@@ -1,0 +1,205 @@
+"""Value iteration: repeat the optimality backup ``V <- max_a [r + gamma P V]`` until it stops moving.
+
+Stopping rule (Puterman 1994, Theorem 6.3.1): for ``gamma < 1`` stop at the first ``k`` with
+``||V_{k+1} - V_k||_inf < epsilon (1 - gamma) / (2 gamma)``; then ``V_{k+1}`` is within
+``epsilon / 2`` of ``V*`` and its greedy policy is ``epsilon``-optimal. The returned result
+also carries the certificate ``||T V - V||_inf`` of the returned V, computed by one more
+backup. No span or policy-stability shortcut is used.
+
+``gamma = 1`` (episodic problems): there is no contraction, so the rule is
+``||V_{k+1} - V_k||_inf < epsilon``, after which the greedy policy is evaluated exactly and the
+gap between its value and V is reported (``extra["policy_gap"]``). When values keep growing
+(some policy collects reward forever without terminating) the solver notices it, stops and
+says so (``converged=False``) instead of looping until the budget is spent.
+
+Two sweeps: ``"jacobi"`` (synchronous, two arrays) and ``"gauss-seidel"`` (in place, state
+index order; the in-place operator is also a gamma-contraction with fixed point ``V*``, so the
+same rule holds).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from bellmanrl.errors import ConfigError, ImproperPolicyError
+from bellmanrl.mdp.model import TabularMDP
+from bellmanrl.mdp.policy import greedy
+from bellmanrl.planning import kernels
+from bellmanrl.planning.evaluation import DIRECT_MAX_STATES, never_terminating, policy_arrays, solve_policy_system
+from bellmanrl.planning.result import SolverResult, value_error_bound, vi_threshold
+
+VI_METHODS = ("jacobi", "gauss-seidel")
+#: Sweep budget under gamma = 1 when none is given.
+EPISODIC_MAX_SWEEPS = 100_000
+#: Under gamma = 1, how often (in sweeps) to look for values that grow without bound.
+DIVERGENCE_CHECK_EVERY = 500
+
+
+@dataclass(frozen=True)
+class ValueIterationConfig:
+    """Settings of :func:`value_iteration`, validated on construction."""
+
+    epsilon: float = 1e-6
+    """Accuracy asked for: the greedy policy of the result is epsilon-optimal (gamma < 1)."""
+    max_iter: int | None = None
+    """Sweep budget; default: the a-priori bound gamma^k r_1 < threshold (gamma < 1), else 100,000."""
+    method: str = "jacobi"
+    """"jacobi" (two arrays) or "gauss-seidel" (in place)."""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.epsilon, (int, float)) and self.epsilon > 0 and math.isfinite(self.epsilon)):
+            raise ConfigError(f"epsilon must be a positive number, got {self.epsilon!r}")
+        if self.max_iter is not None and int(self.max_iter) < 1:
+            raise ConfigError(f"max_iter must be at least 1, got {self.max_iter}")
+        if self.method not in VI_METHODS:
+            raise ConfigError(f"value iteration method must be one of {', '.join(VI_METHODS)}; got {self.method!r}")
+
+
+def sweeps_needed(first_residual: float, threshold: float, gamma: float) -> int:
+    """Sweeps after which the residual, shrinking at least by gamma per sweep, is below threshold."""
+    if first_residual < threshold:
+        return 1
+    if gamma <= 0.0:
+        return 1
+    return int(math.ceil(math.log(threshold / first_residual) / math.log(gamma))) + 2
+
+
+def value_iteration(
+    mdp: TabularMDP,
+    epsilon: float = 1e-6,
+    max_iter: int | None = None,
+    method: str = "jacobi",
+    V0: np.ndarray | None = None,
+    return_history: bool = False,
+) -> SolverResult:
+    """Solve an MDP by value iteration with the epsilon-optimality stopping rule.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    epsilon : float
+        Accuracy: stop when ``||V_{k+1} - V_k|| < epsilon (1 - gamma) / (2 gamma)`` (``epsilon``
+        itself when gamma = 1).
+    max_iter : int, optional
+        Sweep budget (see :class:`ValueIterationConfig`). Spending it gives ``converged=False``.
+    method : {"jacobi", "gauss-seidel"}
+    V0 : array_like, optional
+        Start values (default zeros).
+    return_history : bool
+        Keep ``V_0, ..., V_k`` in ``result.history``.
+
+    Returns
+    -------
+    SolverResult
+        ``V = V_{k+1}``, ``Q`` its lookahead, ``policy`` greedy in ``Q`` (lowest index on ties),
+        ``residuals[k] = ||V_{k+1} - V_k||_inf``, ``residual = ||T V - V||_inf`` of the returned V.
+    """
+    t0 = time.perf_counter()
+    cfg = ValueIterationConfig(epsilon=epsilon, max_iter=max_iter, method=method)
+    gamma = mdp.gamma
+    thr = vi_threshold(cfg.epsilon, gamma)
+    arr = kernels.effective_arrays(mdp)
+    V = np.zeros(mdp.n_states) if V0 is None else _start(mdp, V0)
+    history = [V.copy()] if return_history else None
+    buf = np.empty_like(V)
+    residuals: list[float] = []
+    budget = cfg.max_iter
+    converged, reason = False, ""
+    k = 0
+    while True:
+        if cfg.method == "jacobi":
+            delta = kernels.optimality_sweep(arr, V, gamma, buf)
+            V, buf = buf, V
+        else:
+            delta = kernels.gauss_seidel_optimality(arr, V, gamma)
+        k += 1
+        residuals.append(delta)
+        if history is not None:
+            history.append(V.copy())
+        if budget is None:
+            budget = sweeps_needed(delta, thr, gamma) if gamma < 1.0 else EPISODIC_MAX_SWEEPS
+        if delta < thr:
+            converged = True
+            reason = f"||V_k+1 - V_k|| = {delta:.3g} < {thr:.3g} after {k} sweeps"
+            break
+        if not np.isfinite(delta):
+            reason = f"values became non-finite after {k} sweeps"
+            break
+        if gamma >= 1.0 and k % DIVERGENCE_CHECK_EVERY == 0:
+            diverging = _diverging(mdp, arr, V, residuals)
+            if diverging:
+                reason = diverging
+                break
+        if k >= budget:
+            reason = f"sweep budget max_iter={budget} spent; last change {delta:.3g} >= {thr:.3g}"
+            break
+
+    Q = kernels.q_values(arr, V, gamma)
+    certificate = float(np.max(np.abs(Q.max(axis=1) - V))) if V.size else 0.0
+    policy = greedy(Q, tol=1e-12 * max(1.0, float(np.max(np.abs(V))) if V.size else 1.0))
+    extra: dict = {"method": cfg.method}
+    if gamma >= 1.0 and converged:
+        converged, reason = _check_episodic(mdp, policy, V, converged, reason, extra)
+    return SolverResult(
+        V=V,
+        Q=Q,
+        policy=policy,
+        iterations=k,
+        residuals=np.asarray(residuals),
+        converged=converged,
+        stop_reason=reason,
+        wall_time=time.perf_counter() - t0,
+        history=history,
+        algo=f"value iteration ({cfg.method})",
+        gamma=gamma,
+        epsilon=cfg.epsilon,
+        threshold=thr,
+        residual=certificate,
+        error_bound=value_error_bound(certificate, gamma),
+        extra=extra,
+    )
+
+
+def _start(mdp: TabularMDP, V0: np.ndarray) -> np.ndarray:
+    V = np.array(V0, dtype=np.float64).ravel()
+    if V.shape != (mdp.n_states,):
+        raise ConfigError(f"start values have {V.size} entries, expected {mdp.n_states}")
+    V[mdp.terminal] = 0.0
+    return V
+
+
+def _diverging(mdp: TabularMDP, arr: kernels.CSRArrays, V: np.ndarray, residuals: list[float]) -> str:
+    """Under gamma = 1: a non-empty message when values grow because a policy loops with reward."""
+    w = DIVERGENCE_CHECK_EVERY
+    if len(residuals) < 2 * w or residuals[-1] < 0.5 * residuals[-w]:
+        return ""  # still shrinking
+    Q = kernels.q_values(arr, V, mdp.gamma)
+    pol = policy_arrays(mdp, greedy(Q))
+    loop = never_terminating(pol) & (np.abs(pol.reward) > 0)
+    if not loop.any():
+        return ""
+    s = int(np.flatnonzero(loop)[0])
+    return (
+        f"values keep growing after {len(residuals)} sweeps (change {residuals[-1]:.3g} per sweep): under gamma = 1 "
+        f"the greedy policy never terminates from state {s} ({mdp.state_labels[s]}) and collects reward "
+        f"{pol.reward[s]:g} there, so the optimal values are unbounded; use gamma < 1"
+    )
+
+
+def _check_episodic(mdp: TabularMDP, policy: np.ndarray, V: np.ndarray, converged: bool, reason: str,
+                    extra: dict) -> tuple[bool, str]:
+    """Under gamma = 1, evaluate the greedy policy exactly and report how far it is from V."""
+    if mdp.n_states > 10 * DIRECT_MAX_STATES:
+        extra["policy_gap"] = None
+        return converged, reason + "; greedy policy not evaluated (model too large)"
+    try:
+        V_pi, _ = solve_policy_system(mdp, policy_arrays(mdp, policy), method="direct")
+    except ImproperPolicyError as exc:
+        return False, reason + f"; but its greedy policy is improper: {exc}"
+    gap = float(np.max(np.abs(V_pi - V))) if V.size else 0.0
+    extra["policy_gap"] = gap
+    return converged, reason + f"; greedy policy evaluated exactly, ||V_pi - V|| = {gap:.3g}"

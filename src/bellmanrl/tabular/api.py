@@ -1,0 +1,520 @@
+"""``learn``: one entry point for every tabular algorithm, on either execution path.
+
+>>> from bellmanrl.tabular import learn, TabularConfig
+>>> res = learn("q-learning", "bellmanrl/FrozenLake-v0", TabularConfig(episodes=5000), seeds=4)
+>>> res.policy, res.final_returns, res.path          # doctest: +SKIP
+
+``env`` may be a registered id, a ``gymnasium.Env``, a zero-argument callable returning one,
+or a :class:`~bellmanrl.mdp.TabularMDP`. With ``path="auto"`` a run takes the compiled fast
+path when the environment carries an exact model (``env.unwrapped.mdp``, or a Gymnasium
+toy-text ``P`` table) and nothing needs the environment object itself (action masks, a
+callable policy); otherwise the generic Python loop.
+"""
+
+from __future__ import annotations
+
+import difflib
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from bellmanrl.errors import ConfigError, SpaceError, UnknownAlgorithmError, UnknownEnvironmentError
+from bellmanrl.mdp.model import TabularMDP, policy_matrix
+from bellmanrl.tabular import double_q, expected_sarsa, kernels, mc_control, mc_prediction, q_learning, sarsa, td0
+from bellmanrl.tabular.config import DEFAULT_MAX_STEPS, TabularConfig
+from bellmanrl.tabular.exact import evaluate_policy_exact, greedy_policy, optimal_values, start_value
+from bellmanrl.tabular.generic import check_action_space, observation_key_fn, run_generic
+
+
+@dataclass(frozen=True)
+class AlgorithmSpec:
+    """What ``learn`` needs to know about an algorithm."""
+
+    name: str
+    kind: str  # "control" or "prediction"
+    episode: Callable  # generic-path episode function
+    code: int  # kernel code
+    tables: int = 1
+    summary: str = ""
+
+
+ALGORITHMS: dict[str, AlgorithmSpec] = {
+    spec.name: spec
+    for spec in (
+        AlgorithmSpec("mc-first-visit", "prediction", mc_prediction.first_visit_episode, kernels.CODE_MC_FIRST_VISIT,
+                      summary="first-visit Monte Carlo prediction of v_pi"),
+        AlgorithmSpec("mc-every-visit", "prediction", mc_prediction.every_visit_episode, kernels.CODE_MC_EVERY_VISIT,
+                      summary="every-visit Monte Carlo prediction of v_pi"),
+        AlgorithmSpec("td0", "prediction", td0.episode, kernels.CODE_TD0, summary="TD(0) prediction of v_pi"),
+        AlgorithmSpec("mc-control", "control", mc_control.episode, kernels.CODE_MC_CONTROL,
+                      summary="on-policy first-visit Monte Carlo control, epsilon-soft"),
+        AlgorithmSpec("sarsa", "control", sarsa.episode, kernels.CODE_SARSA, summary="on-policy TD control"),
+        AlgorithmSpec("q-learning", "control", q_learning.episode, kernels.CODE_Q_LEARNING,
+                      summary="off-policy TD control"),
+        AlgorithmSpec("expected-sarsa", "control", expected_sarsa.episode, kernels.CODE_EXPECTED_SARSA,
+                      summary="TD control with the expected next value"),
+        AlgorithmSpec("double-q", "control", double_q.episode, kernels.CODE_DOUBLE_Q, tables=2,
+                      summary="Double Q-learning (two tables, no maximization bias)"),
+    )
+}
+PATHS = ("auto", "fast", "generic")
+
+
+@dataclass
+class LearnResult:
+    """Everything a tabular learning run produced.
+
+    Tables are indexed by ``states`` (the environment's state indices ``0..S-1`` for
+    ``Discrete`` observations; the observed keys in first-seen order otherwise).
+    """
+
+    algo: str
+    config: TabularConfig
+    path: str
+    seeds: list[int]
+    states: list[Any]
+    #: Mean over seeds of the action values, ``(n_states, A)`` (None for prediction).
+    Q: np.ndarray | None
+    #: Per-seed action values, ``(seeds, n_states, A)`` (None for prediction).
+    Q_per_seed: np.ndarray | None
+    #: State values: ``max_a Q`` of the mean table (control) or the mean estimate (prediction).
+    V: np.ndarray
+    V_per_seed: np.ndarray
+    #: Greedy policy of the mean Q (lowest index on ties); None for prediction.
+    policy: np.ndarray | None
+    #: Undiscounted return of every episode, ``(seeds, episodes)``.
+    returns: np.ndarray
+    #: Steps of every episode, ``(seeds, episodes)``.
+    lengths: np.ndarray
+    #: Per seed: mean return over the last 10% of episodes (at least one).
+    final_returns: np.ndarray
+    env_steps: int
+    wall_seconds: float
+    compile_seconds: float
+    gamma: float
+    #: Episodes after which the tracked curves were measured (empty without tracking).
+    track_episodes: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: ``||V_learned - V_target||_inf`` over non-terminal states, ``(seeds, n_track)``; the target
+    #: is V* for control and v_pi for prediction.
+    value_error: np.ndarray | None = None
+    #: Root-mean-square version of ``value_error`` over non-terminal states.
+    value_rmse: np.ndarray | None = None
+    #: Exact start-state value of the greedy policy at each tracked episode, ``(seeds, n_track)``.
+    greedy_value: np.ndarray | None = None
+    #: V* (control) or v_pi (prediction) when a model exists, else None.
+    V_target: np.ndarray | None = None
+    #: Exact start value of the final greedy policy and of the optimum (control with a model).
+    final_greedy_value: float | None = None
+    optimal_start_value: float | None = None
+    mdp: TabularMDP | None = field(default=None, repr=False)
+
+    @property
+    def steps_per_second(self) -> float:
+        """Environment steps per wall-clock second (compilation excluded)."""
+        return self.env_steps / self.wall_seconds if self.wall_seconds > 0 else float("inf")
+
+    @property
+    def V_star(self) -> np.ndarray | None:
+        """Alias of ``V_target`` for control runs."""
+        return self.V_target
+
+    def q_table(self) -> dict[Any, np.ndarray]:
+        """The mean table as ``{state: Q row}``."""
+        if self.Q is None:
+            raise ConfigError(f"{self.algo} is a prediction algorithm: it learns V, not Q")
+        return {s: self.Q[i] for i, s in enumerate(self.states)}
+
+    def summary(self) -> str:
+        """A few lines for people."""
+        lines = [
+            f"{self.algo} on the {self.path} path: {len(self.seeds)} seed(s) x {self.config.episodes} episodes, "
+            f"{self.env_steps:,} env steps in {self.wall_seconds:.3f} s ({self.steps_per_second:,.0f} steps/s; "
+            f"compile {self.compile_seconds:.2f} s)",
+            f"final return (mean of last 10% of episodes) per seed: "
+            + ", ".join(f"{x:.3f}" for x in self.final_returns),
+        ]
+        if self.final_greedy_value is not None and self.optimal_start_value is not None:
+            lines.append(
+                f"greedy policy's exact start value {self.final_greedy_value:.4f} vs optimum {self.optimal_start_value:.4f}"
+            )
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary (what ``bellmanrl learn --json`` prints)."""
+        mean_curve = self.returns.mean(axis=0)
+        step = max(1, mean_curve.size // 200)
+        out: dict[str, Any] = {
+            "algo": self.algo,
+            "path": self.path,
+            "episodes": self.config.episodes,
+            "seeds": self.seeds,
+            "gamma": self.gamma,
+            "states": [s if isinstance(s, (int, str)) else list(s) if isinstance(s, tuple) else str(s) for s in self.states],
+            "Q": None if self.Q is None else self.Q,
+            "V": self.V,
+            "policy": None if self.policy is None else self.policy,
+            "env_steps": self.env_steps,
+            "wall_seconds": self.wall_seconds,
+            "compile_seconds": self.compile_seconds,
+            "steps_per_second": self.steps_per_second,
+            "final_returns": self.final_returns,
+            "learning_curve": {"episode": np.arange(0, mean_curve.size, step) + 1, "mean_return": mean_curve[::step]},
+            "config": self.config.to_dict(),
+        }
+        if self.value_error is not None:
+            out["tracking"] = {
+                "episode": self.track_episodes,
+                "value_error": self.value_error.mean(axis=0),
+                "greedy_value": None if self.greedy_value is None else self.greedy_value.mean(axis=0),
+            }
+        if self.final_greedy_value is not None:
+            out["greedy_start_value"] = self.final_greedy_value
+            out["optimal_start_value"] = self.optimal_start_value
+        return out
+
+
+# ---------------------------------------------------------------------- resolution helpers
+def get_algorithm(name: str) -> AlgorithmSpec:
+    """The spec of an algorithm by name (case-insensitive, ``_`` or ``-``), else UnknownAlgorithmError."""
+    key = str(name).strip().lower().replace("_", "-")
+    aliases = {"qlearning": "q-learning", "q": "q-learning", "td": "td0", "td-0": "td0", "doubleq": "double-q",
+               "double-q-learning": "double-q", "mc": "mc-control", "expectedsarsa": "expected-sarsa"}
+    key = aliases.get(key, key)
+    if key in ALGORITHMS:
+        return ALGORITHMS[key]
+    close = difflib.get_close_matches(key, list(ALGORITHMS), n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise UnknownAlgorithmError(f"unknown tabular algorithm {name!r}{hint} (known: {', '.join(ALGORITHMS)})")
+
+
+def make_env(env_id: str, **kwargs: Any):
+    """A registered environment by id (bellmanrl's registry first, then Gymnasium's)."""
+    try:
+        from bellmanrl.envs import make as bmake  # the environments family's maker
+    except ImportError:  # pragma: no cover - while that family is being written
+        bmake = None
+    if bmake is not None:
+        return bmake(env_id, **kwargs)
+    import gymnasium
+
+    if env_id not in gymnasium.envs.registration.registry:
+        close = difflib.get_close_matches(env_id, list(gymnasium.envs.registration.registry), n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise UnknownEnvironmentError(f"unknown environment {env_id!r}{hint}")
+    return gymnasium.make(env_id, **kwargs)
+
+
+def model_of(env) -> TabularMDP | None:
+    """The exact model an environment carries: ``unwrapped.mdp``, or one built from a toy-text ``P``."""
+    base = getattr(env, "unwrapped", env)
+    mdp = getattr(base, "mdp", None)
+    if isinstance(mdp, TabularMDP):
+        return mdp
+    P = getattr(base, "P", None)
+    if isinstance(P, dict):
+        from gymnasium import spaces
+
+        if isinstance(base.observation_space, spaces.Discrete) and isinstance(base.action_space, spaces.Discrete):
+            try:
+                return TabularMDP.from_gymnasium(P, int(base.observation_space.n), int(base.action_space.n), 1.0)
+            except Exception:  # noqa: BLE001 - a P table that is not a model: go generic
+                return None
+    return None
+
+
+def _model_env(mdp: TabularMDP):
+    from bellmanrl.envs.tabular_env import TabularEnv
+
+    return TabularEnv(mdp)
+
+
+def _seed_list(seeds: int | list[int], base: int) -> list[int]:
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ConfigError(f"seeds must be at least 1, got {seeds}")
+        return [base + k for k in range(int(seeds))]
+    out = [int(s) for s in seeds]
+    if not out:
+        raise ConfigError("seeds must name at least one seed")
+    return out
+
+
+# ---------------------------------------------------------------------- learn
+def learn(
+    algo: str,
+    env: Any,
+    config: TabularConfig | dict | None = None,
+    *,
+    seeds: int | list[int] = 1,
+    path: str = "auto",
+    track_every: int = 0,
+    policy: Any = None,
+    env_kwargs: dict | None = None,
+    threads: int | None = None,
+) -> LearnResult:
+    """Run a tabular algorithm for ``config.episodes`` episodes on each of several seeds.
+
+    Parameters
+    ----------
+    algo : str
+        One of :data:`ALGORITHMS` (``"q-learning"``, ``"sarsa"``, ``"td0"``, ...).
+    env : str, gymnasium.Env, callable or TabularMDP
+        The problem. A callable is called once per seed on the generic path.
+    config : TabularConfig or dict, optional
+        Hyperparameters (a dict is passed to :meth:`TabularConfig.from_dict`).
+    seeds : int or list of int
+        Number of seeds (``config.seed + k``) or the seeds themselves.
+    path : {"auto", "fast", "generic"}
+        Execution path; "fast" needs an exact model.
+    track_every : int
+        When > 0 and a model exists: every ``track_every`` episodes, measure
+        ``||V_learned - V*||`` (``v_pi`` for prediction) and the exact value of the greedy policy.
+    policy : array or callable, optional
+        The evaluated policy of a prediction algorithm: ``(S,)`` actions or ``(S, A)``
+        probabilities; on the generic path also ``policy(obs, rng) -> action``. Default uniform.
+    env_kwargs : dict, optional
+        Keyword arguments when ``env`` is an id.
+    threads : int, optional
+        Fast path: number of threads (default: Numba's, all cores).
+
+    Returns
+    -------
+    LearnResult
+
+    Raises
+    ------
+    UnknownAlgorithmError, UnknownEnvironmentError, ConfigError, SpaceError, PolicyError
+    """
+    spec = get_algorithm(algo)
+    if config is None:
+        config = TabularConfig()
+    elif isinstance(config, dict):
+        config = TabularConfig.from_dict(config)
+    elif not isinstance(config, TabularConfig):
+        raise ConfigError(f"config must be a TabularConfig or a dict, got {type(config).__name__}")
+    if path not in PATHS:
+        raise ConfigError(f"path must be one of {', '.join(PATHS)}, got {path!r}")
+    if int(track_every) < 0:
+        raise ConfigError(f"track_every must be non-negative, got {track_every}")
+    seed_list = _seed_list(seeds, config.seed)
+
+    # -- what is the problem?
+    created = None
+    factory: Callable[[], Any]
+    if isinstance(env, TabularMDP):
+        mdp = env
+        spec_steps = None
+        factory = lambda: _model_env(mdp)  # noqa: E731
+    else:
+        if isinstance(env, str):
+            created = make_env(env, **(env_kwargs or {}))
+            instance = created
+            factory = lambda: make_env(env, **(env_kwargs or {}))  # noqa: E731
+        elif callable(env) and not hasattr(env, "step"):
+            instance = env()
+            created = instance
+            factory = env
+        elif hasattr(env, "step") and hasattr(env, "reset"):
+            instance = env
+            factory = lambda: env  # noqa: E731  (reused; each seed resets it with its seed)
+        else:
+            raise ConfigError(f"env must be an id, a gymnasium.Env, a callable or a TabularMDP, got {type(env).__name__}")
+        check_action_space(instance.action_space)
+        observation_key_fn(instance.observation_space)  # raises SpaceError for continuous spaces
+        mdp = model_of(instance)
+        spec_obj = getattr(instance, "spec", None)
+        spec_steps = getattr(spec_obj, "max_episode_steps", None) if spec_obj is not None else None
+    gamma = config.gamma if config.gamma is not None else (mdp.gamma if mdp is not None else 0.99)
+
+    needs_env = config.use_action_mask or callable(policy)
+    if path == "auto":
+        chosen = "fast" if (mdp is not None and not needs_env) else "generic"
+    elif path == "fast":
+        if mdp is None:
+            raise ConfigError("path='fast' needs an environment that carries an exact model (env.unwrapped.mdp)")
+        if needs_env:
+            raise ConfigError("path='fast' cannot use action masks or a callable policy; use path='generic'")
+        chosen = "fast"
+    else:
+        chosen = "generic"
+
+    if spec.kind == "prediction" and policy is not None and not callable(policy) and mdp is not None:
+        policy_matrix(policy, mdp.n_states, mdp.n_actions)  # validate early, named PolicyError
+    try:
+        if chosen == "fast":
+            out = _run_fast(spec, mdp, config, seed_list, gamma, config.max_steps or spec_steps or DEFAULT_MAX_STEPS,
+                            track_every, policy, threads)
+        else:
+            out = _run_generic(spec, factory, config, seed_list, gamma, track_every if mdp is not None else 0, policy)
+    finally:
+        if created is not None and hasattr(created, "close"):
+            created.close()
+    return _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, **out)
+
+
+def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, policy, threads):
+    arr = mdp.sampling_arrays()
+    S, A, K, E = mdp.n_states, mdp.n_actions, len(seed_list), config.episodes
+    n_snap = E // track_every if track_every else 0
+    rng = kernels.seed_states(seed_list)
+    returns = np.zeros((K, E))
+    lengths = np.zeros((K, E), dtype=np.int64)
+    alpha_params = config.alpha_rate().params()
+    model_args = (arr.indptr, arr.indices, arr.cumprob, arr.reward, arr.terminal, arr.initial_cumprob, int(A))
+
+    if threads is not None and int(threads) < 1:
+        raise ConfigError(f"threads must be at least 1, got {threads}")
+    if True:
+        if spec.kind == "control":
+            expl = config.exploration_strategy()
+            expl_params = expl.schedule.params()
+            Q = np.full((K, S, A), float(config.q_init))
+            Q2 = np.full((K, S, A), float(config.q_init)) if spec.tables == 2 else np.zeros((K, 1, 1))
+            if spec.tables != 2:
+                Q2 = np.zeros((K, S, A))  # same types either way: one compiled kernel
+            snaps = np.zeros((K, n_snap, S, A))
+
+            def call(episodes, Qa, Q2a, ret, lens, sn, st):
+                kernels.run_control(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
+                                    int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, Q2a, ret, lens, sn, threads=threads)
+
+            t0 = time.perf_counter()
+            call(0, Q[:1].copy(), Q2[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(), rng[:1].copy())
+            compile_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            call(E, Q, Q2, returns, lengths, snaps, rng)
+            wall = time.perf_counter() - t0
+            if spec.tables == 2:
+                Q = (Q + Q2) / 2.0
+            return {"Q_seeds": Q, "V_seeds": None, "returns": returns, "lengths": lengths, "snaps": snaps,
+                    "wall": wall, "compile_s": compile_s, "states": list(range(S))}
+        pol = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
+        policy_cum = np.cumsum(pol, axis=1)
+        V = np.full((K, S), float(config.q_init))
+        snaps = np.zeros((K, n_snap, S))
+
+        def callp(episodes, Va, ret, lens, sn, st):
+            kernels.run_prediction(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
+                                   policy_cum, alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
+
+        t0 = time.perf_counter()
+        callp(0, V[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(), rng[:1].copy())
+        compile_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        callp(E, V, returns, lengths, snaps, rng)
+        wall = time.perf_counter() - t0
+        return {"Q_seeds": None, "V_seeds": V, "returns": returns, "lengths": lengths, "snaps": snaps,
+                "wall": wall, "compile_s": compile_s, "states": list(range(S))}
+
+
+def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy):
+    t0 = time.perf_counter()
+    runs = [
+        run_generic(spec.episode, factory, config, seed, gamma, tables=spec.tables, policy=policy,
+                    snapshot_every=track_every, prediction=spec.kind == "prediction")
+        for seed in seed_list
+    ]
+    wall = time.perf_counter() - t0
+    first = runs[0]["run"]
+    if first.n_known is not None:
+        states: list[Any] = list(range(first.n_known))
+        pos = None
+    else:
+        states, seen = [], {}
+        for r in runs:
+            for k in r["run"].states:
+                if k not in seen:
+                    seen[k] = len(states)
+                    states.append(k)
+        pos = seen
+    n, A = len(states), first.n_actions
+
+    def aligned(run, table: np.ndarray, fill: float) -> np.ndarray:
+        if pos is None:
+            return table
+        out = np.full((n,) + table.shape[1:], fill)
+        for i, k in enumerate(run.states):
+            out[pos[k]] = table[i]
+        return out
+
+    init = float(config.q_init)
+    if spec.kind == "control":
+        Q = np.stack([aligned(r["run"], r["run"].q_array().reshape(-1, A), init) for r in runs])
+        V = None
+    else:
+        Q = None
+        V = np.stack([aligned(r["run"], r["run"].v_array(), init) for r in runs])
+    snaps = None
+    if track_every:
+        snaps = np.stack([np.stack(r["snapshots"]) if r["snapshots"] else np.zeros((0,) + (Q.shape[1:] if Q is not None else V.shape[1:])) for r in runs])
+    return {
+        "Q_seeds": Q,
+        "V_seeds": V,
+        "returns": np.stack([r["returns"] for r in runs]),
+        "lengths": np.stack([r["lengths"] for r in runs]),
+        "snaps": snaps,
+        "wall": wall,
+        "compile_s": 0.0,
+        "states": states,
+    }
+
+
+def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *, Q_seeds, V_seeds, returns, lengths,
+            snaps, wall, compile_s, states) -> LearnResult:
+    E = config.episodes
+    tail = max(1, E // 10)
+    final = returns[:, -tail:].mean(axis=1)
+    if spec.kind == "control":
+        Q = Q_seeds.mean(axis=0)
+        V_seeds = Q_seeds.max(axis=2)
+        V = Q.max(axis=1)
+        pi = greedy_policy(Q)
+    else:
+        Q, pi = None, None
+        V = V_seeds.mean(axis=0)
+    res = LearnResult(
+        algo=spec.name, config=config, path=chosen, seeds=seed_list, states=states, Q=Q, Q_per_seed=Q_seeds, V=V,
+        V_per_seed=V_seeds, policy=pi, returns=returns, lengths=lengths, final_returns=final,
+        env_steps=int(lengths.sum()), wall_seconds=float(wall), compile_seconds=float(compile_s), gamma=float(gamma),
+        mdp=mdp,
+    )
+    if mdp is None or len(states) != mdp.n_states:
+        return res
+    m = mdp if gamma == mdp.gamma else mdp.with_gamma(gamma)
+    keep = ~m.terminal
+    if spec.kind == "control":
+        target = optimal_values(m)
+        res.optimal_start_value = start_value(m, target)
+        res.final_greedy_value = start_value(m, evaluate_policy_exact(m, pi))
+    else:
+        pol = np.full((m.n_states, m.n_actions), 1.0 / m.n_actions) if policy is None or callable(policy) else policy
+        target = evaluate_policy_exact(m, pol)
+    res.V_target = target
+    if track_every and snaps is not None and snaps.shape[1] > 0:
+        K, n = snaps.shape[0], snaps.shape[1]
+        err = np.zeros((K, n))
+        rmse = np.zeros((K, n))
+        gv = np.zeros((K, n)) if spec.kind == "control" else None
+        for k in range(K):
+            for j in range(n):
+                snap = snaps[k, j]
+                v = snap.max(axis=1) if spec.kind == "control" else snap
+                d = (v - target)[keep]
+                err[k, j] = float(np.max(np.abs(d))) if d.size else 0.0
+                rmse[k, j] = float(np.sqrt(np.mean(d**2))) if d.size else 0.0
+                if gv is not None:
+                    gv[k, j] = start_value(m, evaluate_policy_exact(m, greedy_policy(snap)))
+        res.track_episodes = (np.arange(n) + 1) * int(track_every)
+        res.value_error, res.value_rmse, res.greedy_value = err, rmse, gv
+    return res
+
+
+def check_env_for_learning(env) -> None:
+    """Raise SpaceError unless ``env`` has Discrete actions and hashable observations."""
+    check_action_space(env.action_space)
+    observation_key_fn(env.observation_space)
+
+
+__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnResult", "PATHS", "SpaceError", "get_algorithm", "learn", "make_env", "model_of"]

@@ -1,0 +1,403 @@
+"""The fast execution path: compiled kernels that sample from a TabularMDP and learn, no Python per step.
+
+When an environment carries its exact model, learning needs no environment object at all:
+a kernel draws ``(s', r)`` from the model's flat arrays (:meth:`TabularMDP.sampling_arrays`)
+and applies the update rules of :mod:`bellmanrl.tabular.updates` and the action choices of
+:mod:`bellmanrl.tabular.exploration` -- the very same Python functions, compiled here with
+Numba -- so the two paths share one meaning. Many independent seeds run at once, one per
+thread (the compiled loops release the GIL), spread over all cores.
+
+Randomness: each seed owns a xoroshiro128+ generator (Blackman & Vigna 2018) whose two
+64-bit words come from ``numpy.random.SeedSequence(seed)``; nothing global is touched, so a
+seed gives the same table whatever the number of threads.
+
+Each algorithm's episode below mirrors its generic twin in ``q_learning.py``, ``sarsa.py``,
+... line by line; read those first.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from numba import njit
+
+
+# Algorithm codes of the kernels (the registry in api.py maps names to them).
+CODE_Q_LEARNING, CODE_SARSA, CODE_EXPECTED_SARSA, CODE_DOUBLE_Q, CODE_MC_CONTROL = range(5)
+CODE_MC_FIRST_VISIT, CODE_MC_EVERY_VISIT, CODE_TD0 = range(5, 8)
+
+_jit = njit(cache=True, nogil=True)
+
+# The shared pure functions: marked ``register_jitable`` where they are defined, so the
+# kernels compile them inline while Python callers get the plain functions.
+from bellmanrl.tabular.exploration import (  # noqa: E402
+    boltzmann_action,
+    boltzmann_probs,
+    epsilon_greedy_action,
+    epsilon_greedy_probs,
+    ucb_action,
+)
+from bellmanrl.tabular.schedules import schedule_value  # noqa: E402
+from bellmanrl.tabular.updates import (  # noqa: E402
+    double_q_update,
+    expected_sarsa_update,
+    expected_value,
+    mc_update,
+    q_learning_update,
+    sarsa_update,
+    td0_update,
+)
+
+
+def seed_states(seeds) -> np.ndarray:
+    """``(K, 2)`` uint64 generator states, one per seed, from ``numpy.random.SeedSequence``."""
+    out = np.empty((len(seeds), 2), dtype=np.uint64)
+    for k, s in enumerate(seeds):
+        st = np.random.SeedSequence(int(s)).generate_state(2, np.uint64)
+        if st[0] == 0 and st[1] == 0:  # the one state xoroshiro cannot leave
+            st[1] = np.uint64(1)
+        out[k] = st
+    return out
+
+
+# ---------------------------------------------------------------------- random numbers
+@_jit
+def _rotl(x, k):
+    return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
+
+
+@_jit
+def next_uniform(state) -> float:
+    """Next uniform number in [0, 1) of a xoroshiro128+ generator (53 random bits)."""
+    s0 = state[0]
+    s1 = state[1]
+    result = s0 + s1
+    s1 ^= s0
+    state[0] = _rotl(s0, 24) ^ s1 ^ (s1 << np.uint64(16))
+    state[1] = _rotl(s1, 37)
+    return (result >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@_jit
+def uniforms(state, n):
+    """``n`` uniform numbers from a generator state (a testing aid)."""
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = next_uniform(state)
+    return out
+
+
+# ---------------------------------------------------------------------- model sampling
+@_jit
+def sample_start(init_cum, rng) -> int:
+    """A start state from the initial distribution's cumulative sums."""
+    u = next_uniform(rng)
+    s = np.searchsorted(init_cum, u, side="right")
+    if s >= init_cum.shape[0]:
+        s = init_cum.shape[0] - 1
+    return s
+
+
+@_jit
+def sample_next(indptr, indices, cumprob, reward, row, rng):
+    """``(s', r)`` drawn from CSR row ``row = s * A + a`` (linear scan: rows are short)."""
+    lo = indptr[row]
+    hi = indptr[row + 1] - 1
+    u = next_uniform(rng)
+    k = lo
+    while k < hi and u >= cumprob[k]:
+        k += 1
+    return indices[k], reward[k]
+
+
+@_jit
+def choose(kind, params, ep, gstep, q_row, counts_row, scratch, rng) -> int:
+    """The exploration strategy's action (kinds as in :mod:`bellmanrl.tabular.exploration`)."""
+    t = float(gstep) if params[4] == 1.0 else float(ep)
+    par = schedule_value(params, t, 1.0)
+    if kind == 0:
+        u1 = next_uniform(rng)
+        u2 = next_uniform(rng)
+        return epsilon_greedy_action(q_row, par, u1, u2)
+    if kind == 1:
+        return boltzmann_action(q_row, par, next_uniform(rng), scratch)
+    return ucb_action(q_row, counts_row, par)
+
+
+@_jit
+def behaviour_probs(kind, params, ep, gstep, q_row, out) -> None:
+    """Action probabilities of the behaviour policy (Expected SARSA's expectation)."""
+    t = float(gstep) if params[4] == 1.0 else float(ep)
+    par = schedule_value(params, t, 1.0)
+    if kind == 0:
+        epsilon_greedy_probs(q_row, par, out)
+    elif kind == 1:
+        boltzmann_probs(q_row, par, out)
+    else:
+        epsilon_greedy_probs(q_row, 0.0, out)
+
+
+@_jit
+def rate(alpha_params, ep, counts, s, a) -> float:
+    """Learning rate of this update of (s, a); counts the visit first."""
+    counts[s, a] += 1
+    if alpha_params[0] == 0.0:
+        return alpha_params[1]
+    return schedule_value(alpha_params, float(ep), float(counts[s, a]))
+
+
+# ---------------------------------------------------------------------- control episodes
+@_jit
+def control_episode(
+    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+    kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng,
+):
+    """One episode of a control algorithm on the model; returns (return, steps)."""
+    s = sample_start(init_cum, rng)
+    s2 = s
+    total = 0.0
+    steps = 0
+    if algo == CODE_SARSA:
+        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+    else:
+        a = 0
+    while True:
+        if algo == CODE_DOUBLE_Q:
+            for b in range(A):
+                scratch[b] = Q[s, b] + Q2[s, b]
+            a = choose(kind, expl, ep, gstep[0], scratch, N[s], probs, rng)
+        elif algo != CODE_SARSA:
+            a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        truncated = (not terminated) and steps >= max_steps
+        discount = 0.0 if terminated else gamma
+        if algo == CODE_Q_LEARNING:
+            Q[s, a] = q_learning_update(Q[s, a], r, discount, Q[s2], rate(alpha_params, ep, N, s, a))
+        elif algo == CODE_SARSA:
+            if terminated:
+                a2 = 0
+                q_next = 0.0
+            else:
+                a2 = choose(kind, expl, ep, gstep[0], Q[s2], N[s2], scratch, rng)
+                q_next = Q[s2, a2]
+            Q[s, a] = sarsa_update(Q[s, a], r, discount, q_next, rate(alpha_params, ep, N, s, a))
+            a = a2
+        elif algo == CODE_EXPECTED_SARSA:
+            if terminated:
+                for b in range(A):
+                    probs[b] = 0.0
+            else:
+                behaviour_probs(kind, expl, ep, gstep[0], Q[s2], probs)
+            Q[s, a] = expected_sarsa_update(Q[s, a], r, discount, Q[s2], probs, rate(alpha_params, ep, N, s, a))
+        elif algo == CODE_DOUBLE_Q:
+            alpha = rate(alpha_params, ep, N, s, a)
+            if next_uniform(rng) < 0.5:
+                Q[s, a] = double_q_update(Q[s, a], r, discount, Q[s2], Q2[s2], alpha)
+            else:
+                Q2[s, a] = double_q_update(Q2[s, a], r, discount, Q2[s2], Q[s2], alpha)
+        else:  # CODE_MC_CONTROL: record, update at the end
+            buf_s[steps - 1] = s
+            buf_a[steps - 1] = a
+            buf_r[steps - 1] = r
+        if terminated or truncated:
+            break
+        s = s2
+    if algo == CODE_MC_CONTROL:
+        tail = 0.0
+        if not terminal[s2]:
+            behaviour_probs(kind, expl, ep, gstep[0], Q[s2], probs)
+            tail = expected_value(Q[s2], probs)
+        _mc_control_update(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp)
+    return total, steps
+
+
+@_jit
+def _mc_control_update(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp):
+    """First-visit MC update of Q from one recorded episode (returns computed backwards)."""
+    # stamp[x] holds the first time t of pair x in this episode, valid when stamp_ep matches.
+    first = np.empty(steps, dtype=np.bool_)
+    for t in range(steps):
+        x = buf_s[t] * A + buf_a[t]
+        if stamp[x, 0] != ep:
+            stamp[x, 0] = ep
+            first[t] = True
+        else:
+            first[t] = False
+    g = tail
+    for t in range(steps - 1, -1, -1):
+        g = buf_r[t] + gamma * g
+        if first[t]:
+            s = buf_s[t]
+            a = buf_a[t]
+            Q[s, a] = mc_update(Q[s, a], g, rate(alpha_params, ep, N, s, a))
+
+
+@_jit
+def _control_seed(
+    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+    kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps,
+):
+    S = Q.shape[0]
+    N = np.zeros((S, A), dtype=np.int64)
+    scratch = np.empty(A)
+    probs = np.empty(A)
+    cap = max_steps if algo == CODE_MC_CONTROL else 1
+    buf_s = np.empty(cap, dtype=np.int64)
+    buf_a = np.empty(cap, dtype=np.int64)
+    buf_r = np.empty(cap)
+    stamp = np.full((S * A if algo == CODE_MC_CONTROL else 1, 1), -1, dtype=np.int64)
+    gstep = np.zeros(1, dtype=np.int64)
+    k = 0
+    for ep in range(episodes):
+        g, n = control_episode(
+            algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+            kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng,
+        )
+        returns[ep] = g
+        lengths[ep] = n
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            if algo == CODE_DOUBLE_Q:
+                for i in range(S):
+                    for b in range(A):
+                        snaps[k, i, b] = 0.5 * (Q[i, b] + Q2[i, b])
+            else:
+                snaps[k] = Q
+            k += 1
+
+
+def run_control(
+    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+    kind, expl, alpha_params, rng_states, snap_every, Q, Q2, returns, lengths, snaps, threads=None,
+):
+    """Run ``K = len(rng_states)`` independent seeds of a control algorithm, in parallel threads.
+
+    ``Q, Q2``: ``(K, S, A)`` tables, initialized by the caller (updated in place; ``Q2`` is used by
+    Double Q only); ``returns, lengths``: ``(K, episodes)``; ``snaps``: ``(K, n_snap, S, A)``
+    copies of Q every ``snap_every`` episodes. The compiled per-seed loop releases the GIL, so
+    seeds run on all cores at once; each seed's result is independent of the thread count.
+    """
+
+    def one(k: int) -> None:
+        _control_seed(
+            algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+            kind, expl, alpha_params, rng_states[k], snap_every, Q[k], Q2[k], returns[k], lengths[k], snaps[k],
+        )
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+def default_threads() -> int:
+    """Cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _map_seeds(one, K: int, threads: int | None) -> None:
+    n = min(K, threads or default_threads())
+    if n <= 1:
+        for k in range(K):
+            one(k)
+        return
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        for _ in pool.map(one, range(K)):
+            pass
+
+
+# ---------------------------------------------------------------------- prediction episodes
+@_jit
+def prediction_episode(
+    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+    policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, stamp, rng,
+):
+    """One episode of TD(0) or MC prediction under a fixed policy; returns (return, steps)."""
+    s = sample_start(init_cum, rng)
+    s2 = s
+    total = 0.0
+    steps = 0
+    while True:
+        u = next_uniform(rng)
+        a = 0
+        while a < A - 1 and u >= policy_cum[s, a]:
+            a += 1
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        total += r
+        terminated = terminal[s2]
+        truncated = (not terminated) and steps >= max_steps
+        if algo == CODE_TD0:
+            discount = 0.0 if terminated else gamma
+            NV[s] += 1
+            alpha = alpha_params[1] if alpha_params[0] == 0.0 else schedule_value(alpha_params, float(ep), float(NV[s]))
+            V[s] = td0_update(V[s], r, discount, V[s2], alpha)
+        else:
+            buf_s[steps - 1] = s
+            buf_r[steps - 1] = r
+        if terminated or truncated:
+            break
+        s = s2
+    if algo != CODE_TD0:
+        g = 0.0 if terminal[s2] else V[s2]
+        first_only = algo == CODE_MC_FIRST_VISIT
+        first = np.empty(steps, dtype=np.bool_)
+        for t in range(steps):
+            x = buf_s[t]
+            if stamp[x] != ep:
+                stamp[x] = ep
+                first[t] = True
+            else:
+                first[t] = False
+        for t in range(steps - 1, -1, -1):
+            g = buf_r[t] + gamma * g
+            if first[t] or not first_only:
+                st = buf_s[t]
+                NV[st] += 1
+                alpha = alpha_params[1] if alpha_params[0] == 0.0 else schedule_value(alpha_params, float(ep), float(NV[st]))
+                V[st] = mc_update(V[st], g, alpha)
+    return total, steps
+
+
+@_jit
+def _prediction_seed(
+    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+    policy_cum, alpha_params, rng, snap_every, V, returns, lengths, snaps,
+):
+    S = V.shape[0]
+    NV = np.zeros(S, dtype=np.int64)
+    cap = max_steps if algo != CODE_TD0 else 1
+    buf_s = np.empty(cap, dtype=np.int64)
+    buf_r = np.empty(cap)
+    stamp = np.full(S, -1, dtype=np.int64)
+    j = 0
+    for ep in range(episodes):
+        g, n = prediction_episode(
+            algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+            policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, stamp, rng,
+        )
+        returns[ep] = g
+        lengths[ep] = n
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            snaps[j] = V
+            j += 1
+
+
+def run_prediction(
+    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+    policy_cum, alpha_params, rng_states, snap_every, V, returns, lengths, snaps, threads=None,
+):
+    """Run ``K`` seeds of a prediction algorithm; ``V`` is ``(K, S)``, ``snaps`` ``(K, n_snap, S)``."""
+
+    def one(k: int) -> None:
+        _prediction_seed(
+            algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+            policy_cum, alpha_params, rng_states[k], snap_every, V[k], returns[k], lengths[k], snaps[k],
+        )
+
+    _map_seeds(one, rng_states.shape[0], threads)
