@@ -5,9 +5,9 @@ Three figures, each for both libraries and their ratio:
 1. raw steps per second of the unwrapped environment (random actions, resets on episode end);
 2. steps per second through ``make`` (the wrappers a user gets: time limit, order enforcing,
    passive checker);
-3. time to build the exact model of a 64 x 64 random map (ours: ``make_mdp``; Gymnasium:
-   constructing ``FrozenLakeEnv`` fills its ``P`` table, then ``TabularMDP.from_gymnasium`` to
-   get arrays a planner can use).
+3. time to build the exact model of a 64 x 64 random map (ours: ``make_mdp``, a validated
+   sparse model; Gymnasium: constructing ``FrozenLakeEnv`` fills its ``P`` dict table -- and,
+   separately, that plus ``TabularMDP.from_gymnasium`` to get arrays a planner can use).
 
 Run: ``.venv/bin/python benchmarks/bench_envs.py [--steps N]``.
 """
@@ -72,9 +72,12 @@ def main() -> None:
         g = gymnasium.make("FrozenLake-v1", desc=desc).unwrapped
         return TabularMDP.from_gymnasium(g.P, g.observation_space.n, 4, 1.0)
 
+    t_table = best_of(lambda: gymnasium.make("FrozenLake-v1", desc=desc).unwrapped)
     t_peer = best_of(peer_model, repeats=1)
-    print(f"{'model of a 64x64 random map':<32} bellmanrl {t_ours:>10.3f} s         gymnasium+from_gymnasium "
-          f"{t_peer:.3f} s   ratio {t_peer / t_ours:5.1f}x faster")
+    print(f"{'model of a 64x64 random map':<32} bellmanrl {t_ours:>10.3f} s   (validated CSR model)")
+    print(f"{'':<32} gymnasium {t_table:>10.3f} s   (P dict table only)   ratio {t_table / t_ours:5.2f}x")
+    print(f"{'':<32} gymnasium {t_peer:>10.3f} s   (P table + TabularMDP.from_gymnasium, dense)   "
+          f"ratio {t_peer / t_ours:5.1f}x")
 
 
 if __name__ == "__main__":

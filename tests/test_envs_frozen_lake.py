@@ -35,6 +35,9 @@ def test_custom_map_and_success_rate_equal_gymnasium():
     desc = ["SFFH", "FFHF", "HFFG"]
     ours = make_mdp("bellmanrl/FrozenLake-v0", desc=desc, success_rate=0.6)
     assert_same_model(ours, gym_model(desc=desc, success_rate=0.6))
+    sched = (2.0, -1.0, 0.5)  # goal, hole, frozen
+    assert_same_model(make_mdp("bellmanrl/FrozenLake-v0", desc=desc, reward_schedule=sched),
+                      gym_model(desc=desc, reward_schedule=sched))
     # one string with commas is the same map
     assert_same_model(make_mdp("bellmanrl/FrozenLake-v0", desc="SFFH,FFHF,HFFG", success_rate=0.6), ours)
 

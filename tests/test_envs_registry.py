@@ -8,7 +8,16 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import bellmanrl.envs  # noqa: F401  (registers everything, maintenance included)
-from bellmanrl.envs import ENV_SPECS, list_envs, make, make_chain, make_mdp, make_parallel
+from bellmanrl.envs import (
+    ENV_SPECS,
+    PARALLEL_ENVS,
+    list_envs,
+    make,
+    make_chain,
+    make_mdp,
+    make_parallel,
+    register_parallel,
+)
 from bellmanrl.envs.registry import gymnasium_ids
 from bellmanrl.errors import ConfigError, UnknownEnvironmentError
 
@@ -61,6 +70,19 @@ def test_unknown_id_names_close_matches():
         make_parallel("bellmanrl/NoSuchThing-v0")
 
 
+def test_parallel_registry_round_trip():
+    register_parallel("bellmanrl/TestParallel-v0", lambda n=2: {"agents": n}, "a dummy parallel env")
+    try:
+        assert make_parallel("bellmanrl/TestParallel-v0", n=3) == {"agents": 3}
+        assert ("bellmanrl/TestParallel-v0", "a dummy parallel env") in list_envs()
+        with pytest.raises(ConfigError, match="make_parallel"):
+            make("bellmanrl/TestParallel-v0")
+        with pytest.raises(ConfigError, match="takes no argument 'm'"):
+            make_parallel("bellmanrl/TestParallel-v0", m=1)
+    finally:
+        PARALLEL_ENVS.pop("bellmanrl/TestParallel-v0")
+
+
 def test_unknown_keyword_is_a_config_error():
     with pytest.raises(ConfigError, match="is_slipery.*did you mean 'is_slippery'"):
         make("bellmanrl/FrozenLake-v0", is_slipery=False)
@@ -91,4 +113,5 @@ def test_make_mdp_takes_gamma_everywhere():
 def test_make_mdp_reads_gymnasium_toy_text_tables():
     mdp = make_mdp("FrozenLake-v1", gamma=0.9)
     assert mdp.n_states == 16 and mdp.gamma == 0.9
-    assert np.array_equal(mdp.P_dense(), make_mdp("bellmanrl/FrozenLake-v0").P_dense())
+    ours = make_mdp("bellmanrl/FrozenLake-v0")
+    assert np.array_equal(mdp.P_dense(), ours.P_dense()) and np.array_equal(mdp.initial, ours.initial)

@@ -70,8 +70,8 @@ def test_killed_study_loses_no_finished_trial_and_resumes(tmp_path):
     space = tmp_path / "space.toml"
     space.write_text("[x]\nlow = 0.0\nhigh = 1.0\n")
     args = ["tune", f"{Path(__file__).stem}:slow_quadratic", "FrozenLake-v1", "--space", str(space),
-            "--trials", "200", "--seeds", "1", "--run-dir", str(run), "--quiet"]
-    proc = subprocess.Popen([sys.executable, "-m", "bellmanrl.cli.main", *args], env=_env(sleep="0.1"),
+            "--seeds", "1", "--run-dir", str(run), "--quiet"]
+    proc = subprocess.Popen([sys.executable, "-m", "bellmanrl.cli.main", *args, "--trials", "200"], env=_env(sleep="0.1"),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     url = storage_url(None, run)
     name = f"{Path(__file__).stem}_slow_quadratic-FrozenLake-v1"
@@ -97,7 +97,7 @@ def test_killed_study_loses_no_finished_trial_and_resumes(tmp_path):
     n_before = len(study.trials)
     assert len(before) >= 4
 
-    res = _cli(*args[:-4], "--trials", "3", "--run-dir", str(run), "--json", "--quiet")
+    res = _cli(*args, "--trials", "3", "--json")
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
     assert len(out["trials"]) == n_before + 3 and out["new_trials"] == 3

@@ -7,9 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from bellmanrl.cli.main import main
 from bellmanrl.envs import make_chain, make_mdp
 from bellmanrl.errors import ModelFileError
+from bellmanrl.mdp import TabularMDP
 from bellmanrl.mdp.io import load_chain, load_model, load_policy, save_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -136,21 +140,47 @@ def run_cli(*args):
     return subprocess.run([*BELLMANRL, *args], capture_output=True, text=True, cwd=ROOT, timeout=60)
 
 
-def test_cli_envs_and_chain():
-    out = run_cli("envs")
+def test_cli_envs_and_chain(capsys):
+    out = run_cli("envs")  # one end-to-end run of the installed entry point
     assert out.returncode == 0
     assert "bellmanrl/FrozenLake-v0" in out.stdout and "WeatherWindy" in out.stdout
-    out = run_cli("chain", "Weather", "--initial", "1,0,0", "--steps", "2", "--stationary", "--json")
-    assert out.returncode == 0, out.stderr
-    data = json.loads(out.stdout)
+    assert main(["chain", "Weather", "--initial", "1,0,0", "--steps", "2", "--stationary", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(data["distribution"], [0.32, 0.12, 0.56])
     np.testing.assert_allclose(data["stationary"], np.array([25, 15, 31]) / 71)
-    out = run_cli("chain", "Weather", "--initial", "sunny", "--steps", "2", "--stationary")
-    assert out.returncode == 0 and "0.3200" in out.stdout and "0.3521" in out.stdout
+    assert main(["chain", "Weather", "--initial", "sunny", "--steps", "2", "--stationary"]) == 0
+    text = capsys.readouterr().out
+    assert "0.3200" in text and "0.3521" in text
 
 
-def test_cli_errors_are_one_line():
-    for args in (["chain", "Wether"], ["chain", "Weather", "--initial", "0.5,0.2"], ["chain", "nofile.toml"]):
-        out = run_cli(*args)
-        assert out.returncode == 2
-        assert out.stderr.count("\n") == 1 and out.stderr.startswith("bellmanrl: error: ")
+def test_cli_chain_reports_reducible_chain(tmp_path, capsys):
+    path = tmp_path / "two.json"
+    path.write_text(json.dumps({"states": ["x", "y"], "P": [[1, 0], [0, 1]]}))
+    assert main(["chain", str(path), "--stationary", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["unique"] is False and data["stationary"] is None and data["closed_classes"] == [["x"], ["y"]]
+
+
+@pytest.mark.parametrize("args", [["chain", "Wether"], ["chain", "Weather", "--initial", "0.5,0.2"],
+                                  ["chain", "nofile.toml"], ["chain", "Weather", "--steps", "-1"]])
+def test_cli_errors_are_one_line(capsys, args):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("bellmanrl: error: ")
+
+
+@settings(max_examples=25, deadline=None)
+@given(S=st.integers(1, 6), A=st.integers(1, 3), seed=st.integers(0, 2**31 - 1),
+       suffix=st.sampled_from([".json", ".toml", ".npz"]), labelled=st.booleans())
+def test_round_trip_random_models(tmp_path_factory, S, A, seed, suffix, labelled):
+    """Any valid model survives save/load exactly (probabilities and rewards written with repr)."""
+    rng = np.random.default_rng(seed)
+    P = rng.dirichlet(np.ones(S), size=(S, A)) * (rng.random((S, A, S)) < 0.7)
+    P[..., 0] += 1.0 - P.sum(axis=2)  # rows sum to 1 (up to rounding)
+    P = np.clip(P, 0.0, None)
+    P /= P.sum(axis=2, keepdims=True)
+    R = np.round(rng.normal(size=(S, A, S)), 3) * (P > 0)
+    labels = dict(state_labels=[f"s{i}" for i in range(S)], action_labels=[f"a {j}" for j in range(A)]) if labelled else {}
+    m = TabularMDP(P, R, float(rng.uniform(0, 1)), **labels)
+    back = load_model(save_model(m, tmp_path_factory.mktemp("rt") / f"m{suffix}"))
+    same(m, back)

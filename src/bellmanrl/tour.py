@@ -16,7 +16,10 @@ from pathlib import Path
 
 #: Sections in tour order, as ``"module:function"``.
 SECTIONS: list[str] = [
+    "bellmanrl.envs.tour:section",
     "bellmanrl.planning.tour:section",
+    "bellmanrl.maintenance.tour:section",
+    "bellmanrl.tabular.tour:section",
     # further sections are added below by each family
 ]
 

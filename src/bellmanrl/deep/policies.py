@@ -135,18 +135,22 @@ class ActorCritic(nn.Module):
         logp = (-0.5 * eps.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
         return a, logp
 
-    def log_prob_entropy(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``log pi(a|s)`` and the policy's entropy at ``s``, both shape ``(B,)``, with gradients."""
+    def log_prob_entropy(self, obs: torch.Tensor, actions: torch.Tensor,
+                         entropy: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """``log pi(a|s)`` and the policy's entropy at ``s``, both shape ``(B,)``, with gradients.
+
+        ``entropy=False`` skips the entropy (returned as None) where the loss does not use it.
+        """
         out = self.actor(obs)
         if self.discrete:
             log_p = torch.log_softmax(out, dim=-1)
-            logp = log_p.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
-            entropy = -(log_p.exp() * log_p).sum(-1)
-            return logp, entropy
+            logp = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+            return logp, (-(log_p.exp() * log_p).sum(-1) if entropy else None)
         z = (actions - out) * torch.exp(-self.log_std)
         logp = (-0.5 * z.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
-        entropy = (0.5 + _LOG_SQRT_2PI + self.log_std).sum(-1).expand(logp.shape[0])
-        return logp, entropy
+        if not entropy:
+            return logp, None
+        return logp, (0.5 + _LOG_SQRT_2PI + self.log_std).sum(-1).expand(logp.shape[0])
 
     def mode(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic action: argmax of the logits, or the Gaussian mean."""

@@ -173,36 +173,54 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         b_adv = torch.from_numpy(adv.reshape(n_batch).astype(np.float32))
         b_ret = torch.from_numpy(ret.reshape(n_batch).astype(np.float32))
 
-        stats = torch.zeros(5)  # loss, policy loss, value loss, entropy, clip fraction
+        whole = config.batch_size >= n_batch  # one minibatch = the rollout: no shuffling or indexing needed
+        if config.normalize_advantage and whole:
+            b_adv = pgm.normalize(b_adv)  # per-minibatch normalization, done once
+        stats = torch.zeros(5)  # loss, policy loss, value loss, entropy, clip fraction (last epoch)
         n_mb = 0
         approx_kl = 0.0
         clip_eff = max(clip, 1e-8)  # a clip annealed to exactly 0 still defines the loss
-        for _epoch in range(config.n_epochs):
-            perm = torch.randperm(n_batch, generator=gen)
+        use_ent = config.ent_coef != 0.0
+        for epoch in range(config.n_epochs):
+            last_epoch = epoch == config.n_epochs - 1
+            perm = None if whole else torch.randperm(n_batch, generator=gen)
             kls = []
             for start in range(0, n_batch, config.batch_size):
-                idx = perm[start:start + config.batch_size]
-                logp, entropy = model.log_prob_entropy(b_obs[idx], b_act[idx])
-                mb_adv = b_adv[idx]
-                if config.normalize_advantage and idx.numel() > 1:
-                    mb_adv = pgm.normalize(mb_adv)
-                pg_loss = pgm.ppo_clip_loss(logp, b_logp[idx], mb_adv, clip_eff)
-                v = model.value(b_obs[idx])
-                v_loss = pgm.clipped_value_loss(v, b_ret[idx], b_val[idx], config.clip_range_vf)
-                ent = entropy.mean()
-                loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * ent
+                if whole:  # the mean loss does not depend on the order of the samples
+                    mb_obs, mb_act, mb_logp, mb_val, mb_adv, mb_ret = b_obs, b_act, b_logp, b_val, b_adv, b_ret
+                else:
+                    idx = perm[start:start + config.batch_size]
+                    mb_obs, mb_act, mb_logp, mb_val = b_obs[idx], b_act[idx], b_logp[idx], b_val[idx]
+                    mb_adv, mb_ret = b_adv[idx], b_ret[idx]
+                    if config.normalize_advantage and idx.numel() > 1:
+                        mb_adv = pgm.normalize(mb_adv)
+                logp, entropy = model.log_prob_entropy(mb_obs, mb_act, entropy=use_ent or last_epoch)
+                pg_loss = pgm.ppo_clip_loss(logp, mb_logp, mb_adv, clip_eff)
+                v_loss = pgm.clipped_value_loss(model.value(mb_obs), mb_ret, mb_val, config.clip_range_vf)
+                loss = pg_loss + config.vf_coef * v_loss
+                if use_ent:
+                    loss = loss - config.ent_coef * entropy.mean()
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm, foreach=True)
                 opt.step()
-                with torch.no_grad():
-                    log_ratio = logp - b_logp[idx]
-                    kls.append(((log_ratio.exp() - 1) - log_ratio).mean())
-                    frac = ((log_ratio.exp() - 1.0).abs() > clip_eff).float().mean()
-                    stats += torch.stack([loss.detach(), pg_loss.detach(), v_loss.detach(), ent.detach(), frac])
-                n_mb += 1
-            approx_kl = float(torch.stack(kls).mean())
+                if config.target_kl is not None or last_epoch:
+                    with torch.no_grad():
+                        log_ratio = logp - mb_logp
+                        kls.append(((log_ratio.exp() - 1) - log_ratio).mean())
+                        if last_epoch:
+                            frac = ((log_ratio.exp() - 1.0).abs() > clip_eff).float().mean()
+                            stats += torch.stack([loss.detach(), pg_loss.detach(), v_loss.detach(),
+                                                  entropy.detach().mean(), frac])
+                            n_mb += 1
+            if kls:
+                approx_kl = float(torch.stack(kls).mean())
             if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
+                # early stop: the statistics come from this (last run) epoch
+                with torch.no_grad():
+                    stats = torch.stack([loss.detach(), pg_loss.detach(), v_loss.detach(), torch.zeros(()),
+                                         torch.zeros(())])
+                    n_mb = 1
                 break
         s = (stats / max(n_mb, 1)).tolist()
         run.log_scalars(step, {"loss": s[0], "policy_loss": s[1], "value_loss": s[2], "entropy": s[3],

@@ -14,6 +14,7 @@ right time limit).
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -81,7 +82,7 @@ register_env(
     "bellmanrl/FrozenLake8x8-v0",
     "bellmanrl.envs.frozen_lake:FrozenLakeEnv",
     "FrozenLake on Gymnasium's 8x8 map, 200-step time limit",
-    mdp_factory=lambda **kw: frozen_lake_mdp(**{"map_name": "8x8", **kw}),
+    mdp_factory=functools.partial(frozen_lake_mdp, map_name="8x8"),
     max_episode_steps=200,
     kwargs={"map_name": "8x8"},
 )
@@ -131,6 +132,8 @@ def make(env_id: str, **kwargs: Any) -> gymnasium.Env:
     """
     registry = gymnasium.envs.registration.registry
     if env_id not in registry:
+        if env_id in PARALLEL_ENVS:
+            raise ConfigError(f"{env_id} is a parallel (multi-agent) environment: build it with make_parallel({env_id!r})")
         raise unknown(env_id, list(registry))
     gym_spec = registry[env_id]
     own = ENV_SPECS.get(env_id)
@@ -176,8 +179,11 @@ def make_mdp(env_id: str, **kwargs: Any):
     if mdp is None and isinstance(getattr(base, "P", None), dict):
         from bellmanrl.mdp.model import TabularMDP
 
+        extra = {}
+        if getattr(base, "initial_state_distrib", None) is not None:  # toy-text start distribution
+            extra["initial"] = base.initial_state_distrib
         mdp = TabularMDP.from_gymnasium(
-            base.P, base.observation_space.n, base.action_space.n, 1.0 if gamma is None else gamma, name=env_id
+            base.P, base.observation_space.n, base.action_space.n, 1.0 if gamma is None else gamma, name=env_id, **extra
         )
         gamma = None
     env.close()

@@ -174,37 +174,40 @@ def frozen_lake_mdp(
     board = np.array([list(r) for r in cells])
     n_rows, n_cols = board.shape
     S, A = n_rows * n_cols, 4
-    fail = (1.0 - sr) / 2.0
-    entries: dict[tuple[int, int], list[float]] = {}  # (row s*A+a, s') -> [p, r]
+    flat = board.ravel()
+    terminal = np.isin(flat, ["G", "H"])
+    # Reward of entering each cell: reward_schedule is (goal, hole, anything else), as in Gymnasium.
+    enter_reward = np.where(flat == "G", sched[0], np.where(flat == "H", sched[1], sched[2]))
 
-    for r in range(n_rows):
-        for c in range(n_cols):
-            s = r * n_cols + c
-            for a in range(A):
-                row = s * A + a
-                if board[r, c] in "GH":
-                    entries[(row, s)] = [1.0, 0.0]
-                    continue
-                moves = [((a - 1) % 4, fail), (a, sr), ((a + 1) % 4, fail)] if is_slippery else [(a, 1.0)]
-                for b, prob in moves:
-                    r2 = min(max(r + MOVES[b][0], 0), n_rows - 1)
-                    c2 = min(max(c + MOVES[b][1], 0), n_cols - 1)
-                    letter = board[r2, c2]
-                    reward = sched["GHF".index(letter) if letter in "GHF" else 2]
-                    key = (row, r2 * n_cols + c2)
-                    if key in entries:
-                        entries[key][0] += prob
-                    else:
-                        entries[key] = [prob, reward]
-    keys = np.array(list(entries), dtype=np.int64)
-    vals = np.array(list(entries.values()), dtype=np.float64)
-    P = sp.csr_matrix((vals[:, 0], (keys[:, 0], keys[:, 1])), shape=(S * A, S))
-    R = sp.csr_matrix((vals[:, 1], (keys[:, 0], keys[:, 1])), shape=(S * A, S))
+    # Every (s, a) and each move b it may turn into, with its probability (vectorized over cells).
+    s_idx = np.arange(S)
+    r0, c0 = np.divmod(s_idx, n_cols)
+    a_idx = np.arange(A)
+    if is_slippery:
+        turns = np.stack([(a_idx - 1) % 4, a_idx, (a_idx + 1) % 4], axis=1)  # (A, 3)
+        probs = np.array([(1.0 - sr) / 2.0, sr, (1.0 - sr) / 2.0])
+    else:
+        turns = a_idx[:, None]
+        probs = np.array([1.0])
+    dr = np.array([m[0] for m in MOVES])[turns]  # (A, K)
+    dc = np.array([m[1] for m in MOVES])[turns]
+    r2 = np.clip(r0[:, None, None] + dr[None], 0, n_rows - 1)  # (S, A, K): off the edge -> stay
+    c2 = np.clip(c0[:, None, None] + dc[None], 0, n_cols - 1)
+    s2 = r2 * n_cols + c2
+    p = np.broadcast_to(probs, s2.shape).copy()
+    s2[terminal] = s_idx[terminal, None, None]  # holes and goals: absorbing self-loops ...
+    p[terminal] = 0.0
+    p[terminal, :, 0] = 1.0
+    rows = np.broadcast_to((s_idx[:, None] * A + a_idx[None, :])[:, :, None], s2.shape)
+    keep = p > 0
+    P = sp.csr_matrix((p[keep], (rows[keep], s2[keep])), shape=(S * A, S))  # duplicates (bumps) are summed
+    P.sort_indices()
+    reward = enter_reward[P.indices]
+    reward[np.repeat(terminal, A)[np.repeat(np.arange(S * A), np.diff(P.indptr))]] = 0.0  # ... with reward 0
+    R = sp.csr_matrix((reward, P.indices.copy(), P.indptr.copy()), shape=(S * A, S))
     if S * A * S <= AUTO_SPARSE_ENTRIES:
         P = P.toarray().reshape(S, A, S)
         R = R.toarray().reshape(S, A, S)
-    flat = board.ravel()
-    terminal = np.isin(flat, ["G", "H"])
     initial = (flat == "S").astype(np.float64)
     initial /= initial.sum()
     name = f"FrozenLake {n_rows}x{n_cols}" + (" slippery" if is_slippery else "")

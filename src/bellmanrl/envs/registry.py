@@ -29,9 +29,11 @@ __all__ = [
     "CHAIN_PRESETS",
     "ENV_SPECS",
     "PARALLEL_ENVS",
+    "ChainSpec",
     "EnvSpec",
     "ParallelSpec",
     "check_kwargs",
+    "gymnasium_ids",
     "list_envs",
     "make_parallel",
     "register_chain",
@@ -80,7 +82,6 @@ class ChainSpec:
 ENV_SPECS: dict[str, EnvSpec] = {}
 PARALLEL_ENVS: dict[str, ParallelSpec] = {}
 CHAIN_PRESETS: dict[str, ChainSpec] = {}
-_KINDS: dict[str, str] = {}  # name -> "env" | "chain" | "parallel", for listing order
 
 
 def register_env(
@@ -102,7 +103,6 @@ def register_env(
     gymnasium.register(id=env_id, entry_point=entry_point, max_episode_steps=max_episode_steps, kwargs=kwargs or {})
     spec = EnvSpec(env_id, description, mdp_factory, max_episode_steps, steps_for)
     ENV_SPECS[env_id] = spec
-    _KINDS[env_id] = "env"
     return spec
 
 
@@ -110,7 +110,6 @@ def register_chain(name: str, factory: Callable[..., Any], description: str) -> 
     """List a Markov-chain preset ``name`` built by ``factory()``."""
     spec = ChainSpec(name, factory, description)
     CHAIN_PRESETS[name] = spec
-    _KINDS[name] = "chain"
     return spec
 
 
@@ -118,7 +117,6 @@ def register_parallel(env_id: str, factory: Callable[..., Any], description: str
     """List a parallel (multi-agent) environment: ``make_parallel(env_id, **kw)`` calls ``factory(**kw)``."""
     spec = ParallelSpec(env_id, factory, description)
     PARALLEL_ENVS[env_id] = spec
-    _KINDS[env_id] = "parallel"
     return spec
 
 

@@ -216,7 +216,11 @@ class EnvModel:
     mdp: Any | None
     """A :class:`~bellmanrl.mdp.TabularMDP`, or ``None`` for environments without a model."""
     horizon: int | None
-    """``max_episode_steps`` of the environment (``None``: no time limit)."""
+    """The episode's time limit: ``max_episode_steps``, else the env's own ``config.horizon``
+    (``None``: no time limit)."""
+    samples_model: bool = False
+    """Whether the environment samples its steps from ``mdp`` (then a learner may be handed
+    the model itself, with ``horizon`` as its time limit, and skip building the env again)."""
 
 
 @lru_cache(maxsize=16)
@@ -233,7 +237,13 @@ def _env_model_cached(env_id: str, kwargs_items: tuple) -> EnvModel:
     try:
         horizon = env.spec.max_episode_steps if env.spec is not None else None
         base = env.unwrapped
+        if horizon is None:  # environments that truncate themselves (Maintenance-v0's config.horizon)
+            own = getattr(getattr(base, "config", None), "horizon", None)
+            horizon = int(own) if isinstance(own, int) and not isinstance(own, bool) else None
         mdp = getattr(base, "mdp", None)
+        samples = mdp is not None or isinstance(getattr(base, "P", None), dict)
+        if mdp is None:  # e.g. Maintenance-v0 simulating Weibull failures, scored on its exact model
+            mdp = getattr(getattr(base, "exact_model", None), "mdp", None)
         if mdp is None and isinstance(getattr(base, "P", None), dict):
             from bellmanrl.mdp import TabularMDP
 
@@ -249,13 +259,35 @@ def _env_model_cached(env_id: str, kwargs_items: tuple) -> EnvModel:
             )
     finally:
         env.close()
-    return EnvModel(mdp, horizon)
+    return EnvModel(mdp, horizon, samples_model=bool(samples and mdp is not None))
 
 
 def env_model(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> EnvModel:
     """The exact model (if any) and time limit of an environment, cached per process."""
     items = tuple(sorted((k, _hashable(v)) for k, v in dict(env_kwargs or {}).items()))
     return _env_model_cached(env_id, items)
+
+
+@lru_cache(maxsize=8)
+def _env_instance_cached(env_id: str, kwargs_items: tuple):
+    _register_envs()
+    try:
+        from bellmanrl.envs import make as make_env
+    except ImportError:
+        import gymnasium
+
+        make_env = gymnasium.make
+    return make_env(env_id, **dict(kwargs_items))
+
+
+def env_instance(env_id: str, env_kwargs: Mapping[str, Any] | None = None):
+    """One environment instance per process and arguments, reused across seeds and trials.
+
+    Every run resets it with its own seed, so reuse changes no number; it saves rebuilding
+    environments whose construction is expensive.
+    """
+    items = tuple(sorted((k, _hashable(v)) for k, v in dict(env_kwargs or {}).items()))
+    return _env_instance_cached(env_id, items)
 
 
 def _hashable(v: Any) -> Any:
@@ -365,15 +397,26 @@ def _run_tabular(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
     if spec.episodes is not None and "episodes" not in kwargs:
         kwargs["episodes"] = spec.episodes
     kwargs["seed"] = seed
+    model = env_model(spec.env, spec.env_kwargs)
+    if model.samples_model:
+        # The environment samples from its model: hand the learner the model this process
+        # already built (building Maintenance-v0's model again costs more than learning), with
+        # the environment's time limit, which is what learning on the environment would use.
+        if kwargs.get("max_steps") is None and model.horizon is not None:
+            kwargs["max_steps"] = model.horizon
+        problem: Any = model.mdp
+    else:
+        # One environment per process, reused by every seed (learn resets it with each seed):
+        # building Maintenance-v0 builds its exact model, which costs more than many episodes.
+        problem = env_instance(spec.env, spec.env_kwargs)
     config = TabularConfig.from_dict(kwargs)  # ConfigError names an unknown or bad field
     # One thread per seed: parallelism comes from the backend's workers, and two workers each
     # spreading a seed over both cores would only fight for them.
-    result = learn(str(spec.algo), spec.env, config, seeds=1, env_kwargs=dict(spec.env_kwargs) or None, threads=1)
+    result = learn(str(spec.algo), problem, config, seeds=1, threads=1)
     if result.Q is None:
         raise ConfigError(f"{spec.algo_name} is a prediction algorithm (it learns V for a fixed policy): tune or compare control algorithms")
     returns = np.asarray(result.returns, dtype=float)
     curve = returns[0] if returns.ndim == 2 else returns.ravel()
-    model = env_model(spec.env, spec.env_kwargs)
     measure = _measure(spec, model)
     if measure == "exact":
         Q = np.asarray(result.Q_per_seed[0] if result.Q_per_seed is not None else result.Q)

@@ -26,6 +26,7 @@ driver asks the study for ``jobs`` trials at a time and tells it the results (as
 from __future__ import annotations
 
 import json
+import multiprocessing
 import sys
 import time
 import warnings
@@ -36,7 +37,7 @@ from typing import Any
 
 from bellmanrl.errors import ConfigError
 from bellmanrl.experiments import results as res
-from bellmanrl.experiments.backends import Backend, ray_remote, ray_session, spawn_pool, unwrap_ray_error
+from bellmanrl.experiments.backends import Backend, ray_remote, ray_session, unwrap_ray_error
 from bellmanrl.experiments.objectives import ObjectiveSpec, run_trial
 from bellmanrl.experiments.spaces import SearchSpace
 
@@ -103,9 +104,11 @@ def open_storage(url: str):
         kwargs["engine_kwargs"] = {"connect_args": {"timeout": 60}}
     try:
         return optuna.storages.RDBStorage(url, **kwargs)
-    except ModuleNotFoundError as exc:
+    except ImportError as exc:  # Optuna re-raises a missing driver as a bare ImportError
+        cause = exc.__cause__ if isinstance(exc.__cause__, ImportError) else exc
+        driver = getattr(cause, "name", None) or "its database driver"
         hint = " (pip install psycopg2-binary)" if url.startswith("postgres") else ""
-        raise ConfigError(f"storage {_safe(url)} needs the database driver {exc.name!r}{hint}") from None
+        raise ConfigError(f"storage {_safe(url)} needs the module {driver!r}{hint}") from None
     except (sqlalchemy.exc.SQLAlchemyError, ValueError) as exc:
         raise ConfigError(f"cannot open storage {_safe(url)}: {str(exc).splitlines()[0]}") from None
 
@@ -228,15 +231,60 @@ def _progress(echo: Callable[[str], None] | None):
     return callback
 
 
-def _local_worker(url: str, study_name: str, spec: ObjectiveSpec, space: SearchSpace, n_trials: int, seed: int, prune: bool, verbose: bool) -> int:
-    """One worker process: load the shared study and run ``n_trials`` of it."""
+def _claim_and_run(study, objective, counter, trials: int, callbacks) -> None:
+    """Run trials one at a time while this call's shared count of started trials is below ``trials``.
+
+    ``counter`` is a ``multiprocessing.Value`` shared by every worker of the call, so together
+    they start exactly ``trials`` trials however unevenly the trials last (a worker that
+    starts late, or draws slow parameters, simply runs fewer).
+    """
+    while True:
+        with counter.get_lock():
+            if counter.value >= trials:
+                return
+            counter.value += 1
+        study.optimize(objective, n_trials=1, catch=(Exception,), callbacks=callbacks)
+
+
+def _local_worker(url: str, study_name: str, spec: ObjectiveSpec, space: SearchSpace, trials: int, counter, seed: int, prune: bool, verbose: bool) -> None:
+    """A worker process: load the shared study and claim trials until the call has enough."""
     import optuna
 
     _quiet_optuna()
     study = optuna.load_study(study_name=study_name, storage=open_storage(url), sampler=_sampler(seed, True), pruner=_pruner(prune))
     echo = (lambda s: print(s, file=sys.stderr, flush=True)) if verbose else None
-    study.optimize(make_objective(spec, space, prune), n_trials=n_trials, catch=(Exception,), callbacks=[_progress(echo)])
-    return n_trials
+    _claim_and_run(study, make_objective(spec, space, prune), counter, trials, [_progress(echo)])
+
+
+def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Backend, seed: int, prune: bool, echo) -> list[str]:
+    """``jobs - 1`` spawned worker processes plus this process, sharing the study's storage.
+
+    This process works too, so it starts trials at once while the others are still importing.
+    Returns a line per worker process that did not exit cleanly (its trials are kept).
+    """
+    ctx = multiprocessing.get_context("spawn")
+    counter = ctx.Value("i", 0)
+    procs = [
+        ctx.Process(
+            target=_local_worker,
+            args=(url, study.study_name, spec, space, trials, counter, seed + 1000 * (i + 1), prune, echo is not None),
+            daemon=True,
+        )
+        for i in range(backend.jobs - 1)
+    ]
+    for p in procs:
+        p.start()
+    try:
+        _claim_and_run(study, make_objective(spec, space, prune), counter, trials, [_progress(echo)])
+        for p in procs:
+            p.join()
+    except BaseException:
+        for p in procs:  # Ctrl-C reaches the workers too; give them a moment to record their trials
+            p.join(timeout=10)
+            if p.is_alive():
+                p.terminate()
+        raise
+    return [f"worker process {i + 1} exited with code {p.exitcode}" for i, p in enumerate(procs) if p.exitcode != 0]
 
 
 def _ray_trial(spec: ObjectiveSpec, params: dict[str, Any]):
@@ -368,15 +416,9 @@ def tune(
     elif backend.jobs == 1:
         study.optimize(make_objective(spec, space, prune), n_trials=trials, catch=(Exception,), callbacks=[_progress(echo)])
     else:
-        shares = [trials // backend.jobs + (1 if i < trials % backend.jobs else 0) for i in range(backend.jobs)]
-        shares = [s for s in shares if s > 0]
-        with spawn_pool(len(shares)) as pool:
-            futures = [
-                pool.submit(_local_worker, url, name, spec, space, n, seed + n_before + 1000 * (i + 1), prune, echo is not None)
-                for i, n in enumerate(shares)
-            ]
-            for fut in futures:
-                fut.result()
+        for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo):
+            if echo:
+                echo(line)
     wall = time.perf_counter() - t0
     study = optuna.load_study(study_name=name, storage=open_storage(url))
     return _finish(study, spec, space, url, run_dir, n_before, wall, backend)

@@ -69,9 +69,13 @@ class CompareSettings:
     seed: int = 0
     #: Include the learned policies (tabular learners; independent Q-learners with several machines).
     learners: bool = True
+    #: Include DQN and PPO (one machine; trained in the Weibull simulator on the vector observation).
+    deep: bool = False
+    #: Environment steps of each deep run (per seed).
+    deep_steps: int = 20_000
 
     def __post_init__(self) -> None:
-        for key, low in (("episodes", 1), ("seeds", 1), ("train_episodes", 1), ("seed", 0)):
+        for key, low in (("episodes", 1), ("seeds", 1), ("train_episodes", 1), ("seed", 0), ("deep_steps", 1)):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(f"{key} must be a whole number >= {low}, got {v!r}")
@@ -183,7 +187,8 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
 
     One machine: corrective, preventive (thresholds half the Weibull scale), preventive-best
     (thresholds searched on the exact model), random, optimal (value iteration on the model),
-    and, with ``settings.learners``, q-learning, q-learning-ucb and sarsa. Several machines:
+    and, with ``settings.learners``, q-learning, q-learning-ucb and sarsa (and ``dqn`` and ``ppo``
+    with ``settings.deep``). Several machines:
     corrective, preventive, random and independent Q-learners (``iql``).
     """
     settings = settings or CompareSettings()
@@ -227,10 +232,21 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
                 run(name, [tabular_controller(model, p) for p in policies], exact,
                     note=f"{settings.train_episodes} episodes on the model ({res_l.path} path, "
                     f"{res_l.steps_per_second / 1e6:.1f} M steps/s)")
+        if settings.deep:
+            for name in ("dqn", "ppo"):
+                t0 = time.perf_counter()
+                acts = [_train_deep(name, config, settings, base + k) for k in range(K)]
+                policies = [_deep_table(model, act) for act in acts]
+                exact = float(np.mean([exact_start_value(model, p) for p in policies]))
+                run(name, [_deep_controller(act) for act in acts], exact,
+                    note=f"{settings.deep_steps} steps in the simulator, vector observation "
+                    f"({time.perf_counter() - t0:.0f} s with evaluation)")
         for row in rows:
             if row.exact_return is not None:
                 row.fraction_of_optimum = row.exact_return / v_opt
     else:
+        if settings.deep:
+            raise ConfigError("the dqn and ppo rows are for one machine (MultiMaintenance-v0 has no deep rows yet)")
         run("corrective", [corrective_controller(config)] * K)
         run("preventive", [preventive_controller(config, fixed)] * K, note=f"thresholds {_fmt_th(fixed)}")
         run("random", [random_controller(config)] * K, note="uniform over each machine's valid actions")
@@ -276,6 +292,39 @@ def _learn(algo, mdp, tab, settings: CompareSettings):
     return learn(algo, mdp, tab, seeds=settings.seeds, path="auto")
 
 
+def _train_deep(name: str, config: MaintenanceConfig, settings: CompareSettings, seed: int):
+    """Train DQN or PPO (bellmanrl.deep) on ``MaintenanceVector-v0``; return ``act(obs_batch, deterministic)``."""
+    import importlib
+
+    from bellmanrl.maintenance.config import load_config
+
+    if config != load_config("single"):
+        raise ConfigError("the dqn and ppo rows train on the registered default environment; use the default config")
+    mod = importlib.import_module(f"bellmanrl.deep.{name}")
+    extra = (
+        dict(learning_starts=1000, target_update_interval=1000, exploration_fraction=0.3, learning_rate=5e-4)
+        if name == "dqn"
+        else {}
+    )
+    cfg = mod.Config(env_id="bellmanrl/MaintenanceVector-v0", total_timesteps=settings.deep_steps, seed=seed,
+                     gamma=config.gamma, **extra)
+    result = mod.train(cfg)
+    return mod.make_policy(result.state, cfg)
+
+
+def _deep_table(model, act) -> np.ndarray:
+    """A deep policy's greedy action in every model state (one batched forward pass)."""
+    obs = np.asarray(model.states, dtype=np.float32)
+    return np.asarray(act(obs, True), dtype=np.int64).reshape(-1)
+
+
+def _deep_controller(act) -> Controller:
+    def control(observations, system, rng):
+        return [int(np.asarray(act(np.asarray(observations[0], dtype=np.float32)[None], True)).reshape(-1)[0])]
+
+    return control
+
+
 def _fmt_th(th) -> str:
     return "(" + ", ".join("never" if x >= 1e8 else f"{x:g}" for x in th) + ")"
 
@@ -316,14 +365,12 @@ def format_table(result: dict[str, Any]) -> str:
 
 def plot_rows(result: dict[str, Any], path) -> None:
     """Bar chart of the discounted return (95% CI) and availability per policy."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: no global backend state
 
     rows = result["rows"]
     names = [r["policy"] for r in rows]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig = Figure(figsize=(11, 4))
+    axes = fig.subplots(1, 2)
     y = np.arange(len(rows))
     axes[0].barh(y, [r["mean_return"] for r in rows], xerr=[r["return_ci95"] for r in rows], color="tab:blue", alpha=0.8)
     if result["n_machines"] == 1:
@@ -340,4 +387,3 @@ def plot_rows(result: dict[str, Any], path) -> None:
     fig.suptitle(f"{result['env']}: policies compared on the same {result['seeds']} x {result['episodes']} episodes")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -26,6 +26,15 @@ gymnasium.register(
     max_episode_steps=None,
 )
 
+# The same environment with the vector observation, for deep agents that take an id only.
+gymnasium.envs.registration.registry.pop("bellmanrl/MaintenanceVector-v0", None)
+gymnasium.register(
+    id="bellmanrl/MaintenanceVector-v0",
+    entry_point="bellmanrl.maintenance.env:MaintenanceEnv",
+    kwargs={"obs_mode": "vector"},
+    max_episode_steps=None,
+)
+
 
 def make_multi_maintenance(**kwargs: Any):
     """Build the multi-machine parallel environment (imported lazily: PettingZoo is an extra)."""

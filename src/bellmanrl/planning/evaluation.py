@@ -27,7 +27,7 @@ import scipy.sparse.linalg as spla
 from bellmanrl.errors import ConfigError, ConvergenceError, ImproperPolicyError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
 from bellmanrl.mdp.policy import greedy
-from bellmanrl.planning import kernels
+from bellmanrl.planning import kernels, krylov
 from bellmanrl.planning.result import SolverResult, value_error_bound
 
 #: Models with at most this many states are evaluated exactly by sparse LU, larger ones by GMRES.
@@ -60,8 +60,7 @@ def never_terminating(pol: kernels.CSRArrays, tol: float = 1e-12) -> np.ndarray:
     it; the others form closed classes that loop forever.
     """
     S = pol.n_states
-    row_sum = np.add.reduceat(pol.data, pol.indptr[:-1]) if pol.data.size else np.zeros(S)
-    row_sum[np.diff(pol.indptr) == 0] = 0.0
+    row_sum = np.bincount(np.repeat(np.arange(S), np.diff(pol.indptr)), weights=pol.data, minlength=S)
     leaking = row_sum < 1.0 - tol
     # Reverse reachability from a virtual sink that every leaking state points to.
     P = _csr(pol)
@@ -238,10 +237,13 @@ def solve_policy_system(
     tol: float = 1e-10,
     V0: np.ndarray | None = None,
     gamma: float | None = None,
+    r0: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Solve ``(I - gamma P_pi) v = r_pi`` for prepared policy arrays; return ``(v, info)``.
 
-    ``info`` holds ``method``, ``krylov_iterations`` and the checked ``residual``.
+    ``info`` holds ``method``, ``krylov_iterations`` and the checked sup-norm ``residual``
+    ``||r_pi + gamma P_pi v - v||_inf``. ``r0``, the residual of ``V0`` if known, saves GMRES a
+    product.
     """
     gamma = mdp.gamma if gamma is None else float(gamma)
     if method not in ("auto", "direct", "krylov"):
@@ -269,10 +271,12 @@ def solve_policy_system(
         else:
             x0 = _start_values(mdp, V0)
             x0[loop] = 0.0
-            V, iters = _krylov(pol, gamma, tol, x0, loop)
+            if r0 is not None and loop.any():
+                r0 = None
+            V, residual, iters = _krylov(pol, gamma, tol, x0, loop, r0)
             info["krylov_iterations"] = iters
-    buf = np.empty(S)
-    residual = kernels.expectation_sweep(pol, V, gamma, buf)
+    if method == "direct" or not keep.size:
+        residual = kernels.expectation_sweep(pol, V, gamma, np.empty(S))
     info["residual"] = residual
     if method == "krylov" and residual > tol:
         raise ConvergenceError(f"GMRES reached residual {residual:.3g}, above the asked {tol:.3g}")
@@ -280,33 +284,14 @@ def solve_policy_system(
 
 
 def _krylov(pol: kernels.CSRArrays, gamma: float, tol: float, x0: np.ndarray, loop: np.ndarray,
-            max_rounds: int = 8) -> tuple[np.ndarray, int]:
-    """GMRES on ``(I - gamma P_pi) v = r_pi``, restarted until the sup-norm residual is below tol.
-
-    GMRES controls the 2-norm of the residual; the sup norm is what the certificates need, so
-    each round asks for a 2-norm target, checks the sup norm exactly, and tightens if needed.
-    """
-    S = pol.n_states
+            r0: np.ndarray | None = None) -> tuple[np.ndarray, float, int]:
+    """GMRES (:mod:`bellmanrl.planning.krylov`) on ``(I - gamma P_pi) v = r_pi``, sup-norm checked."""
     b = pol.reward.copy()
     b[loop] = 0.0
-    op = spla.LinearOperator((S, S), matvec=lambda x: kernels.apply_I_minus_gamma_P(pol, x, gamma), dtype=np.float64)
-    x = x0.copy()
-    target2 = tol * max(1.0, np.sqrt(S)) / 4.0
-    total = 0
-    for _ in range(max_rounds):
-        count = [0]
-
-        def cb(_):
-            count[0] += 1
-
-        x, _info = spla.gmres(op, b, x0=x, rtol=0.0, atol=target2, restart=40, maxiter=50,
-                              callback=cb, callback_type="pr_norm")
-        total += count[0]
-        res = np.max(np.abs(b - kernels.apply_I_minus_gamma_P(pol, x, gamma)))
-        if res <= tol:
-            break
-        target2 = min(target2 / 10.0, res / 10.0)
-    return x, total
+    x, res, used = krylov.gmres(lambda v: kernels.apply_I_minus_gamma_P(pol, v, gamma), b, x0, tol, r0=r0)
+    if loop.any():  # states of zero-reward loops are pinned at 0 (their rows are r = 0, v = P v)
+        x[loop] = 0.0
+    return x, res, used
 
 
 def _start_values(mdp: TabularMDP, V0: np.ndarray | None) -> np.ndarray:

@@ -15,7 +15,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
+import os
+
+# Numba parallel regions and BLAS share two cores here; busy-waiting OpenMP threads would steal the
+# cores BLAS needs between kernels (7x slower GMRES on a loaded machine). Passive waiting costs
+# microseconds per region. Only a default: a user setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba  # noqa: E402
 import numpy as np
 import scipy.sparse as sp
 
@@ -29,7 +36,7 @@ CHUNK = 4096
 class CSRArrays:
     """The flat arrays of a CSR matrix plus the expected rewards of its rows.
 
-    ``indptr`` and ``indices`` are int64; rows are ``s * A + a`` for a model (``A`` actions)
+    ``indptr`` is int64, ``indices`` int32 (half the memory traffic of the gathers); rows are ``s * A + a`` for a model (``A`` actions)
     or ``s`` for the matrix of a policy (``A = 1``).
     """
 
@@ -53,7 +60,7 @@ def effective_arrays(mdp: TabularMDP) -> CSRArrays:
     P = mdp._P_eff  # the model's terminal-free CSR; see bellmanrl.mdp.model
     arrays = CSRArrays(
         np.ascontiguousarray(P.indptr, dtype=np.int64),
-        np.ascontiguousarray(P.indices, dtype=np.int64),
+        np.ascontiguousarray(P.indices, dtype=np.int32),
         np.ascontiguousarray(P.data, dtype=np.float64),
         np.ascontiguousarray(mdp.r_sa.ravel(), dtype=np.float64),
         mdp.n_states,
@@ -215,7 +222,7 @@ def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray) -> CSRArrays
     out_indptr = np.zeros(arr.n_states + 1, dtype=np.int64)
     np.cumsum(counts, out=out_indptr[1:])
     nnz = int(out_indptr[-1])
-    out_indices = np.empty(nnz, dtype=np.int64)
+    out_indices = np.empty(nnz, dtype=np.int32)
     out_data = np.empty(nnz)
     out_reward = np.empty(arr.n_states)
     kernel = _policy_rows_serial if arr.n_states < PARALLEL_MIN_ROWS else _policy_rows
@@ -229,7 +236,7 @@ def policy_arrays_from_csr(P_pi: sp.csr_matrix, r_pi: np.ndarray) -> CSRArrays:
     P_pi.sort_indices()
     return CSRArrays(
         np.ascontiguousarray(P_pi.indptr, dtype=np.int64),
-        np.ascontiguousarray(P_pi.indices, dtype=np.int64),
+        np.ascontiguousarray(P_pi.indices, dtype=np.int32),
         np.ascontiguousarray(P_pi.data, dtype=np.float64),
         np.ascontiguousarray(r_pi, dtype=np.float64),
         P_pi.shape[0],
@@ -330,11 +337,49 @@ def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float) -> np.nda
     return out
 
 
+# ---------------------------------------------------------------------- Krylov basis products
+@numba.njit(parallel=True, cache=True)
+def _basis_dots(B, k, w, out):
+    n = w.shape[0]
+    for i in numba.prange(k):
+        acc = 0.0
+        for t in range(n):
+            acc += B[i, t] * w[t]
+        out[i] = acc
+
+
+@numba.njit(parallel=True, cache=True)
+def _subtract_combination(B, k, h, w):
+    n = w.shape[0]
+    for t in numba.prange(n):
+        acc = 0.0
+        for i in range(k):
+            acc += h[i] * B[i, t]
+        w[t] -= acc
+
+
+def basis_dots(B: np.ndarray, k: int, w: np.ndarray) -> np.ndarray:
+    """``B[:k] @ w`` (the Gram-Schmidt coefficients), in Numba's threads rather than BLAS's."""
+    if w.shape[0] < PARALLEL_MIN_ROWS:
+        return B[:k] @ w
+    out = np.empty(k)
+    _basis_dots(B, k, w, out)
+    return out
+
+
+def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) -> None:
+    """``w -= h @ B[:k]`` in place."""
+    if w.shape[0] < PARALLEL_MIN_ROWS:
+        w -= h @ B[:k]
+        return
+    _subtract_combination(B, k, np.ascontiguousarray(h, dtype=np.float64), w)
+
+
 def warm_up() -> None:
     """Compile (or load from cache) every kernel on a two-state model."""
     arr = CSRArrays(
         np.array([0, 1, 2, 3, 4], dtype=np.int64),
-        np.array([0, 1, 1, 0], dtype=np.int64),
+        np.array([0, 1, 1, 0], dtype=np.int32),
         np.ones(4),
         np.zeros(4),
         2,

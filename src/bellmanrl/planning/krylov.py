@@ -5,7 +5,8 @@ GMRES minimizes the 2-norm; this version stops a cycle on a 2-norm estimate, the
 true sup-norm residual and continues until it is below the asked tolerance. Orthogonalization
 is classical Gram-Schmidt done twice (CGS2, as stable as modified Gram-Schmidt) with the basis
 held as rows of one array, so every step is two BLAS matrix-vector products and one sparse
-product (Saad & Schultz 1986; Giraud et al. 2005 for CGS2).
+product (Saad & Schultz 1986; Giraud et al. 2005 for CGS2). The basis products run in Numba's
+threads (:func:`kernels.basis_dots`), not BLAS's, so two thread pools never fight over the cores.
 
 The operator ``I - gamma P_pi`` of a random model has one eigenvalue near ``1 - gamma`` (the
 constant direction) and the rest in a disk around 1, so GMRES needs a few dozen products
@@ -18,14 +19,17 @@ from collections.abc import Callable
 
 import numpy as np
 
+from bellmanrl.planning import kernels
+
 
 def gmres(
     matvec: Callable[[np.ndarray], np.ndarray],
     b: np.ndarray,
     x0: np.ndarray,
     atol_inf: float,
-    restart: int = 30,
+    restart: int = 20,
     max_matvecs: int = 3000,
+    r0: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, int]:
     """Solve ``A x = b`` until ``||b - A x||_inf <= atol_inf``.
 
@@ -41,6 +45,8 @@ def gmres(
         Krylov basis size per cycle.
     max_matvecs : int
         Budget of operator applications.
+    r0 : numpy.ndarray, optional
+        ``b - A x0`` when the caller already has it (saves one product).
 
     Returns
     -------
@@ -58,11 +64,14 @@ def gmres(
     # 2-norm target of a cycle: loose at first (sup norm is usually ~sqrt(n) times smaller),
     # tightened whenever the checked sup norm says it was not enough.
     slack = max(1.0, 0.25 * np.sqrt(n))
-    r = b - matvec(x)
-    used += 1
+    if r0 is None:
+        r = b - matvec(x)
+        used += 1
+    else:
+        r = np.array(r0, dtype=np.float64, copy=True)
     res_inf = float(np.max(np.abs(r))) if n else 0.0
     while res_inf > atol_inf and used < max_matvecs:
-        beta = float(np.linalg.norm(r))
+        beta = float(np.sqrt(np.sum(r * r)))
         target = max(atol_inf * slack, 1e-300)
         basis[0] = r / beta
         g = np.zeros(m + 1)
@@ -72,12 +81,12 @@ def gmres(
         for j in range(m):
             w = matvec(basis[j])
             used += 1
-            h = basis[: j + 1] @ w
-            w -= h @ basis[: j + 1]
-            h2 = basis[: j + 1] @ w
-            w -= h2 @ basis[: j + 1]
+            h = kernels.basis_dots(basis, j + 1, w)
+            kernels.subtract_combination(basis, j + 1, h, w)
+            h2 = kernels.basis_dots(basis, j + 1, w)
+            kernels.subtract_combination(basis, j + 1, h2, w)
             h += h2
-            hn = float(np.linalg.norm(w))
+            hn = float(np.sqrt(np.sum(w * w)))
             col = np.empty(j + 2)
             col[: j + 1] = h
             col[j + 1] = hn
@@ -98,12 +107,12 @@ def gmres(
             basis[j + 1] = w / hn
         k = j_done
         y = _upper_solve(H[:k, :k], g[:k])
-        x += y @ basis[:k]
+        kernels.subtract_combination(basis, k, -y, x)
         r = b - matvec(x)
         used += 1
         new_inf = float(np.max(np.abs(r)))
-        if new_inf > atol_inf:
-            slack = max(1.0, slack * min(0.5, atol_inf / max(new_inf, 1e-300)) * 4.0) if abs(g[k]) <= target else slack
+        if new_inf > atol_inf and abs(g[k]) <= target:  # the 2-norm target was too loose
+            slack = max(1.0, slack * 0.5 * atol_inf / new_inf)
         res_inf = new_inf
     return x, res_inf, used
 

@@ -36,6 +36,8 @@ from bellmanrl.planning.improvement import improve_policy
 from bellmanrl.planning.result import SolverResult, value_error_bound, vi_threshold
 
 EVALUATIONS = ("auto", "direct", "krylov")
+#: While the policy changes, a Krylov solve stops at this fraction of the last Bellman residual.
+INEXACT_FACTOR = 1e-2
 
 
 @dataclass(frozen=True)
@@ -141,12 +143,20 @@ def policy_iteration(
     krylov_iters = 0
     converged, reason = False, ""
     Q = None
+    # Inexact evaluation: while the policy still changes, each solve only needs to be accurate
+    # relative to how far the last values were from optimal (Bellman residual `prev_res`);
+    # once the policy is stable it is solved to the certificate's accuracy.
+    prev_res = float(np.max(np.abs(mdp.r_sa.max(axis=1)))) if S else 0.0
+    final_tol = lin_tol
+    tight = False
+    r0 = None
     k = 0
     while True:
         k += 1
+        tol_k = final_tol if (tight or cfg.evaluation == "direct") else max(final_tol, INEXACT_FACTOR * prev_res)
         try:
             V, info = solve_policy_system(mdp, kernels.deterministic_policy_arrays(arr, policy), method=cfg.evaluation,
-                                          tol=lin_tol, V0=V)
+                                          tol=tol_k, V0=V, r0=r0)
         except ImproperPolicyError as exc:
             if k == 1:
                 raise ImproperPolicyError(f"the start policy cannot be evaluated: {exc}") from None
@@ -163,18 +173,25 @@ def policy_iteration(
         Q = kernels.q_values(arr, V, gamma)
         res = float(np.max(np.abs(Q.max(axis=1) - V))) if S else 0.0
         residuals.append(res)
-        atol = min(thr / 4.0, 1e-9 * max(1.0, float(np.max(np.abs(V))) if S else 1.0)) if gamma < 1.0 else \
-            1e-12 * max(1.0, float(np.max(np.abs(V))) if S else 1.0)
-        step = improve_policy(mdp, V, policy, Q=Q, atol=atol)
+        scale = max(1.0, float(np.max(np.abs(V))) if S else 1.0)
+        atol = min(thr / 4.0, 1e-9 * scale) if gamma < 1.0 else 1e-12 * scale
+        step = improve_policy(mdp, V, policy, Q=Q, atol=max(atol, min(tol_k, prev_res)) if not tight else atol)
         changes.append(step.n_changed)
+        prev_res = res
         if not step.changed:
+            if tol_k > final_tol:  # stable on an inexact solve: solve exactly and look again
+                tight = True
+                r0 = Q[np.arange(S), policy] - V
+                continue
             if gamma >= 1.0 or res <= thr:
                 converged = True
                 reason = f"policy stable after {k} evaluations; ||T V - V|| = {res:.3g}" + (
                     f" < {thr:.3g}" if gamma < 1.0 else "")
                 break
-            if lin_tol > thr * 1e-4:  # stable but not yet certified: solve more accurately
-                lin_tol /= 10.0
+            if final_tol > thr * 1e-4:  # stable but not yet certified: solve more accurately
+                final_tol /= 10.0
+                tight = True
+                r0 = Q[np.arange(S), policy] - V
                 continue
             reason = f"policy stable but ||T V - V|| = {res:.3g} stays above {thr:.3g}"
             break
@@ -182,6 +199,8 @@ def policy_iteration(
             reason = f"budget max_iter={cfg.max_iter} spent; {step.n_changed} states still change action"
             break
         policy = step.policy
+        tight = False
+        r0 = Q[np.arange(S), policy] - V  # residual of V for the new policy's system, for free
 
     if Q is None:  # pragma: no cover - only when the first evaluation failed, which raises above
         Q = kernels.q_values(arr, V, gamma)

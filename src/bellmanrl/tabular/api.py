@@ -218,7 +218,11 @@ def model_of(env) -> TabularMDP | None:
 
         if isinstance(base.observation_space, spaces.Discrete) and isinstance(base.action_space, spaces.Discrete):
             try:
-                return TabularMDP.from_gymnasium(P, int(base.observation_space.n), int(base.action_space.n), 1.0)
+                kw = {}
+                isd = getattr(base, "initial_state_distrib", None)
+                if isd is not None:
+                    kw["initial"] = np.asarray(isd, dtype=np.float64)
+                return TabularMDP.from_gymnasium(P, int(base.observation_space.n), int(base.action_space.n), 1.0, **kw)
             except Exception:  # noqa: BLE001 - a P table that is not a model: go generic
                 return None
     return None
@@ -302,6 +306,7 @@ def learn(
 
     # -- what is the problem?
     created = None
+    reuse = False
     factory: Callable[[], Any]
     if isinstance(env, TabularMDP):
         mdp = env
@@ -312,13 +317,14 @@ def learn(
             created = make_env(env, **(env_kwargs or {}))
             instance = created
             factory = lambda: make_env(env, **(env_kwargs or {}))  # noqa: E731
-        elif callable(env) and not hasattr(env, "step"):
+        elif hasattr(env, "step") and hasattr(env, "reset") and not isinstance(env, type):
+            instance = env
+            factory = lambda: env  # noqa: E731  (reused; each seed resets it with its seed)
+            reuse = True
+        elif callable(env):
             instance = env()
             created = instance
             factory = env
-        elif hasattr(env, "step") and hasattr(env, "reset"):
-            instance = env
-            factory = lambda: env  # noqa: E731  (reused; each seed resets it with its seed)
         else:
             raise ConfigError(f"env must be an id, a gymnasium.Env, a callable or a TabularMDP, got {type(env).__name__}")
         check_action_space(instance.action_space)
@@ -347,7 +353,8 @@ def learn(
             out = _run_fast(spec, mdp, config, seed_list, gamma, config.max_steps or spec_steps or DEFAULT_MAX_STEPS,
                             track_every, policy, threads)
         else:
-            out = _run_generic(spec, factory, config, seed_list, gamma, track_every if mdp is not None else 0, policy)
+            out = _run_generic(spec, factory, config, seed_list, gamma, track_every if mdp is not None else 0, policy,
+                               close=not reuse)
     finally:
         if created is not None and hasattr(created, "close"):
             created.close()
@@ -409,11 +416,11 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
                 "wall": wall, "compile_s": compile_s, "states": list(range(S))}
 
 
-def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy):
+def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True):
     t0 = time.perf_counter()
     runs = [
         run_generic(spec.episode, factory, config, seed, gamma, tables=spec.tables, policy=policy,
-                    snapshot_every=track_every, prediction=spec.kind == "prediction")
+                    snapshot_every=track_every, prediction=spec.kind == "prediction", close=close)
         for seed in seed_list
     ]
     wall = time.perf_counter() - t0
@@ -465,6 +472,12 @@ def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *,
             snaps, wall, compile_s, states) -> LearnResult:
     E = config.episodes
     tail = max(1, E // 10)
+    if mdp is not None and len(states) == mdp.n_states and mdp.terminal.any():
+        # terminal states have value 0 by definition; their never-updated entries hold q_init
+        if Q_seeds is not None:
+            Q_seeds[:, mdp.terminal, :] = 0.0
+        if V_seeds is not None:
+            V_seeds[:, mdp.terminal] = 0.0
     final = returns[:, -tail:].mean(axis=1)
     if spec.kind == "control":
         Q = Q_seeds.mean(axis=0)

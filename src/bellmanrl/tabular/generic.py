@@ -351,6 +351,7 @@ def run_generic(
     policy: Any = None,
     snapshot_every: int = 0,
     prediction: bool = False,
+    close: bool = True,
 ) -> dict[str, Any]:
     """Run one seed on the generic path; returns the table, returns per episode and snapshots."""
     env = make_env()
@@ -368,9 +369,8 @@ def run_generic(
             if snapshot_every and (ep + 1) % snapshot_every == 0:
                 snaps.append(run.v_array().copy() if prediction else run.q_array())
     finally:
-        close = getattr(env, "close", None)
-        if close is not None:
-            close()
+        if close and hasattr(env, "close"):
+            env.close()
     return {
         "run": run,
         "returns": returns,

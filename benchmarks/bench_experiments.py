@@ -1,0 +1,146 @@
+"""Wall time of a 32-trial Optuna study of tabular Q-learning on the maintenance problem.
+
+Runs, one after another in one process, the same study (same objective, search space, seeds
+and budget; pruning off so every trial does the same work):
+
+1. ``bellmanrl tune`` machinery, local backend, 1 worker (in-process, SQLite storage);
+2. the same with 2 local worker processes sharing the SQLite study;
+3. the same as Ray tasks on a local Ray instance (2 CPUs), Ray start-up included and also
+   reported separately;
+4. the peer: what a user would write without bellmanrl -- a bare Optuna study in memory with
+   ``study.optimize(objective, n_jobs=2)`` (threads) over the same objective function.
+
+and prints wall times, the speed-up of 2 workers over 1 (target >= 1.7x on 2 cores), Ray's
+overhead per task (a no-op task's round trip, and the extra wall time per trial of the Ray
+study over the 2-process study) and the peer ratio. The load average is printed first and
+last: on a shared machine the speed-up is only as good as the idle cores.
+
+Usage::
+
+    python benchmarks/bench_experiments.py [--trials 32] [--episodes 300] [--seeds 2] [--skip-ray]
+
+Every trial trains Q-learning on the default maintenance environment (simulated Weibull
+failures, so the learner's generic loop runs; episodes never terminate and are truncated at
+200 steps), so a trial costs ``seeds * episodes * 200`` environment steps whatever its
+parameters, and is scored by the exact value of its greedy policy on the environment's model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+ENV = "bellmanrl/Maintenance-v0"
+FALLBACK_ENV = "FrozenLake-v1"
+
+
+def _load() -> str:
+    return "load average %.2f %.2f %.2f" % os.getloadavg()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=32)
+    ap.add_argument("--episodes", type=int, default=300)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--skip-ray", action="store_true")
+    args = ap.parse_args()
+
+    import optuna
+
+    from bellmanrl.experiments.backends import Backend
+    from bellmanrl.experiments.objectives import ObjectiveSpec, check_env, config_fields, env_model, run_trial
+    from bellmanrl.experiments.spaces import default_space
+    from bellmanrl.experiments.tune import tune
+
+    env, env_kwargs, fixed = ENV, {}, {}
+    try:
+        check_env(ENV)
+    except Exception:  # noqa: BLE001 - the maintenance family is missing: say so and fall back
+        print(f"NOTE: {ENV} is not available; falling back to {FALLBACK_ENV}")
+        env, env_kwargs, fixed = FALLBACK_ENV, {}, {}
+    spec = ObjectiveSpec("q-learning", env, env_kwargs=env_kwargs, seeds=args.seeds, episodes=args.episodes, fixed=fixed)
+    space = default_space("q-learning", config_fields("q-learning"))
+    print(f"bench_experiments: {args.trials}-trial study of q-learning on {env} {env_kwargs}, "
+          f"{args.seeds} seeds x {args.episodes} episodes per trial, pruning off")
+    print(f"cores: {os.cpu_count()}, {_load()}")
+
+    # Warm-up in this process: Numba's cache and the model, so run 1 is not charged for them.
+    t0 = time.perf_counter()
+    env_model(env, env_kwargs)
+    run_trial(ObjectiveSpec("q-learning", env, env_kwargs=env_kwargs, seeds=1, episodes=10, fixed=fixed), {})
+    print(f"warm-up (model build, compiled-kernel cache load): {time.perf_counter() - t0:.2f} s")
+
+    root = Path(tempfile.mkdtemp(prefix="bench-exp-"))
+    results: dict[str, float] = {}
+    best: dict[str, float] = {}
+    try:
+        for label, backend in [("local, 1 worker", Backend("local", 1)), ("local, 2 workers", Backend("local", 2))]:
+            t0 = time.perf_counter()
+            out = tune(spec, space, args.trials, run_dir=root / label.replace(", ", "-").replace(" ", ""), backend=backend, prune=False)
+            results[label] = time.perf_counter() - t0
+            best[label] = out.best_value
+            print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {out.best_value:.4f})  [{_load()}]")
+
+        ray_task_s = ray_init_s = None
+        if not args.skip_ray:
+            import ray
+
+            t0 = time.perf_counter()
+            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+            ray_init_s = time.perf_counter() - t0
+
+            @ray.remote(num_cpus=1)
+            def noop(i):
+                return i
+
+            ray.get([noop.remote(i) for i in range(20)])  # workers up
+            n = 200
+            t0 = time.perf_counter()
+            for i in range(n):  # sequential round trips: the latency a trial pays
+                ray.get(noop.remote(i))
+            ray_task_s = (time.perf_counter() - t0) / n
+            t0 = time.perf_counter()
+            out = tune(spec, space, args.trials, run_dir=root / "ray", backend=Backend("ray", 2), prune=False)
+            results["ray, 2 tasks"] = time.perf_counter() - t0
+            best["ray, 2 tasks"] = out.best_value
+            ray.shutdown()
+            label = "ray, 2 tasks"
+            print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {out.best_value:.4f}; "
+                  f"+ ray.init {ray_init_s:.2f} s)  [{_load()}]")
+
+        # The peer: bare Optuna, in-memory storage, 2 threads, same objective function.
+        optuna.logging.set_verbosity(optuna.logging.ERROR)
+
+        def objective(trial):
+            return run_trial(spec, space.suggest(trial)).value
+
+        study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=0))
+        t0 = time.perf_counter()
+        study.optimize(objective, n_trials=args.trials, n_jobs=2)
+        results["peer: optuna n_jobs=2"] = time.perf_counter() - t0
+        label = "peer: optuna n_jobs=2"
+        print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {study.best_value:.4f})  [{_load()}]")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+    one, two = results["local, 1 worker"], results["local, 2 workers"]
+    print()
+    print(f"speed-up, 2 local workers over 1: {one / two:.2f}x (target >= 1.7x on 2 cores)")
+    if "ray, 2 tasks" in results:
+        ray_s = results["ray, 2 tasks"]
+        print(f"speed-up, ray (2 tasks) over 1 local worker: {one / ray_s:.2f}x "
+              f"({one / (ray_s + ray_init_s):.2f}x counting ray.init)")
+        print(f"ray overhead per task: {ray_task_s * 1e3:.2f} ms round trip of a no-op task; "
+              f"{(ray_s - two) / args.trials * 1e3:+.0f} ms per trial vs 2 local processes; ray.init {ray_init_s:.2f} s")
+    peer = results["peer: optuna n_jobs=2"]
+    print(f"ours (2 processes) vs peer (optuna threads, n_jobs=2): {two:.2f} s vs {peer:.2f} s, ratio {peer / two:.2f}x")
+    print(f"end: {_load()}")
+
+
+if __name__ == "__main__":
+    main()

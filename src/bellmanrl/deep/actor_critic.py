@@ -1,0 +1,173 @@
+"""One-step actor-critic: TD(0) critic and policy updated at every step (Sutton & Barto 2018, sec. 13.5).
+
+Reads top to bottom: the config, the network, the loop. At every (vector) step ``t``:
+
+    delta_t = r_t + gamma (1 - terminated_t) V(s_{t+1}) - V(s_t)
+    critic:  minimize 0.5 delta_t^2 with V(s_{t+1}) held fixed (semi-gradient TD(0))
+    actor:   minimize -delta_t log pi(a_t|s_t)            (delta_t held fixed)
+
+``s_{t+1}`` is the real next observation -- for an episode that just ended, the final
+observation from ``info["final_obs"]``, not the reset observation of the next episode. A
+truncated step therefore bootstraps from ``V`` of where the episode was cut; a terminated step
+has no bootstrap. With ``n_envs > 1`` the update averages the ``n_envs`` transitions of the step.
+The book's ``I = gamma^t`` factor on the actor update is left out, as in common practice (it
+only down-weights late steps); an entropy bonus is available.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from bellmanrl.deep.policies import (ActorCritic, EpisodeTracker, check_common, env_actions, make_actor_fn,
+                                     make_envs, space_info, spaces_of)
+from bellmanrl.deep.run import Run, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.errors import ConfigError
+
+NAME = "actor-critic"
+
+
+@dataclass(frozen=True)
+class Config:
+    """Hyperparameters of the one-step actor-critic (no rl-baselines3-zoo entry; these are ours).
+
+    Attributes
+    ----------
+    env_id : Gymnasium environment id.
+    total_timesteps : Environment steps over all envs.
+    seed : The one seed: network init, action sampling, env resets.
+    device : Only "cpu" is supported by this family.
+    n_envs : Number of vectorized environments (1 = the textbook algorithm).
+    gamma : Discount factor.
+    learning_rate : Adam learning rate of the actor.
+    critic_learning_rate : Adam learning rate of the critic.
+    ent_coef : Weight of the entropy bonus.
+    max_grad_norm : Global gradient-norm clip (None: no clipping).
+    hidden : Hidden layer sizes of the actor and of the critic.
+    activation : Activation of the hidden layers.
+    ortho_init : Orthogonal initialization.
+    log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
+    log_every : Vector steps between two rows of training statistics.
+    torch_threads : torch intra-op threads (None: leave torch's choice).
+    """
+
+    env_id: str = "CartPole-v1"
+    total_timesteps: int = 100_000
+    seed: int = 0
+    device: str = "cpu"
+    n_envs: int = 8
+    gamma: float = 0.99
+    learning_rate: float = 1e-3
+    critic_learning_rate: float = 3e-3
+    ent_coef: float = 0.0
+    max_grad_norm: float | None = 1.0
+    hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    ortho_init: bool = True
+    log_std_init: float = 0.0
+    log_every: int = 100
+    torch_threads: int | None = 1
+
+    def __post_init__(self):
+        check_common(self)
+        if self.critic_learning_rate <= 0:
+            raise ConfigError(f"critic_learning_rate must be positive, got {self.critic_learning_rate}")
+        if self.max_grad_norm is not None and self.max_grad_norm <= 0:
+            raise ConfigError(f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
+        if self.log_every < 1:
+            raise ConfigError(f"log_every must be >= 1, got {self.log_every}")
+
+
+def build_model(config, info: tuple) -> ActorCritic:
+    """The actor and critic networks of ``config`` for ``info = space_info(envs)``."""
+    obs_dim, discrete, act_dim, _, _ = info
+    return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
+                       ortho_init=config.ortho_init, log_std_init=config.log_std_init)
+
+
+def td_errors(r_t, discount_t, v_tm1, v_t):
+    """``delta = r_t + discount_t v_t - v_tm1`` with ``discount_t = gamma (1 - terminated)``."""
+    return r_t + discount_t * v_t - v_tm1
+
+
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
+    """Train the one-step actor-critic; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
+    run = run if run is not None else Run(None, algo=NAME, config=config)
+    set_torch_threads(config.torch_threads)
+    torch.manual_seed(config.seed)
+    step = int(resume_state["step"]) if resume_state else 0
+    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step)
+    info = space_info(envs)
+    obs_dim, discrete, _, low, high = info
+    model = build_model(config, info)
+    actor_params = list(model.actor.parameters()) + ([model.log_std] if not discrete else [])
+    opt = torch.optim.Adam([{"params": actor_params, "lr": config.learning_rate},
+                            {"params": list(model.critic.parameters()), "lr": config.critic_learning_rate}],
+                           foreach=True)
+    gen = torch.Generator().manual_seed(config.seed)
+    if resume_state:
+        model.load_state_dict(resume_state["model"])
+        opt.load_state_dict(resume_state["optimizer"])
+        gen.set_state(resume_state["sampler_rng"])
+        restore_rng(resume_state["rng"], {})
+
+    def state_fn() -> dict:
+        return {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+                "sampler_rng": gen.get_state(), "rng": capture_rng({})}
+
+    N = config.n_envs
+    tracker = EpisodeTracker(N)
+    params = list(model.parameters())
+    run.start(config.total_timesteps, progress=progress, start_step=step)
+    sums = torch.zeros(3)
+    k = 0
+    while step < config.total_timesteps and not run.should_stop:
+        obs_t = torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))
+        with torch.no_grad():
+            a, _ = model.sample(obs_t, gen)
+        obs, r, term, trunc, info_ = envs.step(env_actions(a, discrete, low, high))
+        step += N
+        done = term | trunc
+        real_next = np.asarray(obs, dtype=np.float32).reshape(N, -1)
+        if done.any():
+            real_next = real_next.copy()
+            for i in np.flatnonzero(done):
+                real_next[i] = np.asarray(info_["final_obs"][i], dtype=np.float32).reshape(-1)
+        tracker.step(r, done, run, step)
+
+        # one forward of the critic over s_t and s_{t+1}; V(s_{t+1}) is a fixed target
+        v_both = model.value(torch.cat([obs_t, torch.from_numpy(real_next)]))
+        v_tm1, v_t = v_both[:N], v_both[N:].detach()
+        discount_t = torch.from_numpy((config.gamma * (1.0 - term)).astype(np.float32))
+        delta = td_errors(torch.from_numpy(r.astype(np.float32)), discount_t, v_tm1, v_t)
+        logp, entropy = model.log_prob_entropy(obs_t, a)
+        critic_loss = 0.5 * delta.pow(2).mean()
+        actor_loss = -(delta.detach() * logp).mean() - config.ent_coef * entropy.mean()
+        loss = actor_loss + critic_loss
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if config.max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm, foreach=True)
+        opt.step()
+        if not run.check_finite(step, float(loss.detach())):  # before any checkpoint can hold NaNs
+            break
+        sums += torch.stack([actor_loss.detach(), critic_loss.detach(), entropy.detach().mean()])
+        k += 1
+        if k == config.log_every:
+            s = (sums / k).tolist()
+            run.log_scalars(step, {"loss": s[0] + s[1], "actor_loss": s[0], "critic_loss": s[1], "entropy": s[2]})
+            sums.zero_()
+            k = 0
+        run.maybe_checkpoint(step, state_fn)
+    envs.close()
+    return run.finish(step, state_fn)
+
+
+def make_policy(checkpoint_state: dict, config: Config):
+    """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
+    info = spaces_of(config.env_id)
+    model = build_model(config, info)
+    model.load_state_dict(checkpoint_state["model"])
+    return make_actor_fn(model, info[3], info[4], seed=config.seed)

@@ -1,0 +1,112 @@
+"""Independent Q-learners: one Q table per machine, each on its own local observation.
+
+Each machine's agent treats the others as part of the environment (Tan 1993, "Multi-agent
+reinforcement learning: independent vs. cooperative agents"): it sees its local observation
+``(z_1..z_M, g_1..g_T, w.., l.., e_m, k_m)``, picks among its valid actions
+(``info["action_mask"]``) epsilon-greedily and applies the one-step Q-learning update
+(:func:`bellmanrl.tabular.q_learning_update`) to its own reward. The episode's time limit
+truncates: the last step bootstraps like every other (the problem never terminates).
+Agents learn to avoid claiming a technician another machine takes (which costs -2) only
+from experience; nothing coordinates them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bellmanrl.errors import ConfigError
+from bellmanrl.maintenance.config import MaintenanceConfig
+from bellmanrl.maintenance.dynamics import MaintenanceSystem
+from bellmanrl.tabular.updates import q_learning_update
+
+__all__ = ["IQLConfig", "greedy_controller", "train_iql"]
+
+
+@dataclass(frozen=True)
+class IQLConfig:
+    """Hyperparameters of independent Q-learning."""
+
+    #: Training episodes (of the config's horizon).
+    episodes: int = 1000
+    #: Constant step size in (0, 1].
+    alpha: float = 0.1
+    #: Start value of epsilon.
+    epsilon: float = 1.0
+    #: Floor of epsilon.
+    epsilon_min: float = 0.05
+    #: Share of the episodes over which epsilon decays exponentially to its floor.
+    decay_fraction: float = 0.8
+    #: Discount; None takes the maintenance config's gamma.
+    gamma: float | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
+            raise ConfigError(f"episodes must be a whole number >= 1, got {self.episodes!r}")
+        if not 0.0 < self.alpha <= 1.0:
+            raise ConfigError(f"alpha must lie in (0, 1], got {self.alpha}")
+        if not 0.0 <= self.epsilon_min <= self.epsilon <= 1.0:
+            raise ConfigError(f"need 0 <= epsilon_min <= epsilon <= 1, got {self.epsilon_min} and {self.epsilon}")
+        if not 0.0 < self.decay_fraction <= 1.0:
+            raise ConfigError(f"decay_fraction must lie in (0, 1], got {self.decay_fraction}")
+        if self.gamma is not None and not 0.0 <= self.gamma < 1.0:
+            raise ConfigError(f"gamma must lie in [0, 1), got {self.gamma}")
+
+
+def train_iql(config: MaintenanceConfig, iql: IQLConfig | None = None, seed: int = 0) -> list[dict]:
+    """Train one Q table per machine in the simulator; return the tables ``{observation: q_row}``."""
+    iql = iql or IQLConfig()
+    rng = np.random.default_rng(seed)
+    system = MaintenanceSystem(config)
+    M, A, H = config.n_machines, config.n_actions, config.horizon
+    gamma = config.gamma if iql.gamma is None else iql.gamma
+    span = max(1, int(iql.decay_fraction * iql.episodes))
+    decay = (iql.epsilon_min / iql.epsilon) ** (1.0 / span) if iql.epsilon > 0 and iql.epsilon_min > 0 else 0.0
+    tables: list[dict] = [dict() for _ in range(M)]
+
+    def row_of(m: int, obs) -> np.ndarray:
+        row = tables[m].get(obs)
+        if row is None:
+            row = tables[m][obs] = np.zeros(A)
+        return row
+
+    eps = iql.epsilon
+    for _ in range(iql.episodes):
+        system.reset(rng)
+        obs = [system.observation(m) for m in range(M)]
+        valid = [np.flatnonzero(system.action_mask(m)) for m in range(M)]
+        for _ in range(H):
+            actions = []
+            for m in range(M):
+                if rng.random() < eps:
+                    actions.append(int(valid[m][int(rng.integers(valid[m].size))]))
+                else:
+                    q = row_of(m, obs[m])[valid[m]]
+                    actions.append(int(valid[m][int(np.argmax(q))]))
+            events = system.step(actions, rng)
+            obs2 = [system.observation(m) for m in range(M)]
+            valid2 = [np.flatnonzero(system.action_mask(m)) for m in range(M)]
+            for m in range(M):
+                row, a = row_of(m, obs[m]), actions[m]
+                row[a] = q_learning_update(row[a], events[m].reward, gamma, row_of(m, obs2[m])[valid2[m]], iql.alpha)
+            obs, valid = obs2, valid2
+        eps = max(iql.epsilon_min, eps * decay)
+    return tables
+
+
+def greedy_controller(config: MaintenanceConfig, tables: list[dict]):
+    """Machines acting greedily on their own tables among their valid actions (unseen observation: wait)."""
+
+    def act(observations, system, rng):
+        out = []
+        for m, obs in enumerate(observations):
+            row = tables[m].get(obs)
+            if row is None:
+                out.append(0)
+                continue
+            valid = np.flatnonzero(system.action_mask(m))
+            out.append(int(valid[int(np.argmax(row[valid]))]))
+        return out
+
+    return act

@@ -1,0 +1,95 @@
+"""Pure Bellman backups, stopping bounds and the tie rule, on hand-computed numbers."""
+
+import numpy as np
+import pytest
+
+from bellmanrl.mdp import TabularMDP
+from bellmanrl.planning import (
+    bellman_residual,
+    expectation_backup,
+    extract_policy,
+    greedy_loss_bound,
+    improve_policy,
+    optimality_backup,
+    q_backup,
+    q_from_v,
+    value_error_bound,
+    vi_threshold,
+)
+
+# Two states, two actions. From s0: a0 stays (r=1), a1 goes to s1 w.p. 0.5 (r=2) or stays (r=0).
+# From s1: a0 goes to s0 (r=-1), a1 stays (r=3).
+P = np.zeros((2, 2, 2))
+R = np.zeros((2, 2, 2))
+P[0, 0, 0] = 1.0
+R[0, 0, 0] = 1.0
+P[0, 1, 1], P[0, 1, 0] = 0.5, 0.5
+R[0, 1, 1] = 2.0
+P[1, 0, 0] = 1.0
+R[1, 0, 0] = -1.0
+P[1, 1, 1] = 1.0
+R[1, 1, 1] = 3.0
+V = np.array([10.0, 20.0])
+GAMMA = 0.9
+
+
+def test_q_backup_hand_numbers():
+    Q = q_backup(P, R, V, GAMMA)
+    # Q(0,0) = 1 + 0.9*10 = 10; Q(0,1) = 0.5*(2 + 18) + 0.5*(0 + 9) = 14.5
+    # Q(1,0) = -1 + 9 = 8; Q(1,1) = 3 + 18 = 21
+    np.testing.assert_allclose(Q, [[10.0, 14.5], [8.0, 21.0]])
+
+
+def test_expectation_and_optimality_backups():
+    Q = np.array([[10.0, 14.5], [8.0, 21.0]])
+    np.testing.assert_allclose(optimality_backup(Q), [14.5, 21.0])
+    pi = np.array([[0.5, 0.5], [0.25, 0.75]])
+    np.testing.assert_allclose(expectation_backup(Q, pi), [12.25, 17.75])
+    assert bellman_residual([14.5, 21.0], V) == pytest.approx(4.5)
+
+
+def test_model_lookahead_matches_pure_backup_and_ignores_terminal_successors():
+    mdp = TabularMDP(P, R, GAMMA)
+    np.testing.assert_allclose(q_from_v(mdp, V), q_backup(P, R, V, GAMMA))
+    # Make s1 terminal: its value counts as 0 and its own row is zero; rewards into it stay.
+    P2, R2 = P.copy(), R.copy()
+    R2[1] = 0.0
+    term = TabularMDP(P2, R2, GAMMA, terminal=[1])
+    Q = q_from_v(term, V)
+    np.testing.assert_allclose(Q, [[10.0, 0.5 * 2.0 + 0.5 * 9.0], [0.0, 0.0]])
+
+
+def test_pure_backup_equals_compiled_kernel_on_random_model():
+    rng = np.random.default_rng(3)
+    S, A = 7, 3
+    Pr = rng.random((S, A, S)) * (rng.random((S, A, S)) < 0.5) + 1e-9
+    Pr /= Pr.sum(axis=2, keepdims=True)
+    Rr = rng.normal(size=(S, A, S))
+    Vr = rng.normal(size=S)
+    mdp = TabularMDP(Pr, Rr, 0.7)
+    np.testing.assert_allclose(q_from_v(mdp, Vr), q_backup(Pr, Rr, Vr, 0.7), atol=1e-12)
+
+
+def test_stopping_bounds():
+    assert vi_threshold(1e-6, 0.99) == pytest.approx(1e-6 * 0.01 / 1.98)
+    assert vi_threshold(0.1, 0.5) == pytest.approx(0.05)
+    assert vi_threshold(1e-3, 1.0) == 1e-3  # gamma = 1: the change itself
+    assert value_error_bound(0.01, 0.9) == pytest.approx(0.1)
+    assert greedy_loss_bound(0.01, 0.9) == pytest.approx(0.18)
+    assert value_error_bound(0.01, 1.0) == float("inf")
+
+
+def test_greedy_tie_rule_lowest_index_and_change_report():
+    mdp = TabularMDP(P, R, GAMMA)
+    # V chosen so that in s0 both actions tie: Q(0,0) = 1 + .9 v0, Q(0,1) = 1 + .45 v0 + .45 v1.
+    Vt = np.array([0.0, 0.0])  # Q(0,.) = [1, 1]; Q(1,.) = [-1, 3]
+    Q = q_from_v(mdp, Vt)
+    np.testing.assert_allclose(Q[0], [1.0, 1.0])
+    assert extract_policy(mdp, Vt).tolist() == [0, 1]
+    step = improve_policy(mdp, Vt)
+    assert step.policy.tolist() == [0, 1] and step.changed
+    # With a current policy, a tie keeps the current action and reports no change there.
+    new, changed = improve_policy(mdp, Vt, policy=np.array([1, 1]))
+    assert new.tolist() == [1, 1] and changed is False
+    step = improve_policy(mdp, Vt, policy=np.array([1, 0]))
+    assert step.policy.tolist() == [1, 1] and step.changed and step.n_changed == 1
