@@ -42,6 +42,34 @@ def _load() -> str:
     return "load average %.2f %.2f %.2f" % os.getloadavg()
 
 
+def _burn(n: int) -> float:
+    """Pure-Python CPU work (no memory traffic, no locks): the ideal parallel workload."""
+    x = 0
+    for i in range(n):
+        x += i * i
+    return float(x)
+
+
+def machine_speedup(n: int = 10_000_000) -> float:
+    """Speed-up of 2 spawned processes over 1 on trivially parallel work, measured now.
+
+    On an idle 2-core machine this is about 2.0; it is the ceiling for any 2-worker speed-up
+    measured at the same moment, so the study's speed-up should be read against it.
+    """
+    import multiprocessing
+
+    t0 = time.perf_counter()
+    _burn(n)
+    _burn(n)
+    seq = time.perf_counter() - t0
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        pool.map(_burn, [10, 10])  # workers up
+        t0 = time.perf_counter()
+        pool.map(_burn, [n, n])
+        par = time.perf_counter() - t0
+    return seq / par
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=32)
@@ -68,6 +96,8 @@ def main() -> None:
     print(f"bench_experiments: {args.trials}-trial study of q-learning on {env} {env_kwargs}, "
           f"{args.seeds} seeds x {args.episodes} episodes per trial, pruning off")
     print(f"cores: {os.cpu_count()}, {_load()}")
+    ceiling_start = machine_speedup()
+    print(f"machine check: 2 processes over 1 on pure CPU work: {ceiling_start:.2f}x (2.00x on an idle 2-core machine)")
 
     # Warm-up in this process: Numba's cache and the model, so run 1 is not charged for them.
     t0 = time.perf_counter()
@@ -129,8 +159,11 @@ def main() -> None:
         shutil.rmtree(root, ignore_errors=True)
 
     one, two = results["local, 1 worker"], results["local, 2 workers"]
+    ceiling_end = machine_speedup()
+    print(f"machine check at the end: {ceiling_end:.2f}x")
     print()
-    print(f"speed-up, 2 local workers over 1: {one / two:.2f}x (target >= 1.7x on 2 cores)")
+    print(f"speed-up, 2 local workers over 1: {one / two:.2f}x (target >= 1.7x on 2 cores; "
+          f"the machine itself gave {ceiling_start:.2f}x / {ceiling_end:.2f}x for pure CPU work at start / end)")
     if "ray, 2 tasks" in results:
         ray_s = results["ray, 2 tasks"]
         print(f"speed-up, ray (2 tasks) over 1 local worker: {one / ray_s:.2f}x "

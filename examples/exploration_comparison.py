@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="small budgets (tests)")
     ap.add_argument("--out", type=Path, default=Path("runs/examples"), help="folder for the figures")
     args = ap.parse_args(argv)
-    episodes, seeds = (2_000, 4) if args.quick else (20_000, 16)
+    episodes, seeds = (1_000, 3) if args.quick else (20_000, 16)
     mdp = load_model()
     fig = _figure(13, 7)
     axes = fig.subplots(2, 2)

@@ -125,9 +125,9 @@ def test_same_seed_same_returns_other_seed_other_returns():
     assert not np.array_equal(a.episode_returns[: c.episode_returns.size], c.episode_returns[: a.episode_returns.size])
 
 
-#: A fixed budget that solves CartPole with seed 0 (checked: greedy evaluation 500 on 10 episodes).
-CARTPOLE = dict(env_id="CartPole-v1", total_timesteps=20_000, seed=0, learning_rate=2.3e-3, batch_size=64,
-                buffer_size=20_000, learning_starts=1000, gamma=0.99, target_update_interval=10, train_freq=256,
+#: The zoo settings with a 64-64 net and 30k of the zoo's 50k steps (seed 0: greedy evaluation 308 here).
+CARTPOLE = dict(env_id="CartPole-v1", total_timesteps=30_000, seed=0, learning_rate=2.3e-3, batch_size=64,
+                buffer_size=30_000, learning_starts=1000, gamma=0.99, target_update_interval=10, train_freq=256,
                 gradient_steps=128, exploration_fraction=0.16, exploration_final_eps=0.04, hidden=(64, 64))
 
 

@@ -93,3 +93,23 @@ def test_greedy_tie_rule_lowest_index_and_change_report():
     assert new.tolist() == [1, 1] and changed is False
     step = improve_policy(mdp, Vt, policy=np.array([1, 0]))
     assert step.policy.tolist() == [1, 1] and step.changed and step.n_changed == 1
+
+
+def test_compiled_improvement_follows_the_same_rule_as_improve_policy():
+    from bellmanrl.planning import kernels
+
+    rng = np.random.default_rng(11)
+    S, A = 40, 3
+    Pr = rng.random((S, A, S))
+    Pr /= Pr.sum(axis=2, keepdims=True)
+    Rr = np.round(rng.random((S, A, S)) * 2) / 2  # coarse rewards: many exact ties
+    mdp = TabularMDP(Pr * 0 + 1.0 / S, Rr, 0.5)  # uniform successors: Q ties wherever rewards tie
+    V = rng.random(S)
+    old = rng.integers(0, A, size=S)
+    for atol in (1e-12, 0.3):
+        new, n, res, r0 = kernels.improve(kernels.effective_arrays(mdp), V, mdp.gamma, old, atol)
+        ref = improve_policy(mdp, V, policy=old, atol=atol)
+        assert new.tolist() == ref.policy.tolist() and n == ref.n_changed
+        Q = q_from_v(mdp, V)
+        assert res == pytest.approx(np.max(np.abs(Q.max(axis=1) - V)))
+        np.testing.assert_allclose(r0, Q[np.arange(S), new] - V)

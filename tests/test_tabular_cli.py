@@ -11,10 +11,35 @@ from bellmanrl.tabular.offline import parse_episodes, predict_offline
 
 
 def cli(*args, check=True):
+    """The real command in a subprocess (end-to-end tier)."""
     proc = subprocess.run([sys.executable, "-m", "bellmanrl.cli.main", *args], capture_output=True, text=True, timeout=300)
     if check:
         assert proc.returncode == 0, proc.stderr
     return proc
+
+
+class _Done:
+    def __init__(self, returncode, stdout, stderr):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+@pytest.fixture
+def main_in_process(capsys):
+    """The same entry point called in this process (no interpreter start-up per call)."""
+    from bellmanrl.cli.main import main
+
+    def call(*args, check=True):
+        capsys.readouterr()
+        try:
+            rc = main(list(args))
+        except SystemExit as exc:  # argparse errors
+            rc = exc.code
+        out, err = capsys.readouterr()
+        if check:
+            assert rc == 0, err
+        return _Done(rc, out, err)
+
+    return call
 
 
 def test_learn_json_and_plot(tmp_path):
@@ -30,8 +55,8 @@ def test_learn_json_and_plot(tmp_path):
     assert png.stat().st_size > 10_000
 
 
-def test_learn_human_output_on_generic_path():
-    proc = cli("learn", "sarsa", "FrozenLake-v1", "--episodes", "200", "--path", "generic", "--epsilon", "0.2",
+def test_learn_human_output_on_generic_path(main_in_process):
+    proc = main_in_process("learn", "sarsa", "FrozenLake-v1", "--episodes", "200", "--path", "generic", "--epsilon", "0.2",
                "--exploration", "epsilon-greedy", "--env-kwarg", "is_slippery=false")
     assert "sarsa on the generic path" in proc.stdout
     assert "steps/s" in proc.stdout
@@ -47,8 +72,8 @@ def test_learn_human_output_on_generic_path():
         (["learn", "q-learning", "FrozenLake-v1", "--epsilon", "-0.5"], "epsilon must be non-negative"),
     ],
 )
-def test_learn_bad_input_is_one_line(args, message):
-    proc = cli(*args, check=False)
+def test_learn_bad_input_is_one_line(main_in_process, args, message):
+    proc = main_in_process(*args, check=False)
     assert proc.returncode != 0
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
@@ -57,7 +82,8 @@ def test_learn_bad_input_is_one_line(args, message):
 EPISODES = [[["A", 0], ["B", 0], ["C", 1]], [["A", 0], ["C", 1]], [["B", 2], ["A", 0], ["B", 0], ["C", -1]]]
 
 
-def test_predict_by_hand(tmp_path):
+def test_predict_by_hand(tmp_path, main_in_process):
+    cli = main_in_process
     f = tmp_path / "eps.json"
     f.write_text(json.dumps(EPISODES))
     out = json.loads(cli("predict", "mc-first-visit", "--episodes-file", str(f), "--json").stdout)
@@ -97,14 +123,15 @@ def test_malformed_episodes_name_episode_and_step(data, where):
         parse_episodes(data, "f.json")
 
 
-def test_predict_bad_file_is_one_line(tmp_path):
+def test_predict_bad_file_is_one_line(tmp_path, main_in_process):
     f = tmp_path / "bad.json"
     f.write_text('[[["A", 0], ["B", null]]]')
-    proc = cli("predict", "td0", "--episodes-file", str(f), check=False)
+    proc = cli("predict", "td0", "--episodes-file", str(f), check=False)  # the real command, once
     assert proc.returncode == 2
     assert "episode 1, step 2" in proc.stderr and "Traceback" not in proc.stderr
+    run = main_in_process
     f.write_text("[[")
-    proc = cli("predict", "td0", "--episodes-file", str(f), check=False)
+    proc = run("predict", "td0", "--episodes-file", str(f), check=False)
     assert proc.returncode == 2 and "not valid JSON" in proc.stderr
-    proc = cli("predict", "td0", "--episodes-file", str(f), "--alpha", "3", check=False)
+    proc = run("predict", "td0", "--episodes-file", str(f), "--alpha", "3", check=False)
     assert proc.returncode == 2

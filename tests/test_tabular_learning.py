@@ -246,3 +246,18 @@ def test_every_algorithm_runs_on_both_paths():
     for expl in ("boltzmann", "ucb"):
         res = learn("q-learning", mdp, TabularConfig(episodes=300, exploration=expl, alpha=0.5, max_steps=50), path="fast")
         assert res.policy[:4].tolist() == [1, 1, 1, 1]
+
+
+@pytest.mark.parametrize("path", ["fast", "generic"])
+def test_n_step_sarsa_with_n_1_is_sarsa_and_n_3_learns_the_chain(path):
+    mdp = frozen_lake_mdp()
+    cfg = TabularConfig(episodes=300, alpha=0.2, epsilon=0.2, max_steps=100)
+    one = learn("n-step-sarsa", mdp, cfg.replace(n_step=1), seeds=[5], path=path)
+    sarsa = learn("sarsa", mdp, cfg, seeds=[5], path=path)
+    assert np.array_equal(one.Q, sarsa.Q)  # same draws, same updates
+    three = learn("n-step-sarsa", mdp, cfg.replace(n_step=3), seeds=[5], path=path)
+    assert not np.array_equal(three.Q, sarsa.Q)
+    res = learn("n-step-sarsa", chain(), TabularConfig(episodes=400, alpha=0.5, epsilon=0.0, max_steps=50, n_step=3),
+                seeds=2, path=path)
+    assert np.max(np.abs(res.Q[:4, 1] - chain_q_star()[:4, 1])) < 1e-3
+    assert res.policy[:4].tolist() == [1, 1, 1, 1]

@@ -152,3 +152,14 @@ def test_config_from_dict():
     assert cfg.replace(alpha=0.5).alpha == 0.5
     # epsilon_decay < 1 implies the exponential schedule
     assert TabularConfig(epsilon=1.0, epsilon_decay=0.9).epsilon_rate()(2) == pytest.approx(0.81)
+
+
+def test_n_step_return_by_hand():
+    from bellmanrl.tabular.updates import n_step_return
+
+    # 1 + 0.5*0 + 0.25*2 + 0.125*4 = 2.0
+    assert n_step_return([1.0, 0.0, 2.0], 0, 3, 0.5, 4.0) == pytest.approx(2.0)
+    # a window inside the episode: r_1 + gamma r_2 + gamma^2 * boot = 0 + 0.5*2 + 0.25*4 = 2.0
+    assert n_step_return([1.0, 0.0, 2.0], 1, 3, 0.5, 4.0) == pytest.approx(2.0)
+    # terminated inside the window: no bootstrap
+    assert n_step_return([1.0, 0.0, 2.0], 0, 3, 0.5, 0.0) == pytest.approx(1.5)

@@ -20,6 +20,7 @@ SECTIONS: list[str] = [
     "bellmanrl.planning.tour:section",
     "bellmanrl.maintenance.tour:section",
     "bellmanrl.tabular.tour:section",
+    "bellmanrl.deep.tour:section",
     # further sections are added below by each family
 ]
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
+import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -268,26 +269,31 @@ def env_model(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> EnvMo
     return _env_model_cached(env_id, items)
 
 
-@lru_cache(maxsize=8)
-def _env_instance_cached(env_id: str, kwargs_items: tuple):
-    _register_envs()
-    try:
-        from bellmanrl.envs import make as make_env
-    except ImportError:
-        import gymnasium
-
-        make_env = gymnasium.make
-    return make_env(env_id, **dict(kwargs_items))
+_ENVS = threading.local()
 
 
 def env_instance(env_id: str, env_kwargs: Mapping[str, Any] | None = None):
-    """One environment instance per process and arguments, reused across seeds and trials.
+    """One environment instance per thread and arguments, reused across seeds and trials.
 
     Every run resets it with its own seed, so reuse changes no number; it saves rebuilding
-    environments whose construction is expensive.
+    environments whose construction is expensive. Per thread, because an environment is
+    stateful and Optuna's ``n_jobs`` runs trials in threads.
     """
     items = tuple(sorted((k, _hashable(v)) for k, v in dict(env_kwargs or {}).items()))
-    return _env_instance_cached(env_id, items)
+    cache = getattr(_ENVS, "cache", None)
+    if cache is None:
+        cache = _ENVS.cache = {}
+    key = (env_id, items)
+    if key not in cache:
+        _register_envs()
+        try:
+            from bellmanrl.envs import make as make_env
+        except ImportError:
+            import gymnasium
+
+            make_env = gymnasium.make
+        cache[key] = make_env(env_id, **dict(items))
+    return cache[key]
 
 
 def _hashable(v: Any) -> Any:

@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import stats
+from scipy.special import stdtrit  # the t quantile; scipy.stats takes seconds to import
 
 from bellmanrl.errors import ConfigError
 from bellmanrl.maintenance.config import MaintenanceConfig
@@ -158,7 +158,7 @@ def _ci95(x: np.ndarray) -> float:
     n = x.size
     if n < 2:
         return float("nan")
-    return float(stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n))
+    return float(stdtrit(n - 1, 0.975) * x.std(ddof=1) / math.sqrt(n))
 
 
 def _row(name: str, parts: Sequence[EpisodeStats], exact: float | None = None, note: str = "") -> PolicyRow:
@@ -189,7 +189,8 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
     (thresholds searched on the exact model), random, optimal (value iteration on the model),
     and, with ``settings.learners``, q-learning, q-learning-ucb and sarsa (and ``dqn`` and ``ppo``
     with ``settings.deep``). Several machines:
-    corrective, preventive, random and independent Q-learners (``iql``).
+    corrective, preventive, random, independent Q-learners (``iql``) and one Q-learner on the
+    joint action of the centralized wrapper (``central-q-learning``).
     """
     settings = settings or CompareSettings()
     say = echo or (lambda msg: None)
@@ -260,6 +261,10 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
             run("iql", [greedy_controller(config, t) for t in tables],
                 note=f"independent Q-learners, {settings.train_episodes} episodes "
                 f"({steps / (time.perf_counter() - t0):,.0f} steps/s)")
+            res_c = _learn_central(config, settings)
+            run("central-q-learning", [_central_controller(config, res_c, k) for k in range(K)],
+                note=f"one Q-learner on the joint action (CentralizedMaintenanceEnv), {settings.train_episodes} "
+                f"episodes ({res_c.path} path, {res_c.steps_per_second:,.0f} steps/s, {len(res_c.states):,} states seen)")
     return {
         "env": "bellmanrl/Maintenance-v0" if config.n_machines == 1 else "bellmanrl/MultiMaintenance-v0",
         "gamma": config.gamma,
@@ -284,6 +289,36 @@ def _single_learners(config: MaintenanceConfig, settings: CompareSettings):
     eps = TabularConfig(epsilon=1.0, epsilon_decay=decay, epsilon_min=0.05, **common)
     ucb = TabularConfig(exploration="ucb", ucb_c=1.0, **common)
     return [("q-learning", "q-learning", eps), ("q-learning-ucb", "q-learning", ucb), ("sarsa", "sarsa", eps)]
+
+
+def _learn_central(config: MaintenanceConfig, settings: CompareSettings):
+    """Q-learning with epsilon decay on the centralized wrapper (generic path, action masks)."""
+    from bellmanrl.maintenance.multi import CentralizedMaintenanceEnv
+    from bellmanrl.tabular import TabularConfig, learn
+
+    E = settings.train_episodes
+    tab = TabularConfig(episodes=E, alpha=0.1, gamma=config.gamma, epsilon=1.0,
+                        epsilon_decay=0.05 ** (1.0 / max(1, int(0.8 * E))), epsilon_min=0.05,
+                        max_steps=config.horizon, use_action_mask=True, seed=settings.seed)
+    return learn("q-learning", lambda: CentralizedMaintenanceEnv(config), tab, seeds=settings.seeds, path="generic")
+
+
+def _central_controller(config: MaintenanceConfig, res, k: int) -> Controller:
+    """Seed ``k``'s greedy joint policy, among valid joint actions (unseen observation: all wait)."""
+    from bellmanrl.maintenance.multi import CentralizedMaintenanceEnv
+
+    helper = CentralizedMaintenanceEnv(config)
+    index = {s: i for i, s in enumerate(res.states)}
+    Q = res.Q_per_seed[k]
+
+    def control(observations, system, rng):
+        i = index.get(helper.observe(system))
+        if i is None:
+            return [0] * system.M
+        valid = np.flatnonzero(helper.joint_mask(system))
+        return helper.split_action(int(valid[int(np.argmax(Q[i][valid]))]))
+
+    return control
 
 
 def _learn(algo, mdp, tab, settings: CompareSettings):
@@ -333,7 +368,8 @@ def _fmt_th(th) -> str:
 def format_table(result: dict[str, Any]) -> str:
     """The comparison as an aligned text table."""
     single = result["n_machines"] == 1
-    head = f"{'policy':16s} {'return (95% CI)':>18s}"
+    width = max([16] + [len(r["policy"]) for r in result["rows"]])
+    head = f"{'policy':{width}s} {'return (95% CI)':>18s}"
     if single:
         head += f" {'exact':>7s} {'of opt':>6s}"
     head += f" {'reward (95% CI)':>18s} {'avail':>6s} {'breakd':>6s} {'maint':>6s} {'1-eta':>6s} {'invalid':>7s}"
@@ -344,7 +380,7 @@ def format_table(result: dict[str, Any]) -> str:
         "-" * len(head),
     ]
     for r in result["rows"]:
-        line = f"{r['policy']:16s} {r['mean_return']:8.3f} +- {r['return_ci95']:6.3f}"
+        line = f"{r['policy']:{width}s} {r['mean_return']:8.3f} +- {r['return_ci95']:6.3f}"
         if single:
             ex = "" if r["exact_return"] is None else f"{r['exact_return']:.3f}"
             fr = "" if r["fraction_of_optimum"] is None else f"{100 * r['fraction_of_optimum']:.1f}%"
@@ -375,7 +411,7 @@ def plot_rows(result: dict[str, Any], path) -> None:
     axes[0].barh(y, [r["mean_return"] for r in rows], xerr=[r["return_ci95"] for r in rows], color="tab:blue", alpha=0.8)
     if result["n_machines"] == 1:
         axes[0].axvline(result["optimal_value"], color="k", ls="--", lw=1, label="exact optimum")
-        axes[0].legend(loc="lower right")
+        axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False, fontsize=9)
     axes[0].set_yticks(y, names)
     axes[0].invert_yaxis()
     axes[0].set_xlabel(f"discounted return (gamma = {result['gamma']}), 95% CI")

@@ -60,7 +60,7 @@ class MaintenanceEnv(gymnasium.Env):
 
     ## Episode
     Starts with all components new. Never terminates; truncated after ``horizon`` steps
-    (200: about 25 failures of c2 and 50 of c1 if nothing is maintained).
+    (200: under the corrective policy c1 fails about 18 times and c2 about 9 times per episode).
 
     ## Objective
     ``E[sum_t gamma^t r_t]``, ``gamma = 0.95``, the quantity the exact model is solved for and

@@ -232,21 +232,37 @@ class CentralizedMaintenanceEnv(gymnasium.Env):
     def render(self):
         return None
 
+    @staticmethod
+    def observe(system: MaintenanceSystem) -> tuple[int, ...]:
+        """The joint observation tuple of a system: ``(z.., g.., then per machine w.., l.., e, k)``."""
+        M, T = system.M, system.T
+        head = system.observation(0)[: M + T]
+        return tuple(head) + tuple(x for m in range(M) for x in system.observation(m)[M + T :])
+
+    def joint_mask(self, system: MaintenanceSystem | None = None) -> np.ndarray:
+        """``int8`` mask of the valid joint actions of ``system`` (default: this env's)."""
+        system = system or self.system
+        joint = system.action_mask(self._M - 1)
+        for m in range(self._M - 2, -1, -1):
+            joint = np.multiply.outer(joint, system.action_mask(m))
+        return (joint.ravel() & self._no_conflict).astype(np.int8)
+
     def _obs(self):
-        s, M = self.system, self._M
-        head = s.observation(0)[: M + s.T]
-        key = tuple(head) + tuple(x for m in range(M) for x in s.observation(m)[M + s.T :])
+        key = self.observe(self.system)
         if self.obs_mode == "tuple":
             return key
         return np.asarray(key, dtype=np.float32)
 
     def _mask(self) -> np.ndarray:
-        local = [self.system.action_mask(m) for m in range(self._M)]
+        # joint index a = a_0 + A a_1 + ...: the outer product of the local masks, highest machine first
+        return self.joint_mask(self.system)
+
+    @functools.cached_property
+    def _no_conflict(self) -> np.ndarray:
+        """Joint actions in which no technician is claimed by two machines (fixed by the config)."""
         C = self.config.n_components
-        mask = np.zeros(self.action_space.n, dtype=np.int8)
+        ok = np.zeros(self.action_space.n, dtype=np.int8)
         for a in range(self.action_space.n):
-            parts = self.split_action(a)
-            techs = [(x - 1) // C for x in parts if x]
-            if all(local[m][x] for m, x in enumerate(parts)) and len(techs) == len(set(techs)):
-                mask[a] = 1
-        return mask
+            techs = [(x - 1) // C for x in self.split_action(a) if x]
+            ok[a] = len(techs) == len(set(techs))
+        return ok

@@ -288,7 +288,9 @@ def _krylov(pol: kernels.CSRArrays, gamma: float, tol: float, x0: np.ndarray, lo
     """GMRES (:mod:`bellmanrl.planning.krylov`) on ``(I - gamma P_pi) v = r_pi``, sup-norm checked."""
     b = pol.reward.copy()
     b[loop] = 0.0
-    x, res, used = krylov.gmres(lambda v: kernels.apply_I_minus_gamma_P(pol, v, gamma), b, x0, tol, r0=r0)
+    precond = krylov.constant_deflation(gamma) if gamma < 1.0 and not loop.any() else None
+    x, res, used = krylov.gmres(lambda v: kernels.apply_I_minus_gamma_P(pol, v, gamma), b, x0, tol, r0=r0,
+                                precond=precond)
     if loop.any():  # states of zero-reward loops are pinned at 0 (their rows are r = 0, v = P v)
         x[loop] = 0.0
     return x, res, used

@@ -337,6 +337,84 @@ def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float) -> np.nda
     return out
 
 
+# ---------------------------------------------------------------------- fused policy improvement
+@numba.njit(cache=True, inline="always")
+def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, s):
+    # Pass 1: the row maximum. Pass 2: keep the current action if within atol, else the lowest
+    # index within atol of the maximum (the package's tie rule). Rows are short: recomputing
+    # Q in pass 2 is cheaper than storing it.
+    best = -np.inf
+    for a in range(A):
+        row = s * A + a
+        acc = 0.0
+        for k in range(indptr[row], indptr[row + 1]):
+            acc += data[k] * V[indices[k]]
+        q = reward[row] + gamma * acc
+        if q > best:
+            best = q
+    cur = pi_old[s]
+    row = s * A + cur
+    acc = 0.0
+    for k in range(indptr[row], indptr[row + 1]):
+        acc += data[k] * V[indices[k]]
+    q_cur = reward[row] + gamma * acc
+    choice = cur
+    q_choice = q_cur
+    if q_cur < best - atol:
+        for a in range(A):
+            row = s * A + a
+            acc = 0.0
+            for k in range(indptr[row], indptr[row + 1]):
+                acc += data[k] * V[indices[k]]
+            q = reward[row] + gamma * acc
+            if q >= best - atol:
+                choice = a
+                q_choice = q
+                break
+    pi_new[s] = choice
+    r0[s] = q_choice - V[s]
+    return abs(best - V[s]), choice != cur
+
+
+@numba.njit(parallel=True, cache=True)
+def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, chunk_res, chunk_changed, chunk):
+    S = V.shape[0]
+    for c in numba.prange(chunk_res.shape[0]):
+        lo = c * chunk
+        hi = min(S, lo + chunk)
+        m = 0.0
+        n = 0
+        for s in range(lo, hi):
+            d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, s)
+            if d > m:
+                m = d
+            if ch:
+                n += 1
+        chunk_res[c] = m
+        chunk_changed[c] = n
+
+
+def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float
+            ) -> tuple[np.ndarray, int, float, np.ndarray]:
+    """Fused greedy improvement of a deterministic policy, without storing Q.
+
+    Returns ``(new_policy, n_changed, ||T V - V||_inf, r0)`` where ``r0 = Q(s, new(s)) - V(s)``
+    is the residual of ``V`` in the new policy's linear system (GMRES's warm start). A state
+    keeps its action unless another beats it by more than ``atol``; ties go to the lowest index.
+    """
+    S = arr.n_states
+    pi_old = np.ascontiguousarray(policy, dtype=np.int64)
+    pi_new = np.empty(S, dtype=np.int64)
+    r0 = np.empty(S)
+    chunk = CHUNK if S * arr.n_actions >= PARALLEL_MIN_ROWS else max(S, 1)
+    n_chunks = max(1, (S + chunk - 1) // chunk)
+    chunk_res = np.zeros(n_chunks)
+    chunk_changed = np.zeros(n_chunks, dtype=np.int64)
+    _improve(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma),
+             arr.n_actions, pi_old, float(atol), pi_new, r0, chunk_res, chunk_changed, chunk)
+    return pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0
+
+
 # ---------------------------------------------------------------------- Krylov basis products
 @numba.njit(parallel=True, cache=True)
 def _basis_dots(B, k, w, out):
@@ -394,3 +472,4 @@ def warm_up() -> None:
     expectation_sweep(pol, V, 0.5, out)
     gauss_seidel_expectation(pol, V.copy(), 0.5)
     apply_I_minus_gamma_P(pol, V, 0.5)
+    improve(arr, V, 0.5, np.array([0, 1]), 1e-12)

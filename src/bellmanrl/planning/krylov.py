@@ -30,6 +30,7 @@ def gmres(
     restart: int = 20,
     max_matvecs: int = 3000,
     r0: np.ndarray | None = None,
+    precond: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, float, int]:
     """Solve ``A x = b`` until ``||b - A x||_inf <= atol_inf``.
 
@@ -47,6 +48,8 @@ def gmres(
         Budget of operator applications.
     r0 : numpy.ndarray, optional
         ``b - A x0`` when the caller already has it (saves one product).
+    precond : callable, optional
+        Right preconditioner ``v -> M^{-1} v``: GMRES runs on ``A M^{-1}`` and maps back.
 
     Returns
     -------
@@ -79,7 +82,7 @@ def gmres(
         H[:] = 0.0
         j_done = 0
         for j in range(m):
-            w = matvec(basis[j])
+            w = matvec(basis[j] if precond is None else precond(basis[j]))
             used += 1
             h = kernels.basis_dots(basis, j + 1, w)
             kernels.subtract_combination(basis, j + 1, h, w)
@@ -107,7 +110,12 @@ def gmres(
             basis[j + 1] = w / hn
         k = j_done
         y = _upper_solve(H[:k, :k], g[:k])
-        kernels.subtract_combination(basis, k, -y, x)
+        if precond is None:
+            kernels.subtract_combination(basis, k, -y, x)
+        else:
+            dx = np.zeros(n)
+            kernels.subtract_combination(basis, k, -y, dx)
+            x += precond(dx)
         r = b - matvec(x)
         used += 1
         new_inf = float(np.max(np.abs(r)))
@@ -115,6 +123,22 @@ def gmres(
             slack = max(1.0, slack * 0.5 * atol_inf / new_inf)
         res_inf = new_inf
     return x, res_inf, used
+
+
+def constant_deflation(gamma: float) -> Callable[[np.ndarray], np.ndarray]:
+    """Right preconditioner ``M^{-1} v = v + gamma / (1 - gamma) mean(v) 1``.
+
+    For a stochastic ``P``, ``(I - gamma P) M^{-1} = I - gamma (P - 1 u^T)`` with ``u = 1/n``; by
+    Brauer's theorem this moves the eigenvalue ``1 - gamma`` of the constant direction to 1 and
+    leaves the others, so restarted GMRES does not have to rediscover it every cycle. With
+    terminal states it is merely a (harmless) preconditioner.
+    """
+    c = gamma / (1.0 - gamma) if gamma < 1.0 else 0.0
+
+    def apply(v: np.ndarray) -> np.ndarray:
+        return v + c * float(np.mean(v))
+
+    return apply
 
 
 def _upper_solve(R: np.ndarray, g: np.ndarray) -> np.ndarray:

@@ -32,7 +32,6 @@ from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.evaluation import policy_arrays, solve_policy_system
-from bellmanrl.planning.improvement import improve_policy
 from bellmanrl.planning.result import SolverResult, value_error_bound, vi_threshold
 
 EVALUATIONS = ("auto", "direct", "krylov")
@@ -122,7 +121,7 @@ def policy_iteration(
     S = mdp.n_states
     thr = vi_threshold(cfg.epsilon, gamma)
     if gamma < 1.0:
-        lin_tol = thr / 4.0
+        lin_tol = thr / 4.0 if math.isfinite(thr) else 1e-10  # gamma = 0: any accuracy will do
     else:
         lin_tol = min(1e-10, cfg.epsilon / 4.0)
     arr = kernels.effective_arrays(mdp)
@@ -142,7 +141,6 @@ def policy_iteration(
     history: list[np.ndarray] | None = [] if return_history else None
     krylov_iters = 0
     converged, reason = False, ""
-    Q = None
     # Inexact evaluation: while the policy still changes, each solve only needs to be accurate
     # relative to how far the last values were from optimal (Bellman residual `prev_res`);
     # once the policy is stable it is solved to the certificate's accuracy.
@@ -150,6 +148,7 @@ def policy_iteration(
     final_tol = lin_tol
     tight = False
     r0 = None
+    evaluated = policy
     k = 0
     while True:
         k += 1
@@ -168,20 +167,22 @@ def policy_iteration(
             k -= 1
             break
         krylov_iters += info["krylov_iterations"]
+        evaluated = policy  # V is this policy's value
         if history is not None:
             history.append(V.copy())
-        Q = kernels.q_values(arr, V, gamma)
-        res = float(np.max(np.abs(Q.max(axis=1) - V))) if S else 0.0
-        residuals.append(res)
         scale = max(1.0, float(np.max(np.abs(V))) if S else 1.0)
         atol = min(thr / 4.0, 1e-9 * scale) if gamma < 1.0 else 1e-12 * scale
-        step = improve_policy(mdp, V, policy, Q=Q, atol=max(atol, min(tol_k, prev_res)) if not tight else atol)
-        changes.append(step.n_changed)
+        if not tight:
+            atol = max(atol, min(tol_k, prev_res))  # changes smaller than the solve's error are noise
+        # Improvement as one compiled pass (same rule as improve_policy): new policy, how many
+        # states changed, the Bellman optimality residual of V, and V's residual for the new system.
+        new_policy, n_changed, res, r0 = kernels.improve(arr, V, gamma, policy, atol)
+        residuals.append(res)
+        changes.append(n_changed)
         prev_res = res
-        if not step.changed:
+        if n_changed == 0:
             if tol_k > final_tol:  # stable on an inexact solve: solve exactly and look again
                 tight = True
-                r0 = Q[np.arange(S), policy] - V
                 continue
             if gamma >= 1.0 or res <= thr:
                 converged = True
@@ -191,24 +192,21 @@ def policy_iteration(
             if final_tol > thr * 1e-4:  # stable but not yet certified: solve more accurately
                 final_tol /= 10.0
                 tight = True
-                r0 = Q[np.arange(S), policy] - V
                 continue
             reason = f"policy stable but ||T V - V|| = {res:.3g} stays above {thr:.3g}"
             break
         if k >= cfg.max_iter:
-            reason = f"budget max_iter={cfg.max_iter} spent; {step.n_changed} states still change action"
+            reason = f"budget max_iter={cfg.max_iter} spent; {n_changed} states still change action"
             break
-        policy = step.policy
+        policy = new_policy
         tight = False
-        r0 = Q[np.arange(S), policy] - V  # residual of V for the new policy's system, for free
 
-    if Q is None:  # pragma: no cover - only when the first evaluation failed, which raises above
-        Q = kernels.q_values(arr, V, gamma)
+    Q = kernels.q_values(arr, V, gamma)
     certificate = float(np.max(np.abs(Q.max(axis=1) - V))) if S else 0.0
     return SolverResult(
         V=V,
         Q=Q,
-        policy=policy,
+        policy=evaluated,
         iterations=k,
         residuals=np.asarray(residuals),
         converged=converged,

@@ -22,7 +22,7 @@ import numpy as np
 
 from bellmanrl.errors import ConfigError, SpaceError, UnknownAlgorithmError, UnknownEnvironmentError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
-from bellmanrl.tabular import double_q, expected_sarsa, kernels, mc_control, mc_prediction, q_learning, sarsa, td0
+from bellmanrl.tabular import double_q, expected_sarsa, kernels, mc_control, mc_prediction, n_step, q_learning, sarsa, td0
 from bellmanrl.tabular.config import DEFAULT_MAX_STEPS, TabularConfig
 from bellmanrl.tabular.exact import evaluate_policy_exact, greedy_policy, optimal_values, start_value
 from bellmanrl.tabular.generic import check_action_space, observation_key_fn, run_generic
@@ -57,6 +57,8 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
                       summary="TD control with the expected next value"),
         AlgorithmSpec("double-q", "control", double_q.episode, kernels.CODE_DOUBLE_Q, tables=2,
                       summary="Double Q-learning (two tables, no maximization bias)"),
+        AlgorithmSpec("n-step-sarsa", "control", n_step.episode, kernels.CODE_N_STEP_SARSA,
+                      summary="n-step SARSA (config.n_step; n = 1 is SARSA)"),
     )
 }
 PATHS = ("auto", "fast", "generic")
@@ -180,7 +182,8 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     """The spec of an algorithm by name (case-insensitive, ``_`` or ``-``), else UnknownAlgorithmError."""
     key = str(name).strip().lower().replace("_", "-")
     aliases = {"qlearning": "q-learning", "q": "q-learning", "td": "td0", "td-0": "td0", "doubleq": "double-q",
-               "double-q-learning": "double-q", "mc": "mc-control", "expectedsarsa": "expected-sarsa"}
+               "double-q-learning": "double-q", "mc": "mc-control", "expectedsarsa": "expected-sarsa",
+               "nstep-sarsa": "n-step-sarsa", "n-step": "n-step-sarsa"}
     key = aliases.get(key, key)
     if key in ALGORITHMS:
         return ALGORITHMS[key]
@@ -384,6 +387,11 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
             snaps = np.zeros((K, n_snap, S, A))
 
             def call(episodes, Qa, Q2a, ret, lens, sn, st):
+                if spec.code == kernels.CODE_N_STEP_SARSA:
+                    kernels.run_n_step(*model_args, float(gamma), int(episodes), int(max_steps), int(config.n_step),
+                                       int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, ret, lens,
+                                       sn, threads=threads)
+                    return
                 kernels.run_control(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
                                     int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, Q2a, ret, lens, sn, threads=threads)
 
@@ -498,7 +506,7 @@ def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *,
     m = mdp if gamma == mdp.gamma else mdp.with_gamma(gamma)
     keep = ~m.terminal
     if spec.kind == "control":
-        target = optimal_values(m)
+        target = optimal_values(mdp, gamma)  # cached per model and discount
         res.optimal_start_value = start_value(m, target)
         res.final_greedy_value = start_value(m, evaluate_policy_exact(m, pi))
     else:

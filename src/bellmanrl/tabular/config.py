@@ -78,6 +78,8 @@ class TabularConfig:
     #: Time limit per episode (truncation, which bootstraps); None uses the environment's own
     #: limit, or DEFAULT_MAX_STEPS on the fast path when the environment has none.
     max_steps: int | None = None
+    #: Steps n of the n-step return (n-step SARSA; n = 1 is SARSA).
+    n_step: int = 3
     #: Generic path: restrict choices (and the max of targets) to ``info["action_mask"]``.
     use_action_mask: bool = False
     #: Base seed; seed k of a multi-seed run is ``seed + k``.
@@ -145,6 +147,8 @@ class TabularConfig:
         num("q_init", self.q_init)
         if self.max_steps is not None and num("max_steps", self.max_steps, integer=True) < 1:
             raise ConfigError(f"max_steps must be at least 1, got {self.max_steps}")
+        if num("n_step", self.n_step, integer=True) < 1:
+            raise ConfigError(f"n_step must be at least 1, got {self.n_step}")
         if not isinstance(self.use_action_mask, bool):
             raise ConfigError(f"use_action_mask must be true or false, got {self.use_action_mask!r}")
         num("seed", self.seed, integer=True)

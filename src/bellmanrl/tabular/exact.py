@@ -9,6 +9,8 @@ collect is 0 (FrozenLake's holes-free loops), and NaN otherwise.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -55,7 +57,26 @@ def optimal_values(mdp: TabularMDP, gamma: float | None = None, tol: float = 1e-
     The greedy policy of the converged values is evaluated exactly and the element-wise
     larger of the two is returned, so the answer is exact whenever that policy is optimal.
     """
-    m = mdp if gamma is None or float(gamma) == mdp.gamma else mdp.with_gamma(float(gamma))
+    g = mdp.gamma if gamma is None else float(gamma)
+    cached = _V_STAR.get(mdp, {}).get((g, tol))
+    if cached is not None:
+        return cached.copy()
+    m = mdp if g == mdp.gamma else mdp.with_gamma(g)
+    V = _planning_values(m)
+    if V is None:
+        V = _value_iteration(m, tol, max_iter)
+    try:
+        _V_STAR.setdefault(mdp, {})[(g, tol)] = V.copy()
+    except TypeError:  # pragma: no cover - an object that cannot be weakly referenced
+        pass
+    return V
+
+
+#: V* per model and discount, so repeated learning runs (tuning loops) solve each model once.
+_V_STAR: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _value_iteration(m: TabularMDP, tol: float, max_iter: int) -> np.ndarray:
     V = np.zeros(m.n_states)
     for _ in range(max_iter):
         V_new = m.bellman_optimality(V)
@@ -69,6 +90,24 @@ def optimal_values(mdp: TabularMDP, gamma: float | None = None, tol: float = 1e-
     if np.all(np.isfinite(v_pi)):
         V = np.maximum(V, v_pi)
     return V
+
+
+def _planning_values(m: TabularMDP) -> np.ndarray | None:
+    """V* from :mod:`bellmanrl.planning` (compiled, fast on large models), polished by one exact
+    evaluation of its greedy policy; None when planning is unavailable or does not converge."""
+    if m.n_states <= 200:
+        return None  # small models: the plain loop below is quicker than loading compiled kernels
+    try:
+        from bellmanrl.planning import value_iteration
+
+        res = value_iteration(m, epsilon=1e-9)
+    except Exception:  # noqa: BLE001 - fall back to the dependency-free solver
+        return None
+    if not getattr(res, "converged", False):
+        return None
+    V = np.asarray(res.V, dtype=np.float64)
+    v_pi = evaluate_policy_exact(m, greedy_policy(m.q_from_v(V)))
+    return np.maximum(V, v_pi) if np.all(np.isfinite(v_pi)) else V
 
 
 def greedy_policy(Q: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ from numba import njit
 # Algorithm codes of the kernels (the registry in api.py maps names to them).
 CODE_Q_LEARNING, CODE_SARSA, CODE_EXPECTED_SARSA, CODE_DOUBLE_Q, CODE_MC_CONTROL = range(5)
 CODE_MC_FIRST_VISIT, CODE_MC_EVERY_VISIT, CODE_TD0 = range(5, 8)
+CODE_N_STEP_SARSA = 8
 
 _jit = njit(cache=True, nogil=True)
 
@@ -45,6 +46,8 @@ from bellmanrl.tabular.updates import (  # noqa: E402
     expected_sarsa_update,
     expected_value,
     mc_update,
+    move_toward,
+    n_step_return,
     q_learning_update,
     sarsa_update,
     td0_update,
@@ -309,6 +312,92 @@ def _map_seeds(one, K: int, threads: int | None) -> None:
     with ThreadPoolExecutor(max_workers=n) as pool:
         for _ in pool.map(one, range(K)):
             pass
+
+
+# ---------------------------------------------------------------------- n-step SARSA (own kernel)
+@_jit
+def n_step_sarsa_episode(
+    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
+    kind, expl, alpha_params, ep, gstep, Q, N, scratch, buf_s, buf_a, buf_r, rng,
+):
+    """One episode of n-step SARSA (mirrors ``n_step.episode``); buffers hold max_steps + 1 entries."""
+    s = sample_start(init_cum, rng)
+    buf_s[0] = s
+    buf_a[0] = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+    T = -1
+    terminated = False
+    t = 0
+    total = 0.0
+    while True:
+        if T < 0:
+            st = buf_s[t]
+            s2, r = sample_next(indptr, indices, cumprob, reward, st * A + buf_a[t], rng)
+            gstep[0] += 1
+            buf_r[t] = r
+            total += r
+            if terminal[s2]:
+                terminated = True
+                T = t + 1
+            else:
+                buf_s[t + 1] = s2
+                buf_a[t + 1] = choose(kind, expl, ep, gstep[0], Q[s2], N[s2], scratch, rng)
+                if t + 1 >= max_steps:
+                    T = t + 1
+        tau = t - n + 1
+        if tau >= 0:
+            stop = tau + n
+            if T >= 0 and T < stop:
+                stop = T
+            boot = 0.0
+            if T < 0 or tau + n < T or not terminated:
+                boot = Q[buf_s[stop], buf_a[stop]]
+            g = n_step_return(buf_r, tau, stop, gamma, boot)
+            sa = buf_s[tau]
+            aa = buf_a[tau]
+            Q[sa, aa] = move_toward(Q[sa, aa], g, rate(alpha_params, ep, N, sa, aa))
+        if T >= 0 and tau == T - 1:
+            return total, T
+        t += 1
+
+
+@_jit
+def _n_step_seed(
+    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n,
+    kind, expl, alpha_params, rng, snap_every, Q, returns, lengths, snaps,
+):
+    S = Q.shape[0]
+    N = np.zeros((S, A), dtype=np.int64)
+    scratch = np.empty(A)
+    buf_s = np.empty(max_steps + 1, dtype=np.int64)
+    buf_a = np.empty(max_steps + 1, dtype=np.int64)
+    buf_r = np.empty(max_steps + 1)
+    gstep = np.zeros(1, dtype=np.int64)
+    k = 0
+    for ep in range(episodes):
+        g, m = n_step_sarsa_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
+            kind, expl, alpha_params, ep, gstep, Q, N, scratch, buf_s, buf_a, buf_r, rng,
+        )
+        returns[ep] = g
+        lengths[ep] = m
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            snaps[k] = Q
+            k += 1
+
+
+def run_n_step(
+    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n,
+    kind, expl, alpha_params, rng_states, snap_every, Q, returns, lengths, snaps, threads=None,
+):
+    """Run ``K`` seeds of n-step SARSA in parallel threads (arrays as in :func:`run_control`)."""
+
+    def one(k: int) -> None:
+        _n_step_seed(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n,
+            kind, expl, alpha_params, rng_states[k], snap_every, Q[k], returns[k], lengths[k], snaps[k],
+        )
+
+    _map_seeds(one, rng_states.shape[0], threads)
 
 
 # ---------------------------------------------------------------------- prediction episodes

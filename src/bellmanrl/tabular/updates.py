@@ -105,6 +105,19 @@ def double_q_update(q1_tm1: float, r_t: float, discount_t: float, q1_t_row, q2_t
     return move_toward(q1_tm1, td_target(r_t, discount_t, q2_t_row[a_star]), alpha)
 
 
+@register_jitable
+def n_step_return(rewards, start: int, stop: int, gamma: float, bootstrap: float) -> float:
+    """``G_{t:t+n} = r_t + gamma r_{t+1} + ... + gamma^(k-1) r_{t+k-1} + gamma^k bootstrap``, k = stop - start.
+
+    The n-step return of Sutton & Barto eq. 7.4 over ``rewards[start:stop]``; ``bootstrap`` is
+    ``Q(S_{t+k}, A_{t+k})`` (0 when the episode terminated within the window).
+    """
+    g = bootstrap
+    for i in range(stop - 1, start - 1, -1):
+        g = rewards[i] + gamma * g
+    return g
+
+
 def discounted_returns(rewards, gamma: float, bootstrap: float = 0.0) -> list[float]:
     """Returns ``G_t = r_t + gamma G_{t+1}`` of one episode, computed backwards (S&B eq. 3.9).
 

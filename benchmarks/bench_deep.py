@@ -1,0 +1,181 @@
+"""bellmanrl deep RL against Stable-Baselines3, side by side in one run.
+
+Cases (rl-baselines3-zoo hyperparameters for both libraries, same env and step count):
+
+* ``dqn-cartpole``  DQN, CartPole-v1, 50k steps
+* ``ppo-cartpole``  PPO, CartPole-v1, 100k steps (rows from ``benchmarks/bench_deep_ppo.py: run``)
+* ``dqn-lunar``     DQN, LunarLander-v3, 100k steps
+
+For each case and seed: wall-clock training time of each library (imports and env creation
+outside the clock), the ratio SB3 / bellmanrl, and the deterministic evaluation return over
+20 episodes (the same episode seeds 10_000.. for both). Torch threads are set to the same count
+for both (``--threads``, default 1: fastest for these small networks on CPU). The two libraries
+alternate seed by seed so that a change in machine load hits both.
+
+Usage::
+
+    python benchmarks/bench_deep.py                      # everything, seeds 0,1,2
+    python benchmarks/bench_deep.py --only dqn-cartpole --seeds 0
+    python benchmarks/bench_deep.py --quick              # tiny budgets: checks that it runs
+
+Rows are printed as they finish; ``--json FILE`` also writes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+EVAL_SEED = 10_000
+
+DQN_CASES = {
+    "dqn-cartpole": ("CartPole-v1", 50_000),
+    "dqn-lunar": ("LunarLander-v3", 100_000),
+}
+
+
+def _evaluate(act, env_id: str, episodes: int) -> float:
+    from bellmanrl.deep.evaluation import run_episodes
+
+    rets, _ = run_episodes(act, env_id, episodes, EVAL_SEED, deterministic=True)
+    return float(np.mean(rets))
+
+
+def run_ours_dqn(env_id: str, steps: int, seed: int, episodes: int) -> tuple[float, float]:
+    from bellmanrl.deep import dqn
+    from bellmanrl.deep.registry import resolve_config
+
+    _, cfg = resolve_config("dqn", env_id, preset="zoo", overrides={"seed": seed, "total_timesteps": steps})
+    t0 = time.perf_counter()
+    res = dqn.train(cfg)
+    seconds = time.perf_counter() - t0
+    return seconds, _evaluate(dqn.make_policy(res.state, cfg), env_id, episodes)
+
+
+def run_sb3_dqn(env_id: str, steps: int, seed: int, episodes: int) -> tuple[float, float]:
+    import gymnasium as gym
+    from stable_baselines3 import DQN
+
+    from bellmanrl.deep.registry import preset_values
+
+    z = preset_values("dqn", env_id, "zoo")
+    model = DQN("MlpPolicy", gym.make(env_id), learning_rate=z["learning_rate"], batch_size=z["batch_size"],
+                buffer_size=z["buffer_size"], learning_starts=z["learning_starts"], gamma=z["gamma"],
+                target_update_interval=z["target_update_interval"], train_freq=z["train_freq"],
+                gradient_steps=z["gradient_steps"], exploration_fraction=z["exploration_fraction"],
+                exploration_final_eps=z["exploration_final_eps"], policy_kwargs={"net_arch": list(z["hidden"])},
+                seed=seed, verbose=0, device="cpu")
+    t0 = time.perf_counter()
+    model.learn(steps)
+    seconds = time.perf_counter() - t0
+
+    def act(obs, deterministic=True):
+        return model.predict(obs, deterministic=deterministic)[0]
+
+    return seconds, _evaluate(act, env_id, episodes)
+
+
+def warm_up() -> None:
+    """Pay one-off costs (lazy imports, first-call kernel setup) of both libraries outside the clocks."""
+    import gymnasium as gym
+    from stable_baselines3 import DQN
+
+    from bellmanrl.deep import dqn
+
+    dqn.train(dqn.Config(env_id="CartPole-v1", total_timesteps=400, learning_starts=100, train_freq=4, hidden=(256, 256)))
+    DQN("MlpPolicy", gym.make("CartPole-v1"), learning_starts=100, verbose=0, device="cpu",
+        policy_kwargs={"net_arch": [256, 256]}).learn(400)
+
+
+def _ppo_rows(seeds: list[int], quick: bool) -> list[dict]:
+    path = ROOT / "bench_deep_ppo.py"
+    if not path.is_file():
+        print("ppo-cartpole: benchmarks/bench_deep_ppo.py not found; skipped", flush=True)
+        return []
+    spec = importlib.util.spec_from_file_location("bench_deep_ppo", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return list(mod.run(seeds, quick))
+
+
+def _print_row(row: dict) -> None:
+    print(f"{row['case']:<14} seed {row['seed']}  bellmanrl {row['ours_s']:7.1f} s  eval {row['ours_eval']:7.1f}   |   "
+          f"SB3 {row['sb3_s']:7.1f} s  eval {row['sb3_eval']:7.1f}   |   ratio {row['sb3_s'] / row['ours_s']:.2f}x",
+          flush=True)
+
+
+def summarize(rows: list[dict]) -> None:
+    """Per case: mean time of each library, ratio of the means, mean evaluations."""
+    print("\nsummary (means over seeds)")
+    for case in dict.fromkeys(r["case"] for r in rows):
+        rs = [r for r in rows if r["case"] == case]
+        ours = np.mean([r["ours_s"] for r in rs])
+        sb3 = np.mean([r["sb3_s"] for r in rs])
+        print(f"  {case:<14} {len(rs)} seed(s): bellmanrl {ours:.1f} s (eval {np.mean([r['ours_eval'] for r in rs]):.1f})"
+              f"  SB3 {sb3:.1f} s (eval {np.mean([r['sb3_eval'] for r in rs]):.1f})  ratio {sb3 / ours:.2f}x")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", default="dqn-cartpole,ppo-cartpole,dqn-lunar", help="comma-separated cases")
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads for both libraries")
+    ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
+    ap.add_argument("--quick", action="store_true", help="tiny budgets (a smoke run, figures meaningless)")
+    ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    seeds = [int(s) for s in args.seeds.split(",")]
+    cases = [c.strip() for c in args.only.split(",") if c.strip()]
+    unknown = set(cases) - set(DQN_CASES) - {"ppo-cartpole"}
+    if unknown:
+        ap.error(f"unknown case(s) {', '.join(sorted(unknown))}")
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = float("nan")
+    print(f"bench_deep: torch {torch.__version__}, {torch.get_num_threads()} thread(s), {os.cpu_count()} CPUs, "
+          f"load average at start {load:.2f}", flush=True)
+    warm_up()
+    rows: list[dict] = []
+    episodes = 3 if args.quick else args.episodes
+    for case in cases:
+        if case == "ppo-cartpole":
+            ppo = _ppo_rows(seeds, args.quick)
+            for row in ppo:
+                _print_row(row)
+            rows += ppo
+            continue
+        env_id, steps = DQN_CASES[case]
+        if args.quick:
+            steps = 2_000
+        for seed in seeds:
+            ours_s, ours_eval = run_ours_dqn(env_id, steps, seed, episodes)
+            sb3_s, sb3_eval = run_sb3_dqn(env_id, steps, seed, episodes)
+            row = {"case": case, "env_id": env_id, "steps": steps, "seed": seed, "ours_s": ours_s, "sb3_s": sb3_s,
+                   "ours_eval": ours_eval, "sb3_eval": sb3_eval, "threads": args.threads}
+            _print_row(row)
+            rows.append(row)
+    if rows:
+        summarize(rows)
+    try:
+        print(f"load average at end {os.getloadavg()[0]:.2f}")
+    except OSError:
+        pass
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""The maintenance tour section (quick budgets) and the deep-policy adapters of the comparison."""
+
+import numpy as np
+
+from bellmanrl.maintenance.compare import _deep_controller, _deep_table
+from bellmanrl.maintenance.config import load_config
+from bellmanrl.maintenance.dynamics import MaintenanceSystem
+from bellmanrl.maintenance.model import build_model
+from bellmanrl.tour import SECTIONS, TourContext
+
+
+def test_tour_section_quick(tmp_path):
+    from bellmanrl.maintenance.tour import section
+
+    assert "bellmanrl.maintenance.tour:section" in SECTIONS
+    sec = section(TourContext(run_dir=tmp_path, seed=0, quick=True))
+    assert "optimal" in sec.text and "100.0%" in sec.text and "q-learning" in sec.text
+    assert sec.figures and sec.figures[0].stat().st_size > 10_000
+
+
+def test_deep_policy_adapters_read_the_vector_observation():
+    model = build_model(load_config())
+
+    def act(obs, deterministic):  # "maintain c2 (action 2) once its age (column 5) reaches 3"
+        obs = np.asarray(obs)
+        assert obs.dtype == np.float32 and obs.ndim == 2 and obs.shape[1] == 8 and deterministic
+        return np.where((obs[:, 5] >= 3) & (obs[:, 0] == 0), 2, 0)
+
+    table = _deep_table(model, act)
+    assert table.shape == (model.mdp.n_states,)
+    assert table[model.state_of((0, 0, 0, 0, 1, 3, 0, 0))] == 2 and table[0] == 0
+    system = MaintenanceSystem(load_config())
+    system.reset(np.random.default_rng(0))
+    system.age[0] = [1, 4]
+    assert _deep_controller(act)([system.observation(0)], system, None) == [2]
