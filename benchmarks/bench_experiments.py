@@ -70,6 +70,18 @@ def machine_speedup(n: int = 10_000_000) -> float:
     return seq / par
 
 
+def _states(trials) -> str:
+    """``"32 complete"`` or ``"3 complete, 29 FAIL -- INVALID (first error: ...)"``."""
+    counts: dict[str, int] = {}
+    for t in trials:
+        counts[t["state"]] = counts.get(t["state"], 0) + 1
+    text = ", ".join(f"{n} {k.lower()}" for k, n in sorted(counts.items()))
+    errors = [t.get("error") for t in trials if t["state"] != "COMPLETE"]
+    if errors:
+        text += f" -- INVALID timing (first error: {errors[0]})"
+    return text
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=32)
@@ -114,7 +126,8 @@ def main() -> None:
             out = tune(spec, space, args.trials, run_dir=root / label.replace(", ", "-").replace(" ", ""), backend=backend, prune=False)
             results[label] = time.perf_counter() - t0
             best[label] = out.best_value
-            print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {out.best_value:.4f})  [{_load()}]")
+            print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {out.best_value:.4f}; "
+                  f"{_states(out.trials)}; of which writing CSV/figures {results[label] - out.wall_seconds:.1f} s)  [{_load()}]")
 
         ray_task_s = ray_init_s = None
         if not args.skip_ray:
@@ -141,7 +154,7 @@ def main() -> None:
             ray.shutdown()
             label = "ray, 2 tasks"
             print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {out.best_value:.4f}; "
-                  f"+ ray.init {ray_init_s:.2f} s)  [{_load()}]")
+                  f"{_states(out.trials)}; + ray.init {ray_init_s:.2f} s)  [{_load()}]")
 
         # The peer: bare Optuna, in-memory storage, 2 threads, same objective function.
         optuna.logging.set_verbosity(optuna.logging.ERROR)
@@ -151,10 +164,12 @@ def main() -> None:
 
         study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=0))
         t0 = time.perf_counter()
-        study.optimize(objective, n_trials=args.trials, n_jobs=2)
+        study.optimize(objective, n_trials=args.trials, n_jobs=2, catch=(Exception,))
         results["peer: optuna n_jobs=2"] = time.perf_counter() - t0
         label = "peer: optuna n_jobs=2"
-        print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {study.best_value:.4f})  [{_load()}]")
+        peer_states = _states([{"state": t.state.name, "error": t.system_attrs.get("fail_reason")} for t in study.trials])
+        print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {study.best_value:.4f}; "
+              f"{peer_states})  [{_load()}]")
     finally:
         shutil.rmtree(root, ignore_errors=True)
 

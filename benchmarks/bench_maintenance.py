@@ -14,7 +14,7 @@ Measured in one run, on the same machine:
 4. ``MultiMaintenance-v0`` (PettingZoo parallel env, two machines) stepped by a plain loop,
    and independent Q-learners training in the simulator.
 
-Figures are environment steps per wall-clock second (one step of the multi-machine env moves
+Figures are environment steps per wall-clock second (Python loops: best of 3 repetitions) (one step of the multi-machine env moves
 both machines); ratios are against the plain loop over the unwrapped single-machine env.
 """
 
@@ -32,6 +32,14 @@ from bellmanrl.envs.registry import make_parallel
 from bellmanrl.maintenance.config import load_config
 from bellmanrl.maintenance.iql import IQLConfig, train_iql
 from bellmanrl.tabular import TabularConfig, learn
+
+
+#: Each Python-loop figure is the best of this many repetitions (the machine is shared and noisy).
+REPEATS = 3
+
+
+def best_of(fn, *args) -> float:
+    return max(fn(*args) for _ in range(REPEATS))
 
 
 def plain_loop(env, steps: int, seed: int = 0) -> float:
@@ -70,8 +78,8 @@ def main() -> None:
 
     wrapped = gymnasium.make("bellmanrl/Maintenance-v0")
     plain_loop(wrapped.unwrapped, 5_000)  # warm-up (model build, caches)
-    plain_wrapped = plain_loop(wrapped, steps)
-    plain = plain_loop(wrapped.unwrapped, steps)
+    plain_wrapped = best_of(plain_loop, wrapped, steps)
+    plain = best_of(plain_loop, wrapped.unwrapped, steps)
     print(f"plain loop, gymnasium.make(Maintenance-v0)  : {plain_wrapped:12,.0f} steps/s")
     print(f"plain loop, unwrapped Maintenance-v0        : {plain:12,.0f} steps/s   (the reference)")
 
@@ -96,7 +104,7 @@ def main() -> None:
           f"x{fast2 / plain:,.0f} the plain loop)")
 
     penv = make_parallel("bellmanrl/MultiMaintenance-v0")
-    multi = plain_parallel_loop(penv, int(50_000 * k))
+    multi = best_of(plain_parallel_loop, penv, int(50_000 * k))
     print(f"plain loop, MultiMaintenance-v0 (2 machines): {multi:12,.0f} steps/s   (x{multi / plain:.2f} the single-machine loop)")
     iql_eps = max(10, int(100 * k))
     mcfg = load_config("multi")

@@ -5,7 +5,7 @@ Random sparse MDPs (S states, 4 actions, 4 successors per (s, a), gamma 0.99, se
 one independent backup: ``||T V - V||_inf`` against the epsilon-optimality threshold
 ``epsilon (1 - gamma) / (2 gamma)``.
 
-Part 1 (S = 10,000) runs bellmanrl and pymdptoolbox in the same process:
+Part 1 (S = 10,000, run second) runs bellmanrl and pymdptoolbox in the same process:
 - pymdptoolbox's ``ValueIteration`` as shipped: it stops on the *span* of ``V_k+1 - V_k`` and
   its V fails the residual check (reported);
 - pymdptoolbox's same value-iteration loop continued (its stopping test disabled) for the
@@ -13,7 +13,7 @@ Part 1 (S = 10,000) runs bellmanrl and pymdptoolbox in the same process:
 - pymdptoolbox's input check (``mdptoolbox.util.check``) is timed apart: on current NumPy it
   densifies each sparse (S, S) matrix (a sparse-minus-dense broadcast) and warns on ``>= 0``.
 
-Part 2 (S = 1,000,000, 16 million transitions): bellmanrl's policy iteration (GMRES
+Part 2 (S = 1,000,000, 16 million transitions, run first so its peak memory is its own): bellmanrl's policy iteration (GMRES
 evaluation, compiled parallel kernels) to epsilon = 1e-6, with memory and effective bandwidth,
 beside plain SciPy value iteration measured for a few sweeps and extrapolated.
 
@@ -115,10 +115,9 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int) -> None:
           f"||TV-V|| = {r_peer:.2e} ({'PASS' if r_peer <= thr else 'FAIL'}); "
           f"max|V - V*| = {np.max(np.abs(V_peer - V_star)):.3g}: it stopped on the span of V_k+1 - V_k")
 
-    # The same loop, its span test disabled, for as many sweeps as the residual test needs.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        vi2 = mdptoolbox.mdp.ValueIteration(P, R, mdp.gamma, epsilon=eps)
+    # The same loop, its span test disabled, for as many sweeps as the residual test needs
+    # (the constructed object is reused: run() starts again from V = 0).
+    vi2 = vi
     vi2.thresh = 0.0
     n = jacobi_sweeps
     while True:
@@ -196,10 +195,11 @@ def main() -> None:
     args = ap.parse_args()
     small, large, sweeps = (1_000, 50_000, 3) if args.quick else (args.states, args.large, 5)
     print(f"bench_planning: {load()}")
-    if not args.skip_peer:
-        versus_pymdptoolbox(small, args.epsilon, args.seed)
+    # The large model first, so its peak memory is not pymdptoolbox's densified input check.
     if not args.skip_large:
         million(large, args.epsilon, args.seed, sweeps)
+    if not args.skip_peer:
+        versus_pymdptoolbox(small, args.epsilon, args.seed)
 
 
 if __name__ == "__main__":

@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     for row, algo in enumerate(("q-learning", "sarsa")):
         for name, params in strategies(episodes).items():
             cfg = TabularConfig(episodes=episodes, alpha=0.05, gamma=0.99, max_steps=100, **params)
-            res = learn(algo, mdp, cfg, seeds=seeds, track_every=max(1, episodes // 25))
+            res = learn(algo, mdp, cfg, seeds=seeds, track_every=max(1, episodes // (10 if args.quick else 25)))
             optimum = res.optimal_start_value
             print(f"{algo:<12}{name:<14}{ci(res.final_returns):>18}{ci(res.greedy_value[:, -1]):>22}")
             plot_learning_curve(res.returns, ax=axes[row, 0], label=name, window=max(1, episodes // 50),

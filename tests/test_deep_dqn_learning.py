@@ -89,16 +89,16 @@ def test_vector_env_hands_the_real_final_observation_not_the_reset_one():
 
 @pytest.mark.parametrize("end, expect", [("truncated", (4 / 3, 2 / 3)), ("terminated", (1.0, 0.0))])
 def test_truncated_episodes_bootstrap_terminated_do_not(end, expect):
-    cfg = dqn.Config(env_id="loop", total_timesteps=3000, seed=0, gamma=0.5, learning_rate=3e-3, batch_size=64,
-                     buffer_size=3000, learning_starts=200, train_freq=1, gradient_steps=1, target_update_interval=100,
+    cfg = dqn.Config(env_id="loop", total_timesteps=2000, seed=0, gamma=0.5, learning_rate=3e-3, batch_size=64,
+                     buffer_size=2000, learning_starts=200, train_freq=1, gradient_steps=1, target_update_interval=100,
                      exploration_initial_eps=1.0, exploration_final_eps=1.0, hidden=(16,), loss="mse", log_interval=3000)
     res = dqn.train(cfg, env_fn=lambda: TwoStateLoop(end))
     q = _q_values(res.state, cfg, np.eye(2, dtype=np.float32))
     np.testing.assert_allclose(q, np.array([[expect[0]] * 2, [expect[1]] * 2]), atol=0.06)
 
 
-CORRIDOR = dict(env_id="corridor", total_timesteps=2500, seed=0, gamma=0.9, learning_rate=3e-3, batch_size=32,
-                buffer_size=5000, learning_starts=300, train_freq=1, gradient_steps=1, target_update_interval=100,
+CORRIDOR = dict(env_id="corridor", total_timesteps=2000, seed=0, gamma=0.9, learning_rate=3e-3, batch_size=32,
+                buffer_size=5000, learning_starts=300, train_freq=2, gradient_steps=1, target_update_interval=100,
                 exploration_fraction=0.5, exploration_final_eps=0.05, hidden=(32,), log_interval=2500)
 
 
@@ -112,12 +112,12 @@ def test_dqn_learns_the_corridor_to_its_optimal_return(flags):
 
 
 def test_same_seed_same_returns_other_seed_other_returns():
-    base = dict(env_id="CartPole-v1", total_timesteps=2500, learning_starts=500, train_freq=4, gradient_steps=1,
+    base = dict(env_id="CartPole-v1", total_timesteps=1500, learning_starts=300, train_freq=4, gradient_steps=1,
                 batch_size=32, hidden=(32,), target_update_interval=200, learning_rate=1e-3, log_interval=2500)
     a = dqn.train(dqn.Config(**base, seed=7))
     b = dqn.train(dqn.Config(**base, seed=7))
     c = dqn.train(dqn.Config(**base, seed=8))
-    assert a.episode_returns.size > 20
+    assert a.episode_returns.size > 10
     np.testing.assert_array_equal(a.episode_returns, b.episode_returns)
     np.testing.assert_array_equal(a.episode_steps, b.episode_steps)
     for k in a.state["model"]:

@@ -8,7 +8,7 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import parallel_api_test
+from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import bellmanrl.envs  # noqa: F401  (registers the environments)
 from bellmanrl.envs.registry import PARALLEL_ENVS, make_parallel
@@ -58,6 +58,10 @@ def test_multi_machine_parallel_api(obs_mode):
     parallel_api_test(env, num_cycles=250)
 
 
+def test_multi_machine_seeding_is_deterministic():
+    parallel_seed_test(lambda: make_parallel("bellmanrl/MultiMaintenance-v0"), num_cycles=100)
+
+
 def test_centralized_wrapper():
     env = CentralizedMaintenanceEnv()
     check_env(env, skip_render_check=True)
@@ -93,7 +97,9 @@ def test_cli_compare_multi(tmp_path):
     p = _cli("maintenance", "compare", "--multi", "--episodes", "3", "--seeds", "1", "--train-episodes", "5",
              "--plot", str(tmp_path / "m.png"))
     assert p.returncode == 0, p.stderr
-    assert "MultiMaintenance-v0" in p.stdout and "iql" in p.stdout and (tmp_path / "m.png").stat().st_size > 0
+    assert "MultiMaintenance-v0" in p.stdout and (tmp_path / "m.png").stat().st_size > 0
+    for name in ("corrective", "preventive-best", "random", "iql", "central-q-learning"):
+        assert name in p.stdout
 
 
 def test_cli_errors_are_one_line(tmp_path, capsys):

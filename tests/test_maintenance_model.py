@@ -144,3 +144,14 @@ def test_random_controller_uses_only_valid_actions():
     cfg = CFG.with_overrides(horizon=100)
     st = simulate(cfg, random_controller(cfg), 5, seed=1)
     assert st.invalid.sum() == 0 and st.maintenances.sum() > 0
+
+
+def test_with_two_technicians_the_optimum_strictly_beats_the_best_thresholds():
+    """A fast and a slow technician: the optimum picks by age and job, which thresholds cannot."""
+    cfg = load_config(repair_times=[[2, 3], [1, 4]])
+    model = build_model(cfg)
+    v_opt = exact_start_value(model, optimal_policy(cfg)[0])
+    best = search_thresholds(cfg)
+    assert v_opt == pytest.approx(12.0287, abs=1e-3)
+    assert best.value == pytest.approx(11.8956, abs=1e-3)
+    assert v_opt > best.value + 0.1

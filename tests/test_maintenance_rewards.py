@@ -4,7 +4,6 @@ Failure steps are hidden draws; the tests set them (``system.fail``) so each cas
 """
 
 import gymnasium
-import numpy as np
 import pytest
 
 import bellmanrl.envs  # noqa: F401  (registers the environments)
@@ -176,6 +175,10 @@ def test_toml_file_and_defaults(tmp_path):
                     "[[components]]\nshape = 3\nscale = 9\n")
     cfg = load_config(path)
     assert cfg.horizon == 50 and cfg.components[1].scale == 9.0 and cfg.corrective == ((2, 4),)
+    one = load_config(shapes=[1.5], scales=[5], repair_times=[[2]])  # a new number of components
+    assert one.n_components == 1 and one.components[0].name == "c1" and one.n_actions == 2
+    with pytest.raises(ConfigError, match="need both shapes and scales"):
+        load_config(shapes=[2, 2, 2])
     bad = tmp_path / "bad.toml"
     bad.write_text("repair_times = [[1, 2, 3]]\n")
     with pytest.raises(ConfigError, match="expected 2"):

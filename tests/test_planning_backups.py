@@ -107,9 +107,10 @@ def test_compiled_improvement_follows_the_same_rule_as_improve_policy():
     V = rng.random(S)
     old = rng.integers(0, A, size=S)
     for atol in (1e-12, 0.3):
-        new, n, res, r0 = kernels.improve(kernels.effective_arrays(mdp), V, mdp.gamma, old, atol)
+        new, n, res, r0, Qk = kernels.improve(kernels.effective_arrays(mdp), V, mdp.gamma, old, atol)
         ref = improve_policy(mdp, V, policy=old, atol=atol)
         assert new.tolist() == ref.policy.tolist() and n == ref.n_changed
         Q = q_from_v(mdp, V)
         assert res == pytest.approx(np.max(np.abs(Q.max(axis=1) - V)))
         np.testing.assert_allclose(r0, Q[np.arange(S), new] - V)
+        np.testing.assert_allclose(Qk, Q, atol=1e-14)

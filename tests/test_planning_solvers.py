@@ -74,14 +74,22 @@ def test_unconverged_is_reported_not_presented_as_optimal(random_model):
     assert not res.converged and "still change" in res.stop_reason
 
 
-def test_large_model_uses_parallel_kernels_and_krylov():
-    mdp = random_sparse_mdp(6000, gamma=0.99, seed=1)  # 24,000 rows: the parallel code path
+def test_large_model_uses_parallel_kernels_and_krylov(monkeypatch):
+    from bellmanrl.planning import kernels
+
+    monkeypatch.setattr(kernels, "PARALLEL_MIN_ROWS", 1000)  # take the parallel code path at this size
+    mdp = random_sparse_mdp(6000, gamma=0.99, seed=1)
     res = policy_iteration(mdp, evaluation="krylov", epsilon=1e-6)
     assert res.converged and res.residual <= res.threshold and res.extra["krylov_iterations"] > 0
     vi = value_iteration(mdp, epsilon=1e-2)
     assert vi.converged and np.max(np.abs(vi.V - res.V)) < 1e-2 / 2
     gs = value_iteration(mdp, epsilon=1e-2, method="gauss-seidel")
     assert gs.converged and gs.iterations < vi.iterations and np.max(np.abs(gs.V - res.V)) < 1e-2 / 2
+    pi = res.policy
+    np.testing.assert_allclose(evaluate_policy(mdp, pi, theta=1e-9).V, evaluate_exact(mdp, pi), atol=1e-9 / 0.01)
+    monkeypatch.setattr(kernels, "PARALLEL_MIN_ROWS", 10**9)  # serial kernels give the same numbers
+    serial = policy_iteration(mdp, evaluation="krylov", epsilon=1e-6)
+    assert np.array_equal(serial.policy, res.policy) and np.max(np.abs(serial.V - res.V)) < 1e-8
 
 
 def test_evaluation_methods_share_the_fixed_point(random_model):

@@ -244,8 +244,11 @@ def test_every_algorithm_runs_on_both_paths():
             res = learn(name, mdp, TabularConfig(episodes=20, max_steps=30), seeds=2, path=path)
             assert res.returns.shape == (2, 20) and res.env_steps == int(res.lengths.sum()) > 0
     for expl in ("boltzmann", "ucb"):
-        res = learn("q-learning", mdp, TabularConfig(episodes=300, exploration=expl, alpha=0.5, max_steps=50), path="fast")
-        assert res.policy[:4].tolist() == [1, 1, 1, 1]
+        for path in ("fast", "generic"):
+            cfg = TabularConfig(episodes=300, exploration=expl, alpha=0.5, max_steps=50)
+            res = learn("q-learning", mdp, cfg, path=path)
+            assert res.policy[:4].tolist() == [1, 1, 1, 1]
+            assert np.max(np.abs(res.Q[:4, 1] - chain_q_star()[:4, 1])) < 0.05
 
 
 @pytest.mark.parametrize("path", ["fast", "generic"])
@@ -261,3 +264,18 @@ def test_n_step_sarsa_with_n_1_is_sarsa_and_n_3_learns_the_chain(path):
                 seeds=2, path=path)
     assert np.max(np.abs(res.Q[:4, 1] - chain_q_star()[:4, 1])) < 1e-3
     assert res.policy[:4].tolist() == [1, 1, 1, 1]
+
+
+@pytest.mark.parametrize("path", ["fast", "generic"])
+def test_sarsa_lambda_with_lambda_0_is_sarsa_and_learns_the_chain(path):
+    mdp = frozen_lake_mdp()
+    cfg = TabularConfig(episodes=300, alpha=0.2, epsilon=0.2, max_steps=100)
+    zero = learn("sarsa-lambda", mdp, cfg.replace(lambda_=0.0), seeds=[5], path=path)
+    sarsa = learn("sarsa", mdp, cfg, seeds=[5], path=path)
+    assert np.array_equal(zero.Q, sarsa.Q)
+    traced = learn("sarsa-lambda", mdp, cfg.replace(lambda_=0.9), seeds=[5], path=path)
+    assert not np.allclose(traced.Q, sarsa.Q)
+    for trace in ("accumulating", "replacing"):
+        res = learn("sarsa-lambda", chain(), TabularConfig(episodes=400, alpha=0.5, epsilon=0.0, max_steps=50,
+                                                           lambda_=0.8, trace=trace), seeds=2, path=path)
+        assert np.max(np.abs(res.Q[:4, 1] - chain_q_star()[:4, 1])) < 1e-3

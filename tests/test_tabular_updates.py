@@ -163,3 +163,17 @@ def test_n_step_return_by_hand():
     assert n_step_return([1.0, 0.0, 2.0], 1, 3, 0.5, 4.0) == pytest.approx(2.0)
     # terminated inside the window: no bootstrap
     assert n_step_return([1.0, 0.0, 2.0], 0, 3, 0.5, 0.0) == pytest.approx(1.5)
+
+
+def test_kernel_generator_is_seeded_and_uniform():
+    from bellmanrl.tabular.kernels import seed_states, uniforms
+
+    a = uniforms(seed_states([3])[0], 200_000)
+    b = uniforms(seed_states([3])[0], 200_000)
+    c = uniforms(seed_states([4])[0], 200_000)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert a.min() >= 0.0 and a.max() < 1.0
+    assert abs(a.mean() - 0.5) < 0.005 and abs(a.var() - 1 / 12) < 0.002
+    # deciles each hold about 10% (a chi-square test at 10 bins, generous bound)
+    counts = np.histogram(a, bins=10, range=(0, 1))[0]
+    assert ((counts - 20_000) ** 2 / 20_000).sum() < 40

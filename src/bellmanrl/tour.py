@@ -21,6 +21,7 @@ SECTIONS: list[str] = [
     "bellmanrl.maintenance.tour:section",
     "bellmanrl.tabular.tour:section",
     "bellmanrl.deep.tour:section",
+    "bellmanrl.experiments.tour:section",
     # further sections are added below by each family
 ]
 

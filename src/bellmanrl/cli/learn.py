@@ -12,7 +12,7 @@ def register(sub) -> None:
         description="Run a model-free tabular algorithm on an environment (compiled fast path when the "
         "environment carries its exact model) and compare the result with the exact optimum.",
     )
-    p.add_argument("algo", help="q-learning, sarsa, expected-sarsa, double-q, n-step-sarsa, mc-control (control); "
+    p.add_argument("algo", help="q-learning, sarsa, expected-sarsa, double-q, n-step-sarsa, sarsa-lambda, mc-control (control); "
                    "td0, mc-first-visit, mc-every-visit (prediction)")
     p.add_argument("env", help="a registered environment id (e.g. bellmanrl/FrozenLake-v0) or a model file")
     p.add_argument("--episodes", type=int, default=None, help="episodes per seed (default 1000)")
@@ -28,6 +28,8 @@ def register(sub) -> None:
     p.add_argument("--q-init", type=float, default=None, help="initial action values (optimism)")
     p.add_argument("--max-steps", type=int, default=None, help="time limit per episode")
     p.add_argument("--n-step", type=int, default=None, help="n of n-step-sarsa (default 3)")
+    p.add_argument("--lambda", dest="lambda_", type=float, default=None, help="trace decay of sarsa-lambda (default 0.9)")
+    p.add_argument("--trace", default=None, choices=["accumulating", "replacing"], help="sarsa-lambda's traces")
     p.add_argument("--seeds", type=int, default=1, help="number of independent seeds")
     p.add_argument("--seed", type=int, default=None, help="base seed (seed k is SEED + k)")
     p.add_argument("--path", default="auto", choices=["auto", "fast", "generic"], help="execution path")
@@ -44,7 +46,7 @@ _FIELDS = {
     "episodes": "episodes", "alpha": "alpha", "alpha_schedule": "alpha_schedule", "gamma": "gamma",
     "epsilon": "epsilon", "epsilon_decay": "epsilon_decay", "epsilon_min": "epsilon_min",
     "exploration": "exploration", "temperature": "temperature", "ucb_c": "ucb_c", "q_init": "q_init",
-    "max_steps": "max_steps", "n_step": "n_step", "seed": "seed",
+    "max_steps": "max_steps", "n_step": "n_step", "lambda_": "lambda_", "trace": "trace", "seed": "seed",
 }
 
 

@@ -14,9 +14,10 @@ Reads top to bottom: the config, the network, the acting rule, the update, the l
   TD errors, gradient norm clipped to ``max_grad_norm``. The counts follow Stable-Baselines3's
   DQN so that rl-baselines3-zoo hyperparameters mean the same thing here.
 
-Speed: greedy actions are computed by a NumPy forward pass over views of the torch parameters
-(no copies: the optimizer updates them in place), so acting never crosses into torch; the
-minibatches of one training phase are gathered in one indexing operation; Adam is fused.
+Speed: observations enter torch without copies (``torch.from_numpy``) and acting runs under
+``inference_mode``; the minibatches of one training phase are gathered in one indexing
+operation, and (without Double DQN) their targets come from one forward pass of the target net,
+which does not move within a phase; Adam is fused; torch runs on one thread by default.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import torch
 import torch.nn.functional as F
 
 from bellmanrl.deep import envs as envs_mod
-from bellmanrl.deep.networks import DuelingHead, MLP, QNetwork
+from bellmanrl.deep.networks import QNetwork
 from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
 from bellmanrl.deep.value_targets import double_q_target, linear_schedule, q_learning_target
@@ -142,40 +143,13 @@ class Config:
 # --------------------------------------------------------------------------- acting
 
 
-def _numpy_act_fn(q: QNetwork) -> Callable[[np.ndarray], np.ndarray] | None:
-    """A NumPy forward pass sharing memory with ``q``'s parameters, or None when not an MLP on CPU."""
-    if next(q.parameters()).device.type != "cpu" or not isinstance(q.body, MLP) or q.flat:
-        return None
-    acts = {torch.nn.ReLU: lambda h: np.maximum(h, 0.0, out=h), torch.nn.Tanh: lambda h: np.tanh(h, out=h)}
-    layers: list[tuple[np.ndarray, np.ndarray, Callable | None]] = []
-    mods = list(q.body)
-    for i, m in enumerate(mods):
-        if isinstance(m, torch.nn.Linear):
-            nxt = mods[i + 1] if i + 1 < len(mods) else None
-            if nxt is not None and type(nxt) not in acts:
-                return None
-            layers.append((m.weight.detach().numpy().T, m.bias.detach().numpy(), acts[type(nxt)] if nxt is not None else None))
-    head = q.head
-    if isinstance(head, DuelingHead):
-        if not isinstance(head.value, torch.nn.Linear):
-            return None
-        wv, bv = head.value.weight.detach().numpy().T, head.value.bias.detach().numpy()
-        wa, ba = head.advantage.weight.detach().numpy().T, head.advantage.bias.detach().numpy()
-    elif not isinstance(head, torch.nn.Identity):
-        return None
+def q_values_fn(q: QNetwork, device: torch.device) -> Callable[[np.ndarray], np.ndarray]:
+    """``obs batch -> Q values`` (NumPy in and out) without autograd; wraps the array without copying."""
+    def q_values(obs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return q(torch.from_numpy(obs).to(device)).cpu().numpy()
 
-    def forward(obs: np.ndarray) -> np.ndarray:
-        h = obs
-        for w, b, f in layers:
-            h = h @ w + b
-            if f is not None:
-                f(h)
-        if isinstance(head, DuelingHead):
-            adv = h @ wa + ba
-            return (h @ wv + bv) + adv - adv.mean(axis=-1, keepdims=True)
-        return h
-
-    return forward
+    return q_values
 
 
 def epsilon_greedy_actions(q_values_fn, obs: np.ndarray, eps: float, n_actions: int, rng: np.random.Generator) -> np.ndarray:
@@ -272,11 +246,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         if "replay" in resume_state:
             buffer.load_state_dict(resume_state["replay"])
 
-    act_np = _numpy_act_fn(q)
-    if act_np is None:
-        def act_np(o: np.ndarray) -> np.ndarray:
-            with torch.no_grad():
-                return q(torch.as_tensor(o, device=device)).cpu().numpy()
+    act_np = q_values_fn(q, device)
 
     gradient_steps = c.gradient_steps if c.gradient_steps > 0 else c.train_freq * c.n_envs
     target_every = max(c.target_update_interval // c.n_envs, 1)
@@ -420,11 +390,7 @@ def make_policy(checkpoint_state: dict, config: Config) -> Callable[[np.ndarray,
     except (KeyError, RuntimeError, TypeError) as exc:
         raise CheckpointError(f"checkpoint does not hold a DQN network that fits its config: {exc}") from exc
     q.eval()
-    fwd = _numpy_act_fn(q)
-    if fwd is None:
-        def fwd(o):
-            with torch.no_grad():
-                return q(torch.as_tensor(o)).numpy()
+    fwd = q_values_fn(q, torch.device("cpu"))
     rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7919]))
     dtype = np.uint8 if len(obs_shape) == 3 else np.float32
 

@@ -258,10 +258,13 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
     """Fill ``buf`` with ``T`` steps of ``envs`` under ``model``; return ``(next_obs, step)``.
 
     ``step`` counts environment steps over all envs (``N`` per vector step). Finished
-    episodes are logged to ``run`` through ``tracker``.
+    episodes are logged to ``run`` through ``tracker``. Only the policy runs per step; the
+    critic values ``V(s_t)``, ``V(s_T)`` and those of the final observations of truncated
+    episodes are computed afterwards in one batched forward pass.
     """
     T, N = buf.rewards.shape
     discrete = model.discrete
+    finals: list[tuple[int, np.ndarray, np.ndarray]] = []  # (t, env indices, final observations)
     with torch.no_grad():
         for t in range(T):
             obs_t = torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))
@@ -269,7 +272,6 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
             buf.obs[t] = obs_t
             buf.actions[t] = a
             buf.log_probs[t] = logp
-            buf.values[t] = model.value(obs_t)
             obs, r, term, trunc, info = envs.step(env_actions(a, discrete, low, high))
             step += N
             buf.rewards[t] = r
@@ -277,15 +279,20 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
             buf.truncated[t] = trunc
             done = term | trunc
             if done.any():
-                buf.final_values[t] = 0.0
                 cut = trunc & ~term
                 if cut.any():
-                    fo = torch.from_numpy(_final_obs(info, cut, (-1,)))
-                    buf.final_values[t, cut] = model.value(fo).numpy()
-            else:
-                buf.final_values[t] = 0.0
+                    finals.append((t, np.flatnonzero(cut), _final_obs(info, cut, (-1,))))
             tracker.step(r, done, run, step)
-        buf.last_values = model.value(torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))).numpy()
+        last = torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))
+        parts = [buf.obs.reshape(T * N, -1), last] + [torch.from_numpy(f[2]) for f in finals]
+        v = model.value(torch.cat(parts))
+        buf.values.copy_(v[:T * N].reshape(T, N))
+        buf.last_values = v[T * N:T * N + N].numpy()
+        buf.final_values[:] = 0.0
+        k = T * N + N
+        for t, idx, fo in finals:
+            buf.final_values[t, idx] = v[k:k + len(idx)].numpy()
+            k += len(idx)
     return obs, step
 
 

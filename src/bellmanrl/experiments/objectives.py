@@ -404,7 +404,7 @@ def _run_tabular(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
         kwargs["episodes"] = spec.episodes
     kwargs["seed"] = seed
     model = env_model(spec.env, spec.env_kwargs)
-    if model.samples_model:
+    if model.samples_model and not kwargs.get("use_action_mask"):
         # The environment samples from its model: hand the learner the model this process
         # already built (building Maintenance-v0's model again costs more than learning), with
         # the environment's time limit, which is what learning on the environment would use.
@@ -435,11 +435,14 @@ def _run_tabular(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
 
 
 def _run_deep(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
-    from bellmanrl.deep.registry import resolve_config
+    from bellmanrl.deep.registry import get_algorithm, resolve_config
 
     if spec.episodes is not None:
         raise ConfigError("deep algorithms count their budget in environment steps: use --param total_timesteps=N, not --episodes")
     overrides = {**params, "seed": seed, "env_id": spec.env}
+    if "torch_threads" in {f.name for f in dataclasses.fields(get_algorithm(str(spec.algo)).Config)}:
+        # One thread per run unless asked: parallelism comes from the backend's workers.
+        overrides.setdefault("torch_threads", 1)
     module, config = resolve_config(str(spec.algo), spec.env, overrides=overrides)
     result = module.train(config)
     curve = np.asarray(result.episode_returns, dtype=float)

@@ -108,10 +108,20 @@ def _pyplot():
     return plt
 
 
-def plot_history(path: Path, numbers: Sequence[int], values: Sequence[float], title: str) -> Path:
-    """Optimization history: each finished trial's value and the best so far (maximizing)."""
+def plot_history(
+    path: Path,
+    numbers: Sequence[int],
+    values: Sequence[float],
+    title: str,
+    pruned: Sequence[tuple[int, float]] = (),
+) -> Path:
+    """Optimization history: each finished trial's value, the best so far (maximizing), and
+    pruned trials at the running mean they were stopped with."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    if pruned:
+        pn, pv = zip(*pruned)
+        ax.scatter(pn, pv, s=22, marker="x", color="0.55", label="pruned (running mean)", zorder=2)
     n = np.asarray(numbers)
     v = np.asarray(values, dtype=float)
     order = np.argsort(n)
@@ -123,7 +133,7 @@ def plot_history(path: Path, numbers: Sequence[int], values: Sequence[float], ti
     ax.set_ylabel("objective (higher is better)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    ax.legend(loc="best", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -137,7 +147,7 @@ def plot_importance(path: Path, importances: Mapping[str, float], title: str) ->
     vals = [importances[k] for k in names]
     fig, ax = plt.subplots(figsize=(6.4, 0.5 * len(names) + 1.5))
     ax.barh(names, vals, color="tab:green")
-    ax.set_xlabel("importance (fraction of the objective's variance)")
+    ax.set_xlabel("importance (PED-ANOVA, normalized to sum 1)")
     ax.set_title(title)
     ax.set_xlim(0, max(1e-9, max(vals)) * 1.1)
     fig.tight_layout()

@@ -100,10 +100,14 @@ def open_storage(url: str):
     import sqlalchemy.exc
 
     kwargs: dict[str, Any] = {}
-    if url.startswith("sqlite"):
+    sqlite = url.startswith("sqlite")
+    if sqlite:
         kwargs["engine_kwargs"] = {"connect_args": {"timeout": 60}}
     try:
-        return optuna.storages.RDBStorage(url, **kwargs)
+        storage = optuna.storages.RDBStorage(url, **kwargs)
+        if sqlite:
+            _fast_sqlite(storage.engine)
+        return storage
     except ImportError as exc:  # Optuna re-raises a missing driver as a bare ImportError
         cause = exc.__cause__ if isinstance(exc.__cause__, ImportError) else exc
         driver = getattr(cause, "name", None) or "its database driver"
@@ -111,6 +115,27 @@ def open_storage(url: str):
         raise ConfigError(f"storage {_safe(url)} needs the module {driver!r}{hint}") from None
     except (sqlalchemy.exc.SQLAlchemyError, ValueError) as exc:
         raise ConfigError(f"cannot open storage {_safe(url)}: {str(exc).splitlines()[0]}") from None
+
+
+def _fast_sqlite(engine) -> None:
+    """Write-ahead logging with ``synchronous=NORMAL`` on every connection of ``engine``.
+
+    Optuna commits some twenty times per trial; with SQLite's default rollback journal each
+    commit waits for an fsync, which on a busy disk costs more than a small trial. In WAL mode
+    with NORMAL sync a commit is durable against a crash or kill of the process (it is in
+    the log, which the OS holds), only not against a power cut, and readers never block the
+    writer, which also helps several worker processes share one file.
+    """
+    import sqlalchemy
+
+    @sqlalchemy.event.listens_for(engine, "connect")
+    def _pragmas(dbapi_connection, _record) -> None:
+        cursor = dbapi_connection.cursor()
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute("PRAGMA synchronous=NORMAL")
+        cursor.close()
+
+    engine.dispose()  # connections opened while Optuna set the schema up reconnect with the pragmas
 
 
 def _safe(url: str) -> str:
@@ -460,9 +485,11 @@ def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, 
     files = [res.write_csv(run_dir / "trials.csv", flat)]
     complete = list(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
     best = study.best_trial if complete else None  # ties: the earliest trial
-    title = f"{spec.algo_name} on {spec.env}: study {study.study_name}"
+    title = f"{spec.algo_name} on {spec.env}: optimization history"
+    pruned = [(t.number, t.intermediate_values[max(t.intermediate_values)])
+              for t in study.get_trials(deepcopy=False, states=(TrialState.PRUNED,)) if t.intermediate_values]
     if complete:
-        files.append(res.plot_history(run_dir / "history.png", [t.number for t in complete], [t.value for t in complete], title))
+        files.append(res.plot_history(run_dir / "history.png", [t.number for t in complete], [t.value for t in complete], title, pruned))
     importance_note = ""
     try:
         if len(complete) >= 2:
@@ -471,7 +498,7 @@ def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, 
                 warnings.simplefilter("ignore")
                 imp = optuna.importance.get_param_importances(study, evaluator=optuna.importance.PedAnovaImportanceEvaluator())
             if imp:
-                files.append(res.plot_importance(run_dir / "importance.png", imp, f"parameter importance (PED-ANOVA, {len(complete)} trials)"))
+                files.append(res.plot_importance(run_dir / "importance.png", imp, f"parameter importance ({len(complete)} complete trials)"))
                 importance_note = ", ".join(f"{k} {v:.2f}" for k, v in imp.items())
     except (RuntimeError, ValueError) as exc:  # e.g. no parameter varies across complete trials
         importance_note = f"not computed ({exc})"

@@ -35,7 +35,7 @@ import numpy as np
 from scipy.special import stdtrit  # the t quantile; scipy.stats takes seconds to import
 
 from bellmanrl.errors import ConfigError
-from bellmanrl.maintenance.config import MaintenanceConfig
+from bellmanrl.maintenance.config import MaintenanceConfig, load_config
 from bellmanrl.maintenance.dynamics import MaintenanceSystem
 from bellmanrl.maintenance.model import build_model
 from bellmanrl.maintenance.policies import (
@@ -183,13 +183,16 @@ def _row(name: str, parts: Sequence[EpisodeStats], exact: float | None = None, n
 
 # ---------------------------------------------------------------------- the comparison
 def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, echo=None) -> dict[str, Any]:
-    """Run the comparison; return ``{"rows": [...], "optimal_value": ..., "settings": ..., ...}``.
+    """Run the comparison; return ``{"rows": [...], "env", "gamma", "horizon", "episodes", "seeds", ...}``.
+
+    One-machine results also carry ``optimal_value`` (the exact ``v*(s0)``) and ``n_states``.
 
     One machine: corrective, preventive (thresholds half the Weibull scale), preventive-best
     (thresholds searched on the exact model), random, optimal (value iteration on the model),
     and, with ``settings.learners``, q-learning, q-learning-ucb and sarsa (and ``dqn`` and ``ppo``
     with ``settings.deep``). Several machines:
-    corrective, preventive, random, independent Q-learners (``iql``) and one Q-learner on the
+    corrective, preventive, preventive-best (thresholds searched by simulation), random,
+    independent Q-learners (``iql``) and one Q-learner on the
     joint action of the centralized wrapper (``central-q-learning``).
     """
     settings = settings or CompareSettings()
@@ -208,6 +211,8 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
         return row
 
     fixed = default_thresholds(config)
+    if settings.deep and config.n_machines == 1 and config != load_config("single"):
+        raise ConfigError("the dqn and ppo rows train on the registered default environment; drop --deep or the overrides")
     if config.n_machines == 1:
         model = build_model(config)
         pol_opt, res = optimal_policy(config)
@@ -250,6 +255,9 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
             raise ConfigError("the dqn and ppo rows are for one machine (MultiMaintenance-v0 has no deep rows yet)")
         run("corrective", [corrective_controller(config)] * K)
         run("preventive", [preventive_controller(config, fixed)] * K, note=f"thresholds {_fmt_th(fixed)}")
+        best_th, n_tried, n_eps = search_thresholds_by_simulation(config, seed=base)
+        run("preventive-best", [preventive_controller(config, best_th)] * K,
+            note=f"thresholds {_fmt_th(best_th)} (best of {n_tried} by simulation, {n_eps} episodes each, other seeds)")
         run("random", [random_controller(config)] * K, note="uniform over each machine's valid actions")
         if settings.learners:
             from bellmanrl.maintenance.iql import IQLConfig, greedy_controller, train_iql
@@ -277,6 +285,24 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
         "rows": [r.to_dict() for r in rows],
         **extra,
     }
+
+
+def search_thresholds_by_simulation(config: MaintenanceConfig, seed: int = 0, episodes: int = 10):
+    """Best per-component thresholds ``1..scale`` by mean discounted return in simulation (several machines).
+
+    With several machines there is no exact model to search on; every candidate plays the same
+    ``episodes`` episodes, drawn from a seed stream (``seed + 10**6``) that the comparison's
+    own episodes never use, so the winner is not scored on the episodes that chose it.
+    """
+    grids = [list(range(1, int(math.ceil(c.scale)) + 1)) for c in config.components]
+    best, best_v, n = None, -math.inf, 0
+    for combo in np.array(np.meshgrid(*grids, indexing="ij")).reshape(len(grids), -1).T:
+        th = tuple(float(x) for x in combo)
+        v = float(simulate(config, preventive_controller(config, th), episodes, seed + 10**6).discounted.mean())
+        n += 1
+        if v > best_v:
+            best, best_v = th, v
+    return best, n, episodes
 
 
 def _single_learners(config: MaintenanceConfig, settings: CompareSettings):
@@ -331,10 +357,6 @@ def _train_deep(name: str, config: MaintenanceConfig, settings: CompareSettings,
     """Train DQN or PPO (bellmanrl.deep) on ``MaintenanceVector-v0``; return ``act(obs_batch, deterministic)``."""
     import importlib
 
-    from bellmanrl.maintenance.config import load_config
-
-    if config != load_config("single"):
-        raise ConfigError("the dqn and ppo rows train on the registered default environment; use the default config")
     mod = importlib.import_module(f"bellmanrl.deep.{name}")
     extra = (
         dict(learning_starts=1000, target_update_interval=1000, exploration_fraction=0.3, learning_rate=5e-4)

@@ -171,16 +171,23 @@ class MaintenanceConfig:
         if unknown:
             raise ConfigError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; known: {', '.join(sorted(names | {'shapes', 'scales', 'names'}))}")
         if shapes is not None or scales is not None or cnames is not None:
+            given = {k: v for k, v in (("shape", shapes), ("scale", scales), ("name", cnames)) if v is not None}
+            for key, values in given.items():
+                if not isinstance(values, Sequence) or isinstance(values, str):
+                    raise ConfigError(f"{where}: {key}s must be a list with one entry per component, got {values!r}")
+            sizes = {len(v) for v in given.values()}
+            if len(sizes) != 1:
+                raise ConfigError(f"{where}: {', '.join(k + 's' for k in given)} must have the same length, got "
+                                  f"{', '.join(str(len(v)) for v in given.values())}")
+            n = sizes.pop()
             base = data.get("components") or _default_components()
-            base = [c if isinstance(c, Mapping) else {"shape": c.shape, "scale": c.scale, "name": c.name} for c in base]
-            n = max(len(x) for x in (shapes, scales, cnames, base) if x is not None)
-            if len(base) != n:
-                base = [dict(base[min(i, len(base) - 1)], name="") for i in range(n)]
-            for key, values in (("shape", shapes), ("scale", scales), ("name", cnames)):
-                if values is None:
-                    continue
-                if not isinstance(values, Sequence) or isinstance(values, str) or len(values) != n:
-                    raise ConfigError(f"{where}: {key}s must be a list with one entry per component ({n}), got {values!r}")
+            base = [dict(c) if isinstance(c, Mapping) else {"shape": c.shape, "scale": c.scale, "name": c.name} for c in base]
+            if len(base) != n:  # a new number of components: nothing to inherit from the old ones
+                missing = [k for k in ("shape", "scale") if k not in given]
+                if missing:
+                    raise ConfigError(f"{where}: {n} components need both shapes and scales (missing {missing[0]}s)")
+                base = [{"name": ""} for _ in range(n)]
+            for key, values in given.items():
                 base = [dict(b, **{key: v}) for b, v in zip(base, values)]
             data["components"] = base
         if "components" in data:

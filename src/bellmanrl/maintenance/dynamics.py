@@ -126,15 +126,15 @@ class MaintenanceSystem:
         being serviced (0 if none). ``k_m`` is not in the issue's list; it is needed because
         with two components nothing else says which one is renewed when ``e_m`` reaches 0.
         """
-        caps = self.caps
-        return (
-            *(self.status(j) for j in range(self.M)),
-            *(int(x >= 0) for x in self.tech_machine),
-            *(int(f) for f in self.failed[m]),
-            *(min(a, caps[c]) for c, a in enumerate(self.age[m])),
-            self.remaining[m],
-            self.svc_comp[m] + 1,
-        )
+        caps, svc, failed = self.caps, self.svc_comp, self.failed
+        out = [MAINTENANCE if svc[j] >= 0 else (BREAKDOWN if True in failed[j] else WORKING) for j in range(self.M)]
+        out += [1 if x >= 0 else 0 for x in self.tech_machine]
+        out += [1 if f else 0 for f in failed[m]]
+        age = self.age[m]
+        out += [a if a < cap else cap for a, cap in zip(age, caps)]
+        out.append(self.remaining[m])
+        out.append(svc[m] + 1)
+        return tuple(out)
 
     def action_mask(self, m: int) -> np.ndarray:
         """``int8`` mask of the actions of machine ``m`` that are valid now (ignoring claims by other machines)."""

@@ -131,7 +131,7 @@ class MaintenanceEnv(gymnasium.Env):
 
     def step(self, action):
         a = int(action)
-        if not self.action_space.contains(a):
+        if not 0 <= a < self.config.n_actions:  # (faster than action_space.contains)
             raise ConfigError(f"action {action!r} is outside Discrete({self.action_space.n})")
         if self.dynamics == "model":
             mask = self._mask()

@@ -13,7 +13,7 @@ from typing import Any
 
 import gymnasium
 
-from bellmanrl.envs.registry import register_parallel
+from bellmanrl.envs.registry import register_env, register_parallel
 
 __all__ = ["make_multi_maintenance"]
 
@@ -26,13 +26,13 @@ gymnasium.register(
     max_episode_steps=None,
 )
 
-# The same environment with the vector observation, for deep agents that take an id only.
-gymnasium.envs.registration.registry.pop("bellmanrl/MaintenanceVector-v0", None)
-gymnasium.register(
-    id="bellmanrl/MaintenanceVector-v0",
-    entry_point="bellmanrl.maintenance.env:MaintenanceEnv",
+# The same environment with the vector observation, for deep agents that take an id only
+# (register_env calls gymnasium.register and lists it with its own description).
+register_env(
+    "bellmanrl/MaintenanceVector-v0",
+    "bellmanrl.maintenance.env:MaintenanceEnv",
+    "Maintenance-v0 with the float32 vector observation, for deep agents (DQN, PPO)",
     kwargs={"obs_mode": "vector"},
-    max_episode_steps=None,
 )
 
 

@@ -76,7 +76,7 @@ def _n_chunks(n: int) -> int:
 
 # ---------------------------------------------------------------------- optimality backups
 #: Below this many (s, a) rows a sweep runs on one thread (thread start-up would dominate).
-PARALLEL_MIN_ROWS = 20_000
+PARALLEL_MIN_ROWS = 200_000
 
 
 @numba.njit(cache=True, inline="always")
@@ -339,10 +339,10 @@ def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float) -> np.nda
 
 # ---------------------------------------------------------------------- fused policy improvement
 @numba.njit(cache=True, inline="always")
-def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, s):
-    # Pass 1: the row maximum. Pass 2: keep the current action if within atol, else the lowest
-    # index within atol of the maximum (the package's tie rule). Rows are short: recomputing
-    # Q in pass 2 is cheaper than storing it.
+def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s):
+    # One pass computes the row of Q (written to Q_out) and its maximum; the choice then reads
+    # Q_out: keep the current action if within atol of the maximum, else the lowest index
+    # within atol (the package's tie rule).
     best = -np.inf
     for a in range(A):
         row = s * A + a
@@ -350,34 +350,24 @@ def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_
         for k in range(indptr[row], indptr[row + 1]):
             acc += data[k] * V[indices[k]]
         q = reward[row] + gamma * acc
+        Q_out[row] = q
         if q > best:
             best = q
     cur = pi_old[s]
-    row = s * A + cur
-    acc = 0.0
-    for k in range(indptr[row], indptr[row + 1]):
-        acc += data[k] * V[indices[k]]
-    q_cur = reward[row] + gamma * acc
     choice = cur
-    q_choice = q_cur
-    if q_cur < best - atol:
+    if Q_out[s * A + cur] < best - atol:
         for a in range(A):
-            row = s * A + a
-            acc = 0.0
-            for k in range(indptr[row], indptr[row + 1]):
-                acc += data[k] * V[indices[k]]
-            q = reward[row] + gamma * acc
-            if q >= best - atol:
+            if Q_out[s * A + a] >= best - atol:
                 choice = a
-                q_choice = q
                 break
     pi_new[s] = choice
-    r0[s] = q_choice - V[s]
+    r0[s] = Q_out[s * A + choice] - V[s]
     return abs(best - V[s]), choice != cur
 
 
 @numba.njit(parallel=True, cache=True)
-def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, chunk_res, chunk_changed, chunk):
+def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, chunk_res, chunk_changed,
+             chunk):
     S = V.shape[0]
     for c in numba.prange(chunk_res.shape[0]):
         lo = c * chunk
@@ -385,7 +375,7 @@ def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r
         m = 0.0
         n = 0
         for s in range(lo, hi):
-            d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, s)
+            d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s)
             if d > m:
                 m = d
             if ch:
@@ -394,25 +384,43 @@ def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r
         chunk_changed[c] = n
 
 
-def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float
-            ) -> tuple[np.ndarray, int, float, np.ndarray]:
-    """Fused greedy improvement of a deterministic policy, without storing Q.
+@numba.njit(cache=True)
+def _improve_serial(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, chunk_res,
+                    chunk_changed, chunk):
+    m = 0.0
+    n = 0
+    for s in range(V.shape[0]):
+        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s)
+        if d > m:
+            m = d
+        if ch:
+            n += 1
+    chunk_res[0] = m
+    chunk_changed[0] = n
 
-    Returns ``(new_policy, n_changed, ||T V - V||_inf, r0)`` where ``r0 = Q(s, new(s)) - V(s)``
-    is the residual of ``V`` in the new policy's linear system (GMRES's warm start). A state
-    keeps its action unless another beats it by more than ``atol``; ties go to the lowest index.
+
+def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float
+            ) -> tuple[np.ndarray, int, float, np.ndarray, np.ndarray]:
+    """Fused lookahead and greedy improvement of a deterministic policy: one pass over the model.
+
+    Returns ``(new_policy, n_changed, ||T V - V||_inf, r0, Q)`` where ``Q`` is the ``(S, A)``
+    lookahead of ``V`` and ``r0 = Q(s, new(s)) - V(s)`` the residual of ``V`` in the new
+    policy's linear system (GMRES's warm start). A state keeps its action unless another beats
+    it by more than ``atol``; ties go to the lowest index.
     """
     S = arr.n_states
     pi_old = np.ascontiguousarray(policy, dtype=np.int64)
     pi_new = np.empty(S, dtype=np.int64)
     r0 = np.empty(S)
+    Q = np.empty(S * arr.n_actions)
     chunk = CHUNK if S * arr.n_actions >= PARALLEL_MIN_ROWS else max(S, 1)
     n_chunks = max(1, (S + chunk - 1) // chunk)
     chunk_res = np.zeros(n_chunks)
     chunk_changed = np.zeros(n_chunks, dtype=np.int64)
-    _improve(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma),
-             arr.n_actions, pi_old, float(atol), pi_new, r0, chunk_res, chunk_changed, chunk)
-    return pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0
+    kernel = _improve if n_chunks > 1 else _improve_serial
+    kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma),
+             arr.n_actions, pi_old, float(atol), pi_new, r0, Q, chunk_res, chunk_changed, chunk)
+    return pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0, Q.reshape(S, arr.n_actions)
 
 
 # ---------------------------------------------------------------------- Krylov basis products
@@ -434,6 +442,39 @@ def _subtract_combination(B, k, h, w):
         for i in range(k):
             acc += h[i] * B[i, t]
         w[t] -= acc
+
+
+@numba.njit(parallel=True, cache=True)
+def _norms(x, chunk_sq, chunk_max, chunk_sum, chunk):
+    n = x.shape[0]
+    for c in numba.prange(chunk_sq.shape[0]):
+        lo = c * chunk
+        hi = min(n, lo + chunk)
+        sq = 0.0
+        mx = 0.0
+        sm = 0.0
+        for i in range(lo, hi):
+            v = x[i]
+            sq += v * v
+            sm += v
+            a = abs(v)
+            if a > mx:
+                mx = a
+        chunk_sq[c] = sq
+        chunk_max[c] = mx
+        chunk_sum[c] = sm
+
+
+def norms(x: np.ndarray) -> tuple[float, float, float]:
+    """``(||x||_2, ||x||_inf, sum(x))`` in one pass (Numba threads for long vectors)."""
+    n = x.shape[0]
+    if n < PARALLEL_MIN_ROWS:
+        return float(np.sqrt(x @ x)), float(np.max(np.abs(x))) if n else 0.0, float(x.sum())
+    k = _n_chunks(n) if n >= 16 * CHUNK else 1
+    chunk = (n + k - 1) // k
+    sq, mx, sm = np.zeros(k), np.zeros(k), np.zeros(k)
+    _norms(x, sq, mx, sm, chunk)
+    return float(np.sqrt(sq.sum())), float(mx.max()), float(sm.sum())
 
 
 def basis_dots(B: np.ndarray, k: int, w: np.ndarray) -> np.ndarray:

@@ -72,9 +72,9 @@ def gmres(
         used += 1
     else:
         r = np.array(r0, dtype=np.float64, copy=True)
-    res_inf = float(np.max(np.abs(r))) if n else 0.0
+    res_inf = kernels.norms(r)[1] if n else 0.0
     while res_inf > atol_inf and used < max_matvecs:
-        beta = float(np.sqrt(np.sum(r * r)))
+        beta = kernels.norms(r)[0]
         target = max(atol_inf * slack, 1e-300)
         basis[0] = r / beta
         g = np.zeros(m + 1)
@@ -89,7 +89,7 @@ def gmres(
             h2 = kernels.basis_dots(basis, j + 1, w)
             kernels.subtract_combination(basis, j + 1, h2, w)
             h += h2
-            hn = float(np.sqrt(np.sum(w * w)))
+            hn = kernels.norms(w)[0]
             col = np.empty(j + 2)
             col[: j + 1] = h
             col[j + 1] = hn
@@ -118,7 +118,7 @@ def gmres(
             x += precond(dx)
         r = b - matvec(x)
         used += 1
-        new_inf = float(np.max(np.abs(r)))
+        new_inf = kernels.norms(r)[1]
         if new_inf > atol_inf and abs(g[k]) <= target:  # the 2-norm target was too loose
             slack = max(1.0, slack * 0.5 * atol_inf / new_inf)
         res_inf = new_inf
@@ -136,7 +136,7 @@ def constant_deflation(gamma: float) -> Callable[[np.ndarray], np.ndarray]:
     c = gamma / (1.0 - gamma) if gamma < 1.0 else 0.0
 
     def apply(v: np.ndarray) -> np.ndarray:
-        return v + c * float(np.mean(v))
+        return v + c * (kernels.norms(v)[2] / max(v.shape[0], 1))
 
     return apply
 

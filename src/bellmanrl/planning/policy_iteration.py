@@ -148,6 +148,7 @@ def policy_iteration(
     final_tol = lin_tol
     tight = False
     r0 = None
+    Q, Q_of = None, None
     evaluated = policy
     k = 0
     while True:
@@ -176,7 +177,8 @@ def policy_iteration(
             atol = max(atol, min(tol_k, prev_res))  # changes smaller than the solve's error are noise
         # Improvement as one compiled pass (same rule as improve_policy): new policy, how many
         # states changed, the Bellman optimality residual of V, and V's residual for the new system.
-        new_policy, n_changed, res, r0 = kernels.improve(arr, V, gamma, policy, atol)
+        new_policy, n_changed, res, r0, Q = kernels.improve(arr, V, gamma, policy, atol)
+        Q_of = V
         residuals.append(res)
         changes.append(n_changed)
         prev_res = res
@@ -201,7 +203,8 @@ def policy_iteration(
         policy = new_policy
         tight = False
 
-    Q = kernels.q_values(arr, V, gamma)
+    if Q is None or Q_of is not V:  # Q of the returned V (the last pass computed it, unless a solve failed)
+        Q = kernels.q_values(arr, V, gamma)
     certificate = float(np.max(np.abs(Q.max(axis=1) - V))) if S else 0.0
     return SolverResult(
         V=V,

@@ -13,9 +13,13 @@ on the compiled fast path (when an exact model exists) or the generic Python loo
 
 from bellmanrl.tabular.api import ALGORITHMS, LearnResult, get_algorithm, learn
 from bellmanrl.tabular.config import TabularConfig
+from bellmanrl.tabular.exploration import UCB, Boltzmann, EpsilonGreedy
+from bellmanrl.tabular.offline import load_episodes, predict_offline
+from bellmanrl.tabular.schedules import Constant, ExponentialDecay, InverseCount, LinearDecay, PolynomialCount
 from bellmanrl.tabular.updates import (
     discounted_returns,
     double_q_update,
+    n_step_return,
     expected_sarsa_update,
     first_visit_flags,
     mc_update,
@@ -27,8 +31,19 @@ from bellmanrl.tabular.updates import (
 
 __all__ = [
     "ALGORITHMS",
+    "UCB",
+    "Boltzmann",
+    "Constant",
+    "EpsilonGreedy",
+    "ExponentialDecay",
+    "InverseCount",
     "LearnResult",
+    "LinearDecay",
+    "PolynomialCount",
     "TabularConfig",
+    "load_episodes",
+    "n_step_return",
+    "predict_offline",
     "discounted_returns",
     "double_q_update",
     "expected_sarsa_update",

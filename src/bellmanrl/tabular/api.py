@@ -20,9 +20,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bellmanrl.errors import ConfigError, SpaceError, UnknownAlgorithmError, UnknownEnvironmentError
+from bellmanrl.errors import ConfigError, UnknownAlgorithmError, UnknownEnvironmentError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
-from bellmanrl.tabular import double_q, expected_sarsa, kernels, mc_control, mc_prediction, n_step, q_learning, sarsa, td0
+from bellmanrl.tabular import double_q, expected_sarsa, kernels, mc_control, mc_prediction, n_step, q_learning, sarsa, sarsa_lambda, td0
 from bellmanrl.tabular.config import DEFAULT_MAX_STEPS, TabularConfig
 from bellmanrl.tabular.exact import evaluate_policy_exact, greedy_policy, optimal_values, start_value
 from bellmanrl.tabular.generic import check_action_space, observation_key_fn, run_generic
@@ -59,6 +59,8 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
                       summary="Double Q-learning (two tables, no maximization bias)"),
         AlgorithmSpec("n-step-sarsa", "control", n_step.episode, kernels.CODE_N_STEP_SARSA,
                       summary="n-step SARSA (config.n_step; n = 1 is SARSA)"),
+        AlgorithmSpec("sarsa-lambda", "control", sarsa_lambda.episode, kernels.CODE_SARSA_LAMBDA,
+                      summary="SARSA(lambda) with eligibility traces (config.lambda_, config.trace)"),
     )
 }
 PATHS = ("auto", "fast", "generic")
@@ -183,7 +185,8 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     key = str(name).strip().lower().replace("_", "-")
     aliases = {"qlearning": "q-learning", "q": "q-learning", "td": "td0", "td-0": "td0", "doubleq": "double-q",
                "double-q-learning": "double-q", "mc": "mc-control", "expectedsarsa": "expected-sarsa",
-               "nstep-sarsa": "n-step-sarsa", "n-step": "n-step-sarsa"}
+               "nstep-sarsa": "n-step-sarsa", "n-step": "n-step-sarsa", "sarsa(lambda)": "sarsa-lambda",
+               "sarsa-λ": "sarsa-lambda"}
     key = aliases.get(key, key)
     if key in ALGORITHMS:
         return ALGORITHMS[key]
@@ -284,7 +287,7 @@ def learn(
     env_kwargs : dict, optional
         Keyword arguments when ``env`` is an id.
     threads : int, optional
-        Fast path: number of threads (default: Numba's, all cores).
+        Fast path: number of threads running seeds at once (default: every core this process may use).
 
     Returns
     -------
@@ -376,52 +379,56 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
 
     if threads is not None and int(threads) < 1:
         raise ConfigError(f"threads must be at least 1, got {threads}")
-    if True:
-        if spec.kind == "control":
-            expl = config.exploration_strategy()
-            expl_params = expl.schedule.params()
-            Q = np.full((K, S, A), float(config.q_init))
-            Q2 = np.full((K, S, A), float(config.q_init)) if spec.tables == 2 else np.zeros((K, 1, 1))
-            if spec.tables != 2:
-                Q2 = np.zeros((K, S, A))  # same types either way: one compiled kernel
-            snaps = np.zeros((K, n_snap, S, A))
+    if spec.kind == "control":
+        expl = config.exploration_strategy()
+        expl_params = expl.schedule.params()
+        Q = np.full((K, S, A), float(config.q_init))
+        # Double Q's second table (unused by the others, same shape so one compiled kernel fits all)
+        Q2 = np.full((K, S, A), float(config.q_init)) if spec.tables == 2 else np.zeros((K, S, A))
+        snaps = np.zeros((K, n_snap, S, A))
 
-            def call(episodes, Qa, Q2a, ret, lens, sn, st):
-                if spec.code == kernels.CODE_N_STEP_SARSA:
-                    kernels.run_n_step(*model_args, float(gamma), int(episodes), int(max_steps), int(config.n_step),
-                                       int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, ret, lens,
-                                       sn, threads=threads)
-                    return
-                kernels.run_control(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
-                                    int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, Q2a, ret, lens, sn, threads=threads)
-
-            t0 = time.perf_counter()
-            call(0, Q[:1].copy(), Q2[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(), rng[:1].copy())
-            compile_s = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            call(E, Q, Q2, returns, lengths, snaps, rng)
-            wall = time.perf_counter() - t0
-            if spec.tables == 2:
-                Q = (Q + Q2) / 2.0
-            return {"Q_seeds": Q, "V_seeds": None, "returns": returns, "lengths": lengths, "snaps": snaps,
-                    "wall": wall, "compile_s": compile_s, "states": list(range(S))}
-        pol = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
-        policy_cum = np.cumsum(pol, axis=1)
-        V = np.full((K, S), float(config.q_init))
-        snaps = np.zeros((K, n_snap, S))
-
-        def callp(episodes, Va, ret, lens, sn, st):
-            kernels.run_prediction(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
-                                   policy_cum, alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
+        def call(episodes, Qa, Q2a, ret, lens, sn, st):
+            if spec.code == kernels.CODE_SARSA_LAMBDA:
+                kernels.run_sarsa_lambda(*model_args, float(gamma), int(episodes), int(max_steps),
+                                         float(config.lambda_), config.trace == "replacing", int(expl.kind),
+                                         expl_params, alpha_params, st, int(track_every), Qa, ret, lens, sn,
+                                         threads=threads)
+                return
+            if spec.code == kernels.CODE_N_STEP_SARSA:
+                kernels.run_n_step(*model_args, float(gamma), int(episodes), int(max_steps), int(config.n_step),
+                                   int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, ret, lens,
+                                   sn, threads=threads)
+                return
+            kernels.run_control(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
+                                int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, Q2a, ret, lens, sn, threads=threads)
 
         t0 = time.perf_counter()
-        callp(0, V[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(), rng[:1].copy())
+        call(0, Q[:1].copy(), Q2[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(), rng[:1].copy())
         compile_s = time.perf_counter() - t0
         t0 = time.perf_counter()
-        callp(E, V, returns, lengths, snaps, rng)
+        call(E, Q, Q2, returns, lengths, snaps, rng)
         wall = time.perf_counter() - t0
-        return {"Q_seeds": None, "V_seeds": V, "returns": returns, "lengths": lengths, "snaps": snaps,
+        if spec.tables == 2:
+            Q = (Q + Q2) / 2.0
+        return {"Q_seeds": Q, "V_seeds": None, "returns": returns, "lengths": lengths, "snaps": snaps,
                 "wall": wall, "compile_s": compile_s, "states": list(range(S))}
+    pol = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
+    policy_cum = np.cumsum(pol, axis=1)
+    V = np.full((K, S), float(config.q_init))
+    snaps = np.zeros((K, n_snap, S))
+
+    def callp(episodes, Va, ret, lens, sn, st):
+        kernels.run_prediction(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
+                               policy_cum, alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
+
+    t0 = time.perf_counter()
+    callp(0, V[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(), rng[:1].copy())
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    callp(E, V, returns, lengths, snaps, rng)
+    wall = time.perf_counter() - t0
+    return {"Q_seeds": None, "V_seeds": V, "returns": returns, "lengths": lengths, "snaps": snaps,
+            "wall": wall, "compile_s": compile_s, "states": list(range(S))}
 
 
 def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True):
@@ -532,10 +539,4 @@ def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *,
     return res
 
 
-def check_env_for_learning(env) -> None:
-    """Raise SpaceError unless ``env`` has Discrete actions and hashable observations."""
-    check_action_space(env.action_space)
-    observation_key_fn(env.observation_space)
-
-
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnResult", "PATHS", "SpaceError", "get_algorithm", "learn", "make_env", "model_of"]
+__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnResult", "PATHS", "get_algorithm", "learn", "make_env", "model_of"]

@@ -80,6 +80,10 @@ class TabularConfig:
     max_steps: int | None = None
     #: Steps n of the n-step return (n-step SARSA; n = 1 is SARSA).
     n_step: int = 3
+    #: Trace decay lambda in [0, 1] of SARSA(lambda).
+    lambda_: float = 0.9
+    #: Eligibility traces of SARSA(lambda): "accumulating" or "replacing".
+    trace: str = "accumulating"
     #: Generic path: restrict choices (and the max of targets) to ``info["action_mask"]``.
     use_action_mask: bool = False
     #: Base seed; seed k of a multi-seed run is ``seed + k``.
@@ -149,6 +153,10 @@ class TabularConfig:
             raise ConfigError(f"max_steps must be at least 1, got {self.max_steps}")
         if num("n_step", self.n_step, integer=True) < 1:
             raise ConfigError(f"n_step must be at least 1, got {self.n_step}")
+        if not (0.0 <= num("lambda_", self.lambda_) <= 1.0):
+            raise ConfigError(f"lambda_ must lie in [0, 1], got {self.lambda_}")
+        if self.trace not in ("accumulating", "replacing"):
+            raise ConfigError(f"trace must be 'accumulating' or 'replacing', got {self.trace!r}")
         if not isinstance(self.use_action_mask, bool):
             raise ConfigError(f"use_action_mask must be true or false, got {self.use_action_mask!r}")
         num("seed", self.seed, integer=True)

@@ -19,12 +19,11 @@ Optimistic initial values are not a strategy of their own: set ``q_init`` in the
 
 from __future__ import annotations
 
-from numba.extending import register_jitable
-
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba.extending import register_jitable
 
 from bellmanrl.errors import ConfigError
 from bellmanrl.tabular.schedules import Constant, Schedule

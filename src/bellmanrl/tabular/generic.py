@@ -21,7 +21,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bellmanrl.errors import ConfigError, PolicyError, SpaceError
+from bellmanrl.errors import PolicyError, SpaceError
 from bellmanrl.tabular import exploration as ex
 from bellmanrl.tabular.config import TabularConfig
 from bellmanrl.tabular.schedules import schedule_value
@@ -136,9 +136,10 @@ class GenericRun:
         self.max_steps = config.max_steps
         self.explorer = config.exploration_strategy()
         self._expl_kind = self.explorer.kind
-        self._expl_params = self.explorer.schedule.params()
+        self._expl_params = self.explorer.schedule.params().tolist()  # lists index faster than arrays
+        self._expl_const = self._expl_params[1] if self._expl_params[0] == 0 else None
         self._expl_per_step = self.explorer.schedule.unit == "step"
-        self._alpha_params = config.alpha_rate().params()
+        self._alpha_params = config.alpha_rate().params().tolist()
         self._alpha_count_based = config.alpha_rate().count_based
         self._alpha_const = config.alpha if config.alpha_schedule == "constant" else None
         self._scratch = [0.0] * A
@@ -219,6 +220,8 @@ class GenericRun:
     # ------------------------------------------------------------------ exploration and rates
     def exploration_parameter(self) -> float:
         """Current epsilon / temperature / c."""
+        if self._expl_const is not None:
+            return self._expl_const
         t = self.global_step if self._expl_per_step else self.episode
         return schedule_value(self._expl_params, float(t), 1.0)
 
@@ -377,9 +380,3 @@ def run_generic(
         "lengths": lengths,
         "snapshots": snaps,
     }
-
-
-def check_config_for_generic(config: TabularConfig) -> None:
-    """Reject settings the generic path cannot honour."""
-    if config.max_steps is not None and config.max_steps < 1:
-        raise ConfigError("max_steps must be at least 1")

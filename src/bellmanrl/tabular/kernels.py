@@ -28,6 +28,7 @@ from numba import njit
 CODE_Q_LEARNING, CODE_SARSA, CODE_EXPECTED_SARSA, CODE_DOUBLE_Q, CODE_MC_CONTROL = range(5)
 CODE_MC_FIRST_VISIT, CODE_MC_EVERY_VISIT, CODE_TD0 = range(5, 8)
 CODE_N_STEP_SARSA = 8
+CODE_SARSA_LAMBDA = 9
 
 _jit = njit(cache=True, nogil=True)
 
@@ -152,100 +153,163 @@ def rate(alpha_params, ep, counts, s, a) -> float:
 
 
 # ---------------------------------------------------------------------- control episodes
+# One function per algorithm, each the compiled twin of the ``episode`` function of its own
+# file (q_learning.py, sarsa.py, ...). Shared arguments: the model's flat arrays and ``A``;
+# ``gamma``; ``max_steps`` (time limit: truncation, which bootstraps); the exploration kind and
+# its schedule ``expl``; the learning-rate schedule; the episode index ``ep``; the global step
+# counter ``gstep`` (a 1-element array); the tables; the visit counts ``N``; scratch rows; the
+# generator ``rng``. Each returns ``(undiscounted return, steps)``.
+
+
 @_jit
-def control_episode(
-    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
-    kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng,
-):
-    """One episode of a control algorithm on the model; returns (return, steps)."""
+def q_learning_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                       kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
+    """Q-learning (mirrors ``q_learning.episode``)."""
     s = sample_start(init_cum, rng)
-    s2 = s
     total = 0.0
     steps = 0
-    if algo == CODE_SARSA:
-        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
-    else:
-        a = 0
     while True:
-        if algo == CODE_DOUBLE_Q:
-            for b in range(A):
-                scratch[b] = Q[s, b] + Q2[s, b]
-            a = choose(kind, expl, ep, gstep[0], scratch, N[s], probs, rng)
-        elif algo != CODE_SARSA:
-            a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
         s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
         steps += 1
         gstep[0] += 1
         total += r
         terminated = terminal[s2]
-        truncated = (not terminated) and steps >= max_steps
         discount = 0.0 if terminated else gamma
-        if algo == CODE_Q_LEARNING:
-            Q[s, a] = q_learning_update(Q[s, a], r, discount, Q[s2], rate(alpha_params, ep, N, s, a))
-        elif algo == CODE_SARSA:
-            if terminated:
-                a2 = 0
-                q_next = 0.0
-            else:
-                a2 = choose(kind, expl, ep, gstep[0], Q[s2], N[s2], scratch, rng)
-                q_next = Q[s2, a2]
-            Q[s, a] = sarsa_update(Q[s, a], r, discount, q_next, rate(alpha_params, ep, N, s, a))
-            a = a2
-        elif algo == CODE_EXPECTED_SARSA:
-            if terminated:
-                for b in range(A):
-                    probs[b] = 0.0
-            else:
-                behaviour_probs(kind, expl, ep, gstep[0], Q[s2], probs)
-            Q[s, a] = expected_sarsa_update(Q[s, a], r, discount, Q[s2], probs, rate(alpha_params, ep, N, s, a))
-        elif algo == CODE_DOUBLE_Q:
-            alpha = rate(alpha_params, ep, N, s, a)
-            if next_uniform(rng) < 0.5:
-                Q[s, a] = double_q_update(Q[s, a], r, discount, Q[s2], Q2[s2], alpha)
-            else:
-                Q2[s, a] = double_q_update(Q2[s, a], r, discount, Q2[s2], Q[s2], alpha)
-        else:  # CODE_MC_CONTROL: record, update at the end
-            buf_s[steps - 1] = s
-            buf_a[steps - 1] = a
-            buf_r[steps - 1] = r
-        if terminated or truncated:
-            break
+        Q[s, a] = q_learning_update(Q[s, a], r, discount, Q[s2], rate(alpha_params, ep, N, s, a))
+        if terminated or steps >= max_steps:
+            return total, steps
         s = s2
-    if algo == CODE_MC_CONTROL:
-        tail = 0.0
-        if not terminal[s2]:
-            behaviour_probs(kind, expl, ep, gstep[0], Q[s2], probs)
-            tail = expected_value(Q[s2], probs)
-        _mc_control_update(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp)
-    return total, steps
 
 
 @_jit
-def _mc_control_update(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp):
-    """First-visit MC update of Q from one recorded episode (returns computed backwards)."""
-    # stamp[x] holds the first time t of pair x in this episode, valid when stamp_ep matches.
+def sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                  kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
+    """SARSA (mirrors ``sarsa.episode``): the next action is drawn before the update."""
+    s = sample_start(init_cum, rng)
+    a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+    total = 0.0
+    steps = 0
+    while True:
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        if terminated:
+            a2 = 0
+            q_next = 0.0
+        else:
+            a2 = choose(kind, expl, ep, gstep[0], Q[s2], N[s2], scratch, rng)
+            q_next = Q[s2, a2]
+        discount = 0.0 if terminated else gamma
+        Q[s, a] = sarsa_update(Q[s, a], r, discount, q_next, rate(alpha_params, ep, N, s, a))
+        if terminated or steps >= max_steps:
+            return total, steps
+        s = s2
+        a = a2
+
+
+@_jit
+def expected_sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                           kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
+    """Expected SARSA (mirrors ``expected_sarsa.episode``)."""
+    s = sample_start(init_cum, rng)
+    total = 0.0
+    steps = 0
+    while True:
+        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        if terminated:
+            for b in range(A):
+                probs[b] = 0.0
+        else:
+            behaviour_probs(kind, expl, ep, gstep[0], Q[s2], probs)
+        discount = 0.0 if terminated else gamma
+        Q[s, a] = expected_sarsa_update(Q[s, a], r, discount, Q[s2], probs, rate(alpha_params, ep, N, s, a))
+        if terminated or steps >= max_steps:
+            return total, steps
+        s = s2
+
+
+@_jit
+def double_q_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                     kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
+    """Double Q-learning (mirrors ``double_q.episode``): behave on Q + Q2, a coin picks the table."""
+    s = sample_start(init_cum, rng)
+    total = 0.0
+    steps = 0
+    while True:
+        for b in range(A):
+            scratch[b] = Q[s, b] + Q2[s, b]
+        a = choose(kind, expl, ep, gstep[0], scratch, N[s], probs, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        discount = 0.0 if terminated else gamma
+        alpha = rate(alpha_params, ep, N, s, a)
+        if next_uniform(rng) < 0.5:
+            Q[s, a] = double_q_update(Q[s, a], r, discount, Q[s2], Q2[s2], alpha)
+        else:
+            Q2[s, a] = double_q_update(Q2[s, a], r, discount, Q2[s2], Q[s2], alpha)
+        if terminated or steps >= max_steps:
+            return total, steps
+        s = s2
+
+
+@_jit
+def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                       kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
+    """First-visit MC control (mirrors ``mc_control.episode``); buffers hold ``max_steps`` steps."""
+    s = sample_start(init_cum, rng)
+    s2 = s
+    steps = 0
+    total = 0.0
+    while True:
+        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        gstep[0] += 1
+        buf_s[steps] = s
+        buf_a[steps] = a
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+    tail = 0.0
+    if not terminal[s2]:  # truncated: bootstrap from the behaviour policy's value of the last state
+        behaviour_probs(kind, expl, ep, gstep[0], Q[s2], probs)
+        tail = expected_value(Q[s2], probs)
+    # first visits: stamp[x] holds the episode in which pair x was last seen
     first = np.empty(steps, dtype=np.bool_)
     for t in range(steps):
         x = buf_s[t] * A + buf_a[t]
-        if stamp[x, 0] != ep:
-            stamp[x, 0] = ep
-            first[t] = True
-        else:
-            first[t] = False
+        first[t] = stamp[x] != ep
+        stamp[x] = ep
     g = tail
     for t in range(steps - 1, -1, -1):
         g = buf_r[t] + gamma * g
         if first[t]:
-            s = buf_s[t]
-            a = buf_a[t]
-            Q[s, a] = mc_update(Q[s, a], g, rate(alpha_params, ep, N, s, a))
+            st = buf_s[t]
+            at = buf_a[t]
+            Q[st, at] = mc_update(Q[st, at], g, rate(alpha_params, ep, N, st, at))
+    return total, steps
 
 
 @_jit
 def _control_seed(
-    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+    episode_fn, algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
     kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps,
 ):
+    """All episodes of one seed; ``episode_fn`` is the algorithm's compiled episode (one specialization
+    of this loop is compiled per algorithm, on first use)."""
     S = Q.shape[0]
     N = np.zeros((S, A), dtype=np.int64)
     scratch = np.empty(A)
@@ -254,14 +318,12 @@ def _control_seed(
     buf_s = np.empty(cap, dtype=np.int64)
     buf_a = np.empty(cap, dtype=np.int64)
     buf_r = np.empty(cap)
-    stamp = np.full((S * A if algo == CODE_MC_CONTROL else 1, 1), -1, dtype=np.int64)
+    stamp = np.full(S * A if algo == CODE_MC_CONTROL else 1, -1, dtype=np.int64)
     gstep = np.zeros(1, dtype=np.int64)
     k = 0
     for ep in range(episodes):
-        g, n = control_episode(
-            algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
-            kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng,
-        )
+        g, n = episode_fn(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl,
+                          alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
         returns[ep] = g
         lengths[ep] = n
         if snap_every > 0 and (ep + 1) % snap_every == 0:
@@ -286,13 +348,24 @@ def run_control(
     seeds run on all cores at once; each seed's result is independent of the thread count.
     """
 
+    episode_fn = _CONTROL_EPISODES[algo]
+
     def one(k: int) -> None:
         _control_seed(
-            algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+            episode_fn, algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
             kind, expl, alpha_params, rng_states[k], snap_every, Q[k], Q2[k], returns[k], lengths[k], snaps[k],
         )
 
     _map_seeds(one, rng_states.shape[0], threads)
+
+
+_CONTROL_EPISODES = {
+    CODE_Q_LEARNING: q_learning_episode,
+    CODE_SARSA: sarsa_episode,
+    CODE_EXPECTED_SARSA: expected_sarsa_episode,
+    CODE_DOUBLE_Q: double_q_episode,
+    CODE_MC_CONTROL: mc_control_episode,
+}
 
 
 def default_threads() -> int:
@@ -394,6 +467,109 @@ def run_n_step(
     def one(k: int) -> None:
         _n_step_seed(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n,
+            kind, expl, alpha_params, rng_states[k], snap_every, Q[k], returns[k], lengths[k], snaps[k],
+        )
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- SARSA(lambda) (own kernel)
+@_jit
+def sarsa_lambda_episode(
+    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam, replacing,
+    kind, expl, alpha_params, ep, gstep, Q, N, E, active, scratch, rng,
+):
+    """One episode of SARSA(lambda) (mirrors ``sarsa_lambda.episode``).
+
+    ``E`` is the ``(S, A)`` trace table (all zero between episodes); ``active`` lists the flat
+    indices ``s * A + a`` with a non-zero trace, so a step costs O(active pairs), not O(S A).
+    """
+    S = Q.shape[0]
+    n_active = 0
+    s = sample_start(init_cum, rng)
+    a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+    total = 0.0
+    steps = 0
+    decay = gamma * lam
+    while True:
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        truncated = (not terminated) and steps >= max_steps
+        if terminated:
+            a2 = 0
+            q_next = 0.0
+        else:
+            a2 = choose(kind, expl, ep, gstep[0], Q[s2], N[s2], scratch, rng)
+            q_next = Q[s2, a2]
+        discount = 0.0 if terminated else gamma
+        delta = r + discount * q_next - Q[s, a]
+        alpha = rate(alpha_params, ep, N, s, a)
+        if E[s, a] == 0.0:
+            active[n_active] = s * A + a
+            n_active += 1
+        if replacing:
+            E[s, a] = 1.0
+        else:
+            E[s, a] += 1.0
+        j = 0
+        for i in range(n_active):
+            x = active[i]
+            si = x // A
+            ai = x - si * A
+            Q[si, ai] += alpha * delta * E[si, ai]
+            E[si, ai] *= decay
+            if E[si, ai] < 1e-12:
+                E[si, ai] = 0.0
+            else:
+                active[j] = x
+                j += 1
+        n_active = j
+        if terminated or truncated:
+            break
+        s = s2
+        a = a2
+    for i in range(n_active):  # clear the traces for the next episode
+        x = active[i]
+        E[x // A, x - (x // A) * A] = 0.0
+    return total, steps
+
+
+@_jit
+def _sarsa_lambda_seed(
+    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, lam, replacing,
+    kind, expl, alpha_params, rng, snap_every, Q, returns, lengths, snaps,
+):
+    S = Q.shape[0]
+    N = np.zeros((S, A), dtype=np.int64)
+    E = np.zeros((S, A))
+    active = np.empty(S * A, dtype=np.int64)
+    scratch = np.empty(A)
+    gstep = np.zeros(1, dtype=np.int64)
+    k = 0
+    for ep in range(episodes):
+        g, m = sarsa_lambda_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam, replacing,
+            kind, expl, alpha_params, ep, gstep, Q, N, E, active, scratch, rng,
+        )
+        returns[ep] = g
+        lengths[ep] = m
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            snaps[k] = Q
+            k += 1
+
+
+def run_sarsa_lambda(
+    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, lam, replacing,
+    kind, expl, alpha_params, rng_states, snap_every, Q, returns, lengths, snaps, threads=None,
+):
+    """Run ``K`` seeds of SARSA(lambda) in parallel threads (arrays as in :func:`run_control`)."""
+
+    def one(k: int) -> None:
+        _sarsa_lambda_seed(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, lam, replacing,
             kind, expl, alpha_params, rng_states[k], snap_every, Q[k], returns[k], lengths[k], snaps[k],
         )
 

@@ -8,24 +8,19 @@ itself as five numbers (:meth:`Schedule.params`), which the compiled kernels of
 
 Kinds (the first of the five numbers):
 
-====  ==================  ===============================================
-kind  class               value
-====  ==================  ===============================================
-0     ``Constant``        ``start``
-1     ``LinearDecay``     ``start + (end - start) * min(t / span, 1)``
-2     ``ExponentialDecay`` ``max(floor, start * factor ** t)``
-3     ``InverseCount``    ``1 / n`` (the sample average)
-4     ``PolynomialCount`` ``start / n ** power`` (Robbins-Monro for 0.5 < power <= 1)
-====  ==================  ===============================================
+- 0 ``Constant``: ``start``;
+- 1 ``LinearDecay``: ``start + (end - start) * min(t / span, 1)``;
+- 2 ``ExponentialDecay``: ``max(floor, start * factor ** t)``;
+- 3 ``InverseCount``: ``1 / n``, the sample average;
+- 4 ``PolynomialCount``: ``start / n ** power`` (Robbins-Monro for 0.5 < power <= 1).
 """
 
 from __future__ import annotations
 
-from numba.extending import register_jitable
-
 from dataclasses import dataclass
 
 import numpy as np
+from numba.extending import register_jitable
 
 from bellmanrl.errors import ConfigError
 

@@ -1,0 +1,55 @@
+"""SARSA(lambda) with eligibility traces (Rummery & Niranjan 1994; Sutton & Barto section 12.7).
+
+Every step computes SARSA's TD error and spreads it backwards over recently visited pairs:
+
+    delta = r + discount Q(s', a') - Q(s, a)
+    E(s, a) <- E(s, a) + 1   (accumulating)   or   1   (replacing)
+    Q <- Q + alpha delta E ;  E <- gamma lambda E       (over the active pairs)
+
+``lambda = 0`` is SARSA; ``lambda -> 1`` approaches Monte Carlo. ``alpha`` is the learning
+rate of the pair just visited (constant by default). Traces are cleared at the start of
+each episode; a truncated episode bootstraps from the drawn next action, a terminated one
+does not. Compiled twin: ``sarsa_lambda_episode`` in :mod:`bellmanrl.tabular.kernels`.
+"""
+
+from __future__ import annotations
+
+from bellmanrl.tabular.generic import GenericRun
+
+NAME = "sarsa-lambda"
+KIND = "control"
+TABLES = 1
+
+
+def episode(run: GenericRun) -> tuple[float, int]:
+    """One episode of SARSA(lambda); returns (undiscounted return, steps)."""
+    Q, gamma = run.Q, run.gamma
+    lam, replacing = run.config.lambda_, run.config.trace == "replacing"
+    traces: dict[tuple[int, int], float] = {}
+    s, mask = run.reset()
+    a = run.act(s, mask)
+    total, steps = 0.0, 0
+    while True:
+        s2, r, terminated, truncated, mask2 = run.step(a)
+        total += r
+        steps += 1
+        if terminated:
+            a2, q_next = 0, 0.0
+        else:
+            a2 = run.act(s2, mask2)
+            q_next = Q[s2][a2]
+        discount = 0.0 if terminated else gamma
+        delta = r + discount * q_next - Q[s][a]
+        alpha = run.rate(s, a)
+        traces[(s, a)] = 1.0 if replacing else traces.get((s, a), 0.0) + 1.0
+        decay = gamma * lam
+        for (si, ai), e in list(traces.items()):
+            Q[si][ai] += alpha * delta * e
+            e *= decay
+            if e < 1e-12:
+                del traces[(si, ai)]
+            else:
+                traces[(si, ai)] = e
+        if terminated or truncated:
+            return total, steps
+        s, a, mask = s2, a2, mask2
