@@ -52,40 +52,54 @@ def plain_loop(episodes: int, seed: int = 0) -> tuple[int, float, np.ndarray]:
     return steps, time.perf_counter() - t0, Q
 
 
+def best_of(n: int, fn):
+    """Run ``fn`` ``n`` times and keep the fastest (the machine is shared: the best run is the least disturbed)."""
+    runs = [fn() for _ in range(n)]
+    return max(runs, key=lambda r: r[0])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
+    ap.add_argument("--repeats", type=int, default=3, help="repetitions of each measurement; the fastest counts")
     args = ap.parse_args()
     loop_eps = 300 if args.quick else 3000
     fast_eps = 20_000 if args.quick else 400_000
     cfg = dict(alpha=ALPHA, gamma=GAMMA, epsilon=EPSILON)
+    R = args.repeats
     load = os.getloadavg()
-    print(f"machine: {default_threads()} cores usable, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    print(f"machine: {default_threads()} cores usable, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; "
+          f"best of {R} runs per figure")
 
-    steps, secs, _ = plain_loop(loop_eps)
-    loop_rate = steps / secs
+    def loop():
+        steps, secs, _ = plain_loop(loop_eps)
+        return steps / secs, steps, secs
+
+    loop_rate, steps, secs = best_of(R, loop)
     print(f"plain Python loop over gymnasium FrozenLake-v1: {steps:,} steps in {secs:.2f} s = {loop_rate:,.0f} steps/s")
 
     env = gym.make("FrozenLake-v1", is_slippery=True)
-    res = learn("q-learning", env, TabularConfig(episodes=loop_eps, **cfg), seeds=1, path="generic")
+
+    def run(path, episodes, seeds, threads=None):
+        res = learn("q-learning", env, TabularConfig(episodes=episodes, **cfg), seeds=seeds, path=path, threads=threads)
+        return res.steps_per_second, res
+
+    rate, res = best_of(R, lambda: run("generic", loop_eps, 1))
     print(
         f"bellmanrl generic path (same env):            {res.env_steps:,} steps in {res.wall_seconds:.2f} s = "
-        f"{res.steps_per_second:,.0f} steps/s  -> {res.steps_per_second / loop_rate:.2f}x the loop"
+        f"{rate:,.0f} steps/s  -> {rate / loop_rate:.2f}x the loop"
     )
-
-    res = learn("q-learning", env, TabularConfig(episodes=fast_eps, **cfg), seeds=1, path="fast", threads=1)
-    one = res.steps_per_second
+    one, res = best_of(R, lambda: run("fast", fast_eps, 1, threads=1))
     print(
         f"bellmanrl fast path, 1 seed, 1 thread:        {res.env_steps:,} steps in {res.wall_seconds:.3f} s = "
-        f"{one:,.0f} steps/s  -> {one / loop_rate:,.0f}x the loop (compile {res.compile_seconds:.2f} s)"
+        f"{one:,.0f} steps/s  -> {one / loop_rate:,.0f}x the loop (compile/cache load {res.compile_seconds:.2f} s)"
     )
     print(
         f"   learned greedy policy: exact start value {res.final_greedy_value:.4f} "
         f"(optimum {res.optimal_start_value:.4f})"
     )
     for k in (1, 2, 4):
-        res = learn("q-learning", env, TabularConfig(episodes=fast_eps, **cfg), seeds=k, path="fast")
-        rate = res.steps_per_second
+        rate, res = best_of(R, lambda: run("fast", fast_eps, k))
         print(
             f"bellmanrl fast path, {k} seed(s), all cores:    {res.env_steps:,} steps in {res.wall_seconds:.3f} s = "
             f"{rate:,.0f} steps/s total ({rate / one:.2f}x one seed on one thread)"

@@ -167,3 +167,16 @@ def test_cli_train_evaluate_plot_resume_and_one_line_errors(tmp_path, capsys):
         err = capsys.readouterr().err
         assert needle in err and len(err.strip().splitlines()) == 1 and err.startswith("bellmanrl: error:"), err
     assert not (tmp_path / "p").exists()  # a config error writes no run folder
+
+
+def test_tour_section_trains_writes_its_figure_and_run_folders(tmp_path):
+    from bellmanrl.deep.tour import section
+    from bellmanrl.tour import SECTIONS, TourContext
+
+    assert "bellmanrl.deep.tour:section" in SECTIONS
+    sec = section(TourContext(run_dir=tmp_path, seed=0, quick=True))
+    assert sec.figures and all(f.is_file() and f.stat().st_size > 1000 for f in sec.figures)
+    assert "DQN" in sec.text and "1000 steps" in sec.text
+    ep = read_episodes(tmp_path / "deep-dqn-cartpole")
+    assert ep["step"].size > 0 and ep["step"].max() <= 1000
+    assert load_checkpoint(tmp_path / "deep-dqn-cartpole")["step"] == 1000

@@ -57,8 +57,10 @@ def test_tiny_study_on_ray(local_ray, tmp_path):
 def test_seed_sweep_on_ray_with_q_learning(local_ray, tmp_path):
     spec = ObjectiveSpec("q-learning", "FrozenLake-v1", seeds=4, episodes=300)
     entries = [Entry("q-learning", "q-learning", {"alpha": 0.2, "epsilon": 0.2})]
-    out = compare(entries, spec, backend=Backend("ray", jobs=2), run_dir=tmp_path)
+    # In this process first: it compiles the learner's kernels (or loads them from Numba's
+    # cache), so the Ray workers then load the cache instead of compiling twice more.
     local = compare(entries, spec, backend=Backend("local", 1), run_dir=tmp_path / "local")
+    out = compare(entries, spec, backend=Backend("ray", jobs=2), run_dir=tmp_path)
     (row,) = out.rows
     assert row["seeds"] == 4 and row["seed_ids"] == [0, 1, 2, 3]
     assert row["values"] == local.rows[0]["values"]  # same seeds, same numbers, wherever they ran

@@ -80,12 +80,13 @@ def _cli(*args):
 
 
 def test_cli_compare_json_rows():
-    p = _cli("maintenance", "compare", "--episodes", "4", "--seeds", "1", "--train-episodes", "200", "--json")
+    # --no-learners: a subprocess would compile the tabular kernels again; the learner rows are
+    # checked in-process (tests/test_maintenance_tour.py).
+    p = _cli("maintenance", "compare", "--episodes", "4", "--seeds", "1", "--no-learners", "--json")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
     names = [r["policy"] for r in out["rows"]]
-    assert names[:5] == ["corrective", "preventive", "preventive-best", "random", "optimal"]
-    assert {"q-learning", "q-learning-ucb", "sarsa"} <= set(names)
+    assert names == ["corrective", "preventive", "preventive-best", "random", "optimal"]
     for r in out["rows"]:
         assert {"policy", "mean_reward", "ci95", "availability", "breakdowns", "maintenances", "mean_one_minus_eta"} <= set(r)
         assert 0.0 <= r["availability"] <= 1.0

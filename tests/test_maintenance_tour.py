@@ -14,7 +14,9 @@ def test_tour_section_quick(tmp_path):
 
     assert "bellmanrl.maintenance.tour:section" in SECTIONS
     sec = section(TourContext(run_dir=tmp_path, seed=0, quick=True))
-    assert "optimal" in sec.text and "100.0%" in sec.text and "q-learning" in sec.text
+    for name in ("corrective", "preventive-best", "random", "optimal", "q-learning", "q-learning-ucb", "sarsa"):
+        assert f"\n{name} " in sec.text
+    assert "100.0%" in sec.text
     assert sec.figures and sec.figures[0].stat().st_size > 10_000
 
 

@@ -296,11 +296,6 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
     return obs, step
 
 
-def generator_state(gen: torch.Generator) -> torch.Tensor:
-    """The state of a torch generator as a tensor (checkpoint-safe)."""
-    return gen.get_state()
-
-
 def check_common(cfg) -> None:
     """Validate the fields every policy-gradient Config shares; raise ConfigError naming the field."""
     if cfg.total_timesteps < 1:

@@ -11,7 +11,9 @@ makes one gradient step on ``-mean_t (G_t - b_t) log pi(a_t|s_t)``, where
   previous batches only so it stays independent of the current actions), or a learned value
   network ``V(s_t)`` fitted to ``G_t`` by least squares (``baseline = "value"``: "REINFORCE with
   baseline", eq. 13.11);
-* optionally the weights are normalized per batch (``normalize = true``).
+* optionally the weights are normalized per batch (``normalize = true``); a normalized batch
+  has its own mean subtracted, so the "mean" baseline then changes nothing (use it with
+  ``normalize = false``).
 
 Time limits: an episode cut by a time limit has a future the return did not see. With the
 value baseline its reward-to-go bootstraps from ``V`` of the real last observation

@@ -1,4 +1,4 @@
-"""The deep-RL section of ``bellmanrl tour``: a small DQN learns CartPole, with its learning curve."""
+"""The deep-RL section of ``bellmanrl tour``: DQN and PPO learn CartPole, with learning curves."""
 
 from __future__ import annotations
 
@@ -10,31 +10,47 @@ from bellmanrl.tour import TourContext, TourSection
 
 
 def section(ctx: TourContext) -> TourSection:
-    """Train a small DQN on CartPole-v1 (about 15 s), evaluate it greedily, plot its learning curve."""
+    """Train a small DQN (and PPO, when registered) on CartPole-v1, evaluate greedily, plot the curves.
+
+    Budgets are small (about 10 s on an idle 2-core machine; DQN gets only 8k steps and learns
+    partly, PPO gets 20k and usually reaches the maximum): the point is to see learning
+    happen and where the run folder is, not a tuned result (``bellmanrl train --preset zoo``).
+    """
     from bellmanrl.deep import dqn
     from bellmanrl.deep.evaluation import plot_learning_curves, run_episodes
+    from bellmanrl.deep.registry import get_algorithm
     from bellmanrl.deep.run import Run
+    from bellmanrl.errors import UnknownAlgorithmError
 
-    steps = 2_000 if ctx.quick else 15_000
-    cfg = dqn.Config(env_id="CartPole-v1", total_timesteps=steps, seed=ctx.seed, learning_rate=2.3e-3, batch_size=64,
-                     buffer_size=steps, learning_starts=min(1000, steps // 4), target_update_interval=10,
-                     train_freq=256, gradient_steps=128, exploration_fraction=0.16, exploration_final_eps=0.04,
-                     hidden=(64, 64))
-    t0 = time.perf_counter()
-    run_dir = ctx.run_dir / "deep-dqn-cartpole"
-    res = dqn.train(cfg, Run(run_dir, algo="dqn", config=cfg, checkpoint_every=0, tensorboard=False))
-    seconds = time.perf_counter() - t0
-    rets, _ = run_episodes(dqn.make_policy(res.state, cfg), cfg.env_id, 3 if ctx.quick else 5, 10_000)
-    fig = plot_learning_curves([("DQN CartPole-v1", res.episode_steps, res.episode_returns)],
-                               ctx.run_dir / "deep_dqn_cartpole.png", window=10,
-                               title=f"DQN on CartPole-v1, {steps} steps (seed {ctx.seed})")
-    first = res.episode_returns[:10].mean() if res.episode_returns.size else float("nan")
-    text = (
-        f"DQN (replay, target network, epsilon-greedy, Huber loss; MLP 64-64) trained on CartPole-v1 for "
-        f"{steps} steps in {seconds:.1f} s: {res.episode_returns.size} episodes, mean return of the first 10 "
-        f"{first:.0f}, of the last 10 {res.mean_return(10):.0f} (500 is the maximum).\n"
-        f"Greedy evaluation on {len(rets)} new episodes: mean return {np.mean(rets):.0f}.\n"
-        f"Run folder with checkpoint and logs: {run_dir}\n"
-        f"Try: bellmanrl train dqn --env CartPole-v1 --preset zoo   then   bellmanrl evaluate RUN_DIR"
-    )
-    return TourSection(title="Deep RL: DQN learns CartPole", text=text, figures=[fig])
+    curves, lines = [], []
+    dqn_steps = 1_000 if ctx.quick else 8_000
+    cfg = dqn.Config(env_id="CartPole-v1", total_timesteps=dqn_steps, seed=ctx.seed, learning_rate=2.3e-3,
+                     batch_size=64, buffer_size=dqn_steps, learning_starts=min(1000, dqn_steps // 4),
+                     target_update_interval=10, train_freq=256, gradient_steps=64, exploration_fraction=0.16,
+                     exploration_final_eps=0.04, hidden=(64, 64))
+    jobs = [("DQN", dqn, cfg, "replay, target network, epsilon-greedy, Huber loss; MLP 64-64")]
+    try:
+        ppo = get_algorithm("ppo")
+        ppo_steps = 512 if ctx.quick else 20_480
+        jobs.append(("PPO", ppo, ppo.Config(env_id="CartPole-v1", total_timesteps=ppo_steps, seed=ctx.seed),
+                     "8 envs, clipped surrogate, GAE; MLP 64-64"))
+    except UnknownAlgorithmError:
+        pass
+    run_dirs = []
+    for label, module, config, what in jobs:
+        run_dir = ctx.run_dir / f"deep-{label.lower()}-cartpole"
+        t0 = time.perf_counter()
+        res = module.train(config, Run(run_dir, algo=module.NAME, config=config, checkpoint_every=0, tensorboard=False))
+        seconds = time.perf_counter() - t0
+        rets, _ = run_episodes(module.make_policy(res.state, config), "CartPole-v1", 3 if ctx.quick else 5, 10_000)
+        curves.append((f"{label} CartPole-v1", res.episode_steps, res.episode_returns))
+        first = res.episode_returns[:10].mean() if res.episode_returns.size else float("nan")
+        lines.append(f"{label} ({what}): {res.steps} steps in {seconds:.1f} s, {res.episode_returns.size} episodes; "
+                     f"mean return of the first 10 {first:.0f}, of the last 10 {res.mean_return(10):.0f}; "
+                     f"greedy evaluation on {len(rets)} new episodes {np.mean(rets):.0f} (500 is the maximum).")
+        run_dirs.append(run_dir)
+    fig = plot_learning_curves(curves, ctx.run_dir / "deep_cartpole.png", window=10,
+                               title=f"Deep RL on CartPole-v1 (seed {ctx.seed})")
+    lines.append("Run folders (config, episodes.csv, checkpoint): " + ", ".join(str(d) for d in run_dirs))
+    lines.append("Try: bellmanrl train dqn --env CartPole-v1 --preset zoo   then   bellmanrl evaluate RUN_DIR")
+    return TourSection(title="Deep RL: DQN and PPO learn CartPole", text="\n".join(lines), figures=[fig])

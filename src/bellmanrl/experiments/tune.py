@@ -278,7 +278,10 @@ def _local_worker(url: str, study_name: str, spec: ObjectiveSpec, space: SearchS
     _quiet_optuna()
     study = optuna.load_study(study_name=study_name, storage=open_storage(url), sampler=_sampler(seed, True), pruner=_pruner(prune))
     echo = (lambda s: print(s, file=sys.stderr, flush=True)) if verbose else None
-    _claim_and_run(study, make_objective(spec, space, prune), counter, trials, [_progress(echo)])
+    try:
+        _claim_and_run(study, make_objective(spec, space, prune), counter, trials, [_progress(echo)])
+    except KeyboardInterrupt:  # Ctrl-C reaches every process of the group; the parent reports it
+        sys.exit(130)
 
 
 def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Backend, seed: int, prune: bool, echo) -> list[str]:
@@ -436,17 +439,26 @@ def tune(
     import tomli_w
 
     (run_dir / "space.toml").write_text(f"# search space of this call (from {space.source})\n" + tomli_w.dumps(space.to_dict()), encoding="utf-8")
-    if backend.kind == "ray":
-        _run_ray(study, spec, space, trials, backend, echo)
-    elif backend.jobs == 1:
-        study.optimize(make_objective(spec, space, prune), n_trials=trials, catch=(Exception,), callbacks=[_progress(echo)])
-    else:
-        for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo):
-            if echo:
-                echo(line)
+    interrupted = False
+    try:
+        if backend.kind == "ray":
+            _run_ray(study, spec, space, trials, backend, echo)
+        elif backend.jobs == 1:
+            study.optimize(make_objective(spec, space, prune), n_trials=trials, catch=(Exception,), callbacks=[_progress(echo)])
+        else:
+            for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo):
+                if echo:
+                    echo(line)
+    except KeyboardInterrupt:
+        interrupted = True  # write what finished (trials.csv, figures, summary), then stop
     wall = time.perf_counter() - t0
     study = optuna.load_study(study_name=name, storage=open_storage(url))
-    return _finish(study, spec, space, url, run_dir, n_before, wall, backend)
+    result = _finish(study, spec, space, url, run_dir, n_before, wall, backend)
+    if interrupted:
+        if echo:
+            echo(f"interrupted: finished trials are kept in {_safe(url)}; results so far in {run_dir}")
+        raise KeyboardInterrupt
+    return result
 
 
 def trial_rows(study) -> list[dict[str, Any]]:

@@ -147,9 +147,10 @@ def evaluate_policy(
         raise ConfigError(f"max_iter must be at least 1, got {max_iter}")
     gamma = mdp.gamma
     pol = policy_arrays(mdp, policy)
-    check_proper(mdp, pol, gamma)
+    loop = check_proper(mdp, pol, gamma)
 
     V = _start_values(mdp, V0)
+    V[loop] = 0.0  # zero-reward loops that never terminate are worth 0 (gamma = 1)
     history = [V.copy()] if return_history else None
     residuals: list[float] = []
     buf = np.empty_like(V)

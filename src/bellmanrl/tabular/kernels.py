@@ -303,37 +303,82 @@ def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
     return total, steps
 
 
+# One compiled loop over episodes per algorithm (explicit, so each compiles only on first use
+# and caches to disk; a loop taking the episode function as an argument would not cache).
 @_jit
-def _control_seed(
-    episode_fn, algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-    kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps,
-):
-    """All episodes of one seed; ``episode_fn`` is the algorithm's compiled episode (one specialization
-    of this loop is compiled per algorithm, on first use)."""
+def _workspace(Q, A, max_steps, mc):
+    """Per-seed arrays: visit counts, scratch rows, MC episode buffers, first-visit stamps, step counter."""
     S = Q.shape[0]
-    N = np.zeros((S, A), dtype=np.int64)
-    scratch = np.empty(A)
-    probs = np.empty(A)
-    cap = max_steps if algo == CODE_MC_CONTROL else 1
-    buf_s = np.empty(cap, dtype=np.int64)
-    buf_a = np.empty(cap, dtype=np.int64)
-    buf_r = np.empty(cap)
-    stamp = np.full(S * A if algo == CODE_MC_CONTROL else 1, -1, dtype=np.int64)
-    gstep = np.zeros(1, dtype=np.int64)
-    k = 0
+    cap = max_steps if mc else 1
+    return (np.zeros((S, A), dtype=np.int64), np.empty(A), np.empty(A), np.empty(cap, dtype=np.int64),
+            np.empty(cap, dtype=np.int64), np.empty(cap), np.full(S * A if mc else 1, -1, dtype=np.int64),
+            np.zeros(1, dtype=np.int64))
+
+
+@_jit
+def _snapshot(snaps, ep, snap_every, Q, Q2, double):
+    """Copy the table into ``snaps`` after every ``snap_every``-th episode (Double Q: the mean table)."""
+    if snap_every > 0 and (ep + 1) % snap_every == 0:
+        k = (ep + 1) // snap_every - 1
+        if double:
+            snaps[k] = 0.5 * (Q + Q2)
+        else:
+            snaps[k] = Q
+
+
+@_jit
+def _q_learning_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                     kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
+    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
     for ep in range(episodes):
-        g, n = episode_fn(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl,
-                          alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
-        returns[ep] = g
-        lengths[ep] = n
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            if algo == CODE_DOUBLE_Q:
-                for i in range(S):
-                    for b in range(A):
-                        snaps[k, i, b] = 0.5 * (Q[i, b] + Q2[i, b])
-            else:
-                snaps[k] = Q
-            k += 1
+        returns[ep], lengths[ep] = q_learning_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
+            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
+        _snapshot(snaps, ep, snap_every, Q, Q2, False)
+
+
+@_jit
+def _sarsa_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
+    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = sarsa_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
+            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
+        _snapshot(snaps, ep, snap_every, Q, Q2, False)
+
+
+@_jit
+def _expected_sarsa_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                         kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
+    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = expected_sarsa_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
+            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
+        _snapshot(snaps, ep, snap_every, Q, Q2, False)
+
+
+@_jit
+def _double_q_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                   kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
+    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = double_q_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
+            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
+        _snapshot(snaps, ep, snap_every, Q, Q2, True)
+
+
+@_jit
+def _mc_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                     kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
+    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, True)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = mc_control_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
+            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
+        _snapshot(snaps, ep, snap_every, Q, Q2, False)
 
 
 def run_control(
@@ -347,24 +392,23 @@ def run_control(
     copies of Q every ``snap_every`` episodes. The compiled per-seed loop releases the GIL, so
     seeds run on all cores at once; each seed's result is independent of the thread count.
     """
-
-    episode_fn = _CONTROL_EPISODES[algo]
+    seed_loop = _CONTROL_SEEDS[algo]
 
     def one(k: int) -> None:
-        _control_seed(
-            episode_fn, algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+        seed_loop(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
             kind, expl, alpha_params, rng_states[k], snap_every, Q[k], Q2[k], returns[k], lengths[k], snaps[k],
         )
 
     _map_seeds(one, rng_states.shape[0], threads)
 
 
-_CONTROL_EPISODES = {
-    CODE_Q_LEARNING: q_learning_episode,
-    CODE_SARSA: sarsa_episode,
-    CODE_EXPECTED_SARSA: expected_sarsa_episode,
-    CODE_DOUBLE_Q: double_q_episode,
-    CODE_MC_CONTROL: mc_control_episode,
+_CONTROL_SEEDS = {
+    CODE_Q_LEARNING: _q_learning_seed,
+    CODE_SARSA: _sarsa_seed,
+    CODE_EXPECTED_SARSA: _expected_sarsa_seed,
+    CODE_DOUBLE_Q: _double_q_seed,
+    CODE_MC_CONTROL: _mc_control_seed,
 }
 
 
