@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -180,3 +181,16 @@ def test_tour_section_trains_writes_its_figure_and_run_folders(tmp_path):
     ep = read_episodes(tmp_path / "deep-dqn-cartpole")
     assert ep["step"].size > 0 and ep["step"].max() <= 1000
     assert load_checkpoint(tmp_path / "deep-dqn-cartpole")["step"] == 1000
+
+
+def test_save_replay_puts_the_buffer_in_the_checkpoint_and_resume_reads_it(tmp_path):
+    cfg = dqn.Config(**{**SMALL, "total_timesteps": 800, "buffer_size": 600})
+    dqn.train(cfg, Run(tmp_path / "r", algo="dqn", config=cfg, tensorboard=False, save_replay=True))
+    state = load_checkpoint(tmp_path / "r")
+    rep = state["replay"]
+    assert rep["size"] == 600 and rep["pos"] == 800 % 600 and rep["obs"].shape == (600, 4)
+    # stored discounts are gamma (continue or truncate) or 0 (terminated), nothing else
+    assert torch.isfinite(rep["next_obs"]).all() and set(np.unique(rep["discounts"].numpy())) <= {0.0, np.float32(0.99)}
+    run, state, module, config = Run.resume(tmp_path / "r", tensorboard=False, save_replay=True)
+    res = module.train(dataclasses.replace(config, total_timesteps=1000), run, resume_state=state)
+    assert res.steps == 1000 and load_checkpoint(tmp_path / "r")["replay"]["size"] == 600

@@ -137,3 +137,22 @@ def test_registry_and_config_parsing():
         (6.3e-4, 128, 50_000, 250, -1, 4)
     with pytest.raises(ConfigError, match="no zoo preset of dqn for 'Pendulum-v1'"):
         resolve_config("dqn", "Pendulum-v1", preset="zoo")
+
+
+def test_networks_shapes_and_the_dueling_identity():
+    from bellmanrl.deep.networks import MLP, DuelingHead, QNetwork
+
+    torch.manual_seed(0)
+    mlp = MLP(4, 3, (8, 8), act="tanh", init="orthogonal", out_gain=0.01)
+    assert [m.out_features for m in mlp if isinstance(m, torch.nn.Linear)] == [8, 8, 3]
+    assert mlp[-1].weight.abs().max() < 0.05  # the small output gain took effect
+    head = DuelingHead(5, 4)
+    feats = torch.randn(6, 5)
+    q = head(feats)
+    # Q = V + A - mean(A): the mean over actions of Q is V
+    torch.testing.assert_close(q.mean(-1), head.value(feats).squeeze(-1))
+    assert QNetwork((4,), 2, (16,), dueling=True)(torch.zeros(3, 4)).shape == (3, 2)
+    img = QNetwork((4, 84, 84), 6)(torch.zeros(2, 4, 84, 84, dtype=torch.uint8))
+    assert img.shape == (2, 6)
+    with pytest.raises(ConfigError, match="unknown activation"):
+        MLP(4, 2, (8,), act="sigmoidish")

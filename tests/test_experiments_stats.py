@@ -91,3 +91,21 @@ def test_compare_keeps_going_when_a_seed_fails(tmp_path):
     assert row["values"] == [0.0, 2.0] and row["seed_ids"] == [0, 2] and row["failed"] == 1
     assert "boom on seed 1" in row["errors"][0]
     assert out.interval == "percentile bootstrap 95%"
+
+
+def test_params_file_labels_one_algorithm_twice(tmp_path):
+    from bellmanrl.experiments.compare import read_entries
+
+    path = tmp_path / "params.toml"
+    path.write_text(f'[tuned]\nalgo = "{__name__}:per_seed_value"\noffset = 100.0\n\n'
+                    f'["{__name__}:per_seed_value"]\noffset = 0.5\n')
+    entries = read_entries(["tuned", f"{__name__}:per_seed_value"], path)
+    assert [(e.label, e.algo, dict(e.params)) for e in entries] == [
+        ("tuned", f"{__name__}:per_seed_value", {"offset": 100.0}),
+        (f"{__name__}:per_seed_value", f"{__name__}:per_seed_value", {"offset": 0.5}),
+    ]
+    spec = ObjectiveSpec(entries[0].algo, "FrozenLake-v1", seeds=2)
+    out = compare(entries, spec, run_dir=tmp_path / "run")
+    assert [r["values"] for r in out.rows] == [[100.0, 101.0], [0.5, 1.5]]
+    with pytest.raises(ConfigError, match="listed twice"):
+        read_entries(["tuned", "tuned"], path)

@@ -279,3 +279,19 @@ def test_sarsa_lambda_with_lambda_0_is_sarsa_and_learns_the_chain(path):
         res = learn("sarsa-lambda", chain(), TabularConfig(episodes=400, alpha=0.5, epsilon=0.0, max_steps=50,
                                                            lambda_=0.8, trace=trace), seeds=2, path=path)
         assert np.max(np.abs(res.Q[:4, 1] - chain_q_star()[:4, 1])) < 1e-3
+
+
+def test_exact_comparison_can_be_skipped():
+    mdp = chain()
+    res = learn("q-learning", mdp, TabularConfig(episodes=50, max_steps=30), exact=False)
+    assert res.V_target is None and res.final_greedy_value is None and res.mdp is mdp
+    res = learn("q-learning", mdp, TabularConfig(episodes=50, max_steps=30))
+    assert res.optimal_start_value == pytest.approx(0.9**3)  # chain: V*(0) = gamma^(n-1)
+
+
+def test_a_reward_wrapper_keeps_the_run_on_the_wrapped_environment():
+    env = gym.wrappers.TransformReward(gym.make("FrozenLake-v1"), lambda r: 10.0 * r)
+    res = learn("q-learning", env, TabularConfig(episodes=200, gamma=0.99, max_steps=100))
+    assert res.path == "generic" and res.returns.max() == pytest.approx(10.0)
+    plain = learn("q-learning", gym.make("FrozenLake-v1"), TabularConfig(episodes=200, gamma=0.99))
+    assert plain.path == "fast"

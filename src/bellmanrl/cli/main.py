@@ -67,6 +67,13 @@ def main(argv: list[str] | None = None) -> int:
         name = getattr(exc, "filename", None) or ""
         print(f"bellmanrl: error: {exc.strerror or exc}: {name}".rstrip(": "), file=sys.stderr)
         return EXIT_USER_ERROR
+    except BrokenPipeError:
+        # Output piped into e.g. `head` that closed early: not an error of ours or the user's.
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     except KeyboardInterrupt:
         print("bellmanrl: interrupted", file=sys.stderr)
         return 130

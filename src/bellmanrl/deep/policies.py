@@ -315,3 +315,66 @@ def check_common(cfg) -> None:
                           "per-step acting are faster there); use --device cpu")
     if cfg.torch_threads is not None and cfg.torch_threads < 1:
         raise ConfigError(f"torch_threads must be >= 1, got {cfg.torch_threads}")
+
+
+# --------------------------------------------------------------------------- hand-written backprop
+
+
+def clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Scale all gradients so that their global L2 norm is at most ``max_norm``; return the norm.
+
+    The same as ``torch.nn.utils.clip_grad_norm_`` (coefficient ``max_norm / (norm + 1e-6)``
+    clamped at 1) in four fused operations.
+    """
+    grads = [p.grad for p in params if p.grad is not None]
+    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
+    torch._foreach_mul_(grads, (max_norm / (total + 1e-6)).clamp_(max=1.0))
+    return total
+
+
+
+def plain_mlp(seq: nn.Module) -> tuple[list[nn.Linear], str] | None:
+    """``(linears, activation)`` if ``seq`` is Linear, act, Linear, ..., Linear with one tanh/relu
+    activation throughout; None otherwise (then callers fall back to autograd)."""
+    mods = list(seq)
+    linears = mods[0::2]
+    acts = mods[1::2]
+    if not linears or len(linears) != len(acts) + 1 or not all(type(m) is nn.Linear for m in linears):
+        return None
+    kinds = {type(a) for a in acts}
+    if kinds <= {nn.Tanh}:
+        return linears, "tanh"
+    if kinds == {nn.ReLU}:
+        return linears, "relu"
+    return None
+
+
+def mlp_forward(layers: tuple[list[nn.Linear], str], x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """Output of a :func:`plain_mlp` and the input of each of its Linear layers (for :func:`mlp_backward`)."""
+    linears, kind = layers
+    inputs = [x]
+    h = x
+    for k, lin in enumerate(linears):
+        h = torch.addmm(lin.bias, h, lin.weight.t())
+        if k < len(linears) - 1:
+            # tanh(u) = 2 sigmoid(2u) - 1, in place: equal to torch.tanh within 2e-7 and several
+            # times faster than this torch build's tanh kernel on (256, 64) batches
+            h = h.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0) if kind == "tanh" else torch.relu_(h)
+            inputs.append(h)
+    return h, inputs
+
+
+def mlp_backward(layers: tuple[list[nn.Linear], str], inputs: list[torch.Tensor], g: torch.Tensor) -> None:
+    """Set ``.grad`` of every weight and bias from ``g = dL/d(output)`` (plain backprop).
+
+    Layer ``y = x W^T + b``: ``dW = g^T x``, ``db = sum_batch g``, ``dx = g W``; through
+    ``h = tanh(u)``: ``du = dh (1 - h^2)``; through ``relu``: ``du = dh [h > 0]``.
+    """
+    linears, kind = layers
+    for k in range(len(linears) - 1, -1, -1):
+        lin, x = linears[k], inputs[k]
+        lin.weight.grad = g.t().mm(x)
+        lin.bias.grad = g.sum(0)
+        if k:
+            g = g.mm(lin.weight)
+            g = torch.addcmul(g, g, x * x, value=-1.0) if kind == "tanh" else g * (x > 0)

@@ -21,8 +21,9 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.policies import (ActorCritic, EpisodeTracker, Rollout, check_common, collect_rollout,
-                                     make_actor_fn, make_envs, space_info, spaces_of)
+from bellmanrl.deep.policies import (_LOG_SQRT_2PI, ActorCritic, EpisodeTracker, Rollout, check_common,
+                                     clip_grad_norm, collect_rollout, make_actor_fn, make_envs, mlp_backward, mlp_forward, plain_mlp,
+                                     space_info, spaces_of)
 from bellmanrl.deep.run import Run, capture_rng, restore_rng, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -60,6 +61,7 @@ class Config:
     ortho_init : Orthogonal initialization (SB3/baselines default).
     log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
     adam_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
+    hand_gradients : Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd.
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
@@ -88,6 +90,7 @@ class Config:
     ortho_init: bool = True
     log_std_init: float = 0.0
     adam_eps: float = 1e-5
+    hand_gradients: bool = True
     torch_threads: int | None = 1
 
     def __post_init__(self):
@@ -126,6 +129,75 @@ def build_model(config, envs_or_info) -> ActorCritic:
                        ortho_init=config.ortho_init, log_std_init=config.log_std_init)
 
 
+def hand_gradient_layers(model: ActorCritic, config) -> tuple | None:
+    """The layers for :func:`loss_and_grads` when it applies (plain tanh/relu MLPs, no value
+    clipping); None means: use autograd."""
+    if config.clip_range_vf is not None:
+        return None
+    actor, critic = plain_mlp(model.actor), plain_mlp(model.critic)
+    return None if actor is None or critic is None else (actor, critic)
+
+
+@torch.no_grad()
+def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob, advantages, returns,
+                   clip: float, vf_coef: float, ent_coef: float, onehot=None, want_loss: bool = False):
+    """Set ``.grad`` of every parameter to the gradient of PPO's loss, by hand; return ``log pi(a|s)``.
+
+    The loss is ``ppo_clip_loss + vf_coef * mean((V - R)^2) - ent_coef * mean(entropy)``, exactly
+    what the autograd path minimizes (``tests/test_deep_pg_ppo.py`` checks the gradients against
+    autograd). Writing the chain rule out avoids building and walking an autograd graph, which
+    is most of the cost of a step on CartPole-sized networks:
+
+    * surrogate: ``dL/dlog pi = -A rho [rho A <= clip(rho) A] / B`` (the ``min`` passes the
+      gradient only where the unclipped term is the smaller one);
+    * softmax: ``dlog pi(a)/dlogits = onehot(a) - pi``; entropy ``dH/dlogits = -pi (log pi + H)``;
+    * Gaussian: ``dlog pi/dmu = z / sigma``, ``dlog pi/dlog sigma = z^2 - 1`` with ``z = (a - mu)/sigma``;
+    * value: ``dL/dV = 2 vf_coef (V - R) / B``; then plain backprop through each MLP.
+
+    With ``want_loss`` it returns ``(log_prob, loss, policy_loss, value_loss, entropy)`` too.
+    """
+    actor, critic = layers
+    B = obs.shape[0]
+    out, a_in = mlp_forward(actor, obs)
+    v, c_in = mlp_forward(critic, obs)
+    v = v.squeeze(-1)
+    if model.discrete:
+        logp_all = torch.log_softmax(out, dim=-1)
+        logp = logp_all.gather(1, actions.unsqueeze(1)).squeeze(1)
+    else:
+        inv_std = torch.exp(-model.log_std)
+        z = (actions - out) * inv_std
+        logp = (-0.5 * z * z - model.log_std - _LOG_SQRT_2PI).sum(-1)
+    ratio = torch.exp(logp - old_log_prob)
+    surr1 = ratio * advantages
+    surr2 = torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * advantages
+    g_logp = (surr1 * (surr1 <= surr2)).mul_(-1.0 / B)
+    if model.discrete:
+        p = torch.exp(logp_all)
+        if onehot is None:
+            onehot = torch.zeros_like(p).scatter_(1, actions.unsqueeze(1), 1.0)
+        g_out = (onehot - p).mul_(g_logp.unsqueeze(1))
+        if ent_coef or want_loss:
+            ent_each = -(p * logp_all).sum(-1)
+        if ent_coef:
+            g_out.add_(p * (logp_all + ent_each.unsqueeze(1)), alpha=ent_coef / B)
+    else:
+        gl = g_logp.unsqueeze(1)
+        g_out = gl * z * inv_std
+        model.log_std.grad = (gl * (z * z - 1.0)).sum(0) - ent_coef
+        if want_loss:
+            ent_each = (0.5 + _LOG_SQRT_2PI + model.log_std).sum(-1).expand(B)
+    mlp_backward(actor, a_in, g_out)
+    err = v - returns
+    mlp_backward(critic, c_in, (err * (2.0 * vf_coef / B)).unsqueeze(1))
+    if not want_loss:
+        return logp
+    pg_loss = -torch.min(surr1, surr2).mean()
+    v_loss = (err * err).mean()
+    ent = ent_each.mean()
+    return logp, pg_loss + vf_coef * v_loss - ent_coef * ent, pg_loss, v_loss, ent
+
+
 def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
     """Train PPO; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
     run = run if run is not None else Run(None, algo=NAME, config=config)
@@ -154,6 +226,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     n_batch = T * N
     run.start(config.total_timesteps, progress=progress, start_step=step)
     params = list(model.parameters())
+    hand = hand_gradient_layers(model, config) if config.hand_gradients else None
     while step < config.total_timesteps and not run.should_stop:
         obs, step = collect_rollout(envs, model, buf, obs, gen, tracker, run, step, low, high)
         progress_done = step / config.total_timesteps  # SB3's 1 - progress_remaining
@@ -176,6 +249,9 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         whole = config.batch_size >= n_batch  # one minibatch = the rollout: no shuffling or indexing needed
         if config.normalize_advantage and whole:
             b_adv = pgm.normalize(b_adv)  # per-minibatch normalization, done once
+        b_onehot = None
+        if hand is not None and discrete:
+            b_onehot = torch.zeros(n_batch, act_dim).scatter_(1, b_act.unsqueeze(1), 1.0)
         stats = torch.zeros(5)  # loss, policy loss, value loss, entropy, clip fraction (last epoch)
         n_mb = 0
         approx_kl = 0.0
@@ -188,21 +264,33 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             for start in range(0, n_batch, config.batch_size):
                 if whole:  # the mean loss does not depend on the order of the samples
                     mb_obs, mb_act, mb_logp, mb_val, mb_adv, mb_ret = b_obs, b_act, b_logp, b_val, b_adv, b_ret
+                    mb_onehot = b_onehot
                 else:
                     idx = perm[start:start + config.batch_size]
                     mb_obs, mb_act, mb_logp, mb_val = b_obs[idx], b_act[idx], b_logp[idx], b_val[idx]
                     mb_adv, mb_ret = b_adv[idx], b_ret[idx]
+                    mb_onehot = b_onehot[idx] if b_onehot is not None else None
                     if config.normalize_advantage and idx.numel() > 1:
                         mb_adv = pgm.normalize(mb_adv)
-                logp, entropy = model.log_prob_entropy(mb_obs, mb_act, entropy=use_ent or last_epoch)
-                pg_loss = pgm.ppo_clip_loss(logp, mb_logp, mb_adv, clip_eff)
-                v_loss = pgm.clipped_value_loss(model.value(mb_obs), mb_ret, mb_val, config.clip_range_vf)
-                loss = pg_loss + config.vf_coef * v_loss
-                if use_ent:
-                    loss = loss - config.ent_coef * entropy.mean()
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm, foreach=True)
+                if hand is not None:  # the same gradient as below, written out (see loss_and_grads)
+                    res = loss_and_grads(model, hand, mb_obs, mb_act, mb_logp, mb_adv, mb_ret, clip_eff,
+                                         config.vf_coef, config.ent_coef, mb_onehot, want_loss=last_epoch)
+                    if last_epoch:
+                        logp, loss, pg_loss, v_loss, ent = res
+                    else:
+                        logp = res
+                else:
+                    logp, entropy = model.log_prob_entropy(mb_obs, mb_act, entropy=use_ent or last_epoch)
+                    pg_loss = pgm.ppo_clip_loss(logp, mb_logp, mb_adv, clip_eff)
+                    v_loss = pgm.clipped_value_loss(model.value(mb_obs), mb_ret, mb_val, config.clip_range_vf)
+                    loss = pg_loss + config.vf_coef * v_loss
+                    if use_ent:
+                        loss = loss - config.ent_coef * entropy.mean()
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                    if last_epoch:
+                        ent = entropy.mean()
+                clip_grad_norm(params, config.max_grad_norm)
                 opt.step()
                 if config.target_kl is not None or last_epoch:
                     with torch.no_grad():
@@ -211,21 +299,16 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                         if last_epoch:
                             frac = ((log_ratio.exp() - 1.0).abs() > clip_eff).float().mean()
                             stats += torch.stack([loss.detach(), pg_loss.detach(), v_loss.detach(),
-                                                  entropy.detach().mean(), frac])
+                                                  ent.detach(), frac])
                             n_mb += 1
             if kls:
                 approx_kl = float(torch.stack(kls).mean())
             if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
-                # early stop: the statistics come from this (last run) epoch
-                with torch.no_grad():
-                    stats = torch.stack([loss.detach(), pg_loss.detach(), v_loss.detach(), torch.zeros(()),
-                                         torch.zeros(())])
-                    n_mb = 1
-                break
-        s = (stats / max(n_mb, 1)).tolist()
+                break  # early stop; the losses of this update are then not logged (NaN)
+        s = (stats / n_mb).tolist() if n_mb else [float("nan")] * 4 + [0.0]
         run.log_scalars(step, {"loss": s[0], "policy_loss": s[1], "value_loss": s[2], "entropy": s[3],
                                "clip_fraction": s[4], "approx_kl": approx_kl, "learning_rate": lr, "clip_range": clip})
-        if not run.check_finite(step, s[0]):
+        if not run.check_finite(step, s[0] if n_mb else approx_kl):
             break
         run.maybe_checkpoint(step, state_fn)
     envs.close()

@@ -70,11 +70,21 @@ def effective_arrays(mdp: TabularMDP) -> CSRArrays:
     return arrays
 
 
+def _scheduled(per_row: bool):
+    """Dynamic scheduling for a parallel call: ``DYNAMIC_CHUNK`` iterations per grab for loops
+    over rows, 1 for loops over our own chunks (0 restores Numba's static split)."""
+    size = 0 if DYNAMIC_CHUNK <= 0 else (DYNAMIC_CHUNK if per_row else 1)
+    return numba.parallel_chunksize(size)
+
+
 def _n_chunks(n: int) -> int:
     return max(1, (n + CHUNK - 1) // CHUNK)
 
 
 # ---------------------------------------------------------------------- optimality backups
+#: Dynamic scheduling of parallel loops (iterations per grab; 0 = Numba's static split). On a
+#: shared machine a static split waits for the slowest thread.
+DYNAMIC_CHUNK = int(os.environ.get("BELLMANRL_DYNAMIC_CHUNK", "4096"))
 #: Below this many (s, a) rows a sweep runs on one thread (thread start-up would dominate).
 PARALLEL_MIN_ROWS = 200_000
 
@@ -128,7 +138,9 @@ def optimality_sweep(arr: CSRArrays, V: np.ndarray, gamma: float, V_out: np.ndar
         return float(_optimality_sweep_serial(arr.indptr, arr.indices, arr.data, arr.reward, V, float(gamma),
                                               arr.n_actions, V_out))
     chunk_max = np.zeros(_n_chunks(arr.n_states))
-    _optimality_sweep(arr.indptr, arr.indices, arr.data, arr.reward, V, float(gamma), arr.n_actions, V_out, chunk_max, CHUNK)
+    with _scheduled(per_row=False):
+        _optimality_sweep(arr.indptr, arr.indices, arr.data, arr.reward, V, float(gamma), arr.n_actions, V_out,
+                          chunk_max, CHUNK)
     return float(chunk_max.max())
 
 
@@ -155,7 +167,8 @@ def q_values(arr: CSRArrays, V: np.ndarray, gamma: float) -> np.ndarray:
     """``Q(s, a) = r(s, a) + gamma sum_s' P(s'|s,a) V(s')`` as an ``(S, A)`` array."""
     Q = np.empty(arr.n_states * arr.n_actions)
     kernel = _q_values_serial if Q.size < PARALLEL_MIN_ROWS else _q_values
-    kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma), Q)
+    with _scheduled(per_row=True):
+        kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma), Q)
     return Q.reshape(arr.n_states, arr.n_actions)
 
 
@@ -226,7 +239,9 @@ def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray) -> CSRArrays
     out_data = np.empty(nnz)
     out_reward = np.empty(arr.n_states)
     kernel = _policy_rows_serial if arr.n_states < PARALLEL_MIN_ROWS else _policy_rows
-    kernel(arr.indptr, arr.indices, arr.data, arr.reward, pi, arr.n_actions, out_indptr, out_indices, out_data, out_reward)
+    with _scheduled(per_row=True):
+        kernel(arr.indptr, arr.indices, arr.data, arr.reward, pi, arr.n_actions, out_indptr, out_indices, out_data,
+               out_reward)
     return CSRArrays(out_indptr, out_indices, out_data, out_reward, arr.n_states, 1)
 
 
@@ -284,7 +299,8 @@ def expectation_sweep(pol: CSRArrays, V: np.ndarray, gamma: float, V_out: np.nda
     if pol.n_states < PARALLEL_MIN_ROWS:
         return float(_expectation_sweep_serial(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out))
     chunk_max = np.zeros(_n_chunks(pol.n_states))
-    _expectation_sweep(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out, chunk_max, CHUNK)
+    with _scheduled(per_row=False):
+        _expectation_sweep(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out, chunk_max, CHUNK)
     return float(chunk_max.max())
 
 
@@ -332,8 +348,13 @@ def _residual_operator_serial(indptr, indices, data, V, gamma, out):
 def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float) -> np.ndarray:
     """``(I - gamma P_pi) V``, the operator of the policy's linear system."""
     out = np.empty(pol.n_states)
-    kernel = _residual_operator_serial if pol.n_states < PARALLEL_MIN_ROWS else _residual_operator
-    kernel(pol.indptr, pol.indices, pol.data, np.ascontiguousarray(V, dtype=np.float64), float(gamma), out)
+    if pol.n_states < PARALLEL_MIN_ROWS:
+        _residual_operator_serial(pol.indptr, pol.indices, pol.data, np.ascontiguousarray(V, dtype=np.float64),
+                                  float(gamma), out)
+    else:
+        with _scheduled(per_row=True):
+            _residual_operator(pol.indptr, pol.indices, pol.data, np.ascontiguousarray(V, dtype=np.float64),
+                               float(gamma), out)
     return out
 
 
@@ -418,8 +439,9 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
     chunk_res = np.zeros(n_chunks)
     chunk_changed = np.zeros(n_chunks, dtype=np.int64)
     kernel = _improve if n_chunks > 1 else _improve_serial
-    kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma),
-             arr.n_actions, pi_old, float(atol), pi_new, r0, Q, chunk_res, chunk_changed, chunk)
+    with _scheduled(per_row=False):
+        kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma),
+               arr.n_actions, pi_old, float(atol), pi_new, r0, Q, chunk_res, chunk_changed, chunk)
     return pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0, Q.reshape(S, arr.n_actions)
 
 
@@ -465,15 +487,32 @@ def _norms(x, chunk_sq, chunk_max, chunk_sum, chunk):
         chunk_sum[c] = sm
 
 
+@numba.njit(cache=True)
+def _norms_serial(x, chunk_sq, chunk_max, chunk_sum, chunk):
+    sq = 0.0
+    mx = 0.0
+    sm = 0.0
+    for i in range(x.shape[0]):
+        v = x[i]
+        sq += v * v
+        sm += v
+        a = abs(v)
+        if a > mx:
+            mx = a
+    chunk_sq[0] = sq
+    chunk_max[0] = mx
+    chunk_sum[0] = sm
+
+
 def norms(x: np.ndarray) -> tuple[float, float, float]:
     """``(||x||_2, ||x||_inf, sum(x))`` in one pass (Numba threads for long vectors)."""
     n = x.shape[0]
-    if n < PARALLEL_MIN_ROWS:
-        return float(np.sqrt(x @ x)), float(np.max(np.abs(x))) if n else 0.0, float(x.sum())
-    k = _n_chunks(n) if n >= 16 * CHUNK else 1
-    chunk = (n + k - 1) // k
+    parallel = n >= PARALLEL_MIN_ROWS
+    k = _n_chunks(n) if parallel else 1
+    chunk = max(1, (n + k - 1) // k)
     sq, mx, sm = np.zeros(k), np.zeros(k), np.zeros(k)
-    _norms(x, sq, mx, sm, chunk)
+    with _scheduled(per_row=False):
+        (_norms if parallel else _norms_serial)(x, sq, mx, sm, chunk)
     return float(np.sqrt(sq.sum())), float(mx.max()), float(sm.sum())
 
 
@@ -491,7 +530,8 @@ def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) ->
     if w.shape[0] < PARALLEL_MIN_ROWS:
         w -= h @ B[:k]
         return
-    _subtract_combination(B, k, np.ascontiguousarray(h, dtype=np.float64), w)
+    with _scheduled(per_row=True):
+        _subtract_combination(B, k, np.ascontiguousarray(h, dtype=np.float64), w)
 
 
 def warm_up() -> None:
@@ -514,3 +554,4 @@ def warm_up() -> None:
     gauss_seidel_expectation(pol, V.copy(), 0.5)
     apply_I_minus_gamma_P(pol, V, 0.5)
     improve(arr, V, 0.5, np.array([0, 1]), 1e-12)
+    norms(V)

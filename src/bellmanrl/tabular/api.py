@@ -234,6 +234,23 @@ def model_of(env) -> TabularMDP | None:
     return None
 
 
+#: Wrappers that leave an environment's dynamics as its model says (time limits, checks, statistics).
+BENIGN_WRAPPERS = {"TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "RecordEpisodeStatistics", "EnvCompatibility"}
+
+
+def _dynamics_wrappers(env) -> list[str]:
+    """Names of the wrappers around ``env`` that could change what its model predicts."""
+    import gymnasium
+
+    out = []
+    while isinstance(env, gymnasium.Wrapper):
+        name = type(env).__name__
+        if name not in BENIGN_WRAPPERS:
+            out.append(name)
+        env = env.env
+    return out
+
+
 def _model_env(mdp: TabularMDP):
     from bellmanrl.envs.tabular_env import TabularEnv
 
@@ -263,6 +280,7 @@ def learn(
     policy: Any = None,
     env_kwargs: dict | None = None,
     threads: int | None = None,
+    exact: bool = True,
 ) -> LearnResult:
     """Run a tabular algorithm for ``config.episodes`` episodes on each of several seeds.
 
@@ -288,6 +306,10 @@ def learn(
         Keyword arguments when ``env`` is an id.
     threads : int, optional
         Fast path: number of threads running seeds at once (default: every core this process may use).
+    exact : bool
+        When a model exists, compare with the exact answer at the end (``V_target``,
+        ``final_greedy_value``, ``optimal_start_value``; V* is cached per model). False skips it,
+        for tuning loops on large models; tracking (``track_every``) still needs it.
 
     Returns
     -------
@@ -322,7 +344,8 @@ def learn(
         if isinstance(env, str):
             created = make_env(env, **(env_kwargs or {}))
             instance = created
-            factory = lambda: make_env(env, **(env_kwargs or {}))  # noqa: E731
+            factory = lambda: created  # noqa: E731  (one environment, reset with each seed's seed)
+            reuse = True
         elif hasattr(env, "step") and hasattr(env, "reset") and not isinstance(env, type):
             instance = env
             factory = lambda: env  # noqa: E731  (reused; each seed resets it with its seed)
@@ -336,6 +359,8 @@ def learn(
         check_action_space(instance.action_space)
         observation_key_fn(instance.observation_space)  # raises SpaceError for continuous spaces
         mdp = model_of(instance)
+        if mdp is not None and path == "auto" and _dynamics_wrappers(instance):
+            mdp = None  # a wrapper may change rewards or dynamics: learn on the wrapped environment itself
         spec_obj = getattr(instance, "spec", None)
         spec_steps = getattr(spec_obj, "max_episode_steps", None) if spec_obj is not None else None
     gamma = config.gamma if config.gamma is not None else (mdp.gamma if mdp is not None else 0.99)
@@ -359,12 +384,16 @@ def learn(
             out = _run_fast(spec, mdp, config, seed_list, gamma, config.max_steps or spec_steps or DEFAULT_MAX_STEPS,
                             track_every, policy, threads)
         else:
-            out = _run_generic(spec, factory, config, seed_list, gamma, track_every if mdp is not None else 0, policy,
+            # an environment without a time limit of its own gets DEFAULT_MAX_STEPS, so no episode runs forever
+            steps_cap = config.max_steps or (None if spec_steps else DEFAULT_MAX_STEPS)
+            out = _run_generic(spec, factory, config.replace(max_steps=steps_cap) if steps_cap != config.max_steps
+                               else config, seed_list, gamma, track_every if mdp is not None else 0, policy,
                                close=not reuse)
     finally:
         if created is not None and hasattr(created, "close"):
             created.close()
-    return _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, **out)
+    return _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, exact=exact or bool(track_every),
+                   **out)
 
 
 def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, policy, threads):
@@ -483,8 +512,8 @@ def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, c
     }
 
 
-def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *, Q_seeds, V_seeds, returns, lengths,
-            snaps, wall, compile_s, states) -> LearnResult:
+def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *, exact=True, Q_seeds, V_seeds,
+            returns, lengths, snaps, wall, compile_s, states) -> LearnResult:
     E = config.episodes
     tail = max(1, E // 10)
     if mdp is not None and len(states) == mdp.n_states and mdp.terminal.any():
@@ -508,7 +537,7 @@ def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *,
         env_steps=int(lengths.sum()), wall_seconds=float(wall), compile_seconds=float(compile_s), gamma=float(gamma),
         mdp=mdp,
     )
-    if mdp is None or len(states) != mdp.n_states:
+    if mdp is None or len(states) != mdp.n_states or not exact:
         return res
     m = mdp if gamma == mdp.gamma else mdp.with_gamma(gamma)
     keep = ~m.terminal

@@ -12,7 +12,8 @@ Randomness: each seed owns a xoroshiro128+ generator (Blackman & Vigna 2018) who
 seed gives the same table whatever the number of threads.
 
 Each algorithm's episode below mirrors its generic twin in ``q_learning.py``, ``sarsa.py``,
-... line by line; read those first.
+... line by line; read those first. Every algorithm has its own compiled loop, so a run
+compiles (once per machine: ``cache=True``) only what it uses.
 """
 
 from __future__ import annotations
