@@ -127,8 +127,9 @@ def test_learns_identity_continuous(name):
 
 def test_ppo_cartpole_reaches_195_with_zoo_hyperparameters():
     # rl-baselines3-zoo's CartPole-v1 PPO (the Config defaults) with a 40k-step budget instead of
-    # 100k (the schedules anneal over the 40k). Seed 1 evaluates at 500; at this budget PPO is not
-    # yet stable over seeds (seed 0 gives 500 at 40k but 181 at 50k), hence the fixed seed.
+    # 100k (the schedules anneal over the 40k). Seeds 0, 1 and 2 all evaluate at 500 here; PPO on
+    # CartPole is not monotone in the budget (a seed can reach 400 and fall back to under 200), so
+    # the test fixes the seed and the budget.
     config = ppo.Config(env_id="CartPole-v1", total_timesteps=40_000, seed=1)
     result = ppo.train(config)
     assert evaluate(ppo, config, result, episodes=10) >= 195.0

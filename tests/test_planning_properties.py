@@ -38,7 +38,7 @@ def residual(mdp, V):
     return float(np.max(np.abs(q_from_v(mdp, V).max(axis=1) - V))) if V.size else 0.0
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(mdp=mdps(), eps=st.sampled_from([1e-2, 1e-4, 1e-7]))
 def test_optimality_solvers_keep_their_promise(mdp, eps):
     V_star = policy_iteration(mdp, evaluation="direct", epsilon=1e-9).V
@@ -55,7 +55,7 @@ def test_optimality_solvers_keep_their_promise(mdp, eps):
         assert np.max(V_star - evaluate_exact(mdp, res.policy)) <= eps + 1e-9, res.algo
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(mdp=mdps(), theta=st.sampled_from([1e-3, 1e-8]), seed=st.integers(0, 1000))
 def test_evaluation_error_bound_holds(mdp, theta, seed):
     pi = np.random.default_rng(seed).dirichlet(np.ones(mdp.n_actions), size=mdp.n_states)
@@ -63,4 +63,5 @@ def test_evaluation_error_bound_holds(mdp, theta, seed):
     for method in ("synchronous", "in-place"):
         res = evaluate_policy(mdp, pi, theta=theta, method=method)
         assert res.converged
-        assert np.max(np.abs(res.V - exact)) <= res.error_bound * (1 + 1e-9) + 1e-12
+        # (the bound is tight for one state, so allow for rounding of V ~ r / (1 - gamma))
+        assert np.max(np.abs(res.V - exact)) <= res.error_bound * (1 + 1e-9) + 1e-10

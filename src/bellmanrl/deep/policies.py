@@ -111,6 +111,13 @@ class ActorCritic(nn.Module):
         self.critic = MLP(obs_dim, 1, tuple(hidden), act, init=init, out_gain=1.0) if critic else None
         if not self.discrete:
             self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+        self._plain_actor = plain_mlp(self.actor)
+
+    def _actor_out(self, obs: torch.Tensor) -> torch.Tensor:
+        """The actor's output; without autograd through :func:`mlp_forward` (fewer Python calls)."""
+        if self._plain_actor is not None and not torch.is_grad_enabled():
+            return mlp_forward(self._plain_actor, obs)[0]
+        return self.actor(obs)
 
     # -- values -------------------------------------------------------------------------
     def value(self, obs: torch.Tensor) -> torch.Tensor:
@@ -124,7 +131,7 @@ class ActorCritic(nn.Module):
         Discrete: Gumbel-max, ``argmax(logits + Gumbel noise)``, one uniform draw per logit.
         Continuous: ``mu + sigma * eps``; the unclipped action is returned (the env clips).
         """
-        out = self.actor(obs)
+        out = self._actor_out(obs)
         if self.discrete:
             log_p = torch.log_softmax(out, dim=-1)
             u = torch.rand(out.shape, generator=generator).clamp_(min=1e-20)
@@ -320,6 +327,42 @@ def check_common(cfg) -> None:
 # --------------------------------------------------------------------------- hand-written backprop
 
 
+class FusedAdamStep:
+    """``opt.step()`` of a fused ``torch.optim.Adam`` with its Python bookkeeping done once.
+
+    After the first (ordinary) step the optimizer state exists; later calls hand the same state
+    tensors straight to the fused kernel (``torch._fused_adam_``), which is the arithmetic
+    ``opt.step()`` performs, without re-grouping the parameters every step. The state stays
+    the optimizer's own, so ``opt.state_dict()`` and checkpoints are unchanged. Any other kind
+    of optimizer (or a torch without the kernel) just gets ``opt.step()``.
+    """
+
+    def __init__(self, opt: torch.optim.Optimizer):
+        self.opt = opt
+        self.lists = None
+        g = opt.param_groups[0]
+        self.ok = (isinstance(opt, torch.optim.Adam) and len(opt.param_groups) == 1 and g.get("fused")
+                   and not g["amsgrad"] and not g["maximize"] and not g.get("capturable")
+                   and hasattr(torch, "_fused_adam_"))
+
+    def __call__(self) -> None:
+        if not self.ok or self.lists is None:
+            self.opt.step()
+            if self.ok:
+                params = self.opt.param_groups[0]["params"]
+                st = [self.opt.state[p] for p in params]
+                self.lists = (params, [s["exp_avg"] for s in st], [s["exp_avg_sq"] for s in st],
+                              [s["step"] for s in st])
+            return
+        g = self.opt.param_groups[0]
+        params, exp_avgs, exp_avg_sqs, steps = self.lists
+        beta1, beta2 = g["betas"]
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(params, [p.grad for p in params], exp_avgs, exp_avg_sqs, [], steps, amsgrad=False,
+                           lr=g["lr"], beta1=beta1, beta2=beta2, weight_decay=g["weight_decay"], eps=g["eps"],
+                           maximize=False, grad_scale=None, found_inf=None)
+
+
 def clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> torch.Tensor:
     """Scale all gradients so that their global L2 norm is at most ``max_norm``; return the norm.
 
@@ -357,9 +400,14 @@ def mlp_forward(layers: tuple[list[nn.Linear], str], x: torch.Tensor) -> tuple[t
     for k, lin in enumerate(linears):
         h = torch.addmm(lin.bias, h, lin.weight.t())
         if k < len(linears) - 1:
-            # tanh(u) = 2 sigmoid(2u) - 1, in place: equal to torch.tanh within 2e-7 and several
-            # times faster than this torch build's tanh kernel on (256, 64) batches
-            h = h.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0) if kind == "tanh" else torch.relu_(h)
+            if kind == "relu":
+                h = torch.relu_(h)
+            elif h.shape[0] >= 128:
+                # tanh(u) = 2 sigmoid(2u) - 1, in place: equal to torch.tanh within 2e-7 and over
+                # twice as fast as torch's CPU tanh kernel on (256, 64) batches (slower on tiny ones)
+                h = h.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0)
+            else:
+                h = torch.tanh_(h)
             inputs.append(h)
     return h, inputs
 

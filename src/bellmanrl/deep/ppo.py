@@ -9,8 +9,12 @@ clipping. Learning rate and clip range can be annealed linearly to zero, as rl-b
 ``lin_`` schedules do (progress measured after each rollout, like Stable-Baselines3).
 
 Speed: actions are sampled in torch and stepped in NumPy without copies beyond the
-rollout buffer; advantages are computed once per rollout in NumPy; the optimizer is Adam
-with the fused (or foreach) kernel; torch threads are set deliberately (1 by default).
+rollout buffer; the critic values of a rollout are computed in one batched pass after it;
+advantages are computed once per rollout in NumPy. The gradient of the loss is written out
+(:func:`loss_and_grads`, checked against autograd in ``tests/test_deep_pg_ppo.py``) for the
+plain MLPs used here, which halves the cost of a gradient step against building and walking
+an autograd graph; ``hand_gradients = false`` (or value clipping) uses autograd. The optimizer
+is Adam with the fused kernel; torch threads are set deliberately (1 by default).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.policies import (_LOG_SQRT_2PI, ActorCritic, EpisodeTracker, Rollout, check_common,
-                                     clip_grad_norm, collect_rollout, make_actor_fn, make_envs, mlp_backward, mlp_forward, plain_mlp,
+                                     FusedAdamStep, clip_grad_norm, collect_rollout, make_actor_fn, make_envs, mlp_backward, mlp_forward, plain_mlp,
                                      space_info, spaces_of)
 from bellmanrl.deep.run import Run, capture_rng, restore_rng, set_torch_threads
 from bellmanrl.errors import ConfigError
@@ -227,6 +231,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     run.start(config.total_timesteps, progress=progress, start_step=step)
     params = list(model.parameters())
     hand = hand_gradient_layers(model, config) if config.hand_gradients else None
+    adam_step = FusedAdamStep(opt)  # built after a resume's load_state_dict, so it sees the loaded state
     while step < config.total_timesteps and not run.should_stop:
         obs, step = collect_rollout(envs, model, buf, obs, gen, tracker, run, step, low, high)
         progress_done = step / config.total_timesteps  # SB3's 1 - progress_remaining
@@ -291,7 +296,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                     if last_epoch:
                         ent = entropy.mean()
                 clip_grad_norm(params, config.max_grad_norm)
-                opt.step()
+                adam_step()
                 if config.target_kl is not None or last_epoch:
                     with torch.no_grad():
                         log_ratio = logp - mb_logp

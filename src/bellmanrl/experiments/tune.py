@@ -17,10 +17,11 @@ running mean falls below the median of earlier trials at the same number of seed
 the trials run to the end (a task cannot ask the driver's pruner mid-run); their
 intermediate values are still recorded for later local calls.
 
-Parallelism: ``jobs`` local worker processes share the study through its storage
-(Optuna's documented pattern), each running its share of the trials with its own sampler
-seed and the constant-liar heuristic so they do not all try the same point; with Ray, the
-driver asks the study for ``jobs`` trials at a time and tells it the results (ask-and-tell).
+Parallelism: this process and ``jobs - 1`` spawned worker processes share the study through
+its storage (Optuna's documented pattern); a shared counter makes them start exactly
+``trials`` trials between them, and each samples with its own seed and the constant-liar
+heuristic so they do not all try the same point. With Ray, the driver asks the study for
+``jobs`` trials at a time and tells it the results (ask-and-tell).
 """
 
 from __future__ import annotations

@@ -5,17 +5,18 @@ Every solver of :mod:`bellmanrl.planning` runs its sweeps through these function
 the flat arrays of the model's effective transition matrix (CSR, row ``s * A + a``, terminal
 rows and columns removed, see :func:`effective_arrays`) and never allocate per state.
 
-Kernels over states are ``numba.njit(parallel=True, cache=True)`` with ``prange``; the
-maximum reductions are done per chunk of states (one partial maximum per chunk, combined in
-NumPy), which is deterministic whatever the thread count. Gauss-Seidel sweeps are serial by
-nature (each state reads the values already updated in this sweep).
+Kernels over states are ``numba.njit(parallel=True, cache=True)`` with ``prange`` from
+``PARALLEL_MIN_ROWS`` (s, a) rows up, and serial twins below it, where starting threads costs
+more than the sweep. Maximum reductions are done per chunk of states (one partial maximum per
+chunk, combined in NumPy), which is deterministic whatever the thread count. Gauss-Seidel
+sweeps are serial by nature (each state reads the values already updated in this sweep).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
+import contextlib
 import os
+from dataclasses import dataclass
 
 # Numba parallel regions and BLAS share two cores here; busy-waiting OpenMP threads would steal the
 # cores BLAS needs between kernels (7x slower GMRES on a loaded machine). Passive waiting costs
@@ -36,8 +37,8 @@ CHUNK = 4096
 class CSRArrays:
     """The flat arrays of a CSR matrix plus the expected rewards of its rows.
 
-    ``indptr`` is int64, ``indices`` int32 (half the memory traffic of the gathers); rows are ``s * A + a`` for a model (``A`` actions)
-    or ``s`` for the matrix of a policy (``A = 1``).
+    ``indptr`` is int64, ``indices`` int32 (half the memory traffic of int64); rows are
+    ``s * A + a`` for a model (``A`` actions) or ``s`` for the matrix of a policy (``A = 1``).
     """
 
     indptr: np.ndarray
@@ -73,8 +74,9 @@ def effective_arrays(mdp: TabularMDP) -> CSRArrays:
 def _scheduled(per_row: bool):
     """Dynamic scheduling for a parallel call: ``DYNAMIC_CHUNK`` iterations per grab for loops
     over rows, 1 for loops over our own chunks (0 restores Numba's static split)."""
-    size = 0 if DYNAMIC_CHUNK <= 0 else (DYNAMIC_CHUNK if per_row else 1)
-    return numba.parallel_chunksize(size)
+    if DYNAMIC_CHUNK <= 0:
+        return contextlib.nullcontext()
+    return numba.parallel_chunksize(DYNAMIC_CHUNK if per_row else 1)
 
 
 def _n_chunks(n: int) -> int:
@@ -83,8 +85,10 @@ def _n_chunks(n: int) -> int:
 
 # ---------------------------------------------------------------------- optimality backups
 #: Dynamic scheduling of parallel loops (iterations per grab; 0 = Numba's static split). On a
-#: shared machine a static split waits for the slowest thread.
-DYNAMIC_CHUNK = int(os.environ.get("BELLMANRL_DYNAMIC_CHUNK", "4096"))
+#: shared machine a static split waits for the slowest thread, but in our measurements on the
+#: loaded 2-core machine dynamic grabs (BELLMANRL_DYNAMIC_CHUNK=4096) were not faster, so the
+#: default stays static.
+DYNAMIC_CHUNK = int(os.environ.get("BELLMANRL_DYNAMIC_CHUNK", "0"))
 #: Below this many (s, a) rows a sweep runs on one thread (thread start-up would dominate).
 PARALLEL_MIN_ROWS = 200_000
 
@@ -488,7 +492,7 @@ def _norms(x, chunk_sq, chunk_max, chunk_sum, chunk):
 
 
 @numba.njit(cache=True)
-def _norms_serial(x, chunk_sq, chunk_max, chunk_sum, chunk):
+def _norms_serial(x):
     sq = 0.0
     mx = 0.0
     sm = 0.0
@@ -499,28 +503,46 @@ def _norms_serial(x, chunk_sq, chunk_max, chunk_sum, chunk):
         a = abs(v)
         if a > mx:
             mx = a
-    chunk_sq[0] = sq
-    chunk_max[0] = mx
-    chunk_sum[0] = sm
+    return sq, mx, sm
 
 
 def norms(x: np.ndarray) -> tuple[float, float, float]:
     """``(||x||_2, ||x||_inf, sum(x))`` in one pass (Numba threads for long vectors)."""
     n = x.shape[0]
-    parallel = n >= PARALLEL_MIN_ROWS
-    k = _n_chunks(n) if parallel else 1
+    if n < PARALLEL_MIN_ROWS:
+        sq, mx, sm = _norms_serial(x)
+        return float(np.sqrt(sq)), float(mx), float(sm)
+    k = _n_chunks(n)
     chunk = max(1, (n + k - 1) // k)
     sq, mx, sm = np.zeros(k), np.zeros(k), np.zeros(k)
     with _scheduled(per_row=False):
-        (_norms if parallel else _norms_serial)(x, sq, mx, sm, chunk)
+        _norms(x, sq, mx, sm, chunk)
     return float(np.sqrt(sq.sum())), float(mx.max()), float(sm.sum())
+
+
+@numba.njit(cache=True)
+def _basis_dots_serial(B, k, w, out):
+    for i in range(k):
+        acc = 0.0
+        for t in range(w.shape[0]):
+            acc += B[i, t] * w[t]
+        out[i] = acc
+
+
+@numba.njit(cache=True)
+def _subtract_combination_serial(B, k, h, w):
+    for i in range(k):
+        c = h[i]
+        for t in range(w.shape[0]):
+            w[t] -= c * B[i, t]
 
 
 def basis_dots(B: np.ndarray, k: int, w: np.ndarray) -> np.ndarray:
     """``B[:k] @ w`` (the Gram-Schmidt coefficients), in Numba's threads rather than BLAS's."""
-    if w.shape[0] < PARALLEL_MIN_ROWS:
-        return B[:k] @ w
     out = np.empty(k)
+    if w.shape[0] < PARALLEL_MIN_ROWS:
+        _basis_dots_serial(B, k, w, out)
+        return out
     _basis_dots(B, k, w, out)
     return out
 
@@ -528,7 +550,7 @@ def basis_dots(B: np.ndarray, k: int, w: np.ndarray) -> np.ndarray:
 def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) -> None:
     """``w -= h @ B[:k]`` in place."""
     if w.shape[0] < PARALLEL_MIN_ROWS:
-        w -= h @ B[:k]
+        _subtract_combination_serial(B, k, np.ascontiguousarray(h, dtype=np.float64), w)
         return
     with _scheduled(per_row=True):
         _subtract_combination(B, k, np.ascontiguousarray(h, dtype=np.float64), w)

@@ -2,7 +2,10 @@
 
 Howard's algorithm (Sutton & Barto, section 4.3). Evaluation solves ``(I - gamma P_pi) v = r_pi``
 by sparse LU on small models and by GMRES warm-started from the previous values on large ones
-(``evaluation="auto"``); each solve is checked in the sup norm. Improvement keeps an action
+(``evaluation="auto"``); each solve is checked in the sup norm. While the policy still changes,
+a GMRES solve stops at 1% of the last Bellman residual (inexact policy iteration: early policies
+need no exact values); once the policy is stable it is solved to the certificate's accuracy.
+Improvement runs as one compiled pass over the model (:func:`kernels.improve`). It keeps an action
 unless another is better by more than a tolerance tied to the evaluation accuracy, so the loop
 ends on a stable policy (it cannot cycle on ties or on solver noise).
 
