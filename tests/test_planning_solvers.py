@@ -189,3 +189,14 @@ def test_bad_arguments_raise_named_errors(random_model):
         evaluate_policy(random_model, np.zeros(5, dtype=int))
     with pytest.raises(PolicyError):
         evaluate_exact(random_model, np.full(300, 9))
+
+
+@pytest.mark.parametrize("slippery", [True, False])
+def test_krylov_and_lu_agree_under_gamma_one_with_zero_reward_loops(slippery):
+    mdp = make_mdp("bellmanrl/FrozenLake-v0", map_name="8x8", is_slippery=slippery)  # gamma 1
+    pol = np.random.default_rng(0).integers(0, 4, size=64)
+    loops = never_terminating(policy_arrays(mdp, pol))
+    assert loops.any() != slippery  # deterministic moves get stuck against walls; slippery ones do not
+    V = evaluate_exact(mdp, pol, method="krylov")
+    np.testing.assert_allclose(V, evaluate_exact(mdp, pol, method="direct"), atol=1e-9)
+    assert np.all(V[loops] == 0)

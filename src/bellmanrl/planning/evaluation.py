@@ -276,7 +276,7 @@ def solve_policy_system(
                 r0 = None
             V, residual, iters = _krylov(pol, gamma, tol, x0, loop, r0)
             info["krylov_iterations"] = iters
-    if method == "direct" or not keep.size:
+    if method == "direct" or not keep.size or loop.any():  # (pinning loop states changes residuals)
         residual = kernels.expectation_sweep(pol, V, gamma, np.empty(S))
     info["residual"] = residual
     if method == "krylov" and residual > tol:
