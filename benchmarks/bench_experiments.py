@@ -87,6 +87,8 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=32)
     ap.add_argument("--episodes", type=int, default=300)
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="repeat every configuration, alternating the order; the minimum counts (for loaded machines)")
     ap.add_argument("--skip-ray", action="store_true")
     args = ap.parse_args()
 
@@ -106,10 +108,10 @@ def main() -> None:
     spec = ObjectiveSpec("q-learning", env, env_kwargs=env_kwargs, seeds=args.seeds, episodes=args.episodes, fixed=fixed)
     space = default_space("q-learning", config_fields("q-learning"))
     print(f"bench_experiments: {args.trials}-trial study of q-learning on {env} {env_kwargs}, "
-          f"{args.seeds} seeds x {args.episodes} episodes per trial, pruning off")
+          f"{args.seeds} seeds x {args.episodes} episodes per trial, pruning off, {args.rounds} round(s)")
     print(f"cores: {os.cpu_count()}, {_load()}")
-    ceiling_start = machine_speedup()
-    print(f"machine check: 2 processes over 1 on pure CPU work: {ceiling_start:.2f}x (2.00x on an idle 2-core machine)")
+    checks = [machine_speedup()]
+    print(f"machine check: 2 processes over 1 on pure CPU work: {checks[0]:.2f}x (2.00x on an idle 2-core machine)")
 
     # Warm-up in this process: Numba's cache and the model, so run 1 is not charged for them.
     t0 = time.perf_counter()
@@ -118,75 +120,87 @@ def main() -> None:
     print(f"warm-up (model build, compiled-kernel cache load): {time.perf_counter() - t0:.2f} s")
 
     root = Path(tempfile.mkdtemp(prefix="bench-exp-"))
-    results: dict[str, float] = {}
-    best: dict[str, float] = {}
-    try:
-        for label, backend in [("local, 1 worker", Backend("local", 1)), ("local, 2 workers", Backend("local", 2))]:
-            t0 = time.perf_counter()
-            out = tune(spec, space, args.trials, run_dir=root / label.replace(", ", "-").replace(" ", ""), backend=backend, prune=False)
-            results[label] = time.perf_counter() - t0
-            best[label] = out.best_value
-            print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {out.best_value:.4f}; "
-                  f"{_states(out.trials)}; of which writing CSV/figures {results[label] - out.wall_seconds:.1f} s)  [{_load()}]")
+    times: dict[str, list[float]] = {}
+    ray_info: dict[str, float] = {}
 
-        ray_task_s = ray_init_s = None
-        if not args.skip_ray:
-            import ray
+    def run_tune(label: str, backend) -> None:
+        t0 = time.perf_counter()
+        out = tune(spec, space, args.trials, run_dir=root / f"{label}-{len(times.get(label, []))}".replace(" ", "_"),
+                   backend=backend, prune=False)
+        wall = time.perf_counter() - t0
+        times.setdefault(label, []).append(wall)
+        print(f"{label:<22} {wall:8.2f} s  ({wall / args.trials:.3f} s/trial, best {out.best_value:.4f}; "
+              f"{_states(out.trials)}; of which writing CSV/figures {wall - out.wall_seconds:.1f} s)  [{_load()}]")
 
-            t0 = time.perf_counter()
-            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
-            ray_init_s = time.perf_counter() - t0
+    def local1() -> None:
+        run_tune("local, 1 worker", Backend("local", 1))
 
-            @ray.remote(num_cpus=1)
-            def noop(i):
-                return i
+    def local2() -> None:
+        run_tune("local, 2 workers", Backend("local", 2))
 
-            ray.get([noop.remote(i) for i in range(20)])  # workers up
-            n = 200
-            t0 = time.perf_counter()
-            for i in range(n):  # sequential round trips: the latency a trial pays
-                ray.get(noop.remote(i))
-            ray_task_s = (time.perf_counter() - t0) / n
-            t0 = time.perf_counter()
-            out = tune(spec, space, args.trials, run_dir=root / "ray", backend=Backend("ray", 2), prune=False)
-            results["ray, 2 tasks"] = time.perf_counter() - t0
-            best["ray, 2 tasks"] = out.best_value
+    def with_ray() -> None:
+        import ray
+
+        t0 = time.perf_counter()
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        ray_info["init"] = min(ray_info.get("init", 1e9), time.perf_counter() - t0)
+
+        @ray.remote(num_cpus=1)
+        def noop(i):
+            return i
+
+        ray.get([noop.remote(i) for i in range(20)])  # workers up
+        n = 200
+        t0 = time.perf_counter()
+        for i in range(n):  # sequential round trips: the latency a trial pays
+            ray.get(noop.remote(i))
+        ray_info["task"] = min(ray_info.get("task", 1e9), (time.perf_counter() - t0) / n)
+        try:
+            run_tune("ray, 2 tasks", Backend("ray", 2))
+        finally:
             ray.shutdown()
-            label = "ray, 2 tasks"
-            print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {out.best_value:.4f}; "
-                  f"{_states(out.trials)}; + ray.init {ray_init_s:.2f} s)  [{_load()}]")
 
+    def peer() -> None:
         # The peer: bare Optuna, in-memory storage, 2 threads, same objective function.
         optuna.logging.set_verbosity(optuna.logging.ERROR)
 
         def objective(trial):
             return run_trial(spec, space.suggest(trial)).value
 
-        study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=0))
+        study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=len(times.get("peer", []))))
         t0 = time.perf_counter()
         study.optimize(objective, n_trials=args.trials, n_jobs=2, catch=(Exception,))
-        results["peer: optuna n_jobs=2"] = time.perf_counter() - t0
-        label = "peer: optuna n_jobs=2"
-        peer_states = _states([{"state": t.state.name, "error": t.system_attrs.get("fail_reason")} for t in study.trials])
-        print(f"{label:<22} {results[label]:8.2f} s  ({results[label] / args.trials:.3f} s/trial, best {study.best_value:.4f}; "
-              f"{peer_states})  [{_load()}]")
+        wall = time.perf_counter() - t0
+        times.setdefault("peer: optuna n_jobs=2", []).append(wall)
+        states = _states([{"state": t.state.name, "error": t.system_attrs.get("fail_reason")} for t in study.trials])
+        print(f"{'peer: optuna n_jobs=2':<22} {wall:8.2f} s  ({wall / args.trials:.3f} s/trial, best {study.best_value:.4f}; "
+              f"{states})  [{_load()}]")
+
+    order = [local1, local2] + ([] if args.skip_ray else [with_ray]) + [peer]
+    try:
+        for r in range(args.rounds):
+            for step in (order if r % 2 == 0 else order[::-1]):
+                step()
     finally:
         shutil.rmtree(root, ignore_errors=True)
 
-    one, two = results["local, 1 worker"], results["local, 2 workers"]
-    ceiling_end = machine_speedup()
-    print(f"machine check at the end: {ceiling_end:.2f}x")
+    checks.append(machine_speedup())
+    best = {k: min(v) for k, v in times.items()}
+    one, two = best["local, 1 worker"], best["local, 2 workers"]
+    print(f"machine check at the end: {checks[-1]:.2f}x")
     print()
+    if args.rounds > 1:
+        print("best of rounds: " + ", ".join(f"{k} {v:.2f} s" for k, v in best.items()))
     print(f"speed-up, 2 local workers over 1: {one / two:.2f}x (target >= 1.7x on 2 cores; "
-          f"the machine itself gave {ceiling_start:.2f}x / {ceiling_end:.2f}x for pure CPU work at start / end)")
-    if "ray, 2 tasks" in results:
-        ray_s = results["ray, 2 tasks"]
+          f"the machine itself gave {checks[0]:.2f}x / {checks[-1]:.2f}x for pure CPU work at start / end)")
+    if "ray, 2 tasks" in best:
+        ray_s = best["ray, 2 tasks"]
         print(f"speed-up, ray (2 tasks) over 1 local worker: {one / ray_s:.2f}x "
-              f"({one / (ray_s + ray_init_s):.2f}x counting ray.init)")
-        print(f"ray overhead per task: {ray_task_s * 1e3:.2f} ms round trip of a no-op task; "
-              f"{(ray_s - two) / args.trials * 1e3:+.0f} ms per trial vs 2 local processes; ray.init {ray_init_s:.2f} s")
-    peer = results["peer: optuna n_jobs=2"]
-    print(f"ours (2 processes) vs peer (optuna threads, n_jobs=2): {two:.2f} s vs {peer:.2f} s, ratio {peer / two:.2f}x")
+              f"({one / (ray_s + ray_info['init']):.2f}x counting ray.init)")
+        print(f"ray overhead per task: {ray_info['task'] * 1e3:.2f} ms round trip of a no-op task; "
+              f"{(ray_s - two) / args.trials * 1e3:+.0f} ms per trial vs 2 local processes; ray.init {ray_info['init']:.2f} s")
+    peer_s = best["peer: optuna n_jobs=2"]
+    print(f"ours (2 processes) vs peer (optuna threads, n_jobs=2): {two:.2f} s vs {peer_s:.2f} s, ratio {peer_s / two:.2f}x")
     print(f"end: {_load()}")
 
 

@@ -19,27 +19,12 @@ import argparse
 
 import numpy as np
 
+from bellmanrl.envs import make_mdp
 from bellmanrl.mdp.policy import format_policy, parse_policy
-from bellmanrl.tabular.exact import evaluate_policy_exact, optimal_values
+from bellmanrl.planning import evaluate_exact, improve_policy, value_iteration
 
-
-def evaluate(mdp, pi):
-    """Exact v_pi (bellmanrl.planning.evaluate_exact when it works here, else the tabular helper)."""
-    try:
-        from bellmanrl.planning import evaluate_exact
-
-        return evaluate_exact(mdp, pi)
-    except Exception:  # noqa: BLE001 - fall back to the small dependency-free solver
-        return evaluate_policy_exact(mdp, pi)
-
-
-def improve(mdp, v, pi, tol=1e-10):
-    """Greedy improvement keeping the current action unless another beats it by more than ``tol``."""
-    Q = mdp.q_from_v(v)
-    best = Q.max(axis=1)
-    keep = Q[np.arange(mdp.n_states), pi] >= best - tol
-    new = np.where(keep, pi, np.argmax(Q >= best[:, None] - tol, axis=1)).astype(np.int64)
-    return new, int(np.count_nonzero(new != pi))
+#: Tie tolerance of the improvement step: keep the current action unless another beats it by more.
+IMPROVE_TOL = 1e-10
 
 # One letter per state, row by row (L D R U; holes and goal take any letter).
 POLICIES = {
@@ -55,28 +40,13 @@ POLICIES = {
 
 
 def load_model(gamma: float):
-    try:
-        from bellmanrl.envs import make_mdp
-
-        return make_mdp("bellmanrl/FrozenLake-v0", map_name="4x4", is_slippery=True).with_gamma(gamma)
-    except ImportError:  # pragma: no cover
-        import gymnasium as gym
-
-        from bellmanrl.mdp import TabularMDP
-
-        base = gym.make("FrozenLake-v1", is_slippery=True).unwrapped
-        return TabularMDP.from_gymnasium(base.P, 16, 4, gamma, initial=base.initial_state_distrib)
+    return make_mdp("bellmanrl/FrozenLake-v0", map_name="4x4", is_slippery=True).with_gamma(gamma)
 
 
 def solve(mdp):
-    """V* by bellmanrl.planning.value_iteration (falls back to the tabular helper's value iteration)."""
-    try:
-        from bellmanrl.planning import value_iteration
-
-        res = value_iteration(mdp, epsilon=1e-10)
-        return res.V, f"bellmanrl.planning, {res.iterations} sweeps"
-    except Exception:  # noqa: BLE001
-        return optimal_values(mdp), "bellmanrl.tabular.exact"
+    """V* by value iteration, with how it was obtained."""
+    res = value_iteration(mdp, epsilon=1e-10)
+    return res.V, f"bellmanrl.planning, {res.iterations} sweeps"
 
 
 def arrows(mdp, pi) -> str:
@@ -88,12 +58,12 @@ def improve_until_stable(mdp, pi, max_rounds: int = 50):
     """Policy iteration from ``pi``: returns the rounds as (policy, v_pi, n_changed)."""
     rounds = []
     for _ in range(max_rounds):
-        v = evaluate(mdp, pi)
-        new, changed = improve(mdp, v, pi)
-        rounds.append((pi, v, changed))
-        if not changed:
+        v = evaluate_exact(mdp, pi)  # (I - gamma P_pi) v = r_pi
+        step = improve_policy(mdp, v, pi, atol=IMPROVE_TOL)
+        rounds.append((pi, v, step.n_changed))
+        if not step.changed:
             break
-        pi = new
+        pi = step.policy
     return rounds
 
 

@@ -51,6 +51,19 @@ def test_policy_model_solves_to_hand_value():
     assert v[1] == 0.0
 
 
+def test_bellman_csr_drops_terminal_rows_and_columns():
+    m = two_state()
+    P = m.bellman_csr().toarray()
+    # row s*A + a; the terminal state's rows and the column leading into it are gone
+    assert P.tolist() == [[1.0, 0.0], [0.5, 0.0], [0.0, 0.0], [0.0, 0.0]]
+    arr = m.bellman_arrays()
+    assert arr is m.bellman_arrays() and arr is m.with_gamma(0.5).bellman_arrays()  # cached, shared
+    assert arr.indptr.dtype == np.int64 and arr.indices.dtype == np.int32
+    assert arr.indptr.tolist() == [0, 1, 2, 2, 2] and arr.data.tolist() == [1.0, 0.5]
+    assert arr.reward.tolist() == m.r_sa.ravel().tolist() == [1.0, 2.5, 0.0, 0.0]
+    assert (arr.n_states, arr.n_actions) == (2, 2)
+
+
 def test_reward_forms_agree():
     m3 = two_state()
     R_sa = m3.r_sa.copy()

@@ -127,6 +127,26 @@ def test_improper_policy_under_gamma_one_is_reported():
     assert loops.tolist() == [False, True, True, True] + [True] * 8 + [False] * 4
 
 
+def test_improper_nan_marks_only_the_diverging_states():
+    # s0 loops with reward -1; s1 loops with reward 0; s2 steps to s0 or to the terminal s3.
+    P = np.zeros((4, 1, 4))
+    P[0, 0, 0] = P[1, 0, 1] = P[3, 0, 3] = 1.0
+    P[2, 0, 0] = P[2, 0, 3] = 0.5
+    R = np.zeros((4, 1, 4))
+    R[0, 0, 0] = -1.0
+    R[2, 0, 3] = 2.0
+    mdp = TabularMDP(P, R, 1.0, terminal=[3])
+    pi = np.zeros(4, dtype=int)
+    with pytest.raises(ImproperPolicyError):
+        evaluate_exact(mdp, pi)
+    V = evaluate_exact(mdp, pi, improper="nan")
+    assert np.isnan(V[0])
+    # the zero-reward loop is worth 0; s2, which can terminate, is solved with s0 counted as 0
+    assert V[1] == 0.0 and V[2] == pytest.approx(1.0) and V[3] == 0.0
+    with pytest.raises(ConfigError, match="improper"):
+        evaluate_exact(mdp, pi, improper="ignore")
+
+
 def test_zero_reward_loops_are_finite_under_gamma_one():
     mdp = make_mdp("bellmanrl/FrozenLake-v0", map_name="4x4", is_slippery=False)  # gamma 1
     left = np.zeros(16, dtype=int)  # bumps the left edge forever, reward 0

@@ -295,3 +295,15 @@ def test_a_reward_wrapper_keeps_the_run_on_the_wrapped_environment():
     assert res.path == "generic" and res.returns.max() == pytest.approx(10.0)
     plain = learn("q-learning", gym.make("FrozenLake-v1"), TabularConfig(episodes=200, gamma=0.99))
     assert plain.path == "fast"
+
+
+def test_exact_value_of_an_improper_greedy_policy_under_gamma_one():
+    """Tracking needs a value per state: NaN where a rewarding loop never ends, 0 where the loop pays 0."""
+    from bellmanrl.envs import make_mdp
+
+    grid = make_mdp("bellmanrl/SuttonGrid4x4-v0")  # -1 per move, gamma 1
+    right = np.full(16, 2)  # the right column bumps the wall forever (reward -1 per step)
+    v = evaluate_policy_exact(grid, right)
+    assert np.isnan(v[3]) and np.isnan(v[11]) and v[15] == 0.0 and v[14] == -1.0
+    lake = make_mdp("bellmanrl/FrozenLake-v0", map_name="4x4", is_slippery=False)  # gamma 1
+    assert np.all(evaluate_policy_exact(lake, np.zeros(16, dtype=int)) == 0.0)  # left edge, reward 0

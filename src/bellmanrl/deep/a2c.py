@@ -124,6 +124,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     torch.manual_seed(config.seed)
     step = int(resume_state["step"]) if resume_state else 0
     envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step)
+    envs.copy = False  # no deep copy of each step's observations: collect_rollout copies them into its buffer
     info = space_info(envs)
     obs_dim, discrete, act_dim, low, high = info
     model = build_model(config, info)

@@ -265,7 +265,9 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
     """Fill ``buf`` with ``T`` steps of ``envs`` under ``model``; return ``(next_obs, step)``.
 
     ``step`` counts environment steps over all envs (``N`` per vector step). Finished
-    episodes are logged to ``run`` through ``tracker``. Only the policy runs per step; the
+    episodes are logged to ``run`` through ``tracker``. Each observation is copied into the
+    buffer before the next step, so ``envs`` may run with ``copy = False`` (it then returns
+    its own observation array, overwritten by every step). Only the policy runs per step; the
     critic values ``V(s_t)``, ``V(s_T)`` and those of the final observations of truncated
     episodes are computed afterwards in one batched forward pass.
     """

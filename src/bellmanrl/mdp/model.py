@@ -76,6 +76,23 @@ class SamplingArrays:
     initial_cumprob: np.ndarray
 
 
+@dataclass(frozen=True)
+class CSRArrays:
+    """The flat arrays of a CSR matrix plus the expected rewards of its rows, for compiled kernels.
+
+    ``indptr`` is int64, ``indices`` int32 (half the memory traffic of int64); rows are
+    ``s * A + a`` for a model (``A`` actions, see :meth:`TabularMDP.bellman_arrays`) or ``s``
+    for the matrix of a policy (``A = 1``).
+    """
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+    reward: np.ndarray
+    n_states: int
+    n_actions: int
+
+
 class TabularMDP:
     """A finite Markov decision process, validated on construction.
 
@@ -168,6 +185,7 @@ class TabularMDP:
             self._P_eff_dense = self._P_eff.toarray()
         self.initial = self._initial(initial)
         self._sampling: SamplingArrays | None = None
+        self._bellman_arrays: CSRArrays | None = None
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -259,6 +277,33 @@ class TabularMDP:
                 yield s, a, int(csr.indices[k]), float(csr.data[k]), float(self.reward_data[k])
 
     # ------------------------------------------------------------------ Bellman operators
+    def bellman_csr(self) -> sp.csr_matrix:
+        """The transitions the Bellman operators use: ``(S * A, S)`` CSR, row ``s * A + a``.
+
+        Terminal rows and columns are removed (a terminal state has value 0 and contributes
+        nothing as a successor), explicit zeros eliminated, indices sorted. Shared with the
+        model, not a copy: do not modify it.
+        """
+        return self._P_eff
+
+    def bellman_arrays(self) -> CSRArrays:
+        """:meth:`bellman_csr` as flat kernel arrays with ``reward = r(s, a)`` flattened (cached).
+
+        What the compiled sweeps of :mod:`bellmanrl.planning` read; built once per model and
+        shared by its :meth:`with_gamma` copies (the arrays do not depend on the discount).
+        """
+        if self._bellman_arrays is None:
+            P = self._P_eff
+            self._bellman_arrays = CSRArrays(
+                np.ascontiguousarray(P.indptr, dtype=np.int64),
+                np.ascontiguousarray(P.indices, dtype=np.int32),
+                np.ascontiguousarray(P.data, dtype=np.float64),
+                np.ascontiguousarray(self.r_sa.ravel(), dtype=np.float64),
+                self.n_states,
+                self.n_actions,
+            )
+        return self._bellman_arrays
+
     def expected_next_value(self, V: np.ndarray) -> np.ndarray:
         """``sum_s' P(s'|s,a) V(s')`` as an ``(S, A)`` array (zero for terminal states)."""
         V = np.asarray(V, dtype=np.float64)

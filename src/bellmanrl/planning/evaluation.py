@@ -12,7 +12,9 @@ models, a Krylov solver (GMRES, warm-started, residual-checked) for large ones.
 Under ``gamma = 1`` a policy can be *improper*: from some states it never reaches a terminal
 state. Its values are finite only when it collects no reward where it loops forever; then
 they are 0 there. Otherwise :class:`~bellmanrl.errors.ImproperPolicyError` is raised before
-any iteration starts, naming a state, instead of looping or returning garbage.
+any iteration starts, naming a state, instead of looping or returning garbage; or, with
+``evaluate_exact(..., improper="nan")`` (tracking a learner's greedy policy), NaN at the states
+whose value diverges.
 """
 
 from __future__ import annotations
@@ -61,31 +63,40 @@ def never_terminating(pol: kernels.CSRArrays, tol: float = 1e-12) -> np.ndarray:
     """
     S = pol.n_states
     row_sum = np.bincount(np.repeat(np.arange(S), np.diff(pol.indptr)), weights=pol.data, minlength=S)
-    leaking = row_sum < 1.0 - tol
-    # Reverse reachability from a virtual sink that every leaking state points to.
-    P = _csr(pol)
-    P = sp.csr_matrix((np.ones_like(P.data), P.indices, P.indptr), shape=P.shape)
-    sink_col = sp.csr_matrix((np.ones(int(leaking.sum())), (np.flatnonzero(leaking), np.zeros(int(leaking.sum()), dtype=np.int64))), shape=(S, 1))
+    return ~can_reach(pol, row_sum < 1.0 - tol)
+
+
+def can_reach(pol: kernels.CSRArrays, targets: np.ndarray) -> np.ndarray:
+    """States from which the policy's chain reaches some state of the mask ``targets`` (with
+    positive probability, in zero or more steps): reverse reachability from a virtual sink
+    that every target points to."""
+    S = pol.n_states
+    P = sp.csr_matrix((np.ones_like(pol.data), pol.indices, pol.indptr), shape=(S, S))
+    idx = np.flatnonzero(targets)
+    sink_col = sp.csr_matrix((np.ones(idx.size), (idx, np.zeros(idx.size, dtype=np.int64))), shape=(S, 1))
     G = sp.vstack([sp.hstack([P, sink_col]), sp.csr_matrix((1, S + 1))]).tocsr()
     order = csgraph.breadth_first_order(G.T.tocsr(), S, directed=True, return_predecessors=False)
-    can_end = np.zeros(S + 1, dtype=bool)
-    can_end[order] = True
-    return ~can_end[:S]
+    reached = np.zeros(S + 1, dtype=bool)
+    reached[order] = True
+    return reached[:S]
 
 
-def check_proper(mdp: TabularMDP, pol: kernels.CSRArrays, gamma: float) -> np.ndarray:
+IMPROPER_MODES = ("raise", "nan")
+
+
+def check_proper(mdp: TabularMDP, pol: kernels.CSRArrays, gamma: float, improper: str = "raise") -> np.ndarray:
     """Under ``gamma = 1``, raise :class:`ImproperPolicyError` when values would diverge.
 
     Returns the mask of never-terminating states (all False for ``gamma < 1``, where every
     policy has finite values). Those states must collect no expected reward: their value is
-    then 0.
+    then 0. ``improper="nan"`` returns the mask instead of raising (see :func:`evaluate_exact`).
     """
     S = pol.n_states
     if gamma < 1.0:
         return np.zeros(S, dtype=bool)
     loop = never_terminating(pol)
     bad = loop & (np.abs(pol.reward) > 0.0)
-    if bad.any():
+    if bad.any() and improper == "raise":
         s = int(np.flatnonzero(bad)[0])
         raise ImproperPolicyError(
             f"under gamma = 1 the policy never reaches a terminal state from state {s} "
@@ -202,6 +213,7 @@ def evaluate_exact(
     method: str = "auto",
     tol: float = 1e-10,
     V0: np.ndarray | None = None,
+    improper: str = "raise",
 ) -> np.ndarray:
     """``v_pi`` from the linear system ``(I - gamma P_pi) v = r_pi``.
 
@@ -217,17 +229,25 @@ def evaluate_exact(
         after LU).
     V0 : array_like, optional
         Warm start for the Krylov solve.
+    improper : {"raise", "nan"}
+        Under gamma = 1, what a policy that loops forever with non-zero reward gives: an
+        :class:`ImproperPolicyError` (default), or a value per state for tracking a learner's
+        greedy policy: NaN at each never-terminating state from which a rewarding loop state is
+        reachable, 0 at the other never-terminating states, and at states that can terminate
+        the solution of the system with every never-terminating state counted as 0.
 
     Raises
     ------
     ImproperPolicyError
         Under gamma = 1 when the policy loops forever with non-zero reward (the system is
-        singular or its solution meaningless).
+        singular or its solution meaningless), unless ``improper="nan"``.
     ConvergenceError
         When the Krylov solver cannot reach ``tol``.
     """
+    if improper not in IMPROPER_MODES:
+        raise ConfigError(f"improper must be one of {', '.join(IMPROPER_MODES)}; got {improper!r}")
     pol = policy_arrays(mdp, policy)
-    V, _ = solve_policy_system(mdp, pol, method=method, tol=tol, V0=V0)
+    V, _ = solve_policy_system(mdp, pol, method=method, tol=tol, V0=V0, improper=improper)
     return V
 
 
@@ -239,22 +259,23 @@ def solve_policy_system(
     V0: np.ndarray | None = None,
     gamma: float | None = None,
     r0: np.ndarray | None = None,
+    improper: str = "raise",
 ) -> tuple[np.ndarray, dict]:
     """Solve ``(I - gamma P_pi) v = r_pi`` for prepared policy arrays; return ``(v, info)``.
 
     ``info`` holds ``method``, ``krylov_iterations`` and the checked sup-norm ``residual``
-    ``||r_pi + gamma P_pi v - v||_inf``. ``r0``, the residual of ``V0`` if known, saves GMRES a
-    product.
+    ``||r_pi + gamma P_pi v - v||_inf`` (of the solution before any NaN is set). ``r0``, the
+    residual of ``V0`` if known, saves GMRES a product. ``improper`` as in :func:`evaluate_exact`.
     """
     gamma = mdp.gamma if gamma is None else float(gamma)
     if method not in ("auto", "direct", "krylov"):
         raise ConfigError(f"exact evaluation method must be auto, direct or krylov; got {method!r}")
     tol = _positive(tol, "tol")
     S = pol.n_states
-    loop = check_proper(mdp, pol, gamma)
+    loop = check_proper(mdp, pol, gamma, improper)
     if method == "auto":
         method = "direct" if S <= DIRECT_MAX_STATES else "krylov"
-    keep = np.flatnonzero(~loop)  # never-terminating states have value 0 (checked above)
+    keep = np.flatnonzero(~loop)  # never-terminating states have value 0 (checked above) or NaN (set below)
     V = np.zeros(S)
     info = {"method": method, "krylov_iterations": 0}
     if keep.size:
@@ -281,6 +302,10 @@ def solve_policy_system(
     info["residual"] = residual
     if method == "krylov" and residual > tol:
         raise ConvergenceError(f"GMRES reached residual {residual:.3g}, above the asked {tol:.3g}")
+    if loop.any():
+        rewarding = loop & (np.abs(pol.reward) > 0.0)  # empty unless improper="nan"
+        if rewarding.any():
+            V[loop & can_reach(pol, rewarding)] = np.nan
     return V, info
 
 

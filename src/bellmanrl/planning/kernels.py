@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-from dataclasses import dataclass
 
 # Numba parallel regions and BLAS share two cores here; busy-waiting OpenMP threads would steal the
 # cores BLAS needs between kernels (7x slower GMRES on a loaded machine). Passive waiting costs
@@ -27,48 +26,19 @@ import numba  # noqa: E402
 import numpy as np
 import scipy.sparse as sp
 
-from bellmanrl.mdp.model import TabularMDP
+from bellmanrl.mdp.model import CSRArrays, TabularMDP
 
 #: States per chunk of a parallel sweep (one partial maximum per chunk).
 CHUNK = 4096
 
 
-@dataclass(frozen=True)
-class CSRArrays:
-    """The flat arrays of a CSR matrix plus the expected rewards of its rows.
-
-    ``indptr`` is int64, ``indices`` int32 (half the memory traffic of int64); rows are
-    ``s * A + a`` for a model (``A`` actions) or ``s`` for the matrix of a policy (``A = 1``).
-    """
-
-    indptr: np.ndarray
-    indices: np.ndarray
-    data: np.ndarray
-    reward: np.ndarray
-    n_states: int
-    n_actions: int
-
-
 def effective_arrays(mdp: TabularMDP) -> CSRArrays:
-    """The arrays of the transitions the Bellman operators use (cached on the model).
+    """The arrays of the transitions the Bellman operators use: :meth:`TabularMDP.bellman_arrays`.
 
     Terminal rows and columns are removed (a terminal state has value 0), as in
-    :meth:`TabularMDP.expected_next_value`; ``reward`` is ``r(s, a)`` flattened.
+    :meth:`TabularMDP.expected_next_value`; ``reward`` is ``r(s, a)`` flattened. Cached on the model.
     """
-    cached = mdp.__dict__.get("_planning_arrays")
-    if cached is not None and cached[0] is mdp.r_sa:
-        return cached[1]
-    P = mdp._P_eff  # the model's terminal-free CSR; see bellmanrl.mdp.model
-    arrays = CSRArrays(
-        np.ascontiguousarray(P.indptr, dtype=np.int64),
-        np.ascontiguousarray(P.indices, dtype=np.int32),
-        np.ascontiguousarray(P.data, dtype=np.float64),
-        np.ascontiguousarray(mdp.r_sa.ravel(), dtype=np.float64),
-        mdp.n_states,
-        mdp.n_actions,
-    )
-    mdp.__dict__["_planning_arrays"] = (mdp.r_sa, arrays)
-    return arrays
+    return mdp.bellman_arrays()
 
 
 def _scheduled(per_row: bool):

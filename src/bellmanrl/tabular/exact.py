@@ -1,10 +1,11 @@
 """Exact answers a learning run is measured against: V*, and the true value of a policy.
 
-Small, dependency-free solvers over :class:`~bellmanrl.mdp.TabularMDP` (sparse linear solves
-and value iteration), so that tracking a learner costs no compilation. Under ``gamma = 1``
-an improper policy (one that, from some states, never reaches a terminal state) is handled
-honestly: states that cannot reach termination get value 0 when every reward they can
-collect is 0 (FrozenLake's holes-free loops), and NaN otherwise.
+Both come from :mod:`bellmanrl.planning` (its compiled value iteration and its exact policy
+evaluation), so a learner is tracked against the same numbers ``bellmanrl solve`` prints.
+Under ``gamma = 1`` an improper policy (one that, from some states, never reaches a terminal
+state) is handled honestly: states that cannot reach termination get value 0 when every
+reward they can collect is 0 (FrozenLake's holes-free loops), and NaN otherwise
+(``evaluate_exact(..., improper="nan")``).
 """
 
 from __future__ import annotations
@@ -12,108 +13,67 @@ from __future__ import annotations
 import weakref
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
+from bellmanrl.errors import ConvergenceError
 from bellmanrl.mdp.model import TabularMDP
+from bellmanrl.mdp.policy import greedy
+from bellmanrl.planning import evaluate_exact, value_iteration
+
+#: Accuracy asked of value iteration for V* (the greedy policy's exact value then polishes it).
+V_STAR_EPSILON = 1e-9
 
 
 def evaluate_policy_exact(mdp: TabularMDP, policy: np.ndarray, gamma: float | None = None) -> np.ndarray:
-    """``v_pi`` solving ``(I - gamma P_pi) v = r_pi`` (Sutton & Barto eq. 4.4), terminal states 0."""
-    g = mdp.gamma if gamma is None else float(gamma)
-    P_pi, r_pi = mdp.policy_model(policy)
-    S = mdp.n_states
-    if g < 1.0:
-        A = sp.identity(S, format="csc") - g * P_pi.tocsc()
-        return np.asarray(spla.spsolve(A, r_pi), dtype=np.float64).reshape(S)
-    # gamma = 1: solve only over states that can reach termination.
-    leak = 1.0 - np.asarray(P_pi.sum(axis=1)).ravel()
-    proper = (leak > 1e-12) & ~mdp.terminal
-    rev = P_pi.T.tocsr()
-    frontier = list(np.flatnonzero(proper))
-    while frontier:
-        nxt = []
-        for s in frontier:
-            for p in rev.indices[rev.indptr[s] : rev.indptr[s + 1]]:
-                if not proper[p] and not mdp.terminal[p]:
-                    proper[p] = True
-                    nxt.append(p)
-        frontier = nxt
-    v = np.zeros(S)
-    stuck = ~proper & ~mdp.terminal
-    if stuck.any() and np.any(r_pi[stuck] != 0.0):
-        v[stuck] = np.nan
-    idx = np.flatnonzero(proper)
-    if idx.size:
-        P_tt = P_pi[idx][:, idx]
-        A = sp.identity(idx.size, format="csc") - P_tt.tocsc()
-        v[idx] = np.asarray(spla.spsolve(A, r_pi[idx]), dtype=np.float64).reshape(idx.size)
-    return v
+    """``v_pi`` solving ``(I - gamma P_pi) v = r_pi`` (Sutton & Barto eq. 4.4), terminal states 0.
+
+    NaN, under gamma = 1, where the policy loops forever collecting reward (see the module).
+    Always sparse LU: tracking evaluates many policies, and on models of some 10,000 states LU
+    is several times faster than GMRES (planning's ``"auto"`` choice there).
+    """
+    return evaluate_exact(_with_gamma(mdp, gamma), policy, method="direct", improper="nan")
 
 
-def optimal_values(mdp: TabularMDP, gamma: float | None = None, tol: float = 1e-12, max_iter: int = 200_000) -> np.ndarray:
-    """``V*`` by value iteration to a Bellman residual below ``tol``, then one exact evaluation.
+def optimal_values(mdp: TabularMDP, gamma: float | None = None, epsilon: float = V_STAR_EPSILON) -> np.ndarray:
+    """``V*`` by :func:`bellmanrl.planning.value_iteration`, then one exact evaluation.
 
     The greedy policy of the converged values is evaluated exactly and the element-wise
     larger of the two is returned, so the answer is exact whenever that policy is optimal.
+    Cached per model, discount and ``epsilon`` (tuning loops solve each model once).
+
+    Raises
+    ------
+    ConvergenceError
+        When value iteration does not converge (e.g. unbounded values under gamma = 1).
     """
-    g = mdp.gamma if gamma is None else float(gamma)
-    cached = _V_STAR.get(mdp, {}).get((g, tol))
+    m = _with_gamma(mdp, gamma)
+    key = (m.gamma, float(epsilon))
+    cached = _V_STAR.get(mdp, {}).get(key)
     if cached is not None:
         return cached.copy()
-    m = mdp if g == mdp.gamma else mdp.with_gamma(g)
-    V = _planning_values(m)
-    if V is None:
-        V = _value_iteration(m, tol, max_iter)
+    res = value_iteration(m, epsilon=epsilon)
+    if not res.converged:
+        raise ConvergenceError(f"V* of {m!r} is not available: {res.stop_reason}")
+    V = np.asarray(res.V, dtype=np.float64)
+    v_pi = evaluate_policy_exact(m, greedy(m.q_from_v(V)))
+    if np.all(np.isfinite(v_pi)):
+        V = np.maximum(V, v_pi)
     try:
-        _V_STAR.setdefault(mdp, {})[(g, tol)] = V.copy()
+        _V_STAR.setdefault(mdp, {})[key] = V.copy()
     except TypeError:  # pragma: no cover - an object that cannot be weakly referenced
         pass
     return V
 
 
-#: V* per model and discount, so repeated learning runs (tuning loops) solve each model once.
+#: V* per model and (discount, epsilon), so repeated learning runs (tuning loops) solve each model once.
 _V_STAR: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def _value_iteration(m: TabularMDP, tol: float, max_iter: int) -> np.ndarray:
-    V = np.zeros(m.n_states)
-    for _ in range(max_iter):
-        V_new = m.bellman_optimality(V)
-        V_new[m.terminal] = 0.0
-        if np.max(np.abs(V_new - V)) < tol:
-            V = V_new
-            break
-        V = V_new
-    pi = greedy_policy(m.q_from_v(V))
-    v_pi = evaluate_policy_exact(m, pi)
-    if np.all(np.isfinite(v_pi)):
-        V = np.maximum(V, v_pi)
-    return V
-
-
-def _planning_values(m: TabularMDP) -> np.ndarray | None:
-    """V* from :mod:`bellmanrl.planning` (compiled, fast on large models), polished by one exact
-    evaluation of its greedy policy; None when planning is unavailable or does not converge."""
-    if m.n_states <= 200:
-        return None  # small models: the plain loop below is quicker than loading compiled kernels
-    try:
-        from bellmanrl.planning import value_iteration
-
-        res = value_iteration(m, epsilon=1e-9)
-    except Exception:  # noqa: BLE001 - fall back to the dependency-free solver
-        return None
-    if not getattr(res, "converged", False):
-        return None
-    V = np.asarray(res.V, dtype=np.float64)
-    v_pi = evaluate_policy_exact(m, greedy_policy(m.q_from_v(V)))
-    return np.maximum(V, v_pi) if np.all(np.isfinite(v_pi)) else V
+def _with_gamma(mdp: TabularMDP, gamma: float | None) -> TabularMDP:
+    return mdp if gamma is None or float(gamma) == mdp.gamma else mdp.with_gamma(gamma)
 
 
 def greedy_policy(Q: np.ndarray) -> np.ndarray:
     """Greedy actions, lowest index on ties (the package's rule)."""
-    from bellmanrl.mdp.policy import greedy
-
     return greedy(Q)
 
 
