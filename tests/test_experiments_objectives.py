@@ -77,3 +77,17 @@ def test_run_trial_reports_running_means_per_seed():
     out = run_trial(spec, {"b": 1.0}, report=lambda k, v: reports.append((k, v)))
     assert out.seed_values == [11.0, 21.0, 31.0] and out.value == pytest.approx(21.0)
     assert reports == [(1, 11.0), (2, 16.0)]  # the last seed's mean is the trial's value
+
+
+def test_deep_algorithm_is_scored_by_its_final_returns():
+    from bellmanrl.experiments.objectives import run_seed
+
+    spec = ObjectiveSpec("reinforce", "CartPole-v1", seeds=1, fixed={"total_timesteps": 600})
+    out = run_seed(spec, {"learning_rate": 1e-3}, seed=0)
+    assert out.measure == "return" and out.env_steps >= 600 and out.curve.size >= 10
+    last = max(1, round(0.1 * out.curve.size))
+    assert out.value == pytest.approx(out.curve[-last:].mean())
+    again = run_seed(spec, {"learning_rate": 1e-3}, seed=0)
+    assert np.array_equal(again.curve, out.curve)  # one seed, one result
+    with pytest.raises(ConfigError, match="total_timesteps"):
+        run_seed(ObjectiveSpec("reinforce", "CartPole-v1", seeds=1, episodes=10), {}, seed=0)

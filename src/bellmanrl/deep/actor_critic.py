@@ -59,8 +59,8 @@ class Config:
     device: str = "cpu"
     n_envs: int = 8
     gamma: float = 0.99
-    learning_rate: float = 1e-3
-    critic_learning_rate: float = 3e-3
+    learning_rate: float = 5e-4
+    critic_learning_rate: float = 1e-3
     ent_coef: float = 0.0
     max_grad_norm: float | None = 1.0
     hidden: tuple[int, ...] = (64, 64)

@@ -297,7 +297,7 @@ def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Back
         ctx.Process(
             target=_local_worker,
             args=(url, study.study_name, spec, space, trials, counter, seed + 1000 * (i + 1), prune, echo is not None),
-            daemon=True,
+            daemon=False,  # a worker may start processes of its own (vectorized environments)
         )
         for i in range(backend.jobs - 1)
     ]

@@ -69,6 +69,22 @@ class MachineEvents:
     #: Why it was invalid.
     reason: str = ""
 
+    def info(self, mask: np.ndarray | None) -> dict:
+        """The step's ``info`` dict of the environments: the action mask and these events
+        (``reason`` only for an invalid action)."""
+        out = {
+            "action_mask": mask,
+            "working": self.working,
+            "failures": self.failures,
+            "planned": self.planned,
+            "corrective": self.corrective,
+            "one_minus_eta": self.one_minus_eta,
+            "invalid": self.invalid,
+        }
+        if self.invalid:
+            out["reason"] = self.reason
+        return out
+
 
 @dataclass
 class MaintenanceSystem:

@@ -141,17 +141,7 @@ class MaintenanceEnv(gymnasium.Env):
         else:
             ev = self.system.step([a], self.np_random)[0]
             reward = ev.reward
-            info = {
-                "action_mask": self._mask(),
-                "working": ev.working,
-                "failures": ev.failures,
-                "planned": ev.planned,
-                "corrective": ev.corrective,
-                "one_minus_eta": ev.one_minus_eta,
-                "invalid": ev.invalid,
-            }
-            if ev.invalid:
-                info["reason"] = ev.reason
+            info = ev.info(self._mask())
         self._last = ev
         self._t += 1
         truncated = self._t >= self.config.horizon

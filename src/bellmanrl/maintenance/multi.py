@@ -23,24 +23,9 @@ from pettingzoo import ParallelEnv
 
 from bellmanrl.errors import ConfigError
 from bellmanrl.maintenance.config import MaintenanceConfig, load_config
-from bellmanrl.maintenance.dynamics import MachineEvents, MaintenanceSystem
+from bellmanrl.maintenance.dynamics import MaintenanceSystem
 
 __all__ = ["CentralizedMaintenanceEnv", "MultiMaintenanceEnv"]
-
-
-def _events_info(ev: MachineEvents, mask: np.ndarray) -> dict[str, Any]:
-    info = {
-        "action_mask": mask,
-        "working": ev.working,
-        "failures": ev.failures,
-        "planned": ev.planned,
-        "corrective": ev.corrective,
-        "one_minus_eta": ev.one_minus_eta,
-        "invalid": ev.invalid,
-    }
-    if ev.invalid:
-        info["reason"] = ev.reason
-    return info
 
 
 class MultiMaintenanceEnv(ParallelEnv):
@@ -129,7 +114,7 @@ class MultiMaintenanceEnv(ParallelEnv):
         rewards = {a: float(events[m].reward) for m, a in enumerate(agents)}
         terminations = {a: False for a in agents}
         truncations = {a: done for a in agents}
-        infos = {a: _events_info(events[m], self.system.action_mask(m)) for m, a in enumerate(agents)}
+        infos = {a: events[m].info(self.system.action_mask(m)) for m, a in enumerate(agents)}
         if done:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
@@ -223,7 +208,7 @@ class CentralizedMaintenanceEnv(gymnasium.Env):
         self._t += 1
         info = {
             "action_mask": self._mask(),
-            "machines": [_events_info(ev, None) for ev in events],
+            "machines": [ev.info(None) for ev in events],
             "invalid": any(ev.invalid for ev in events),
         }
         reward = float(sum(ev.reward for ev in events))

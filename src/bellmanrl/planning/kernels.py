@@ -3,13 +3,22 @@
 Every solver of :mod:`bellmanrl.planning` runs its sweeps through these functions, so a
 1,000-state grid and a 1,000,000-state random model take the same code path. They work on
 the flat arrays of the model's effective transition matrix (CSR, row ``s * A + a``, terminal
-rows and columns removed, see :func:`effective_arrays`) and never allocate per state.
+rows and columns removed: :meth:`TabularMDP.bellman_arrays`, cached on the model) and never
+allocate per state.
 
 Kernels over states are ``numba.njit(parallel=True, cache=True)`` with ``prange`` from
 ``PARALLEL_MIN_ROWS`` (s, a) rows up, and serial twins below it, where starting threads costs
 more than the sweep. Maximum reductions are done per chunk of states (one partial maximum per
 chunk, combined in NumPy), which is deterministic whatever the thread count. Gauss-Seidel
 sweeps are serial by nature (each state reads the values already updated in this sweep).
+
+Import-time side effect: importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` in the process
+environment unless it is already set (a user value wins). Numba's parallel regions run on the
+OpenMP threading layer, whose idle threads otherwise spin between kernels and steal the cores
+that BLAS and SciPy need in between (GMRES, LU): on the shared 2-core machine, policy iteration
+on a 300,000-state random model took 12-13 s with ``ACTIVE`` against 2-3 s with ``PASSIVE``.
+It must be set before the OpenMP runtime starts, i.e. before the first parallel kernel runs,
+hence at import; it also applies to any other OpenMP library the process starts later.
 """
 
 from __future__ import annotations
@@ -17,9 +26,7 @@ from __future__ import annotations
 import contextlib
 import os
 
-# Numba parallel regions and BLAS share two cores here; busy-waiting OpenMP threads would steal the
-# cores BLAS needs between kernels (7x slower GMRES on a loaded machine). Passive waiting costs
-# microseconds per region. Only a default: a user setting wins.
+# Before numba starts its OpenMP threads; why: see the module docstring.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba  # noqa: E402
@@ -64,14 +71,20 @@ PARALLEL_MIN_ROWS = 200_000
 
 
 @numba.njit(cache=True, inline="always")
+def _row_dot(indptr, indices, data, V, row):
+    # sum_s' P[row, s'] V(s') over the stored entries of one CSR row
+    acc = 0.0
+    for k in range(indptr[row], indptr[row + 1]):
+        acc += data[k] * V[indices[k]]
+    return acc
+
+
+@numba.njit(cache=True, inline="always")
 def _state_max(indptr, indices, data, reward, V, gamma, A, s):
     best = -np.inf
     for a in range(A):
         row = s * A + a
-        acc = 0.0
-        for k in range(indptr[row], indptr[row + 1]):
-            acc += data[k] * V[indices[k]]
-        q = reward[row] + gamma * acc
+        q = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
         if q > best:
             best = q
     return best
@@ -122,19 +135,13 @@ def optimality_sweep(arr: CSRArrays, V: np.ndarray, gamma: float, V_out: np.ndar
 def _q_values(indptr, indices, data, reward, V, gamma, Q_out):
     n_rows = Q_out.shape[0]
     for row in numba.prange(n_rows):
-        acc = 0.0
-        for k in range(indptr[row], indptr[row + 1]):
-            acc += data[k] * V[indices[k]]
-        Q_out[row] = reward[row] + gamma * acc
+        Q_out[row] = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
 
 
 @numba.njit(cache=True)
 def _q_values_serial(indptr, indices, data, reward, V, gamma, Q_out):
     for row in range(Q_out.shape[0]):
-        acc = 0.0
-        for k in range(indptr[row], indptr[row + 1]):
-            acc += data[k] * V[indices[k]]
-        Q_out[row] = reward[row] + gamma * acc
+        Q_out[row] = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
 
 
 def q_values(arr: CSRArrays, V: np.ndarray, gamma: float) -> np.ndarray:
@@ -151,15 +158,7 @@ def _gauss_seidel_optimality(indptr, indices, data, reward, V, gamma, A):
     S = V.shape[0]
     m = 0.0
     for s in range(S):
-        best = -np.inf
-        for a in range(A):
-            row = s * A + a
-            acc = 0.0
-            for k in range(indptr[row], indptr[row + 1]):
-                acc += data[k] * V[indices[k]]
-            q = reward[row] + gamma * acc
-            if q > best:
-                best = q
+        best = _state_max(indptr, indices, data, reward, V, gamma, A, s)  # reads the values updated so far
         d = abs(best - V[s])
         if d > m:
             m = d
@@ -242,10 +241,7 @@ def _expectation_sweep(indptr, indices, data, reward, V, gamma, V_out, chunk_max
         hi = min(S, lo + chunk)
         m = 0.0
         for s in range(lo, hi):
-            acc = 0.0
-            for k in range(indptr[s], indptr[s + 1]):
-                acc += data[k] * V[indices[k]]
-            v = reward[s] + gamma * acc
+            v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
             V_out[s] = v
             d = abs(v - V[s])
             if d > m:
@@ -257,10 +253,7 @@ def _expectation_sweep(indptr, indices, data, reward, V, gamma, V_out, chunk_max
 def _expectation_sweep_serial(indptr, indices, data, reward, V, gamma, V_out):
     m = 0.0
     for s in range(V.shape[0]):
-        acc = 0.0
-        for k in range(indptr[s], indptr[s + 1]):
-            acc += data[k] * V[indices[k]]
-        v = reward[s] + gamma * acc
+        v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
         V_out[s] = v
         d = abs(v - V[s])
         if d > m:
@@ -283,10 +276,7 @@ def _gauss_seidel_expectation(indptr, indices, data, reward, V, gamma):
     S = V.shape[0]
     m = 0.0
     for s in range(S):
-        acc = 0.0
-        for k in range(indptr[s], indptr[s + 1]):
-            acc += data[k] * V[indices[k]]
-        v = reward[s] + gamma * acc
+        v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
         d = abs(v - V[s])
         if d > m:
             m = d
@@ -304,19 +294,13 @@ def _residual_operator(indptr, indices, data, V, gamma, out):
     # out = V - gamma * P V   (the matrix I - gamma P_pi applied to V)
     S = V.shape[0]
     for s in numba.prange(S):
-        acc = 0.0
-        for k in range(indptr[s], indptr[s + 1]):
-            acc += data[k] * V[indices[k]]
-        out[s] = V[s] - gamma * acc
+        out[s] = V[s] - gamma * _row_dot(indptr, indices, data, V, s)
 
 
 @numba.njit(cache=True)
 def _residual_operator_serial(indptr, indices, data, V, gamma, out):
     for s in range(V.shape[0]):
-        acc = 0.0
-        for k in range(indptr[s], indptr[s + 1]):
-            acc += data[k] * V[indices[k]]
-        out[s] = V[s] - gamma * acc
+        out[s] = V[s] - gamma * _row_dot(indptr, indices, data, V, s)
 
 
 def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float) -> np.ndarray:
@@ -341,10 +325,7 @@ def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_
     best = -np.inf
     for a in range(A):
         row = s * A + a
-        acc = 0.0
-        for k in range(indptr[row], indptr[row + 1]):
-            acc += data[k] * V[indices[k]]
-        q = reward[row] + gamma * acc
+        q = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
         Q_out[row] = q
         if q > best:
             best = q

@@ -19,8 +19,8 @@ from bellmanrl.errors import ConfigError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
-from bellmanrl.planning.result import SolverResult, value_error_bound, vi_threshold
-from bellmanrl.planning.value_iteration import EPISODIC_MAX_SWEEPS, _check_episodic, _start, sweeps_needed
+from bellmanrl.planning.result import vi_threshold
+from bellmanrl.planning.value_iteration import EPISODIC_MAX_SWEEPS, _start, optimality_result, sweeps_needed
 
 
 @dataclass(frozen=True)
@@ -100,26 +100,6 @@ def modified_policy_iteration(
         sweeps += cfg.m
         buf = np.empty_like(v) if buf is v else buf
 
-    Q = kernels.q_values(arr, v, gamma)
-    certificate = float(np.max(np.abs(Q.max(axis=1) - v))) if v.size else 0.0
-    policy = greedy(Q, tol=1e-12 * max(1.0, float(np.max(np.abs(v))) if v.size else 1.0))
-    extra: dict = {"m": cfg.m, "sweeps": sweeps}
-    if gamma >= 1.0 and converged:
-        converged, reason = _check_episodic(mdp, policy, v, converged, reason, extra)
-    return SolverResult(
-        V=v,
-        Q=Q,
-        policy=policy,
-        iterations=n,
-        residuals=np.asarray(residuals),
-        converged=converged,
-        stop_reason=reason,
-        wall_time=time.perf_counter() - t0,
-        algo=f"modified policy iteration (m={cfg.m})",
-        gamma=gamma,
-        epsilon=cfg.epsilon,
-        threshold=thr,
-        residual=certificate,
-        error_bound=value_error_bound(certificate, gamma),
-        extra=extra,
-    )
+    return optimality_result(mdp, arr, v, t0=t0, algo=f"modified policy iteration (m={cfg.m})", epsilon=cfg.epsilon,
+                             threshold=thr, iterations=n, residuals=residuals, converged=converged, reason=reason,
+                             extra={"m": cfg.m, "sweeps": sweeps})

@@ -28,6 +28,11 @@ def vi_threshold(epsilon: float, gamma: float) -> float:
     return float(epsilon) * (1.0 - gamma) / (2.0 * gamma)
 
 
+def optimality_residual(Q: np.ndarray, V: np.ndarray) -> float:
+    """``||T V - V||_inf = max_s |max_a Q(s, a) - V(s)|`` for ``Q`` the lookahead of ``V`` (0 for no states)."""
+    return float(np.max(np.abs(Q.max(axis=1) - V))) if V.size else 0.0
+
+
 def value_error_bound(residual: float, gamma: float) -> float:
     """Bound on ``||V - V*||_inf`` from the Bellman residual ``||T V - V||_inf`` of V.
 

@@ -30,7 +30,7 @@ from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.evaluation import DIRECT_MAX_STATES, never_terminating, policy_arrays, solve_policy_system
-from bellmanrl.planning.result import SolverResult, value_error_bound, vi_threshold
+from bellmanrl.planning.result import SolverResult, optimality_residual, value_error_bound, vi_threshold
 
 VI_METHODS = ("jacobi", "gauss-seidel")
 #: Sweep budget under gamma = 1 when none is given.
@@ -138,26 +138,40 @@ def value_iteration(
             reason = f"sweep budget max_iter={budget} spent; last change {delta:.3g} >= {thr:.3g}"
             break
 
+    return optimality_result(mdp, arr, V, t0=t0, algo=f"value iteration ({cfg.method})", epsilon=cfg.epsilon,
+                             threshold=thr, iterations=k, residuals=residuals, converged=converged, reason=reason,
+                             extra={"method": cfg.method}, history=history)
+
+
+def optimality_result(mdp: TabularMDP, arr: kernels.CSRArrays, V: np.ndarray, *, t0: float, algo: str,
+                      epsilon: float, threshold: float, iterations: int, residuals: list[float], converged: bool,
+                      reason: str, extra: dict, history: list[np.ndarray] | None = None) -> SolverResult:
+    """The result of an optimality solver (value iteration, modified PI) that stopped at ``V``.
+
+    Adds ``V``'s lookahead ``Q``, its greedy policy (ties within ``1e-12 max(1, |V|_inf)``), the
+    certificate ``||T V - V||_inf`` from one more backup and, under gamma = 1 after convergence,
+    the exact evaluation of the greedy policy (:func:`_check_episodic`).
+    """
+    gamma = mdp.gamma
     Q = kernels.q_values(arr, V, gamma)
-    certificate = float(np.max(np.abs(Q.max(axis=1) - V))) if V.size else 0.0
+    certificate = optimality_residual(Q, V)
     policy = greedy(Q, tol=1e-12 * max(1.0, float(np.max(np.abs(V))) if V.size else 1.0))
-    extra: dict = {"method": cfg.method}
     if gamma >= 1.0 and converged:
         converged, reason = _check_episodic(mdp, policy, V, converged, reason, extra)
     return SolverResult(
         V=V,
         Q=Q,
         policy=policy,
-        iterations=k,
+        iterations=iterations,
         residuals=np.asarray(residuals),
         converged=converged,
         stop_reason=reason,
         wall_time=time.perf_counter() - t0,
         history=history,
-        algo=f"value iteration ({cfg.method})",
+        algo=algo,
         gamma=gamma,
-        epsilon=cfg.epsilon,
-        threshold=thr,
+        epsilon=epsilon,
+        threshold=threshold,
         residual=certificate,
         error_bound=value_error_bound(certificate, gamma),
         extra=extra,

@@ -27,6 +27,7 @@ from numba.extending import register_jitable
 
 from bellmanrl.errors import ConfigError
 from bellmanrl.tabular.schedules import Constant, Schedule
+from bellmanrl.tabular.updates import row_max
 
 EXPLORATIONS = ("epsilon-greedy", "boltzmann", "ucb")
 KIND_EPSILON_GREEDY, KIND_BOLTZMANN, KIND_UCB = range(3)
@@ -70,7 +71,7 @@ def epsilon_greedy_action(q_row, epsilon: float, u1: float, u2: float) -> int:
 def epsilon_greedy_probs(q_row, epsilon: float, out) -> None:
     """Fill ``out`` with the epsilon-greedy probabilities (greedy mass split over exact ties)."""
     n = len(q_row)
-    best = row_best(q_row)
+    best = row_max(q_row)
     n_best = 0
     for a in range(n):
         if q_row[a] == best:
@@ -80,19 +81,9 @@ def epsilon_greedy_probs(q_row, epsilon: float, out) -> None:
 
 
 @register_jitable
-def row_best(q_row) -> float:
-    """Largest entry of a row."""
-    best = q_row[0]
-    for a in range(1, len(q_row)):
-        if q_row[a] > best:
-            best = q_row[a]
-    return best
-
-
-@register_jitable
 def boltzmann_probs(q_row, temperature: float, out) -> None:
     """Fill ``out`` with softmax probabilities ``exp(Q/T) / sum exp(Q/T)`` (shifted by the max)."""
-    best = row_best(q_row)
+    best = row_max(q_row)
     total = 0.0
     for a in range(len(q_row)):
         out[a] = math.exp((q_row[a] - best) / temperature)

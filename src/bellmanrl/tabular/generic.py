@@ -254,6 +254,14 @@ class GenericRun:
         counts = [self.N[s][a] if mask[a] else 1 for a in range(self.n_actions)]
         return ex.ucb_action(qm, counts, par)
 
+    def next_action(self, s2: int, mask2: list[bool] | None, terminated: bool) -> tuple[int, float]:
+        """SARSA's ``(a', Q(s', a'))``: the behaviour policy's next action and its value, or
+        ``(0, 0.0)`` after a terminal step (no next action, nothing to bootstrap from)."""
+        if terminated:
+            return 0, 0.0
+        a2 = self.act(s2, mask2)
+        return a2, self.Q[s2][a2]
+
     def target_row(self, s: int, mask: list[bool] | None, table: list[list[float]] | None = None) -> list[float]:
         """The action values of row ``s`` that a target may use (masked actions set to -inf)."""
         q = (table or self.Q)[s]

@@ -30,11 +30,7 @@ def episode(run: GenericRun) -> tuple[float, int]:
         s2, r, terminated, truncated, mask2 = run.step(a)
         total += r
         steps += 1
-        if terminated:
-            a2, q_next = 0, 0.0
-        else:
-            a2 = run.act(s2, mask2)
-            q_next = Q[s2][a2]
+        a2, q_next = run.next_action(s2, mask2, terminated)
         discount = 0.0 if terminated else gamma
         Q[s][a] = sarsa_update(Q[s][a], r, discount, q_next, run.rate(s, a))
         if terminated or truncated:

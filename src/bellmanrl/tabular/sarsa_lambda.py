@@ -33,11 +33,7 @@ def episode(run: GenericRun) -> tuple[float, int]:
         s2, r, terminated, truncated, mask2 = run.step(a)
         total += r
         steps += 1
-        if terminated:
-            a2, q_next = 0, 0.0
-        else:
-            a2 = run.act(s2, mask2)
-            q_next = Q[s2][a2]
+        a2, q_next = run.next_action(s2, mask2, terminated)
         discount = 0.0 if terminated else gamma
         delta = r + discount * q_next - Q[s][a]
         alpha = run.rate(s, a)
