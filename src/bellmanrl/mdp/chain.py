@@ -29,7 +29,7 @@ import numpy as np
 from scipy.sparse.csgraph import connected_components
 
 from bellmanrl.errors import ConvergenceError, ModelError, ProbabilityError, ShapeError, StochasticError
-from bellmanrl.mdp.model import DEFAULT_ATOL, validate_gamma
+from bellmanrl.mdp.model import DEFAULT_ATOL, validate_gamma, validate_labels
 
 __all__ = ["MarkovChain", "MarkovRewardProcess", "Stationary", "MRPValue"]
 
@@ -78,17 +78,6 @@ def _validate_stochastic(P: Any, atol: float, labels: Sequence[str]) -> np.ndarr
     return P
 
 
-def _labels(labels: Sequence[str] | None, n: int) -> tuple[str, ...]:
-    if labels is None:
-        return tuple(str(i) for i in range(n))
-    out = tuple(str(x) for x in labels)
-    if len(out) != n:
-        raise ShapeError(f"{len(out)} state labels given for {n} states")
-    if len(set(out)) != n:
-        raise ShapeError("state labels must be unique")
-    return out
-
-
 def _period(P: np.ndarray, states: list[int]) -> int:
     """Period of a closed class: gcd of ``level(i) + 1 - level(j)`` over its edges (BFS levels)."""
     level = {states[0]: 0}
@@ -133,7 +122,7 @@ class MarkovChain:
             n = len(P)
         except TypeError:
             n = 0
-        self.state_labels = _labels(state_labels, n)
+        self.state_labels = validate_labels(state_labels, n, "state")
         self.P = _validate_stochastic(P, atol, self.state_labels)
         self.P.setflags(write=False)
         self.name = name

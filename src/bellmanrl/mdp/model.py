@@ -150,8 +150,8 @@ class TabularMDP:
         self.name = name
         csr, S, A, dense_P = _as_transition_csr(P)
         self.n_states, self.n_actions = S, A
-        self.state_labels = _labels(state_labels, S, "state")
-        self.action_labels = _labels(action_labels, A, "action")
+        self.state_labels = validate_labels(state_labels, S, "state")
+        self.action_labels = validate_labels(action_labels, A, "action")
         self.terminal = _terminal_mask(terminal, S)
 
         self._check_probabilities(csr)
@@ -504,7 +504,11 @@ def policy_matrix(policy: Any, n_states: int, n_actions: int) -> np.ndarray:
     return pi
 
 
-def _labels(labels: Sequence[str] | None, n: int, what: str) -> tuple[str, ...]:
+def validate_labels(labels: Sequence[str] | None, n: int, what: str) -> tuple[str, ...]:
+    """Names of ``n`` states or actions (``what``) as strings; ``"0".."n-1"`` when none are given.
+
+    Raises :class:`ShapeError` for the wrong count or a repeated name.
+    """
     if labels is None:
         return tuple(str(i) for i in range(n))
     labels = tuple(str(x) for x in labels)

@@ -160,7 +160,7 @@ def evaluate_policy(
     pol = policy_arrays(mdp, policy)
     loop = check_proper(mdp, pol, gamma)
 
-    V = _start_values(mdp, V0)
+    V = start_values(mdp, V0)
     V[loop] = 0.0  # zero-reward loops that never terminate are worth 0 (gamma = 1)
     history = [V.copy()] if return_history else None
     residuals: list[float] = []
@@ -291,7 +291,7 @@ def solve_policy_system(
             if not np.all(np.isfinite(V)):
                 raise ImproperPolicyError("the policy's linear system is singular: its solution is not finite")
         else:
-            x0 = _start_values(mdp, V0)
+            x0 = start_values(mdp, V0)
             x0[loop] = 0.0
             if r0 is not None and loop.any():
                 r0 = None
@@ -322,7 +322,8 @@ def _krylov(pol: kernels.CSRArrays, gamma: float, tol: float, x0: np.ndarray, lo
     return x, res, used
 
 
-def _start_values(mdp: TabularMDP, V0: np.ndarray | None) -> np.ndarray:
+def start_values(mdp: TabularMDP, V0: np.ndarray | None) -> np.ndarray:
+    """A solver's start values: a copy of ``V0`` (zeros if None) with terminal states set to 0."""
     if V0 is None:
         return np.zeros(mdp.n_states)
     V = np.array(V0, dtype=np.float64).ravel()

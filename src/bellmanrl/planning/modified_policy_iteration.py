@@ -19,8 +19,9 @@ from bellmanrl.errors import ConfigError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
+from bellmanrl.planning.evaluation import start_values
 from bellmanrl.planning.result import vi_threshold
-from bellmanrl.planning.value_iteration import EPISODIC_MAX_SWEEPS, _start, optimality_result, sweeps_needed
+from bellmanrl.planning.value_iteration import EPISODIC_MAX_SWEEPS, optimality_result, sweeps_needed
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ def modified_policy_iteration(
     gamma = mdp.gamma
     thr = vi_threshold(cfg.epsilon, gamma)
     arr = kernels.effective_arrays(mdp)
-    v = np.zeros(mdp.n_states) if V0 is None else _start(mdp, V0)
+    v = start_values(mdp, V0)
     residuals: list[float] = []
     budget = cfg.max_iter
     sweeps, n = 0, 0

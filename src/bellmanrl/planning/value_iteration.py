@@ -29,7 +29,13 @@ from bellmanrl.errors import ConfigError, ImproperPolicyError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
-from bellmanrl.planning.evaluation import DIRECT_MAX_STATES, never_terminating, policy_arrays, solve_policy_system
+from bellmanrl.planning.evaluation import (
+    DIRECT_MAX_STATES,
+    never_terminating,
+    policy_arrays,
+    solve_policy_system,
+    start_values,
+)
 from bellmanrl.planning.result import SolverResult, optimality_residual, value_error_bound, vi_threshold
 
 VI_METHODS = ("jacobi", "gauss-seidel")
@@ -103,7 +109,7 @@ def value_iteration(
     gamma = mdp.gamma
     thr = vi_threshold(cfg.epsilon, gamma)
     arr = kernels.effective_arrays(mdp)
-    V = np.zeros(mdp.n_states) if V0 is None else _start(mdp, V0)
+    V = start_values(mdp, V0)
     history = [V.copy()] if return_history else None
     buf = np.empty_like(V)
     residuals: list[float] = []
@@ -176,14 +182,6 @@ def optimality_result(mdp: TabularMDP, arr: kernels.CSRArrays, V: np.ndarray, *,
         error_bound=value_error_bound(certificate, gamma),
         extra=extra,
     )
-
-
-def _start(mdp: TabularMDP, V0: np.ndarray) -> np.ndarray:
-    V = np.array(V0, dtype=np.float64).ravel()
-    if V.shape != (mdp.n_states,):
-        raise ConfigError(f"start values have {V.size} entries, expected {mdp.n_states}")
-    V[mdp.terminal] = 0.0
-    return V
 
 
 def _diverging(mdp: TabularMDP, arr: kernels.CSRArrays, V: np.ndarray, residuals: list[float]) -> str:
