@@ -1,5 +1,6 @@
 """The same study and seed sweep as Ray tasks, on a local Ray instance started by this test."""
 
+import os
 import sys
 
 import pytest
@@ -52,6 +53,8 @@ def test_tiny_study_on_ray(local_ray, tmp_path):
             assert t["seed_values"] == pytest.approx([-((x - 0.2) ** 2), -((x - 0.2) ** 2) + 0.01])
             assert t["intermediate"] == {1: pytest.approx(-((x - 0.2) ** 2))}
     assert any(t["state"] == "FAIL" for t in out.trials) and out.best_value is not None
+    driver = f":{os.getpid()}"
+    assert all(not t["worker"].endswith(driver) for t in out.trials if t["state"] == "COMPLETE")  # ran in Ray workers
 
 
 def test_seed_sweep_on_ray_with_q_learning(local_ray, tmp_path):

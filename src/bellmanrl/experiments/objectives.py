@@ -25,6 +25,8 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
+import os
+import socket
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -486,6 +488,8 @@ class TrialOutcome:
     """Environment steps over all seeds."""
     seconds: float = 0.0
     """Wall time of the trial."""
+    worker: str = ""
+    """``host:pid`` of the process that ran it (a Ray node's, with the Ray backend)."""
 
 
 class Pruned(Exception):
@@ -513,4 +517,5 @@ def run_trial(
         measure = out.measure
         if report is not None and k < spec.seeds:
             report(k, float(np.mean(values)))
-    return TrialOutcome(float(np.mean(values)), spec.seed_list(), values, measure, steps, time.perf_counter() - t0)
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    return TrialOutcome(float(np.mean(values)), spec.seed_list(), values, measure, steps, time.perf_counter() - t0, worker)

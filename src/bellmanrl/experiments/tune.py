@@ -236,6 +236,7 @@ def make_objective(spec: ObjectiveSpec, space: SearchSpace, prune: bool = True) 
 
 
 def _record(trial, out) -> None:
+    trial.set_user_attr("worker", out.worker)
     trial.set_user_attr("seed_values", [float(v) for v in out.seed_values])
     trial.set_user_attr("measure", out.measure)
     trial.set_user_attr("env_steps", int(out.env_steps))
@@ -476,6 +477,8 @@ def trial_rows(study) -> list[dict[str, Any]]:
             row["error"] = t.user_attrs["error"]
         if "seed_values" in t.user_attrs:
             row["seed_values"] = t.user_attrs["seed_values"]
+        if "worker" in t.user_attrs:
+            row["worker"] = t.user_attrs["worker"]
         if t.intermediate_values:
             row["intermediate"] = {int(k): v for k, v in sorted(t.intermediate_values.items())}
         row["duration_s"] = t.duration.total_seconds() if t.duration is not None else None
