@@ -114,3 +114,14 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["maintenance", "compare", "--config", str(toml)]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and "repair_times row 1" in err
+
+
+def test_tabular_fast_path_stops_episodes_at_the_env_horizon():
+    """The env truncates itself (no TimeLimit): the compiled learner must stop there too."""
+    from bellmanrl.envs import make
+    from bellmanrl.tabular import TabularConfig, learn
+
+    env = make("bellmanrl/Maintenance-v0", dynamics="model", horizon=30)
+    res = learn("q-learning", env, TabularConfig(episodes=4), seeds=1, path="fast", exact=False)
+    assert res.path == "fast"
+    assert res.env_steps == 4 * 30

@@ -420,7 +420,9 @@ def _run_tabular(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
     config = TabularConfig.from_dict(kwargs)  # ConfigError names an unknown or bad field
     # One thread per seed: parallelism comes from the backend's workers, and two workers each
     # spreading a seed over both cores would only fight for them.
-    result = learn(str(spec.algo), problem, config, seeds=1, threads=1)
+    # exact=False: the score below is computed here; learn's own end-of-run comparison with
+    # V* would solve the model again on every trial.
+    result = learn(str(spec.algo), problem, config, seeds=1, threads=1, exact=False)
     if result.Q is None:
         raise ConfigError(f"{spec.algo_name} is a prediction algorithm (it learns V for a fixed policy): tune or compare control algorithms")
     returns = np.asarray(result.returns, dtype=float)

@@ -120,6 +120,11 @@ class MaintenanceEnv(gymnasium.Env):
         self._s = 0  # model state (dynamics="model")
         self._last: MachineEvents | None = None
 
+    @property
+    def episode_horizon(self) -> int:
+        """Steps after which the environment truncates itself (read by the tabular fast path)."""
+        return int(self.config.horizon)
+
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

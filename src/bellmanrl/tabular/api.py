@@ -363,6 +363,9 @@ def learn(
             mdp = None  # a wrapper may change rewards or dynamics: learn on the wrapped environment itself
         spec_obj = getattr(instance, "spec", None)
         spec_steps = getattr(spec_obj, "max_episode_steps", None) if spec_obj is not None else None
+        # An environment that truncates itself (no TimeLimit wrapper) says so by `episode_horizon`;
+        # the fast path must stop its episodes there too, or it would learn a different problem.
+        spec_steps = spec_steps or getattr(getattr(instance, "unwrapped", instance), "episode_horizon", None)
     gamma = config.gamma if config.gamma is not None else (mdp.gamma if mdp is not None else 0.99)
 
     needs_env = config.use_action_mask or callable(policy)
