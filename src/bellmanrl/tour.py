@@ -18,11 +18,10 @@ from pathlib import Path
 SECTIONS: list[str] = [
     "bellmanrl.envs.tour:section",
     "bellmanrl.planning.tour:section",
-    "bellmanrl.maintenance.tour:section",
     "bellmanrl.tabular.tour:section",
+    "bellmanrl.maintenance.tour:section",
     "bellmanrl.deep.tour:section",
     "bellmanrl.experiments.tour:section",
-    # further sections are added below by each family
 ]
 
 
