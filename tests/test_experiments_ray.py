@@ -12,7 +12,7 @@ from bellmanrl.experiments.spaces import space_from_dict
 from bellmanrl.experiments.stats import t_interval
 from bellmanrl.experiments.tune import tune
 
-ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'bellmanrl[distributed]')")
+import ray  # installed by `make test` (the [all] extra includes [distributed])
 
 
 @pytest.fixture(scope="module")

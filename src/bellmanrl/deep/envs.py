@@ -17,11 +17,8 @@ from bellmanrl.errors import ConfigError, UnknownEnvironmentError
 
 
 def _ensure_registered() -> None:
-    """Import bellmanrl's own environments so their ids exist (optional: may not be built yet)."""
-    try:
-        import bellmanrl.envs  # noqa: F401
-    except Exception:  # pragma: no cover - another family's module failing must not block deep RL
-        pass
+    """Import bellmanrl's own environments so their ids (e.g. bellmanrl/MaintenanceVector-v0) exist."""
+    import bellmanrl.envs  # noqa: F401
 
 
 def check_env_id(env_id: str) -> None:

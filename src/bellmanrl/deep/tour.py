@@ -20,7 +20,6 @@ def section(ctx: TourContext) -> TourSection:
     from bellmanrl.deep.evaluation import plot_learning_curves, run_episodes
     from bellmanrl.deep.registry import get_algorithm
     from bellmanrl.deep.run import Run
-    from bellmanrl.errors import UnknownAlgorithmError
 
     curves, lines = [], []
     dqn_steps = 1_000 if ctx.quick else 8_000
@@ -29,13 +28,10 @@ def section(ctx: TourContext) -> TourSection:
                      target_update_interval=10, train_freq=256, gradient_steps=64, exploration_fraction=0.16,
                      exploration_final_eps=0.04, hidden=(64, 64))
     jobs = [("DQN", dqn, cfg, "replay, target network, epsilon-greedy, Huber loss; MLP 64-64")]
-    try:
-        ppo = get_algorithm("ppo")
-        ppo_steps = 512 if ctx.quick else 20_480
-        jobs.append(("PPO", ppo, ppo.Config(env_id="CartPole-v1", total_timesteps=ppo_steps, seed=ctx.seed),
-                     "8 envs, clipped surrogate, GAE; MLP 64-64"))
-    except UnknownAlgorithmError:
-        pass
+    ppo = get_algorithm("ppo")
+    ppo_steps = 512 if ctx.quick else 20_480
+    jobs.append(("PPO", ppo, ppo.Config(env_id="CartPole-v1", total_timesteps=ppo_steps, seed=ctx.seed),
+                 "8 envs, clipped surrogate, GAE; MLP 64-64"))
     run_dirs = []
     for label, module, config, what in jobs:
         run_dir = ctx.run_dir / f"deep-{label.lower()}-cartpole"

@@ -135,14 +135,10 @@ def algorithm_family(algo: str | Callable[..., Any]) -> str:
 
 
 def known_algorithms() -> dict[str, list[str]]:
-    """Algorithm names by family, as far as those families are installed."""
-    out: dict[str, list[str]] = {"tabular": [], "deep": []}
-    try:
-        from bellmanrl.tabular import ALGORITHMS as tab
+    """Algorithm names by family (deep RL only where its optional extra, PyTorch, is installed)."""
+    from bellmanrl.tabular import ALGORITHMS as tab
 
-        out["tabular"] = list(tab)
-    except ImportError:
-        pass
+    out: dict[str, list[str]] = {"tabular": list(tab), "deep": []}
     try:
         from bellmanrl.deep.registry import ALGORITHMS as deep
 
@@ -188,12 +184,8 @@ def load_custom(algo: str | Callable[..., Any]) -> Callable[..., Any]:
 
 
 def _register_envs() -> None:
-    """Import the families that register environments (each is optional)."""
-    for name in ("bellmanrl.envs", "bellmanrl.maintenance", "bellmanrl.maintenance.registration"):
-        try:
-            importlib.import_module(name)
-        except ImportError:
-            pass
+    """Import bellmanrl's environment registry (it registers the maintenance ids too)."""
+    importlib.import_module("bellmanrl.envs")
 
 
 def check_env(env_id: str) -> None:

@@ -56,14 +56,21 @@ from bellmanrl.tabular.updates import (  # noqa: E402
 )
 
 
+#: Row stride of the generator states, in uint64 words: 128 bytes, so no two seeds' states
+#: share a cache line (with 16-byte rows, four threads updating their states on every draw
+#: kept stealing one line from each other and two seeds ran barely faster than one).
+RNG_STRIDE = 16
+
+
 def seed_states(seeds) -> np.ndarray:
-    """``(K, 2)`` uint64 generator states, one per seed, from ``numpy.random.SeedSequence``."""
-    out = np.empty((len(seeds), 2), dtype=np.uint64)
+    """``(K, RNG_STRIDE)`` uint64 rows, one per seed; the xoroshiro128+ state is columns 0 and 1,
+    drawn from ``numpy.random.SeedSequence``, the rest is padding against false sharing."""
+    out = np.zeros((len(seeds), RNG_STRIDE), dtype=np.uint64)
     for k, s in enumerate(seeds):
         st = np.random.SeedSequence(int(s)).generate_state(2, np.uint64)
         if st[0] == 0 and st[1] == 0:  # the one state xoroshiro cannot leave
             st[1] = np.uint64(1)
-        out[k] = st
+        out[k, :2] = st
     return out
 
 
