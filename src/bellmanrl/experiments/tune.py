@@ -112,7 +112,7 @@ def open_storage(url: str):
     except ImportError as exc:  # Optuna re-raises a missing driver as a bare ImportError
         cause = exc.__cause__ if isinstance(exc.__cause__, ImportError) else exc
         driver = getattr(cause, "name", None) or "its database driver"
-        hint = " (pip install psycopg2-binary)" if url.startswith("postgres") else ""
+        hint = " (pip install 'psycopg[binary]', part of bellmanrl[tune])" if url.startswith("postgres") else ""
         raise ConfigError(f"storage {_safe(url)} needs the module {driver!r}{hint}") from None
     except (sqlalchemy.exc.SQLAlchemyError, ValueError) as exc:
         raise ConfigError(f"cannot open storage {_safe(url)}: {str(exc).splitlines()[0]}") from None
