@@ -22,9 +22,10 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.policies import (ActorCritic, EpisodeTracker, Rollout, check_common, collect_rollout,
-                                     make_actor_fn, make_envs, space_info, spaces_of)
-from bellmanrl.deep.run import Run, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.deep.policies import (ActorCritic, check_common, collect_rollout, EpisodeTracker, make_envs,
+                                     policy_from_checkpoint, restore_training, Rollout, space_info,
+                                     training_state)
+from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
 NAME = "a2c"
@@ -131,14 +132,10 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     opt = _optimizer(config, model.parameters())
     gen = torch.Generator().manual_seed(config.seed)
     if resume_state:
-        model.load_state_dict(resume_state["model"])
-        opt.load_state_dict(resume_state["optimizer"])
-        gen.set_state(resume_state["sampler_rng"])
-        restore_rng(resume_state["rng"], {})
+        restore_training(resume_state, model, opt, gen)
 
     def state_fn() -> dict:
-        return {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
-                "sampler_rng": gen.get_state(), "rng": capture_rng({})}
+        return training_state(model, opt, gen, step)
 
     T, N = config.n_steps, config.n_envs
     buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
@@ -190,7 +187,4 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
 def make_policy(checkpoint_state: dict, config: Config):
     """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
-    info = spaces_of(config.env_id)
-    model = build_model(config, info)
-    model.load_state_dict(checkpoint_state["model"])
-    return make_actor_fn(model, info[3], info[4], seed=config.seed)
+    return policy_from_checkpoint(build_model, checkpoint_state, config)

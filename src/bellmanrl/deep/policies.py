@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -31,6 +31,7 @@ import torch
 from torch import nn
 
 from bellmanrl.deep.networks import MLP
+from bellmanrl.deep.run import capture_rng, restore_rng
 from bellmanrl.errors import ConfigError
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
@@ -428,3 +429,29 @@ def mlp_backward(layers: tuple[list[nn.Linear], str], inputs: list[torch.Tensor]
         if k:
             g = g.mm(lin.weight)
             g = torch.addcmul(g, g, x * x, value=-1.0) if kind == "tanh" else g * (x > 0)
+
+
+# ---------------------------------------------------------------------- checkpoints of the family
+def training_state(model: "ActorCritic", opt: torch.optim.Optimizer, gen: torch.Generator, step: int) -> dict:
+    """What a policy-gradient checkpoint holds: network, optimizer, sampler and global RNG states."""
+    return {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+            "sampler_rng": gen.get_state(), "rng": capture_rng({})}
+
+
+def restore_training(resume_state: dict, model: "ActorCritic", opt: torch.optim.Optimizer, gen: torch.Generator) -> None:
+    """Load a :func:`training_state` back, so a resumed run continues the same random streams."""
+    model.load_state_dict(resume_state["model"])
+    opt.load_state_dict(resume_state["optimizer"])
+    gen.set_state(resume_state["sampler_rng"])
+    restore_rng(resume_state["rng"], {})
+
+
+def policy_from_checkpoint(build_model, checkpoint_state: dict, config) -> Callable:
+    """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record.
+
+    ``build_model(config, info)`` is the algorithm's own network constructor.
+    """
+    info = spaces_of(config.env_id)
+    model = build_model(config, info)
+    model.load_state_dict(checkpoint_state["model"])
+    return make_actor_fn(model, info[3], info[4], seed=config.seed)

@@ -30,9 +30,9 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.policies import (ActorCritic, check_common, env_actions, make_actor_fn, make_envs, space_info,
-                                     spaces_of)
-from bellmanrl.deep.run import Run, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.deep.policies import (ActorCritic, check_common, env_actions, make_envs,
+                                     policy_from_checkpoint, restore_training, space_info, training_state)
+from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
 NAME = "reinforce"
@@ -186,15 +186,11 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     gen = torch.Generator().manual_seed(config.seed)
     mean_baseline = [0.0, 0]  # running mean of returns, and how many batches it has seen
     if resume_state:
-        model.load_state_dict(resume_state["model"])
-        opt.load_state_dict(resume_state["optimizer"])
-        gen.set_state(resume_state["sampler_rng"])
-        restore_rng(resume_state["rng"], {})
+        restore_training(resume_state, model, opt, gen)
         mean_baseline = [float(resume_state["mean_baseline"]), int(resume_state["baseline_batches"])]
 
     def state_fn() -> dict:
-        return {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
-                "sampler_rng": gen.get_state(), "rng": capture_rng({}),
+        return {**training_state(model, opt, gen, step),
                 "mean_baseline": mean_baseline[0], "baseline_batches": mean_baseline[1]}
 
     params = list(model.parameters())
@@ -251,7 +247,4 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
 def make_policy(checkpoint_state: dict, config: Config):
     """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
-    info = spaces_of(config.env_id)
-    model = build_model(config, info)
-    model.load_state_dict(checkpoint_state["model"])
-    return make_actor_fn(model, info[3], info[4], seed=config.seed)
+    return policy_from_checkpoint(build_model, checkpoint_state, config)
