@@ -34,8 +34,9 @@ def test_checkpoint_round_trip_restores_network_optimizer_and_counters(tmp_path)
     assert state["log_counts"]["episodes"] == res.episode_returns.size
     for k, v in res.state["model"].items():
         torch.testing.assert_close(state["model"][k], v, rtol=0, atol=0)
-    opt_a, opt_b = res.state["optimizer"]["state"], state["optimizer"]["state"]
-    torch.testing.assert_close(opt_a[0]["exp_avg_sq"], opt_b[0]["exp_avg_sq"], rtol=0, atol=0)
+    opt_a, opt_b = res.state["optimizer"], state["optimizer"]
+    torch.testing.assert_close(opt_a["exp_avg_sq"], opt_b["exp_avg_sq"], rtol=0, atol=0)
+    assert opt_a["step"] == opt_b["step"] == res.state["n_updates"]
     assert state["n_updates"] == res.state["n_updates"] > 0
     assert state["rng"]["numpy"]["explore"] == res.state["rng"]["numpy"]["explore"]
     obs = np.random.default_rng(0).normal(size=(16, 4)).astype(np.float32)

@@ -14,10 +14,14 @@ Reads top to bottom: the config, the network, the acting rule, the update, the l
   TD errors, gradient norm clipped to ``max_grad_norm``. The counts follow Stable-Baselines3's
   DQN so that rl-baselines3-zoo hyperparameters mean the same thing here.
 
-Speed: observations enter torch without copies (``torch.from_numpy``) and acting runs under
-``inference_mode``; the minibatches of one training phase are gathered in one indexing
-operation, and (without Double DQN) their targets come from one forward pass of the target net,
-which does not move within a phase; Adam is fused; torch runs on one thread by default.
+Speed: for plain MLP Q networks on CPU the gradient step is written out
+(:mod:`bellmanrl.deep.q_step`, checked against autograd): no graph, weight gradients written
+straight into one flat buffer (:mod:`bellmanrl.deep.flat`), clip plus Adam in one compiled pass.
+The minibatches of a training phase are drawn and gathered at once, and (without Double DQN)
+their targets come from one chunked forward pass of the target net, which does not move within
+a phase. Acting is a compiled forward pass over NumPy views of the weights. Torch runs on one
+thread by default: on this two-core machine a second torch thread spins while Python works
+and slows the whole loop down.
 """
 
 from __future__ import annotations
@@ -31,7 +35,10 @@ import torch
 import torch.nn.functional as F
 
 from bellmanrl.deep import envs as envs_mod
+from bellmanrl.deep import q_step
+from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import QNetwork
+from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
 from bellmanrl.deep.value_targets import double_q_target, linear_schedule, q_learning_target
@@ -102,8 +109,11 @@ class Config:
     """Added to |TD error| so that no priority is zero."""
     adam_eps: float = 1e-8
     """Adam's epsilon."""
+    hand_gradients: bool = True
+    """Plain MLP Q networks on CPU: the written-out gradient step of :mod:`bellmanrl.deep.q_step`
+    (same numbers as autograd, about twice as fast); false forces autograd."""
     torch_threads: int = 1
-    """Torch intra-op threads (small networks run fastest on one)."""
+    """Torch intra-op threads (small networks run fastest on one or two)."""
     log_interval: int = 1_000
     """Environment steps between rows of training statistics."""
 
@@ -182,15 +192,6 @@ def build_q(config: Config, obs_shape, n_actions: int) -> QNetwork:
     return QNetwork(obs_shape, n_actions, config.hidden, config.activation, config.dueling)
 
 
-def make_optimizer(params, lr: float, eps: float) -> torch.optim.Optimizer:
-    """Adam, fused when the build supports it on this device (one kernel for all tensors), else foreach."""
-    params = list(params)
-    try:
-        return torch.optim.Adam(params, lr=lr, eps=eps, fused=True)
-    except (RuntimeError, TypeError):
-        return torch.optim.Adam(params, lr=lr, eps=eps, foreach=True)
-
-
 def _check_device(device: str) -> torch.device:
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError("device 'cuda' asked for but torch sees no CUDA device (this build is CPU-only?)")
@@ -224,7 +225,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     q_target = build_q(c, obs_shape, n_actions).to(device)
     q_target.load_state_dict(q.state_dict())
     q_target.requires_grad_(False)
-    opt = make_optimizer(q.parameters(), c.learning_rate, c.adam_eps)
+    flat, flat_target = FlatParams(q), FlatParams(q_target, grad=False)
+    opt = FlatAdam(flat, c.learning_rate, eps=c.adam_eps)
     obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
     if c.prioritized:
         buffer: ReplayBuffer = PrioritizedReplayBuffer(c.buffer_size, obs_shape, rng_replay, alpha=c.per_alpha,
@@ -246,13 +248,18 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         if "replay" in resume_state:
             buffer.load_state_dict(resume_state["replay"])
 
-    act_np = q_values_fn(q, device)
+    # The written-out gradient step (plain MLP on CPU); otherwise autograd on the same flat buffers.
+    layers = q_step.mlp_layers(q) if c.hand_gradients and device.type == "cpu" else None
+    fast = q_step.QStep(q, flat, opt, c.loss == "huber", c.max_grad_norm) if layers is not None else None
+    act_np = q_step.numpy_q_values(layers) if layers is not None else q_values_fn(q, device)
+    target_layers = q_step.mlp_layers(q_target) if layers is not None else None
+
+    def target_q(o2: torch.Tensor) -> torch.Tensor:
+        return q_target(o2) if target_layers is None else q_step.q_values_in_chunks(target_layers, o2)
 
     gradient_steps = c.gradient_steps if c.gradient_steps > 0 else c.train_freq * c.n_envs
     target_every = max(c.target_update_interval // c.n_envs, 1)
     huber = c.loss == "huber"
-    q_params = list(q.parameters())
-    t_params = list(q_target.parameters())
     stats = envs_mod.EpisodeStats(c.n_envs)
     obs = envs_mod.reset(envs, envs_mod.episode_seed(c.seed, step)).astype(obs_dtype, copy=False)
     gamma = np.float32(c.gamma)
@@ -271,56 +278,65 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             state["replay"] = buffer.state_dict()
         return state
 
+    def autograd_step(o, a, target, td_out, weights=None) -> None:
+        """One step by autograd (dueling heads, CNNs, ``hand_gradients = false``)."""
+        with torch.enable_grad():
+            q_sa = q(o).gather(1, a.unsqueeze(1)).squeeze(1)
+            td = q_sa - target
+            per = F.smooth_l1_loss(q_sa, target, reduction="none") if huber else td * td
+            loss = per.mean() if weights is None else (weights * per).mean()
+            flat.grad.zero_()
+            loss.backward()
+        td_out.copy_(td)
+        opt.step(c.max_grad_norm)
+
+    def online_q(o):
+        return fast.q_values(o) if fast is not None else q(o)
+
     def train_phase() -> tuple[float, float]:
         """``gradient_steps`` Adam steps; returns (sum of losses, sum of mean Q)."""
         nonlocal n_updates
-        losses = torch.zeros((), device=device)
-        qs = torch.zeros((), device=device)
+        G, B = gradient_steps, c.batch_size
+        tds = torch.empty(G, B, device=device)
+        targets = torch.empty(G, B, device=device)
+        weights = torch.ones(G, B, device=device) if c.prioritized else None
         if c.prioritized:
             beta = linear_schedule(c.per_beta0, 1.0, 1.0, step / total)
-            batches = None
         else:
-            idx = buffer.sample_indices(c.batch_size, gradient_steps)
-            batches = [torch.from_numpy(a).to(device) for a in buffer.take(idx)]
+            # One draw and one gather for the whole phase; the target net does not move within a
+            # phase (it is updated on environment steps), so one forward pass gives all its values.
+            idx = buffer.sample_indices(B, G)
+            o_all, a_all, r_all, d_all, o2_all = (torch.from_numpy(x).to(device) for x in buffer.take(idx))
+            q_next_all = target_q(o2_all.reshape(G * B, *obs_shape)).reshape(G, B, n_actions)
             if not c.double:
-                # The target net does not move during a phase (it is updated on env steps), so
-                # the targets of all the phase's minibatches come from one forward pass.
-                o2_all = batches[4]
-                with torch.no_grad():
-                    q_next_all = q_target(o2_all.reshape(-1, *o2_all.shape[2:])).reshape(*o2_all.shape[:2], -1)
-                    batches[4] = q_learning_target(batches[2], batches[3], q_next_all)
-        for g in range(gradient_steps):
-            if batches is None:
-                idx_g, weights = buffer.sample(c.batch_size, beta)
+                targets = q_learning_target(r_all, d_all, q_next_all)
+            onehot_all = F.one_hot(a_all, n_actions).to(torch.float32) if fast is not None else None
+            a_cols = a_all.unsqueeze(2)
+        for g in range(G):
+            if c.prioritized:
+                idx_g, w = buffer.sample(B, beta)
                 o, a, r, d, o2 = (torch.from_numpy(x).to(device) for x in buffer.take(idx_g))
+                weights[g] = torch.from_numpy(w)
+                q_next = target_q(o2)
+                targets[g] = (double_q_target(r, d, q_next, online_q(o2)) if c.double
+                              else q_learning_target(r, d, q_next))
+                a_col = a.unsqueeze(1)
+                onehot = F.one_hot(a, n_actions).to(torch.float32) if fast is not None else None
             else:
-                o, a, r, d, o2 = (b[g] for b in batches)
-            if batches is not None and not c.double:
-                target = o2  # precomputed above
+                o, a = o_all[g], a_all[g]
+                if c.double:
+                    targets[g] = double_q_target(r_all[g], d_all[g], q_next_all[g], online_q(o2_all[g]))
+                a_col = a_cols[g]
+                onehot = onehot_all[g] if onehot_all is not None else None
+            w_g = weights[g] if c.prioritized else None
+            if fast is not None:
+                fast(o, a_col, onehot, targets[g], tds[g], w_g)
             else:
-                with torch.no_grad():
-                    q_next = q_target(o2)
-                    if c.double:
-                        target = double_q_target(r, d, q_next, q(o2))
-                    else:
-                        target = q_learning_target(r, d, q_next)
-            q_sa = q(o).gather(1, a.unsqueeze(1)).squeeze(1)
-            if batches is None:
-                td = q_sa - target
-                per = F.smooth_l1_loss(q_sa, target, reduction="none") if huber else td * td
-                loss = (torch.from_numpy(weights).to(device) * per).mean()
-                buffer.update_priorities(idx_g, td.detach().cpu().numpy())
-            else:
-                loss = F.smooth_l1_loss(q_sa, target) if huber else F.mse_loss(q_sa, target)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if c.max_grad_norm > 0:
-                torch.nn.utils.clip_grad_norm_(q_params, c.max_grad_norm, foreach=True)
-            opt.step()
-            losses += loss.detach()
-            qs += q_sa.detach().mean()
-        n_updates += gradient_steps
-        return float(losses), float(qs)
+                autograd_step(o, a, targets[g], tds[g], w_g)
+            if c.prioritized:
+                buffer.update_priorities(idx_g, tds[g].cpu().numpy())
+        n_updates += G
+        return float(td_loss(tds, huber, weights).sum()), float((tds + targets).mean(1).sum())
 
     run.start(total, progress=progress, start_step=step)
     try:
@@ -346,17 +362,16 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 for ret, length in stats.update(rewards, done):
                     run.log_episode(step, ret, length)
                 if vec_calls % target_every == 0:
-                    with torch.no_grad():
-                        if c.tau >= 1.0:
-                            for tp, p in zip(t_params, q_params):
-                                tp.copy_(p)
-                        else:
-                            torch._foreach_lerp_(t_params, q_params, c.tau)
+                    if c.tau >= 1.0:
+                        flat_target.data.copy_(flat.data)
+                    else:
+                        flat_target.data.lerp_(flat.data, c.tau)
                 obs = next_obs
                 if step >= total:
                     break
             if step > c.learning_starts and len(buffer) >= c.batch_size:
-                l_sum, q_s = train_phase()
+                with torch.no_grad():
+                    l_sum, q_s = train_phase()
                 if not run.check_finite(step, l_sum):
                     break
                 loss_sum += l_sum
