@@ -10,6 +10,7 @@ import torch.nn.functional as F
 from bellmanrl.deep import dqn, q_step
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import QNetwork
+from bellmanrl.deep.policies import compiled_mlp
 from bellmanrl.errors import CheckpointError
 
 
@@ -127,9 +128,9 @@ def test_numpy_acting_and_chunked_target_values_equal_the_module():
     with torch.no_grad():
         ref = q(x)
         torch.testing.assert_close(q_step.q_values_in_chunks(layers, x, chunk=1000), ref)
-        np.testing.assert_allclose(q_step.numpy_q_values(layers)(x[:7].numpy()), ref[:7].numpy(), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(compiled_mlp(layers)(x[:7].numpy()), ref[:7].numpy(), rtol=1e-5, atol=1e-6)
         q.body[0].bias.add_(1.0)  # the NumPy arrays are views: they see updates at once
-        np.testing.assert_allclose(q_step.numpy_q_values(layers)(x[:3].numpy()), q(x[:3]).numpy(), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(compiled_mlp(layers)(x[:3].numpy()), q(x[:3]).numpy(), rtol=1e-5, atol=1e-6)
 
 
 def test_mlp_layers_only_for_plain_heads():
@@ -148,3 +149,27 @@ def test_training_with_written_out_step_follows_autograd_training(double):
     assert fast.state["n_updates"] == slow.state["n_updates"] == 16
     for k, v in fast.state["model"].items():
         torch.testing.assert_close(v, slow.state["model"][k], rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+def test_compiled_rollout_sampling_draws_what_model_sample_draws(discrete):
+    """collect_rollout's compiled acting uses the same generator draws as ActorCritic.sample."""
+    from bellmanrl.deep.policies import _LOG_SQRT_2PI, ActorCritic, _gumbel_max
+
+    torch.manual_seed(0)
+    model = ActorCritic(4, discrete, 3, (16, 16), "tanh", critic=False, log_std_init=-0.3)
+    obs = torch.randn(64, 4)
+    with torch.no_grad():
+        a_ref, logp_ref = model.sample(obs, torch.Generator().manual_seed(9))
+        out = compiled_mlp(model._plain_actor)(obs.numpy())
+        gen = torch.Generator().manual_seed(9)
+        if discrete:
+            a, logp = _gumbel_max(out, torch.rand(out.shape, generator=gen).numpy())
+            np.testing.assert_array_equal(a, a_ref.numpy())
+        else:
+            eps = torch.randn(out.shape, generator=gen).numpy()
+            log_std = model.log_std.numpy()
+            a = out + np.exp(log_std) * eps
+            logp = -0.5 * (eps * eps).sum(-1) - float((log_std + _LOG_SQRT_2PI).sum())
+            np.testing.assert_allclose(a, a_ref.numpy(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(logp, logp_ref.numpy(), rtol=1e-5, atol=1e-5)

@@ -38,6 +38,7 @@ from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import QNetwork
+from bellmanrl.deep.policies import compiled_mlp
 from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
@@ -251,7 +252,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     # The written-out gradient step (plain MLP on CPU); otherwise autograd on the same flat buffers.
     layers = q_step.mlp_layers(q) if c.hand_gradients and device.type == "cpu" else None
     fast = q_step.QStep(q, flat, opt, c.loss == "huber", c.max_grad_norm) if layers is not None else None
-    act_np = q_step.numpy_q_values(layers) if layers is not None else q_values_fn(q, device)
+    act_np = compiled_mlp(layers) if layers is not None else q_values_fn(q, device)
     target_layers = q_step.mlp_layers(q_target) if layers is not None else None
 
     def target_q(o2: torch.Tensor) -> torch.Tensor:

@@ -28,6 +28,7 @@ from typing import Callable, Sequence
 import gymnasium as gym
 import numpy as np
 import torch
+from numba import njit
 from torch import nn
 
 from bellmanrl.deep.networks import MLP
@@ -261,6 +262,30 @@ def _final_obs(info: dict, mask: np.ndarray, obs_shape) -> np.ndarray:
     return np.stack([np.asarray(final[i], dtype=np.float32).reshape(obs_shape) for i in np.flatnonzero(mask)])
 
 
+@njit(cache=True, error_model="numpy")
+def _gumbel_max(logits, u):  # pragma: no cover - compiled
+    """Per row: ``a = argmax(log_softmax(logits) - log(-log(u)))`` and ``log pi(a)``, as :meth:`ActorCritic.sample`."""
+    n, k = logits.shape
+    actions = np.empty(n, dtype=np.int64)
+    logp = np.empty(n, dtype=np.float32)
+    for r in range(n):
+        m = logits[r, 0]
+        for j in range(1, k):
+            m = max(m, logits[r, j])
+        z = 0.0
+        for j in range(k):
+            z += math.exp(logits[r, j] - m)
+        lse = m + math.log(z)
+        best, arg = -math.inf, 0
+        for j in range(k):
+            v = (logits[r, j] - lse) - math.log(-math.log(max(u[r, j], 1e-20)))
+            if v > best:
+                best, arg = v, j
+        actions[r] = arg
+        logp[r] = logits[r, arg] - lse
+    return actions, logp
+
+
 def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, generator: torch.Generator,
                     tracker: EpisodeTracker, run, step: int, low=None, high=None) -> tuple[np.ndarray, int]:
     """Fill ``buf`` with ``T`` steps of ``envs`` under ``model``; return ``(next_obs, step)``.
@@ -275,14 +300,38 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
     T, N = buf.rewards.shape
     discrete = model.discrete
     finals: list[tuple[int, np.ndarray, np.ndarray]] = []  # (t, env indices, final observations)
+    # A plain MLP actor acts through compiled code on NumPy views of its weights (built here,
+    # per rollout, so the views always point at the current parameter storage); the random
+    # draws still come from ``generator`` in the same shapes, so the streams are unchanged.
+    fwd = compiled_mlp(model._plain_actor) if model._plain_actor is not None else None
+    b_obs, b_act, b_logp = buf.obs.numpy(), buf.actions.numpy(), buf.log_probs.numpy()
+    if not discrete:
+        log_std = model.log_std.detach().numpy()
+        std, logp_const = np.exp(log_std), float(-(log_std + _LOG_SQRT_2PI).sum())
     with torch.no_grad():
         for t in range(T):
-            obs_t = torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))
-            a, logp = model.sample(obs_t, generator)
-            buf.obs[t] = obs_t
-            buf.actions[t] = a
-            buf.log_probs[t] = logp
-            obs, r, term, trunc, info = envs.step(env_actions(a, discrete, low, high))
+            obs_np = np.asarray(obs, dtype=np.float32).reshape(N, -1)
+            if fwd is not None:
+                out = fwd(obs_np)
+                if discrete:
+                    u = torch.rand(out.shape, generator=generator).numpy()
+                    a_np, logp_np = _gumbel_max(out, u)
+                else:
+                    eps = torch.randn(out.shape, generator=generator).numpy()
+                    a_np = out + std * eps
+                    logp_np = -0.5 * (eps * eps).sum(-1) + logp_const
+                b_obs[t] = obs_np
+                b_act[t] = a_np
+                b_logp[t] = logp_np
+                env_a = a_np if discrete else np.clip(a_np, low, high)
+            else:
+                obs_t = torch.from_numpy(obs_np)
+                a, logp = model.sample(obs_t, generator)
+                buf.obs[t] = obs_t
+                buf.actions[t] = a
+                buf.log_probs[t] = logp
+                env_a = env_actions(a, discrete, low, high)
+            obs, r, term, trunc, info = envs.step(env_a)
             step += N
             buf.rewards[t] = r
             buf.terminated[t] = term
@@ -329,54 +378,7 @@ def check_common(cfg) -> None:
 
 # --------------------------------------------------------------------------- hand-written backprop
 
-
-class FusedAdamStep:
-    """``opt.step()`` of a fused ``torch.optim.Adam`` with its Python bookkeeping done once.
-
-    After the first (ordinary) step the optimizer state exists; later calls hand the same state
-    tensors straight to the fused kernel (``torch._fused_adam_``), which is the arithmetic
-    ``opt.step()`` performs, without re-grouping the parameters every step. The state stays
-    the optimizer's own, so ``opt.state_dict()`` and checkpoints are unchanged. Any other kind
-    of optimizer (or a torch without the kernel) just gets ``opt.step()``.
-    """
-
-    def __init__(self, opt: torch.optim.Optimizer):
-        self.opt = opt
-        self.lists = None
-        g = opt.param_groups[0]
-        self.ok = (isinstance(opt, torch.optim.Adam) and len(opt.param_groups) == 1 and g.get("fused")
-                   and not g["amsgrad"] and not g["maximize"] and not g.get("capturable")
-                   and hasattr(torch, "_fused_adam_"))
-
-    def __call__(self) -> None:
-        if not self.ok or self.lists is None:
-            self.opt.step()
-            if self.ok:
-                params = self.opt.param_groups[0]["params"]
-                st = [self.opt.state[p] for p in params]
-                self.lists = (params, [s["exp_avg"] for s in st], [s["exp_avg_sq"] for s in st],
-                              [s["step"] for s in st])
-            return
-        g = self.opt.param_groups[0]
-        params, exp_avgs, exp_avg_sqs, steps = self.lists
-        beta1, beta2 = g["betas"]
-        torch._foreach_add_(steps, 1)
-        torch._fused_adam_(params, [p.grad for p in params], exp_avgs, exp_avg_sqs, [], steps, amsgrad=False,
-                           lr=g["lr"], beta1=beta1, beta2=beta2, weight_decay=g["weight_decay"], eps=g["eps"],
-                           maximize=False, grad_scale=None, found_inf=None)
-
-
-def clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> torch.Tensor:
-    """Scale all gradients so that their global L2 norm is at most ``max_norm``; return the norm.
-
-    The same as ``torch.nn.utils.clip_grad_norm_`` (coefficient ``max_norm / (norm + 1e-6)``
-    clamped at 1) in four fused operations.
-    """
-    grads = [p.grad for p in params if p.grad is not None]
-    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
-    torch._foreach_mul_(grads, (max_norm / (total + 1e-6)).clamp_(max=1.0))
-    return total
-
+_threshold_backward = torch.ops.aten.threshold_backward
 
 
 def plain_mlp(seq: nn.Module) -> tuple[list[nn.Linear], str] | None:
@@ -415,20 +417,84 @@ def mlp_forward(layers: tuple[list[nn.Linear], str], x: torch.Tensor) -> tuple[t
     return h, inputs
 
 
+def _set_grad(param: torch.Tensor, value: torch.Tensor) -> None:
+    """Write ``value`` into ``param.grad`` in place when it exists (a flat-buffer view), else assign it."""
+    if param.grad is None:
+        param.grad = value
+    else:
+        param.grad.copy_(value)
+
+
 def mlp_backward(layers: tuple[list[nn.Linear], str], inputs: list[torch.Tensor], g: torch.Tensor) -> None:
     """Set ``.grad`` of every weight and bias from ``g = dL/d(output)`` (plain backprop).
 
     Layer ``y = x W^T + b``: ``dW = g^T x``, ``db = sum_batch g``, ``dx = g W``; through
-    ``h = tanh(u)``: ``du = dh (1 - h^2)``; through ``relu``: ``du = dh [h > 0]``.
+    ``h = tanh(u)``: ``du = dh (1 - h^2)``; through ``relu``: ``du = dh [h > 0]`` (one fused
+    kernel). Existing ``.grad`` tensors (views of a :class:`~bellmanrl.deep.flat.FlatParams`
+    buffer) are written in place (``out=``), so no gradient is allocated or copied. A layer
+    with few inputs (the observation layer) gets ``dW`` as ``(x^T g)^T``: the same numbers,
+    in a matrix shape the BLAS runs about three times faster.
     """
     linears, kind = layers
     for k in range(len(linears) - 1, -1, -1):
         lin, x = linears[k], inputs[k]
-        lin.weight.grad = g.t().mm(x)
-        lin.bias.grad = g.sum(0)
+        if lin.in_features <= 32:
+            _set_grad(lin.weight, x.t().mm(g).t())
+        elif lin.weight.grad is not None:
+            torch.mm(g.t(), x, out=lin.weight.grad)
+        else:
+            lin.weight.grad = g.t().mm(x)
+        if lin.bias.grad is not None:
+            torch.sum(g, 0, out=lin.bias.grad)
+        else:
+            lin.bias.grad = g.sum(0)
         if k:
             g = g.mm(lin.weight)
-            g = torch.addcmul(g, g, x * x, value=-1.0) if kind == "tanh" else g * (x > 0)
+            g = _threshold_backward(g, x, 0.0) if kind == "relu" else torch.addcmul(g, g, x * x, value=-1.0)
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _mlp_rows(x, weights, biases, relu):  # pragma: no cover - compiled
+    """``x -> Linear -> act -> ... -> Linear`` row by row, for the few rows of one acting step."""
+    last = len(weights) - 1
+    out = np.empty((x.shape[0], weights[last].shape[0]), dtype=np.float32)
+    for r in range(x.shape[0]):
+        h = x[r].astype(np.float32)
+        for k in range(len(weights)):
+            w, b = weights[k], biases[k]
+            y = b.copy()
+            for j in range(w.shape[0]):
+                s = np.float32(0.0)
+                for i in range(w.shape[1]):
+                    s += w[j, i] * h[i]
+                y[j] += s
+            if k < last:
+                if relu:
+                    y = np.maximum(y, np.float32(0.0))
+                else:
+                    y = np.tanh(y)
+            h = y
+        out[r] = h
+    return out
+
+
+def compiled_mlp(layers: tuple[list[nn.Linear], str]) -> Callable[[np.ndarray], np.ndarray]:
+    """``obs batch -> outputs`` of a :func:`plain_mlp` in compiled code, NumPy in and out (CPU).
+
+    For acting, which needs one small forward pass per environment step: a compiled loop over
+    NumPy views of the parameters costs a few microseconds against tens for a torch call, and
+    since the arrays share memory with the weights it sees every optimizer step without copying.
+    It also stays off the BLAS thread pools, whose spinning threads would contend with torch's.
+    """
+    linears, kind = layers
+    weights = tuple(lin.weight.detach().numpy() for lin in linears)
+    biases = tuple(lin.bias.detach().numpy() for lin in linears)
+    relu = kind == "relu"
+
+    def forward_rows(obs: np.ndarray) -> np.ndarray:
+        return _mlp_rows(np.ascontiguousarray(obs, dtype=np.float32).reshape(len(obs), -1), weights, biases, relu)
+
+    return forward_rows
 
 
 # ---------------------------------------------------------------------- checkpoints of the family

@@ -13,8 +13,9 @@ rollout buffer; the critic values of a rollout are computed in one batched pass 
 advantages are computed once per rollout in NumPy. The gradient of the loss is written out
 (:func:`loss_and_grads`, checked against autograd in ``tests/test_deep_pg_ppo.py``) for the
 plain MLPs used here, which halves the cost of a gradient step against building and walking
-an autograd graph; ``hand_gradients = false`` (or value clipping) uses autograd. The optimizer
-is Adam with the fused kernel; torch threads are set deliberately (1 by default).
+an autograd graph; ``hand_gradients = false`` (or value clipping) uses autograd. Every
+parameter is a view of one flat buffer, so gradient clipping and Adam are one compiled call
+(:mod:`bellmanrl.deep.flat`); torch threads are set deliberately (1 by default).
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.policies import (_LOG_SQRT_2PI, ActorCritic, check_common, clip_grad_norm,
-                                     collect_rollout, EpisodeTracker, FusedAdamStep, make_envs, mlp_backward,
+from bellmanrl.deep.flat import FlatAdam, FlatParams
+from bellmanrl.deep.policies import (_LOG_SQRT_2PI, _set_grad, ActorCritic, check_common,
+                                     collect_rollout, EpisodeTracker, make_envs, mlp_backward,
                                      mlp_forward, plain_mlp, policy_from_checkpoint, restore_training,
                                      Rollout, space_info, training_state)
 from bellmanrl.deep.run import Run, set_torch_threads
@@ -118,14 +120,6 @@ class Config:
             raise ConfigError(f"max_grad_norm must be positive, got {self.max_grad_norm}")
 
 
-def _optimizer(params, lr: float, eps: float) -> torch.optim.Optimizer:
-    """Adam with the fused CPU kernel when this torch has it, else foreach."""
-    try:
-        return torch.optim.Adam(params, lr=lr, eps=eps, fused=True)
-    except (RuntimeError, TypeError):  # pragma: no cover - older torch
-        return torch.optim.Adam(params, lr=lr, eps=eps, foreach=True)
-
-
 def build_model(config, envs_or_info) -> ActorCritic:
     """The actor-critic network of ``config`` for the spaces of a vector env (or its ``space_info``)."""
     info = envs_or_info if isinstance(envs_or_info, tuple) else space_info(envs_or_info)
@@ -189,7 +183,7 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
     else:
         gl = g_logp.unsqueeze(1)
         g_out = gl * z * inv_std
-        model.log_std.grad = (gl * (z * z - 1.0)).sum(0) - ent_coef
+        _set_grad(model.log_std, (gl * (z * z - 1.0)).sum(0) - ent_coef)
         if want_loss:
             ent_each = (0.5 + _LOG_SQRT_2PI + model.log_std).sum(-1).expand(B)
     mlp_backward(actor, a_in, g_out)
@@ -214,7 +208,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     info = space_info(envs)
     obs_dim, discrete, act_dim, low, high = info
     model = build_model(config, info)
-    opt = _optimizer(model.parameters(), config.learning_rate, config.adam_eps)
+    flat = FlatParams(model)  # every parameter a view of one buffer: clip + Adam are one compiled call
+    opt = FlatAdam(flat, config.learning_rate, eps=config.adam_eps)
     gen = torch.Generator().manual_seed(config.seed)
     if resume_state:
         restore_training(resume_state, model, opt, gen)
@@ -227,9 +222,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     tracker = EpisodeTracker(N)
     n_batch = T * N
     run.start(config.total_timesteps, progress=progress, start_step=step)
-    params = list(model.parameters())
     hand = hand_gradient_layers(model, config) if config.hand_gradients else None
-    adam_step = FusedAdamStep(opt)  # built after a resume's load_state_dict, so it sees the loaded state
     while step < config.total_timesteps and not run.should_stop:
         obs, step = collect_rollout(envs, model, buf, obs, gen, tracker, run, step, low, high)
         progress_done = step / config.total_timesteps  # SB3's 1 - progress_remaining
@@ -237,8 +230,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             else config.learning_rate
         clip = pgm.linear_schedule(config.clip_range, 0.0, progress_done) if config.clip_schedule == "linear" \
             else config.clip_range
-        for g in opt.param_groups:
-            g["lr"] = lr
+        opt.lr = lr
 
         adv, ret = pgm.gae(buf.rewards, buf.values.numpy(), buf.next_values(), buf.terminated, buf.truncated,
                            config.gamma, config.gae_lambda)
@@ -289,12 +281,11 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                     loss = pg_loss + config.vf_coef * v_loss
                     if use_ent:
                         loss = loss - config.ent_coef * entropy.mean()
-                    opt.zero_grad(set_to_none=True)
+                    flat.grad.zero_()
                     loss.backward()
                     if last_epoch:
                         ent = entropy.mean()
-                clip_grad_norm(params, config.max_grad_norm)
-                adam_step()
+                opt.step(config.max_grad_norm)
                 if config.target_kl is not None or last_epoch:
                     with torch.no_grad():
                         log_ratio = logp - mb_logp

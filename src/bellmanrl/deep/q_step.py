@@ -8,9 +8,9 @@ with respect to the network output is zero except in the taken action's column:
 
 (``w_i`` are importance weights of prioritized replay, 1 otherwise). From there the chain
 rule through ``Linear -> ReLU/tanh -> ... -> Linear`` is the textbook backprop of
-:func:`bellmanrl.deep.policies.mlp_backward`; here the weight gradients are written straight
-into the flat gradient buffer of :class:`~bellmanrl.deep.flat.FlatParams` (``out=``), the
-ReLU mask is applied by one fused kernel, and clip plus Adam are one compiled kernel. Against
+:func:`bellmanrl.deep.policies.mlp_backward`, which writes the weight gradients straight
+into the flat gradient buffer of :class:`~bellmanrl.deep.flat.FlatParams` (``out=``); clip plus
+Adam are one compiled kernel. Against
 ``loss.backward()`` plus ``torch.optim.Adam`` this removes graph building, per-tensor
 optimizer bookkeeping and most temporary tensors: about twice as fast a step for the
 256-256 networks of rl-baselines3-zoo. ``tests/test_deep_q_step.py`` checks the gradients
@@ -19,15 +19,13 @@ and the updated weights against autograd and ``torch.optim.Adam``.
 
 from __future__ import annotations
 
-import numpy as np
 import torch
-from numba import njit
 from torch import nn
 
 from bellmanrl.deep.flat import FlatAdam, FlatParams
+from bellmanrl.deep.policies import mlp_backward as backward
+from bellmanrl.deep.policies import mlp_forward as forward
 from bellmanrl.deep.policies import plain_mlp
-
-_threshold_backward = torch.ops.aten.threshold_backward
 
 
 def mlp_layers(q: nn.Module) -> tuple[list[nn.Linear], str] | None:
@@ -37,41 +35,6 @@ def mlp_layers(q: nn.Module) -> tuple[list[nn.Linear], str] | None:
     if not isinstance(getattr(q, "head", None), nn.Identity) or getattr(q, "flat", True):
         return None
     return plain_mlp(q.body)
-
-
-def forward(layers: tuple[list[nn.Linear], str], x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
-    """Q values of ``x`` and the input of every Linear layer (kept for :func:`backward`)."""
-    linears, kind = layers
-    inputs = [x]
-    h = x
-    last = len(linears) - 1
-    for k, lin in enumerate(linears):
-        h = torch.addmm(lin.bias, h, lin.weight.t())
-        if k < last:
-            h = h.relu_() if kind == "relu" else h.tanh_()
-            inputs.append(h)
-    return h, inputs
-
-
-def backward(layers: tuple[list[nn.Linear], str], inputs: list[torch.Tensor], g: torch.Tensor) -> None:
-    """Write ``dL/dW`` and ``dL/db`` of every layer into its ``.grad`` (views of the flat buffer).
-
-    Layer ``y = x W^T + b``: ``dW = g^T x``, ``db = sum_i g_i``, ``dx = g W``; through relu
-    ``du = dh [h > 0]``, through tanh ``du = dh (1 - h^2)``. A layer with few inputs (the
-    observation layer) gets ``dW`` as ``(x^T g)^T``: the same numbers, and a matrix shape the
-    BLAS handles three times faster.
-    """
-    linears, kind = layers
-    for k in range(len(linears) - 1, -1, -1):
-        lin, x = linears[k], inputs[k]
-        if lin.in_features <= 32:
-            lin.weight.grad.copy_(x.t().mm(g).t())
-        else:
-            torch.mm(g.t(), x, out=lin.weight.grad)
-        torch.sum(g, 0, out=lin.bias.grad)
-        if k:
-            g = g.mm(lin.weight)
-            g = _threshold_backward(g, x, 0.0) if kind == "relu" else torch.addcmul(g, g, x * x, value=-1.0)
 
 
 class QStep:
@@ -122,50 +85,6 @@ def td_loss(td: torch.Tensor, huber: bool, weights: torch.Tensor | None = None) 
     if weights is not None:
         per = per * weights
     return per.mean(-1)
-
-
-@njit(cache=True, fastmath=True, error_model="numpy")
-def _mlp_forward_rows(x, weights, biases, relu):  # pragma: no cover - compiled
-    """``x -> Linear -> act -> ... -> Linear`` row by row, for the few rows of one acting step."""
-    last = len(weights) - 1
-    out = np.empty((x.shape[0], weights[last].shape[0]), dtype=np.float32)
-    for r in range(x.shape[0]):
-        h = x[r].astype(np.float32)
-        for k in range(len(weights)):
-            w, b = weights[k], biases[k]
-            y = b.copy()
-            for j in range(w.shape[0]):
-                s = np.float32(0.0)
-                for i in range(w.shape[1]):
-                    s += w[j, i] * h[i]
-                y[j] += s
-            if k < last:
-                if relu:
-                    y = np.maximum(y, np.float32(0.0))
-                else:
-                    y = np.tanh(y)
-            h = y
-        out[r] = h
-    return out
-
-
-def numpy_q_values(layers: tuple[list[nn.Linear], str]):
-    """``obs batch -> Q values`` (NumPy in and out) on arrays that share memory with the weights.
-
-    Acting needs one small forward pass per environment step. A compiled loop over NumPy views
-    of the parameters costs a few microseconds against tens for a torch call, sees every Adam
-    step without copying, and stays off the BLAS thread pools (whose spinning threads would
-    contend with torch's on a two-core machine).
-    """
-    linears, kind = layers
-    weights = tuple(lin.weight.detach().numpy() for lin in linears)
-    biases = tuple(lin.bias.detach().numpy() for lin in linears)
-    relu = kind == "relu"
-
-    def q_values(obs: np.ndarray) -> np.ndarray:
-        return _mlp_forward_rows(np.ascontiguousarray(obs, dtype=np.float32).reshape(len(obs), -1), weights, biases, relu)
-
-    return q_values
 
 
 def q_values_in_chunks(layers: tuple[list[nn.Linear], str], x: torch.Tensor, chunk: int = 1024) -> torch.Tensor:
