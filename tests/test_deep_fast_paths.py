@@ -1,4 +1,6 @@
-"""The written-out DQN step, flat parameters and flat Adam against autograd and torch.optim.Adam."""
+"""The fast paths against their references: the written-out DQN step, flat parameters and flat Adam
+against autograd and torch.optim.Adam; compiled acting against the modules; the lean vector env
+against gymnasium's SyncVectorEnv."""
 
 from __future__ import annotations
 
@@ -173,3 +175,33 @@ def test_compiled_rollout_sampling_draws_what_model_sample_draws(discrete):
             logp = -0.5 * (eps * eps).sum(-1) - float((log_std + _LOG_SQRT_2PI).sum())
             np.testing.assert_allclose(a, a_ref.numpy(), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(logp, logp_ref.numpy(), rtol=1e-5, atol=1e-5)
+
+
+def test_same_step_vector_env_matches_gymnasium_sync_vector_env():
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from bellmanrl.deep.envs import make_vec_env
+
+    ours = make_vec_env("CartPole-v1", 3)
+    ref = SyncVectorEnv([lambda: gym.make("CartPole-v1")] * 3, autoreset_mode=AutoresetMode.SAME_STEP)
+    assert ours.single_observation_space == ref.single_observation_space and ours.action_space == ref.action_space
+    o1, _ = ours.reset(seed=5)
+    o2, _ = ref.reset(seed=5)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    finished = 0
+    for _ in range(400):
+        a = rng.integers(0, 2, size=3)
+        s1, s2 = ours.step(a), ref.step(a)
+        for x, y in zip(s1[:4], s2[:4]):
+            np.testing.assert_array_equal(x, y)
+            assert x.dtype == y.dtype
+        done = s1[2] | s1[3]
+        for i in np.flatnonzero(done):
+            np.testing.assert_array_equal(s1[4]["final_obs"][i], s2[4]["final_obs"][i])
+            finished += 1
+        assert bool(s1[4]) == bool(done.any())
+    assert finished > 10
+    ours.close()
+    ref.close()

@@ -1,0 +1,69 @@
+"""Every shipped preset resolves to a valid config and trains on its environment.
+
+The issue asks for zoo and tuned presets on CartPole-v1, Acrobot-v1, LunarLander-v3 and
+Pendulum-v1 (continuous; DQN has none; the zoo has no REINFORCE or one-step actor-critic). Each table is loaded through ``resolve_config`` (so a
+misspelt or ill-typed field fails here), then trained for a budget shrunk to seconds: rollout
+lengths and step counts are cut, every other hyperparameter is the preset's own. The trained
+checkpoint then acts on a fresh environment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from bellmanrl.deep.evaluation import run_episodes
+from bellmanrl.deep.registry import algorithm_names, load_presets, resolve_config
+
+REQUIRED = {"CartPole-v1", "Acrobot-v1", "LunarLander-v3", "Pendulum-v1"}
+#: rl-baselines3-zoo tunes Stable-Baselines3's algorithms only; REINFORCE and the one-step
+#: actor-critic are not among them, so they ship tuned tables only (``--preset zoo`` says so).
+HAS_ZOO = {"dqn", "a2c", "ppo"}
+
+
+def _cases():
+    for algo in algorithm_names():
+        for kind, table in load_presets(algo).items():
+            for env_id in sorted(table):
+                yield pytest.param(algo, kind, env_id, id=f"{algo}-{kind}-{env_id}")
+
+
+def test_every_algorithm_has_both_presets_for_the_required_environments():
+    for algo in algorithm_names():
+        presets = load_presets(algo)
+        need = REQUIRED - ({"Pendulum-v1"} if algo == "dqn" else set())
+        for kind in ("zoo", "tuned") if algo in HAS_ZOO else ("tuned",):
+            missing = need - set(presets.get(kind, {}))
+            assert not missing, f"{algo} has no {kind} preset for {sorted(missing)}"
+
+
+def _small(config) -> dict:
+    """Overrides that shrink a run to a few hundred steps while keeping the preset's other values."""
+    names = {f.name for f in dataclasses.fields(config)}
+    small = {"total_timesteps": 256, "seed": 0}
+    if "n_steps" in names:
+        small["n_steps"] = min(config.n_steps, 16)
+        if "batch_size" in names:
+            small["batch_size"] = min(config.batch_size, config.n_envs * small["n_steps"])
+    if "learning_starts" in names:
+        small["learning_starts"] = min(config.learning_starts, 64)
+        small["train_freq"] = min(config.train_freq, 64)
+        small["gradient_steps"] = 4 if config.gradient_steps > 4 else config.gradient_steps
+    if "batch_episodes" in names:
+        small["batch_episodes"] = min(config.batch_episodes, 2)
+        small["total_timesteps"] = 1
+    return small
+
+
+@pytest.mark.parametrize("algo,kind,env_id", list(_cases()))
+def test_preset_trains_and_its_policy_acts(algo, kind, env_id):
+    module, config = resolve_config(algo, env_id, preset=kind)
+    assert config.env_id == env_id
+    _, small = resolve_config(algo, env_id, preset=kind, overrides=_small(config))
+    res = module.train(small)
+    assert res.state["step"] >= 1
+    rets, lengths = run_episodes(module.make_policy(res.state, small), env_id, 1, 0, deterministic=True,
+                                 max_steps=200)
+    assert np.isfinite(rets).all() and lengths[0] >= 1
