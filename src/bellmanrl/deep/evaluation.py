@@ -117,7 +117,7 @@ def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, see
     if suffix == ".gif":
         imageio.mimsave(out, frames, duration=1000.0 / fps, loop=0)
     else:
-        imageio.mimsave(out, frames, fps=fps)
+        imageio.mimsave(out, frames, fps=fps, macro_block_size=2)  # keep the frame size (even sides)
     return {"out": str(out), "frames": len(frames), "return": total, "length": n}
 
 
