@@ -5,37 +5,28 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import torch
+from test_deep_dqn_learning import Corridor
 
 from bellmanrl.deep import dqn
 from bellmanrl.deep.evaluation import run_episodes
 from bellmanrl.deep.networks import QNetwork, SmallCNN
 
 
-class ImageCorridor(gym.Env):
-    """Cells 0..4, start 0, goal 4 (terminal), -1 a step, truncated after 20 steps.
+class ImageCorridor(Corridor):
+    """The corridor of ``test_deep_dqn_learning`` (cells 0..4, goal 4, -1 a step) seen as a picture.
 
-    The observation is a (1, 36, 36) uint8 picture: a white vertical band over the agent's cell
+    The observation is a (1, 36, 36) uint8 image: a white vertical band over the agent's cell
     (36 is the smallest side the Nature-DQN body accepts).
     """
 
     def __init__(self):
+        super().__init__()
         self.observation_space = gym.spaces.Box(0, 255, (1, 36, 36), np.uint8)
-        self.action_space = gym.spaces.Discrete(2)
 
     def _obs(self):
         img = np.zeros((1, 36, 36), np.uint8)
         img[0, :, 7 * self.pos: 7 * self.pos + 7] = 255
         return img
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.pos, self.t = 0, 0
-        return self._obs(), {}
-
-    def step(self, action):
-        self.pos = max(0, self.pos - 1) if action == 0 else self.pos + 1
-        self.t += 1
-        return self._obs(), -1.0, self.pos == 4, self.t >= 20 and self.pos != 4, {}
 
 
 def test_small_cnn_shapes_and_scaling():

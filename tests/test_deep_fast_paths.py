@@ -71,10 +71,10 @@ def test_written_out_gradient_equals_autograd(act, huber, weighted):
     per = F.smooth_l1_loss(qsa, y, reduction="none") if huber else (qsa - y) ** 2
     loss = per.mean() if w is None else (w * per).mean()
     ref = torch.autograd.grad(loss, list(q.parameters()))
-    step = q_step.QStep(q, flat, _NoStep(), huber, 0.0)
+    step = q_step.QStep(q, flat, _NoStep(), huber, 0.0, 64)
     td = torch.empty(64)
     with torch.no_grad():
-        step(o, a[:, None], F.one_hot(a, 3).float(), y, td, w)
+        step(o, a.numpy(), y.numpy(), td.numpy(), None if w is None else w.numpy())
     torch.testing.assert_close(td, (qsa - y).detach())
     torch.testing.assert_close(flat.grad, torch.cat([r.reshape(-1) for r in ref]), rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(q_step.td_loss(td, huber, w), loss.detach())

@@ -251,7 +251,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
     # The written-out gradient step (plain MLP on CPU); otherwise autograd on the same flat buffers.
     layers = q_step.mlp_layers(q) if c.hand_gradients and device.type == "cpu" else None
-    fast = q_step.QStep(q, flat, opt, c.loss == "huber", c.max_grad_norm) if layers is not None else None
+    fast = q_step.QStep(q, flat, opt, c.loss == "huber", c.max_grad_norm, c.batch_size) if layers is not None else None
     act_np = compiled_mlp(layers) if layers is not None else q_values_fn(q, device)
     target_layers = q_step.mlp_layers(q_target) if layers is not None else None
 
@@ -266,7 +266,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     gamma = np.float32(c.gamma)
     total = c.total_timesteps
     next_log = (step // c.log_interval + 1) * c.log_interval
-    loss_sum, loss_n, q_sum = 0.0, 0, 0.0
+    phases: list[tuple] = []  # (td errors, targets, weights) of each phase since the last log row
 
     def state_fn() -> dict:
         state = {
@@ -294,50 +294,50 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     def online_q(o):
         return fast.q_values(o) if fast is not None else q(o)
 
-    def train_phase() -> tuple[float, float]:
-        """``gradient_steps`` Adam steps; returns (sum of losses, sum of mean Q)."""
+    def train_phase() -> float:
+        """``gradient_steps`` Adam steps; keeps the TD errors for the next log row; returns their sum."""
         nonlocal n_updates
         G, B = gradient_steps, c.batch_size
         tds = torch.empty(G, B, device=device)
         targets = torch.empty(G, B, device=device)
         weights = torch.ones(G, B, device=device) if c.prioritized else None
+        if fast is not None:  # the written-out step reads and writes NumPy views of these
+            tds_np, targets_np = tds.numpy(), targets.numpy()
+            weights_np = weights.numpy() if weights is not None else None
         if c.prioritized:
             beta = linear_schedule(c.per_beta0, 1.0, 1.0, step / total)
         else:
             # One draw and one gather for the whole phase; the target net does not move within a
             # phase (it is updated on environment steps), so one forward pass gives all its values.
             idx = buffer.sample_indices(B, G)
-            o_all, a_all, r_all, d_all, o2_all = (torch.from_numpy(x).to(device) for x in buffer.take(idx))
+            arrays = buffer.take(idx)
+            o_all, a_all, r_all, d_all, o2_all = (torch.from_numpy(x).to(device) for x in arrays)
             q_next_all = target_q(o2_all.reshape(G * B, *obs_shape)).reshape(G, B, n_actions)
             if not c.double:
-                targets = q_learning_target(r_all, d_all, q_next_all)
-            onehot_all = F.one_hot(a_all, n_actions).to(torch.float32) if fast is not None else None
-            a_cols = a_all.unsqueeze(2)
+                targets.copy_(q_learning_target(r_all, d_all, q_next_all))
         for g in range(G):
             if c.prioritized:
                 idx_g, w = buffer.sample(B, beta)
-                o, a, r, d, o2 = (torch.from_numpy(x).to(device) for x in buffer.take(idx_g))
+                o_np, a_np, r_np, d_np, o2_np = buffer.take(idx_g)
+                o, a, r, d, o2 = (torch.from_numpy(x).to(device) for x in (o_np, a_np, r_np, d_np, o2_np))
                 weights[g] = torch.from_numpy(w)
                 q_next = target_q(o2)
                 targets[g] = (double_q_target(r, d, q_next, online_q(o2)) if c.double
                               else q_learning_target(r, d, q_next))
-                a_col = a.unsqueeze(1)
-                onehot = F.one_hot(a, n_actions).to(torch.float32) if fast is not None else None
             else:
                 o, a = o_all[g], a_all[g]
+                a_np = arrays[1][g]
                 if c.double:
                     targets[g] = double_q_target(r_all[g], d_all[g], q_next_all[g], online_q(o2_all[g]))
-                a_col = a_cols[g]
-                onehot = onehot_all[g] if onehot_all is not None else None
-            w_g = weights[g] if c.prioritized else None
             if fast is not None:
-                fast(o, a_col, onehot, targets[g], tds[g], w_g)
+                fast(o, a_np, targets_np[g], tds_np[g], weights_np[g] if c.prioritized else None)
             else:
-                autograd_step(o, a, targets[g], tds[g], w_g)
+                autograd_step(o, a, targets[g], tds[g], weights[g] if c.prioritized else None)
             if c.prioritized:
                 buffer.update_priorities(idx_g, tds[g].cpu().numpy())
         n_updates += G
-        return float(td_loss(tds, huber, weights).sum()), float((tds + targets).mean(1).sum())
+        phases.append((tds, targets, weights))
+        return float(tds.sum())  # finite exactly when every loss of the phase is
 
     run.start(total, progress=progress, start_step=step)
     try:
@@ -372,19 +372,19 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                     break
             if step > c.learning_starts and len(buffer) >= c.batch_size:
                 with torch.no_grad():
-                    l_sum, q_s = train_phase()
-                if not run.check_finite(step, l_sum):
+                    td_sum = train_phase()
+                if not run.check_finite(step, td_sum):
                     break
-                loss_sum += l_sum
-                q_sum += q_s
-                loss_n += gradient_steps
             if step >= next_log:
                 eps = linear_schedule(c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction, step / total)
                 row = {"epsilon": eps, "updates": n_updates}
-                if loss_n:
-                    row.update(loss=loss_sum / loss_n, q_mean=q_sum / loss_n)
+                if phases:  # losses computed here, once a row, not after every phase
+                    tds_all = torch.cat([t for t, _, _ in phases])
+                    q_all = tds_all + torch.cat([y for _, y, _ in phases])
+                    w_all = torch.cat([w for _, _, w in phases]) if c.prioritized else None
+                    row.update(loss=float(td_loss(tds_all, huber, w_all).mean()), q_mean=float(q_all.mean()))
                 run.log_scalars(next_log, row)
-                loss_sum, loss_n, q_sum = 0.0, 0, 0.0
+                phases.clear()
                 next_log = (step // c.log_interval + 1) * c.log_interval
             run.maybe_checkpoint(step, state_fn)
     finally:

@@ -8,22 +8,24 @@ with respect to the network output is zero except in the taken action's column:
 
 (``w_i`` are importance weights of prioritized replay, 1 otherwise). From there the chain
 rule through ``Linear -> ReLU/tanh -> ... -> Linear`` is the textbook backprop of
-:func:`bellmanrl.deep.policies.mlp_backward`, which writes the weight gradients straight
-into the flat gradient buffer of :class:`~bellmanrl.deep.flat.FlatParams` (``out=``); clip plus
-Adam are one compiled kernel. Against
+backprop, with every weight gradient written straight into the flat gradient buffer of
+:class:`~bellmanrl.deep.flat.FlatParams` (``out=`` for the large products, compiled kernels
+for the output layer, the activations and the observation layer); clip plus Adam are one
+compiled kernel as well. Against
 ``loss.backward()`` plus ``torch.optim.Adam`` this removes graph building, per-tensor
 optimizer bookkeeping and most temporary tensors: about twice as fast a step for the
-256-256 networks of rl-baselines3-zoo. ``tests/test_deep_q_step.py`` checks the gradients
+256-256 networks of rl-baselines3-zoo. ``tests/test_deep_fast_paths.py`` checks the gradients
 and the updated weights against autograd and ``torch.optim.Adam``.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
+from numba import njit
 from torch import nn
 
 from bellmanrl.deep.flat import FlatAdam, FlatParams
-from bellmanrl.deep.policies import mlp_backward as backward
 from bellmanrl.deep.policies import mlp_forward as forward
 from bellmanrl.deep.policies import plain_mlp
 
@@ -37,8 +39,90 @@ def mlp_layers(q: nn.Module) -> tuple[list[nn.Linear], str] | None:
     return plain_mlp(q.body)
 
 
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _head_backward(h, w, b, actions, target, weights, huber, inv_n, relu,
+                   td_out, dw, db, g, db_prev):  # pragma: no cover - compiled
+    """The output layer, the loss and their gradient in one pass over the minibatch.
+
+    ``h`` is the last hidden activation (B, H), ``w, b`` the output layer (A, H), (A,). Only
+    the taken action's Q value is needed: ``td_i = b[a_i] + w[a_i] . h_i - y_i``, written to
+    ``td_out``; ``d_i = w_i l'(td_i) / B``. Then ``dW[a_i] += d_i h_i``, ``db[a_i] += d_i``, and
+    the gradient at the last hidden layer's pre-activation, ``g_i = d_i w[a_i] * act'(h_i)``,
+    goes to ``g`` with its column sums (that layer's bias gradient) in ``db_prev``.
+    """
+    n, width = h.shape
+    dw[:, :] = 0.0
+    db[:] = 0.0
+    db_prev[:] = 0.0
+    for i in range(n):
+        ai = actions[i]
+        q = b[ai]
+        for j in range(width):
+            q += w[ai, j] * h[i, j]
+        td = q - target[i]
+        td_out[i] = td
+        if huber:
+            d = min(max(td, np.float32(-1.0)), np.float32(1.0)) * inv_n
+        else:
+            d = np.float32(2.0) * td * inv_n
+        d *= weights[i]
+        db[ai] += d
+        for j in range(width):
+            hij = h[i, j]
+            dw[ai, j] += d * hij
+            gj = d * w[ai, j]
+            if relu:
+                gj = gj if hij > 0.0 else np.float32(0.0)
+            else:
+                gj *= np.float32(1.0) - hij * hij
+            g[i, j] = gj
+            db_prev[j] += gj
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _mask_backward(g, h, relu, db):  # pragma: no cover - compiled
+    """``g <- g * act'(h)`` in place (the gradient at a hidden layer's pre-activation) and ``db = sum_i g_i``."""
+    n, width = g.shape
+    db[:] = 0.0
+    for i in range(n):
+        for j in range(width):
+            hij = h[i, j]
+            if relu:
+                gij = g[i, j] if hij > 0.0 else np.float32(0.0)
+            else:
+                gij = g[i, j] * (np.float32(1.0) - hij * hij)
+            g[i, j] = gij
+            db[j] += gij
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _outer_sum(g, x, dw):  # pragma: no cover - compiled
+    """``dw = g^T x`` for a layer with few inputs (the observation layer): (H, B) by (B, in).
+
+    Accumulated as ``(x^T g)`` rows, whose inner loop runs along the contiguous width.
+    """
+    n, width = g.shape
+    k = x.shape[1]
+    acc = np.zeros((k, width), dtype=np.float32)
+    for i in range(n):
+        for c in range(k):
+            xic = x[i, c]
+            for j in range(width):
+                acc[c, j] += xic * g[i, j]
+    for j in range(width):
+        for c in range(k):
+            dw[j, c] = acc[c, j]
+
+
 class QStep:
     """Gradient steps of DQN's TD loss on ``q`` (a plain MLP QNetwork), each followed by clip and Adam.
+
+    The hidden layers run in torch (their products with 256x256 matrices are the arithmetic
+    that matters, and torch's BLAS runs them at the core's peak); the output layer, the loss and
+    its gradient, each activation's derivative with its bias gradient, and the observation
+    layer's weight gradient run in small compiled kernels over NumPy views of preallocated
+    buffers, so a step is a handful of calls rather than some thirty tensor operations.
+    ``tests/test_deep_fast_paths.py`` checks the gradient against autograd.
 
     Parameters
     ----------
@@ -48,33 +132,68 @@ class QStep:
         Huber (smooth L1, delta 1) loss if true, else the squared error.
     max_grad_norm
         Global gradient-norm clip (<= 0: none).
+    batch_size
+        Rows of every minibatch (the buffers are preallocated for it).
     """
 
-    def __init__(self, q: nn.Module, flat: FlatParams, opt: FlatAdam, huber: bool, max_grad_norm: float):
+    def __init__(self, q: nn.Module, flat: FlatParams, opt: FlatAdam, huber: bool, max_grad_norm: float,
+                 batch_size: int):
         layers = mlp_layers(q)
         if layers is None:
             raise ValueError("QStep needs a plain MLP Q network (no dueling head, no CNN)")
         self.layers, self.flat, self.opt = layers, flat, opt
         self.huber, self.max_grad_norm = huber, float(max_grad_norm)
+        linears, kind = layers
+        self.relu = kind == "relu"
+        self.n = int(batch_size)
+        self.inv_n = np.float32(1.0 / self.n)
+        # per hidden layer j: activation buffer (B, out_j) and its gradient buffer
+        self.acts = [torch.empty(self.n, lin.out_features) for lin in linears[:-1]]
+        self.grads = [torch.empty(self.n, lin.out_features) for lin in linears[:-1]]
+        self.acts_np = [t.numpy() for t in self.acts]
+        self.grads_np = [t.numpy() for t in self.grads]
+        self.w_np = [lin.weight.detach().numpy() for lin in linears]
+        self.b_np = [lin.bias.detach().numpy() for lin in linears]
+        self.dw_np = [lin.weight.grad.numpy() for lin in linears]
+        self.db_np = [lin.bias.grad.numpy() for lin in linears]
+        self.ones = np.ones(self.n, dtype=np.float32)
 
     def q_values(self, x: torch.Tensor) -> torch.Tensor:
         """Q values of a batch (no gradient kept)."""
         return forward(self.layers, x)[0]
 
-    def __call__(self, obs: torch.Tensor, actions: torch.Tensor, onehot: torch.Tensor, target: torch.Tensor,
-                 td_out: torch.Tensor, weights: torch.Tensor | None = None) -> None:
-        """One step on a minibatch; the TD errors ``Q(s,a) - y`` land in ``td_out`` (shape ``(B,)``).
+    def __call__(self, obs: torch.Tensor, actions: np.ndarray, target: np.ndarray, td_out: np.ndarray,
+                 weights: np.ndarray | None = None) -> None:
+        """One step on a minibatch of ``batch_size`` rows; the TD errors ``Q(s,a) - y`` land in ``td_out``.
 
-        ``actions`` are the taken actions as a ``(B, 1)`` int64 column and ``onehot`` the same
-        one-hot, shape ``(B, n_actions)``, float. Call under ``torch.no_grad()``.
+        ``obs`` is a (B, obs_dim) float32 tensor; ``actions`` (int64), ``target``, ``td_out`` and
+        ``weights`` (importance weights, or None) are NumPy arrays of shape (B,). Call under
+        ``torch.no_grad()``.
         """
-        out, inputs = forward(self.layers, obs)
-        torch.sub(out.gather(1, actions).squeeze_(1), target, out=td_out)
-        n = td_out.shape[0]
-        d = td_out.clamp(-1.0, 1.0).mul_(1.0 / n) if self.huber else td_out.mul(2.0 / n)
-        if weights is not None:
-            d.mul_(weights)
-        backward(self.layers, inputs, onehot * d.unsqueeze(1))
+        linears, _ = self.layers
+        last = len(linears) - 1
+        h = obs
+        for j in range(last):  # hidden layers, into the preallocated activation buffers
+            lin = linears[j]
+            torch.addmm(lin.bias, h, lin.weight.t(), out=self.acts[j])
+            h = self.acts[j].relu_() if self.relu else self.acts[j].tanh_()
+        j = last - 1
+        _head_backward(self.acts_np[j], self.w_np[last], self.b_np[last], actions, target,
+                       self.ones if weights is None else weights, self.huber, self.inv_n, self.relu,
+                       td_out, self.dw_np[last], self.db_np[last], self.grads_np[j], self.db_np[j])
+        while True:  # self.grads[j] holds dL/du_j (pre-activation of layer j) and db_j is done
+            lin = linears[j]
+            if j == 0:
+                x = obs.numpy()
+                if lin.in_features <= 32:
+                    _outer_sum(self.grads_np[0], x, self.dw_np[0])
+                else:
+                    torch.mm(self.grads[0].t(), obs, out=lin.weight.grad)
+                break
+            torch.mm(self.grads[j].t(), self.acts[j - 1], out=lin.weight.grad)
+            torch.mm(self.grads[j], lin.weight, out=self.grads[j - 1])
+            _mask_backward(self.grads_np[j - 1], self.acts_np[j - 1], self.relu, self.db_np[j - 1])
+            j -= 1
         self.opt.step(self.max_grad_norm)
 
 
