@@ -122,6 +122,27 @@ def test_flat_adam_state_round_trip_and_foreign_state():
         other.load_state_dict({"state": {}, "param_groups": []})  # a torch.optim state: foreign
 
 
+def test_set_torch_threads_flushes_denormals_for_torch_and_compiled_kernels():
+    from bellmanrl.deep.run import set_torch_threads
+
+    tiny = np.full(4, 1e-39, dtype=np.float32)  # a float32 denormal
+    try:
+        torch.set_flush_denormal(False)
+        assert float((torch.from_numpy(tiny) * 1.0)[0]) > 0.0
+        set_torch_threads(1)
+        assert float((torch.from_numpy(tiny) * 1.0)[0]) == 0.0
+        # the compiled Adam runs in the same thread's float mode: a second moment that would sit
+        # in the denormal range after one step is zero instead
+        flat = FlatParams(_net())
+        opt = FlatAdam(flat, 1e-3)
+        flat.grad.zero_()
+        flat.grad[0] = 1e-19  # g^2 (1 - beta2) = 1e-41: denormal
+        opt.step(0.0)
+        assert float(opt.exp_avg_sq[0]) == 0.0 and float(opt.exp_avg[0]) > 0.0
+    finally:
+        torch.set_flush_denormal(True)
+
+
 def test_numpy_acting_and_chunked_target_values_equal_the_module():
     q = _net(hidden=(64, 64))
     FlatParams(q)

@@ -48,10 +48,18 @@ EPISODE_HEADER = ["step", "episode", "return", "length", "seconds"]
 
 
 def set_torch_threads(n: int | None) -> int:
-    """Set torch's intra-op threads to ``n`` (None: leave torch's choice); return the count in use.
+    """Set torch's intra-op threads to ``n`` (None: leave torch's choice) and flush denormals; return the thread count.
 
     Small MLPs run fastest on one or two threads: more threads cost more in synchronisation
     than they gain on 64x256 matrices. Benchmarks set the same count for every library.
+
+    Denormal floats (nonzero, below 1.2e-38 in float32) are treated as zero on this thread
+    from here on (``torch.set_flush_denormal(True)``, the CPU's flush-to-zero and
+    denormals-are-zero modes). Why: Adam's second moment of a weight whose gradient stays zero
+    (a dead ReLU unit, an unused input) decays by ``beta2`` every step, through the denormal
+    range, where each multiply, square root and division takes the slow microcoded path. On
+    DQN's LunarLander run that made the clip-plus-Adam step 7x slower (244 vs 33 us). Values
+    that small change no result a float32 network can show.
     """
     import torch
 
@@ -60,6 +68,7 @@ def set_torch_threads(n: int | None) -> int:
             raise ConfigError(f"torch_threads must be >= 1, got {n}")
         if torch.get_num_threads() != n:
             torch.set_num_threads(n)
+    torch.set_flush_denormal(True)
     return torch.get_num_threads()
 
 
