@@ -11,6 +11,8 @@ outside the clock), the ratio SB3 / bellmanrl, and the deterministic evaluation 
 20 episodes (the same episode seeds 10_000.. for both). Torch threads are set to the same count
 for both (``--threads``, default 1: fastest for these small networks on CPU). The two libraries
 alternate seed by seed so that a change in machine load hits both.
+SB3 runs in its default float mode (denormals kept) while bellmanrl's training turns the CPU's
+flush-to-zero mode on itself; ``--sb3-flush-denormals`` runs SB3 with it on as well.
 
 Usage::
 
@@ -60,12 +62,14 @@ def run_ours_dqn(env_id: str, steps: int, seed: int, episodes: int) -> tuple[flo
     return seconds, _evaluate(dqn.make_policy(res.state, cfg), env_id, episodes)
 
 
-def run_sb3_dqn(env_id: str, steps: int, seed: int, episodes: int) -> tuple[float, float]:
+def run_sb3_dqn(env_id: str, steps: int, seed: int, episodes: int, flush_denormals: bool = False) -> tuple[float, float]:
     import gymnasium as gym
+    import torch
     from stable_baselines3 import DQN
 
     from bellmanrl.deep.registry import preset_values
 
+    torch.set_flush_denormal(flush_denormals)  # SB3's default (off) unless asked; ours turns it on itself
     z = preset_values("dqn", env_id, "zoo")
     model = DQN("MlpPolicy", gym.make(env_id), learning_rate=z["learning_rate"], batch_size=z["batch_size"],
                 buffer_size=z["buffer_size"], learning_starts=z["learning_starts"], gamma=z["gamma"],
@@ -95,7 +99,7 @@ def warm_up() -> None:
         policy_kwargs={"net_arch": [256, 256]}).learn(400)
 
 
-def _ppo_rows(seeds: list[int], quick: bool) -> list[dict]:
+def _ppo_rows(seeds: list[int], quick: bool, sb3_flush_denormals: bool) -> list[dict]:
     path = ROOT / "bench_deep_ppo.py"
     if not path.is_file():
         print("ppo-cartpole: benchmarks/bench_deep_ppo.py not found; skipped", flush=True)
@@ -103,7 +107,7 @@ def _ppo_rows(seeds: list[int], quick: bool) -> list[dict]:
     spec = importlib.util.spec_from_file_location("bench_deep_ppo", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    return list(mod.run(seeds, quick))
+    return list(mod.run(seeds, quick, sb3_flush_denormals=sb3_flush_denormals))
 
 
 def _print_row(row: dict) -> None:
@@ -130,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads for both libraries")
     ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
     ap.add_argument("--quick", action="store_true", help="tiny budgets (a smoke run, figures meaningless)")
+    ap.add_argument("--sb3-flush-denormals", action="store_true",
+                    help="run SB3 with flush-to-zero on too (bellmanrl turns it on; SB3's default is off)")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     args = ap.parse_args(argv)
     import torch
@@ -145,13 +151,14 @@ def main(argv: list[str] | None = None) -> int:
     except OSError:
         load = float("nan")
     print(f"bench_deep: torch {torch.__version__}, {torch.get_num_threads()} thread(s), {os.cpu_count()} CPUs, "
-          f"load average at start {load:.2f}", flush=True)
+          f"load average at start {load:.2f}, SB3 flush-to-zero {'on' if args.sb3_flush_denormals else 'off (its default)'}",
+          flush=True)
     warm_up()
     rows: list[dict] = []
     episodes = 3 if args.quick else args.episodes
     for case in cases:
         if case == "ppo-cartpole":
-            ppo = _ppo_rows(seeds, args.quick)
+            ppo = _ppo_rows(seeds, args.quick, args.sb3_flush_denormals)
             for row in ppo:
                 _print_row(row)
             rows += ppo
@@ -161,9 +168,10 @@ def main(argv: list[str] | None = None) -> int:
             steps = 2_000
         for seed in seeds:
             ours_s, ours_eval = run_ours_dqn(env_id, steps, seed, episodes)
-            sb3_s, sb3_eval = run_sb3_dqn(env_id, steps, seed, episodes)
+            sb3_s, sb3_eval = run_sb3_dqn(env_id, steps, seed, episodes, args.sb3_flush_denormals)
             row = {"case": case, "env_id": env_id, "steps": steps, "seed": seed, "ours_s": ours_s, "sb3_s": sb3_s,
-                   "ours_eval": ours_eval, "sb3_eval": sb3_eval, "threads": args.threads}
+                   "ours_eval": ours_eval, "sb3_eval": sb3_eval, "threads": args.threads,
+                   "sb3_flush_denormals": args.sb3_flush_denormals}
             _print_row(row)
             rows.append(row)
     if rows:

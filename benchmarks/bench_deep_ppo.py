@@ -54,9 +54,16 @@ def run_ours(seed: int, steps: int, episodes: int) -> tuple[float, float, float]
     return (seconds, *_evaluate(ppo.make_policy(res.state, cfg), episodes))
 
 
-def run_sb3(seed: int, steps: int, episodes: int) -> tuple[float, float, float]:
-    """Train Stable-Baselines3 PPO with the same zoo hyperparameters; ``(seconds, eval mean, eval std)``."""
+def run_sb3(seed: int, steps: int, episodes: int, flush_denormals: bool = False) -> tuple[float, float, float]:
+    """Train Stable-Baselines3 PPO with the same zoo hyperparameters; ``(seconds, eval mean, eval std)``.
+
+    ``flush_denormals`` sets the thread's float mode for SB3's run: off (SB3's default, as a user
+    gets it) unless asked; bellmanrl's own training turns flush-to-zero on, and the setting
+    would otherwise carry over to SB3 in this process.
+    """
     import torch
+
+    torch.set_flush_denormal(flush_denormals)
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -80,7 +87,7 @@ def run_sb3(seed: int, steps: int, episodes: int) -> tuple[float, float, float]:
     return (seconds, *_evaluate(act, episodes))
 
 
-def run(seeds=(0, 1, 2), quick: bool = False, threads: int = 1, echo=None) -> list[dict]:
+def run(seeds=(0, 1, 2), quick: bool = False, threads: int = 1, echo=None, sb3_flush_denormals: bool = False) -> list[dict]:
     """One row per seed: ``case, seed, steps, ours_s, ours_eval, ours_eval_std, sb3_s, sb3_eval, sb3_eval_std``."""
     import torch
 
@@ -96,10 +103,10 @@ def run(seeds=(0, 1, 2), quick: bool = False, threads: int = 1, echo=None) -> li
     rows = []
     for seed in seeds:
         ours = run_ours(int(seed), steps, episodes)
-        sb3 = run_sb3(int(seed), steps, episodes)
+        sb3 = run_sb3(int(seed), steps, episodes, sb3_flush_denormals)
         row = {"case": "ppo-cartpole", "seed": int(seed), "steps": steps, "threads": torch.get_num_threads(),
                "ours_s": ours[0], "ours_eval": ours[1], "ours_eval_std": ours[2],
-               "sb3_s": sb3[0], "sb3_eval": sb3[1], "sb3_eval_std": sb3[2]}
+               "sb3_s": sb3[0], "sb3_eval": sb3[1], "sb3_eval_std": sb3[2], "sb3_flush_denormals": sb3_flush_denormals}
         rows.append(row)
         if echo is not None:
             echo(row)
@@ -117,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
     ap.add_argument("--quick", action="store_true", help="tiny budget: checks that it runs")
     ap.add_argument("--threads", type=int, default=1, help="torch threads for both libraries")
+    ap.add_argument("--sb3-flush-denormals", action="store_true",
+                    help="run SB3 with flush-to-zero on too (bellmanrl turns it on; SB3's default is off)")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     args = ap.parse_args(argv)
     try:
@@ -127,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     print(f"PPO CartPole-v1, {QUICK_STEPS if args.quick else STEPS} steps, zoo hyperparameters, "
           f"torch threads {args.threads}", flush=True)
-    rows = run(seeds, args.quick, args.threads, echo=_print_row)
+    rows = run(seeds, args.quick, args.threads, echo=_print_row, sb3_flush_denormals=args.sb3_flush_denormals)
     ours = np.mean([r["ours_s"] for r in rows])
     sb3 = np.mean([r["sb3_s"] for r in rows])
     print(f"\nmeans over {len(rows)} seed(s): bellmanrl {ours:.1f} s (eval {np.mean([r['ours_eval'] for r in rows]):.1f})"
