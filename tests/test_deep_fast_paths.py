@@ -125,7 +125,9 @@ def test_flat_adam_state_round_trip_and_foreign_state():
 def test_set_torch_threads_flushes_denormals_for_torch_and_compiled_kernels():
     from bellmanrl.deep.run import set_torch_threads
 
-    tiny = np.full(4, 1e-39, dtype=np.float32)  # a float32 denormal
+    # a float32 denormal (about 1e-39) built from its bits: converting 1e-39 from a double would
+    # itself be flushed to zero if an earlier test left flush-to-zero on
+    tiny = np.full(4, 0x000AE398, dtype=np.uint32).view(np.float32)
     try:
         torch.set_flush_denormal(False)
         assert float((torch.from_numpy(tiny) * 1.0)[0]) > 0.0
