@@ -59,7 +59,8 @@ def set_torch_threads(n: int | None) -> int:
     (a dead ReLU unit, an unused input) decays by ``beta2`` every step, through the denormal
     range, where each multiply, square root and division takes the slow microcoded path. On
     DQN's LunarLander run that made the clip-plus-Adam step 7x slower (244 vs 33 us). Values
-    that small change no result a float32 network can show.
+    that small carry nothing a float32 network uses; like any change of rounding, flushing them
+    can change the course of a run (a seed still gives one run).
     """
     import torch
 
