@@ -21,7 +21,7 @@ The minibatches of a training phase are drawn and gathered at once, and (without
 their targets come from one chunked forward pass of the target net, which does not move within
 a phase. Acting is a compiled forward pass over NumPy views of the weights. Torch runs on one
 thread by default: on this two-core machine a second torch thread spins while Python works
-and slows the whole loop down; and with denormals flushed to zero
+and slows the whole loop down. Denormals are flushed to zero
 (:func:`~bellmanrl.deep.run.set_torch_threads`), which keeps Adam on dead units at full speed.
 """
 
