@@ -172,10 +172,10 @@ def test_cli_train_evaluate_plot_resume_and_one_line_errors(tmp_path, capsys):
 
 
 def test_tour_section_trains_writes_its_figure_and_run_folders(tmp_path):
-    from bellmanrl.deep.tour import section
+    from bellmanrl.tour.deep import section
     from bellmanrl.tour import SECTIONS, TourContext
 
-    assert "bellmanrl.deep.tour:section" in SECTIONS
+    assert "bellmanrl.tour.deep:section" in SECTIONS
     sec = section(TourContext(run_dir=tmp_path, seed=0, quick=True))
     assert sec.figures and all(f.is_file() and f.stat().st_size > 1000 for f in sec.figures)
     assert "DQN" in sec.text and "1000 steps" in sec.text

@@ -9,7 +9,7 @@ from bellmanrl.experiments.backends import Backend
 from bellmanrl.experiments.compare import Entry, compare
 from bellmanrl.experiments.objectives import ObjectiveSpec
 from bellmanrl.experiments.spaces import space_from_dict
-from bellmanrl.experiments.stats import t_interval
+from bellmanrl.stats import t_interval
 from bellmanrl.experiments.tune import tune
 
 import ray  # installed by `make test` (the [all] extra includes [distributed])

@@ -7,7 +7,7 @@ from bellmanrl.errors import ConfigError
 from bellmanrl.experiments.backends import Backend
 from bellmanrl.experiments.compare import Entry, compare, format_table
 from bellmanrl.experiments.objectives import ObjectiveSpec
-from bellmanrl.experiments.stats import bootstrap_interval, interval, t_interval
+from bellmanrl.stats import bootstrap_interval, interval, t_interval
 
 # t_{4, 0.975} from a printed table (e.g. NIST/SEMATECH e-Handbook, table 1.3.6.7.2): 2.776
 T4 = 2.7764451051977987

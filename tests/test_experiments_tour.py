@@ -2,12 +2,12 @@
 
 import re
 
-from bellmanrl.experiments.tour import section
+from bellmanrl.tour.experiments import section
 from bellmanrl.tour import SECTIONS, TourContext
 
 
 def test_experiments_section_quick(tmp_path):
-    assert "bellmanrl.experiments.tour:section" in SECTIONS
+    assert "bellmanrl.tour.experiments:section" in SECTIONS
     sec = section(TourContext(run_dir=tmp_path, seed=0, quick=True))
     assert sec.figures and all(p.is_file() and p.stat().st_size > 0 for p in sec.figures)
     assert {p.name for p in sec.figures} == {"history.png", "importance.png", "curves.png", "comparison.png"}

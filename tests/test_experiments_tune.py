@@ -15,7 +15,7 @@ from bellmanrl.errors import ConfigError
 from bellmanrl.experiments.backends import Backend
 from bellmanrl.experiments.objectives import ObjectiveSpec
 from bellmanrl.experiments.spaces import space_from_dict
-from bellmanrl.experiments.stats import t_interval
+from bellmanrl.stats import t_interval
 from bellmanrl.experiments.tune import open_storage, storage_url, tune
 
 TESTS = Path(__file__).resolve().parent

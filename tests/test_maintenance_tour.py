@@ -10,9 +10,9 @@ from bellmanrl.tour import SECTIONS, TourContext
 
 
 def test_tour_section_quick(tmp_path):
-    from bellmanrl.maintenance.tour import section
+    from bellmanrl.tour.maintenance import section
 
-    assert "bellmanrl.maintenance.tour:section" in SECTIONS
+    assert "bellmanrl.tour.maintenance:section" in SECTIONS
     sec = section(TourContext(run_dir=tmp_path, seed=0, quick=True))
     for name in ("corrective", "preventive-best", "random", "optimal", "q-learning", "q-learning-ucb", "sarsa"):
         assert f"\n{name} " in sec.text

@@ -1,6 +1,6 @@
 """The planning tour section computes the lecture's numbers and writes its figures."""
 
-from bellmanrl.planning.tour import section
+from bellmanrl.tour.planning import section
 from bellmanrl.tour import TourContext
 
 

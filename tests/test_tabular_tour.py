@@ -2,12 +2,12 @@
 
 import re
 
-from bellmanrl.tabular.tour import section
+from bellmanrl.tour.tabular import section
 from bellmanrl.tour import SECTIONS, TourContext
 
 
 def test_tabular_section_quick(tmp_path):
-    assert "bellmanrl.tabular.tour:section" in SECTIONS
+    assert "bellmanrl.tour.tabular:section" in SECTIONS
     sec = section(TourContext(run_dir=tmp_path, seed=0, quick=True))
     lines = sec.text.splitlines()
     vi = next(ln for ln in lines if ln.startswith("value iteration "))

@@ -6,9 +6,10 @@ import json
 import sys
 from typing import Any
 
-import numpy as np
-
 from bellmanrl.errors import ConfigError
+from bellmanrl.jsonable import to_jsonable
+
+__all__ = ["parse_kwargs", "parse_value", "print_json", "to_jsonable"]
 
 
 def parse_value(text: str) -> Any:
@@ -33,21 +34,6 @@ def parse_kwargs(pairs: list[str] | None, flag: str = "--env-kwarg") -> dict[str
             raise ConfigError(f"{flag} expects key=value, got {pair!r}")
         out[key.strip().replace("-", "_")] = parse_value(value)
     return out
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Convert NumPy scalars and arrays (recursively) to plain Python for ``json.dumps``."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None if np.isnan(obj) else (1e308 if obj > 0 else -1e308)
-    return obj
 
 
 def print_json(obj: Any) -> None:

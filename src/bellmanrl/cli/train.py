@@ -9,12 +9,12 @@ FILE.toml`` < ``--set key=value`` < the explicit flags (``--timesteps``, ``--see
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 from dataclasses import replace
 from pathlib import Path
 
 from bellmanrl.cli.common import parse_kwargs, print_json
 from bellmanrl.errors import ConfigError
+from bellmanrl.runs import new_run_dir
 
 
 def register(subparsers) -> None:
@@ -44,15 +44,6 @@ def register(subparsers) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off anyway when stderr is not a terminal)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)
-
-
-def _default_run_dir(algo: str, env_id: str, seed: int) -> Path:
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{algo}-{env_id.replace('/', '_')}-s{seed}-{stamp}"
-    path, k = base, 1
-    while path.exists():
-        path, k = Path(f"{base}-{k}"), k + 1
-    return path
 
 
 def run(args) -> int:
@@ -90,7 +81,7 @@ def run(args) -> int:
         module, config = resolve_config(args.algo, args.env_id, preset=args.preset,
                                         config_file=args.config, overrides=overrides)
         check_env_id(config.env_id)
-        run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(module.NAME, config.env_id, config.seed)
+        run_dir = Path(args.run_dir) if args.run_dir else new_run_dir(module.NAME, config.env_id, f"s{config.seed}", create=False)
         the_run = Run(run_dir, algo=module.NAME, config=config, **run_kwargs)
         result = module.train(config, the_run, progress=not args.no_progress)
     summary = {

@@ -10,13 +10,13 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
 
 from bellmanrl.errors import ConfigError
+from bellmanrl.stats import mean_band, moving_average, t_half_width
 
 
 def summarize_returns(returns: Sequence[float]) -> dict:
@@ -26,12 +26,7 @@ def summarize_returns(returns: Sequence[float]) -> dict:
     if n == 0:
         raise ConfigError("no episodes to summarize")
     mean = float(r.mean())
-    if n > 1:
-        from scipy import stats
-
-        half = float(stats.t.ppf(0.975, n - 1) * r.std(ddof=1) / math.sqrt(n))
-    else:
-        half = float("inf")
+    half = float(t_half_width(r))
     return {"mean": mean, "std": float(r.std()), "ci95": [mean - half, mean + half], "episodes": int(n),
             "returns": r.tolist()}
 
@@ -121,16 +116,6 @@ def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, see
     return {"out": str(out), "frames": len(frames), "return": total, "length": n}
 
 
-def _smooth(values: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over up to ``window`` episodes (shorter at the start)."""
-    if window <= 1 or values.size == 0:
-        return values
-    c = np.cumsum(np.insert(values, 0, 0.0))
-    idx = np.arange(1, values.size + 1)
-    lo = np.maximum(idx - window, 0)
-    return (c[idx] - c[lo]) / (idx - lo)
-
-
 def plot_learning_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str | Path,
                          window: int = 20, title: str = "Learning curves") -> Path:
     """Plot ``(label, steps, returns)`` curves into ``out`` (PNG/SVG/PDF by suffix).
@@ -146,7 +131,7 @@ def plot_learning_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray]], o
     groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     for label, steps, rets in curves:
         if len(steps):
-            groups.setdefault(label, []).append((np.asarray(steps), _smooth(np.asarray(rets, dtype=float), window)))
+            groups.setdefault(label, []).append((np.asarray(steps), moving_average(np.asarray(rets, dtype=float), window, mode="trailing")))
     if not groups:
         raise ConfigError("no finished episodes to plot")
     fig, ax = plt.subplots(figsize=(7, 4.2))
@@ -162,12 +147,9 @@ def plot_learning_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray]], o
         ys = np.stack([np.interp(grid, s, r) for s, r in runs])
         for s, r in runs:
             ax.plot(s, r, color=color, alpha=0.2, lw=0.8)
-        from scipy import stats
-
-        m = ys.mean(0)
-        half = stats.t.ppf(0.975, len(runs) - 1) * ys.std(0, ddof=1) / math.sqrt(len(runs))
+        m, lo, hi = mean_band(ys)
         ax.plot(grid, m, color=color, label=f"{label} (mean of {len(runs)})")
-        ax.fill_between(grid, m - half, m + half, color=color, alpha=0.25, lw=0)
+        ax.fill_between(grid, lo, hi, color=color, alpha=0.25, lw=0)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(f"episode return (mean of last {window})" if window > 1 else "episode return")
     ax.set_title(title)

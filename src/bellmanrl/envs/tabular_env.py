@@ -15,7 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from bellmanrl.errors import ConfigError, PolicyError
-from bellmanrl.mdp.layout import GridLayout
+from bellmanrl.mdp.layout import layout_of
 from bellmanrl.mdp.model import TabularMDP
 
 __all__ = ["TabularEnv", "render_ansi", "render_rgb"]
@@ -129,12 +129,6 @@ class TabularEnv(gymnasium.Env):
 
 
 # ---------------------------------------------------------------------- drawing
-def _layout(mdp: TabularMDP) -> GridLayout:
-    if mdp.layout is not None:
-        return mdp.layout
-    return GridLayout(1, mdp.n_states, np.stack([np.zeros(mdp.n_states), np.arange(mdp.n_states)], axis=1), ("." * mdp.n_states,))
-
-
 def render_ansi(mdp: TabularMDP, state: int, last_action: int | None = None) -> str:
     """Text picture: the grid one character a cell with ``state``'s cell highlighted.
 
@@ -157,7 +151,7 @@ def render_rgb(mdp: TabularMDP, state: int | None, walls: Sequence[tuple[Cell, C
     Pure NumPy (no pygame window): cells are coloured by their layout character
     (:data:`CELL_RGB`), separated by white grid lines, internal walls drawn black.
     """
-    lay = _layout(mdp)
+    lay = layout_of(mdp)
     px = int(cell_px)
     img = np.zeros((lay.rows * px, lay.cols * px, 3), dtype=np.uint8)
     for r, line in enumerate(lay.cells):

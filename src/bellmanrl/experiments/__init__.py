@@ -7,9 +7,10 @@
   PostgreSQL storage, resume), behind ``bellmanrl tune``;
 - :mod:`~bellmanrl.experiments.compare` -- algorithms x seeds with 95% intervals, behind
   ``bellmanrl compare``;
-- :mod:`~bellmanrl.experiments.stats` -- t-based and bootstrap intervals, pure functions;
 - :mod:`~bellmanrl.experiments.backends` -- in-process, local processes, Ray tasks;
 - :mod:`~bellmanrl.experiments.results` -- the run folder: settings, CSV, figures, summary.
+
+Intervals and moving averages are :mod:`bellmanrl.stats` (every layer uses them).
 
 Importing this package imports none of Optuna, Ray or the learners; each module does when used.
 """

@@ -34,7 +34,8 @@ from bellmanrl.errors import ConfigError
 from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, map_unordered
 from bellmanrl.experiments.objectives import ObjectiveSpec, algorithm_family, run_seed
-from bellmanrl.experiments.stats import METHODS, interval
+from bellmanrl.runs import new_run_dir
+from bellmanrl.stats import METHODS, interval
 
 
 @dataclass(frozen=True)
@@ -116,13 +117,13 @@ def compare(
 
     ``spec`` supplies the environment, seeds, budget and fixed parameters; its ``algo`` is
     replaced by each entry's. ``ci`` is ``"t"`` (Student-t) or ``"bootstrap"`` (percentile,
-    seeded): see :mod:`bellmanrl.experiments.stats`.
+    seeded): see :mod:`bellmanrl.stats`.
     """
     if ci not in METHODS:
         raise ConfigError(f"--ci must be one of {', '.join(METHODS)}, got {ci!r}")
     t0 = time.perf_counter()
     labels = [e.label for e in entries]
-    run_dir = Path(run_dir) if run_dir is not None else res.new_run_dir("compare", "+".join(labels), spec.env)
+    run_dir = Path(run_dir) if run_dir is not None else new_run_dir("compare", "+".join(labels), spec.env)
     run_dir.mkdir(parents=True, exist_ok=True)
     specs = {e.label: replace(spec, algo=e.algo) for e in entries}
     res.write_json(

@@ -17,10 +17,8 @@ display (and inside Ray workers).
 from __future__ import annotations
 
 import csv
-import datetime as _dt
 import json
 import platform
-import re
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -28,24 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from bellmanrl.cli.common import to_jsonable
-
-
-def slug(text: str) -> str:
-    """A file-name-safe version of an algorithm or environment name."""
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "run"
-
-
-def new_run_dir(kind: str, *names: str, root: str | Path = "runs") -> Path:
-    """A fresh ``runs/<kind>-<names>-YYYYmmdd-HHMMSS`` folder (suffixed when it exists), created."""
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path(root) / "-".join([kind, *(slug(n) for n in names), stamp])
-    path, k = base, 1
-    while path.exists():
-        path = Path(f"{base}-{k}")
-        k += 1
-    path.mkdir(parents=True)
-    return path
+from bellmanrl.jsonable import to_jsonable
+from bellmanrl.stats import mean_band, moving_average
 
 
 def versions() -> dict[str, str]:
@@ -164,9 +146,8 @@ def plot_curves(
     window: int | None = None,
 ) -> Path:
     """Overlay of learning curves: per algorithm the mean over seeds of the smoothed episode
-    return, with a t-based band of the given coverage around it."""
-    from scipy import stats as sps
-
+    return, with a t-based band of the given coverage around it, clipped to the range of
+    the returns."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7.0, 4.2))
     for algo, per_seed in curves.items():
@@ -176,13 +157,14 @@ def plot_curves(
         length = min(c.size for c in per_seed)
         M = np.stack([c[:length] for c in per_seed])
         w = window or max(1, length // 50)
-        M = smooth(M, w)
+        M = np.atleast_2d(moving_average(M, w))
         x = np.arange(M.shape[1]) + w
-        mean = M.mean(axis=0)
+        # a mean of episode returns cannot leave the range of the returns (a success rate stays in [0, 1])
+        mean, low, high = mean_band(M, band, lower=float(min(c.min() for c in per_seed)),
+                                    upper=float(max(c.max() for c in per_seed)))
         (line,) = ax.plot(x, mean, label=f"{algo} ({len(per_seed)} seeds)")
         if M.shape[0] > 1:
-            half = sps.t.ppf(0.5 + band / 2, M.shape[0] - 1) * M.std(axis=0, ddof=1) / np.sqrt(M.shape[0])
-            ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+            ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("episode")
     ax.set_ylabel("episode return (moving average)")
     ax.set_title(title)
@@ -216,15 +198,6 @@ def plot_comparison(path: Path, rows: Sequence[Mapping[str, Any]], title: str) -
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def smooth(M: np.ndarray, window: int) -> np.ndarray:
-    """Trailing moving average over the last axis (valid part only: length - window + 1)."""
-    M = np.atleast_2d(np.asarray(M, dtype=float))
-    if window <= 1 or M.shape[1] < window:
-        return M
-    c = np.cumsum(np.pad(M, ((0, 0), (1, 0))), axis=1)
-    return (c[:, window:] - c[:, :-window]) / window
 
 
 def write_summary(path: Path, lines: Iterable[str]) -> str:

@@ -41,6 +41,7 @@ from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, ray_remote, ray_session, unwrap_ray_error
 from bellmanrl.experiments.objectives import ObjectiveSpec, run_trial
 from bellmanrl.experiments.spaces import SearchSpace
+from bellmanrl.runs import new_run_dir, slug
 
 #: Settings that must agree when a study is continued: mixing objectives would make its
 #: trials incomparable.
@@ -202,7 +203,7 @@ def open_study(url: str, study_name: str, spec: ObjectiveSpec, *, seed: int = 0,
 
 def _normal(obj: Any) -> Any:
     """JSON round trip, so tuples and lists compare equal to what the storage gives back."""
-    from bellmanrl.cli.common import to_jsonable
+    from bellmanrl.jsonable import to_jsonable
 
     return json.loads(json.dumps(to_jsonable(obj)))
 
@@ -414,10 +415,10 @@ def tune(
     if overlap:
         space = space.without(overlap)  # a --param fixes it for every trial
     t0 = time.perf_counter()
-    run_dir = Path(run_dir) if run_dir is not None else res.new_run_dir("tune", spec.algo_name, spec.env)
+    run_dir = Path(run_dir) if run_dir is not None else new_run_dir("tune", spec.algo_name, spec.env)
     run_dir.mkdir(parents=True, exist_ok=True)
     url = storage_url(storage, run_dir)
-    name = study_name or f"{res.slug(spec.algo_name)}-{res.slug(spec.env)}"
+    name = study_name or f"{slug(spec.algo_name)}-{slug(spec.env)}"
     parallel = backend.jobs > 1
     study = open_study(url, name, spec, seed=seed, parallel=parallel, prune=prune)
     n_before = len(study.trials)

@@ -32,12 +32,12 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.special import stdtrit  # the t quantile; scipy.stats takes seconds to import
 
 from bellmanrl.errors import ConfigError
 from bellmanrl.maintenance.config import MaintenanceConfig, load_config
 from bellmanrl.maintenance.dynamics import MaintenanceSystem
 from bellmanrl.maintenance.model import build_model
+from bellmanrl.stats import t_half_width
 from bellmanrl.maintenance.policies import (
     Controller,
     corrective_controller,
@@ -154,11 +154,8 @@ def simulate(
 
 
 def _ci95(x: np.ndarray) -> float:
-    """Half-width of the Student-t 95 % interval of the mean."""
-    n = x.size
-    if n < 2:
-        return float("nan")
-    return float(stdtrit(n - 1, 0.975) * x.std(ddof=1) / math.sqrt(n))
+    """Half-width of the Student-t 95 % interval of the mean (NaN, printed as such, for one episode)."""
+    return float(t_half_width(x)) if x.size > 1 else float("nan")
 
 
 def _row(name: str, parts: Sequence[EpisodeStats], exact: float | None = None, note: str = "") -> PolicyRow:

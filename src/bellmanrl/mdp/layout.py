@@ -63,3 +63,14 @@ class GridLayout:
         cells = tuple(cells)
         coords = [(r, c) for r, line in enumerate(cells) for c, ch in enumerate(line) if ch not in solid]
         return cls(len(cells), len(cells[0]), np.array(coords, dtype=np.int64).reshape(-1, 2), cells)
+
+
+def layout_of(mdp) -> GridLayout:
+    """The grid a model's pictures use: its ``layout``, or, without one, its states in one row.
+
+    ``mdp`` is anything with ``layout`` and ``n_states`` (a :class:`~bellmanrl.mdp.TabularMDP`).
+    """
+    if mdp.layout is not None:
+        return mdp.layout
+    S = int(mdp.n_states)
+    return GridLayout(1, S, np.stack([np.zeros(S, dtype=np.int64), np.arange(S)], axis=1), ("." * S,))

@@ -1,8 +1,9 @@
 """Learning curves over seeds (mean and 95% interval) and value error against the exact answer.
 
-Figures are built on ``matplotlib.figure.Figure`` with the Agg canvas (never a window), like
-:mod:`bellmanrl.viz.grid`. The 95% interval of a mean over ``K`` seeds uses Student's t
-with ``K - 1`` degrees of freedom (with one seed there is no interval).
+Figures are built by :func:`bellmanrl.viz.figure.new_figure` (the Agg canvas, never a window).
+The 95% interval of a mean over ``K`` seeds is :func:`bellmanrl.stats.mean_band` (Student's t
+with ``K - 1`` degrees of freedom; with one seed there is no interval), clipped to the range
+the plotted quantity can take.
 """
 
 from __future__ import annotations
@@ -12,54 +13,30 @@ from typing import Any, Sequence
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def mean_and_ci(samples: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean over axis 0 and the two-sided ``level`` t-interval of the mean: ``(mean, low, high)``."""
-    x = np.asarray(samples, dtype=np.float64)
-    if x.ndim == 1:
-        x = x[None, :]
-    k = x.shape[0]
-    m = x.mean(axis=0)
-    if k < 2:
-        return m, m.copy(), m.copy()
-    from scipy import stats
-
-    half = stats.t.ppf(0.5 + level / 2.0, k - 1) * x.std(axis=0, ddof=1) / np.sqrt(k)
-    return m, m - half, m + half
-
-
-def smooth(x: np.ndarray, window: int) -> np.ndarray:
-    """Moving average along the last axis over ``window`` points (valid part only)."""
-    x = np.asarray(x, dtype=np.float64)
-    if window <= 1 or x.shape[-1] < window:
-        return x
-    c = np.cumsum(x, axis=-1)
-    c = np.concatenate([np.zeros(x.shape[:-1] + (1,)), c], axis=-1)
-    return (c[..., window:] - c[..., :-window]) / window
+from bellmanrl.stats import mean_band, moving_average
+from bellmanrl.viz.figure import new_figure, save_figure
 
 
 def plot_learning_curve(returns: np.ndarray, ax: Axes | None = None, label: str | None = None,
-                        window: int | None = None, title: str | None = None, color: Any = None) -> Figure:
+                        window: int | None = None, title: str | None = None, color: Any = None,
+                        bounds: tuple[float | None, float | None] | None = None) -> Figure:
     """Per-episode return, mean over seeds with its 95% interval, smoothed by a moving average.
 
-    ``returns`` is ``(seeds, episodes)``; ``window`` defaults to 1% of the episodes.
+    ``returns`` is ``(seeds, episodes)``; ``window`` defaults to 1% of the episodes. The band
+    is clipped to ``bounds`` (the range an episode's return can take), by default the range
+    of the returns given: a mean of episodes cannot leave it (FrozenLake's 0/1 returns give
+    a success rate, which stays in [0, 1]).
     """
     R = np.atleast_2d(np.asarray(returns, dtype=np.float64))
     E = R.shape[1]
     w = window if window is not None else max(1, E // 100)
-    S = smooth(R, w)
-    m, lo, hi = mean_and_ci(S)
+    S = moving_average(R, w)
+    low, high = bounds if bounds is not None else (float(np.min(R)), float(np.max(R)))
+    m, lo, hi = mean_band(S, lower=low, upper=high)
     x = np.arange(S.shape[1]) + w
-    fig = ax.figure if ax is not None else _figure(6, 3.5)
+    fig = ax.figure if ax is not None else new_figure(6, 3.5)
     ax = ax if ax is not None else fig.add_subplot()
     line, = ax.plot(x, m, label=label, color=color, lw=1.4)
     ax.fill_between(x, lo, hi, alpha=0.25, color=line.get_color(), lw=0)
@@ -80,8 +57,8 @@ def plot_value_error(episodes: Sequence[int], errors: np.ndarray, ax: Axes | Non
     """Distance to the exact values at tracked episodes, mean and 95% interval over seeds."""
     E = np.atleast_2d(np.asarray(errors, dtype=np.float64))
     x = np.asarray(episodes)
-    m, lo, hi = mean_and_ci(E)
-    fig = ax.figure if ax is not None else _figure(6, 3.5)
+    m, lo, hi = mean_band(E, lower=0.0)  # a distance is never negative
+    fig = ax.figure if ax is not None else new_figure(6, 3.5)
     ax = ax if ax is not None else fig.add_subplot()
     line, = ax.plot(x, m, label=label, color=color, lw=1.4)
     if log:  # a t-interval can dip below zero; never draw the band below the smallest seed's error
@@ -100,11 +77,14 @@ def plot_value_error(episodes: Sequence[int], errors: np.ndarray, ax: Axes | Non
 
 def plot_greedy_value(episodes: Sequence[int], values: np.ndarray, optimum: float | None = None, ax: Axes | None = None,
                       label: str | None = None, title: str | None = None, color: Any = None) -> Figure:
-    """Exact start-state value of the greedy policy over training, with the optimum as a line."""
-    fig = ax.figure if ax is not None else _figure(6, 3.5)
+    """Exact start-state value of the greedy policy over training, with the optimum as a line.
+
+    No policy beats the optimum, so the band stops at it when it is given.
+    """
+    fig = ax.figure if ax is not None else new_figure(6, 3.5)
     ax = ax if ax is not None else fig.add_subplot()
     Vv = np.atleast_2d(np.asarray(values, dtype=np.float64))
-    m, lo, hi = mean_and_ci(Vv)
+    m, lo, hi = mean_band(Vv, upper=optimum)
     line, = ax.plot(episodes, m, label=label, color=color, lw=1.4)
     ax.fill_between(episodes, lo, hi, alpha=0.25, color=line.get_color(), lw=0)
     if optimum is not None:
@@ -128,7 +108,7 @@ def plot_learning_summary(result, path: str | Path | None = None, title: str | N
     mdp = result.mdp
     if mdp is not None and len(result.states) == mdp.n_states:
         panels.append("grid")
-    fig = _figure(4.2 * len(panels), 3.6)
+    fig = new_figure(4.2 * len(panels), 3.6)
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     name = result.algo
     for ax, kind in zip(axes, panels):
@@ -149,7 +129,5 @@ def plot_learning_summary(result, path: str | Path | None = None, title: str | N
     if title:
         fig.suptitle(title, fontsize=10)
     if path is not None:
-        from bellmanrl.viz.grid import save_figure
-
         save_figure(fig, path)
     return fig

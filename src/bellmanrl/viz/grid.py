@@ -8,36 +8,22 @@ figures can be made from worker threads. Pass ``ax=`` to draw into an existing a
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from bellmanrl.mdp.layout import GridLayout
+from bellmanrl.mdp.layout import layout_of
 from bellmanrl.mdp.model import TabularMDP
+from bellmanrl.viz.figure import new_figure, save_figure
 
 __all__ = ["plot_residuals", "plot_value_grid", "plot_value_sequence", "save_figure"]
 
 #: Arrow direction (dx, dy) in image coordinates (y grows downward) for grid action labels.
 ARROW_DXY = {"left": (-1.0, 0.0), "down": (0.0, 1.0), "right": (1.0, 0.0), "up": (0.0, -1.0)}
 TERMINAL_MARKS = {"H": "hole", "G": "goal", "+": "+", "-": "-", "T": "end"}
-
-
-def _new_figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _layout(mdp: TabularMDP) -> GridLayout:
-    if mdp.layout is not None:
-        return mdp.layout
-    S = mdp.n_states
-    return GridLayout(1, S, np.stack([np.zeros(S, dtype=np.int64), np.arange(S)], axis=1), ("." * S,))
 
 
 def _direction(label: str) -> tuple[float, float] | None:
@@ -50,7 +36,7 @@ def _direction(label: str) -> tuple[float, float] | None:
 
 def _draw_grid(ax: Axes, mdp: TabularMDP, V: np.ndarray, policy: Any, title: str | None, fmt: str,
                vmin: float | None, vmax: float | None, cmap: str, show_values: bool) -> Any:
-    lay = _layout(mdp)
+    lay = layout_of(mdp)
     V = np.asarray(V, dtype=np.float64)
     grid = lay.to_grid(V)
     finite = grid[np.isfinite(grid)]
@@ -130,9 +116,9 @@ def plot_value_grid(mdp: TabularMDP, V: Any, policy: Any = None, ax: Axes | None
         from bellmanrl.errors import ShapeError
 
         raise ShapeError(f"V has shape {V.shape}, the model has {mdp.n_states} states")
-    lay = _layout(mdp)
+    lay = layout_of(mdp)
     if ax is None:
-        fig = _new_figure(min(1.0 + 1.0 * lay.cols, 12), min(0.6 + 1.0 * lay.rows, 12))
+        fig = new_figure(min(1.0 + 1.0 * lay.cols, 12), min(0.6 + 1.0 * lay.rows, 12))
         ax = fig.add_subplot()
     else:
         fig = ax.figure
@@ -171,11 +157,11 @@ def plot_value_sequence(mdp: TabularMDP, history: Sequence[Any], ks: Sequence[in
     ks = [k % n for k in ks]
     lo = min(float(np.nanmin(H[k])) for k in ks)
     hi = max(float(np.nanmax(H[k])) for k in ks)
-    lay = _layout(mdp)
+    lay = layout_of(mdp)
     ncols = max(1, min(int(ncols), len(ks)))
     nrows = -(-len(ks) // ncols)
     cell = 0.55 if lay.cols <= 8 else 0.3
-    fig = _new_figure(min(ncols * (0.4 + cell * lay.cols), 16), min(nrows * (0.6 + cell * lay.rows), 16))
+    fig = new_figure(min(ncols * (0.4 + cell * lay.cols), 16), min(nrows * (0.6 + cell * lay.rows), 16))
     axes = fig.subplots(nrows, ncols, squeeze=False)
     img = None
     for i, k in enumerate(ks):
@@ -201,7 +187,7 @@ def plot_residuals(residuals: Sequence[float], ax: Axes | None = None, title: st
     """
     r = np.asarray(residuals, dtype=np.float64).ravel()
     if ax is None:
-        fig = _new_figure(5.0, 3.2)
+        fig = new_figure(5.0, 3.2)
         ax = fig.add_subplot()
     else:
         fig = ax.figure
@@ -218,13 +204,3 @@ def plot_residuals(residuals: Sequence[float], ax: Axes | None = None, title: st
     if title:
         ax.set_title(title, fontsize=9)
     return fig
-
-
-def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix, parent folders created) and return the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if fig.canvas is None or not hasattr(fig.canvas, "print_figure"):
-        FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=dpi)
-    return path

@@ -18,7 +18,7 @@ def section(ctx: TourContext) -> TourSection:
 
     from bellmanrl.envs import list_envs, make, make_chain, make_mdp
     from bellmanrl.mdp import TabularMDP
-    from bellmanrl.viz.grid import _new_figure, save_figure
+    from bellmanrl.viz.figure import new_figure, save_figure
 
     lines = []
     chain = make_chain("Weather")
@@ -29,7 +29,7 @@ def section(ctx: TourContext) -> TourSection:
     for k in (1, 2, 3, steps):
         lines.append(f"  pi_{k:<2} = {np.array2string(seq[k], precision=4)}")
     lines.append(f"  stationary pi = {np.array2string(st.distribution, precision=4)} (pi P = pi, unique: {st.unique})")
-    fig = _new_figure(5.0, 3.2)
+    fig = new_figure(5.0, 3.2)
     ax = fig.add_subplot()
     for i, lab in enumerate(chain.state_labels):
         line = ax.plot(range(steps + 1), seq[:, i], marker=".", label=lab)[0]
@@ -62,7 +62,7 @@ def section(ctx: TourContext) -> TourSection:
 
     shot = make("bellmanrl/FrozenLake-v0", map_name="8x8", render_mode="rgb_array")
     shot.reset(seed=ctx.seed)
-    fig = _new_figure(3.2, 3.4)
+    fig = new_figure(3.2, 3.4)
     ax = fig.add_subplot()
     ax.imshow(shot.render())
     ax.set_axis_off()

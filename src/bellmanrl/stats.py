@@ -1,7 +1,7 @@
-"""95% intervals over seeds, as small pure functions.
+"""Intervals of a mean and moving averages: the statistics every table and figure uses.
 
 A comparison of learners is a statement about the mean over seeds, and a mean over five
-seeds without an interval says little. Two intervals are offered:
+seeds without an interval says little. Two intervals of one mean are offered:
 
 - :func:`t_interval` -- the Student-t interval ``mean +/- t_{n-1, 0.975} * s / sqrt(n)``
   (exact when per-seed results are normal; the default, since it is honest for small n);
@@ -10,7 +10,10 @@ seeds without an interval says little. Two intervals are offered:
   normality assumption but is too narrow for very few seeds.
 
 Both return an :class:`Interval` that states its method, so every table can say which one it
-shows.
+shows. For curves (one mean per x), :func:`t_half_width` and :func:`mean_band` give the same
+Student-t interval column by column, the band clipped to the range the quantity can take
+(a probability stays in [0, 1]), and :func:`moving_average` smooths a curve before it is
+drawn. Everything here depends on NumPy and SciPy only, so every layer can use it.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats as _sps
+from scipy.special import stdtrit  # the t quantile; scipy.stats takes seconds to import
 
 from bellmanrl.errors import ConfigError
 
@@ -81,8 +84,7 @@ def t_interval(values, confidence: float = 0.95) -> Interval:
     n, mean = x.size, float(x.mean())
     if n == 1:
         return Interval(mean, -np.inf, np.inf, 1, "t", c)
-    sem = float(x.std(ddof=1)) / np.sqrt(n)
-    half = float(_sps.t.ppf(0.5 + c / 2.0, df=n - 1)) * sem
+    half = float(t_half_width(x, c))
     return Interval(mean, mean - half, mean + half, n, "t", c)
 
 
@@ -111,3 +113,71 @@ def interval(values, method: str = "t", confidence: float = 0.95, seed: int = 0)
     if method == "bootstrap":
         return bootstrap_interval(values, np.random.default_rng(seed), confidence)
     raise ConfigError(f"unknown interval method {method!r}; choose one of {', '.join(METHODS)}")
+
+
+def t_half_width(samples, confidence: float = 0.95, axis: int = 0) -> np.ndarray | float:
+    """Half-width ``t_{n-1,(1+c)/2} * s / sqrt(n)`` of the Student-t interval of the mean along ``axis``.
+
+    ``s`` is the sample standard deviation (``ddof=1``). With fewer than two values along
+    ``axis`` the half-width is infinite: one seed says nothing about spread.
+    """
+    x = np.asarray(samples, dtype=np.float64)
+    c = _check_confidence(confidence)
+    n = x.shape[axis] if x.ndim else 1
+    if n < 2:
+        half = np.full(np.delete(x.shape, axis) if x.ndim else (), np.inf)
+    else:
+        half = stdtrit(n - 1, 0.5 + c / 2.0) * x.std(axis=axis, ddof=1) / np.sqrt(n)
+    return float(half) if np.ndim(half) == 0 else half
+
+
+def mean_band(samples, confidence: float = 0.95, lower: float | None = None,
+              upper: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per column of ``(runs, points)`` samples: the mean and its t interval, ``(mean, low, high)``.
+
+    The band is clipped to ``[lower, upper]``, the range the quantity can take (a success
+    rate to [0, 1], an error to >= 0): a t interval is symmetric and would otherwise promise
+    values that cannot occur. With one run there is no interval and the band is the mean.
+    A 1-D input is one run.
+    """
+    x = np.asarray(samples, dtype=np.float64)
+    if x.ndim == 1:
+        x = x[None, :]
+    m = x.mean(axis=0)
+    if x.shape[0] < 2:
+        low, high = m.copy(), m.copy()
+    else:
+        half = t_half_width(x, confidence)
+        low, high = m - half, m + half
+    if lower is not None or upper is not None:
+        low = np.clip(low, lower, upper)
+        high = np.clip(high, lower, upper)
+    return m, low, high
+
+
+#: Moving-average modes of :func:`moving_average`.
+SMOOTHING_MODES = ("valid", "trailing")
+
+
+def moving_average(x, window: int, mode: str = "valid") -> np.ndarray:
+    """Moving average of ``window`` points along the last axis.
+
+    ``mode="valid"`` keeps only full windows (``length - window + 1`` points; point ``j`` is the
+    mean of ``x[j : j + window]``, drawn at x ``j + window``). ``mode="trailing"`` keeps every
+    point, point ``j`` the mean of the up to ``window`` points ending at ``j`` (shorter windows
+    at the start). A window of 1 or less, or one longer than ``x`` in ``"valid"`` mode,
+    returns ``x`` unchanged.
+    """
+    if mode not in SMOOTHING_MODES:
+        raise ConfigError(f"smoothing mode must be one of {', '.join(SMOOTHING_MODES)}, got {mode!r}")
+    x = np.asarray(x, dtype=np.float64)
+    w = int(window)
+    n = x.shape[-1] if x.ndim else 0
+    if w <= 1 or n == 0 or (mode == "valid" and n < w):
+        return x
+    c = np.concatenate([np.zeros(x.shape[:-1] + (1,)), np.cumsum(x, axis=-1)], axis=-1)
+    if mode == "valid":
+        return (c[..., w:] - c[..., :-w]) / w
+    end = np.arange(1, n + 1)
+    start = np.maximum(end - w, 0)
+    return (c[..., end] - c[..., start]) / (end - start)

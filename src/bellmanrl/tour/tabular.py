@@ -44,8 +44,9 @@ def section(ctx: TourContext) -> TourSection:
     """Value iteration's exact answer next to what SARSA and Q-learning learn from samples."""
     from bellmanrl.mdp.policy import format_policy
     from bellmanrl.tabular import TabularConfig, learn
-    from bellmanrl.viz.curves import plot_greedy_value, plot_learning_curve, _figure
-    from bellmanrl.viz.grid import plot_value_grid, save_figure
+    from bellmanrl.viz.curves import plot_greedy_value, plot_learning_curve
+    from bellmanrl.viz.figure import new_figure, save_figure
+    from bellmanrl.viz.grid import plot_value_grid
 
     mdp = _model()
     V_star, pi_star = _solve(mdp)
@@ -81,7 +82,7 @@ def section(ctx: TourContext) -> TourSection:
     lines.append("Q-learning learns toward V* itself, with the maximization bias of a noisy max.")
 
     figs = []
-    fig = _figure(13, 3.6)
+    fig = new_figure(13, 3.6)
     axes = fig.subplots(1, 3)
     plot_value_grid(mdp, V_star, policy=pi_star, ax=axes[0], colorbar=False, title="value iteration: V* and policy")
     for ax, (name, res) in zip(axes[1:], runs.items()):
@@ -89,7 +90,7 @@ def section(ctx: TourContext) -> TourSection:
                         title=f"{name}: learned V, greedy policy")
     figs.append(save_figure(fig, ctx.run_dir / "tabular_frozenlake_grids.png"))
 
-    fig = _figure(11, 3.6)
+    fig = new_figure(11, 3.6)
     a1, a2 = fig.subplots(1, 2)
     for name, res in runs.items():
         plot_learning_curve(res.returns, ax=a1, label=name, title="return per episode (mean, 95% interval)")

@@ -1,27 +1,30 @@
 """``bellmanrl tour``: a guided run through what the toolkit can do.
 
-Each family contributes one section: a function ``section(ctx: TourContext) -> TourSection``
-that computes something real, saves its figures into ``ctx.run_dir`` and returns a short
-text. The tour runs them in the order of :data:`SECTIONS` (the order a learner meets the
-field), writes ``summary.txt`` beside the figures and prints where everything is.
+Each family has one section here, in the module named after it (``bellmanrl.tour.planning``
+for ``bellmanrl.planning``, ...): a function ``section(ctx: TourContext) -> TourSection`` that
+computes something real, saves its figures into ``ctx.run_dir`` and returns a short text.
+The tour runs them in the order of :data:`SECTIONS` (the order a learner meets the field),
+writes ``summary.txt`` beside the figures and prints where everything is. The tour sits
+above every family (it uses them all), so no family imports it.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import importlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from bellmanrl.runs import new_run_dir
+
 #: Sections in tour order, as ``"module:function"``.
 SECTIONS: list[str] = [
-    "bellmanrl.envs.tour:section",
-    "bellmanrl.planning.tour:section",
-    "bellmanrl.tabular.tour:section",
-    "bellmanrl.maintenance.tour:section",
-    "bellmanrl.deep.tour:section",
-    "bellmanrl.experiments.tour:section",
+    "bellmanrl.tour.envs:section",
+    "bellmanrl.tour.planning:section",
+    "bellmanrl.tour.tabular:section",
+    "bellmanrl.tour.maintenance:section",
+    "bellmanrl.tour.deep:section",
+    "bellmanrl.tour.experiments:section",
 ]
 
 
@@ -45,14 +48,8 @@ class TourSection:
 
 
 def default_run_dir(root: Path | str = "runs") -> Path:
-    """A fresh ``runs/tour-YYYYmmdd-HHMMSS`` folder (suffixed if it exists)."""
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path(root) / f"tour-{stamp}"
-    path, k = base, 1
-    while path.exists():
-        path = Path(f"{base}-{k}")
-        k += 1
-    return path
+    """A fresh ``runs/tour-YYYYmmdd-HHMMSS`` folder name (suffixed if it exists), not yet created."""
+    return new_run_dir("tour", root=root, create=False)
 
 
 def run_tour(run_dir: Path | None = None, seed: int = 0, quick: bool = False, echo=print) -> list[TourSection]:

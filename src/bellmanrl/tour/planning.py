@@ -1,4 +1,4 @@
-"""Tour section: dynamic programming on FrozenLake 4x4 (the lecture's example).
+"""Tour section of :mod:`bellmanrl.planning`: dynamic programming on FrozenLake 4x4 (the lecture's example).
 
 Solves slippery FrozenLake by value iteration and policy iteration (gamma = 0.99), shows that
 they agree, prints values and arrows, replays the lecture's evaluation tables (gamma = 1,
@@ -20,9 +20,9 @@ def section(ctx: TourContext) -> TourSection:
     """Value iteration vs policy iteration on FrozenLake 4x4, and the lecture's v_k tables."""
     from matplotlib.figure import Figure
 
-    from bellmanrl.cli.solve import policy_table, value_table
     from bellmanrl.envs import make_mdp
     from bellmanrl.mdp import parse_policy
+    from bellmanrl.mdp.tables import policy_table, value_table
     from bellmanrl.planning import evaluate_policy, policy_iteration, value_iteration
     from bellmanrl.viz.grid import plot_residuals, plot_value_grid, plot_value_sequence, save_figure
 

@@ -1,0 +1,32 @@
+"""The one way bellmanrl makes and saves a figure: a Matplotlib ``Figure`` on the Agg canvas.
+
+No ``pyplot``: nothing opens a window, no global figure state leaks between calls, figures
+can be made from worker threads and on machines without a display, and a figure is freed
+when its last reference goes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = ["new_figure", "save_figure"]
+
+
+def new_figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
+    """A ``width x height`` inch figure on the Agg canvas, laid out by ``layout`` (Matplotlib's engines)."""
+    fig = Figure(figsize=(width, height), layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
+    """Write ``fig`` to ``path`` (format from the suffix, parent folders created) and return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if fig.canvas is None or not hasattr(fig.canvas, "print_figure"):
+        FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=dpi)
+    return path
