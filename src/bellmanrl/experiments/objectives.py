@@ -35,11 +35,8 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse import csgraph
-from scipy.sparse.linalg import spsolve
 
-from bellmanrl.errors import ConfigError, UnknownAlgorithmError, UnknownEnvironmentError
+from bellmanrl.errors import ConfigError, ImproperPolicyError, UnknownAlgorithmError, UnknownEnvironmentError
 
 MEASURES = ("auto", "exact", "return")
 #: Fraction of the last episodes whose mean is the "final return" when a learner reports none.
@@ -304,52 +301,16 @@ def _hashable(v: Any) -> Any:
 def policy_value(mdp, policy: np.ndarray, horizon: int | None = None) -> float:
     """Expected return ``sum_s initial(s) v_pi(s)`` of a policy under the model's own discount.
 
-    For ``gamma < 1`` this solves ``(I - gamma P_pi) v = r_pi`` exactly. For ``gamma = 1`` a
-    state from which the episode never ends (it cannot reach a terminal state under ``pi``)
-    has value 0 when no reward is collected there, and the rest is solved exactly; if reward
-    *is* collected forever the infinite-horizon value diverges, and the ``horizon``-step
-    value (the environment's time limit, as the episode is really played) is returned
-    instead. With no horizon, that case raises :class:`ConfigError`.
+    :func:`bellmanrl.planning.policy_value` (the ``horizon``-step value where reward is collected
+    forever under ``gamma = 1``); a policy that diverges with no time limit is a
+    :class:`ConfigError` of the tuning setup, since no score can be given.
     """
-    P_pi, r_pi = mdp.policy_model(policy)
-    P_pi = sp.csr_matrix(P_pi)
-    S = P_pi.shape[0]
-    gamma = float(mdp.gamma)
-    if gamma < 1.0:
-        v = spsolve((sp.identity(S, format="csc") - gamma * P_pi).tocsc(), r_pi)
-        return float(np.dot(mdp.initial, np.atleast_1d(v)))
-    # gamma = 1: find the states that can reach a "leak" (probability mass leaving to a terminal).
-    leak = 1.0 - np.asarray(P_pi.sum(axis=1)).ravel() > 1e-12
-    reach = _can_reach(P_pi, leak)
-    stuck = ~reach
-    if np.any(np.abs(r_pi[stuck]) > 0.0):
-        if horizon is None:
-            raise ConfigError("the greedy policy collects reward forever under gamma = 1 and the environment has no time limit")
-        v = np.zeros(S)
-        for _ in range(int(horizon)):
-            v = r_pi + P_pi @ v
-        return float(np.dot(mdp.initial, v))
-    v = np.zeros(S)
-    idx = np.flatnonzero(reach)
-    if idx.size:
-        sub = P_pi[idx][:, idx]
-        v[idx] = np.atleast_1d(spsolve((sp.identity(idx.size, format="csc") - sub).tocsc(), r_pi[idx]))
-    return float(np.dot(mdp.initial, v))
+    from bellmanrl.planning import policy_value as exact_value
 
-
-def _can_reach(P: sp.csr_matrix, target: np.ndarray) -> np.ndarray:
-    """States with a path (positive-probability edges) to any ``target`` state, targets included."""
-    S = P.shape[0]
-    if not target.any():
-        return np.zeros(S, dtype=bool)
-    # Breadth-first search on the reversed graph from a virtual sink joined to every target.
-    G = sp.csr_matrix((np.ones(P.nnz), P.indices, P.indptr), shape=(S, S)).T.tocsr()
-    sink = sp.csr_matrix((np.ones(int(target.sum())), (np.full(int(target.sum()), S), np.flatnonzero(target))), shape=(S + 1, S + 1))
-    G = sp.bmat([[G, None], [None, sp.csr_matrix((1, 1))]], format="csr") + sink
-    order = csgraph.breadth_first_order(G, S, directed=True, return_predecessors=False)
-    reach = np.zeros(S + 1, dtype=bool)
-    reach[order] = True
-    return reach[:S]
+    try:
+        return exact_value(mdp, policy, horizon)
+    except ImproperPolicyError as exc:
+        raise ConfigError(f"the greedy policy's value is undefined: {exc}") from exc
 
 
 def greedy_value(mdp, Q: np.ndarray, horizon: int | None = None) -> float:

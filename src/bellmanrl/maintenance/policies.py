@@ -24,13 +24,11 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.csgraph as csgraph
-import scipy.sparse.linalg as spl
 
 from bellmanrl.maintenance.config import MaintenanceConfig
 from bellmanrl.maintenance.dynamics import MaintenanceSystem
 from bellmanrl.maintenance.model import MaintenanceModel, build_model
+from bellmanrl.planning import policy_value
 
 __all__ = [
     "Controller",
@@ -195,23 +193,13 @@ def random_policy_matrix(model: MaintenanceModel) -> np.ndarray:
 
 
 def exact_start_value(model: MaintenanceModel, policy: np.ndarray) -> float:
-    """The discounted value ``v_pi(s_0)`` of a deterministic policy from the all-new start, solved exactly.
+    """The discounted value ``v_pi(s_0)`` of a policy from the all-new start, solved exactly.
 
-    Only the states the policy can reach from ``s_0`` enter the linear system
-    ``(I - gamma P_pi) v = r_pi``, which makes threshold searches fast (a threshold policy
-    reaches a few hundred of the model's states).
+    :func:`bellmanrl.planning.policy_value` from state 0: only the states the policy reaches
+    from ``s_0`` enter the linear system, which makes threshold searches fast (a threshold
+    policy reaches a few hundred of the model's states).
     """
-    mdp = model.mdp
-    pol = np.asarray(policy, dtype=np.int64)
-    S, A = mdp.n_states, mdp.n_actions
-    P_pi = mdp.P_csr[np.arange(S) * A + pol]  # no terminal states in this model
-    r_pi = mdp.r_sa[np.arange(S), pol]
-    reach = np.sort(csgraph.breadth_first_order(P_pi, 0, directed=True, return_predecessors=False))
-    P_sub = P_pi[reach][:, reach].tocsc()
-    A = sp.identity(reach.size, format="csc") - model.mdp.gamma * P_sub
-    v = spl.spsolve(A, r_pi[reach])
-    v = np.atleast_1d(v)
-    return float(v[np.searchsorted(reach, 0)])
+    return policy_value(model.mdp, policy, start=0)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ Ties between actions go to the lowest action index (:func:`bellmanrl.mdp.greedy`
 """
 
 from bellmanrl.planning.backups import bellman_residual, expectation_backup, optimality_backup, q_backup
-from bellmanrl.planning.evaluation import evaluate_exact, evaluate_policy, never_terminating
+from bellmanrl.planning.evaluation import evaluate_exact, evaluate_policy, never_terminating, policy_value
 from bellmanrl.planning.improvement import PolicyImprovement, extract_policy, improve_policy, q_from_v
 from bellmanrl.planning.modified_policy_iteration import ModifiedPolicyIterationConfig, modified_policy_iteration
 from bellmanrl.planning.policy_iteration import PolicyIterationConfig, policy_iteration, proper_start_policy
@@ -41,6 +41,7 @@ __all__ = [
     "never_terminating",
     "optimality_backup",
     "policy_iteration",
+    "policy_value",
     "proper_start_policy",
     "q_backup",
     "q_from_v",

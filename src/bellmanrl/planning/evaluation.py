@@ -14,7 +14,9 @@ state. Its values are finite only when it collects no reward where it loops fore
 they are 0 there. Otherwise :class:`~bellmanrl.errors.ImproperPolicyError` is raised before
 any iteration starts, naming a state, instead of looping or returning garbage; or, with
 ``evaluate_exact(..., improper="nan")`` (tracking a learner's greedy policy), NaN at the states
-whose value diverges.
+whose value diverges. :func:`policy_value` is the one number a comparison or a tuner needs:
+the exact expected return from the start, with the episode's time limit where the
+infinite-horizon value diverges.
 """
 
 from __future__ import annotations
@@ -70,12 +72,27 @@ def can_reach(pol: kernels.CSRArrays, targets: np.ndarray) -> np.ndarray:
     """States from which the policy's chain reaches some state of the mask ``targets`` (with
     positive probability, in zero or more steps): reverse reachability from a virtual sink
     that every target points to."""
-    S = pol.n_states
-    P = sp.csr_matrix((np.ones_like(pol.data), pol.indices, pol.indptr), shape=(S, S))
-    idx = np.flatnonzero(targets)
-    sink_col = sp.csr_matrix((np.ones(idx.size), (idx, np.zeros(idx.size, dtype=np.int64))), shape=(S, 1))
-    G = sp.vstack([sp.hstack([P, sink_col]), sp.csr_matrix((1, S + 1))]).tocsr()
-    order = csgraph.breadth_first_order(G.T.tocsr(), S, directed=True, return_predecessors=False)
+    return _reached(_csr(pol).T, targets)
+
+
+def reachable_from(pol: kernels.CSRArrays, sources: np.ndarray) -> np.ndarray:
+    """States the policy's chain can visit (with positive probability, in zero or more steps)
+    when it starts in some state of the mask ``sources``."""
+    return _reached(_csr(pol), sources)
+
+
+def _reached(G: sp.spmatrix, sources: np.ndarray) -> np.ndarray:
+    """Mask of the nodes of the directed graph ``G`` (edge ``i -> j`` where ``G[i, j] != 0``)
+    reachable from the mask ``sources``: breadth-first search from a virtual node joined to them."""
+    G = sp.csr_matrix(G)
+    S = G.shape[0]
+    idx = np.flatnonzero(sources)
+    if not idx.size:
+        return np.zeros(S, dtype=bool)
+    edges = sp.csr_matrix((np.ones(G.nnz), G.indices, G.indptr), shape=(S, S))
+    source_row = sp.csr_matrix((np.ones(idx.size), (np.zeros(idx.size, dtype=np.int64), idx)), shape=(1, S))
+    A = sp.vstack([sp.hstack([edges, sp.csr_matrix((S, 1))]), sp.hstack([source_row, sp.csr_matrix((1, 1))])]).tocsr()
+    order = csgraph.breadth_first_order(A, S, directed=True, return_predecessors=False)
     reached = np.zeros(S + 1, dtype=bool)
     reached[order] = True
     return reached[:S]
@@ -249,6 +266,74 @@ def evaluate_exact(
     pol = policy_arrays(mdp, policy)
     V, _ = solve_policy_system(mdp, pol, method=method, tol=tol, V0=V0, improper=improper)
     return V
+
+
+def policy_value(mdp: TabularMDP, policy: np.ndarray, horizon: int | None = None, start: int | None = None) -> float:
+    """The exact expected return of ``policy`` from the start: ``sum_s initial(s) v_pi(s)``.
+
+    Only the states the policy can reach from the start enter the linear system
+    ``(I - gamma P_pi) v = r_pi``, so the value of a policy that visits a few hundred of a
+    model's states costs a few hundred states (threshold searches rely on this), and the
+    value of a state the start never reaches cannot make the start's value undefined.
+
+    Under ``gamma = 1`` a reachable state from which the episode never ends (under ``pi`` it
+    cannot reach a terminal state) is worth 0 when no reward is collected there, and the rest
+    is solved exactly. When reward *is* collected forever the infinite-horizon value diverges,
+    and the ``horizon``-step value (the time limit, as the episode is really played) is
+    returned instead.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    policy : array_like
+        ``(S,)`` actions or ``(S, A)`` action probabilities.
+    horizon : int, optional
+        The episode's time limit, used only where the infinite-horizon value diverges.
+    start : int, optional
+        Start from this state instead of the model's ``initial`` distribution.
+
+    Raises
+    ------
+    ImproperPolicyError
+        Under ``gamma = 1`` when the policy collects reward forever from a reachable state and
+        no ``horizon`` is given.
+    """
+    pol = policy_arrays(mdp, policy)
+    S = pol.n_states
+    if start is None:
+        init = np.asarray(mdp.initial, dtype=np.float64)
+    else:
+        s0 = int(start)
+        if not 0 <= s0 < S:
+            raise ConfigError(f"start state {start!r} is not in 0..{S - 1}")
+        init = np.zeros(S)
+        init[s0] = 1.0
+    idx = np.flatnonzero(reachable_from(pol, init > 0.0))
+    P = _csr(pol)[idx][:, idx]
+    r, w = pol.reward[idx], init[idx]
+    gamma = float(mdp.gamma)
+    if gamma < 1.0:
+        v = spla.spsolve((sp.identity(idx.size, format="csc") - gamma * P).tocsc(), r)
+        return float(np.dot(w, np.atleast_1d(v)))
+    leak = np.asarray(P.sum(axis=1)).ravel() < 1.0 - 1e-12  # mass leaving to a terminal state
+    ends = _reached(P.T, leak)
+    if np.any(np.abs(r[~ends]) > 0.0):
+        if horizon is None:
+            s = int(idx[np.flatnonzero(~ends & (np.abs(r) > 0.0))[0]])
+            raise ImproperPolicyError(
+                f"under gamma = 1 the policy collects reward forever from state {s} ({mdp.state_labels[s]}), "
+                f"which the start reaches, and there is no time limit (horizon) to stop the episode"
+            )
+        v = np.zeros(idx.size)
+        for _ in range(int(horizon)):
+            v = r + P @ v
+        return float(np.dot(w, v))
+    v = np.zeros(idx.size)
+    keep = np.flatnonzero(ends)
+    if keep.size:
+        M = (sp.identity(keep.size, format="csc") - P[keep][:, keep]).tocsc()
+        v[keep] = np.atleast_1d(spla.spsolve(M, r[keep]))
+    return float(np.dot(w, v))
 
 
 def solve_policy_system(
