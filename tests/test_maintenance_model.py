@@ -6,7 +6,6 @@ import math
 import numpy as np
 import pytest
 
-from bellmanrl.maintenance.compare import simulate
 from bellmanrl.maintenance.config import load_config
 from bellmanrl.maintenance.env import MaintenanceEnv
 from bellmanrl.maintenance.model import build_model
@@ -18,9 +17,10 @@ from bellmanrl.maintenance.policies import (
     preventive_controller,
     random_controller,
     random_policy_matrix,
-    search_thresholds,
     tabulate,
 )
+from bellmanrl.maintenance.simulation import simulate
+from bellmanrl.maintenance.thresholds import search_thresholds
 from bellmanrl.maintenance.weibull import expected_one_minus_eta
 from bellmanrl.planning import evaluate_exact
 

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from bellmanrl.maintenance.compare import _deep_controller, _deep_table
 from bellmanrl.maintenance.config import load_config
 from bellmanrl.maintenance.dynamics import MaintenanceSystem
+from bellmanrl.maintenance.learners import deep_controller, deep_table
 from bellmanrl.maintenance.model import build_model
 from bellmanrl.tour import SECTIONS, TourContext
 
@@ -28,10 +28,10 @@ def test_deep_policy_adapters_read_the_vector_observation():
         assert obs.dtype == np.float32 and obs.ndim == 2 and obs.shape[1] == 8 and deterministic
         return np.where((obs[:, 5] >= 3) & (obs[:, 0] == 0), 2, 0)
 
-    table = _deep_table(model, act)
+    table = deep_table(model, act)
     assert table.shape == (model.mdp.n_states,)
     assert table[model.state_of((0, 0, 0, 0, 1, 3, 0, 0))] == 2 and table[0] == 0
     system = MaintenanceSystem(load_config())
     system.reset(np.random.default_rng(0))
     system.age[0] = [1, 4]
-    assert _deep_controller(act)([system.observation(0)], system, None) == [2]
+    assert deep_controller(act)([system.observation(0)], system, None) == [2]

@@ -48,7 +48,8 @@ def _load(args, multi: bool = False):
 
 def _compare(args) -> int:
     from bellmanrl.cli.common import print_json
-    from bellmanrl.maintenance.compare import CompareSettings, compare, format_table, plot_rows
+    from bellmanrl.maintenance.compare import CompareSettings, compare
+    from bellmanrl.maintenance.report import format_table, plot_rows
 
     cfg = _load(args, args.multi)
     if args.multi and cfg.n_machines == 1:
@@ -77,7 +78,8 @@ def _solve(args) -> int:
 
     from bellmanrl.cli.common import print_json
     from bellmanrl.maintenance.model import build_model
-    from bellmanrl.maintenance.policies import exact_start_value, optimal_policy, search_thresholds
+    from bellmanrl.maintenance.policies import exact_start_value, optimal_policy
+    from bellmanrl.maintenance.thresholds import search_thresholds
 
     cfg = _load(args)
     model = build_model(cfg)

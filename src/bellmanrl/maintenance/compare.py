@@ -1,10 +1,11 @@
-"""Compare maintenance policies on the same simulated episodes: the table of ``bellmanrl maintenance compare``.
+"""Compare maintenance policies on the same simulated episodes: the rows of ``bellmanrl maintenance compare``.
 
-Every policy runs the Weibull simulator (:class:`~bellmanrl.maintenance.dynamics.MaintenanceSystem`,
-the very object the environments step) for ``seeds x episodes`` episodes of ``horizon`` steps
-from the all-new state. Episode ``i`` of seed ``k`` draws its failures from the generator
-``default_rng([seed, k, i])`` for every policy (common random numbers), so differences between
-rows come from the policies, not from luck.
+Every policy plays ``seeds x episodes`` episodes of the Weibull simulator with common random
+numbers (:func:`bellmanrl.maintenance.simulation.simulate`), so differences between rows come
+from the policies, not from luck. The learned rows are trained by
+:mod:`bellmanrl.maintenance.learners`, the best thresholds found by
+:mod:`bellmanrl.maintenance.thresholds`, and the result is printed and drawn by
+:mod:`bellmanrl.maintenance.report`.
 
 Scores
 ------
@@ -12,32 +13,27 @@ Scores
   what the exact optimum maximizes, what the learners learn (with the same ``gamma``), and
   what ``fraction`` (of the optimum's exact value) is measured on. One machine: ``exact`` is
   the policy's value ``v_pi(s_0)`` solved on the model, which the simulated mean estimates.
-- ``reward``: the plain sum of the episode's rewards (the "mean episode reward" of the issue).
+- ``reward``: the plain sum of the episode's rewards (the mean episode reward).
 - ``availability`` (share of machine-steps working), ``breakdowns`` and planned
   ``maintenances`` per episode, and the mean realized ``1 - eta`` of planned maintenances.
 
-Learned policies (Q-learning with epsilon decay, Q-learning with UCB exploration, SARSA) are
-trained on the exact model (the compiled fast path of :func:`bellmanrl.tabular.learn`, one run
-per seed) and then scored like everyone else in the simulator; seed ``k``'s greedy policy plays
-seed ``k``'s episodes. With several machines, independent Q-learners (one table per machine,
-on its local observation) are trained in the simulator itself.
+Each mean carries the half-width of its Student-t 95% interval (:func:`bellmanrl.stats.t_half_width`).
+Seed ``k``'s learned greedy policy plays seed ``k``'s episodes.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
 from bellmanrl.errors import ConfigError
+from bellmanrl.maintenance import learners
 from bellmanrl.maintenance.config import MaintenanceConfig, load_config
-from bellmanrl.maintenance.dynamics import MaintenanceSystem
 from bellmanrl.maintenance.model import build_model
-from bellmanrl.stats import t_half_width
 from bellmanrl.maintenance.policies import (
     Controller,
     corrective_controller,
@@ -47,12 +43,14 @@ from bellmanrl.maintenance.policies import (
     preventive_controller,
     random_controller,
     random_policy_matrix,
-    search_thresholds,
     tabular_controller,
     tabulate,
 )
+from bellmanrl.maintenance.simulation import EpisodeStats, simulate
+from bellmanrl.maintenance.thresholds import search_thresholds, search_thresholds_by_simulation
+from bellmanrl.stats import t_half_width
 
-__all__ = ["CompareSettings", "PolicyRow", "EpisodeStats", "compare", "format_table", "plot_rows", "simulate"]
+__all__ = ["CompareSettings", "PolicyRow", "compare"]
 
 
 @dataclass(frozen=True)
@@ -82,19 +80,6 @@ class CompareSettings:
 
 
 @dataclass
-class EpisodeStats:
-    """Per-episode statistics of one policy, ``(n_episodes,)`` arrays plus the realized ``1 - eta`` values."""
-
-    reward: np.ndarray
-    discounted: np.ndarray
-    working: np.ndarray
-    breakdowns: np.ndarray
-    maintenances: np.ndarray
-    one_minus_eta: list[float] = field(default_factory=list)
-    invalid: np.ndarray | None = None
-
-
-@dataclass
 class PolicyRow:
     """One row of the comparison table."""
 
@@ -116,41 +101,6 @@ class PolicyRow:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-# ---------------------------------------------------------------------- simulation
-def simulate(
-    config: MaintenanceConfig, controller: Controller, episodes: int, seed: int = 0, seed_index: int = 0
-) -> EpisodeStats:
-    """Play ``episodes`` episodes of ``controller``; episode ``i`` uses ``default_rng([seed, seed_index, i])``."""
-    system = MaintenanceSystem(config)
-    H, M, g = config.horizon, config.n_machines, config.gamma
-    out = {k: np.zeros(episodes) for k in ("reward", "discounted", "working", "breakdowns", "maintenances", "invalid")}
-    etas: list[float] = []
-    for i in range(episodes):
-        rng = np.random.default_rng([seed, seed_index, i])
-        system.reset(rng)
-        total = disc = 0.0
-        work = brk = maint = bad = 0
-        w = 1.0
-        for _ in range(H):
-            obs = [system.observation(m) for m in range(M)]
-            events = system.step(controller(obs, system, rng), rng)
-            r = 0.0
-            for ev in events:
-                r += ev.reward
-                work += ev.working
-                brk += ev.failures > 0
-                bad += ev.invalid
-                if ev.planned:
-                    maint += 1
-                    etas.append(ev.one_minus_eta)
-            total += r
-            disc += w * r
-            w *= g
-        out["reward"][i], out["discounted"][i], out["working"][i] = total, disc, work / (H * M)
-        out["breakdowns"][i], out["maintenances"][i], out["invalid"][i] = brk, maint, bad
-    return EpisodeStats(out["reward"], out["discounted"], out["working"], out["breakdowns"], out["maintenances"], etas, out["invalid"])
 
 
 def _ci95(x: np.ndarray) -> float:
@@ -178,7 +128,6 @@ def _row(name: str, parts: Sequence[EpisodeStats], exact: float | None = None, n
     )
 
 
-# ---------------------------------------------------------------------- the comparison
 def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, echo=None) -> dict[str, Any]:
     """Run the comparison; return ``{"rows": [...], "env", "gamma", "horizon", "episodes", "seeds", ...}``.
 
@@ -215,21 +164,19 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
         pol_opt, res = optimal_policy(config)
         v_opt = exact_start_value(model, pol_opt)
         extra.update(optimal_value=v_opt, vi_iterations=res.iterations, vi_converged=res.converged, n_states=model.mdp.n_states)
-        from bellmanrl.planning import evaluate_exact
-
         run("corrective", [corrective_controller(config)] * K, exact_start_value(model, tabulate(model, None)))
         run("preventive", [preventive_controller(config, fixed)] * K, exact_start_value(model, tabulate(model, fixed)),
             note=f"thresholds {_fmt_th(fixed)}")
         best = search_thresholds(config)
         run("preventive-best", [preventive_controller(config, best.thresholds)] * K, best.value,
             note=f"thresholds {_fmt_th(best.thresholds)} (best of {best.evaluated} on the model)")
-        run("random", [random_controller(config)] * K, float(evaluate_exact(model.mdp, random_policy_matrix(model))[0]),
+        run("random", [random_controller(config)] * K, exact_start_value(model, random_policy_matrix(model)),
             note="uniform over valid actions")
         run("optimal", [tabular_controller(model, pol_opt)] * K, v_opt,
             note=f"value iteration, {res.iterations} sweeps, {model.mdp.n_states} states")
         if settings.learners:
-            for name, algo, tab in _single_learners(config, settings):
-                res_l = _learn(algo, model.mdp, tab, settings)
+            for name, algo, tab in learners.single_learners(config, settings.train_episodes, settings.seed):
+                res_l = learners.learn_tabular(algo, model.mdp, tab, K)
                 policies = [np.argmax(res_l.Q_per_seed[k], axis=1) for k in range(K)]
                 exact = float(np.mean([exact_start_value(model, p) for p in policies]))
                 run(name, [tabular_controller(model, p) for p in policies], exact,
@@ -238,10 +185,10 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
         if settings.deep:
             for name in ("dqn", "ppo"):
                 t0 = time.perf_counter()
-                acts = [_train_deep(name, config, settings, base + k) for k in range(K)]
-                policies = [_deep_table(model, act) for act in acts]
+                acts = [learners.train_deep(name, config, settings.deep_steps, base + k) for k in range(K)]
+                policies = [learners.deep_table(model, act) for act in acts]
                 exact = float(np.mean([exact_start_value(model, p) for p in policies]))
-                run(name, [_deep_controller(act) for act in acts], exact,
+                run(name, [learners.deep_controller(act) for act in acts], exact,
                     note=f"{settings.deep_steps} steps in the simulator, vector observation "
                     f"({time.perf_counter() - t0:.0f} s with evaluation)")
         for row in rows:
@@ -266,8 +213,8 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
             run("iql", [greedy_controller(config, t) for t in tables],
                 note=f"independent Q-learners, {settings.train_episodes} episodes "
                 f"({steps / (time.perf_counter() - t0):,.0f} steps/s)")
-            res_c = _learn_central(config, settings)
-            run("central-q-learning", [_central_controller(config, res_c, k) for k in range(K)],
+            res_c = learners.learn_central(config, settings.train_episodes, K, settings.seed)
+            run("central-q-learning", [learners.central_controller(config, res_c, k) for k in range(K)],
                 note=f"one Q-learner on the joint action (CentralizedMaintenanceEnv), {settings.train_episodes} "
                 f"episodes ({res_c.path} path, {res_c.steps_per_second:,.0f} steps/s, {len(res_c.states):,} states seen)")
     return {
@@ -284,161 +231,7 @@ def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, 
     }
 
 
-def search_thresholds_by_simulation(config: MaintenanceConfig, seed: int = 0, episodes: int = 10):
-    """Best per-component thresholds ``1..scale`` by mean discounted return in simulation (several machines).
-
-    With several machines there is no exact model to search on; every candidate plays the same
-    ``episodes`` episodes, drawn from a seed stream (``seed + 10**6``) that the comparison's
-    own episodes never use, so the winner is not scored on the episodes that chose it.
-    """
-    grids = [list(range(1, int(math.ceil(c.scale)) + 1)) for c in config.components]
-    best, best_v, n = None, -math.inf, 0
-    for combo in np.array(np.meshgrid(*grids, indexing="ij")).reshape(len(grids), -1).T:
-        th = tuple(float(x) for x in combo)
-        v = float(simulate(config, preventive_controller(config, th), episodes, seed + 10**6).discounted.mean())
-        n += 1
-        if v > best_v:
-            best, best_v = th, v
-    return best, n, episodes
-
-
-def _single_learners(config: MaintenanceConfig, settings: CompareSettings):
-    """The tabular learners of the one-machine table and their hyperparameters."""
-    from bellmanrl.tabular import TabularConfig
-
-    E = settings.train_episodes
-    decay = 0.05 ** (1.0 / max(1, int(0.8 * E)))  # epsilon 1 -> 0.05 over 80 % of the run
-    common = dict(episodes=E, alpha=0.1, gamma=config.gamma, max_steps=config.horizon, seed=settings.seed)
-    eps = TabularConfig(epsilon=1.0, epsilon_decay=decay, epsilon_min=0.05, **common)
-    ucb = TabularConfig(exploration="ucb", ucb_c=1.0, **common)
-    return [("q-learning", "q-learning", eps), ("q-learning-ucb", "q-learning", ucb), ("sarsa", "sarsa", eps)]
-
-
-def _learn_central(config: MaintenanceConfig, settings: CompareSettings):
-    """Q-learning with epsilon decay on the centralized wrapper (generic path, action masks)."""
-    from bellmanrl.maintenance.multi import CentralizedMaintenanceEnv
-    from bellmanrl.tabular import TabularConfig, learn
-
-    E = settings.train_episodes
-    tab = TabularConfig(episodes=E, alpha=0.1, gamma=config.gamma, epsilon=1.0,
-                        epsilon_decay=0.05 ** (1.0 / max(1, int(0.8 * E))), epsilon_min=0.05,
-                        max_steps=config.horizon, use_action_mask=True, seed=settings.seed)
-    return learn("q-learning", lambda: CentralizedMaintenanceEnv(config), tab, seeds=settings.seeds, path="generic")
-
-
-def _central_controller(config: MaintenanceConfig, res, k: int) -> Controller:
-    """Seed ``k``'s greedy joint policy, among valid joint actions (unseen observation: all wait)."""
-    from bellmanrl.maintenance.multi import CentralizedMaintenanceEnv
-
-    helper = CentralizedMaintenanceEnv(config)
-    index = {s: i for i, s in enumerate(res.states)}
-    Q = res.Q_per_seed[k]
-
-    def control(observations, system, rng):
-        i = index.get(helper.observe(system))
-        if i is None:
-            return [0] * system.M
-        valid = np.flatnonzero(helper.joint_mask(system))
-        return helper.split_action(int(valid[int(np.argmax(Q[i][valid]))]))
-
-    return control
-
-
-def _learn(algo, mdp, tab, settings: CompareSettings):
-    from bellmanrl.tabular import learn
-
-    return learn(algo, mdp, tab, seeds=settings.seeds, path="auto")
-
-
-def _train_deep(name: str, config: MaintenanceConfig, settings: CompareSettings, seed: int):
-    """Train DQN or PPO (bellmanrl.deep) on ``MaintenanceVector-v0``; return ``act(obs_batch, deterministic)``."""
-    import importlib
-
-    mod = importlib.import_module(f"bellmanrl.deep.{name}")
-    extra = (
-        dict(learning_starts=1000, target_update_interval=1000, exploration_fraction=0.3, learning_rate=5e-4)
-        if name == "dqn"
-        else {}
-    )
-    cfg = mod.Config(env_id="bellmanrl/MaintenanceVector-v0", total_timesteps=settings.deep_steps, seed=seed,
-                     gamma=config.gamma, **extra)
-    result = mod.train(cfg)
-    return mod.make_policy(result.state, cfg)
-
-
-def _deep_table(model, act) -> np.ndarray:
-    """A deep policy's greedy action in every model state (one batched forward pass)."""
-    obs = np.asarray(model.states, dtype=np.float32)
-    return np.asarray(act(obs, True), dtype=np.int64).reshape(-1)
-
-
-def _deep_controller(act) -> Controller:
-    def control(observations, system, rng):
-        return [int(np.asarray(act(np.asarray(observations[0], dtype=np.float32)[None], True)).reshape(-1)[0])]
-
-    return control
-
-
 def _fmt_th(th) -> str:
     return "(" + ", ".join("never" if x >= 1e8 else f"{x:g}" for x in th) + ")"
 
 
-# ---------------------------------------------------------------------- output
-def format_table(result: dict[str, Any]) -> str:
-    """The comparison as an aligned text table."""
-    single = result["n_machines"] == 1
-    width = max([16] + [len(r["policy"]) for r in result["rows"]])
-    head = f"{'policy':{width}s} {'return (95% CI)':>18s}"
-    if single:
-        head += f" {'exact':>7s} {'of opt':>6s}"
-    head += f" {'reward (95% CI)':>18s} {'avail':>6s} {'breakd':>6s} {'maint':>6s} {'1-eta':>6s} {'invalid':>7s}"
-    lines = [
-        f"{result['env']}: {result['seeds']} seed(s) x {result['episodes']} episodes of {result['horizon']} steps; "
-        f"return = sum gamma^t r_t with gamma = {result['gamma']} (the objective)",
-        head,
-        "-" * len(head),
-    ]
-    for r in result["rows"]:
-        line = f"{r['policy']:{width}s} {r['mean_return']:8.3f} +- {r['return_ci95']:6.3f}"
-        if single:
-            ex = "" if r["exact_return"] is None else f"{r['exact_return']:.3f}"
-            fr = "" if r["fraction_of_optimum"] is None else f"{100 * r['fraction_of_optimum']:.1f}%"
-            line += f" {ex:>7s} {fr:>6s}"
-        eta = "-" if r["mean_one_minus_eta"] is None else f"{r['mean_one_minus_eta']:.3f}"
-        line += (
-            f" {r['mean_reward']:8.2f} +- {r['ci95']:6.2f} {r['availability']:6.3f} {r['breakdowns']:6.1f}"
-            f" {r['maintenances']:6.1f} {eta:>6s} {r['invalid_actions']:7.1f}"
-        )
-        lines.append(line)
-    notes = [f"  {r['policy']}: {r['note']}" for r in result["rows"] if r.get("note")]
-    if notes:
-        lines += ["notes:"] + notes
-    if single:
-        lines.append(f"optimum v*(s0) = {result['optimal_value']:.4f} on the exact model ({result['n_states']} states)")
-    return "\n".join(lines)
-
-
-def plot_rows(result: dict[str, Any], path) -> None:
-    """Bar chart of the discounted return (95% CI) and availability per policy."""
-    from matplotlib.figure import Figure  # no pyplot: no global backend state
-
-    rows = result["rows"]
-    names = [r["policy"] for r in rows]
-    fig = Figure(figsize=(11, 4))
-    axes = fig.subplots(1, 2)
-    y = np.arange(len(rows))
-    axes[0].barh(y, [r["mean_return"] for r in rows], xerr=[r["return_ci95"] for r in rows], color="tab:blue", alpha=0.8)
-    if result["n_machines"] == 1:
-        axes[0].axvline(result["optimal_value"], color="k", ls="--", lw=1, label="exact optimum")
-        axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False, fontsize=9)
-    axes[0].set_yticks(y, names)
-    axes[0].invert_yaxis()
-    axes[0].set_xlabel(f"discounted return (gamma = {result['gamma']}), 95% CI")
-    axes[1].barh(y, [r["availability"] for r in rows], color="tab:green", alpha=0.8)
-    axes[1].set_yticks(y, names)
-    axes[1].invert_yaxis()
-    axes[1].set_xlim(0, 1)
-    axes[1].set_xlabel("availability (share of machine-steps working)")
-    fig.suptitle(f"{result['env']}: policies compared on the same {result['seeds']} x {result['episodes']} episodes")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)

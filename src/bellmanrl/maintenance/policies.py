@@ -13,14 +13,13 @@ a step to a conflict. Learned decentralized agents get no such help.
 For one machine every deterministic heuristic is also tabulated over the exact model's
 states (:func:`tabulate`), so its discounted value is computed exactly
 (:func:`exact_start_value`) and the best age thresholds are found by exhaustive search on
-the model (:func:`search_thresholds`), not by noisy simulation.
+the model (:mod:`bellmanrl.maintenance.thresholds`), not by noisy simulation.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -32,7 +31,6 @@ from bellmanrl.planning import policy_value
 
 __all__ = [
     "Controller",
-    "ThresholdSearch",
     "corrective_controller",
     "exact_start_value",
     "greedy_q_controller",
@@ -40,7 +38,6 @@ __all__ = [
     "optimal_policy",
     "preventive_controller",
     "random_controller",
-    "search_thresholds",
     "tabular_controller",
     "tabulate",
 ]
@@ -200,33 +197,6 @@ def exact_start_value(model: MaintenanceModel, policy: np.ndarray) -> float:
     policy reaches a few hundred of the model's states).
     """
     return policy_value(model.mdp, policy, start=0)
-
-
-@dataclass(frozen=True)
-class ThresholdSearch:
-    """The best per-component age thresholds found by exhaustive search on the exact model."""
-
-    thresholds: tuple[float, ...]
-    value: float
-    evaluated: int
-
-
-@lru_cache(maxsize=8)
-def search_thresholds(config: MaintenanceConfig) -> ThresholdSearch:
-    """Try every threshold ``1..ceil(2 * scale)`` (and "never") per component; keep the best ``v(s_0)``.
-
-    Thresholds beyond twice the scale are not tried: by then the component has failed with
-    probability ``1 - exp(-2 ** shape)`` (98 % for shape 2), which is what "never" stands for.
-    """
-    model = build_model(config)
-    grids = [list(range(1, int(math.ceil(2 * c.scale)) + 1)) + [NEVER] for c in config.components]
-    best, best_v, n = None, -math.inf, 0
-    for combo in np.array(np.meshgrid(*grids, indexing="ij")).reshape(len(grids), -1).T:
-        v = exact_start_value(model, tabulate(model, tuple(combo)))
-        n += 1
-        if v > best_v + 1e-12:
-            best, best_v = tuple(float(x) for x in combo), v
-    return ThresholdSearch(best, best_v, n)
 
 
 @lru_cache(maxsize=8)

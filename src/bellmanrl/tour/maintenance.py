@@ -7,7 +7,8 @@ from bellmanrl.tour import TourContext, TourSection
 
 def section(ctx: TourContext) -> TourSection:
     """Compare corrective, preventive, random, optimal and learned maintenance (about 10 s; 3 s quick)."""
-    from bellmanrl.maintenance.compare import CompareSettings, compare, format_table, plot_rows
+    from bellmanrl.maintenance.compare import CompareSettings, compare
+    from bellmanrl.maintenance.report import format_table, plot_rows
     from bellmanrl.maintenance.config import load_config
 
     cfg = load_config("single")
