@@ -20,7 +20,7 @@ straight into one flat buffer (:mod:`bellmanrl.deep.flat`), clip plus Adam in on
 The minibatches of a training phase are drawn and gathered at once, and (without Double DQN)
 their targets come from one chunked forward pass of the target net, which does not move within
 a phase. Acting is a compiled forward pass over NumPy views of the weights. Torch runs on one
-thread by default: on this two-core machine a second torch thread spins while Python works
+thread by default: on a machine with few cores a second torch thread spins while Python works
 and slows the whole loop down. Denormals are flushed to zero
 (:func:`~bellmanrl.deep.run.set_torch_threads`), which keeps Adam on dead units at full speed.
 """

@@ -139,8 +139,8 @@ class MaintenanceSystem:
         ``(z_1..z_M, g_1..g_T, w_1..w_C, l_1..l_C, e_m, k_m)``: machine states, technicians
         busy (1) or free (0), m's components failed (1) or working (0), their ages (capped at
         :attr:`caps`), the remaining service steps of m, and ``k_m`` = 1 + the component
-        being serviced (0 if none). ``k_m`` is not in the issue's list; it is needed because
-        with two components nothing else says which one is renewed when ``e_m`` reaches 0.
+        being serviced (0 if none). ``k_m`` is needed because with two components nothing
+        else says which one is renewed when ``e_m`` reaches 0.
         """
         caps, svc, failed = self.caps, self.svc_comp, self.failed
         out = [MAINTENANCE if svc[j] >= 0 else (BREAKDOWN if True in failed[j] else WORKING) for j in range(self.M)]

@@ -69,7 +69,7 @@ def age_cap(shape: float, scale: float, eps: float) -> int:
 
 
 def one_minus_eta(f: int, age: int) -> float:
-    """The per-step maintenance reward ``1 - eta`` of the issue for failure step ``f`` and age ``age``.
+    """The per-step maintenance reward ``1 - eta`` for failure step ``f`` and age ``age``.
 
     ``eta = (f - age) / (f + age)`` if ``f > age`` and 1 otherwise, so ``1 - eta = 2 age / (f + age)``
     for a working component (0 for a new one, close to 1 just before it fails) and 0 for a

@@ -15,8 +15,8 @@ sweeps are serial by nature (each state reads the values already updated in this
 Import-time side effect: importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` in the process
 environment unless it is already set (a user value wins). Numba's parallel regions run on the
 OpenMP threading layer, whose idle threads otherwise spin between kernels and steal the cores
-that BLAS and SciPy need in between (GMRES, LU): on the shared 2-core machine, policy iteration
-on a 300,000-state random model took 12-13 s with ``ACTIVE`` against 2-3 s with ``PASSIVE``.
+that BLAS and SciPy need in between (GMRES, LU): measured on a loaded two-core machine, policy
+iteration on a 300,000-state random model took 12-13 s with ``ACTIVE`` against 2-3 s with ``PASSIVE``.
 It must be set before the OpenMP runtime starts, i.e. before the first parallel kernel runs,
 hence at import; it also applies to any other OpenMP library the process starts later.
 """
@@ -62,9 +62,9 @@ def _n_chunks(n: int) -> int:
 
 # ---------------------------------------------------------------------- optimality backups
 #: Dynamic scheduling of parallel loops (iterations per grab; 0 = Numba's static split). On a
-#: shared machine a static split waits for the slowest thread, but in our measurements on the
-#: loaded 2-core machine dynamic grabs (BELLMANRL_DYNAMIC_CHUNK=4096) were not faster, so the
-#: default stays static.
+#: shared machine a static split waits for the slowest thread, but measured on a loaded two-core
+#: machine dynamic grabs (BELLMANRL_DYNAMIC_CHUNK=4096) were not faster, so the default stays
+#: static.
 DYNAMIC_CHUNK = int(os.environ.get("BELLMANRL_DYNAMIC_CHUNK", "0"))
 #: Below this many (s, a) rows a sweep runs on one thread (thread start-up would dominate).
 PARALLEL_MIN_ROWS = 200_000

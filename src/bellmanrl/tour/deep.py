@@ -12,7 +12,7 @@ from bellmanrl.tour import TourContext, TourSection
 def section(ctx: TourContext) -> TourSection:
     """Train a small DQN (and PPO, when registered) on CartPole-v1, evaluate greedily, plot the curves.
 
-    Budgets are small (about 10 s on an idle 2-core machine; DQN gets only 8k steps and learns
+    Budgets are small (about 10 s on an idle two-core machine; DQN gets only 8k steps and learns
     partly, PPO gets 20k and usually reaches the maximum): the point is to see learning
     happen and where the run folder is, not a tuned result (``bellmanrl train --preset zoo``).
     """
