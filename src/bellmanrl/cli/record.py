@@ -20,5 +20,8 @@ def run(args) -> int:
 
     out = record(args.run_dir, args.out, deterministic=not args.stochastic, seed=args.seed,
                  max_steps=args.max_steps, fps=args.fps)
-    print(f"wrote {out['out']}: {out['frames']} frames, episode return {out['return']:.1f} in {out['length']} steps")
+    merged = out["frames"] - out["frames_written"]
+    note = f" ({out['frames']} rendered; {merged} identical consecutive frames merged by the writer)" if merged else ""
+    print(f"wrote {out['out']}: {out['frames_written']} frames{note}, episode return {out['return']:.1f} "
+          f"in {out['length']} steps")
     return 0

@@ -3,9 +3,12 @@
 * :func:`evaluate` runs the policy of a run folder's checkpoint for N episodes and reports the
   mean return, its standard deviation and a 95% confidence interval of the mean
   (Student t, ``n - 1`` degrees of freedom).
-* :func:`record` renders one episode to a GIF (or MP4 when imageio's ffmpeg plugin is there).
+* :func:`record` renders one episode to a GIF (or MP4 when imageio's ffmpeg plugin is there)
+  and reports the frames rendered and the frames the file holds.
 * :func:`plot_learning_curves` draws return against environment steps, several runs overlaid;
-  runs sharing a label are averaged on a common step grid with a 95% interval across runs.
+  runs sharing a label are averaged on a common step grid with a 95% interval across runs,
+  clipped to the returns seen, never across a resume gap, with the best possible return
+  (:data:`BEST_RETURN`) as a line where the environment fixes it.
 """
 
 from __future__ import annotations
@@ -113,63 +116,117 @@ def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, see
         imageio.mimsave(out, frames, duration=1000.0 / fps, loop=0)
     else:
         imageio.mimsave(out, frames, fps=fps, macro_block_size=2)  # keep the frame size (even sides)
-    return {"out": str(out), "frames": len(frames), "return": total, "length": n}
+    return {"out": str(out), "frames": len(frames), "frames_written": frames_in_file(out), "return": total,
+            "length": n}
 
 
-def plot_learning_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str | Path,
-                         window: int = 20, title: str = "Learning curves") -> Path:
-    """Plot ``(label, steps, returns)`` curves into ``out`` (PNG/SVG/PDF by suffix).
+def frames_in_file(path: str | Path) -> int:
+    """How many frames an animation file holds, read back from the file.
+
+    A GIF writer merges identical consecutive frames (adding up their durations), so the
+    file can hold fewer frames than were rendered; this is the count a viewer steps through.
+    """
+    import imageio.v3 as iio
+
+    return sum(1 for _ in iio.imiter(path))
+
+
+#: The highest return an episode can reach, where the environment fixes it: CartPole pays 1 per
+#: step up to its time limit, so a perfect policy returns exactly the limit.
+BEST_RETURN = {"CartPole-v0": 200.0, "CartPole-v1": 500.0}
+
+
+def _gaps(steps: np.ndarray, breaks: Sequence[int]) -> list[tuple[float, float]]:
+    """``(last episode end before, first episode end after)`` around every resume step in ``breaks``.
+
+    Episodes in progress when a run was checkpointed are never logged, so nothing is known
+    between these two points and a curve must not be drawn across them.
+    """
+    out = []
+    for b in breaks:
+        before, after = steps[steps <= b], steps[steps > b]
+        if before.size and after.size:
+            out.append((float(before[-1]), float(after[0])))
+    return out
+
+
+def _broken(x: np.ndarray, y: np.ndarray, gaps: list[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """``x, y`` with a NaN point inside every gap, so Matplotlib lifts the pen there."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    for lo, hi in gaps:
+        k = int(np.searchsorted(x, hi))
+        x, y = np.insert(x, k, (lo + hi) / 2), np.insert(y, k, np.nan)
+    return x, y
+
+
+def plot_learning_curves(curves: Sequence[tuple], out: str | Path, window: int = 20,
+                         title: str = "Learning curves", optimum: float | None = None) -> Path:
+    """Plot ``(label, steps, returns)`` or ``(label, steps, returns, resume_steps)`` curves into
+    ``out`` (PNG/SVG/PDF by suffix).
 
     Curves with the same label (seeds of one setting) are drawn as their mean on a common step
-    grid with a shaded 95% interval across runs (t interval), each run faintly behind it.
+    grid with a shaded 95% interval across runs (t interval), each run faintly behind it. The
+    band stays within the returns the runs saw (and below ``optimum``), and no line crosses a
+    resume gap (the steps between the last episode logged before a resume and the first one
+    after). ``optimum``, the best return the environment allows (:data:`BEST_RETURN`), is
+    drawn as a dashed line.
     """
-    import matplotlib
+    from bellmanrl.viz.figure import new_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for label, steps, rets in curves:
+    groups: dict[str, list[tuple[np.ndarray, np.ndarray, list]]] = {}
+    raw_low, raw_high = np.inf, -np.inf
+    for label, steps, rets, *rest in curves:
         if len(steps):
-            groups.setdefault(label, []).append((np.asarray(steps), moving_average(np.asarray(rets, dtype=float), window, mode="trailing")))
+            steps = np.asarray(steps, dtype=float)
+            rets = np.asarray(rets, dtype=float)
+            raw_low, raw_high = min(raw_low, float(rets.min())), max(raw_high, float(rets.max()))
+            gaps = _gaps(steps, rest[0] if rest else ())
+            groups.setdefault(label, []).append((steps, moving_average(rets, window, mode="trailing"), gaps))
     if not groups:
         raise ConfigError("no finished episodes to plot")
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    high = raw_high if optimum is None else min(raw_high, float(optimum))
+    fig = new_figure(7, 4.2, layout="tight")
+    ax = fig.add_subplot()
     for k, (label, runs) in enumerate(groups.items()):
         color = f"C{k % 10}"
         if len(runs) == 1:
-            s, r = runs[0]
-            ax.plot(s, r, color=color, label=label)
+            s, r, gaps = runs[0]
+            ax.plot(*_broken(s, r, gaps), color=color, label=label)
             continue
-        end = min(s[-1] for s, _ in runs)
-        start = max(s[0] for s, _ in runs)
+        end = min(s[-1] for s, _, _ in runs)
+        start = max(s[0] for s, _, _ in runs)
         grid = np.linspace(start, end, 200)
-        ys = np.stack([np.interp(grid, s, r) for s, r in runs])
-        for s, r in runs:
-            ax.plot(s, r, color=color, alpha=0.2, lw=0.8)
-        m, lo, hi = mean_band(ys)
+        ys = np.stack([np.interp(grid, s, r) for s, r, _ in runs])
+        for s, r, gaps in runs:
+            ax.plot(*_broken(s, r, gaps), color=color, alpha=0.2, lw=0.8)
+            for lo, hi in gaps:  # the mean is unknown where any run has no episodes
+                ys[:, (grid > lo) & (grid < hi)] = np.nan
+        m, lo, hi = mean_band(ys, lower=raw_low, upper=high)
         ax.plot(grid, m, color=color, label=f"{label} (mean of {len(runs)})")
         ax.fill_between(grid, lo, hi, color=color, alpha=0.25, lw=0)
+    if optimum is not None:
+        ax.axhline(float(optimum), color="k", ls="--", lw=1, label=f"best possible return ({float(optimum):g})")
     ax.set_xlabel("environment steps")
     ax.set_ylabel(f"episode return (mean of last {window})" if window > 1 else "episode return")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
-    plt.close(fig)
     return out
 
 
-def run_label(run_dir: Path) -> str:
-    """Label of a run for plots: ``algo env`` from its config (seeds of one setting share it)."""
+def run_info(run_dir: str | Path) -> dict:
+    """What a plot needs to know of a run: ``algo``, ``env_id`` and ``seed`` from its config
+    (None where the folder has no readable config), and ``label`` = ``"algo env"``."""
     from bellmanrl.deep.run import read_run_config
 
     try:
         data = read_run_config(run_dir)
-        cfg = data.get("config", {})
-        return f"{data.get('algo', '?')} {cfg.get('env_id', '')}".strip()
     except (FileNotFoundError, OSError):
-        return Path(run_dir).name
+        return {"algo": None, "env_id": None, "seed": None, "label": Path(run_dir).name}
+    cfg = data.get("config", {})
+    algo, env_id = data.get("algo"), cfg.get("env_id")
+    label = f"{algo or '?'} {env_id or ''}".strip()
+    return {"algo": algo, "env_id": env_id, "seed": cfg.get("seed"), "label": label}

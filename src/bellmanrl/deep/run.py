@@ -7,6 +7,7 @@ A run folder holds::
     scalars.jsonl    one JSON object per logged training statistic row ({"step": ..., "loss": ...})
     tb/              TensorBoard event files (``tensorboard --logdir RUN_DIR/tb``)
     checkpoint.pt    the latest good checkpoint, replaced atomically (write temp, ``os.replace``)
+    resumes.txt      the step of every resume, one a line (absent for a run never resumed)
 
 Rows are appended and flushed as they happen, so a killed run leaves readable logs. A checkpoint
 records how many rows each log had when it was taken; resuming cuts the logs back to those
@@ -41,6 +42,7 @@ CHECKPOINT_NAME = "checkpoint.pt"
 EPISODES_NAME = "episodes.csv"
 SCALARS_NAME = "scalars.jsonl"
 CONFIG_NAME = "config.toml"
+RESUMES_NAME = "resumes.txt"
 EPISODE_HEADER = ["step", "episode", "return", "length", "seconds"]
 
 
@@ -334,6 +336,11 @@ class Run:
         lines = lines[:n_sc]
         atomic_write_bytes(sc_path, "".join(json.dumps(d) + "\n" for d in lines).encode("utf-8"))
         self.scalars = lines
+        # the resume itself: episodes in progress at the checkpoint were never logged, so a plot
+        # must not join the last episode before this step to the first one after it
+        step = int(state["step"])
+        kept = [k for k in read_resumes(self.run_dir) if k < step]
+        atomic_write_bytes(self.run_dir / RESUMES_NAME, "".join(f"{k}\n" for k in [*kept, step]).encode("utf-8"))
         self._start_step = int(state["step"])
         self._seconds_before = float(state.get("seconds", 0.0))
         self._last_ckpt_step = int(state["step"])
@@ -488,6 +495,14 @@ def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
             lens.append(int(row[3]))
     return {"step": np.asarray(steps, dtype=np.int64), "return": np.asarray(rets),
             "length": np.asarray(lens, dtype=np.int64)}
+
+
+def read_resumes(run_dir: str | Path) -> list[int]:
+    """Steps at which the run was resumed (``resumes.txt``; empty for a run never resumed)."""
+    path = Path(run_dir) / RESUMES_NAME
+    if not path.is_file():
+        return []
+    return [int(line) for line in path.read_text(encoding="utf-8").split() if line.strip().isdigit()]
 
 
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:

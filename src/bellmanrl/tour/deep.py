@@ -17,7 +17,7 @@ def section(ctx: TourContext) -> TourSection:
     happen and where the run folder is, not a tuned result (``bellmanrl train --preset zoo``).
     """
     from bellmanrl.deep import dqn
-    from bellmanrl.deep.evaluation import plot_learning_curves, run_episodes
+    from bellmanrl.deep.evaluation import BEST_RETURN, plot_learning_curves, run_episodes
     from bellmanrl.deep.registry import get_algorithm
     from bellmanrl.deep.run import Run
 
@@ -46,7 +46,7 @@ def section(ctx: TourContext) -> TourSection:
                      f"greedy evaluation on {len(rets)} new episodes {np.mean(rets):.0f} (500 is the maximum).")
         run_dirs.append(run_dir)
     fig = plot_learning_curves(curves, ctx.run_dir / "deep_cartpole.png", window=10,
-                               title=f"Deep RL on CartPole-v1 (seed {ctx.seed})")
+                               title=f"Deep RL on CartPole-v1 (seed {ctx.seed})", optimum=BEST_RETURN["CartPole-v1"])
     lines.append("Run folders (config, episodes.csv, checkpoint): " + ", ".join(str(d) for d in run_dirs))
     lines.append("Try: bellmanrl train dqn --env CartPole-v1 --preset zoo   then   bellmanrl evaluate RUN_DIR")
     return TourSection(title="Deep RL: DQN and PPO learn CartPole", text="\n".join(lines), figures=[fig])
