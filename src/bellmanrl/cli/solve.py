@@ -161,12 +161,12 @@ def render(mdp, res, ks: list[int] | None = None) -> str:
 
 
 def _plot(mdp, res, path: Path) -> None:
-    from matplotlib.figure import Figure
+    from bellmanrl.viz.figure import new_figure, save_figure
+    from bellmanrl.viz.grid import iteration_label, plot_residuals, plot_value_grid
 
-    from bellmanrl.viz.grid import plot_residuals, plot_value_grid, save_figure
-
-    fig = Figure(figsize=(10, 4), constrained_layout=True)
+    fig = new_figure(10, 4)
     ax1, ax2 = fig.subplots(1, 2)
     plot_value_grid(mdp, res.V, res.policy, ax=ax1, title=f"{mdp.name or 'model'}: {res.algo}")
-    plot_residuals(res.residuals, ax=ax2, title="residual per iteration", threshold=res.threshold)
+    plot_residuals(res.residuals, ax=ax2, title="residual per iteration", threshold=res.threshold,
+                   xlabel=iteration_label(res.algo))
     save_figure(fig, path)

@@ -18,13 +18,12 @@ LECTURE_POLICY = "LUUU L.L. UDL. .RD."
 
 def section(ctx: TourContext) -> TourSection:
     """Value iteration vs policy iteration on FrozenLake 4x4, and the lecture's v_k tables."""
-    from matplotlib.figure import Figure
-
     from bellmanrl.envs import make_mdp
     from bellmanrl.mdp import parse_policy
     from bellmanrl.mdp.tables import policy_table, value_table
     from bellmanrl.planning import evaluate_policy, policy_iteration, value_iteration
-    from bellmanrl.viz.grid import plot_residuals, plot_value_grid, plot_value_sequence, save_figure
+    from bellmanrl.viz.figure import save_figure
+    from bellmanrl.viz.grid import plot_value_sequence
 
     mdp = make_mdp("bellmanrl/FrozenLake-v0", map_name="4x4", is_slippery=True).with_gamma(0.99)
     vi = value_iteration(mdp, epsilon=1e-6)
@@ -53,14 +52,27 @@ def section(ctx: TourContext) -> TourSection:
         f" v_pi(0) = {ev.V[0]:.4f} after {ev.iterations} sweeps",
     ]
 
-    fig = Figure(figsize=(10, 4), constrained_layout=True)
-    ax1, ax2 = fig.subplots(1, 2)
-    plot_value_grid(mdp, pi.V, pi.policy, ax=ax1, title="FrozenLake 4x4: V* and optimal policy (gamma 0.99)")
-    plot_residuals(vi.residuals, ax=ax2, threshold=vi.threshold, label="value iteration ||V_k+1 - V_k||",
-                   title="residual per iteration")
-    plot_residuals(np.maximum(pi.residuals, 1e-17), ax=ax2, label="policy iteration ||T V_pi - V_pi||")
-    figures = [save_figure(fig, ctx.run_dir / "planning_frozenlake_values.png")]
+    figures = [save_figure(solver_figure(mdp, vi, pi), ctx.run_dir / "planning_frozenlake_values.png")]
     seq = plot_value_sequence(lecture, h, ks=[0, 1, 2, 3, 5, 10, 20, len(h) - 1],
                               title="Policy evaluation v_k on FrozenLake (gamma = 1)")
     figures.append(save_figure(seq, ctx.run_dir / "planning_frozenlake_vk.png"))
     return TourSection(title="Planning: value and policy iteration on FrozenLake", text="\n".join(lines), figures=figures)
+
+
+def solver_figure(mdp, vi, pi):
+    """V* with the optimal policy, and each solver's residuals on its own axes.
+
+    A value-iteration sweep and a policy-iteration step (a whole evaluation and an
+    improvement) are different units, so the two residual curves never share an x axis.
+    """
+    from bellmanrl.viz.figure import new_figure
+    from bellmanrl.viz.grid import iteration_label, plot_residuals, plot_value_grid
+
+    fig = new_figure(14, 4)
+    ax1, ax2, ax3 = fig.subplots(1, 3)
+    plot_value_grid(mdp, pi.V, pi.policy, ax=ax1, title="FrozenLake 4x4: V* and optimal policy (gamma 0.99)")
+    plot_residuals(vi.residuals, ax=ax2, threshold=vi.threshold, label="||V_k+1 - V_k||",
+                   title="value iteration: residual per sweep", xlabel=iteration_label(vi.algo))
+    plot_residuals(np.maximum(pi.residuals, 1e-17), ax=ax3, label="||T V_pi - V_pi||",
+                   title="policy iteration: residual per iteration", xlabel=iteration_label(pi.algo))
+    return fig

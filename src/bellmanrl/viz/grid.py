@@ -19,11 +19,21 @@ from bellmanrl.mdp.layout import layout_of
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.viz.figure import new_figure, save_figure
 
-__all__ = ["plot_residuals", "plot_value_grid", "plot_value_sequence", "save_figure"]
+__all__ = ["iteration_label", "plot_residuals", "plot_value_grid", "plot_value_sequence", "save_figure", "start_states"]
 
 #: Arrow direction (dx, dy) in image coordinates (y grows downward) for grid action labels.
 ARROW_DXY = {"left": (-1.0, 0.0), "down": (0.0, 1.0), "right": (1.0, 0.0), "up": (0.0, -1.0)}
 TERMINAL_MARKS = {"H": "hole", "G": "goal", "+": "+", "-": "-", "T": "end"}
+
+
+#: A model whose episodes start in at most this many states has them marked "start".
+MAX_START_MARKS = 4
+
+
+def start_states(mdp: TabularMDP) -> set[int]:
+    """The states an episode can start in, when there are few enough to mark (else none)."""
+    idx = np.flatnonzero(np.asarray(mdp.initial) > 0.0)
+    return set(int(i) for i in idx) if idx.size <= MAX_START_MARKS else set()
 
 
 def _direction(label: str) -> tuple[float, float] | None:
@@ -51,7 +61,12 @@ def _draw_grid(ax: Axes, mdp: TabularMDP, V: np.ndarray, policy: Any, title: str
     ax.set_yticks(np.arange(lay.rows + 1) - 0.5, minor=True)
     ax.grid(which="minor", color="white", linewidth=1.5)
     ax.tick_params(which="both", length=0, labelsize=7)
+    if mdp.layout is None:  # one row of states: name them, a column index says nothing
+        ax.set_xticks(np.arange(lay.cols), [str(x) for x in mdp.state_labels], rotation=45 if lay.cols > 6 else 0,
+                      ha="right" if lay.cols > 6 else "center")
+        ax.set_yticks([])
     mid = (lo + hi) / 2 if lo is not None else 0.0
+    starts = start_states(mdp)
 
     for r, line in enumerate(lay.cells):  # solid cells: grey with a hatch
         for c, ch in enumerate(line):
@@ -66,6 +81,10 @@ def _draw_grid(ax: Axes, mdp: TabularMDP, V: np.ndarray, policy: Any, title: str
             ax.add_patch(Rectangle((c - 0.47, r - 0.47), 0.94, 0.94, fill=False, edgecolor="black", linewidth=2.0))
             mark = TERMINAL_MARKS.get(lay.cells[r][c], "end")
             ax.text(c, r - 0.3, mark, ha="center", va="center", fontsize=7, color=txt_color, fontweight="bold")
+        elif s in starts:
+            ax.add_patch(Rectangle((c - 0.47, r - 0.47), 0.94, 0.94, fill=False, edgecolor="black", linewidth=1.5,
+                                   linestyle="--"))
+            ax.text(c, r - 0.3, "start", ha="center", va="center", fontsize=7, color=txt_color, fontweight="bold")
         if show_values:
             ax.text(c, r + (0.3 if pi is not None and not mdp.terminal[s] else 0.0), fmt.format(V[s]),
                     ha="center", va="center", fontsize=8, color=txt_color)
@@ -91,8 +110,8 @@ def _draw_grid(ax: Axes, mdp: TabularMDP, V: np.ndarray, policy: Any, title: str
 
 def plot_value_grid(mdp: TabularMDP, V: Any, policy: Any = None, ax: Axes | None = None, title: str | None = None,
                     *, fmt: str = "{:.2f}", cmap: str = "viridis", vmin: float | None = None, vmax: float | None = None,
-                    colorbar: bool = True) -> Figure:
-    """Heatmap of ``V`` on the model's grid, with policy arrows and terminal/solid cells marked.
+                    colorbar: bool = True, label: str = "value V(s)") -> Figure:
+    """Heatmap of ``V`` on the model's grid, with policy arrows, start, terminal and solid cells marked.
 
     Parameters
     ----------
@@ -106,6 +125,12 @@ def plot_value_grid(mdp: TabularMDP, V: Any, policy: Any = None, ax: Axes | None
         Draw here instead of a new figure.
     title, fmt, cmap, vmin, vmax, colorbar
         Title, value format, colour map and range, whether to add a colour bar.
+    label : str
+        What the colours are, written on the colour bar.
+
+    A model without a layout is drawn as one row of cells named by its state labels. The
+    start states (at most :data:`MAX_START_MARKS`) get a dashed outline and "start", terminal
+    states a solid outline and their mark ("goal", "hole", "+", ...).
 
     Returns
     -------
@@ -124,7 +149,7 @@ def plot_value_grid(mdp: TabularMDP, V: Any, policy: Any = None, ax: Axes | None
         fig = ax.figure
     img = _draw_grid(ax, mdp, V, policy, title, fmt, vmin, vmax, cmap, show_values=lay.rows * lay.cols <= 400)
     if colorbar:
-        fig.colorbar(img, ax=ax, shrink=0.8)
+        fig.colorbar(img, ax=ax, shrink=0.8, label=label)
     return fig
 
 
@@ -172,18 +197,20 @@ def plot_value_sequence(mdp: TabularMDP, history: Sequence[Any], ks: Sequence[in
     for j in range(len(ks), nrows * ncols):
         axes[j // ncols][j % ncols].set_axis_off()
     if img is not None:
-        fig.colorbar(img, ax=axes.ravel().tolist(), shrink=0.8)
+        fig.colorbar(img, ax=axes.ravel().tolist(), shrink=0.8, label="value v_k(s)")
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
 
 
 def plot_residuals(residuals: Sequence[float], ax: Axes | None = None, title: str | None = None, *,
-                   threshold: float | None = None, label: str | None = None) -> Figure:
+                   threshold: float | None = None, label: str | None = None, xlabel: str = "iteration k") -> Figure:
     """The residual per iteration on a log scale (``max |v_{k+1} - v_k|`` or a Bellman residual).
 
     Zero residuals (an exact fixed point) are drawn at the smallest positive float so the
-    log axis stays defined; ``threshold`` adds the stopping line.
+    log axis stays defined; ``threshold`` adds the stopping line. ``xlabel`` names the
+    iteration (a value-iteration sweep and a policy-iteration step are different units:
+    draw them on different axes, :func:`iteration_label`).
     """
     r = np.asarray(residuals, dtype=np.float64).ravel()
     if ax is None:
@@ -196,7 +223,7 @@ def plot_residuals(residuals: Sequence[float], ax: Axes | None = None, title: st
                     label=label)
     if threshold is not None and threshold > 0:
         ax.axhline(threshold, color="crimson", linestyle="--", linewidth=1, label=f"threshold {threshold:g}")
-    ax.set_xlabel("iteration k")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("residual (log scale)")
     ax.grid(True, which="both", alpha=0.3)
     if label is not None or threshold is not None:
@@ -204,3 +231,19 @@ def plot_residuals(residuals: Sequence[float], ax: Axes | None = None, title: st
     if title:
         ax.set_title(title, fontsize=9)
     return fig
+
+
+def iteration_label(algo: str) -> str:
+    """The x label of a solver's residual curve: what one of its iterations is.
+
+    ``algo`` is a result's ``algo`` ("value iteration (jacobi)", "policy iteration", ...) or a
+    command-line name ("value-iteration", ...).
+    """
+    name = str(algo).replace("-", " ").lower()
+    if name.startswith("modified policy iteration"):
+        return "iteration k (partial evaluation, then improvement)"
+    if name.startswith("policy iteration"):
+        return "policy iteration k (evaluation, then improvement)"
+    if name.startswith("value iteration") or "evaluation" in name:
+        return "sweep k"
+    return "iteration k"
