@@ -33,7 +33,7 @@ import numpy as np
 from bellmanrl.errors import ConfigError
 from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, map_unordered
-from bellmanrl.experiments.objectives import ObjectiveSpec, algorithm_family, run_seed
+from bellmanrl.experiments.objectives import ObjectiveSpec, algorithm_family, known_optimum, run_seed
 from bellmanrl.runs import new_run_dir
 from bellmanrl.stats import METHODS, interval
 
@@ -189,16 +189,20 @@ def _finish(entries, spec: ObjectiveSpec, outcomes, errors, ci: str, run_dir: Pa
             row["errors"] = failed[:3]
         rows.append(row)
     ci_name = ci_name or ("t-based 95%" if ci == "t" else "percentile bootstrap 95%")
+    measures = {r["measure"] for r in rows if r["measure"]}
+    optimum = known_optimum(spec, next(iter(measures))) if len(measures) == 1 else None
     files = [res.write_csv(run_dir / "seeds.csv", seed_rows, ["algo", "seed", "value", "measure", "env_steps", "seconds", "error"])]
     if curve_rows:
         files.append(res.write_csv(run_dir / "curves.csv", curve_rows, ["algo", "seed", "episode", "return"]))
         files.append(res.plot_curves(run_dir / "curves.png", curves, f"learning curves on {spec.env} (band: t-based 95% over seeds)"))
-    files.append(res.plot_comparison(run_dir / "comparison.png", rows, f"{spec.env}: mean over seeds, {ci_name} interval"))
+    files.append(res.plot_comparison(run_dir / "comparison.png", rows, f"{spec.env}: mean over seeds, {ci_name} interval",
+                                     optimum=optimum))
     lines = [f"bellmanrl compare on {spec.env}: {len(entries)} algorithm(s) x {spec.seeds} seeds in {wall:.1f} s", ""]
     lines += format_table(rows, ci_name).splitlines()
-    measures = {r["measure"] for r in rows if r["measure"]}
     if measures:
         lines += ["", "values: " + "; ".join(_MEASURE_WORDS.get(m, m) for m in sorted(measures))]
+    if optimum is not None:
+        lines.append(f"optimum: {optimum:.6g} (the best value a seed can reach)")
     for r in rows:
         for err in r.get("errors", []):
             lines.append(f"{r['algo']}: a seed failed: {err}")

@@ -323,6 +323,32 @@ def greedy_value(mdp, Q: np.ndarray, horizon: int | None = None) -> float:
 # --------------------------------------------------------------------------- one seed
 
 
+def known_optimum(spec: ObjectiveSpec, measure: str | None) -> float | None:
+    """The best score a seed can reach under ``measure``, where it is known; else None.
+
+    ``"exact"``: ``V* . initial`` of the model under its own discount (no greedy policy beats
+    it). ``"return"``: the best return the environment allows, where it fixes one
+    (:data:`bellmanrl.deep.evaluation.BEST_RETURN`: CartPole's time limit). Figures draw it
+    as a line, so a reader sees how far from the best a result is.
+    """
+    if measure == "exact":
+        from bellmanrl.errors import ConvergenceError
+        from bellmanrl.tabular.exact import optimal_values
+
+        mdp = env_model(spec.env, spec.env_kwargs).mdp
+        if mdp is None:
+            return None
+        try:
+            return float(np.dot(mdp.initial, optimal_values(mdp)))
+        except ConvergenceError:  # V* diverges (reward forever under gamma = 1): no line
+            return None
+    if measure == "return":
+        from bellmanrl.deep.evaluation import BEST_RETURN
+
+        return BEST_RETURN.get(spec.env)
+    return None
+
+
 def run_seed(spec: ObjectiveSpec, params: Mapping[str, Any], seed: int) -> SeedOutcome:
     """Train ``spec.algo`` with ``params`` (plus ``spec.fixed``) for one seed and score it."""
     t0 = time.perf_counter()

@@ -10,8 +10,8 @@ Layout (one folder per call; ``runs/<kind>-<algo>-<env>-<stamp>`` unless ``--run
     *.png             figures
     summary.txt       a short text summary, also printed
 
-Figures use Matplotlib's non-interactive Agg backend, so runs work on machines without a
-display (and inside Ray workers).
+Figures are made by :func:`bellmanrl.viz.figure.new_figure` (the Agg canvas, no pyplot), so
+runs work on machines without a display (and inside Ray workers).
 """
 
 from __future__ import annotations
@@ -81,26 +81,21 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 # --------------------------------------------------------------------------- figures
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_history(
     path: Path,
     numbers: Sequence[int],
     values: Sequence[float],
     title: str,
     pruned: Sequence[tuple[int, float]] = (),
+    optimum: float | None = None,
 ) -> Path:
-    """Optimization history: each finished trial's value, the best so far (maximizing), and
-    pruned trials at the running mean they were stopped with."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    """Optimization history: each finished trial's value, the best so far (maximizing),
+    pruned trials at the running mean they were stopped with, and the optimum (the best
+    value any trial can reach) as a dashed line where it is known."""
+    from bellmanrl.viz.figure import new_figure
+
+    fig = new_figure(6.4, 4.0, layout="tight")
+    ax = fig.add_subplot()
     if pruned:
         pn, pv = zip(*pruned)
         ax.scatter(pn, pv, s=22, marker="x", color="0.55", label="pruned (running mean)", zorder=2)
@@ -111,30 +106,31 @@ def plot_history(
     ax.scatter(n, v, s=18, color="tab:blue", label="trial value", zorder=3)
     if v.size:
         ax.step(n, np.maximum.accumulate(v), where="post", color="tab:red", label="best so far")
+    if optimum is not None:
+        ax.axhline(optimum, color="k", ls="--", lw=1, label=f"optimum ({optimum:.4g})")
     ax.set_xlabel("trial number")
     ax.set_ylabel("objective (higher is better)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=9)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
-def plot_importance(path: Path, importances: Mapping[str, float], title: str) -> Path:
-    """Parameter importances (fANOVA) as horizontal bars, most important on top."""
-    plt = _pyplot()
+def plot_importance(path: Path, importances: Mapping[str, float], title: str, caveat: str = "") -> Path:
+    """Parameter importances (PED-ANOVA) as horizontal bars, most important on top; ``caveat``
+    (too few trials, say) is written in red under the title."""
+    from bellmanrl.viz.figure import new_figure
+
     names = list(importances)[::-1]
     vals = [importances[k] for k in names]
-    fig, ax = plt.subplots(figsize=(6.4, 0.5 * len(names) + 1.5))
+    fig = new_figure(6.4, 0.5 * len(names) + 1.5, layout="tight")
+    ax = fig.add_subplot()
     ax.barh(names, vals, color="tab:green")
     ax.set_xlabel("importance (PED-ANOVA, normalized to sum 1)")
-    ax.set_title(title)
+    ax.set_title(title if not caveat else f"{title}\n{caveat}", color="black" if not caveat else "tab:red")
     ax.set_xlim(0, max(1e-9, max(vals)) * 1.1)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -148,8 +144,10 @@ def plot_curves(
     """Overlay of learning curves: per algorithm the mean over seeds of the smoothed episode
     return, with a t-based band of the given coverage around it, clipped to the range of
     the returns."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    from bellmanrl.viz.figure import new_figure
+
+    fig = new_figure(7.0, 4.2, layout="tight")
+    ax = fig.add_subplot()
     for algo, per_seed in curves.items():
         per_seed = [np.asarray(c, dtype=float) for c in per_seed if np.size(c)]
         if not per_seed:
@@ -170,16 +168,17 @@ def plot_curves(
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
-def plot_comparison(path: Path, rows: Sequence[Mapping[str, Any]], title: str) -> Path:
-    """Per algorithm: every seed's value as a dot and the mean with its interval as a bar."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 0.6 * len(rows) + 1.8))
+def plot_comparison(path: Path, rows: Sequence[Mapping[str, Any]], title: str, optimum: float | None = None) -> Path:
+    """Per algorithm: every seed's value as a dot and the mean with its interval as a bar;
+    the optimum, where it is known, as a dashed line."""
+    from bellmanrl.viz.figure import new_figure
+
+    fig = new_figure(6.4, 0.6 * len(rows) + 1.8, layout="tight")
+    ax = fig.add_subplot()
     for y, r in enumerate(rows):
         vals = np.asarray(r.get("values") or [], dtype=float)
         ax.scatter(vals, np.full(vals.size, y), s=16, color="0.5", zorder=2)
@@ -189,14 +188,15 @@ def plot_comparison(path: Path, rows: Sequence[Mapping[str, Any]], title: str) -
                 ax.errorbar(r["mean"], y, xerr=[[r["mean"] - lo], [hi - r["mean"]]], fmt="o", color="tab:red", capsize=5, zorder=3)
             else:
                 ax.plot(r["mean"], y, "o", color="tab:red", zorder=3)
+    if optimum is not None:
+        ax.axvline(optimum, color="k", ls="--", lw=1, label=f"optimum ({optimum:.4g})")
+        ax.legend(loc="best", fontsize=8)
     ax.set_yticks(range(len(rows)), [r["algo"] for r in rows])
     ax.invert_yaxis()
     ax.set_xlabel("value per seed (grey), mean and interval (red)")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, axis="x")
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 

@@ -39,7 +39,7 @@ from typing import Any
 from bellmanrl.errors import ConfigError
 from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, ray_remote, ray_session, unwrap_ray_error
-from bellmanrl.experiments.objectives import ObjectiveSpec, run_trial
+from bellmanrl.experiments.objectives import ObjectiveSpec, known_optimum, run_trial
 from bellmanrl.experiments.spaces import SearchSpace
 from bellmanrl.runs import new_run_dir, slug
 
@@ -487,6 +487,20 @@ def trial_rows(study) -> list[dict[str, Any]]:
     return rows
 
 
+#: Fewer complete trials than this and parameter importances are flagged as unreliable:
+#: PED-ANOVA compares the best 10% of trials with all of them, and below 20 trials that
+#: best 10% is a single trial.
+IMPORTANCE_MIN_TRIALS = 20
+
+
+def importance_caveat(n_complete: int) -> str:
+    """The warning printed with parameter importances computed from ``n_complete`` trials ("" when enough)."""
+    if n_complete >= IMPORTANCE_MIN_TRIALS:
+        return ""
+    return (f"warning: only {n_complete} complete trials (fewer than {IMPORTANCE_MIN_TRIALS}): "
+            f"these importances are mostly noise")
+
+
 def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, backend: Backend) -> TuneResult:
     import optuna
     from optuna.trial import TrialState
@@ -505,9 +519,12 @@ def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, 
     title = f"{spec.algo_name} on {spec.env}: optimization history"
     pruned = [(t.number, t.intermediate_values[max(t.intermediate_values)])
               for t in study.get_trials(deepcopy=False, states=(TrialState.PRUNED,)) if t.intermediate_values]
+    measure = complete[0].user_attrs.get("measure") if complete else None
     if complete:
-        files.append(res.plot_history(run_dir / "history.png", [t.number for t in complete], [t.value for t in complete], title, pruned))
+        files.append(res.plot_history(run_dir / "history.png", [t.number for t in complete], [t.value for t in complete],
+                                      title, pruned, optimum=known_optimum(spec, measure)))
     importance_note = ""
+    caveat = importance_caveat(len(complete))
     try:
         if len(complete) >= 2:
             # PED-ANOVA (Watanabe et al. 2023) needs no scikit-learn, unlike Optuna's fANOVA.
@@ -515,14 +532,16 @@ def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, 
                 warnings.simplefilter("ignore")
                 imp = optuna.importance.get_param_importances(study, evaluator=optuna.importance.PedAnovaImportanceEvaluator())
             if imp:
-                files.append(res.plot_importance(run_dir / "importance.png", imp, f"parameter importance ({len(complete)} complete trials)"))
+                files.append(res.plot_importance(run_dir / "importance.png", imp,
+                                                 f"parameter importance ({len(complete)} complete trials)", caveat))
                 importance_note = ", ".join(f"{k} {v:.2f}" for k, v in imp.items())
+                if caveat:
+                    importance_note += f" ({caveat})"
     except (RuntimeError, ValueError) as exc:  # e.g. no parameter varies across complete trials
         importance_note = f"not computed ({exc})"
     counts = {s: sum(1 for r in rows if r["state"] == s) for s in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
     new_rows = rows[n_before:]
     new_counts = {s: sum(1 for r in new_rows if r["state"] == s) for s in counts}
-    measure = complete[0].user_attrs.get("measure") if complete else None
     what = {
         "exact": f"exact value of the greedy policy (v_pi . initial, problem's discount), mean over {spec.seeds} seeds",
         "return": f"mean final training return, mean over {spec.seeds} seeds",
