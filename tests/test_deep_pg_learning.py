@@ -96,13 +96,13 @@ CASES = {
                       clip_schedule="constant", hidden=(32,)), 2_000),
     "a2c": (a2c, dict(n_envs=8, n_steps=8, learning_rate=3e-3, optimizer="adam", normalize_advantage=True,
                       hidden=(32,)), 3_000),
-    "a2c-nstep": (a2c, dict(n_envs=8, n_steps=8, returns="nstep", nstep=3, learning_rate=3e-3, optimizer="adam",
+    "a2c-nstep": (a2c, dict(n_envs=8, n_steps=8, returns="nstep", n_step=3, learning_rate=3e-3, optimizer="adam",
                             normalize_advantage=True, hidden=(32,)), 3_000),
     "reinforce": (reinforce, dict(n_envs=8, batch_episodes=8, learning_rate=1e-2, hidden=(32,)), 3_000),
     # normalize=False: a normalized batch already subtracts its own mean, which would hide the baseline
     "reinforce-mean-total": (reinforce, dict(n_envs=8, batch_episodes=8, baseline="mean", returns="total",
-                                             normalize=False, learning_rate=1e-2, hidden=(32,)), 4_000),
-    "actor-critic": (actor_critic, dict(n_envs=4, learning_rate=3e-3, critic_learning_rate=3e-3, hidden=(32,)),
+                                             normalize_advantage=False, learning_rate=1e-2, hidden=(32,)), 4_000),
+    "actor-critic": (actor_critic, dict(n_envs=4, learning_rate=3e-3, value_learning_rate=3e-3, hidden=(32,)),
                      2_000),
 }
 

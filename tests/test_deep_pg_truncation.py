@@ -94,7 +94,7 @@ LEARNERS = {
     "ppo": (ppo, dict(n_envs=4, n_steps=16, batch_size=64, n_epochs=10, gae_lambda=0.95, learning_rate=3e-3,
                       lr_schedule="constant", clip_schedule="constant", hidden=(16,)), 4_000),
     "a2c": (a2c, dict(n_envs=4, n_steps=8, learning_rate=1e-2, optimizer="adam", hidden=(16,)), 6_000),
-    "actor-critic": (actor_critic, dict(n_envs=4, critic_learning_rate=1e-2, hidden=(16,)), 2_000),
+    "actor-critic": (actor_critic, dict(n_envs=4, value_learning_rate=1e-2, hidden=(16,)), 2_000),
     "reinforce": (reinforce, dict(n_envs=4, batch_episodes=4, value_learning_rate=2e-2, hidden=(16,)), 4_000),
 }
 

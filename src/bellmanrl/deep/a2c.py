@@ -6,7 +6,7 @@ makes **one** gradient step on ``-A log pi(a|s) + vf_coef (V - R)^2 - ent_coef H
 target ``R`` is either
 
 * ``returns = "nstep"``: the ``n``-step return ``r_t + ... + gamma^(n-1) r_{t+n-1} + gamma^n V(s_{t+n})``
-  cut at the rollout end (``n = nstep``; ``nstep >= n_steps`` is the classic A2C target), or
+  cut at the rollout end (``n = n_step``; ``n_step >= n_steps`` is the classic A2C target), or
 * ``returns = "gae"``: ``GAE(lambda) + V`` (Stable-Baselines3's A2C, ``gae_lambda = 1`` by default),
 
 and the advantage is ``A = R - V(s)``. A truncated episode bootstraps from ``V`` of its real
@@ -17,6 +17,7 @@ in the paper and SB3, or Adam.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -46,7 +47,7 @@ class Config:
     gamma : Discount factor.
     returns : Critic target: "gae" (GAE(lambda) + V) or "nstep" (n-step returns).
     gae_lambda : GAE parameter (with returns = "gae"; 1.0 = Monte-Carlo within the rollout).
-    nstep : n of the n-step returns (with returns = "nstep").
+    n_step : n of the n-step returns (with returns = "nstep").
     learning_rate : Initial learning rate.
     lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
     optimizer : "rmsprop" (alpha 0.99, as SB3) or "adam".
@@ -62,6 +63,10 @@ class Config:
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
+    #: Old field names still read from config files and saved runs for one release (a warning says the new one).
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"nstep": "n_step"}
+
+
     env_id: str = "CartPole-v1"
     total_timesteps: int = 100_000
     seed: int = 0
@@ -71,7 +76,7 @@ class Config:
     gamma: float = 0.99
     returns: str = "gae"
     gae_lambda: float = 1.0
-    nstep: int = 5
+    n_step: int = 5
     learning_rate: float = 7e-4
     lr_schedule: str = "constant"
     optimizer: str = "rmsprop"
@@ -94,8 +99,8 @@ class Config:
             raise ConfigError(f"returns must be 'gae' or 'nstep', got {self.returns!r}")
         if not 0.0 <= self.gae_lambda <= 1.0:
             raise ConfigError(f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
-        if self.nstep < 1:
-            raise ConfigError(f"nstep must be >= 1, got {self.nstep}")
+        if self.n_step < 1:
+            raise ConfigError(f"n_step must be >= 1, got {self.n_step}")
         if self.lr_schedule not in ("constant", "linear"):
             raise ConfigError(f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
         if self.optimizer not in ("rmsprop", "adam"):
@@ -155,7 +160,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                                config.gamma, config.gae_lambda)
         else:
             ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(),
-                                     config.gamma, config.nstep)
+                                     config.gamma, config.n_step)
             adv = ret - values
         b_obs = buf.obs.reshape(n_batch, obs_dim)
         b_act = buf.actions.reshape((n_batch,) if discrete else (n_batch, act_dim))

@@ -17,6 +17,7 @@ only down-weights late steps); an entropy bonus is available.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -42,16 +43,20 @@ class Config:
     n_envs : Number of vectorized environments (1 = the textbook algorithm).
     gamma : Discount factor.
     learning_rate : Adam learning rate of the actor.
-    critic_learning_rate : Adam learning rate of the critic.
+    value_learning_rate : Adam learning rate of the critic.
     ent_coef : Weight of the entropy bonus.
     max_grad_norm : Global gradient-norm clip (None: no clipping).
     hidden : Hidden layer sizes of the actor and of the critic.
     activation : Activation of the hidden layers.
     ortho_init : Orthogonal initialization.
     log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
-    log_every : Vector steps between two rows of training statistics.
+    log_interval : Vector steps between two rows of training statistics.
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
+
+    #: Old field names still read from config files and saved runs for one release (a warning says the new one).
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"critic_learning_rate": "value_learning_rate", "log_every": "log_interval"}
+
 
     env_id: str = "CartPole-v1"
     total_timesteps: int = 100_000
@@ -60,24 +65,24 @@ class Config:
     n_envs: int = 8
     gamma: float = 0.99
     learning_rate: float = 5e-4
-    critic_learning_rate: float = 1e-3
+    value_learning_rate: float = 1e-3
     ent_coef: float = 0.0
     max_grad_norm: float | None = 1.0
     hidden: tuple[int, ...] = (64, 64)
     activation: str = "tanh"
     ortho_init: bool = True
     log_std_init: float = 0.0
-    log_every: int = 100
+    log_interval: int = 100
     torch_threads: int | None = 1
 
     def __post_init__(self):
         check_common(self)
-        if self.critic_learning_rate <= 0:
-            raise ConfigError(f"critic_learning_rate must be positive, got {self.critic_learning_rate}")
+        if self.value_learning_rate <= 0:
+            raise ConfigError(f"value_learning_rate must be positive, got {self.value_learning_rate}")
         if self.max_grad_norm is not None and self.max_grad_norm <= 0:
             raise ConfigError(f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
-        if self.log_every < 1:
-            raise ConfigError(f"log_every must be >= 1, got {self.log_every}")
+        if self.log_interval < 1:
+            raise ConfigError(f"log_interval must be >= 1, got {self.log_interval}")
 
 
 def build_model(config, info: tuple) -> ActorCritic:
@@ -104,7 +109,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     model = build_model(config, info)
     actor_params = list(model.actor.parameters()) + ([model.log_std] if not discrete else [])
     opt = torch.optim.Adam([{"params": actor_params, "lr": config.learning_rate},
-                            {"params": list(model.critic.parameters()), "lr": config.critic_learning_rate}],
+                            {"params": list(model.critic.parameters()), "lr": config.value_learning_rate}],
                            foreach=True)
     gen = torch.Generator().manual_seed(config.seed)
     if resume_state:
@@ -151,7 +156,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             break
         sums += torch.stack([actor_loss.detach(), critic_loss.detach(), entropy.detach().mean()])
         k += 1
-        if k == config.log_every:
+        if k == config.log_interval:
             s = (sums / k).tolist()
             run.log_scalars(step, {"loss": s[0] + s[1], "actor_loss": s[0], "critic_loss": s[1], "entropy": s[2]})
             sums.zero_()

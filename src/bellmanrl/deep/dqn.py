@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, ClassVar
 
 import numpy as np
 import torch
@@ -52,6 +52,10 @@ NAME = "dqn"
 @dataclass(frozen=True)
 class Config:
     """Hyperparameters of DQN; names and meanings follow Stable-Baselines3's ``DQN``."""
+
+    #: Old field names still read from config files and saved runs for one release (a warning says the new one).
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
+
 
     env_id: str = "CartPole-v1"
     """Gymnasium environment id (discrete actions)."""
@@ -109,7 +113,7 @@ class Config:
     """Initial importance-weight exponent beta, annealed linearly to 1 over training."""
     per_eps: float = 1e-6
     """Added to |TD error| so that no priority is zero."""
-    adam_eps: float = 1e-8
+    optimizer_eps: float = 1e-8
     """Adam's epsilon."""
     hand_gradients: bool = True
     """Plain MLP Q networks on CPU: the written-out gradient step of :mod:`bellmanrl.deep.q_step`
@@ -228,7 +232,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     q_target.load_state_dict(q.state_dict())
     q_target.requires_grad_(False)
     flat, flat_target = FlatParams(q), FlatParams(q_target, grad=False)
-    opt = FlatAdam(flat, c.learning_rate, eps=c.adam_eps)
+    opt = FlatAdam(flat, c.learning_rate, eps=c.optimizer_eps)
     obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
     if c.prioritized:
         buffer: ReplayBuffer = PrioritizedReplayBuffer(c.buffer_size, obs_shape, rng_replay, alpha=c.per_alpha,

@@ -21,6 +21,7 @@ parameter is a view of one flat buffer, so gradient clipping and Adam are one co
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -67,10 +68,14 @@ class Config:
     activation : Activation of the hidden layers.
     ortho_init : Orthogonal initialization (SB3/baselines default).
     log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
-    adam_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
+    optimizer_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
     hand_gradients : Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd.
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
+
+    #: Old field names still read from config files and saved runs for one release (a warning says the new one).
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
+
 
     env_id: str = "CartPole-v1"
     total_timesteps: int = 100_000
@@ -96,7 +101,7 @@ class Config:
     activation: str = "tanh"
     ortho_init: bool = True
     log_std_init: float = 0.0
-    adam_eps: float = 1e-5
+    optimizer_eps: float = 1e-5
     hand_gradients: bool = True
     torch_threads: int | None = 1
 
@@ -209,7 +214,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     obs_dim, discrete, act_dim, low, high = info
     model = build_model(config, info)
     flat = FlatParams(model)  # every parameter a view of one buffer: clip + Adam are one compiled call
-    opt = FlatAdam(flat, config.learning_rate, eps=config.adam_eps)
+    opt = FlatAdam(flat, config.learning_rate, eps=config.optimizer_eps)
     gen = torch.Generator().manual_seed(config.seed)
     if resume_state:
         restore_training(resume_state, model, opt, gen)

@@ -70,6 +70,7 @@ import importlib
 import tomllib
 import types
 import typing
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -205,10 +206,13 @@ def config_from_dict(config_cls: type, values: dict[str, Any], base: Any = None)
     """Build ``config_cls`` from plain data (TOML tables, ``--set`` pairs), checking names and types.
 
     ``base`` (an instance) supplies the values not given; otherwise the class defaults do.
-    Unknown keys raise :class:`ConfigError` naming them and listing the known fields.
+    Unknown keys raise :class:`ConfigError` naming them and listing the known fields. A key
+    the config has renamed (its ``RENAMED_FIELDS``) is read under its new name, with a
+    :class:`DeprecationWarning` naming both, so old config files and saved runs keep working.
     """
     hints = typing.get_type_hints(config_cls)
     fields = {f.name for f in dataclasses.fields(config_cls)}
+    values = _renamed(config_cls, values)
     unknown = sorted(set(values) - fields)
     if unknown:
         raise ConfigError(f"unknown config field(s) {', '.join(unknown)} for {config_cls.__module__}; "
@@ -221,6 +225,23 @@ def config_from_dict(config_cls: type, values: dict[str, Any], base: Any = None)
         return config_cls(**kwargs)
     except TypeError as exc:
         raise ConfigError(f"bad config: {exc}") from exc
+
+
+def _renamed(config_cls: type, values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` with every old field name of ``config_cls.RENAMED_FIELDS`` replaced by the new one."""
+    renamed = getattr(config_cls, "RENAMED_FIELDS", {})
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        new = renamed.get(key)
+        if new is None:
+            out[key] = value
+            continue
+        if new in values:
+            raise ConfigError(f"config field {key!r} is the old name of {new!r}; give only {new!r}")
+        warnings.warn(f"config field {key!r} of {config_cls.__module__} is now called {new!r}; "
+                      f"the old name will stop working in the next release", DeprecationWarning, stacklevel=3)
+        out[new] = value
+    return out
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:

@@ -11,9 +11,9 @@ makes one gradient step on ``-mean_t (G_t - b_t) log pi(a_t|s_t)``, where
   previous batches only so it stays independent of the current actions), or a learned value
   network ``V(s_t)`` fitted to ``G_t`` by least squares (``baseline = "value"``: "REINFORCE with
   baseline", eq. 13.11);
-* optionally the weights are normalized per batch (``normalize = true``); a normalized batch
+* optionally the weights are normalized per batch (``normalize_advantage = true``); a normalized batch
   has its own mean subtracted, so the "mean" baseline then changes nothing (use it with
-  ``normalize = false``).
+  ``normalize_advantage = false``).
 
 Time limits: an episode cut by a time limit has a future the return did not see. With the
 value baseline its reward-to-go bootstraps from ``V`` of the real last observation
@@ -25,6 +25,7 @@ episodes never bootstrap.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -54,7 +55,7 @@ class Config:
     returns : Weight of log pi: "reward_to_go" or "total" (the whole-trajectory return).
     baseline : "none", "mean" (running mean of past returns) or "value" (learned V(s)).
     baseline_decay : Decay of the running-mean baseline (b <- decay b + (1 - decay) mean G).
-    normalize : Normalize the weights G - b over each batch.
+    normalize_advantage : Normalize the weights G - b over each batch.
     learning_rate : Adam learning rate of the policy.
     value_learning_rate : Adam learning rate of the value baseline.
     ent_coef : Weight of an entropy bonus (0 = plain REINFORCE).
@@ -66,6 +67,10 @@ class Config:
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
+    #: Old field names still read from config files and saved runs for one release (a warning says the new one).
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"normalize": "normalize_advantage"}
+
+
     env_id: str = "CartPole-v1"
     total_timesteps: int = 100_000
     seed: int = 0
@@ -76,7 +81,7 @@ class Config:
     returns: str = "reward_to_go"
     baseline: str = "value"
     baseline_decay: float = 0.9
-    normalize: bool = True
+    normalize_advantage: bool = True
     learning_rate: float = 3e-3
     value_learning_rate: float = 1e-2
     ent_coef: float = 0.0
@@ -224,7 +229,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 mean_baseline[0] = m if mean_baseline[1] == 0 else \
                     config.baseline_decay * mean_baseline[0] + (1 - config.baseline_decay) * m
                 mean_baseline[1] += 1
-        if config.normalize:
+        if config.normalize_advantage:
             weights = pgm.normalize(weights)
         logp, entropy = model.log_prob_entropy(b_obs, b_act)
         pg_loss = -(weights * logp).mean()

@@ -246,11 +246,10 @@ TABULAR_DEFAULTS: dict[str, Any] = {
 
 DEEP_DEFAULTS: dict[str, Any] = {
     "learning_rate": {"low": 1e-4, "high": 3e-3, "log": True},
-    "lr": {"low": 1e-4, "high": 3e-3, "log": True},
     "gamma": {"low": 0.9, "high": 0.999},
     "batch_size": {"choices": [32, 64, 128]},
     "ent_coef": {"low": 1e-4, "high": 0.05, "log": True},
-    "clip_coef": {"low": 0.1, "high": 0.3},
+    "clip_range": {"low": 0.1, "high": 0.3},
     "gae_lambda": {"low": 0.8, "high": 0.99},
 }
 
