@@ -40,3 +40,14 @@ def test_importance_warns_below_twenty_trials(tmp_path):
     out = tune(ObjectiveSpec(f"{__name__}:half", "FrozenLake-v1", seeds=1), space, 6, run_dir=tmp_path, seed=0)
     (line,) = [x for x in out.summary.splitlines() if x.startswith("importance:")]
     assert "only 6 complete trials" in line and "noise" in line
+
+
+def test_comparison_curves_band_stays_within_the_returns(tmp_path, monkeypatch):
+    bands = []
+    real = Axes.fill_between
+    monkeypatch.setattr(Axes, "fill_between", lambda self, x, lo, hi, **kw: (bands.append((np.asarray(lo), np.asarray(hi))),
+                                                                           real(self, x, lo, hi, **kw))[1])
+    curves = {"a": [np.r_[np.zeros(50), np.ones(50)], np.r_[np.ones(10), np.zeros(90)]]}  # 0/1 episode returns
+    res.plot_curves(tmp_path / "c.png", curves, "t", window=5)
+    lo, hi = bands[0]
+    assert lo.min() >= 0.0 and hi.max() <= 1.0  # an unclipped t band of two seeds leaves [0, 1]

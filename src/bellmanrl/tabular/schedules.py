@@ -78,11 +78,11 @@ class Schedule:
         return False
 
     def plot(self, length: int = 1000, ax=None, label: str | None = None):
-        """Draw the schedule over its first ``length`` units; returns the axes."""
-        import matplotlib.pyplot as plt
-
+        """Draw the schedule over its first ``length`` units (into ``ax``, else a new figure); returns the axes."""
         if ax is None:
-            _, ax = plt.subplots(figsize=(5, 3))
+            from bellmanrl.viz.figure import new_figure
+
+            ax = new_figure(5, 3).add_subplot()
         x = np.arange(1, length + 1) if self.count_based else np.arange(length)
         ax.plot(x, self.values(length), label=label or str(self))
         ax.set_xlabel("visit count N(s, a)" if self.count_based else self.unit)
