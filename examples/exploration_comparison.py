@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from bellmanrl.tabular import TabularConfig, learn
-from bellmanrl.viz.curves import _figure, mean_and_ci, plot_greedy_value, plot_learning_curve
-from bellmanrl.viz.grid import save_figure
+from bellmanrl.stats import mean_band
+from bellmanrl.viz.curves import plot_greedy_value, plot_learning_curve
+from bellmanrl.viz.figure import new_figure, save_figure
 
 
 def strategies(episodes: int) -> dict[str, dict]:
@@ -54,7 +55,7 @@ def load_model():
 
 
 def ci(x: np.ndarray) -> str:
-    m, lo, hi = mean_and_ci(np.asarray(x)[:, None])
+    m, lo, hi = mean_band(np.asarray(x)[:, None])
     return f"{m[0]:.3f} +- {hi[0] - m[0]:.3f}"
 
 
@@ -65,7 +66,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     episodes, seeds = (1_000, 3) if args.quick else (20_000, 16)
     mdp = load_model()
-    fig = _figure(13, 7)
+    fig = new_figure(13, 7)
     axes = fig.subplots(2, 2)
     print(f"FrozenLake 4x4 slippery, gamma 0.99, {seeds} seeds x {episodes:,} episodes, alpha 0.05 (95% intervals)")
     print(f"{'algorithm':<12}{'strategy':<14}{'final return':>18}{'greedy exact value':>22}")

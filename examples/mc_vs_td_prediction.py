@@ -23,8 +23,8 @@ import numpy as np
 
 from bellmanrl.mdp import TabularMDP
 from bellmanrl.tabular import TabularConfig, learn
-from bellmanrl.viz.curves import _figure, plot_value_error
-from bellmanrl.viz.grid import save_figure
+from bellmanrl.viz.curves import plot_value_error
+from bellmanrl.viz.figure import new_figure, save_figure
 
 
 def random_walk() -> TabularMDP:
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     walk_eps, lake_eps = (30, 200) if args.quick else (100, 2000)
 
     walk = random_walk()
-    fig = _figure(11, 3.8)
+    fig = new_figure(11, 3.8)
     ax1, ax2 = fig.subplots(1, 2)
     print(f"random walk (S&B Example 6.2), {seeds} seeds, RMS error after {walk_eps} episodes:")
     final = {}

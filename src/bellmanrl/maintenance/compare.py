@@ -46,11 +46,12 @@ from bellmanrl.maintenance.policies import (
     tabular_controller,
     tabulate,
 )
+from bellmanrl.maintenance.report import format_table, plot_rows
 from bellmanrl.maintenance.simulation import EpisodeStats, simulate
 from bellmanrl.maintenance.thresholds import search_thresholds, search_thresholds_by_simulation
 from bellmanrl.stats import t_half_width
 
-__all__ = ["CompareSettings", "PolicyRow", "compare"]
+__all__ = ["CompareSettings", "PolicyRow", "compare", "format_table", "plot_rows"]
 
 
 @dataclass(frozen=True)
