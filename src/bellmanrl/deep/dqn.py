@@ -27,7 +27,6 @@ and slows the whole loop down. Denormals are flushed to zero
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable, ClassVar
 

@@ -18,7 +18,6 @@ the model (:mod:`bellmanrl.maintenance.thresholds`), not by noisy simulation.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from functools import lru_cache
 
