@@ -63,10 +63,6 @@ class Config:
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
-    #: Old field names still read from config files and saved runs for one release (a warning says the new one).
-    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"nstep": "n_step"}
-
-
     env_id: str = "CartPole-v1"
     total_timesteps: int = 100_000
     seed: int = 0
@@ -90,6 +86,9 @@ class Config:
     ortho_init: bool = True
     log_std_init: float = 0.0
     torch_threads: int | None = 1
+
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"nstep": "n_step"}
 
     def __post_init__(self):
         check_common(self)

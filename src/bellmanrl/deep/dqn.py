@@ -52,10 +52,6 @@ NAME = "dqn"
 class Config:
     """Hyperparameters of DQN; names and meanings follow Stable-Baselines3's ``DQN``."""
 
-    #: Old field names still read from config files and saved runs for one release (a warning says the new one).
-    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
-
-
     env_id: str = "CartPole-v1"
     """Gymnasium environment id (discrete actions)."""
     total_timesteps: int = 100_000
@@ -121,6 +117,9 @@ class Config:
     """Torch intra-op threads (small networks run fastest on one or two)."""
     log_interval: int = 1_000
     """Environment steps between rows of training statistics."""
+
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
 
     def __post_init__(self):
         def need(cond: bool, msg: str):

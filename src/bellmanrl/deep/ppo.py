@@ -73,10 +73,6 @@ class Config:
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
-    #: Old field names still read from config files and saved runs for one release (a warning says the new one).
-    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
-
-
     env_id: str = "CartPole-v1"
     total_timesteps: int = 100_000
     seed: int = 0
@@ -104,6 +100,9 @@ class Config:
     optimizer_eps: float = 1e-5
     hand_gradients: bool = True
     torch_threads: int | None = 1
+
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
 
     def __post_init__(self):
         check_common(self)
