@@ -44,7 +44,8 @@ def test_discrete_observation_is_the_model_state():
     env = gymnasium.make("bellmanrl/Maintenance-v0")
     s, _ = env.reset(seed=1)
     model = env.unwrapped.exact_model
-    assert s == 0 and not hasattr(env.unwrapped, "mdp")  # the Weibull simulator is not the model
+    # The Weibull simulator exposes its exact model like every env, but does not draw its steps from it.
+    assert s == 0 and env.unwrapped.mdp is model.mdp and env.unwrapped.samples_model is False
     for _ in range(30):
         s, *_ = env.step(0)
         assert model.states[s] == env.unwrapped.system.observation(0)

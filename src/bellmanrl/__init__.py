@@ -14,4 +14,10 @@ Families follow the way a learner meets the field:
 from bellmanrl.errors import BellmanRLError
 
 __version__ = "0.1.0"
+
+# Importing bellmanrl registers every bellmanrl environment with Gymnasium, so that
+# ``gymnasium.make("bellmanrl/FrozenLake-v0")`` works after ``import bellmanrl``.
+import bellmanrl.envs  # noqa: E402,F401
+import bellmanrl.maintenance.registration  # noqa: E402,F401
+
 __all__ = ["BellmanRLError", "__version__"]

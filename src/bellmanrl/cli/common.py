@@ -35,6 +35,40 @@ def parse_kwargs(pairs: list[str] | None, flag: str = "--env-kwarg") -> dict[str
     return out
 
 
+def parse_env_kwargs(pairs: list[str] | None, flag: str = "--env-kwarg") -> dict[str, Any]:
+    """``["k=v", ...]`` as a dict of :class:`~bellmanrl.envs.CliValue` strings: the one door
+    (:func:`bellmanrl.envs.make`) types each from the environment's signature."""
+    from bellmanrl.envs import CliValue
+
+    out: dict[str, Any] = {}
+    for pair in pairs or []:
+        if "=" not in pair:
+            raise ConfigError(f"{flag} expects key=value, got {pair!r}")
+        key, value = pair.split("=", 1)
+        key = key.strip().replace("-", "_")
+        if not key.isidentifier():
+            raise ConfigError(f"{flag} expects key=value with a keyword name as key, got {pair!r}")
+        out[key] = CliValue(value)
+    return out
+
+
+def add_env_options(parser, kwarg: bool = True) -> None:
+    """``--env-kwarg K=V`` (repeatable) and ``--gym-packages MOD [MOD ...]`` on a command that takes an env."""
+    if kwarg:
+        parser.add_argument("--env-kwarg", action="append", default=[], metavar="K=V",
+                            help="environment argument, typed from the environment's signature (repeatable)")
+    parser.add_argument("--gym-packages", nargs="+", default=[], metavar="MOD",
+                        help="import these modules first (they register environments), as rl-baselines3-zoo's flag")
+
+
+def typed_env_kwargs(env_id: str, pairs: list[str] | None, gym_packages=()) -> dict[str, Any]:
+    """``--env-kwarg`` pairs converted to the types ``env_id``'s constructor asks for (for configs
+    that store them), checked against its signature."""
+    from bellmanrl.envs.resolve import typed_kwargs
+
+    return typed_kwargs(env_id, parse_env_kwargs(pairs), gym_packages)
+
+
 def to_jsonable(obj: Any) -> Any:
     """Convert NumPy scalars and arrays (recursively) to plain Python for ``json.dumps``."""
     if isinstance(obj, dict):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from bellmanrl.cli.common import print_json
+from bellmanrl.cli.common import add_env_options, parse_env_kwargs, print_json
 
 
 def register(subparsers) -> None:
@@ -13,6 +13,7 @@ def register(subparsers) -> None:
     p.add_argument("--episodes", type=int, default=20, metavar="N", help="episodes (default 20)")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the deterministic (greedy) ones")
     p.add_argument("--seed", type=int, help="seed of the first evaluation episode")
+    add_env_options(p)
     p.add_argument("--json", action="store_true", help="print mean, std, ci95 and returns as JSON")
     p.set_defaults(func=run)
 
@@ -20,7 +21,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from bellmanrl.deep.evaluation import evaluate
 
-    out = evaluate(args.run_dir, episodes=args.episodes, deterministic=not args.stochastic, seed=args.seed)
+    out = evaluate(args.run_dir, episodes=args.episodes, deterministic=not args.stochastic, seed=args.seed,
+                   env_kwargs=parse_env_kwargs(args.env_kwarg), gym_packages=args.gym_packages)
     if args.json:
         print_json(out)
     else:
@@ -28,4 +30,8 @@ def run(args) -> int:
         mode = "deterministic" if out["deterministic"] else "stochastic"
         print(f"{out['algo']} on {out['env_id']} (checkpoint at step {out['step']}), {out['episodes']} {mode} episodes:")
         print(f"  mean return {out['mean']:.2f}  std {out['std']:.2f}  95% interval of the mean [{lo:.2f}, {hi:.2f}]")
+        if "exact" in out:
+            from bellmanrl.cli.train import exact_line
+
+            print("  " + exact_line(out["exact"]))
     return 0

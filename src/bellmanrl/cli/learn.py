@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bellmanrl.cli.common import add_env_options
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -14,7 +16,8 @@ def register(sub) -> None:
     )
     p.add_argument("algo", help="q-learning, sarsa, expected-sarsa, double-q, n-step-sarsa, sarsa-lambda, mc-control (control); "
                    "td0, mc-first-visit, mc-every-visit (prediction)")
-    p.add_argument("env", help="a registered environment id (e.g. bellmanrl/FrozenLake-v0) or a model file")
+    p.add_argument("env", help="an environment id (bellmanrl/FrozenLake-v0, Taxi-v4, any Gymnasium id, module:Env-vN) "
+                   "or a model file")
     p.add_argument("--episodes", type=int, default=None, help="episodes per seed (default 1000)")
     p.add_argument("--alpha", type=float, default=None, help="step size in (0, 1] (default 0.1)")
     p.add_argument("--alpha-schedule", default=None, choices=["constant", "1/n", "polynomial", "exponential", "linear"])
@@ -36,7 +39,7 @@ def register(sub) -> None:
     p.add_argument("--track-every", type=int, default=None,
                    help="measure ||V - V*|| and the greedy policy's exact value every K episodes (default: 20 points)")
     p.add_argument("--policy", default=None, help="prediction: the evaluated policy, 'random' or letters such as LDRU...")
-    p.add_argument("--env-kwarg", action="append", default=[], metavar="K=V", help="environment argument (repeatable)")
+    add_env_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save learning curve, error and policy")
     p.set_defaults(func=_run)
@@ -50,29 +53,28 @@ _FIELDS = {
 }
 
 
-def _resolve_env(name: str, kwargs: dict):
-    """An id becomes an environment; a model file becomes its TabularMDP."""
-    from bellmanrl.tabular.api import make_env
+def _resolve_env(name: str, kwargs: dict, gym_packages=()):
+    """An id becomes an environment (through the one door); a model file becomes its TabularMDP."""
+    from bellmanrl.envs import is_file_name, make, make_mdp
 
-    if name.lower().endswith((".json", ".toml", ".npz")) or Path(name).is_file():
-        from bellmanrl.envs import make_mdp
-
+    if is_file_name(name):
         return make_mdp(name, **kwargs)
-    return make_env(name, **kwargs)
+    return make(name, gym_packages=gym_packages, **kwargs)
 
 
 def _run(args) -> int:
-    from bellmanrl.cli.common import parse_kwargs, print_json
+    from bellmanrl.cli.common import parse_env_kwargs, print_json
+    from bellmanrl.envs import model_of
     from bellmanrl.tabular import TabularConfig, get_algorithm, learn
-    from bellmanrl.tabular.api import model_of
 
     spec = get_algorithm(args.algo)
     params = {field: getattr(args, attr) for attr, field in _FIELDS.items() if getattr(args, attr) is not None}
     config = TabularConfig.from_dict(params)
-    env = _resolve_env(args.env, parse_kwargs(args.env_kwarg))
+    env = _resolve_env(args.env, parse_env_kwargs(args.env_kwarg), args.gym_packages)
     from bellmanrl.mdp.model import TabularMDP
 
-    mdp = env if isinstance(env, TabularMDP) else model_of(env)
+    found = None if isinstance(env, TabularMDP) else model_of(env)
+    mdp = env if isinstance(env, TabularMDP) else (found.mdp if found is not None else None)
     track = args.track_every if args.track_every is not None else (max(1, config.episodes // 20) if mdp is not None else 0)
     policy = None
     if args.policy and args.policy != "random":

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from bellmanrl.cli.common import add_env_options, parse_env_kwargs
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("record", help="render an episode of a trained run to GIF/MP4",
@@ -12,6 +14,7 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, help="episode seed (default config.seed + 10000)")
     p.add_argument("--max-steps", type=int, default=1000, metavar="N", help="stop after N steps (default 1000)")
     p.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
+    add_env_options(p)
     p.set_defaults(func=run)
 
 
@@ -19,6 +22,7 @@ def run(args) -> int:
     from bellmanrl.deep.evaluation import record
 
     out = record(args.run_dir, args.out, deterministic=not args.stochastic, seed=args.seed,
-                 max_steps=args.max_steps, fps=args.fps)
+                 max_steps=args.max_steps, fps=args.fps, env_kwargs=parse_env_kwargs(args.env_kwarg),
+                 gym_packages=args.gym_packages)
     print(f"wrote {out['out']}: {out['frames']} frames, episode return {out['return']:.1f} in {out['length']} steps")
     return 0

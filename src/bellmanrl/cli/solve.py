@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bellmanrl.cli.common import add_env_options
+
 ALGOS = ("value-iteration", "policy-iteration", "modified-policy-iteration", "evaluate")
 
 
@@ -27,7 +29,8 @@ def register(subparsers) -> None:
                "  bellmanrl solve bellmanrl/FrozenLake-v0 --gamma 1 --algo evaluate --policy 'LUUU L.L. UDL. .RD.'\n"
                "  bellmanrl solve model.toml --json",
     )
-    p.add_argument("env", metavar="ENV", help="registered environment id or model file")
+    p.add_argument("env", metavar="ENV", help="environment id (bellmanrl's, Gymnasium toy text such as Taxi-v4, "
+                   "module:Env-vN) or model file")
     p.add_argument("--algo", choices=ALGOS, default="value-iteration", help="solver (default value-iteration)")
     p.add_argument("--policy", metavar="POLICY",
                    help="policy to evaluate (and start policy of policy-iteration): 'random', arrows/letters "
@@ -35,7 +38,7 @@ def register(subparsers) -> None:
     p.add_argument("--gamma", type=float, metavar="G", help="discount in [0, 1] (default: the model's)")
     p.add_argument("--theta", type=float, metavar="T",
                    help="accuracy: evaluation's threshold (default 1e-8), the optimality solvers' epsilon (default 1e-6)")
-    p.add_argument("--env-kwarg", action="append", metavar="K=V", default=[], help="argument of the environment (repeatable)")
+    add_env_options(p)
     p.add_argument("--method", metavar="M",
                    help="sweep: jacobi|gauss-seidel (value iteration), synchronous|in-place (evaluate), "
                         "auto|direct|krylov (policy iteration's evaluation)")
@@ -47,13 +50,13 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def load_mdp(env: str, env_kwargs: list[str], gamma: float | None):
-    """The model of ENV with its kwargs, discount replaced if asked."""
-    from bellmanrl.cli.common import parse_kwargs
+def load_mdp(env: str, env_kwargs: list[str], gamma: float | None, gym_packages=()):
+    """The model of ENV with its kwargs (typed from its signature), discount replaced if asked."""
+    from bellmanrl.cli.common import parse_env_kwargs
     from bellmanrl.envs import make_mdp
     from bellmanrl.mdp import validate_gamma
 
-    mdp = make_mdp(env, **parse_kwargs(env_kwargs))
+    mdp = make_mdp(env, gym_packages=gym_packages, **parse_env_kwargs(env_kwargs))
     if gamma is not None:
         mdp = mdp.with_gamma(validate_gamma(gamma))
     return mdp
@@ -122,7 +125,7 @@ def solve(args, mdp):
 def run(args) -> int:
     from bellmanrl.cli.common import print_json
 
-    mdp = load_mdp(args.env, args.env_kwarg, args.gamma)
+    mdp = load_mdp(args.env, args.env_kwarg, args.gamma, args.gym_packages)
     ks = _ks(args.show_k)
     res = solve(args, mdp)
     if args.plot is not None:

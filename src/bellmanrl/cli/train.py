@@ -13,7 +13,7 @@ import datetime as _dt
 from dataclasses import replace
 from pathlib import Path
 
-from bellmanrl.cli.common import parse_kwargs, print_json
+from bellmanrl.cli.common import add_env_options, parse_kwargs, print_json, typed_env_kwargs
 from bellmanrl.errors import ConfigError
 
 
@@ -29,7 +29,9 @@ def register(subparsers) -> None:
                "  bellmanrl train dqn --env LunarLander-v3 --timesteps 200000 --set double=true\n"
                "  bellmanrl train --resume runs/dqn-CartPole-v1-s0-20261213-140000")
     p.add_argument("algo", nargs="?", metavar="ALGO", help=f"algorithm: {', '.join(ALGORITHMS)}")
-    p.add_argument("--env", dest="env_id", metavar="ENV_ID", help="gymnasium environment id (default: the algorithm's)")
+    p.add_argument("--env", dest="env_id", metavar="ENV_ID",
+                   help="environment id: any Gymnasium id, bellmanrl/..., module:Env-vN (default: the algorithm's)")
+    add_env_options(p)
     p.add_argument("--timesteps", type=int, metavar="N", help="environment steps to train (with --resume: the new total)")
     p.add_argument("--config", metavar="FILE.toml", help="TOML file of config fields (a [config] table or top level)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a config field (repeatable)")
@@ -48,7 +50,7 @@ def register(subparsers) -> None:
 
 def _default_run_dir(algo: str, env_id: str, seed: int) -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{algo}-{env_id.replace('/', '_')}-s{seed}-{stamp}"
+    base = Path("runs") / f"{algo}-{env_id.replace('/', '_').replace(':', '_')}-s{seed}-{stamp}"
     path, k = base, 1
     while path.exists():
         path, k = Path(f"{base}-{k}"), k + 1
@@ -58,6 +60,7 @@ def _default_run_dir(algo: str, env_id: str, seed: int) -> Path:
 def run(args) -> int:
     from bellmanrl.deep.envs import check_env_id
     from bellmanrl.deep.registry import resolve_config
+    from bellmanrl.envs.resolve import canonical_id
     from bellmanrl.deep.run import Run
 
     run_kwargs = dict(checkpoint_every=args.checkpoint_every, tensorboard=not args.no_tensorboard,
@@ -67,7 +70,8 @@ def run(args) -> int:
     if args.resume:
         given = [flag for flag, v in (("ALGO", args.algo), ("--env", args.env_id), ("--config", args.config),
                                        ("--set", args.set), ("--preset", args.preset), ("--seed", args.seed),
-                                       ("--run-dir", args.run_dir), ("--device", args.device)) if v]
+                                       ("--run-dir", args.run_dir), ("--device", args.device),
+                                       ("--env-kwarg", args.env_kwarg), ("--gym-packages", args.gym_packages)) if v]
         if given:
             raise ConfigError(f"--resume continues a run with its own config; drop {', '.join(given)} "
                               f"(only --timesteps may change)")
@@ -87,9 +91,17 @@ def run(args) -> int:
         for key, value in (("total_timesteps", args.timesteps), ("seed", args.seed), ("device", args.device)):
             if value is not None:
                 overrides[key] = value
-        module, config = resolve_config(args.algo, args.env_id, preset=args.preset,
+        if args.gym_packages:
+            overrides["gym_packages"] = list(args.gym_packages)
+        packages = overrides.get("gym_packages") or ()
+        env_id = canonical_id(args.env_id, packages) if args.env_id else None
+        if args.env_kwarg:
+            if env_id is None:
+                raise ConfigError("--env-kwarg needs --env ENV_ID")
+            overrides["env_kwargs"] = typed_env_kwargs(env_id, args.env_kwarg, packages)
+        module, config = resolve_config(args.algo, env_id, preset=args.preset,
                                         config_file=args.config, overrides=overrides)
-        check_env_id(config.env_id)
+        check_env_id(config.env_id, config.gym_packages)
         run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(module.NAME, config.env_id, config.seed)
         the_run = Run(run_dir, algo=module.NAME, config=config, **run_kwargs)
         result = module.train(config, the_run, progress=not args.no_progress)
@@ -98,13 +110,29 @@ def run(args) -> int:
         "mean_return_last_20": result.mean_return(20), "seconds": round(result.seconds, 2),
         "stop_reason": result.stop_reason, "run_dir": str(result.run_dir),
     }
+    if result.state is not None:
+        from bellmanrl.deep.evaluation import exact_report
+
+        exact = exact_report(module.make_policy(result.state, config), config)
+        if exact is not None:
+            exact.pop("policy")
+            summary["exact"] = exact
     if args.json:
         print_json(summary)
     else:
         print(f"trained {module.NAME} on {config.env_id}: {result.steps} steps, {summary['episodes']} episodes, "
               f"mean return of the last 20 {summary['mean_return_last_20']:.1f}, {result.seconds:.1f} s")
+        if "exact" in summary:
+            print(exact_line(summary["exact"]))
         if result.stop_reason != "done":
             print(f"stopped early: {result.stop_reason}")
         print(f"run folder: {result.run_dir}")
         print(f"next: bellmanrl evaluate {result.run_dir}   |   bellmanrl plot {result.run_dir}")
     return 0 if result.stop_reason == "done" else 1
+
+
+def exact_line(exact: dict) -> str:
+    """One line on the exact value of the trained greedy policy against the optimum."""
+    share = f" ({100 * exact['share']:.1f}% of it)" if exact.get("share") is not None else ""
+    return (f"greedy policy's exact start value {exact['value']:.4f}, optimum {exact['optimal']:.4f}{share}, "
+            f"gamma {exact['gamma']:g}")

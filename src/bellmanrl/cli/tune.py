@@ -8,6 +8,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from bellmanrl.cli.common import add_env_options
+
 
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
@@ -24,12 +26,12 @@ def positive_int(text: str) -> int:
 
 def add_objective_arguments(p, default_seeds: int) -> None:
     """Environment, seeds, budget and fixed parameters (shared with ``compare``)."""
-    p.add_argument("env", metavar="ENV", help="environment id, e.g. bellmanrl/Maintenance-v0 or FrozenLake-v1")
+    p.add_argument("env", metavar="ENV", help="environment id, e.g. bellmanrl/Maintenance-v0, FrozenLake-v1, module:Env-vN")
     p.add_argument("--seeds", type=positive_int, default=default_seeds, metavar="K",
                    help=f"seeds per parameter set; the score is their mean (default {default_seeds})")
     p.add_argument("--seed", type=int, default=0, help="first seed (seeds are SEED..SEED+K-1) and sampler seed")
     p.add_argument("--episodes", type=positive_int, default=None, help="training episodes per seed (tabular)")
-    p.add_argument("--env-kwarg", action="append", default=[], metavar="K=V", help="environment argument (repeatable)")
+    add_env_options(p)
     p.add_argument("--param", action="append", default=[], metavar="K=V",
                    help="hyperparameter fixed for every run (repeatable), e.g. --param total_timesteps=20000")
     p.add_argument("--measure", choices=["auto", "exact", "return"], default="auto",
@@ -50,14 +52,17 @@ def add_backend_arguments(p) -> None:
 
 def objective_spec(args, algo):
     """The :class:`ObjectiveSpec` the shared arguments describe."""
-    from bellmanrl.cli.common import parse_kwargs
-    from bellmanrl.experiments.objectives import ObjectiveSpec, check_env
+    from bellmanrl.cli.common import parse_kwargs, typed_env_kwargs
+    from bellmanrl.envs.resolve import canonical_id
+    from bellmanrl.experiments.objectives import ObjectiveSpec
 
-    check_env(args.env)
+    packages = tuple(args.gym_packages)
+    env = canonical_id(args.env, packages)  # one-line error naming close matches if unknown
     return ObjectiveSpec(
         algo=algo,
-        env=args.env,
-        env_kwargs=parse_kwargs(args.env_kwarg),
+        env=env,
+        env_kwargs=typed_env_kwargs(env, args.env_kwarg, packages),
+        gym_packages=packages,
         seeds=args.seeds,
         base_seed=args.seed,
         episodes=args.episodes,

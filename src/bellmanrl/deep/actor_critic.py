@@ -16,7 +16,8 @@ only down-weights late steps); an entropy bonus is available.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -35,7 +36,9 @@ class Config:
 
     Attributes
     ----------
-    env_id : Gymnasium environment id.
+    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
+    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
+    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
     total_timesteps : Environment steps over all envs.
     seed : The one seed: network init, action sampling, env resets.
     device : Only "cpu" is supported by this family.
@@ -54,6 +57,8 @@ class Config:
     """
 
     env_id: str = "CartPole-v1"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    gym_packages: tuple[str, ...] = ()
     total_timesteps: int = 100_000
     seed: int = 0
     device: str = "cpu"
@@ -82,9 +87,10 @@ class Config:
 
 def build_model(config, info: tuple) -> ActorCritic:
     """The actor and critic networks of ``config`` for ``info = space_info(envs)``."""
-    obs_dim, discrete, act_dim, _, _ = info
+    obs_dim, discrete, act_dim, _, _ = info[:5]
     return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
-                       ortho_init=config.ortho_init, log_std_init=config.log_std_init)
+                       ortho_init=config.ortho_init, log_std_init=config.log_std_init,
+                       image=getattr(info, "image", None))
 
 
 def td_errors(r_t, discount_t, v_tm1, v_t):
@@ -92,15 +98,17 @@ def td_errors(r_t, discount_t, v_tm1, v_t):
     return r_t + discount_t * v_t - v_tm1
 
 
-def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
+          env_fn: Callable | None = None):
     """Train the one-step actor-critic; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
     run = run if run is not None else Run(None, algo=NAME, config=config)
     set_torch_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     step = int(resume_state["step"]) if resume_state else 0
-    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step)
+    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
+                          gym_packages=config.gym_packages, env_fn=env_fn)
     info = space_info(envs)
-    obs_dim, discrete, _, low, high = info
+    obs_dim, discrete, _, low, high = info[:5]
     model = build_model(config, info)
     actor_params = list(model.actor.parameters()) + ([model.log_std] if not discrete else [])
     opt = torch.optim.Adam([{"params": actor_params, "lr": config.learning_rate},

@@ -28,8 +28,8 @@ and slows the whole loop down. Denormals are flushed to zero
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Callable
+from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -55,6 +55,10 @@ class Config:
 
     env_id: str = "CartPole-v1"
     """Gymnasium environment id (discrete actions)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the environment (``--env-kwarg k=v``)."""
+    gym_packages: tuple[str, ...] = ()
+    """Modules imported before the environment is made: they register it (``--gym-packages``)."""
     total_timesteps: int = 100_000
     """Environment steps to train for, summed over all environments."""
     seed: int = 0
@@ -221,7 +225,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     rng_explore = np.random.default_rng(seeds[0])
     rng_replay = np.random.default_rng(seeds[1])
 
-    envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_fn=env_fn)
+    envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_kwargs=c.env_kwargs, env_fn=env_fn, gym_packages=c.gym_packages)
     obs_shape, n_actions = _spaces(envs)
     q = build_q(c, obs_shape, n_actions).to(device)
     q_target = build_q(c, obs_shape, n_actions).to(device)

@@ -13,55 +13,121 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bellmanrl.errors import ConfigError, UnknownEnvironmentError
+from bellmanrl.errors import ConfigError, SpaceError
 
 
-def _ensure_registered() -> None:
-    """Import bellmanrl's own environments so their ids (e.g. bellmanrl/MaintenanceVector-v0) exist."""
-    import bellmanrl.envs  # noqa: F401
+def check_env_id(env_id: str, gym_packages=()) -> str:
+    """The registered id ``env_id`` resolves to (``module:`` prefixes and ``gym_packages``
+    imported); :class:`UnknownEnvironmentError` (one clear line) when there is none."""
+    from bellmanrl.envs import resolve_id
+
+    return resolve_id(env_id, gym_packages)
 
 
-def check_env_id(env_id: str) -> None:
-    """Raise :class:`UnknownEnvironmentError` (one clear line) if gymnasium does not know ``env_id``."""
+def is_image_space(space) -> bool:
+    """A ``Box`` of rank 3: an image, ``(H, W, C)`` or ``(C, H, W)``, given to the CNN."""
     import gymnasium as gym
 
-    _ensure_registered()
-    if env_id not in gym.registry:
-        close = [k for k in gym.registry if k.split("-")[0].lower() == env_id.split("-")[0].lower()]
-        hint = f"; did you mean {', '.join(sorted(close)[:4])}?" if close else ""
-        raise UnknownEnvironmentError(f"unknown environment id {env_id!r}{hint}")
+    return isinstance(space, gym.spaces.Box) and len(space.shape) == 3
+
+
+def prepare_observations(env):
+    """``env`` with observations a deep agent can take, or :class:`SpaceError` naming what to do.
+
+    - ``Box`` vectors and images (rank 3, channels first or last) pass unchanged; an ``(H, W)``
+      uint8 image gets a channel axis;
+    - ``Discrete``, ``MultiDiscrete``, ``MultiBinary`` are one-hot / flattened
+      (``gymnasium.wrappers.FlattenObservation``), so a state index reaches the network as a
+      one-hot vector rather than as a number;
+    - ``Dict`` and ``Tuple`` of those are flattened into one vector; one holding an image is
+      refused (flattening would destroy its layout).
+    """
+    import gymnasium as gym
+    from gymnasium import spaces
+
+    space = env.observation_space
+    if isinstance(space, spaces.Box):
+        if len(space.shape) == 2 and space.dtype == np.uint8:
+            return gym.wrappers.ReshapeObservation(env, (*space.shape, 1))
+        if len(space.shape) > 3:
+            raise SpaceError(f"observations of shape {space.shape} are not supported: deep agents take vectors "
+                             f"or images (H, W, C) / (C, H, W); wrap the env to reshape them")
+        return env
+    if isinstance(space, (spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)):
+        return gym.wrappers.FlattenObservation(env)
+    if isinstance(space, (spaces.Dict, spaces.Tuple)):
+        leaves = list(_leaves(space))
+        for leaf in leaves:
+            if isinstance(leaf, spaces.Box) and len(leaf.shape) >= 2:
+                raise SpaceError(f"{type(space).__name__} observations holding an image {leaf.shape} are not supported: "
+                                 f"wrap the env to return the image alone (or a flat vector)")
+            if not isinstance(leaf, (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)):
+                raise SpaceError(f"{type(space).__name__} observations holding {leaf} are not supported: "
+                                 f"deep agents take Box, Discrete, MultiDiscrete and MultiBinary parts")
+        return gym.wrappers.FlattenObservation(env)
+    raise SpaceError(f"observation space {space} is not supported by deep agents: they take Box, Discrete, "
+                     f"MultiDiscrete, MultiBinary, or Dict/Tuple of those; wrap the env to return one of these")
+
+
+def _leaves(space):
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Dict):
+        for sub in space.spaces.values():
+            yield from _leaves(sub)
+    elif isinstance(space, spaces.Tuple):
+        for sub in space.spaces:
+            yield from _leaves(sub)
+    else:
+        yield space
 
 
 def make_env(env_id: str, render_mode: str | None = None, env_kwargs: dict[str, Any] | None = None,
-             wrappers: list[Callable] | None = None):
-    """One gymnasium environment (errors from gymnasium become bellmanrl errors)."""
-    import gymnasium as gym
+             wrappers: list[Callable] | None = None, gym_packages=()):
+    """One environment for a deep agent, through :func:`bellmanrl.envs.make` (the one door),
+    with its observations prepared (:func:`prepare_observations`)."""
+    from bellmanrl.envs import make
 
-    check_env_id(env_id)
-    try:
-        env = gym.make(env_id, render_mode=render_mode, **(env_kwargs or {}))
-    except gym.error.DependencyNotInstalled as exc:
-        raise UnknownEnvironmentError(f"environment {env_id!r} needs a package that is not installed: {exc}") from exc
-    except TypeError as exc:
-        raise ConfigError(f"bad keyword for environment {env_id!r}: {exc}") from exc
+    kwargs = dict(env_kwargs or {})
+    if render_mode is not None:
+        kwargs["render_mode"] = render_mode
+    env = prepare_observations(make(env_id, gym_packages=gym_packages, **kwargs))
     for w in wrappers or []:
         env = w(env)
     return env
 
 
+def env_fn_for(config) -> Callable:
+    """A zero-argument factory of the environment of a deep Config (``env_id``, ``env_kwargs``,
+    ``gym_packages``)."""
+    env_id = config.env_id
+    kwargs = dict(getattr(config, "env_kwargs", None) or {})
+    packages = tuple(getattr(config, "gym_packages", ()) or ())
+    return lambda: make_env(env_id, env_kwargs=kwargs, gym_packages=packages)
+
+
 def make_vec_env(env_id: str, n_envs: int = 1, seed: int | None = None, env_kwargs: dict | None = None,
-                 env_fn: Callable | None = None):
+                 env_fn: Callable | None = None, gym_packages=()):
     """``n_envs`` copies of ``env_id`` in one :class:`SameStepVectorEnv`.
 
-    ``env_fn`` (a zero-argument factory) replaces ``gym.make`` -- tests use it for
-    environments built for them. The envs are not reset here: call :func:`reset` with a seed.
+    ``env_fn`` (a zero-argument factory) replaces building by id: user environments and tests
+    pass it; its environments get the same observation preparation. The envs are not reset
+    here: call :func:`reset` with a seed.
     """
     if n_envs < 1:
         raise ConfigError(f"n_envs must be >= 1, got {n_envs}")
     if env_fn is None:
-        make_env(env_id, env_kwargs=env_kwargs).close()  # fail early with one clear line
-        env_fn = lambda: make_env(env_id, env_kwargs=env_kwargs)  # noqa: E731
-    return SameStepVectorEnv([env_fn for _ in range(n_envs)])
+        def env_fn():
+            return make_env(env_id, env_kwargs=env_kwargs, gym_packages=gym_packages)
+    else:
+        user_fn = env_fn
+
+        def env_fn():
+            from bellmanrl.envs import make
+
+            return prepare_observations(make(user_fn))
+    first = env_fn()  # fails early with one clear line
+    return SameStepVectorEnv([lambda: first] + [env_fn for _ in range(n_envs - 1)])
 
 
 class SameStepVectorEnv:

@@ -39,9 +39,10 @@ def summarize_returns(returns: Sequence[float]) -> dict:
 def run_episodes(act: Callable[[np.ndarray, bool], np.ndarray], env_id: str, episodes: int, seed: int,
                  deterministic: bool = True, env_fn: Callable | None = None, max_steps: int | None = None) -> tuple[list[float], list[int]]:
     """Returns and lengths of ``episodes`` episodes (episode i reset with seed ``seed + i``)."""
-    from bellmanrl.deep.envs import make_env
+    from bellmanrl.deep.envs import make_env, prepare_observations
+    from bellmanrl.envs import make
 
-    env = env_fn() if env_fn is not None else make_env(env_id)
+    env = prepare_observations(make(env_fn)) if env_fn is not None else make_env(env_id)
     rets, lens = [], []
     try:
         for i in range(episodes):
@@ -60,25 +61,99 @@ def run_episodes(act: Callable[[np.ndarray, bool], np.ndarray], env_id: str, epi
     return rets, lens
 
 
-def evaluate(run_dir: str | Path, episodes: int = 20, deterministic: bool = True, seed: int | None = None) -> dict:
+def evaluate(run_dir: str | Path, episodes: int = 20, deterministic: bool = True, seed: int | None = None,
+             env_kwargs: dict | None = None, gym_packages=()) -> dict:
     """Evaluate the checkpoint of ``run_dir``; seeds default to ``config.seed + 10_000`` onward
-    (episodes the agent did not train on)."""
+    (episodes the agent did not train on). ``env_kwargs`` override the run's environment
+    arguments, ``gym_packages`` are imported first."""
     from bellmanrl.deep.run import load_run
 
     if episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {episodes}")
+    from bellmanrl.deep.envs import env_fn_for
+
     module, config, state = load_run(run_dir)
+    config = with_env_overrides(config, env_kwargs, gym_packages)
     act = module.make_policy(state, config)
     seed = config.seed + 10_000 if seed is None else seed
-    rets, lens = run_episodes(act, config.env_id, episodes, seed, deterministic)
+    rets, lens = run_episodes(act, config.env_id, episodes, seed, deterministic, env_fn=env_fn_for(config))
     out = summarize_returns(rets)
     out.update(algo=module.NAME, env_id=config.env_id, step=int(state["step"]), deterministic=deterministic,
                lengths=lens, seed=seed)
+    exact = exact_report(act, config)
+    if exact is not None:
+        out["exact"] = exact
     return out
 
 
+def exact_report(act: Callable[[np.ndarray, bool], np.ndarray], config, env=None) -> dict | None:
+    """The exact value of a deep agent's greedy policy where its environment carries a model.
+
+    For an environment with ``Discrete`` observations over the states of its exact model
+    (FrozenLake, the grids, Taxi, CliffWalking, ``Maintenance-v0``), the agent acts
+    greedily on every state's (one-hot) observation; that policy is evaluated exactly under
+    the problem's own discount and compared with the optimum: ``value`` and ``optimal`` are
+    start-state values (``initial . v``), ``share`` is ``value / optimal`` when the optimum is
+    positive, ``regret`` is ``optimal - value``. ``None`` when there is no such model.
+    """
+    from gymnasium import spaces
+
+    from bellmanrl.deep.envs import prepare_observations
+    from bellmanrl.envs import make, model_of
+    from bellmanrl.tabular.exact import evaluate_policy_exact, optimal_values, start_value
+
+    own = env is None
+    if own:
+        env = make(config.env_id, gym_packages=tuple(getattr(config, "gym_packages", ()) or ()),
+                   **dict(getattr(config, "env_kwargs", None) or {}))
+    try:
+        found = model_of(env)
+        obs_space = env.observation_space
+        if found is None or not isinstance(obs_space, spaces.Discrete) or int(obs_space.n) != found.mdp.n_states:
+            return None
+        mdp = found.mdp
+        # One observation per state, prepared as the agent saw them in training (one-hot).
+        prepared = prepare_observations(env)
+        from gymnasium.spaces.utils import flatten
+
+        if tuple(prepared.observation_space.shape) != tuple(flatten(obs_space, 0).shape):
+            return None
+        policy = np.empty(mdp.n_states, dtype=np.int64)
+        for lo in range(0, mdp.n_states, 1024):  # in chunks: one-hot rows of a large model add up
+            states = range(lo, min(lo + 1024, mdp.n_states))
+            obs = np.stack([flatten(obs_space, s) for s in states]).astype(np.float32)
+            policy[lo:lo + len(obs)] = np.asarray(act(obs, True), dtype=np.int64).reshape(-1)
+        v_pi = evaluate_policy_exact(mdp, policy)
+        v_star = optimal_values(mdp)
+        value, optimal = float(start_value(mdp, v_pi)), float(start_value(mdp, v_star))
+    finally:
+        if own:
+            env.close()
+    return {
+        "value": value,
+        "optimal": optimal,
+        "share": value / optimal if optimal > 0 and np.isfinite(value) else None,
+        "regret": optimal - value,
+        "gamma": float(mdp.gamma),
+        "policy": policy.tolist(),
+    }
+
+
+def with_env_overrides(config, env_kwargs: dict | None = None, gym_packages=()):
+    """``config`` with extra environment arguments (typed for its env) and gym packages."""
+    import dataclasses
+
+    if not env_kwargs and not gym_packages:
+        return config
+    from bellmanrl.envs.resolve import typed_kwargs
+
+    packages = tuple(dict.fromkeys([*config.gym_packages, *gym_packages]))
+    kwargs = {**config.env_kwargs, **typed_kwargs(config.env_id, dict(env_kwargs or {}), packages)}
+    return dataclasses.replace(config, env_kwargs=kwargs, gym_packages=packages)
+
+
 def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, seed: int | None = None,
-           max_steps: int = 1000, fps: int = 30) -> dict:
+           max_steps: int = 1000, fps: int = 30, env_kwargs: dict | None = None, gym_packages=()) -> dict:
     """Render one episode of ``run_dir``'s policy to ``out`` (``.gif``, or ``.mp4`` with ffmpeg)."""
     import imageio.v2 as imageio
 
@@ -96,8 +171,10 @@ def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, see
             raise ConfigError("writing MP4 needs the imageio-ffmpeg package (pip install imageio-ffmpeg); "
                               "write a .gif instead") from None
     module, config, state = load_run(run_dir)
+    config = with_env_overrides(config, env_kwargs, gym_packages)
     act = module.make_policy(state, config)
-    env = make_env(config.env_id, render_mode="rgb_array")
+    env = make_env(config.env_id, render_mode="rgb_array", env_kwargs=dict(getattr(config, "env_kwargs", None) or {}),
+                   gym_packages=tuple(getattr(config, "gym_packages", ()) or ()))
     seed = config.seed + 10_000 if seed is None else seed
     frames = []
     try:

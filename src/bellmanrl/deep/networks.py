@@ -78,18 +78,36 @@ class MLP(nn.Sequential):
         self.out_features = last
 
 
-class SmallCNN(nn.Module):
-    """The Nature-DQN convolutional body (Mnih et al. 2015) for ``(C, H, W)`` image observations.
+def image_layout(shape: Sequence[int]) -> tuple[tuple[int, int, int], bool]:
+    """``((C, H, W), channels_last)`` of a rank-3 image shape.
 
-    Input is uint8 or float in [0, 255]; it is scaled to [0, 1] inside. ``out_features`` is the
-    size of the flat feature vector after a final linear layer.
+    The channel axis is the smallest one (SB3's rule): ``(84, 84, 4)`` is channels last,
+    ``(4, 84, 84)`` channels first.
+    """
+    shape = tuple(int(d) for d in shape)
+    if len(shape) != 3:
+        raise ConfigError(f"an image observation has rank 3, (H, W, C) or (C, H, W); got shape {shape}")
+    if shape[2] < shape[0]:
+        return (shape[2], shape[0], shape[1]), True
+    return shape, False
+
+
+class SmallCNN(nn.Module):
+    """The Nature-DQN convolutional body (Mnih et al. 2015) for image observations.
+
+    ``obs_shape`` is ``(C, H, W)`` or ``(H, W, C)`` (:func:`image_layout` tells which); the
+    input may also arrive flattened to ``(B, C*H*W)`` in that layout. Input is uint8 or float
+    in [0, 255]; it is transposed to channels first and scaled to [0, 1] inside, so replay
+    buffers keep uint8 frames as the environment gives them. ``out_features`` is the size of
+    the flat feature vector after a final linear layer.
     """
 
     def __init__(self, obs_shape: Sequence[int], features: int = 512):
         super().__init__()
-        if len(obs_shape) != 3:
-            raise ConfigError(f"SmallCNN expects (C, H, W) observations, got shape {tuple(obs_shape)}")
-        c, h, w = obs_shape
+        self.in_shape = tuple(int(d) for d in obs_shape)
+        (c, h, w), self.channels_last = image_layout(self.in_shape)
+        if h < 36 or w < 36:
+            raise ConfigError(f"image observations need at least 36x36 pixels for the Nature CNN, got {self.in_shape}")
         self.conv = nn.Sequential(
             nn.Conv2d(c, 32, 8, stride=4), nn.ReLU(),
             nn.Conv2d(32, 64, 4, stride=2), nn.ReLU(),
@@ -102,6 +120,10 @@ class SmallCNN(nn.Module):
         self.out_features = features
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() == 2:
+            x = x.reshape(x.shape[0], *self.in_shape)
+        if self.channels_last:
+            x = x.permute(0, 3, 1, 2)
         return self.fc(self.conv(x.float() / 255.0))
 
 

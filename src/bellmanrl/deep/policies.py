@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -41,40 +41,55 @@ _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 # --------------------------------------------------------------------------- environments
 
 
-def make_envs(env_id: str, n_envs: int, seed: int, step: int = 0):
-    """``n_envs`` copies of ``env_id`` (D1's :func:`bellmanrl.deep.envs.make_vec_env`, SAME_STEP
+def make_envs(env_id: str, n_envs: int, seed: int, step: int = 0, *, env_kwargs: dict | None = None,
+              gym_packages=(), env_fn: Callable | None = None):
+    """``n_envs`` copies of ``env_id`` (:func:`bellmanrl.deep.envs.make_vec_env`, SAME_STEP
     autoreset), reset with the seed of global ``step`` (the run seed at step 0, a seed derived
-    from ``(seed, step)`` on resume). Returns ``(envs, first_obs)``."""
+    from ``(seed, step)`` on resume). ``env_fn`` replaces building by id. Returns ``(envs, first_obs)``."""
     from bellmanrl.deep import envs as _envs
 
-    envs = _envs.make_vec_env(env_id, n_envs)
+    envs = _envs.make_vec_env(env_id, n_envs, env_kwargs=env_kwargs, env_fn=env_fn, gym_packages=tuple(gym_packages or ()))
     obs = _envs.reset(envs, _envs.episode_seed(seed, step))
     return envs, obs
 
 
-def space_info(envs) -> tuple[int, bool, int, np.ndarray | None, np.ndarray | None]:
-    """``(obs_dim, discrete, n_actions_or_dim, low, high)`` of a vector env's single spaces."""
+class SpaceInfo(NamedTuple):
+    """What the policy-gradient networks need to know of a vector env's single spaces."""
+
+    obs_dim: int
+    discrete: bool
+    act_dim: int
+    low: np.ndarray | None
+    high: np.ndarray | None
+    image: tuple[int, ...] | None = None
+    """The observation's image shape (rank 3, channels first or last), else None."""
+
+
+def space_info(envs) -> SpaceInfo:
+    """:class:`SpaceInfo` of a vector env's single spaces (observations already prepared)."""
     obs_space = envs.single_observation_space
     act_space = envs.single_action_space
     if not isinstance(obs_space, gym.spaces.Box):
         raise ConfigError(f"policy-gradient algorithms need Box observations, got {obs_space}")
     obs_dim = int(np.prod(obs_space.shape))
+    image = tuple(int(d) for d in obs_space.shape) if len(obs_space.shape) == 3 else None
     if isinstance(act_space, gym.spaces.Discrete):
-        return obs_dim, True, int(act_space.n), None, None
+        return SpaceInfo(obs_dim, True, int(act_space.n), None, None, image)
     if isinstance(act_space, gym.spaces.Box):
-        return obs_dim, False, int(np.prod(act_space.shape)), act_space.low.astype(np.float32), act_space.high.astype(np.float32)
+        return SpaceInfo(obs_dim, False, int(np.prod(act_space.shape)), act_space.low.astype(np.float32),
+                         act_space.high.astype(np.float32), image)
     raise ConfigError(f"unsupported action space {act_space}: Discrete or Box only")
 
 
-def spaces_of(env_id: str) -> tuple[int, bool, int, np.ndarray | None, np.ndarray | None]:
-    """:func:`space_info` of one fresh ``env_id`` (for ``make_policy``, without a vector env)."""
+def spaces_of(config) -> SpaceInfo:
+    """:func:`space_info` of one fresh environment of ``config`` (for ``make_policy``, without a vector env)."""
     from bellmanrl.deep import envs as _envs
 
-    envs = _envs.make_vec_env(env_id, 1)
+    env = _envs.env_fn_for(config)()
     try:
-        return space_info(envs)
+        return space_info(_envs.SameStepVectorEnv([lambda: env]))
     finally:
-        envs.close()
+        env.close()
 
 
 # --------------------------------------------------------------------------- the module
@@ -104,13 +119,21 @@ class ActorCritic(nn.Module):
     """
 
     def __init__(self, obs_dim: int, discrete: bool, act_dim: int, hidden: Sequence[int] = (64, 64),
-                 act: str = "tanh", critic: bool = True, ortho_init: bool = True, log_std_init: float = 0.0):
+                 act: str = "tanh", critic: bool = True, ortho_init: bool = True, log_std_init: float = 0.0,
+                 image: Sequence[int] | None = None):
         super().__init__()
         init = "orthogonal" if ortho_init else "default"
         self.discrete = bool(discrete)
         self.act_dim = int(act_dim)
-        self.actor = MLP(obs_dim, act_dim, tuple(hidden), act, init=init, out_gain=0.01)
-        self.critic = MLP(obs_dim, 1, tuple(hidden), act, init=init, out_gain=1.0) if critic else None
+        if image is not None:
+            # Images: the Nature CNN body (channels first or last, scaled inside) and a linear
+            # head, one body for the actor and one for the critic, as SB3's CnnPolicy with
+            # share_features_extractor=False; observations arrive flat and are reshaped inside.
+            self.actor = _cnn_head(image, act_dim, 0.01 if ortho_init else None)
+            self.critic = _cnn_head(image, 1, 1.0 if ortho_init else None) if critic else None
+        else:
+            self.actor = MLP(obs_dim, act_dim, tuple(hidden), act, init=init, out_gain=0.01)
+            self.critic = MLP(obs_dim, 1, tuple(hidden), act, init=init, out_gain=1.0) if critic else None
         if not self.discrete:
             self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
         self._plain_actor = plain_mlp(self.actor)
@@ -165,6 +188,16 @@ class ActorCritic(nn.Module):
         """The deterministic action: argmax of the logits, or the Gaussian mean."""
         out = self.actor(obs)
         return torch.argmax(out, dim=-1) if self.discrete else out
+
+
+def _cnn_head(image: Sequence[int], out_dim: int, gain: float | None) -> nn.Sequential:
+    from bellmanrl.deep.networks import SmallCNN, init_layer
+
+    body = SmallCNN(tuple(int(d) for d in image))
+    head = nn.Linear(body.out_features, out_dim)
+    if gain is not None:
+        init_layer(head, gain)
+    return nn.Sequential(body, head)
 
 
 def env_actions(actions: torch.Tensor, discrete: bool, low, high) -> np.ndarray:
@@ -517,7 +550,7 @@ def policy_from_checkpoint(build_model, checkpoint_state: dict, config) -> Calla
 
     ``build_model(config, info)`` is the algorithm's own network constructor.
     """
-    info = spaces_of(config.env_id)
+    info = spaces_of(config)
     model = build_model(config, info)
     model.load_state_dict(checkpoint_state["model"])
     return make_actor_fn(model, info[3], info[4], seed=config.seed)

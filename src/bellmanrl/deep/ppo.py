@@ -20,7 +20,8 @@ parameter is a view of one flat buffer, so gradient clipping and Adam are one co
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -43,7 +44,9 @@ class Config:
 
     Attributes
     ----------
-    env_id : Gymnasium environment id.
+    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
+    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
+    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
     total_timesteps : Environment steps over all envs (the loop stops at the first rollout end past it).
     seed : The one seed: network init, action sampling, minibatch order, env resets.
     device : Only "cpu" is supported by this family.
@@ -73,6 +76,8 @@ class Config:
     """
 
     env_id: str = "CartPole-v1"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    gym_packages: tuple[str, ...] = ()
     total_timesteps: int = 100_000
     seed: int = 0
     device: str = "cpu"
@@ -123,9 +128,10 @@ class Config:
 def build_model(config, envs_or_info) -> ActorCritic:
     """The actor-critic network of ``config`` for the spaces of a vector env (or its ``space_info``)."""
     info = envs_or_info if isinstance(envs_or_info, tuple) else space_info(envs_or_info)
-    obs_dim, discrete, act_dim, _, _ = info
+    obs_dim, discrete, act_dim, _, _ = info[:5]
     return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
-                       ortho_init=config.ortho_init, log_std_init=config.log_std_init)
+                       ortho_init=config.ortho_init, log_std_init=config.log_std_init,
+                       image=getattr(info, "image", None))
 
 
 def hand_gradient_layers(model: ActorCritic, config) -> tuple | None:
@@ -197,16 +203,18 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
     return logp, pg_loss + vf_coef * v_loss - ent_coef * ent, pg_loss, v_loss, ent
 
 
-def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
+          env_fn: Callable | None = None):
     """Train PPO; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
     run = run if run is not None else Run(None, algo=NAME, config=config)
     set_torch_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     step = int(resume_state["step"]) if resume_state else 0
-    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step)
+    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
+                          gym_packages=config.gym_packages, env_fn=env_fn)
     envs.copy = False  # no deep copy of each step's observations: collect_rollout copies them into its buffer
     info = space_info(envs)
-    obs_dim, discrete, act_dim, low, high = info
+    obs_dim, discrete, act_dim, low, high = info[:5]
     model = build_model(config, info)
     flat = FlatParams(model)  # every parameter a view of one buffer: clip + Adam are one compiled call
     opt = FlatAdam(flat, config.learning_rate, eps=config.adam_eps)

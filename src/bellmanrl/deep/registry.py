@@ -176,6 +176,10 @@ def _coerce(name: str, value: Any, hint: Any) -> Any:
         inner = args[0] if args else Any
         items = [_coerce(name, v, inner) for v in value]
         return tuple(items) if origin is tuple else items
+    if origin is dict or hint is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{name} must be a table (key = value pairs), got {value!r}")
+        return dict(value)
     if hint is Any:
         return value
     if hint is bool:

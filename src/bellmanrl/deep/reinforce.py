@@ -24,7 +24,8 @@ episodes never bootstrap.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -44,7 +45,9 @@ class Config:
 
     Attributes
     ----------
-    env_id : Gymnasium environment id.
+    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
+    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
+    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
     total_timesteps : Environment steps over all envs (each batch of episodes is finished).
     seed : The one seed: network init, action sampling, env resets.
     device : Only "cpu" is supported by this family.
@@ -67,6 +70,8 @@ class Config:
     """
 
     env_id: str = "CartPole-v1"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    gym_packages: tuple[str, ...] = ()
     total_timesteps: int = 100_000
     seed: int = 0
     device: str = "cpu"
@@ -105,10 +110,10 @@ class Config:
 
 def build_model(config, info: tuple) -> ActorCritic:
     """Policy network (plus a value network with ``baseline = "value"``) for ``info = space_info(envs)``."""
-    obs_dim, discrete, act_dim, _, _ = info
+    obs_dim, discrete, act_dim, _, _ = info[:5]
     return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation,
                        critic=config.baseline == "value", ortho_init=config.ortho_init,
-                       log_std_init=config.log_std_init)
+                       log_std_init=config.log_std_init, image=getattr(info, "image", None))
 
 
 def episode_weights(rewards: np.ndarray, gamma: float, returns: str, bootstrap: float = 0.0) -> np.ndarray:
@@ -166,7 +171,8 @@ def collect_episodes(envs, model: ActorCritic, n_episodes: int, obs: np.ndarray,
     return episodes, steps
 
 
-def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
+          env_fn: Callable | None = None):
     """Train REINFORCE; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
     from bellmanrl.deep import envs as _envs
 
@@ -174,9 +180,10 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     set_torch_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     step = int(resume_state["step"]) if resume_state else 0
-    envs, _ = make_envs(config.env_id, config.n_envs, config.seed, step)
+    envs, _ = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
+                          gym_packages=config.gym_packages, env_fn=env_fn)
     info = space_info(envs)
-    _, discrete, _, low, high = info
+    _, discrete, _, low, high = info[:5]
     model = build_model(config, info)
     groups = [{"params": list(model.actor.parameters()) + ([model.log_std] if not discrete else []),
                "lr": config.learning_rate}]

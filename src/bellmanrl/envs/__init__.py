@@ -1,9 +1,11 @@
 """Gymnasium environments that carry their exact model, Markov-chain presets, and the registry.
 
 Every tabular environment here is a :class:`TabularEnv` that samples its steps from a
-:class:`~bellmanrl.mdp.TabularMDP`; :func:`make_mdp` returns that model without building an
-environment, :func:`make` the environment (``gymnasium.make`` with named errors and the
-right time limit).
+:class:`~bellmanrl.mdp.TabularMDP`. :func:`make` is the one door to every environment (ours,
+any Gymnasium id, ``module:Env-vN`` ids, instances, factories; see :mod:`bellmanrl.envs.resolve`),
+:func:`model_of` the one reader of an environment's exact model, and :func:`make_mdp` returns
+a model without building an environment where it can. Applications (the maintenance family)
+register their environments with :mod:`bellmanrl.envs.registry` themselves.
 
 >>> from bellmanrl.envs import make, make_mdp
 >>> mdp = make_mdp("bellmanrl/FrozenLake-v0", map_name="4x4", is_slippery=True)
@@ -44,8 +46,18 @@ from bellmanrl.envs.registry import (
     register_parallel,
     unknown,
 )
+from bellmanrl.envs.resolve import (
+    MODEL_SUFFIXES,
+    CliValue,
+    EnvModel,
+    import_gym_packages,
+    make,
+    make_mdp,
+    model_of,
+    resolve_id,
+)
+from bellmanrl.envs.resolve import _is_file_name as is_file_name
 from bellmanrl.envs.tabular_env import TabularEnv
-from bellmanrl.errors import ConfigError
 
 __all__ = [
     "CHAIN_PRESETS",
@@ -57,7 +69,13 @@ __all__ = [
     "RussellNorvig4x3Env",
     "SuttonGrid4x4Env",
     "TabularEnv",
+    "CliValue",
+    "EnvModel",
+    "MODEL_SUFFIXES",
+    "import_gym_packages",
     "list_envs",
+    "model_of",
+    "resolve_id",
     "make",
     "make_chain",
     "make_mdp",
@@ -65,9 +83,6 @@ __all__ = [
     "register_env",
     "register_parallel",
 ]
-
-#: Suffixes :func:`make_mdp` and :func:`make_chain` read as model files instead of ids.
-MODEL_SUFFIXES = (".json", ".toml", ".npz")
 
 # ---------------------------------------------------------------------- registrations
 register_env(
@@ -118,90 +133,14 @@ register_env(
 )
 
 
-def _is_file_name(name: str) -> bool:
-    return str(name).lower().endswith(MODEL_SUFFIXES) or Path(str(name)).is_file()
-
-
-def make(env_id: str, **kwargs: Any) -> gymnasium.Env:
-    """``gymnasium.make(env_id, **kwargs)`` with named errors and argument-aware time limits.
-
-    Unknown ids raise :class:`~bellmanrl.errors.UnknownEnvironmentError` naming close matches;
-    a keyword the environment does not take raises :class:`~bellmanrl.errors.ConfigError`.
-    For FrozenLake the time limit follows the map (100 steps for 4x4, 200 for 8x8) unless
-    ``max_episode_steps`` is given.
-    """
-    registry = gymnasium.envs.registration.registry
-    if env_id not in registry:
-        if env_id in PARALLEL_ENVS:
-            raise ConfigError(f"{env_id} is a parallel (multi-agent) environment: build it with make_parallel({env_id!r})")
-        raise unknown(env_id, list(registry))
-    gym_spec = registry[env_id]
-    own = ENV_SPECS.get(env_id)
-    env_kwargs = {k: v for k, v in kwargs.items() if k not in {"max_episode_steps", "disable_env_checker"}}
-    entry = gym_spec.entry_point
-    if isinstance(entry, str):
-        entry = gymnasium.envs.registration.load_env_creator(entry)
-    check_kwargs(entry, env_kwargs, env_id)
-    if own is not None and own.steps_for is not None and "max_episode_steps" not in kwargs:
-        model_kwargs = {**gym_spec.kwargs, **env_kwargs}
-        model_kwargs.pop("render_mode", None)
-        kwargs["max_episode_steps"] = own.steps_for(**model_kwargs)
-    return gymnasium.make(env_id, **kwargs)
-
-
-def make_mdp(env_id: str, **kwargs: Any):
-    """The exact :class:`~bellmanrl.mdp.TabularMDP` of a registered environment (or a model file).
-
-    ``env_id`` is a bellmanrl id (``"bellmanrl/FrozenLake-v0"``), a Gymnasium toy-text id whose
-    environment has a ``P`` table (``"FrozenLake-v1"``, ``"Taxi-v3"``, ...), or the path of a
-    model file (``.json``, ``.toml``, ``.npz``; see :mod:`bellmanrl.mdp.io`). Every form takes
-    ``gamma=`` to set the discount.
-    """
-    own = ENV_SPECS.get(env_id)
-    if own is not None and own.mdp_factory is not None:
-        check_kwargs(own.mdp_factory, kwargs, env_id)
-        return own.mdp_factory(**kwargs)
-    if _is_file_name(env_id):
-        from bellmanrl.mdp.io import load_model
-
-        gamma = kwargs.pop("gamma", None)
-        if kwargs:
-            raise ConfigError(f"a model file takes no arguments but gamma; got {', '.join(kwargs)}")
-        mdp = load_model(env_id)
-        return mdp if gamma is None else mdp.with_gamma(gamma)
-    registry = gymnasium.envs.registration.registry
-    if env_id not in registry:
-        raise unknown(env_id, list(registry))
-    gamma = kwargs.pop("gamma", None)
-    env = make(env_id, **kwargs)
-    base = env.unwrapped
-    mdp = getattr(base, "mdp", None)
-    if mdp is None and isinstance(getattr(base, "P", None), dict):
-        from bellmanrl.mdp.model import TabularMDP
-
-        extra = {}
-        if getattr(base, "initial_state_distrib", None) is not None:  # toy-text start distribution
-            extra["initial"] = base.initial_state_distrib
-        mdp = TabularMDP.from_gymnasium(
-            base.P, base.observation_space.n, base.action_space.n, 1.0 if gamma is None else gamma, name=env_id, **extra
-        )
-        gamma = None
-    env.close()
-    if mdp is None:
-        raise ConfigError(f"{env_id} has no exact tabular model (no .mdp and no P table)")
-    return mdp if gamma is None else mdp.with_gamma(gamma)
-
-
 def make_chain(name: str):
     """A :class:`~bellmanrl.mdp.chain.MarkovChain` preset by name (``"Weather"``) or from a file."""
     spec = CHAIN_PRESETS.get(name)
     if spec is not None:
         return spec.factory()
-    if _is_file_name(name):
+    if is_file_name(name):
         from bellmanrl.mdp.io import load_chain
 
         return load_chain(name)
     raise unknown(name, list(CHAIN_PRESETS), what="Markov chain")
 
-
-import bellmanrl.maintenance.registration  # noqa: E402,F401  (registers the maintenance environments)

@@ -39,7 +39,8 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.sparse.linalg import spsolve
 
-from bellmanrl.errors import ConfigError, UnknownAlgorithmError, UnknownEnvironmentError
+from bellmanrl.envs.resolve import EnvModel
+from bellmanrl.errors import ConfigError, UnknownAlgorithmError
 
 MEASURES = ("auto", "exact", "return")
 #: Fraction of the last episodes whose mean is the "final return" when a learner reports none.
@@ -56,6 +57,8 @@ class ObjectiveSpec:
     """Environment id (Gymnasium registry, ``bellmanrl/...`` included)."""
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     """Keyword arguments for the environment (``--env-kwarg``)."""
+    gym_packages: tuple[str, ...] = ()
+    """Modules imported before the environment is made (``--gym-packages``): they register it."""
     seeds: int = 3
     """Seeds per trial; the trial's value is their mean."""
     base_seed: int = 0
@@ -92,6 +95,7 @@ class ObjectiveSpec:
             "algo": self.algo_name,
             "env": self.env,
             "env_kwargs": dict(self.env_kwargs),
+            "gym_packages": list(self.gym_packages),
             "seeds": self.seed_list(),
             "episodes": self.episodes,
             "fixed": dict(self.fixed),
@@ -183,110 +187,56 @@ def load_custom(algo: str | Callable[..., Any]) -> Callable[..., Any]:
 # --------------------------------------------------------------------------- environments
 
 
-def _register_envs() -> None:
-    """Import bellmanrl's environment registry (it registers the maintenance ids too)."""
-    importlib.import_module("bellmanrl.envs")
+def check_env(env_id: str, gym_packages=()) -> None:
+    """Raise :class:`UnknownEnvironmentError` (with close matches) unless ``env_id`` resolves
+    through the one door (:func:`bellmanrl.envs.resolve_id`)."""
+    from bellmanrl.envs import resolve_id
 
-
-def check_env(env_id: str) -> None:
-    """Raise :class:`UnknownEnvironmentError` (with close matches) unless ``env_id`` is registered."""
-    import gymnasium
-
-    _register_envs()
-    registry = gymnasium.envs.registration.registry
-    if env_id in registry:
-        return
-    try:
-        from bellmanrl.envs.registry import unknown
-
-        raise unknown(env_id, sorted(registry))
-    except ImportError:
-        raise UnknownEnvironmentError(f"unknown environment {env_id!r} (`bellmanrl envs` lists them all)") from None
-
-
-@dataclass(frozen=True)
-class EnvModel:
-    """The exact model of an environment when it has one, with its time limit."""
-
-    mdp: Any | None
-    """A :class:`~bellmanrl.mdp.TabularMDP`, or ``None`` for environments without a model."""
-    horizon: int | None
-    """The episode's time limit: ``max_episode_steps``, else the env's own ``config.horizon``
-    (``None``: no time limit)."""
-    samples_model: bool = False
-    """Whether the environment samples its steps from ``mdp`` (then a learner may be handed
-    the model itself, with ``horizon`` as its time limit, and skip building the env again)."""
+    resolve_id(env_id, gym_packages)
 
 
 @lru_cache(maxsize=16)
-def _env_model_cached(env_id: str, kwargs_items: tuple) -> EnvModel:
-    import gymnasium
+def _env_model_cached(env_id: str, kwargs_items: tuple, packages: tuple) -> EnvModel:
+    from bellmanrl.envs import make, model_of
 
-    kwargs = dict(kwargs_items)
-    _register_envs()
+    env = make(env_id, gym_packages=packages, **dict(kwargs_items))
     try:
-        from bellmanrl.envs import make as make_env  # applies argument-dependent time limits
-    except ImportError:
-        make_env = gymnasium.make
-    env = make_env(env_id, **kwargs)
-    try:
-        horizon = env.spec.max_episode_steps if env.spec is not None else None
-        base = env.unwrapped
-        if horizon is None:  # environments that truncate themselves (Maintenance-v0's config.horizon)
-            own = getattr(getattr(base, "config", None), "horizon", None)
-            horizon = int(own) if isinstance(own, int) and not isinstance(own, bool) else None
-        mdp = getattr(base, "mdp", None)
-        samples = mdp is not None or isinstance(getattr(base, "P", None), dict)
-        if mdp is None:  # e.g. Maintenance-v0 simulating Weibull failures, scored on its exact model
-            mdp = getattr(getattr(base, "exact_model", None), "mdp", None)
-        if mdp is None and isinstance(getattr(base, "P", None), dict):
-            from bellmanrl.mdp import TabularMDP
-
-            # Gymnasium's toy-text tables carry no discount: score them undiscounted (for
-            # FrozenLake, the probability of reaching the goal), from the env's own start states.
-            mdp = TabularMDP.from_gymnasium(
-                base.P,
-                int(env.observation_space.n),
-                int(env.action_space.n),
-                gamma=1.0,
-                initial=getattr(base, "initial_state_distrib", None),
-                name=env_id,
-            )
+        found = model_of(env)
+        if found is not None:
+            return found
+        spec = getattr(env, "spec", None)
+        horizon = getattr(spec, "max_episode_steps", None) if spec is not None else None
+        return EnvModel(None, horizon, False)
     finally:
         env.close()
-    return EnvModel(mdp, horizon, samples_model=bool(samples and mdp is not None))
 
 
-def env_model(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> EnvModel:
-    """The exact model (if any) and time limit of an environment, cached per process."""
+def env_model(env_id: str, env_kwargs: Mapping[str, Any] | None = None, gym_packages=()) -> EnvModel:
+    """The exact model (``mdp`` is ``None`` without one) and time limit of an environment,
+    read by :func:`bellmanrl.envs.model_of` and cached per process."""
     items = tuple(sorted((k, _hashable(v)) for k, v in dict(env_kwargs or {}).items()))
-    return _env_model_cached(env_id, items)
+    return _env_model_cached(env_id, items, tuple(gym_packages or ()))
 
 
 _ENVS = threading.local()
 
 
-def env_instance(env_id: str, env_kwargs: Mapping[str, Any] | None = None):
+def env_instance(env_id: str, env_kwargs: Mapping[str, Any] | None = None, gym_packages=()):
     """One environment instance per thread and arguments, reused across seeds and trials.
 
     Every run resets it with its own seed, so reuse changes no number; it saves rebuilding
     environments whose construction is expensive. Per thread, because an environment is
     stateful and Optuna's ``n_jobs`` runs trials in threads.
     """
+    from bellmanrl.envs import make
+
     items = tuple(sorted((k, _hashable(v)) for k, v in dict(env_kwargs or {}).items()))
     cache = getattr(_ENVS, "cache", None)
     if cache is None:
         cache = _ENVS.cache = {}
-    key = (env_id, items)
+    key = (env_id, items, tuple(gym_packages or ()))
     if key not in cache:
-        _register_envs()
-        try:
-            from bellmanrl.envs import make as make_env
-        except ImportError:
-            import gymnasium
-
-            make_env = gymnasium.make
-        cache[key] = make_env(env_id, **dict(items))
+        cache[key] = make(env_id, gym_packages=gym_packages, **dict(items))
     return cache[key]
 
 
@@ -397,8 +347,8 @@ def _run_tabular(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
     if spec.episodes is not None and "episodes" not in kwargs:
         kwargs["episodes"] = spec.episodes
     kwargs["seed"] = seed
-    model = env_model(spec.env, spec.env_kwargs)
-    if model.samples_model and not kwargs.get("use_action_mask"):
+    model = env_model(spec.env, spec.env_kwargs, spec.gym_packages)
+    if model.mdp is not None and model.samples_model and not kwargs.get("use_action_mask"):
         # The environment samples from its model: hand the learner the model this process
         # already built (building Maintenance-v0's model again costs more than learning), with
         # the environment's time limit, which is what learning on the environment would use.
@@ -408,7 +358,7 @@ def _run_tabular(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
     else:
         # One environment per process, reused by every seed (learn resets it with each seed):
         # building Maintenance-v0 builds its exact model, which costs more than many episodes.
-        problem = env_instance(spec.env, spec.env_kwargs)
+        problem = env_instance(spec.env, spec.env_kwargs, spec.gym_packages)
     config = TabularConfig.from_dict(kwargs)  # ConfigError names an unknown or bad field
     # One thread per seed: parallelism comes from the backend's workers, and two workers each
     # spreading a seed over both cores would only fight for them.
@@ -435,7 +385,8 @@ def _run_deep(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
 
     if spec.episodes is not None:
         raise ConfigError("deep algorithms count their budget in environment steps: use --param total_timesteps=N, not --episodes")
-    overrides = {**params, "seed": seed, "env_id": spec.env}
+    overrides = {**params, "seed": seed, "env_id": spec.env, "env_kwargs": dict(spec.env_kwargs),
+                 "gym_packages": list(spec.gym_packages)}
     if "torch_threads" in {f.name for f in dataclasses.fields(get_algorithm(str(spec.algo)).Config)}:
         # One thread per run unless asked: parallelism comes from the backend's workers.
         overrides.setdefault("torch_threads", 1)

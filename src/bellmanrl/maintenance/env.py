@@ -71,8 +71,10 @@ class MaintenanceEnv(gymnasium.Env):
     :class:`MaintenanceConfig`; keyword overrides (``shapes=[2, 2]``, ``scales=[4, 8]``,
     ``repair_times=[[2, 3]]``, ``horizon``, ``gamma``, ...) are applied on top.
     ``dynamics="weibull"`` (default) simulates hidden failure steps and pays realized
-    ``1 - eta``; ``dynamics="model"`` samples from the exact model instead (expected ``1 - eta``),
-    and then exposes it as ``env.unwrapped.mdp`` for compiled tabular learners.
+    ``1 - eta``; ``dynamics="model"`` samples from the exact model instead (expected ``1 - eta``).
+    Whenever the exact model is built (discrete observations, or model dynamics) it is
+    ``env.unwrapped.mdp``, with ``env.unwrapped.samples_model`` saying whether the steps are
+    drawn from it (then compiled tabular learners may sample it directly).
 
     ## Version history
     - v0: first version.
@@ -106,8 +108,10 @@ class MaintenanceEnv(gymnasium.Env):
         self.exact_model: MaintenanceModel | None = None
         if obs_mode == "discrete" or dynamics == "model":
             self.exact_model = build_model(cfg)
-        if dynamics == "model":
-            self.mdp = self.exact_model.mdp
+        # The exact model, read by bellmanrl.envs.model_of like every other env's: with the
+        # Weibull simulator it describes the steps exactly but does not draw them.
+        self.mdp = self.exact_model.mdp if self.exact_model is not None else None
+        self.samples_model = dynamics == "model"
         self.action_space = spaces.Discrete(cfg.n_actions)
         high = self.system.observation_high()
         if obs_mode == "discrete":

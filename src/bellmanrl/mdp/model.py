@@ -192,20 +192,82 @@ class TabularMDP:
     def from_gymnasium(cls, P_table: dict, n_states: int, n_actions: int, gamma: float, **kwargs: Any) -> "TabularMDP":
         """Build from a Gymnasium toy-text ``P`` table ``{s: {a: [(p, s', r, done), ...]}}``.
 
-        States reached with ``done=True`` on every incoming transition that ends an episode are
-        marked terminal unless ``terminal`` is passed explicitly.
+        A transition flagged ``done`` ends the episode, so the state it enters is terminal and
+        the rows Gymnasium lists for such a state (it never acts from it) are cut. When a state
+        is entered both with ``done=True`` and ``done=False`` (it both ends some episodes and
+        continues others), the ending transitions go to one extra absorbing state, labelled
+        ``"terminal"``, appended after the ``n_states`` real ones. Entries listing the same
+        next state twice are merged: probabilities add up and the reward becomes the
+        probability-weighted mean (the expected reward of that transition), never the last one.
+        ``terminal`` passed explicitly overrides the detection.
         """
-        Pd = np.zeros((n_states, n_actions, n_states))
-        Rd = np.zeros((n_states, n_actions, n_states))
-        done_into = np.zeros(n_states, dtype=bool)
-        for s in range(n_states):
-            for a in range(n_actions):
-                for p, s2, r, done in P_table[s][a]:
-                    Pd[s, a, s2] += p
-                    Rd[s, a, s2] = r
-                    done_into[s2] |= bool(done)
-        kwargs.setdefault("terminal", np.flatnonzero(done_into))
-        return cls(Pd, Rd, gamma, **kwargs)
+        S, A = int(n_states), int(n_actions)
+        entries = []  # (s, a, p, s2, r, done)
+        done_into = np.zeros(S, dtype=bool)
+        for s in range(S):
+            row = P_table.get(s) if isinstance(P_table, dict) else None
+            if row is None:
+                raise ShapeError(f"P table has no entry for state {s} (expected states 0..{S - 1})")
+            for a in range(A):
+                if a not in row:
+                    raise ShapeError(f"P table has no entry for state {s}, action {a}")
+                for item in row[a]:
+                    if len(item) != 4:
+                        raise ShapeError(f"P[{s}][{a}] entries must be (p, s', r, done), got {item!r}")
+                    p, s2, r, done = item
+                    s2 = int(s2)
+                    if not 0 <= s2 < S:
+                        raise ShapeError(f"P[{s}][{a}] leads to state {s2}, outside 0..{S - 1}")
+                    entries.append((s, a, float(p), s2, float(r), bool(done)))
+                    if done:
+                        done_into[s2] = True
+        if "terminal" in kwargs:
+            terminal = _terminal_mask(kwargs.pop("terminal"), S)
+            mixed = np.zeros(S, dtype=bool)
+        else:
+            # A state entered with done=True is terminal unless the agent also acts there: it is
+            # reached, by transitions that do not end the episode, from the start states (from
+            # every state entered without done=True when no start distribution is given).
+            # Gymnasium lists rows even for states no episode acts in (Taxi's "delivered"
+            # states); those rows are cut, not taken as evidence.
+            init = kwargs.get("initial")
+            if init is not None:
+                acting = np.asarray(init, dtype=np.float64).ravel()[:S] > 0
+            else:
+                acting = ~done_into
+            succ: dict[int, list[int]] = {}
+            for s, a, p, s2, r, done in entries:
+                if not done and p > 0:
+                    succ.setdefault(s, []).append(s2)
+            stack = list(np.flatnonzero(acting))
+            while stack:
+                u = int(stack.pop())
+                for v in succ.get(u, ()):
+                    if not acting[v]:
+                        acting[v] = True
+                        stack.append(v)
+            mixed = done_into & acting
+            terminal = done_into & ~acting
+        extra = bool(mixed.any())
+        n = S + 1 if extra else S
+        Pd = np.zeros((n, A, n))
+        PR = np.zeros((n, A, n))  # probability-weighted reward sums
+        for s, a, p, s2, r, done in entries:
+            if terminal[s]:
+                continue  # a terminal state never acts: Gymnasium's rows for it are cut
+            target = S if (done and mixed[s2]) else s2
+            Pd[s, a, target] += p
+            PR[s, a, target] += p * r
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Rd = np.where(Pd > 0, PR / np.where(Pd > 0, Pd, 1.0), 0.0)
+        term = np.concatenate([terminal, [True]]) if extra else terminal
+        if extra:
+            for key in ("initial",):
+                if kwargs.get(key) is not None:
+                    kwargs[key] = np.append(np.asarray(kwargs[key], dtype=np.float64).ravel(), 0.0)
+            labels = kwargs.get("state_labels")
+            kwargs["state_labels"] = [*(labels if labels is not None else map(str, range(S))), "terminal"]
+        return cls(Pd, Rd, gamma, terminal=np.flatnonzero(term), **kwargs)
 
     @classmethod
     def from_pymdptoolbox(cls, P: Any, R: Any, gamma: float, **kwargs: Any) -> "TabularMDP":

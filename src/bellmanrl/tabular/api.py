@@ -4,11 +4,13 @@
 >>> res = learn("q-learning", "bellmanrl/FrozenLake-v0", TabularConfig(episodes=5000), seeds=4)
 >>> res.policy, res.final_returns, res.path          # doctest: +SKIP
 
-``env`` may be a registered id, a ``gymnasium.Env``, a zero-argument callable returning one,
-or a :class:`~bellmanrl.mdp.TabularMDP`. With ``path="auto"`` a run takes the compiled fast
-path when the environment carries an exact model (``env.unwrapped.mdp``, or a Gymnasium
+``env`` may be any id the one door resolves (:func:`bellmanrl.envs.make`), a ``gymnasium.Env``,
+a zero-argument callable returning one, or a :class:`~bellmanrl.mdp.TabularMDP`. With
+``path="auto"`` a run takes the compiled fast path when the environment draws its steps from
+an exact model (:func:`bellmanrl.envs.model_of`: ``env.unwrapped.mdp``, or a Gymnasium
 toy-text ``P`` table) and nothing needs the environment object itself (action masks, a
-callable policy); otherwise the generic Python loop.
+callable policy); otherwise the generic Python loop. Whenever a model exists (a simulator's
+too), the result is measured against its exact answer.
 """
 
 from __future__ import annotations
@@ -195,45 +197,6 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     raise UnknownAlgorithmError(f"unknown tabular algorithm {name!r}{hint} (known: {', '.join(ALGORITHMS)})")
 
 
-def make_env(env_id: str, **kwargs: Any):
-    """A registered environment by id (bellmanrl's registry first, then Gymnasium's)."""
-    try:
-        from bellmanrl.envs import make as bmake  # the environments family's maker
-    except ImportError:  # pragma: no cover - while that family is being written
-        bmake = None
-    if bmake is not None:
-        return bmake(env_id, **kwargs)
-    import gymnasium
-
-    if env_id not in gymnasium.envs.registration.registry:
-        close = difflib.get_close_matches(env_id, list(gymnasium.envs.registration.registry), n=3)
-        hint = f"; did you mean {', '.join(close)}?" if close else ""
-        raise UnknownEnvironmentError(f"unknown environment {env_id!r}{hint}")
-    return gymnasium.make(env_id, **kwargs)
-
-
-def model_of(env) -> TabularMDP | None:
-    """The exact model an environment carries: ``unwrapped.mdp``, or one built from a toy-text ``P``."""
-    base = getattr(env, "unwrapped", env)
-    mdp = getattr(base, "mdp", None)
-    if isinstance(mdp, TabularMDP):
-        return mdp
-    P = getattr(base, "P", None)
-    if isinstance(P, dict):
-        from gymnasium import spaces
-
-        if isinstance(base.observation_space, spaces.Discrete) and isinstance(base.action_space, spaces.Discrete):
-            try:
-                kw = {}
-                isd = getattr(base, "initial_state_distrib", None)
-                if isd is not None:
-                    kw["initial"] = np.asarray(isd, dtype=np.float64)
-                return TabularMDP.from_gymnasium(P, int(base.observation_space.n), int(base.action_space.n), 1.0, **kw)
-            except Exception:  # noqa: BLE001 - a P table that is not a model: go generic
-                return None
-    return None
-
-
 #: Wrappers that leave an environment's dynamics as its model says (time limits, checks, statistics).
 BENIGN_WRAPPERS = {"TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "RecordEpisodeStatistics", "EnvCompatibility"}
 
@@ -279,6 +242,7 @@ def learn(
     track_every: int = 0,
     policy: Any = None,
     env_kwargs: dict | None = None,
+    gym_packages: list[str] | tuple[str, ...] | None = None,
     threads: int | None = None,
     exact: bool = True,
 ) -> LearnResult:
@@ -304,6 +268,8 @@ def learn(
         probabilities; on the generic path also ``policy(obs, rng) -> action``. Default uniform.
     env_kwargs : dict, optional
         Keyword arguments when ``env`` is an id.
+    gym_packages : list of str, optional
+        Modules imported before ``env`` is looked up (they register it).
     threads : int, optional
         Fast path: number of threads running seeds at once (default: every core this process may use).
     exact : bool
@@ -338,11 +304,14 @@ def learn(
     factory: Callable[[], Any]
     if isinstance(env, TabularMDP):
         mdp = env
+        samples = True
         spec_steps = None
         factory = lambda: _model_env(mdp)  # noqa: E731
     else:
         if isinstance(env, str):
-            created = make_env(env, **(env_kwargs or {}))
+            from bellmanrl.envs import make
+
+            created = make(env, gym_packages=gym_packages, **(env_kwargs or {}))
             instance = created
             factory = lambda: created  # noqa: E731  (one environment, reset with each seed's seed)
             reuse = True
@@ -358,9 +327,14 @@ def learn(
             raise ConfigError(f"env must be an id, a gymnasium.Env, a callable or a TabularMDP, got {type(env).__name__}")
         check_action_space(instance.action_space)
         observation_key_fn(instance.observation_space)  # raises SpaceError for continuous spaces
-        mdp = model_of(instance)
+        from bellmanrl.envs import model_of
+
+        found = model_of(instance)
+        mdp = found.mdp if found is not None else None
+        # The fast path samples the model itself: only where the environment draws its steps from it.
+        samples = found is not None and found.samples_model
         if mdp is not None and path == "auto" and _dynamics_wrappers(instance):
-            mdp = None  # a wrapper may change rewards or dynamics: learn on the wrapped environment itself
+            mdp, samples = None, False  # a wrapper may change rewards or dynamics: learn on the wrapped env itself
         spec_obj = getattr(instance, "spec", None)
         spec_steps = getattr(spec_obj, "max_episode_steps", None) if spec_obj is not None else None
         # An environment that truncates itself (no TimeLimit wrapper) says so by `episode_horizon`;
@@ -370,9 +344,9 @@ def learn(
 
     needs_env = config.use_action_mask or callable(policy)
     if path == "auto":
-        chosen = "fast" if (mdp is not None and not needs_env) else "generic"
+        chosen = "fast" if (samples and not needs_env) else "generic"
     elif path == "fast":
-        if mdp is None:
+        if not samples:
             raise ConfigError("path='fast' needs an environment that carries an exact model (env.unwrapped.mdp)")
         if needs_env:
             raise ConfigError("path='fast' cannot use action masks or a callable policy; use path='generic'")
@@ -571,4 +545,4 @@ def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *,
     return res
 
 
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnResult", "PATHS", "get_algorithm", "learn", "make_env", "model_of"]
+__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnResult", "PATHS", "get_algorithm", "learn"]
