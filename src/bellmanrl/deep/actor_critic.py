@@ -119,7 +119,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         restore_training(resume_state, model, opt, gen)
 
     def state_fn() -> dict:
-        return training_state(model, opt, gen, step)
+        return training_state(model, opt, gen, step, info)
 
     N = config.n_envs
     tracker = EpisodeTracker(N)

@@ -74,6 +74,11 @@ def evaluate(run_dir: str | Path, episodes: int = 20, deterministic: bool = True
 
     module, config, state = load_run(run_dir)
     config = with_env_overrides(config, env_kwargs, gym_packages)
+    probe = env_fn_for(config)()
+    try:
+        check_fits(state, probe)
+    finally:
+        probe.close()
     act = module.make_policy(state, config)
     seed = config.seed + 10_000 if seed is None else seed
     rets, lens = run_episodes(act, config.env_id, episodes, seed, deterministic, env_fn=env_fn_for(config))
@@ -84,6 +89,26 @@ def evaluate(run_dir: str | Path, episodes: int = 20, deterministic: bool = True
     if exact is not None:
         out["exact"] = exact
     return out
+
+
+def check_fits(state: dict, env) -> None:
+    """Refuse, in one line, an environment whose (prepared) spaces differ from those the
+    checkpoint's network was built for (say, an ``--env-kwarg`` that changes the map size)."""
+    shape = tuple(int(d) for d in env.observation_space.shape or ())
+    want = state.get("obs_shape")
+    if want is None and isinstance(state.get("spaces"), dict):
+        sp = state["spaces"]
+        want = sp["image"] if sp.get("image") else [sp["obs_dim"]]
+        shape = shape if sp.get("image") else (int(np.prod(shape)),)
+    if want is not None and tuple(int(d) for d in want) != shape:
+        raise ConfigError(f"this environment's observations have shape {shape}, the agent was trained on "
+                          f"{tuple(int(d) for d in want)}: evaluate it on the environment it was trained on")
+    n = state.get("n_actions")
+    if n is None and isinstance(state.get("spaces"), dict) and state["spaces"].get("discrete"):
+        n = state["spaces"]["act_dim"]
+    n_env = getattr(env.action_space, "n", None)
+    if n is not None and n_env is not None and int(n) != int(n_env):
+        raise ConfigError(f"this environment has {int(n_env)} actions, the agent was trained on {int(n)}")
 
 
 def exact_report(act: Callable[[np.ndarray, bool], np.ndarray], config, env=None) -> dict | None:

@@ -33,7 +33,7 @@ from torch import nn
 
 from bellmanrl.deep.networks import MLP
 from bellmanrl.deep.run import capture_rng, restore_rng
-from bellmanrl.errors import ConfigError
+from bellmanrl.errors import CheckpointError, ConfigError
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -531,10 +531,31 @@ def compiled_mlp(layers: tuple[list[nn.Linear], str]) -> Callable[[np.ndarray], 
 
 
 # ---------------------------------------------------------------------- checkpoints of the family
-def training_state(model: "ActorCritic", opt: torch.optim.Optimizer, gen: torch.Generator, step: int) -> dict:
-    """What a policy-gradient checkpoint holds: network, optimizer, sampler and global RNG states."""
-    return {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
-            "sampler_rng": gen.get_state(), "rng": capture_rng({})}
+def training_state(model: "ActorCritic", opt: torch.optim.Optimizer, gen: torch.Generator, step: int,
+                   info: SpaceInfo | None = None) -> dict:
+    """What a policy-gradient checkpoint holds: network, optimizer, sampler and global RNG states,
+    and the spaces (``info``) so that the policy can be rebuilt without making the environment."""
+    out = {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+           "sampler_rng": gen.get_state(), "rng": capture_rng({})}
+    if info is not None:
+        out["spaces"] = {"obs_dim": int(info.obs_dim), "discrete": bool(info.discrete), "act_dim": int(info.act_dim),
+                         "low": None if info.low is None else [float(x) for x in info.low],
+                         "high": None if info.high is None else [float(x) for x in info.high],
+                         "image": None if info.image is None else [int(d) for d in info.image]}
+    return out
+
+
+def info_from_checkpoint(checkpoint_state: dict, config) -> SpaceInfo:
+    """The :class:`SpaceInfo` a checkpoint recorded (older checkpoints: made from the config's env)."""
+    sp = checkpoint_state.get("spaces")
+    if not isinstance(sp, dict):
+        return spaces_of(config)
+    try:
+        arr = (lambda v: None if v is None else np.asarray(v, dtype=np.float32))
+        return SpaceInfo(int(sp["obs_dim"]), bool(sp["discrete"]), int(sp["act_dim"]), arr(sp["low"]), arr(sp["high"]),
+                         None if sp["image"] is None else tuple(int(d) for d in sp["image"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint's spaces record is damaged: {exc}") from exc
 
 
 def restore_training(resume_state: dict, model: "ActorCritic", opt: torch.optim.Optimizer, gen: torch.Generator) -> None:
@@ -550,7 +571,7 @@ def policy_from_checkpoint(build_model, checkpoint_state: dict, config) -> Calla
 
     ``build_model(config, info)`` is the algorithm's own network constructor.
     """
-    info = spaces_of(config)
+    info = info_from_checkpoint(checkpoint_state, config)
     model = build_model(config, info)
     model.load_state_dict(checkpoint_state["model"])
     return make_actor_fn(model, info[3], info[4], seed=config.seed)

@@ -223,7 +223,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         restore_training(resume_state, model, opt, gen)
 
     def state_fn() -> dict:
-        return training_state(model, opt, gen, step)
+        return training_state(model, opt, gen, step, info)
 
     T, N = config.n_steps, config.n_envs
     buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)

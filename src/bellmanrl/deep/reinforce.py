@@ -197,7 +197,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         mean_baseline = [float(resume_state["mean_baseline"]), int(resume_state["baseline_batches"])]
 
     def state_fn() -> dict:
-        return {**training_state(model, opt, gen, step),
+        return {**training_state(model, opt, gen, step, info),
                 "mean_baseline": mean_baseline[0], "baseline_batches": mean_baseline[1]}
 
     params = list(model.parameters())

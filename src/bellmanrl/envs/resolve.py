@@ -167,7 +167,9 @@ def _parse_as(text: str, tp: Any, key: str, what: str) -> Any:
                 return _parse_as(text, m, key, what)
             except ConfigError as exc:
                 errors.append(str(exc))
-        names = " or ".join(getattr(m, "__name__", str(m)) for m in members)
+        if len(errors) == 1:  # Optional[X]: X's own message says what was wrong
+            raise ConfigError(errors[0])
+        names = " or ".join(getattr(m, "__name__", str(m)) for m in members if m is not type(None))
         raise ConfigError(f"{what}: {key}={text!r} is not a {names}")
     if origin is typing.Literal:
         for choice in typing.get_args(tp):
