@@ -14,10 +14,8 @@ from bellmanrl.tour import TourContext, TourSection
 
 def section(ctx: TourContext) -> TourSection:
     """Weather chain pi_k -> pi; FrozenLake model == Gymnasium's; sampled frequencies match P."""
-    import gymnasium
 
     from bellmanrl.envs import list_envs, make, make_chain, make_mdp
-    from bellmanrl.mdp import TabularMDP
     from bellmanrl.viz.grid import _new_figure, save_figure
 
     lines = []
@@ -43,8 +41,7 @@ def section(ctx: TourContext) -> TourSection:
     same = True
     for name in ("4x4", "8x8"):
         for slippery in (True, False):
-            g = gymnasium.make("FrozenLake-v1", map_name=name, is_slippery=slippery).unwrapped
-            theirs = TabularMDP.from_gymnasium(g.P, g.observation_space.n, 4, 1.0)
+            theirs = make_mdp("FrozenLake-v1", map_name=name, is_slippery=slippery)  # Gymnasium's P table
             ours = make_mdp("bellmanrl/FrozenLake-v0", map_name=name, is_slippery=slippery)
             same &= np.allclose(theirs.P_dense(), ours.P_dense(), atol=1e-15) and np.array_equal(theirs.R_dense(), ours.R_dense())
     lines.append(f"FrozenLake model equals Gymnasium's FrozenLake-v1 (4x4, 8x8, slippery or not): {same}")

@@ -11,20 +11,9 @@ GAMMA = 0.99
 
 
 def _model():
-    try:
-        from bellmanrl.envs import make
+    from bellmanrl.envs import make_mdp
 
-        env = make(ENV_ID, map_name="4x4", is_slippery=True)
-        mdp = env.unwrapped.mdp
-        env.close()
-        return mdp.with_gamma(GAMMA)
-    except Exception:  # noqa: BLE001 - environments family unavailable: Gymnasium's own model
-        import gymnasium as gym
-
-        from bellmanrl.mdp import TabularMDP
-
-        base = gym.make("FrozenLake-v1", is_slippery=True).unwrapped
-        return TabularMDP.from_gymnasium(base.P, 16, 4, GAMMA, initial=base.initial_state_distrib)
+    return make_mdp(ENV_ID, map_name="4x4", is_slippery=True).with_gamma(GAMMA)
 
 
 def _solve(mdp):
