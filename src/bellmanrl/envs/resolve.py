@@ -31,6 +31,8 @@ import importlib
 import inspect
 import json
 import math
+import os
+import sys
 import types
 import typing
 import warnings
@@ -94,13 +96,31 @@ def import_gym_packages(modules: Iterable[str] | None) -> None:
         if not name:
             continue
         try:
-            importlib.import_module(name)
+            _import_from_here(name)
         except ImportError as exc:
             raise UnknownEnvironmentError(f"cannot import gym package {name!r}: {exc}") from exc
         except BellmanRLError:
             raise
         except Exception as exc:  # a user module that fails while registering
             raise ConfigError(f"importing gym package {name!r} failed: {type(exc).__name__}: {exc}") from exc
+
+
+def _import_from_here(name: str) -> None:
+    """Import ``name``; if it is not found, look in the working directory too, as ``python -m``
+    would (the installed ``bellmanrl`` script does not put it on ``sys.path``)."""
+    try:
+        importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        here = os.getcwd()
+        top = name.partition(".")[0]
+        if exc.name not in (name, top) or here in sys.path or "" in sys.path:
+            raise
+        sys.path.append(here)
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            sys.path.remove(here)
+            raise
 
 
 def resolve_id(env_id: str, gym_packages: Iterable[str] | None = None) -> str:
