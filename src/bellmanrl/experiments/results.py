@@ -92,6 +92,8 @@ def plot_history(
     """Optimization history: each finished trial's value, the best so far (maximizing),
     pruned trials at the running mean they were stopped with, and the optimum (the best
     value any trial can reach) as a dashed line where it is known."""
+    from matplotlib.ticker import MaxNLocator
+
     from bellmanrl.viz.figure import new_figure
 
     fig = new_figure(6.4, 4.0, layout="tight")
@@ -108,6 +110,7 @@ def plot_history(
         ax.step(n, np.maximum.accumulate(v), where="post", color="tab:red", label="best so far")
     if optimum is not None:
         ax.axhline(optimum, color="k", ls="--", lw=1, label=f"optimum ({optimum:.4g})")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # trials are counted, not measured
     ax.set_xlabel("trial number")
     ax.set_ylabel("objective (higher is better)")
     ax.set_title(title)
@@ -128,7 +131,7 @@ def plot_importance(path: Path, importances: Mapping[str, float], title: str, ca
     ax = fig.add_subplot()
     ax.barh(names, vals, color="tab:green")
     ax.set_xlabel("importance (PED-ANOVA, normalized to sum 1)")
-    ax.set_title(title if not caveat else f"{title}\n{caveat}", color="black" if not caveat else "tab:red")
+    ax.set_title(title if not caveat else f"{title}\n{caveat}", color="black" if not caveat else "tab:red", fontsize=10)
     ax.set_xlim(0, max(1e-9, max(vals)) * 1.1)
     fig.savefig(path, dpi=110)
     return path

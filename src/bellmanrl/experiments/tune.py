@@ -497,8 +497,7 @@ def importance_caveat(n_complete: int) -> str:
     """The warning printed with parameter importances computed from ``n_complete`` trials ("" when enough)."""
     if n_complete >= IMPORTANCE_MIN_TRIALS:
         return ""
-    return (f"warning: only {n_complete} complete trials (fewer than {IMPORTANCE_MIN_TRIALS}): "
-            f"these importances are mostly noise")
+    return f"warning: only {n_complete} complete trials (< {IMPORTANCE_MIN_TRIALS}): mostly noise"
 
 
 def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, backend: Backend) -> TuneResult:
