@@ -12,7 +12,7 @@ import torch.nn.functional as F
 from bellmanrl.deep import dqn, q_step
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import QNetwork
-from bellmanrl.deep.policies import compiled_mlp
+from bellmanrl.deep.mlp_backprop import compiled_mlp
 from bellmanrl.errors import CheckpointError
 
 
@@ -179,7 +179,8 @@ def test_training_with_written_out_step_follows_autograd_training(double):
 @pytest.mark.parametrize("discrete", [True, False])
 def test_compiled_rollout_sampling_draws_what_model_sample_draws(discrete):
     """collect_rollout's compiled acting uses the same generator draws as ActorCritic.sample."""
-    from bellmanrl.deep.policies import _LOG_SQRT_2PI, ActorCritic, _gumbel_max
+    from bellmanrl.deep.networks import LOG_SQRT_2PI as _LOG_SQRT_2PI, ActorCritic
+    from bellmanrl.deep.rollout import _gumbel_max
 
     torch.manual_seed(0)
     model = ActorCritic(4, discrete, 3, (16, 16), "tanh", critic=False, log_std_init=-0.3)

@@ -8,7 +8,7 @@ import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep import ppo
-from bellmanrl.deep.policies import ActorCritic
+from bellmanrl.deep.networks import ActorCritic
 
 
 def _autograd_grads(model, obs, act, old, adv, ret, clip, vf_coef, ent_coef):

@@ -19,7 +19,9 @@ import pytest
 import torch
 
 from bellmanrl.deep import a2c, actor_critic, ppo, reinforce
-from bellmanrl.deep.policies import ActorCritic, EpisodeTracker, Rollout, collect_rollout, make_envs, space_info
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.networks import ActorCritic
+from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import Run
 
 L = 4
@@ -64,7 +66,7 @@ def test_rollout_values_the_real_last_observation(env_id, expect_trunc):
     envs, obs = make_envs(env_id, 2, seed=0)
     model = ValueIsHundredTimesObs(*space_info(envs)[:3], hidden=(4,))
     buf = Rollout.empty(6, 2, 1, True, 2)
-    obs, _ = collect_rollout(envs, model, buf, obs, torch.Generator().manual_seed(0), EpisodeTracker(2), Run(None), 0)
+    obs, _ = collect_rollout(envs, model, buf, obs, torch.Generator().manual_seed(0), EpisodeStats(2), Run(None), 0)
     # steps 0..5 see t = 0,1,2,3 | 0,1; step 3 ends the episode (the env returns the reset obs 0)
     np.testing.assert_array_equal(buf.truncated[:, 0], [0, 0, 0, expect_trunc, 0, 0])
     np.testing.assert_array_equal(buf.terminated[:, 0], [0, 0, 0, 1 - expect_trunc, 0, 0])

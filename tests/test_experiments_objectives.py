@@ -85,7 +85,7 @@ def test_deep_algorithm_is_scored_by_its_final_returns():
     spec = ObjectiveSpec("reinforce", "CartPole-v1", seeds=1, fixed={"total_timesteps": 600})
     out = run_seed(spec, {"learning_rate": 1e-3}, seed=0)
     assert out.measure == "return" and out.env_steps >= 600 and out.curve.size >= 10
-    last = max(1, round(0.1 * out.curve.size))
+    last = max(1, out.curve.size // 10)  # the final return: the last 10% of episodes, as every family counts it
     assert out.value == pytest.approx(out.curve[-last:].mean())
     again = run_seed(spec, {"learning_rate": 1e-3}, seed=0)
     assert np.array_equal(again.curve, out.curve)  # one seed, one result

@@ -181,3 +181,19 @@ def moving_average(x, window: int, mode: str = "valid") -> np.ndarray:
     end = np.arange(1, n + 1)
     start = np.maximum(end - w, 0)
     return (c[..., end] - c[..., start]) / (end - start)
+
+
+#: Share of the last episodes whose mean is a run's "final return".
+FINAL_FRACTION = 0.1
+
+
+def final_return(returns, axis: int = -1) -> np.ndarray | float:
+    """Mean return of the last 10% of episodes (at least one): what every family calls a run's
+    final return (tabular ``final_returns``, the return measure of ``tune`` and ``compare``)."""
+    r = np.asarray(returns, dtype=np.float64)
+    n = r.shape[axis] if r.ndim else 0
+    if n == 0:
+        return float("nan")
+    tail = max(1, int(n * FINAL_FRACTION))
+    out = np.take(r, np.arange(n - tail, n), axis=axis).mean(axis=axis)
+    return float(out) if np.ndim(out) == 0 else out

@@ -1,6 +1,6 @@
 """Advantage actor-critic (A2C), the synchronous batched form of A3C (Mnih et al. 2016).
 
-Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.policies.ActorCritic`),
+Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.networks.ActorCritic`),
 the loop. Each iteration collects ``n_steps`` steps from ``n_envs`` vectorized environments and
 makes **one** gradient step on ``-A log pi(a|s) + vf_coef (V - R)^2 - ent_coef H``, where the
 target ``R`` is either
@@ -23,9 +23,11 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.policies import (ActorCritic, check_common, collect_rollout, EpisodeTracker, make_envs,
-                                     policy_from_checkpoint, restore_training, Rollout, space_info,
-                                     training_state)
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.networks import ActorCritic
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_config import check_common
+from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -150,7 +152,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
     T, N = config.n_steps, config.n_envs
     buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
-    tracker = EpisodeTracker(N)
+    tracker = EpisodeStats(N)
     n_batch = T * N
     params = list(model.parameters())
     run.start(config.total_timesteps, progress=progress, start_step=step)

@@ -22,8 +22,10 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 import torch
 
-from bellmanrl.deep.policies import (ActorCritic, check_common, env_actions, EpisodeTracker, make_envs,
-                                     policy_from_checkpoint, restore_training, space_info, training_state)
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.networks import ActorCritic, env_actions
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_config import check_common
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -125,7 +127,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         return training_state(model, opt, gen, step, info)
 
     N = config.n_envs
-    tracker = EpisodeTracker(N)
+    tracker = EpisodeStats(N)
     params = list(model.parameters())
     run.start(config.total_timesteps, progress=progress, start_step=step)
     sums = torch.zeros(3)
@@ -142,7 +144,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             real_next = real_next.copy()
             for i in np.flatnonzero(done):
                 real_next[i] = np.asarray(info_["final_obs"][i], dtype=np.float32).reshape(-1)
-        tracker.step(r, done, run, step)
+        for ret, length in tracker.update(r, done):
+            run.log_episode(step, ret, length)
 
         # one forward of the critic over s_t and s_{t+1}; V(s_{t+1}) is a fixed target
         v_both = model.value(torch.cat([obs_t, torch.from_numpy(real_next)]))

@@ -38,7 +38,7 @@ from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import QNetwork
-from bellmanrl.deep.policies import compiled_mlp
+from bellmanrl.deep.mlp_backprop import compiled_mlp
 from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads

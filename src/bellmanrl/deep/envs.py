@@ -9,7 +9,7 @@ back so that a truncated episode bootstraps from where it actually stopped.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -194,15 +194,19 @@ def reset(envs, seed: int) -> np.ndarray:
     return obs
 
 
+def final_obs(info: dict, mask: np.ndarray, obs_shape) -> np.ndarray:
+    """The real last observations of the environments in ``mask`` (SAME_STEP autoreset), stacked."""
+    final = info["final_obs"]
+    return np.stack([np.asarray(final[i], dtype=np.float32).reshape(obs_shape) for i in np.flatnonzero(mask)])
+
+
 def real_next_obs(next_obs: np.ndarray, terminated: np.ndarray, truncated: np.ndarray, info: dict) -> np.ndarray:
     """``next_obs`` with the rows of finished episodes replaced by their real final observation."""
     done = terminated | truncated
     if not done.any():
         return next_obs
     out = next_obs.copy()
-    final = info["final_obs"]
-    for i in np.flatnonzero(done):
-        out[i] = final[i]
+    out[done] = final_obs(info, done, next_obs.shape[1:])
     return out
 
 
@@ -231,3 +235,55 @@ class EpisodeStats:
 def episode_seed(seed: int, step: int) -> int:
     """The env seed used when (re)starting at global ``step``: the run seed at step 0."""
     return int(seed) if step == 0 else int(np.random.SeedSequence([int(seed), int(step)]).generate_state(1)[0])
+
+
+# --------------------------------------------------------------------------- for the networks
+
+
+def make_envs(env_id: str, n_envs: int, seed: int, step: int = 0, *, env_kwargs: dict | None = None,
+              gym_packages=(), env_fn: Callable | None = None):
+    """``n_envs`` copies of ``env_id`` (:func:`bellmanrl.deep.envs.make_vec_env`, SAME_STEP
+    autoreset), reset with the seed of global ``step`` (the run seed at step 0, a seed derived
+    from ``(seed, step)`` on resume). ``env_fn`` replaces building by id. Returns ``(envs, first_obs)``."""
+    envs = make_vec_env(env_id, n_envs, env_kwargs=env_kwargs, env_fn=env_fn, gym_packages=tuple(gym_packages or ()))
+    obs = reset(envs, episode_seed(seed, step))
+    return envs, obs
+
+
+class SpaceInfo(NamedTuple):
+    """What the policy-gradient networks need to know of a vector env's single spaces."""
+
+    obs_dim: int
+    discrete: bool
+    act_dim: int
+    low: np.ndarray | None
+    high: np.ndarray | None
+    image: tuple[int, ...] | None = None
+    """The observation's image shape (rank 3, channels first or last), else None."""
+
+
+def space_info(envs) -> SpaceInfo:
+    """:class:`SpaceInfo` of a vector env's single spaces (observations already prepared)."""
+    from gymnasium import spaces
+
+    obs_space = envs.single_observation_space
+    act_space = envs.single_action_space
+    if not isinstance(obs_space, spaces.Box):
+        raise ConfigError(f"policy-gradient algorithms need Box observations, got {obs_space}")
+    obs_dim = int(np.prod(obs_space.shape))
+    image = tuple(int(d) for d in obs_space.shape) if len(obs_space.shape) == 3 else None
+    if isinstance(act_space, spaces.Discrete):
+        return SpaceInfo(obs_dim, True, int(act_space.n), None, None, image)
+    if isinstance(act_space, spaces.Box):
+        return SpaceInfo(obs_dim, False, int(np.prod(act_space.shape)), act_space.low.astype(np.float32),
+                         act_space.high.astype(np.float32), image)
+    raise ConfigError(f"unsupported action space {act_space}: Discrete or Box only")
+
+
+def spaces_of(config) -> SpaceInfo:
+    """:func:`space_info` of one fresh environment of ``config`` (for ``make_policy``, without a vector env)."""
+    env = env_fn_for(config)()
+    try:
+        return space_info(SameStepVectorEnv([lambda: env]))
+    finally:
+        env.close()

@@ -1,4 +1,5 @@
-"""Networks shared by the deep algorithms: an MLP, a small CNN for images, a dueling Q head.
+"""Networks shared by the deep algorithms: an MLP, a small CNN for images, a dueling Q head,
+and the policy-gradient family's :class:`ActorCritic` (policy and value networks).
 
 Kept deliberately plain (``nn.Sequential`` of ``nn.Linear`` and an activation) so that a reader
 sees the architecture at a glance and the forward pass costs as few Python calls as possible.
@@ -11,9 +12,12 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
 import torch
 from torch import nn
 
+from bellmanrl.deep.mlp_backprop import mlp_forward, plain_mlp
 from bellmanrl.errors import ConfigError
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "gelu": nn.GELU, "silu": nn.SiLU}
@@ -174,3 +178,118 @@ class QNetwork(nn.Module):
         if self.flat:
             obs = obs.flatten(1)
         return self.head(self.body(obs))
+
+
+#: log(sqrt(2 pi)), the constant of a Gaussian log-density.
+LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+class ActorCritic(nn.Module):
+    """Policy ``pi(a|s)`` and, when ``critic`` is true, state value ``V(s)``; separate MLPs.
+
+    Parameters
+    ----------
+    obs_dim
+        Size of the flat observation.
+    discrete
+        Softmax policy over ``act_dim`` actions when true, diagonal Gaussian of dimension
+        ``act_dim`` when false.
+    act_dim
+        Number of actions (discrete) or action dimension (continuous).
+    hidden, act
+        Hidden sizes and activation of both networks (zoo's default: ``(64, 64)``, tanh).
+    critic
+        Build the value network (REINFORCE without a learned baseline does not need one).
+    ortho_init
+        Orthogonal initialization (gain sqrt 2 hidden, 0.01 policy head, 1 value head), as in
+        SB3/baselines; else PyTorch's default.
+    log_std_init
+        Initial ``log sigma`` of the Gaussian policy.
+    """
+
+    def __init__(self, obs_dim: int, discrete: bool, act_dim: int, hidden: Sequence[int] = (64, 64),
+                 act: str = "tanh", critic: bool = True, ortho_init: bool = True, log_std_init: float = 0.0,
+                 image: Sequence[int] | None = None):
+        super().__init__()
+        init = "orthogonal" if ortho_init else "default"
+        self.discrete = bool(discrete)
+        self.act_dim = int(act_dim)
+        if image is not None:
+            # Images: the Nature CNN body (channels first or last, scaled inside) and a linear
+            # head, one body for the actor and one for the critic, as SB3's CnnPolicy with
+            # share_features_extractor=False; observations arrive flat and are reshaped inside.
+            self.actor = _cnn_head(image, act_dim, 0.01 if ortho_init else None)
+            self.critic = _cnn_head(image, 1, 1.0 if ortho_init else None) if critic else None
+        else:
+            self.actor = MLP(obs_dim, act_dim, tuple(hidden), act, init=init, out_gain=0.01)
+            self.critic = MLP(obs_dim, 1, tuple(hidden), act, init=init, out_gain=1.0) if critic else None
+        if not self.discrete:
+            self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+        self._plain_actor = plain_mlp(self.actor)
+
+    def _actor_out(self, obs: torch.Tensor) -> torch.Tensor:
+        """The actor's output; without autograd through :func:`mlp_forward` (fewer Python calls)."""
+        if self._plain_actor is not None and not torch.is_grad_enabled():
+            return mlp_forward(self._plain_actor, obs)[0]
+        return self.actor(obs)
+
+    # -- values -------------------------------------------------------------------------
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """``V(s)`` of a batch, shape ``(B,)``."""
+        return self.critic(obs).squeeze(-1)
+
+    # -- the policy ----------------------------------------------------------------------
+    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Draw ``a ~ pi(.|s)`` for a batch; return ``(actions, log_probs)``.
+
+        Discrete: Gumbel-max, ``argmax(logits + Gumbel noise)``, one uniform draw per logit.
+        Continuous: ``mu + sigma * eps``; the unclipped action is returned (the env clips).
+        """
+        out = self._actor_out(obs)
+        if self.discrete:
+            log_p = torch.log_softmax(out, dim=-1)
+            u = torch.rand(out.shape, generator=generator).clamp_(min=1e-20)
+            a = torch.argmax(log_p - torch.log(-torch.log(u)), dim=-1)
+            return a, log_p.gather(-1, a.unsqueeze(-1)).squeeze(-1)
+        eps = torch.randn(out.shape, generator=generator)
+        a = out + torch.exp(self.log_std) * eps
+        logp = (-0.5 * eps.pow(2) - self.log_std - LOG_SQRT_2PI).sum(-1)
+        return a, logp
+
+    def log_prob_entropy(self, obs: torch.Tensor, actions: torch.Tensor,
+                         entropy: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """``log pi(a|s)`` and the policy's entropy at ``s``, both shape ``(B,)``, with gradients.
+
+        ``entropy=False`` skips the entropy (returned as None) where the loss does not use it.
+        """
+        out = self.actor(obs)
+        if self.discrete:
+            log_p = torch.log_softmax(out, dim=-1)
+            logp = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+            return logp, (-(log_p.exp() * log_p).sum(-1) if entropy else None)
+        z = (actions - out) * torch.exp(-self.log_std)
+        logp = (-0.5 * z.pow(2) - self.log_std - LOG_SQRT_2PI).sum(-1)
+        if not entropy:
+            return logp, None
+        return logp, (0.5 + LOG_SQRT_2PI + self.log_std).sum(-1).expand(logp.shape[0])
+
+    def mode(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic action: argmax of the logits, or the Gaussian mean."""
+        out = self.actor(obs)
+        return torch.argmax(out, dim=-1) if self.discrete else out
+
+
+def _cnn_head(image: Sequence[int], out_dim: int, gain: float | None) -> nn.Sequential:
+    body = SmallCNN(tuple(int(d) for d in image))
+    head = nn.Linear(body.out_features, out_dim)
+    if gain is not None:
+        init_layer(head, gain)
+    return nn.Sequential(body, head)
+
+
+def env_actions(actions: torch.Tensor, discrete: bool, low, high) -> np.ndarray:
+    """Torch actions to what ``envs.step`` takes: ints, or floats clipped to the Box bounds."""
+    a = actions.numpy()
+    if discrete:
+        return a
+    return np.clip(a, low, high)

@@ -1,6 +1,6 @@
 """Proximal policy optimization with the clipped surrogate (Schulman et al. 2017).
 
-Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.policies.ActorCritic`),
+Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.networks.ActorCritic`),
 the loop. Each iteration collects ``n_steps`` steps from ``n_envs`` vectorized environments,
 computes GAE advantages (truncated episodes bootstrap from ``V`` of their real last
 observation, terminated ones do not), then runs ``n_epochs`` passes of shuffled minibatches
@@ -28,10 +28,12 @@ import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.flat import FlatAdam, FlatParams
-from bellmanrl.deep.policies import (_LOG_SQRT_2PI, _set_grad, ActorCritic, check_common,
-                                     collect_rollout, EpisodeTracker, make_envs, mlp_backward,
-                                     mlp_forward, plain_mlp, policy_from_checkpoint, restore_training,
-                                     Rollout, space_info, training_state)
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.mlp_backprop import _set_grad, mlp_backward, mlp_forward, plain_mlp
+from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_config import check_common
+from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -175,7 +177,7 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
     else:
         inv_std = torch.exp(-model.log_std)
         z = (actions - out) * inv_std
-        logp = (-0.5 * z * z - model.log_std - _LOG_SQRT_2PI).sum(-1)
+        logp = (-0.5 * z * z - model.log_std - LOG_SQRT_2PI).sum(-1)
     ratio = torch.exp(logp - old_log_prob)
     surr1 = ratio * advantages
     surr2 = torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * advantages
@@ -194,7 +196,7 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
         g_out = gl * z * inv_std
         _set_grad(model.log_std, (gl * (z * z - 1.0)).sum(0) - ent_coef)
         if want_loss:
-            ent_each = (0.5 + _LOG_SQRT_2PI + model.log_std).sum(-1).expand(B)
+            ent_each = (0.5 + LOG_SQRT_2PI + model.log_std).sum(-1).expand(B)
     mlp_backward(actor, a_in, g_out)
     err = v - returns
     mlp_backward(critic, c_in, (err * (2.0 * vf_coef / B)).unsqueeze(1))
@@ -230,7 +232,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
     T, N = config.n_steps, config.n_envs
     buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
-    tracker = EpisodeTracker(N)
+    tracker = EpisodeStats(N)
     n_batch = T * N
     run.start(config.total_timesteps, progress=progress, start_step=step)
     hand = hand_gradient_layers(model, config) if config.hand_gradients else None

@@ -26,8 +26,8 @@ from numba import njit
 from torch import nn
 
 from bellmanrl.deep.flat import FlatAdam, FlatParams
-from bellmanrl.deep.policies import mlp_forward as forward
-from bellmanrl.deep.policies import plain_mlp
+from bellmanrl.deep.mlp_backprop import mlp_forward as forward
+from bellmanrl.deep.mlp_backprop import plain_mlp
 
 
 def mlp_layers(q: nn.Module) -> tuple[list[nn.Linear], str] | None:

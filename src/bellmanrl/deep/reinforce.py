@@ -31,8 +31,10 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.policies import (ActorCritic, check_common, env_actions, make_envs,
-                                     policy_from_checkpoint, restore_training, space_info, training_state)
+from bellmanrl.deep.envs import make_envs, space_info
+from bellmanrl.deep.networks import ActorCritic, env_actions
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_config import check_common
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 

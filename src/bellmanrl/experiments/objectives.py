@@ -37,11 +37,10 @@ from typing import Any
 import numpy as np
 
 from bellmanrl.envs.resolve import EnvModel
+from bellmanrl.stats import final_return
 from bellmanrl.errors import ConfigError, ImproperPolicyError, UnknownAlgorithmError
 
 MEASURES = ("auto", "exact", "return")
-#: Fraction of the last episodes whose mean is the "final return" when a learner reports none.
-FINAL_FRACTION = 0.1
 
 
 @dataclass(frozen=True)
@@ -380,8 +379,7 @@ def _run_deep(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
     module, config = resolve_config(str(spec.algo), spec.env, overrides=overrides)
     result = module.train(config)
     curve = np.asarray(result.episode_returns, dtype=float)
-    last = max(1, int(round(FINAL_FRACTION * curve.size)))
-    value = float(curve[-last:].mean()) if curve.size else float("nan")
+    value = final_return(curve)
     return SeedOutcome(value, "return", curve, int(result.steps))
 
 
@@ -397,8 +395,7 @@ def _final_return(result: Any, curve: np.ndarray) -> float:
     final = getattr(result, "final_returns", None)
     if final is not None and np.size(final):
         return float(np.ravel(final)[0])
-    last = max(1, int(round(FINAL_FRACTION * curve.size)))
-    return float(curve[-last:].mean()) if curve.size else float("nan")
+    return final_return(curve)
 
 
 # --------------------------------------------------------------------------- one trial

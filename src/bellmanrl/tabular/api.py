@@ -24,6 +24,7 @@ import numpy as np
 
 from bellmanrl.errors import ConfigError, UnknownAlgorithmError, UnknownEnvironmentError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
+from bellmanrl.stats import final_return
 from bellmanrl.tabular import double_q, expected_sarsa, kernels, mc_control, mc_prediction, n_step, q_learning, sarsa, sarsa_lambda, td0
 from bellmanrl.tabular.config import DEFAULT_MAX_STEPS, TabularConfig
 from bellmanrl.tabular.exact import evaluate_policy_exact, greedy_policy, optimal_values, start_value
@@ -492,14 +493,13 @@ def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, c
 def _finish(spec, config, chosen, seed_list, gamma, mdp, track_every, policy, *, exact=True, Q_seeds, V_seeds,
             returns, lengths, snaps, wall, compile_s, states) -> LearnResult:
     E = config.episodes
-    tail = max(1, E // 10)
     if mdp is not None and len(states) == mdp.n_states and mdp.terminal.any():
         # terminal states have value 0 by definition; their never-updated entries hold q_init
         if Q_seeds is not None:
             Q_seeds[:, mdp.terminal, :] = 0.0
         if V_seeds is not None:
             V_seeds[:, mdp.terminal] = 0.0
-    final = returns[:, -tail:].mean(axis=1)
+    final = final_return(returns, axis=1)
     if spec.kind == "control":
         Q = Q_seeds.mean(axis=0)
         V_seeds = Q_seeds.max(axis=2)

@@ -1,0 +1,158 @@
+"""On-policy rollouts of the policy-gradient family: ``T`` steps of ``N`` vectorized environments.
+
+:class:`Rollout` holds them in preallocated tensors, with ``terminated`` and ``truncated`` kept
+apart and the value of the real last observation of each truncated episode (``info["final_obs"]``
+of SAME_STEP autoreset) stored for the bootstrap; :func:`collect_rollout` fills it under the
+current policy (a plain MLP actor acts through compiled code, drawing from the same torch
+generator), logging finished episodes through :class:`~bellmanrl.deep.envs.EpisodeStats`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from numba import njit
+
+from bellmanrl.deep.envs import EpisodeStats, final_obs
+from bellmanrl.deep.mlp_backprop import compiled_mlp
+from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic, env_actions
+
+
+@dataclass
+class Rollout:
+    """``T`` steps of ``N`` environments, preallocated; ``[t, i]`` is env ``i`` at step ``t``.
+
+    ``values[t] = V(s_t)``; ``final_values[t]`` is ``V`` of the real last observation where
+    step ``t`` was truncated (0 elsewhere); ``last_values = V(s_T)`` of the observation after
+    the rollout. :meth:`next_values` assembles ``V(s_{t+1})`` for the return functions.
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    log_probs: torch.Tensor
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    values: torch.Tensor
+    final_values: np.ndarray
+    last_values: np.ndarray | None = None
+
+    @classmethod
+    def empty(cls, T: int, N: int, obs_dim: int, discrete: bool, act_dim: int) -> "Rollout":
+        act_shape = (T, N) if discrete else (T, N, act_dim)
+        return cls(
+            obs=torch.zeros((T, N, obs_dim)),
+            actions=torch.zeros(act_shape, dtype=torch.long if discrete else torch.float32),
+            log_probs=torch.zeros((T, N)),
+            rewards=np.zeros((T, N)),
+            terminated=np.zeros((T, N)),
+            truncated=np.zeros((T, N)),
+            values=torch.zeros((T, N)),
+            final_values=np.zeros((T, N)),
+        )
+
+    def next_values(self) -> np.ndarray:
+        """``V(s_{t+1})`` per step: the next stored value, ``last_values`` after the last step,
+        and the final observation's value where an episode was truncated."""
+        v = self.values.numpy()
+        nxt = np.empty_like(v, dtype=np.float64)
+        nxt[:-1] = v[1:]
+        nxt[-1] = self.last_values
+        return np.where(self.truncated > 0, self.final_values, nxt)
+
+
+@njit(cache=True, error_model="numpy")
+def _gumbel_max(logits, u):  # pragma: no cover - compiled
+    """Per row: ``a = argmax(log_softmax(logits) - log(-log(u)))`` and ``log pi(a)``, as :meth:`ActorCritic.sample`."""
+    n, k = logits.shape
+    actions = np.empty(n, dtype=np.int64)
+    logp = np.empty(n, dtype=np.float32)
+    for r in range(n):
+        m = logits[r, 0]
+        for j in range(1, k):
+            m = max(m, logits[r, j])
+        z = 0.0
+        for j in range(k):
+            z += math.exp(logits[r, j] - m)
+        lse = m + math.log(z)
+        best, arg = -math.inf, 0
+        for j in range(k):
+            v = (logits[r, j] - lse) - math.log(-math.log(max(u[r, j], 1e-20)))
+            if v > best:
+                best, arg = v, j
+        actions[r] = arg
+        logp[r] = logits[r, arg] - lse
+    return actions, logp
+
+
+def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, generator: torch.Generator,
+                    tracker: EpisodeStats, run, step: int, low=None, high=None) -> tuple[np.ndarray, int]:
+    """Fill ``buf`` with ``T`` steps of ``envs`` under ``model``; return ``(next_obs, step)``.
+
+    ``step`` counts environment steps over all envs (``N`` per vector step). Finished
+    episodes are logged to ``run`` as ``tracker`` reports them. Each observation is copied into the
+    buffer before the next step, so ``envs`` may run with ``copy = False`` (it then returns
+    its own observation array, overwritten by every step). Only the policy runs per step; the
+    critic values ``V(s_t)``, ``V(s_T)`` and those of the final observations of truncated
+    episodes are computed afterwards in one batched forward pass.
+    """
+    T, N = buf.rewards.shape
+    discrete = model.discrete
+    finals: list[tuple[int, np.ndarray, np.ndarray]] = []  # (t, env indices, final observations)
+    # A plain MLP actor acts through compiled code on NumPy views of its weights (built here,
+    # per rollout, so the views always point at the current parameter storage); the random
+    # draws still come from ``generator`` in the same shapes, so the streams are unchanged.
+    fwd = compiled_mlp(model._plain_actor) if model._plain_actor is not None else None
+    b_obs, b_act, b_logp = buf.obs.numpy(), buf.actions.numpy(), buf.log_probs.numpy()
+    if not discrete:
+        log_std = model.log_std.detach().numpy()
+        std, logp_const = np.exp(log_std), float(-(log_std + LOG_SQRT_2PI).sum())
+    with torch.no_grad():
+        for t in range(T):
+            obs_np = np.asarray(obs, dtype=np.float32).reshape(N, -1)
+            if fwd is not None:
+                out = fwd(obs_np)
+                if discrete:
+                    u = torch.rand(out.shape, generator=generator).numpy()
+                    a_np, logp_np = _gumbel_max(out, u)
+                else:
+                    eps = torch.randn(out.shape, generator=generator).numpy()
+                    a_np = out + std * eps
+                    logp_np = -0.5 * (eps * eps).sum(-1) + logp_const
+                b_obs[t] = obs_np
+                b_act[t] = a_np
+                b_logp[t] = logp_np
+                env_a = a_np if discrete else np.clip(a_np, low, high)
+            else:
+                obs_t = torch.from_numpy(obs_np)
+                a, logp = model.sample(obs_t, generator)
+                buf.obs[t] = obs_t
+                buf.actions[t] = a
+                buf.log_probs[t] = logp
+                env_a = env_actions(a, discrete, low, high)
+            obs, r, term, trunc, info = envs.step(env_a)
+            step += N
+            buf.rewards[t] = r
+            buf.terminated[t] = term
+            buf.truncated[t] = trunc
+            done = term | trunc
+            if done.any():
+                cut = trunc & ~term
+                if cut.any():
+                    finals.append((t, np.flatnonzero(cut), final_obs(info, cut, (-1,))))
+            for ret, length in tracker.update(r, done):
+                run.log_episode(step, ret, length)
+        last = torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))
+        parts = [buf.obs.reshape(T * N, -1), last] + [torch.from_numpy(f[2]) for f in finals]
+        v = model.value(torch.cat(parts))
+        buf.values.copy_(v[:T * N].reshape(T, N))
+        buf.last_values = v[T * N:T * N + N].numpy()
+        buf.final_values[:] = 0.0
+        k = T * N + N
+        for t, idx, fo in finals:
+            buf.final_values[t, idx] = v[k:k + len(idx)].numpy()
+            k += len(idx)
+    return obs, step
