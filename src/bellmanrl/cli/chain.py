@@ -25,6 +25,8 @@ def register(subparsers) -> None:
                    help="initial distribution: probabilities in state order, or one state's label (default: uniform)")
     p.add_argument("--steps", type=int, default=1, metavar="K", help="number of steps K (default 1)")
     p.add_argument("--stationary", action="store_true", help="also print the stationary distribution")
+    p.add_argument("--method", choices=("gth", "iterative"), default="gth",
+                   help="stationary solver: gth (exact elimination, default) or iterative (power iteration)")
     p.add_argument("--sample", type=int, metavar="N", help="also print a sampled trajectory of N steps")
     p.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
     p.add_argument("--json", action="store_true",
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     chain = make_chain(args.chain)
     pi0 = parse_initial(args.initial, chain)
     seq = chain.distributions(pi0, args.steps)
-    st = chain.stationary()
+    st = chain.stationary(method=args.method)
     labels = list(chain.state_labels)
     traj = None
     if args.sample is not None:
@@ -85,6 +87,9 @@ def run(args: argparse.Namespace) -> int:
             "unique": st.unique,
             "closed_classes": [[labels[i] for i in g] for g in st.closed_classes],
             "periods": st.periods,
+            "residual": st.residual,
+            "doubly_stochastic": st.doubly_stochastic,
+            "method": st.method,
         }
         if not st.unique:
             out["per_class"] = st.per_class
@@ -108,6 +113,9 @@ def run(args: argparse.Namespace) -> int:
                   "every mixture of theirs is stationary:")
             for g, pc in zip(names, st.per_class):
                 print(f"{'':>5}  {_fmt(pc)}   (on {g})")
+        print(f"       residual ||pi P - pi||_1 = {st.residual:.2e} ({st.method})")
+        if st.doubly_stochastic:
+            print("       P is doubly stochastic (its columns sum to 1 too): the uniform distribution is stationary")
     if traj is not None:
         print(f"trajectory (seed {args.seed}): " + " ".join(labels[i] for i in traj))
     return 0

@@ -16,6 +16,16 @@ closed classes), ``distribution`` is ``None`` and ``per_class`` holds the statio
 distribution of each closed class -- every stationary distribution is a mixture of them.
 ``period`` tells whether ``pi_k`` converges at all (it does from every start only when
 the closed class is aperiodic, period 1).
+
+Each closed class is solved by Grassmann-Taksar-Heyman elimination (:func:`gth_stationary`;
+Grassmann, Taksar & Heyman 1985), a Gaussian elimination that never subtracts: its pivots
+are sums of off-diagonal probabilities, so weakly coupled classes (couplings of 1e-9 or
+1e-12 between two halves) keep full relative accuracy where replacing one row of
+``(P - I)^T`` and solving returns garbage. Large sparse chains use
+:func:`iterative_stationary` (power iteration on the lazy chain ``(I + P) / 2`` with the
+residual checked on the returned vector). Either way the result reports the residual
+``||pi P - pi||_1`` of what it returns, and whether ``P`` is doubly stochastic (columns
+summing to one too), in which case the uniform distribution is stationary.
 """
 
 from __future__ import annotations
@@ -26,12 +36,24 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from bellmanrl.errors import ConvergenceError, ModelError, ProbabilityError, ShapeError, StochasticError
 from bellmanrl.mdp.model import DEFAULT_ATOL, validate_gamma, validate_labels
 
-__all__ = ["MarkovChain", "MarkovRewardProcess", "Stationary", "MRPValue"]
+__all__ = [
+    "MarkovChain",
+    "MarkovRewardProcess",
+    "MRPValue",
+    "Stationary",
+    "gth_stationary",
+    "is_doubly_stochastic",
+    "iterative_stationary",
+]
+
+#: Methods of :meth:`MarkovChain.stationary`.
+STATIONARY_METHODS = ("gth", "iterative")
 
 
 @dataclass(frozen=True)
@@ -50,6 +72,13 @@ class Stationary:
         For each closed class, the stationary distribution supported on it (length ``S``).
     periods : list of int
         Period of each closed class (1 = aperiodic: ``pi_k`` converges to it).
+    residual : float
+        ``max over closed classes of ||pi P - pi||_1``, computed on the returned vectors.
+    doubly_stochastic : bool
+        True when the columns of ``P`` also sum to one (within ``1e-12``): then the uniform
+        distribution is stationary (the unique one when the chain is irreducible).
+    method : str
+        ``"gth"`` (exact elimination) or ``"iterative"``.
     """
 
     distribution: np.ndarray | None
@@ -57,6 +86,75 @@ class Stationary:
     closed_classes: list[list[int]]
     per_class: list[np.ndarray]
     periods: list[int]
+    residual: float = 0.0
+    doubly_stochastic: bool = False
+    method: str = "gth"
+
+
+def gth_stationary(P: np.ndarray) -> np.ndarray:
+    """Stationary distribution of an irreducible stochastic matrix by GTH elimination.
+
+    Grassmann, Taksar & Heyman (1985): eliminate states ``n-1, ..., 1`` in turn; the pivot
+    of state ``k`` is the sum of its remaining off-diagonal probabilities (never ``1 - p_kk``),
+    so no subtraction happens and every entry keeps its relative accuracy. Back substitution
+    then builds the unnormalised ``pi`` from ``pi_0 = 1``. ``O(n^3)`` time, ``O(n^2)`` memory.
+
+    Raises
+    ------
+    ModelError
+        When a pivot is zero: the matrix is not irreducible.
+    """
+    A = np.array(P, dtype=np.float64)
+    n = A.shape[0]
+    for k in range(n - 1, 0, -1):
+        pivot = A[k, :k].sum()
+        if pivot <= 0.0:
+            raise ModelError(f"GTH elimination: state {k} leads nowhere among states 0..{k - 1}; the class is not irreducible")
+        A[:k, k] /= pivot
+        A[:k, :k] += np.outer(A[:k, k], A[k, :k])
+    x = np.zeros(n)
+    x[0] = 1.0
+    for k in range(1, n):
+        x[k] = x[:k] @ A[:k, k]
+    return x / x.sum()
+
+
+def iterative_stationary(P: Any, tol: float = 1e-12, max_iter: int = 1_000_000,
+                         x0: np.ndarray | None = None) -> tuple[np.ndarray, float, int, bool]:
+    """Stationary distribution of an irreducible (sparse) chain by power iteration on ``(I + P) / 2``.
+
+    The lazy chain has the same stationary distribution and is aperiodic, so the iteration
+    converges for every irreducible ``P``; its speed is set by the second eigenvalue, so
+    weakly coupled chains converge slowly (use :func:`gth_stationary` when ``P`` fits in
+    memory dense). The residual ``||x P - x||_1`` is computed on the returned vector: that
+    is the certificate, and ``converged`` says whether it fell below ``tol``.
+
+    Returns
+    -------
+    (pi, residual, iterations, converged)
+    """
+    Pc = sp.csr_matrix(P, dtype=np.float64)
+    PT = Pc.T.tocsr()
+    n = Pc.shape[0]
+    x = np.full(n, 1.0 / n) if x0 is None else np.asarray(x0, dtype=np.float64) / np.sum(x0)
+    residual = math.inf
+    k = 0
+    for k in range(1, int(max_iter) + 1):
+        y = PT @ x
+        if k % 10 == 0 or k == 1:
+            residual = float(np.abs(y - x).sum())
+            if residual < tol:
+                return x, residual, k, True
+        x = 0.5 * (x + y)
+        x /= x.sum()
+    residual = float(np.abs(PT @ x - x).sum())
+    return x, residual, k, residual < tol
+
+
+def is_doubly_stochastic(P: Any, atol: float = 1e-12) -> bool:
+    """Whether the columns of the row-stochastic ``P`` also sum to one (then uniform is stationary)."""
+    cols = np.asarray(P.sum(axis=0)).ravel()
+    return bool(np.all(np.abs(cols - 1.0) <= atol))
 
 
 def _validate_stochastic(P: Any, atol: float, labels: Sequence[str]) -> np.ndarray:
@@ -194,31 +292,47 @@ class MarkovChain:
         """Whether every state reaches every other (one communicating class)."""
         return len(self.classes()[0]) == 1
 
-    def stationary(self) -> Stationary:
+    def stationary(self, method: str = "gth", tol: float = 1e-12, max_iter: int = 1_000_000) -> Stationary:
         """Stationary distribution(s): solve ``pi P = pi``, ``sum(pi) = 1`` on each closed class.
 
         The distribution is unique exactly when there is one closed class; see the module
         docstring for what is returned otherwise.
+
+        Parameters
+        ----------
+        method : {"gth", "iterative"}
+            GTH elimination (exact up to rounding, for chains that fit dense) or power
+            iteration on the lazy chain (:func:`iterative_stationary`).
+        tol, max_iter : float, int
+            Residual target and budget of ``"iterative"``.
+
+        Raises
+        ------
+        ConvergenceError
+            When ``"iterative"`` does not reach ``tol`` within ``max_iter`` steps.
         """
+        if method not in STATIONARY_METHODS:
+            raise ModelError(f"stationary method must be one of {', '.join(STATIONARY_METHODS)}; got {method!r}")
         groups, closed = self.classes()
         closed_classes = [g for g, c in zip(groups, closed) if c]
-        per_class, periods = [], []
+        per_class, periods, residual = [], [], 0.0
         for g in closed_classes:
             Pc = self.P[np.ix_(g, g)]
-            m = len(g)
-            # pi (P - I) = 0 with one equation replaced by sum(pi) = 1: a regular system on a closed class.
-            M = (Pc - np.eye(m)).T
-            M[-1, :] = 1.0
-            b = np.zeros(m)
-            b[-1] = 1.0
-            pc = np.linalg.solve(M, b)
-            pc = np.clip(pc, 0.0, None)
+            if method == "gth":
+                pc = gth_stationary(Pc)
+            else:
+                pc, res, k, ok = iterative_stationary(Pc, tol=tol, max_iter=max_iter)
+                if not ok:
+                    raise ConvergenceError(f"power iteration on the closed class {g[:10]} did not reach "
+                                           f"||pi P - pi||_1 < {tol:g} in {k} steps (residual {res:.3g})")
+            residual = max(residual, float(np.abs(pc @ Pc - pc).sum()))
             pi = np.zeros(self.n_states)
-            pi[g] = pc / pc.sum()
+            pi[g] = pc
             per_class.append(pi)
             periods.append(_period(self.P, g))
         unique = len(closed_classes) == 1
-        return Stationary(per_class[0] if unique else None, unique, closed_classes, per_class, periods)
+        return Stationary(per_class[0] if unique else None, unique, closed_classes, per_class, periods,
+                          residual=residual, doubly_stochastic=is_doubly_stochastic(self.P), method=method)
 
     def stationary_distribution(self) -> np.ndarray:
         """The unique stationary distribution; raises :class:`ModelError` naming the closed classes if not unique."""
