@@ -57,7 +57,7 @@ def test_sutton_grid_random_policy_values():
 
 
 def test_robot_grid_defaults_and_walls():
-    m = make_mdp("bellmanrl/RobotGrid3x3-v0")
+    m = make_mdp("bellmanrl/RobotGrid3x3-v0", goal="L7")  # the default is L9 (the notes)
     assert m.state_labels == tuple(f"L{i}" for i in range(1, 10)) and m.gamma == 0.9
     L = {lab: i for i, lab in enumerate(m.state_labels)}
     P = m.P_dense()

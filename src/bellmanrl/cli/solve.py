@@ -149,23 +149,32 @@ def render(mdp, res, ks: list[int] | None = None) -> str:
     lines = [f"{mdp!r}", res.summary()]
     if not res.converged:
         lines.append("WARNING: not converged: the values below are NOT the asked accuracy")
+    if res.extra.get("error_bound_note"):
+        lines.append(f"NOTE: {res.extra['error_bound_note']}; certified instead: "
+                     f"{res.extra.get('certified', 'only the sweep change')}")
+    if mdp.terminal_values is not None:
+        lines.append("utility convention: terminal states hold fixed values (shown in the tables); "
+                     "reaching them is discounted")
     for k in ks or []:
         if res.history is not None and k < len(res.history):
-            lines += [f"v_{k}:", value_table(mdp, res.history[k])]
+            lines += [f"v_{k}:", value_table(mdp, res.history[k], digits=4)]
         else:
             lines.append(f"v_{k}: not reached (stopped after {res.iterations} sweeps)")
     lines += ["values:", value_table(mdp, res.V), "policy:", policy_table(mdp, res)]
     return "\n".join(lines)
 
 
-def value_table(mdp, V: np.ndarray) -> str:
-    """Values on the grid (solid cells ``#``), or one ``state  value`` line per state."""
+def value_table(mdp, V: np.ndarray, digits: int = 3) -> str:
+    """Values on the grid (solid cells ``#``) with ``digits`` decimals, or one ``state  value`` line per state.
+
+    The ``v_k`` tables use 4 decimals, enough for the lectures' hand-computed sweeps (0.5184).
+    """
     lay = mdp.layout
     if lay is None:
         w = max(len(s) for s in mdp.state_labels)
         return "\n".join(f"  {lab:<{w}}  {v: .4f}" for lab, v in zip(mdp.state_labels, V))
     grid = lay.to_grid(V)
-    cells = [["#" if np.isnan(x) else f"{x:.3f}" for x in row] for row in grid]
+    cells = [["#" if np.isnan(x) else f"{x:.{digits}f}" for x in row] for row in grid]
     w = max(len(c) for row in cells for c in row)
     return "\n".join("  " + " ".join(c.rjust(w) for c in row) for row in cells)
 

@@ -112,7 +112,7 @@ register_env(
 register_env(
     "bellmanrl/RobotGrid3x3-v0",
     "bellmanrl.envs.gridworld:RobotGrid3x3Env",
-    "Robot on nine locations L1..L9 with internal walls and a goal (default L7), deterministic",
+    "Robot on nine locations L1..L9 with internal walls and a goal (default L9, as in the notes), deterministic",
     mdp_factory=robot_grid_mdp,
     max_episode_steps=100,
 )

@@ -87,6 +87,7 @@ def gridworld_mdp(
     gamma: float = 1.0,
     state_labels: Sequence[str] | None = None,
     name: str | None = None,
+    terminal_utilities: bool = False,
 ) -> TabularMDP:
     """A grid world's exact model.
 
@@ -111,6 +112,11 @@ def gridworld_mdp(
     state_labels : sequence of str, optional
         Names of the states (row by row over non-solid cells).
     name : str, optional
+    terminal_utilities : bool
+        Russell & Norvig's utility convention: a terminal cell keeps a fixed value equal to
+        its reward (+1, -1, ...) and reaching it is discounted like any other move (the
+        model's ``terminal_values``); entering it then pays only the living reward. Default
+        False: terminal value 0, the terminal's reward paid on the way in.
 
     Notes
     -----
@@ -158,7 +164,11 @@ def gridworld_mdp(
                 s2 = target(r, c, b)
                 P[s, a, s2] += prob
                 r2, c2 = layout.cell_of_state[s2]
-                R[s, a, s2] = float(living_reward) + (table[cells[r2][c2]] if is_terminal[s2] else 0.0)
+                entering = table[cells[r2][c2]] if is_terminal[s2] and not terminal_utilities else 0.0
+                R[s, a, s2] = float(living_reward) + entering
+    values = None
+    if terminal_utilities:
+        values = np.array([table[cells[r][c]] if is_terminal[s] else 0.0 for (r, c), s in index.items()])
     starts = np.array([cells[r][c] == START for r, c in index], dtype=np.float64)
     initial = starts / starts.sum() if starts.any() else None
     return TabularMDP(
@@ -171,6 +181,7 @@ def gridworld_mdp(
         action_labels=ACTIONS,
         name=name or f"GridWorld {n_rows}x{n_cols}",
         layout=layout,
+        terminal_values=values,
     )
 
 
@@ -178,12 +189,15 @@ def gridworld_mdp(
 RUSSELL_NORVIG_GRID = ("...+", ".#.-", "S...")
 
 
-def russell_norvig_mdp(living_reward: float = -0.04, success_prob: float = 0.8, gamma: float = 1.0) -> TabularMDP:
+def russell_norvig_mdp(living_reward: float = -0.04, success_prob: float = 0.8, gamma: float = 1.0,
+                       terminal_utilities: bool = False) -> TabularMDP:
     """Russell & Norvig's 4x3 world (AIMA 3rd ed., Fig. 17.1): utilities 0.812 ... 0.388 at gamma = 1.
 
     Four columns, three rows, a solid cell at column 2 row 2 (R&N coordinates, from the
     bottom left), terminals +1 at (4,3) and -1 at (4,2), start at (1,1). State labels are
-    R&N's ``(x,y)`` coordinates.
+    R&N's ``(x,y)`` coordinates. ``terminal_utilities=True`` is the book's own convention
+    (terminals hold +1 and -1, reaching them is discounted): with ``living_reward=0`` and
+    ``gamma=0.9`` value iteration gives the lecture's sweeps, U_2(3,3) = 0.72, U_3(3,3) = 0.7848.
     """
     cells = GridLayout.row_major(RUSSELL_NORVIG_GRID).cell_of_state
     labels = [f"({c + 1},{3 - r})" for r, c in cells]
@@ -194,6 +208,7 @@ def russell_norvig_mdp(living_reward: float = -0.04, success_prob: float = 0.8, 
         gamma=gamma,
         state_labels=labels,
         name="Russell-Norvig 4x3",
+        terminal_utilities=terminal_utilities,
     )
 
 
@@ -236,19 +251,23 @@ def _robot_walls(walls: Any) -> list[tuple[Cell, Cell]]:
 
 def robot_grid_mdp(
     walls: Any = ROBOT_WALLS,
-    goal: str = "L7",
+    goal: str = "L9",
     start: str | None = None,
     goal_reward: float = 1.0,
     living_reward: float = 0.0,
     gamma: float = 0.9,
+    terminal_utilities: bool = False,
 ) -> TabularMDP:
     """The robot example: nine locations L1..L9 (row by row, L1 top left), walls and a goal.
 
     Moves are deterministic; a move into a wall or off the grid leaves the robot in place.
     Entering the goal pays ``goal_reward`` and ends the episode; every other step pays
     ``living_reward``. Default walls separate L1|L4, L4|L5, L5|L6 and L6|L9, so the open
-    passages are L1-L2-L3, L2-L5-L8, L3-L6, L4-L7, L7-L8-L9; default goal L7; gamma 0.9 so
-    the values show discounting (V = 1, 0.9, 0.81, ... by distance to the goal).
+    passages are L1-L2-L3, L2-L5-L8, L3-L6, L4-L7, L7-L8-L9; default goal L9, as in the
+    lecture notes (v(L8) = 1, v(L7) = 0.9, v(L2) = 0.81); gamma 0.9 so the values show
+    discounting (V = 1, 0.9, 0.81, ... by distance to the goal). With
+    ``terminal_utilities=True`` the goal instead holds the value ``goal_reward`` and reaching
+    it is discounted, the notes' other reading (goal 1.11 so that its neighbour gets 1).
 
     Parameters
     ----------
@@ -257,6 +276,8 @@ def robot_grid_mdp(
         Goal location, e.g. ``"L7"``.
     start : str, optional
         Start location; by default uniform over the locations other than the goal.
+    terminal_utilities : bool
+        Hold the goal at the value ``goal_reward`` (utility convention) instead of paying it on entry.
     """
     g = _location(goal)
     rows = [list("...") for _ in range(3)]
@@ -277,6 +298,7 @@ def robot_grid_mdp(
         gamma=gamma,
         state_labels=[f"L{i}" for i in range(1, 10)],
         name="Robot 3x3",
+        terminal_utilities=terminal_utilities,
     )
 
 
@@ -306,8 +328,10 @@ class GridWorldEnv(TabularEnv):
     """
 
     def __init__(self, render_mode: str | None = None, grid=("...+", ".#.-", "S..."), rewards=None,
-                 living_reward: float = 0.0, success_prob: float = 1.0, walls=(), gamma: float = 1.0) -> None:
-        mdp = gridworld_mdp(grid, rewards, living_reward, success_prob, walls, gamma)
+                 living_reward: float = 0.0, success_prob: float = 1.0, walls=(), gamma: float = 1.0,
+                 terminal_utilities: bool = False) -> None:
+        mdp = gridworld_mdp(grid, rewards, living_reward, success_prob, walls, gamma,
+                            terminal_utilities=terminal_utilities)
         super().__init__(mdp, render_mode=render_mode, walls=list(walls))
 
 
@@ -322,14 +346,18 @@ class RussellNorvig4x3Env(TabularEnv):
     ## Rewards
     -0.04 on every step from a non-terminal cell (the step into a terminal included), plus
     +1 or -1 on entering a terminal. At gamma = 1 the optimal values are R&N's utilities.
+    ``terminal_utilities=True``: the book's convention instead, the terminals hold +1 and -1
+    and entering one pays only the living reward (the env then pays ``gamma * U`` on entry,
+    so that sampled returns equal the model's values).
 
     ## Version history
     - v0: first version.
     """
 
     def __init__(self, render_mode: str | None = None, living_reward: float = -0.04, success_prob: float = 0.8,
-                 gamma: float = 1.0) -> None:
-        super().__init__(russell_norvig_mdp(living_reward, success_prob, gamma), render_mode=render_mode)
+                 gamma: float = 1.0, terminal_utilities: bool = False) -> None:
+        super().__init__(russell_norvig_mdp(living_reward, success_prob, gamma, terminal_utilities),
+                         render_mode=render_mode)
 
 
 class SuttonGrid4x4Env(TabularEnv):
@@ -355,14 +383,15 @@ class RobotGrid3x3Env(TabularEnv):
 
     ## Description
     Locations L1..L9 row by row (L1 top left). Default walls L1|L4, L4|L5, L5|L6, L6|L9,
-    default goal L7 (reward 1), gamma 0.9. See :func:`robot_grid_mdp`.
+    default goal L9 (reward 1), gamma 0.9: the lecture notes' variant, v(L8) = 1,
+    v(L7) = 0.9, v(L2) = 0.81. See :func:`robot_grid_mdp`.
 
     ## Version history
-    - v0: first version.
+    - v0: first version. The default goal moved from L7 to L9 to match the notes.
     """
 
-    def __init__(self, render_mode: str | None = None, walls: Any = ROBOT_WALLS, goal: str = "L7",
+    def __init__(self, render_mode: str | None = None, walls: Any = ROBOT_WALLS, goal: str = "L9",
                  start: str | None = None, goal_reward: float = 1.0, living_reward: float = 0.0,
-                 gamma: float = 0.9) -> None:
-        mdp = robot_grid_mdp(walls, goal, start, goal_reward, living_reward, gamma)
+                 gamma: float = 0.9, terminal_utilities: bool = False) -> None:
+        mdp = robot_grid_mdp(walls, goal, start, goal_reward, living_reward, gamma, terminal_utilities)
         super().__init__(mdp, render_mode=render_mode, walls=_robot_walls(walls))

@@ -7,6 +7,7 @@ Model file (JSON or TOML; keys are the same)::
     states = ["ok", "worn", "broken"]   # labels, or a count: states = 3
     actions = ["run", "repair"]         # labels, or a count
     terminal = []                    # optional: labels or indices
+    terminal_values = {}             # optional, the utility convention: {terminal label: fixed value}
     initial = "ok"                   # optional: one state, a list of states (uniform over them),
                                      # or S probabilities summing to 1 (default: uniform over non-terminal)
     transitions = [                  # one row per (s, a, s'): [s, a, s', p] or [s, a, s', p, r]
@@ -14,6 +15,11 @@ Model file (JSON or TOML; keys are the same)::
       ["ok",   "run",    "worn",   0.2, 10.0],
       ...
     ]
+
+``terminal_values`` (a table from terminal states to numbers, or a list with one number per
+entry of ``terminal``) switches to the utility convention of
+:class:`~bellmanrl.mdp.TabularMDP`: those states keep that value, and reaching them is
+discounted like any other move. Without it, terminal states have value 0.
 
 ``s``, ``a`` and ``s'`` are labels or indices. Rows are numbered from 1 in error messages
 (``row 7: probability -0.2 ...``); the probabilities of each ``(s, a)`` must sum to 1 and
@@ -225,11 +231,44 @@ def load_model(path: str | Path) -> TabularMDP:
     if S * A * S <= AUTO_SPARSE_ENTRIES:
         P, R = P.toarray().reshape(S, A, S), R.toarray().reshape(S, A, S)
     initial = _initial(data.get("initial"), S, s_of, path)
+    values = _terminal_value_table(data.get("terminal_values"), data.get("terminal"), S, s_of, terminal, path)
     try:
         return TabularMDP(P, R, data["gamma"], terminal=terminal, initial=initial, state_labels=states,
-                          action_labels=actions, name=data.get("name") or path.stem)
+                          action_labels=actions, name=data.get("name") or path.stem, terminal_values=values)
     except ModelError as exc:
         raise ModelFileError(f"{path}: {exc}") from None
+
+
+def _terminal_value_table(value: Any, listed: Any, S: int, resolve, terminal: np.ndarray, path: Path) -> np.ndarray | None:
+    """``terminal_values``: a table {state: value} or a list aligned with ``terminal``; ``None`` if absent."""
+    if value is None:
+        return None
+    out = np.zeros(S)
+    try:
+        if isinstance(value, dict):
+            pairs = list(value.items())
+        elif isinstance(value, list):
+            names = listed if isinstance(listed, list) else ([] if listed is None else [listed])
+            if len(value) != len(names):
+                raise ValueError(f"a list needs one value per entry of 'terminal' ({len(names)}), got {len(value)}")
+            pairs = list(zip(names, value))
+        else:
+            raise ValueError(f"expected a table {{state: value}} or a list, got {value!r}")
+        for k, v in pairs:
+            try:
+                i = resolve(k)
+            except ValueError:
+                if not (isinstance(k, str) and k.isdigit()):
+                    raise
+                i = resolve(int(k))
+            if not terminal[i]:
+                raise ValueError(f"state {k!r} is not listed in 'terminal'")
+            out[i] = _number(v, "terminal value")
+            if not math.isfinite(out[i]):
+                raise ValueError(f"terminal value of {k!r} is not finite")
+    except ValueError as exc:
+        raise ModelFileError(f"{path}: terminal_values: {exc}") from None
+    return out
 
 
 def _load_npz(path: Path) -> TabularMDP:
@@ -260,6 +299,7 @@ def _load_npz(path: Path) -> TabularMDP:
             state_labels=labels["state_labels"],
             action_labels=labels["action_labels"],
             name=str(z["name"]) if "name" in z.files else path.stem,
+            terminal_values=z["terminal_values"] if "terminal_values" in z.files else None,
         )
     except ModelError as exc:
         raise ModelFileError(f"{path}: {exc}") from None
@@ -277,6 +317,8 @@ def _toml(v: Any) -> str:
         return json.dumps(v)  # a JSON string is a TOML basic string
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{json.dumps(str(k))} = {_toml(x)}" for k, x in v.items()) + " }"
     raise TypeError(f"cannot write {v!r} to TOML")
 
 
@@ -302,6 +344,8 @@ def model_table(mdp: TabularMDP) -> dict[str, Any]:
     table["states"] = mdp.n_states if _is_default(st) else st
     table["actions"] = mdp.n_actions if _is_default(ac) else ac
     table["terminal"] = [st_name(int(s)) for s in np.flatnonzero(mdp.terminal)]
+    if mdp.terminal_values is not None:
+        table["terminal_values"] = {str(st_name(int(s))): float(mdp.terminal_values[s]) for s in np.flatnonzero(mdp.terminal)}
     table["initial"] = [float(x) for x in mdp.initial]
     table["transitions"] = rows
     return table
@@ -326,13 +370,14 @@ def save_model(mdp: TabularMDP, path: str | Path) -> Path:
             indptr=csr.indptr,
             indices=csr.indices,
             data=csr.data,
-            reward=mdp.reward_data,
+            reward=np.array([r for *_, r in mdp.transitions()], dtype=np.float64),
             gamma=np.array(mdp.gamma),
             terminal=mdp.terminal,
             initial=mdp.initial,
             state_labels=np.array(mdp.state_labels, dtype=str),
             action_labels=np.array(mdp.action_labels, dtype=str),
             name=np.array(mdp.name or ""),
+            **({} if mdp.terminal_values is None else {"terminal_values": mdp.terminal_values}),
         )
         return path
     table = model_table(mdp)

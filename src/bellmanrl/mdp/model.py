@@ -18,6 +18,19 @@ Conventions
   A terminal state with a non-zero outgoing reward is rejected.
 - ``R(s)`` given as a vector is the reward received on *leaving* ``s`` (any action, any
   successor); ``R(s, a)`` the reward of taking ``a`` in ``s``.
+
+Two conventions for terminal states
+-----------------------------------
+The default above (terminal value 0, the reward on the incoming transition) is Sutton &
+Barto's. Russell & Norvig's *utility convention* holds a terminal state at a fixed utility
+``U(s)`` (for their 4x3 world, its reward +1 or -1) and discounts reaching it like any other
+move: ``Q(s, a) = r(s, a) + gamma sum_s' P(s'|s,a) V(s')`` with ``V(s') = U(s')`` for a
+terminal ``s'``. Pass ``terminal_values`` to get it. The model folds ``gamma U(s')`` into the
+reward of every transition into ``s'`` (``reward_data`` includes it, so sampled episodes
+return exactly what the solvers compute; :meth:`with_gamma` refolds it), and
+:meth:`values_with_terminals` puts ``U`` back on the terminal states for display. Value
+iteration then starts from ``V_0 = 0`` everywhere and its first backup sets ``V_1 = U`` on the
+terminal states, as Russell & Norvig's ``U_1 = R`` does, so its ``v_k`` are the book's.
 """
 
 from __future__ import annotations
@@ -122,6 +135,10 @@ class TabularMDP:
         A name for messages and summaries.
     layout : GridLayout, optional
         Where states sit on a grid (grid environments set it), for printouts and pictures.
+    terminal_values : array_like or mapping, optional
+        The utility convention: fixed values ``U(s)`` of the terminal states, an ``(S,)`` array
+        (zero off the terminal states) or a mapping ``{state: value}``. ``None`` (default)
+        keeps terminal value 0 with rewards on the incoming transitions.
 
     Raises
     ------
@@ -143,6 +160,7 @@ class TabularMDP:
         atol: float = DEFAULT_ATOL,
         name: str | None = None,
         layout: "GridLayout | None" = None,
+        terminal_values: Any = None,
     ) -> None:
         self.layout = layout
         self.gamma = validate_gamma(gamma)
@@ -160,11 +178,9 @@ class TabularMDP:
         self._check_terminal_rewards(csr, reward)
 
         self.P_csr: sp.csr_matrix = csr
-        self.reward_data: np.ndarray = reward
-        # Expected reward r(s, a) = sum_s' P(s'|s,a) R(s,a,s'), computed once.
-        row_of = np.repeat(np.arange(S * A), np.diff(csr.indptr))
-        self.r_sa: np.ndarray = np.bincount(row_of, weights=csr.data * reward, minlength=S * A).reshape(S, A)
-        self.r_sa[self.terminal] = 0.0
+        self.terminal_values: np.ndarray | None = self._terminal_values(terminal_values)
+        self._base_reward: np.ndarray = reward
+        self._fold_rewards()
         # Transitions the Bellman operators use: terminal rows and columns removed, so a
         # terminal state has value 0 and contributes nothing as a successor.
         keep_rows = np.repeat(~self.terminal, A).astype(np.float64)
@@ -209,25 +225,69 @@ class TabularMDP:
 
     @classmethod
     def from_pymdptoolbox(cls, P: Any, R: Any, gamma: float, **kwargs: Any) -> "TabularMDP":
-        """Build from pymdptoolbox's layout: ``P`` of shape ``(A, S, S)`` (or a list of ``A``
-        sparse ``(S, S)`` matrices) and ``R`` of shape ``(S, A)``, ``(S,)`` or ``(A, S, S)``."""
-        mats = [sp.csr_matrix(Pa) for Pa in P]
+        """Build from pymdptoolbox's layout, accepting every transition and reward form it accepts.
+
+        ``P``: an ``(A, S, S)`` array, or a list, tuple or object array of ``A`` dense or sparse
+        ``(S, S)`` matrices. ``R``: an ``(S,)`` array (reward of the state), ``(S, A)`` array,
+        ``(A, S, S)`` array, or a list, tuple or object array of ``A`` per-action items, each
+        an ``(S, S)`` dense or sparse matrix ``R[a][s, s']``, an ``(S, 1)`` column (reward of
+        ``s``) or an ``(S,)`` / ``(1, S)`` row, which pymdptoolbox broadcasts over the rows of
+        ``P[a]`` so that it becomes the reward of the *successor* ``s'`` (we do the same, so
+        both packages compute the same expected rewards). A list whose length is not ``A``
+        is read as the ``(S,)`` vector, as pymdptoolbox reads it.
+        """
+        mats = [sp.csr_matrix(Pa, dtype=np.float64) for Pa in P]
+        if not mats:
+            raise ShapeError("P has no actions (pymdptoolbox layout: A matrices of shape (S, S))")
         A, S = len(mats), mats[0].shape[0]
-        stacked = sp.vstack([sp.csr_matrix(m)[:, :] for m in mats]).tocsr()  # rows a*S + s
+        for a, m in enumerate(mats):
+            if m.shape != (S, S):
+                raise ShapeError(f"P[{a}] has shape {m.shape}; every action's matrix must be ({S}, {S})")
+            m.sum_duplicates()
+            m.sort_indices()
+        stacked = sp.vstack(mats).tocsr()  # rows a*S + s
         perm = np.arange(S * A).reshape(A, S).T.ravel()  # our row s*A+a <- their a*S+s
         csr = stacked[perm]
-        R = np.asarray(R) if not sp.issparse(R) else R
-        if not sp.issparse(R) and np.ndim(R) == 3:
-            R = np.transpose(R, (1, 0, 2)).reshape(S * A, S)
-            R = sp.csr_matrix(R)
-        return cls(csr, R, gamma, **kwargs)
+        return cls(csr, _pymdptoolbox_rewards(R, mats, S, A)[perm], gamma, **kwargs)
 
     def with_gamma(self, gamma: float) -> "TabularMDP":
-        """The same model with another discount (arrays are shared, nothing is re-validated)."""
+        """The same model with another discount (arrays are shared, nothing is re-validated).
+
+        Under the utility convention the folded rewards ``gamma U(s')`` depend on the
+        discount, so they are recomputed (and the cached kernel arrays rebuilt).
+        """
         other = object.__new__(TabularMDP)
         other.__dict__.update(self.__dict__)
         other.gamma = validate_gamma(gamma)
+        if self.terminal_values is not None:
+            other._fold_rewards()
         return other
+
+    def values_with_terminals(self, V: np.ndarray) -> np.ndarray:
+        """A copy of ``V`` with the terminal states at their fixed utilities (unchanged if none are set).
+
+        The solvers compute with terminal states at 0 and ``gamma U`` folded into the
+        incoming rewards; this is the same value function written the utility way.
+        """
+        out = np.array(V, dtype=np.float64, copy=True)
+        if self.terminal_values is not None:
+            out[self.terminal] = self.terminal_values[self.terminal]
+        return out
+
+    def first_backup(self) -> np.ndarray:
+        """``T V_0`` for ``V_0 = 0`` everywhere, terminal states included.
+
+        In the default convention this is the first sweep of value iteration. Under the
+        utility convention it is ``U`` on terminal states and ``max_a`` of the rewards *before*
+        folding elsewhere (reaching a terminal whose ``V_0`` is 0 is worth nothing yet):
+        Russell & Norvig's ``U_1``.
+        """
+        S, A = self.n_states, self.n_actions
+        row_of = np.repeat(np.arange(S * A), np.diff(self.P_csr.indptr))
+        r = np.bincount(row_of, weights=self.P_csr.data * self._base_reward, minlength=S * A).reshape(S, A)
+        v = r.max(axis=1)
+        v[self.terminal] = 0.0 if self.terminal_values is None else self.terminal_values[self.terminal]
+        return v
 
     # ------------------------------------------------------------------ views
     @property
@@ -269,12 +329,16 @@ class TabularMDP:
         return self.state_labels[s]
 
     def transitions(self):
-        """Yield every stored transition as ``(s, a, s', p, r)``, the model-file row format."""
+        """Yield every stored transition as ``(s, a, s', p, r)``, the model-file row format.
+
+        ``r`` is the reward as given, before any utility-convention folding (see
+        ``terminal_values``), so a saved model reads back the same.
+        """
         csr, A = self.P_csr, self.n_actions
         for row in range(csr.shape[0]):
             s, a = divmod(row, A)
             for k in range(csr.indptr[row], csr.indptr[row + 1]):
-                yield s, a, int(csr.indices[k]), float(csr.data[k]), float(self.reward_data[k])
+                yield s, a, int(csr.indices[k]), float(csr.data[k]), float(self._base_reward[k])
 
     # ------------------------------------------------------------------ Bellman operators
     def bellman_csr(self) -> sp.csr_matrix:
@@ -419,6 +483,46 @@ class TabularMDP:
                 f"not 1 (tolerance {self.atol:g})"
             )
 
+    def _terminal_values(self, values: Any) -> np.ndarray | None:
+        if values is None:
+            return None
+        S = self.n_states
+        out = np.zeros(S)
+        if isinstance(values, dict):
+            for k, v in values.items():
+                i = self.state_labels.index(k) if isinstance(k, str) and k in self.state_labels else int(k)
+                if not 0 <= i < S:
+                    raise ShapeError(f"terminal value given for state {k!r}, outside 0..{S - 1}")
+                out[i] = float(v)
+        else:
+            arr = np.asarray(values, dtype=np.float64).ravel()
+            if arr.shape != (S,):
+                raise ShapeError(f"terminal_values has {arr.size} entries, expected {S} (one per state)")
+            out[:] = arr
+        if not np.all(np.isfinite(out)):
+            s = int(np.flatnonzero(~np.isfinite(out))[0])
+            raise RewardError(f"terminal value of {self._where(s)} is {out[s]}, not finite")
+        stray = (out != 0.0) & ~self.terminal
+        if stray.any():
+            s = int(np.flatnonzero(stray)[0])
+            raise TerminalRewardError(f"terminal value {out[s]} given for {self._where(s)}, which is not terminal")
+        return out
+
+    def _fold_rewards(self) -> None:
+        """Set ``reward_data`` and ``r_sa``: the rewards, plus ``gamma U(s')`` on transitions into terminals."""
+        S, A, csr = self.n_states, self.n_actions, self.P_csr
+        row_of = np.repeat(np.arange(S * A), np.diff(csr.indptr))
+        reward = self._base_reward
+        if self.terminal_values is not None:
+            from_open = ~self.terminal[row_of // A]
+            reward = reward + np.where(from_open, self.gamma * self.terminal_values[csr.indices], 0.0)
+        self.reward_data = reward
+        # Expected reward r(s, a) = sum_s' P(s'|s,a) R(s,a,s').
+        self.r_sa = np.bincount(row_of, weights=csr.data * reward, minlength=S * A).reshape(S, A)
+        self.r_sa[self.terminal] = 0.0
+        self._sampling = None
+        self._bellman_arrays = None
+
     def _fill_terminal_rows(self, csr: sp.csr_matrix) -> sp.csr_matrix:
         """Give empty terminal rows a self-loop so sampling from them is defined."""
         empty = np.flatnonzero(np.diff(csr.indptr) == 0)
@@ -562,6 +666,64 @@ def _as_transition_csr(P: Any) -> tuple[sp.csr_matrix, int, int, np.ndarray | No
     csr = sp.csr_matrix(arr.reshape(S * A, S))
     csr.sort_indices()
     return csr, S, A, arr
+
+
+def _pymdptoolbox_rewards(R: Any, mats: list[sp.csr_matrix], S: int, A: int) -> sp.csr_matrix:
+    """pymdptoolbox's reward forms as a sparse ``(A * S, S)`` matrix on the pattern of ``P`` (rows ``a*S + s``).
+
+    Follows pymdptoolbox's ``MDP._computeReward`` dispatch: a non-object array by its number
+    of dimensions (1: ``R(s)``, 2: ``R(s, a)``, 3: ``R[a, s, s']``); otherwise a sequence of
+    ``A`` per-action items, or, when its length is not ``A``, one ``(S,)`` vector.
+    """
+    if sp.issparse(R):
+        R = R.toarray()
+    arr = None
+    if isinstance(R, np.ndarray) and R.dtype != object:
+        arr = R
+    elif not (isinstance(R, (list, tuple)) or (isinstance(R, np.ndarray) and R.dtype == object)):
+        arr = np.asarray(R)
+    if arr is not None and arr.ndim in (1, 2):
+        try:
+            arr = np.asarray(arr, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(f"R must be numeric: {exc}") from None
+        if arr.shape == (S,):
+            items = [arr.reshape(S, 1)] * A  # R(s): a column, whatever the action
+        elif arr.shape == (S, A):
+            items = [arr[:, a].reshape(S, 1) for a in range(A)]
+        else:
+            raise ShapeError(f"a {arr.ndim}-d R must have shape ({S},) or (S, A) = ({S}, {A}); got {arr.shape}")
+    elif arr is not None:
+        if arr.ndim != 3 or arr.shape[0] != A:
+            raise ShapeError(f"a 3-d R must have shape (A, S, S) = ({A}, {S}, {S}); got {arr.shape}")
+        items = list(arr)
+    elif len(R) == A:
+        items = list(R)
+    else:
+        items = [np.asarray(R, dtype=np.float64).reshape(S, 1)] * A
+    blocks = []
+    for a, (item, Pa) in enumerate(zip(items, mats)):
+        rows = np.repeat(np.arange(S), np.diff(Pa.indptr))
+        cols = Pa.indices
+        if sp.issparse(item) and item.shape == (S, S):
+            values = np.asarray(sp.csr_matrix(item, dtype=np.float64)[rows, cols]).ravel()
+        else:
+            x = item.toarray() if sp.issparse(item) else item
+            try:
+                x = np.asarray(x, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ShapeError(f"R[{a}] must be numeric: {exc}") from None
+            if x.shape == (S, S):
+                values = x[rows, cols]
+            elif x.shape == (S, 1):
+                values = x[rows, 0]  # reward of the state s
+            elif x.shape in ((S,), (1, S)):
+                values = x.reshape(S)[cols]  # broadcast over rows: reward of the successor s'
+            else:
+                raise ShapeError(f"R[{a}] has shape {x.shape}; pymdptoolbox's per-action rewards are "
+                                 f"({S}, {S}), ({S},), ({S}, 1) or (1, {S})")
+        blocks.append(sp.csr_matrix((values, Pa.indices.copy(), Pa.indptr.copy()), shape=(S, S)))
+    return sp.vstack(blocks).tocsr()
 
 
 def _aligned_rewards(R: Any, csr: sp.csr_matrix, S: int, A: int, mdp: TabularMDP) -> np.ndarray:

@@ -12,6 +12,11 @@ gap between its value and V is reported (``extra["policy_gap"]``). When values k
 (some policy collects reward forever without terminating) the solver notices it, stops and
 says so (``converged=False``) instead of looping until the budget is spent.
 
+Utility convention (a model with ``terminal_values``): the sweeps start from ``V_0 = 0``
+everywhere and the first one is :meth:`~bellmanrl.mdp.TabularMDP.first_backup`, which sets the
+terminal states to their utilities, so ``history[k]`` is Russell & Norvig's ``U_k``; returned
+values and history show the terminal states at their utilities.
+
 Two sweeps: ``"jacobi"`` (synchronous, two arrays) and ``"gauss-seidel"`` (in place, state
 index order; the in-place operator is also a gamma-contraction with fixed point ``V*``, so the
 same rule holds).
@@ -116,6 +121,16 @@ def value_iteration(
     budget = cfg.max_iter
     converged, reason = False, ""
     k = 0
+    if mdp.terminal_values is not None and V0 is None:
+        # Russell & Norvig's U_1 = T(0): terminals take their utilities (held from then on
+        # through the folded rewards), the rest the best immediate reward.
+        first = mdp.first_backup()
+        k, delta = 1, float(np.max(np.abs(first))) if first.size else 0.0
+        residuals.append(delta)
+        if history is not None:
+            history.append(first.copy())
+        V = first.copy()
+        V[mdp.terminal] = 0.0
     while True:
         if cfg.method == "jacobi":
             delta = kernels.optimality_sweep(arr, V, gamma, buf)
@@ -125,7 +140,7 @@ def value_iteration(
         k += 1
         residuals.append(delta)
         if history is not None:
-            history.append(V.copy())
+            history.append(mdp.values_with_terminals(V))
         if budget is None:
             budget = sweeps_needed(delta, thr, gamma) if gamma < 1.0 else EPISODIC_MAX_SWEEPS
         if delta < thr:
@@ -164,6 +179,10 @@ def optimality_result(mdp: TabularMDP, arr: kernels.CSRArrays, V: np.ndarray, *,
     policy = greedy(Q, tol=1e-12 * max(1.0, float(np.max(np.abs(V))) if V.size else 1.0))
     if gamma >= 1.0 and converged:
         converged, reason = _check_episodic(mdp, policy, V, converged, reason, extra)
+    if mdp.terminal_values is not None:  # the utility convention: terminals hold U, whatever the action
+        V = mdp.values_with_terminals(V)
+        Q = Q.copy()
+        Q[mdp.terminal] = V[mdp.terminal, None]
     return SolverResult(
         V=V,
         Q=Q,
@@ -204,14 +223,31 @@ def _diverging(mdp: TabularMDP, arr: kernels.CSRArrays, V: np.ndarray, residuals
 
 def _check_episodic(mdp: TabularMDP, policy: np.ndarray, V: np.ndarray, converged: bool, reason: str,
                     extra: dict) -> tuple[bool, str]:
-    """Under gamma = 1, evaluate the greedy policy exactly and report how far it is from V."""
+    """Under gamma = 1, evaluate the greedy policy exactly and say what was certified.
+
+    Without a contraction, ``||V_k+1 - V_k|| < epsilon`` bounds nothing about ``||V - V*||``
+    (the printed error bound is inf). What can be certified is about the greedy policy pi:
+    it is proper (reaches a terminal state from everywhere), its exact value ``V_pi`` is a
+    lower bound on ``V*``, and ``||T V_pi - V_pi||`` says whether ``V_pi`` is itself a fixed
+    point of the optimality operator. ``extra`` gets ``policy_gap`` (``||V_pi - V||``),
+    ``policy_residual`` and ``certified`` (the sentence).
+    """
+    extra["error_bound_note"] = "gamma = 1: ||V_k+1 - V_k|| < epsilon gives no bound on ||V - V*||"
     if mdp.n_states > 10 * DIRECT_MAX_STATES:
         extra["policy_gap"] = None
-        return converged, reason + "; greedy policy not evaluated (model too large)"
+        extra["certified"] = "only the sweep change; greedy policy not evaluated (model too large)"
+        return converged, reason + "; gamma = 1: no error bound, greedy policy not evaluated (model too large)"
     try:
         V_pi, _ = solve_policy_system(mdp, policy_arrays(mdp, policy), method="direct")
     except ImproperPolicyError as exc:
         return False, reason + f"; but its greedy policy is improper: {exc}"
     gap = float(np.max(np.abs(V_pi - V))) if V.size else 0.0
+    arr = kernels.effective_arrays(mdp)
+    pol_residual = optimality_residual(kernels.q_values(arr, V_pi, mdp.gamma), V_pi)
     extra["policy_gap"] = gap
-    return converged, reason + f"; greedy policy evaluated exactly, ||V_pi - V|| = {gap:.3g}"
+    extra["policy_residual"] = pol_residual
+    extra["certified"] = (f"the greedy policy is proper and its exact value V_pi <= V* is within {gap:.3g} of V; "
+                          f"||T V_pi - V_pi|| = {pol_residual:.3g}")
+    return converged, reason + (f"; gamma = 1: the epsilon bound does not hold (error bound inf); certified instead: "
+                                f"greedy policy proper, evaluated exactly, ||V_pi - V|| = {gap:.3g}, "
+                                f"||T V_pi - V_pi|| = {pol_residual:.3g}")
