@@ -81,3 +81,7 @@ class CheckpointError(BellmanRLError):
 
 class SpaceError(BellmanRLError, ValueError):
     """An environment's observation or action space is not one the algorithm can use (e.g. continuous)."""
+
+
+class MultichainError(ModelError):
+    """An average-reward solver met a policy with two or more recurrent classes (a multichain model)."""

@@ -1,4 +1,10 @@
-"""``bellmanrl solve ENV``: plan on an exact model by value, policy or modified policy iteration, or evaluate a policy.
+"""``bellmanrl solve ENV``: plan on an exact model, or on a model estimated from data, or evaluate a policy.
+
+Solvers: value, policy and modified policy iteration, linear programming (discounted);
+finite-horizon backward induction (``--horizon N``); relative value iteration and
+average-reward policy iteration (undiscounted average reward). ``--from-samples N`` and
+``--from-episodes FILE`` first estimate the model from data (counts), solve the estimate,
+and report how its greedy policy does on ENV's true model.
 
 Exit status: 0 when the solver converged, 1 when it stopped without reaching the asked
 accuracy (the result is still printed, marked NOT converged), 2 for a user error (one line).
@@ -11,7 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-ALGOS = ("value-iteration", "policy-iteration", "modified-policy-iteration", "evaluate")
+ALGOS = ("value-iteration", "policy-iteration", "modified-policy-iteration", "linear-programming", "finite-horizon",
+         "relative-value-iteration", "average-policy-iteration", "evaluate")
+#: Solvers that take --theta as epsilon and nothing else of the discounted options.
+AVERAGE_ALGOS = ("relative-value-iteration", "average-policy-iteration")
 
 
 def register(subparsers) -> None:
@@ -24,7 +33,10 @@ def register(subparsers) -> None:
         epilog="examples:\n"
                "  bellmanrl solve bellmanrl/FrozenLake-v0 --algo policy-iteration --gamma 0.99\n"
                "  bellmanrl solve bellmanrl/SuttonGrid4x4-v0 --algo evaluate --policy random --show-k 1,2,3\n"
-               "  bellmanrl solve bellmanrl/FrozenLake-v0 --gamma 1 --algo evaluate --policy 'LUUU L.L. UDL. .RD.'\n"
+               "  bellmanrl solve bellmanrl/FrozenLake-v0 --gamma 1 --algo evaluate --policy 'RLDU L.R. UDU. .RD.'\n"
+               "  bellmanrl solve model.toml --algo finite-horizon --horizon 3\n"
+               "  bellmanrl solve model.toml --algo relative-value-iteration\n"
+               "  bellmanrl solve bellmanrl/FrozenLake-v0 --gamma 0.99 --from-samples 100 --seed 0\n"
                "  bellmanrl solve model.toml --json",
     )
     p.add_argument("env", metavar="ENV", help="registered environment id or model file")
@@ -41,7 +53,21 @@ def register(subparsers) -> None:
                         "auto|direct|krylov (policy iteration's evaluation)")
     p.add_argument("--m", type=int, default=10, metavar="M", help="partial evaluation sweeps of modified policy iteration")
     p.add_argument("--max-iter", type=int, metavar="N", help="iteration budget")
-    p.add_argument("--show-k", metavar="K,...", help="also print v_k for these k (evaluate and value-iteration), e.g. 1,2,3")
+    p.add_argument("--show-k", metavar="K,...",
+                   help="also print v_k for these k (evaluate, value-iteration; finite-horizon: k stages to go), e.g. 1,2,3")
+    p.add_argument("--horizon", type=int, metavar="N", help="number of stages of --algo finite-horizon")
+    p.add_argument("--terminal-reward", metavar="H0,H1,...",
+                   help="finite-horizon: values at the end of the horizon, one per state (default 0)")
+    p.add_argument("--tau", type=float, default=1.0, metavar="T",
+                   help="relative-value-iteration: aperiodicity transform P' = tau P + (1 - tau) I (default 1)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--from-samples", type=int, metavar="N",
+                     help="estimate the model from N sampled transitions per (s, a) of ENV, solve the estimate, "
+                          "and report its greedy policy on ENV")
+    src.add_argument("--from-episodes", type=Path, metavar="FILE",
+                     help="estimate the model from an episodes file ([state, action, reward] steps) on ENV's "
+                          "states and actions, solve it, and report its greedy policy on ENV")
+    p.add_argument("--seed", type=int, default=0, help="seed of --from-samples (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="save the value heatmap with arrows and the residual curve")
     p.set_defaults(func=run)
@@ -98,7 +124,19 @@ def solve(args, mdp):
         policy = resolve_policy(args.policy or "random", mdp)
         return evaluate_policy(mdp, policy, theta=1e-8 if args.theta is None else args.theta,
                                method=args.method or "synchronous", return_history=history, **kw)
+    if args.horizon is not None and args.algo != "finite-horizon":
+        raise ConfigError("--horizon is used by --algo finite-horizon")
+    if args.algo == "finite-horizon":
+        return _finite_horizon(args, mdp)
+    if args.algo in AVERAGE_ALGOS:
+        return _average(args, mdp, kw)
     eps = 1e-6 if args.theta is None else args.theta
+    if args.algo == "linear-programming":
+        if args.policy or args.method or history:
+            raise ConfigError("--policy, --method and --show-k do not apply to linear-programming")
+        from bellmanrl.planning import linear_programming
+
+        return linear_programming(mdp, epsilon=eps)
     if args.algo == "value-iteration":
         if args.policy:
             raise ConfigError("--policy is used by --algo evaluate and policy-iteration, not value-iteration")
@@ -119,12 +157,65 @@ def solve(args, mdp):
     return modified_policy_iteration(mdp, m=args.m, epsilon=eps, **kw)
 
 
+def _finite_horizon(args, mdp):
+    from bellmanrl.errors import ConfigError
+    from bellmanrl.planning import finite_horizon
+
+    if args.horizon is None:
+        raise ConfigError("--algo finite-horizon needs --horizon N (the number of stages)")
+    if args.policy or args.method:
+        raise ConfigError("--policy and --method do not apply to finite-horizon")
+    h = None
+    if args.terminal_reward:
+        try:
+            h = [float(x) for x in args.terminal_reward.split(",")]
+        except ValueError:
+            raise ConfigError(f"--terminal-reward expects numbers separated by commas, got {args.terminal_reward!r}") from None
+    return finite_horizon(mdp, args.horizon, h=h)
+
+
+def _average(args, mdp, kw):
+    from bellmanrl.errors import ConfigError
+    from bellmanrl.planning import average_policy_iteration, relative_value_iteration
+
+    if args.method or args.show_k:
+        raise ConfigError(f"--method and --show-k do not apply to {args.algo}")
+    eps = 1e-8 if args.theta is None else args.theta
+    if args.algo == "relative-value-iteration":
+        if args.policy:
+            raise ConfigError("--policy is used by --algo evaluate, policy-iteration and average-policy-iteration")
+        return relative_value_iteration(mdp, epsilon=eps, tau=args.tau, **kw)
+    start = resolve_policy(args.policy, mdp) if args.policy else None
+    if start is not None and start.ndim != 1:
+        raise ConfigError("average-reward policy iteration starts from a deterministic policy (one action per state)")
+    return average_policy_iteration(mdp, policy0=start, epsilon=eps, **kw)
+
+
+def estimate(args, true_mdp):
+    """The model estimated from --from-samples or --from-episodes on ENV's state and action space."""
+    from bellmanrl.planning.model_estimation import estimate_from_episodes, estimate_from_samples
+
+    if args.from_samples is not None:
+        return estimate_from_samples(true_mdp, args.from_samples, seed=args.seed)
+    from bellmanrl.tabular.offline import load_episodes
+
+    return estimate_from_episodes(load_episodes(args.from_episodes), true_mdp, source=str(args.from_episodes))
+
+
 def run(args) -> int:
     from bellmanrl.cli.common import print_json
 
     mdp = load_mdp(args.env, args.env_kwarg, args.gamma)
     ks = _ks(args.show_k)
+    est = comparison = None
+    if args.from_samples is not None or args.from_episodes is not None:
+        from bellmanrl.planning.model_estimation import compare_on_true_model
+
+        true_mdp, est = mdp, estimate(args, mdp)
+        mdp = est.mdp
     res = solve(args, mdp)
+    if est is not None:
+        comparison = compare_on_true_model(res.policy, true_mdp)
     if args.plot is not None:
         _plot(mdp, res, args.plot)
     if args.json:
@@ -133,19 +224,40 @@ def run(args) -> int:
                    state_labels=list(mdp.state_labels), action_labels=list(mdp.action_labels))
         if ks:
             out["v_k"] = {str(k): res.history[k] for k in ks if k < len(res.history)}
+        if est is not None:
+            out["estimate"] = {"source": est.source, "transitions": est.n_transitions, "visits": est.counts,
+                               "unvisited": int(est.unvisited.sum())}
+            out["on_true_model"] = comparison
         if args.plot is not None:
             out["plot"] = str(args.plot)
         print_json(out)
     else:
+        if est is not None:
+            print(est.summary())
         print(render(mdp, res, ks))
+        if comparison is not None:
+            print(render_comparison(comparison))
         if args.plot is not None:
             print(f"figure: {args.plot}")
     return 0 if res.converged else 1
 
 
+def render_comparison(c: dict) -> str:
+    """How the estimate's greedy policy does on the true model, in two lines."""
+    if "improper" in c:
+        return (f"on the true model: the greedy policy of the estimate is improper ({c['improper']}); "
+                f"V*(start) = {c['start_optimum']:.6f}")
+    return (f"on the true model: greedy policy of the estimate V_pi(start) = {c['start_value']:.6f}, "
+            f"optimum V*(start) = {c['start_optimum']:.6f}, max_s V*(s) - V_pi(s) = {c['max_gap']:.3g}")
+
+
 # ---------------------------------------------------------------------- text output
 def render(mdp, res, ks: list[int] | None = None) -> str:
-    """Human output: summary, values (a grid for grid models), policy arrows, v_k tables."""
+    """Human output: summary, values (a grid for grid models), policy arrows, v_k tables.
+
+    Finite horizon adds the decision rule of every stage; the average-reward solvers print
+    the gain with its certified bracket, and the bias in place of the values.
+    """
     lines = [f"{mdp!r}", res.summary()]
     if not res.converged:
         lines.append("WARNING: not converged: the values below are NOT the asked accuracy")
@@ -160,6 +272,20 @@ def render(mdp, res, ks: list[int] | None = None) -> str:
             lines += [f"v_{k}:", value_table(mdp, res.history[k], digits=4)]
         else:
             lines.append(f"v_{k}: not reached (stopped after {res.iterations} sweeps)")
+    if res.gain is not None:
+        lo, hi = res.extra["gain_lower"], res.extra["gain_upper"]
+        lines += [f"gain g = {res.gain:.10g} per step (certified: {lo:.10g} <= g* <= {hi:.10g}; "
+                  f"exact gain of the policy below: {res.extra['gain_of_policy']:.10g})",
+                  "bias h (relative values, weighted to 0 by the policy's stationary distribution):",
+                  value_table(mdp, res.V), "policy:", policy_table(mdp, res)]
+        return "\n".join(lines)
+    if res.stage_values is not None:
+        lines += ["values V_0 (all stages to go):", value_table(mdp, res.V), "policy of stage 0:", policy_table(mdp, res)]
+        if len(res.stage_policies) <= 20:
+            lines.append("decision rule by stage (one action per state, in state order):")
+            lines += [f"  stage {t}: " + " ".join(mdp.action_labels[a] for a in rule)
+                      for t, rule in enumerate(res.stage_policies)]
+        return "\n".join(lines)
     lines += ["values:", value_table(mdp, res.V), "policy:", policy_table(mdp, res)]
     return "\n".join(lines)
 

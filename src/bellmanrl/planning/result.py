@@ -98,6 +98,13 @@ class SolverResult:
         ``inf`` when gamma = 1.
     extra : dict
         Solver-specific figures (linear-solver iterations, evaluation sweeps, ...).
+    stage_values, stage_policies : numpy.ndarray or None
+        Finite horizon only: ``(N + 1, S)`` values and ``(N, S)`` actions per stage; ``to_dict``
+        then gives them as ``V`` and ``policy``.
+    gain, bias : float and numpy.ndarray, or None
+        Average-reward solvers only: the optimal long-run reward per step and the relative
+        values ``h`` of ``g + h(s) = max_a [r(s, a) + sum_s' P(s'|s,a) h(s')]`` (``bias`` is
+        ``V`` as well).
     """
 
     V: np.ndarray
@@ -117,6 +124,10 @@ class SolverResult:
     error_bound: float = float("inf")
     evaluated_policy: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    stage_values: np.ndarray | None = None
+    stage_policies: np.ndarray | None = None
+    gain: float | None = None
+    bias: np.ndarray | None = None
 
     def summary(self) -> str:
         """One line: algorithm, iterations, final residual, verdict."""
@@ -144,4 +155,14 @@ class SolverResult:
             "gamma": self.gamma,
             "wall_time": self.wall_time,
             **{k: v for k, v in self.extra.items() if np.isscalar(v) or isinstance(v, (list, str))},
+            **self._criterion_keys(),
         }
+
+    def _criterion_keys(self) -> dict[str, Any]:
+        """The keys the finite-horizon and average-reward criteria add (or replace)."""
+        out: dict[str, Any] = {}
+        if self.stage_values is not None:
+            out.update(V=self.stage_values, policy=self.stage_policies, V0=self.V, policy0=self.policy)
+        if self.gain is not None:
+            out.update(gain=float(self.gain), bias=self.bias)
+        return out
