@@ -33,6 +33,7 @@ from bellmanrl.envs.gridworld import (
     russell_norvig_mdp,
     sutton_grid_mdp,
 )
+from bellmanrl.envs.rooms import FiveRoomsEnv, five_rooms_mdp
 from bellmanrl.envs.registry import (
     CHAIN_PRESETS,
     ENV_SPECS,
@@ -51,6 +52,7 @@ __all__ = [
     "CHAIN_PRESETS",
     "ENV_SPECS",
     "PARALLEL_ENVS",
+    "FiveRoomsEnv",
     "FrozenLakeEnv",
     "GridWorldEnv",
     "RobotGrid3x3Env",
@@ -114,6 +116,13 @@ register_env(
     "bellmanrl.envs.gridworld:RobotGrid3x3Env",
     "Robot on nine locations L1..L9 with internal walls and a goal (default L9, as in the notes), deterministic",
     mdp_factory=robot_grid_mdp,
+    max_episode_steps=100,
+)
+register_env(
+    "bellmanrl/FiveRooms-v0",
+    "bellmanrl.envs.rooms:FiveRoomsEnv",
+    "The notes' five rooms: doors 0-4, 1-3, 1-5, 2-3, 3-4, 4-5, reward 100 for getting out to 5, gamma 0.8",
+    mdp_factory=five_rooms_mdp,
     max_episode_steps=100,
 )
 
