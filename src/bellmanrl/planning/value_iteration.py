@@ -248,6 +248,4 @@ def _check_episodic(mdp: TabularMDP, policy: np.ndarray, V: np.ndarray, converge
     extra["policy_residual"] = pol_residual
     extra["certified"] = (f"the greedy policy is proper and its exact value V_pi <= V* is within {gap:.3g} of V; "
                           f"||T V_pi - V_pi|| = {pol_residual:.3g}")
-    return converged, reason + (f"; gamma = 1: the epsilon bound does not hold (error bound inf); certified instead: "
-                                f"greedy policy proper, evaluated exactly, ||V_pi - V|| = {gap:.3g}, "
-                                f"||T V_pi - V_pi|| = {pol_residual:.3g}")
+    return converged, reason + f"; gamma = 1, no error bound: greedy policy evaluated exactly, ||V_pi - V|| = {gap:.3g}"
