@@ -3,7 +3,7 @@
 The lecture's exercise on slippery FrozenLake 4x4 (gamma 1 by default):
 
 1. define four deterministic policies -- "adversarial" (walks into holes whenever it can),
-   "careful" (turns its back to holes, so slipping never drops it in), "go-get-it" (straight
+   "careful" (the lecture's Careful, mostly turning its back to holes), "go-get-it" (straight
    down, then right along the bottom), and a "random-looking" one (fixed digits);
 2. evaluate each exactly (the linear system ``(I - gamma P_pi) v = r_pi``);
 3. improve each greedily, evaluate again, and repeat until the policy is stable
@@ -30,8 +30,9 @@ IMPROVE_TOL = 1e-10
 POLICIES = {
     # into a hole wherever one is next door; elsewhere away from the goal
     "adversarial": "ULUL RLLL UDLL LLLL".replace(" ", ""),
-    # back to the holes: a slip sideways can never reach them
-    "careful": "LUUU LLLL UDLL LRDL".replace(" ", ""),
+    # the lecture's "Careful": mostly back to the holes; improving it once gives "Careful+"
+    # (LUUU LLLL UDLL LRDL), which is optimal -- see examples/frozenlake_lecture.py
+    "careful": "LUUU LLUL UDLL LRRL".replace(" ", ""),
     # straight down the left edge, then right along the bottom row
     "go-get-it": "DRRD DDDD DDDD RRRD".replace(" ", ""),
     # fixed digits that look random
