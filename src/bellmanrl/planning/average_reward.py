@@ -255,7 +255,7 @@ def relative_value_iteration(mdp: TabularMDP, epsilon: float = 1e-8, max_iter: i
     else:
         reason = (f"sweep budget max_iter={cfg.max_iter} spent; span {residuals[-1]:.3g} >= {cfg.epsilon:.3g}"
                   + ("; if the optimal chain is periodic, try tau=0.5" if cfg.tau == 1.0 else ""))
-    h = h / cfg.tau  # relative values of the original model (the transform scales them by tau)
+    h = h * cfg.tau  # relative values of the original model (the transform divides them by tau)
     return _finish(mdp, arr, h, t0=t0, algo="relative value iteration", cfg=cfg, iterations=k, residuals=residuals,
                    converged=converged, reason=reason, extra={"tau": cfg.tau, "ref": cfg.ref})
 
