@@ -1,14 +1,13 @@
 """Stationary distributions: GTH elimination against exact rational answers on nearly decoupled chains."""
 
 import json
-import subprocess
-import sys
 from fractions import Fraction
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from bellmanrl.cli.main import main
 from bellmanrl.errors import ModelError
 from bellmanrl.mdp.chain import MarkovChain, gth_stationary, is_doubly_stochastic, iterative_stationary
 
@@ -100,14 +99,13 @@ def test_gth_needs_an_irreducible_block():
         gth_stationary(np.array([[0.5, 0.5], [0.0, 1.0]]))  # state 1 never returns to 0
 
 
-def test_chain_cli_reports_residual_and_doubly_stochastic(tmp_path):
+def test_chain_cli_reports_residual_and_doubly_stochastic(tmp_path, capsys):
     f = tmp_path / "ds.json"
     f.write_text(json.dumps({"states": ["a", "b"], "P": [[0.25, 0.75], [0.75, 0.25]]}))
-    cmd = [sys.executable, "-m", "bellmanrl", "chain", str(f), "--stationary"]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert "residual ||pi P - pi||_1 = " in out.stdout and "doubly stochastic" in out.stdout
-    js = subprocess.run(cmd + ["--json", "--method", "iterative"], capture_output=True, text=True, timeout=120)
-    d = json.loads(js.stdout)
+    assert main(["chain", str(f), "--stationary"]) == 0
+    out = capsys.readouterr().out
+    assert "residual ||pi P - pi||_1 = " in out and "doubly stochastic" in out
+    assert main(["chain", str(f), "--stationary", "--json", "--method", "iterative"]) == 0
+    d = json.loads(capsys.readouterr().out)
     assert d["doubly_stochastic"] is True and d["method"] == "iterative" and d["residual"] < 1e-12
     np.testing.assert_allclose(d["stationary"], [0.5, 0.5], atol=1e-12)
