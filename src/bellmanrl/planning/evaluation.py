@@ -30,7 +30,7 @@ from bellmanrl.errors import ConfigError, ConvergenceError, ImproperPolicyError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels, krylov
-from bellmanrl.planning.result import SolverResult, value_error_bound
+from bellmanrl.planning.result import SolverResult, utility_view, value_error_bound
 
 #: Models with at most this many states are evaluated exactly by sparse LU, larger ones by GMRES.
 DIRECT_MAX_STATES = 2000
@@ -186,10 +186,12 @@ def evaluate_policy(
     certificate = kernels.expectation_sweep(pol, V, gamma, buf)
     Q = kernels.q_values(kernels.effective_arrays(mdp), V, gamma)
     pi = np.asarray(policy)
+    greedy_pi = pi.astype(np.int64) if pi.ndim == 1 else greedy(Q)
+    V, Q = utility_view(mdp, V, Q)
     return SolverResult(
         V=V,
         Q=Q,
-        policy=pi.astype(np.int64) if pi.ndim == 1 else greedy(Q),
+        policy=greedy_pi,
         iterations=k,
         residuals=np.asarray(residuals),
         converged=converged,

@@ -27,7 +27,7 @@ from bellmanrl.errors import ConfigError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
-from bellmanrl.planning.result import SolverResult
+from bellmanrl.planning.result import SolverResult, utility_view
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,7 @@ def finite_horizon(mdp: TabularMDP, horizon: int, h: Any = None) -> SolverResult
         policies[t] = greedy(Q, tol=1e-12 * max(1.0, scale))
         values[t] = Q.max(axis=1)
     values = np.array([mdp.values_with_terminals(v) for v in values])
+    _, Q = utility_view(mdp, values[0], Q)
     return SolverResult(
         V=values[0],
         Q=Q,

@@ -37,7 +37,7 @@ from bellmanrl.errors import ConfigError, ConvergenceError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
-from bellmanrl.planning.result import SolverResult, optimality_residual, value_error_bound
+from bellmanrl.planning.result import SolverResult, optimality_residual, utility_view, value_error_bound
 
 #: HiGHS methods :func:`linear_programming` accepts.
 LP_METHODS = ("highs-ds", "highs-ipm", "highs")
@@ -114,13 +114,12 @@ def linear_programming(mdp: TabularMDP, epsilon: float = 1e-6, method: str = "hi
     converged = bound <= cfg.epsilon
     reason = (f"HiGHS ({cfg.method}) optimal after {out.nit} iterations; ||T V - V|| = {certificate:.3g}, "
               f"so ||V - V*|| <= {bound:.3g}" + ("" if converged else f" > epsilon {cfg.epsilon:g}"))
-    V_out = mdp.values_with_terminals(V)
-    if mdp.terminal_values is not None:
-        Q[mdp.terminal] = V_out[mdp.terminal, None]
+    policy = greedy(Q, tol=1e-9 * max(1.0, float(np.max(np.abs(V))) if V.size else 1.0))
+    V, Q = utility_view(mdp, V, Q)
     return SolverResult(
-        V=V_out,
+        V=V,
         Q=Q,
-        policy=greedy(Q, tol=1e-9 * max(1.0, float(np.max(np.abs(V))) if V.size else 1.0)),
+        policy=policy,
         iterations=int(out.nit),
         residuals=np.array([certificate]),
         converged=converged,

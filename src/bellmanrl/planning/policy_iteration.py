@@ -35,7 +35,13 @@ from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.evaluation import policy_arrays, solve_policy_system
-from bellmanrl.planning.result import SolverResult, optimality_residual, value_error_bound, vi_threshold
+from bellmanrl.planning.result import (
+    SolverResult,
+    optimality_residual,
+    utility_view,
+    value_error_bound,
+    vi_threshold,
+)
 
 EVALUATIONS = ("auto", "direct", "krylov")
 #: While the policy changes, a Krylov solve stops at this fraction of the last Bellman residual.
@@ -209,6 +215,7 @@ def policy_iteration(
     if Q is None or Q_of is not V:  # Q of the returned V (the last pass computed it, unless a solve failed)
         Q = kernels.q_values(arr, V, gamma)
     certificate = optimality_residual(Q, V)
+    V, Q = utility_view(mdp, V, Q)
     return SolverResult(
         V=V,
         Q=Q,

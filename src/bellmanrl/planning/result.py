@@ -54,6 +54,21 @@ def greedy_loss_bound(residual: float, gamma: float) -> float:
     return 2.0 * gamma * float(residual) / (1.0 - gamma)
 
 
+def utility_view(mdp: Any, V: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(V, Q)`` as the utility convention writes them: terminal states at their fixed values.
+
+    The solvers compute with terminal states at 0 (their utilities folded into the incoming
+    rewards, see :class:`~bellmanrl.mdp.TabularMDP`); a model without ``terminal_values``
+    gets its arrays back unchanged.
+    """
+    if getattr(mdp, "terminal_values", None) is None:
+        return V, Q
+    V = mdp.values_with_terminals(V)
+    Q = np.array(Q, dtype=np.float64, copy=True)
+    Q[mdp.terminal] = V[mdp.terminal, None]
+    return V, Q
+
+
 @dataclass
 class SolverResult:
     """The outcome of a planning solver.

@@ -41,7 +41,13 @@ from bellmanrl.planning.evaluation import (
     solve_policy_system,
     start_values,
 )
-from bellmanrl.planning.result import SolverResult, optimality_residual, value_error_bound, vi_threshold
+from bellmanrl.planning.result import (
+    SolverResult,
+    optimality_residual,
+    utility_view,
+    value_error_bound,
+    vi_threshold,
+)
 
 VI_METHODS = ("jacobi", "gauss-seidel")
 #: Sweep budget under gamma = 1 when none is given.
@@ -179,10 +185,7 @@ def optimality_result(mdp: TabularMDP, arr: kernels.CSRArrays, V: np.ndarray, *,
     policy = greedy(Q, tol=1e-12 * max(1.0, float(np.max(np.abs(V))) if V.size else 1.0))
     if gamma >= 1.0 and converged:
         converged, reason = _check_episodic(mdp, policy, V, converged, reason, extra)
-    if mdp.terminal_values is not None:  # the utility convention: terminals hold U, whatever the action
-        V = mdp.values_with_terminals(V)
-        Q = Q.copy()
-        Q[mdp.terminal] = V[mdp.terminal, None]
+    V, Q = utility_view(mdp, V, Q)
     return SolverResult(
         V=V,
         Q=Q,
