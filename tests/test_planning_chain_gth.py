@@ -109,3 +109,25 @@ def test_chain_cli_reports_residual_and_doubly_stochastic(tmp_path, capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["doubly_stochastic"] is True and d["method"] == "iterative" and d["residual"] < 1e-12
     np.testing.assert_allclose(d["stationary"], [0.5, 0.5], atol=1e-12)
+
+
+def test_sparse_chain_stays_sparse_and_uses_the_iterative_method(monkeypatch):
+    """A sparse chain beyond GTH_MAX_STATES: auto picks power iteration; it agrees with GTH on the dense copy."""
+    import bellmanrl.mdp.chain as chain_module
+
+    monkeypatch.setattr(chain_module, "GTH_MAX_STATES", 100)
+    n, k = 400, 4
+    rng = np.random.default_rng(7)
+    cols = np.concatenate([rng.integers(0, n, size=(n, k)), ((np.arange(n) + 1) % n)[:, None]], axis=1)
+    p = rng.random((n, k + 1)) + 0.1
+    p /= p.sum(axis=1, keepdims=True)
+    P = sp.csr_matrix((p.ravel(), cols.ravel(), np.arange(0, n * (k + 1) + 1, k + 1)), shape=(n, n))
+    chain = MarkovChain(P)
+    assert chain.is_sparse and sp.issparse(chain.P) and chain.is_irreducible()
+    st = chain.stationary()
+    assert st.method == "iterative" and st.unique and st.residual < 1e-12
+    np.testing.assert_allclose(st.distribution, gth_stationary(P.toarray()), rtol=1e-8)
+    assert MarkovChain(P.toarray()).stationary().method == "gth"
+    np.testing.assert_allclose(chain.distribution(0, 3).sum(), 1.0)
+    traj = chain.sample(50, np.random.default_rng(0), start=0)
+    assert all(P[a, b] > 0 for a, b in zip(traj[:-1], traj[1:]))

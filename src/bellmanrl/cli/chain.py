@@ -25,8 +25,9 @@ def register(subparsers) -> None:
                    help="initial distribution: probabilities in state order, or one state's label (default: uniform)")
     p.add_argument("--steps", type=int, default=1, metavar="K", help="number of steps K (default 1)")
     p.add_argument("--stationary", action="store_true", help="also print the stationary distribution")
-    p.add_argument("--method", choices=("gth", "iterative"), default="gth",
-                   help="stationary solver: gth (exact elimination, default) or iterative (power iteration)")
+    p.add_argument("--method", choices=("auto", "gth", "iterative"), default="auto",
+                   help="stationary solver: gth (exact elimination), iterative (power iteration, residual-certified), "
+                        "or auto (gth unless a sparse chain's class is large; default)")
     p.add_argument("--sample", type=int, metavar="N", help="also print a sampled trajectory of N steps")
     p.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
     p.add_argument("--json", action="store_true",

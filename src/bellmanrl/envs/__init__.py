@@ -100,7 +100,8 @@ register_env(
 register_env(
     "bellmanrl/RussellNorvig4x3-v0",
     "bellmanrl.envs.gridworld:RussellNorvig4x3Env",
-    "Russell & Norvig's 4x3 world: +1/-1 exits, moves 0.8/0.1/0.1, living reward -0.04",
+    "Russell & Norvig's 4x3 world: +1/-1 exits, moves 0.8/0.1/0.1, living reward -0.04 "
+    "(terminal_utilities=true: the book's utility convention)",
     mdp_factory=russell_norvig_mdp,
     max_episode_steps=100,
 )

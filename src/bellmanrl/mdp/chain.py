@@ -45,6 +45,7 @@ from bellmanrl.mdp.model import DEFAULT_ATOL, validate_gamma, validate_labels
 __all__ = [
     "MarkovChain",
     "MarkovRewardProcess",
+    "closed_classes",
     "MRPValue",
     "Stationary",
     "gth_stationary",
@@ -52,8 +53,10 @@ __all__ = [
     "iterative_stationary",
 ]
 
-#: Methods of :meth:`MarkovChain.stationary`.
+#: Methods of :meth:`MarkovChain.stationary` (besides "auto").
 STATIONARY_METHODS = ("gth", "iterative")
+#: Closed classes of a sparse chain up to this size are still solved by (dense) GTH elimination.
+GTH_MAX_STATES = 2000
 
 
 @dataclass(frozen=True)
@@ -157,6 +160,42 @@ def is_doubly_stochastic(P: Any, atol: float = 1e-12) -> bool:
     return bool(np.all(np.abs(cols - 1.0) <= atol))
 
 
+def _validate_sparse_stochastic(P: Any, atol: float, labels: Sequence[str]) -> sp.csr_matrix:
+    P = sp.csr_matrix(P, dtype=np.float64)
+    P.sum_duplicates()
+    P.sort_indices()
+    if P.shape[0] != P.shape[1] or P.shape[0] == 0:
+        raise ShapeError(f"transition matrix must be square (S, S), got shape {P.shape}")
+    bad = ~np.isfinite(P.data) | (P.data < 0)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        i = int(np.searchsorted(P.indptr, k, side="right") - 1)
+        j = int(P.indices[k])
+        raise ProbabilityError(f"P({labels[j]} | {labels[i]}) = P[{i}, {j}] = {P.data[k]} is not a probability")
+    sums = np.asarray(P.sum(axis=1)).ravel()
+    off = np.abs(sums - 1.0) > atol
+    if off.any():
+        i = int(np.flatnonzero(off)[0])
+        raise StochasticError(f"row {i} ({labels[i]}) of the transition matrix sums to {sums[i]:.12g}, not 1 (tolerance {atol:g})")
+    return P
+
+
+def closed_classes(P: Any) -> list[np.ndarray]:
+    """The closed communicating classes of the directed graph of ``P > 0`` (dense or sparse, square).
+
+    A strongly connected component is closed when no edge leaves it; every stationary
+    distribution lives on these, and a chain (or a policy's chain) with more than one of them
+    is not unichain.
+    """
+    G = sp.csr_matrix(P)
+    G.eliminate_zeros()
+    n, labels = connected_components(G, directed=True, connection="strong")
+    src, dst = G.nonzero()
+    leaves = np.zeros(n, dtype=bool)
+    leaves[labels[src][labels[src] != labels[dst]]] = True
+    return [np.flatnonzero(labels == c) for c in range(n) if not leaves[c]]
+
+
 def _validate_stochastic(P: Any, atol: float, labels: Sequence[str]) -> np.ndarray:
     try:
         P = np.array(P, dtype=np.float64)
@@ -176,7 +215,7 @@ def _validate_stochastic(P: Any, atol: float, labels: Sequence[str]) -> np.ndarr
     return P
 
 
-def _period(P: np.ndarray, states: list[int]) -> int:
+def _period(P: sp.csr_matrix, states: list[int]) -> int:
     """Period of a closed class: gcd of ``level(i) + 1 - level(j)`` over its edges (BFS levels)."""
     level = {states[0]: 0}
     queue = [states[0]]
@@ -184,7 +223,8 @@ def _period(P: np.ndarray, states: list[int]) -> int:
     g = 0
     while queue:
         i = queue.pop(0)
-        for j in np.flatnonzero(P[i] > 0):
+        lo, hi = P.indptr[i], P.indptr[i + 1]
+        for j in P.indices[lo:hi][P.data[lo:hi] > 0]:
             j = int(j)
             if j not in inside:
                 continue
@@ -201,8 +241,10 @@ class MarkovChain:
 
     Parameters
     ----------
-    P : array_like
-        ``(S, S)`` row-stochastic matrix, ``P[i, j] = P(next = j | now = i)``.
+    P : array_like or scipy.sparse matrix
+        ``(S, S)`` row-stochastic matrix, ``P[i, j] = P(next = j | now = i)``. A sparse matrix
+        is kept sparse (CSR): distributions, classes, sampling and the iterative stationary
+        solver then never densify it.
     state_labels : sequence of str, optional
     name : str, optional
     atol : float
@@ -217,12 +259,17 @@ class MarkovChain:
     def __init__(self, P: Any, state_labels: Sequence[str] | None = None, name: str | None = None,
                  atol: float = DEFAULT_ATOL) -> None:
         try:
-            n = len(P)
+            n = P.shape[0] if sp.issparse(P) else len(P)
         except TypeError:
             n = 0
         self.state_labels = validate_labels(state_labels, n, "state")
-        self.P = _validate_stochastic(P, atol, self.state_labels)
-        self.P.setflags(write=False)
+        self.is_sparse = bool(sp.issparse(P))
+        if self.is_sparse:
+            self.P = _validate_sparse_stochastic(P, atol, self.state_labels)
+        else:
+            self.P = _validate_stochastic(P, atol, self.state_labels)
+            self.P.setflags(write=False)
+        self._csr = self.P if self.is_sparse else sp.csr_matrix(self.P)
         self.name = name
 
     @property
@@ -278,21 +325,19 @@ class MarkovChain:
 
     def classes(self) -> tuple[list[list[int]], list[bool]]:
         """Communicating classes (sorted lists of states) and whether each is closed."""
-        n, labels = connected_components(self.P > 0, directed=True, connection="strong")
+        G = self._csr.copy()
+        G.eliminate_zeros()
+        n, labels = connected_components(G, directed=True, connection="strong")
+        shut = {int(c[0]) for c in closed_classes(G)}
         groups = [sorted(np.flatnonzero(labels == c).tolist()) for c in range(n)]
         groups.sort(key=lambda g: g[0])
-        closed = []
-        for g in groups:
-            outside = np.ones(self.n_states, dtype=bool)
-            outside[g] = False
-            closed.append(not (self.P[np.ix_(g, np.flatnonzero(outside))] > 0).any())
-        return groups, closed
+        return groups, [g[0] in shut for g in groups]
 
     def is_irreducible(self) -> bool:
         """Whether every state reaches every other (one communicating class)."""
         return len(self.classes()[0]) == 1
 
-    def stationary(self, method: str = "gth", tol: float = 1e-12, max_iter: int = 1_000_000) -> Stationary:
+    def stationary(self, method: str = "auto", tol: float = 1e-12, max_iter: int = 1_000_000) -> Stationary:
         """Stationary distribution(s): solve ``pi P = pi``, ``sum(pi) = 1`` on each closed class.
 
         The distribution is unique exactly when there is one closed class; see the module
@@ -300,9 +345,11 @@ class MarkovChain:
 
         Parameters
         ----------
-        method : {"gth", "iterative"}
+        method : {"auto", "gth", "iterative"}
             GTH elimination (exact up to rounding, for chains that fit dense) or power
-            iteration on the lazy chain (:func:`iterative_stationary`).
+            iteration on the lazy chain (:func:`iterative_stationary`); ``"auto"`` is GTH for a
+            dense chain and for closed classes of up to ``GTH_MAX_STATES`` states of a sparse
+            one, iterative beyond.
         tol, max_iter : float, int
             Residual target and budget of ``"iterative"``.
 
@@ -311,28 +358,33 @@ class MarkovChain:
         ConvergenceError
             When ``"iterative"`` does not reach ``tol`` within ``max_iter`` steps.
         """
-        if method not in STATIONARY_METHODS:
-            raise ModelError(f"stationary method must be one of {', '.join(STATIONARY_METHODS)}; got {method!r}")
+        if method not in ("auto", *STATIONARY_METHODS):
+            raise ModelError(f"stationary method must be one of auto, {', '.join(STATIONARY_METHODS)}; got {method!r}")
         groups, closed = self.classes()
-        closed_classes = [g for g, c in zip(groups, closed) if c]
-        per_class, periods, residual = [], [], 0.0
-        for g in closed_classes:
-            Pc = self.P[np.ix_(g, g)]
-            if method == "gth":
-                pc = gth_stationary(Pc)
+        shut = [g for g, c in zip(groups, closed) if c]
+        per_class, periods, residual, used = [], [], 0.0, set()
+        for g in shut:
+            Pc = self._csr[g][:, g]
+            how = method
+            if how == "auto":
+                how = "gth" if not self.is_sparse or len(g) <= GTH_MAX_STATES else "iterative"
+            if how == "gth":
+                pc = gth_stationary(Pc.toarray())
             else:
                 pc, res, k, ok = iterative_stationary(Pc, tol=tol, max_iter=max_iter)
                 if not ok:
                     raise ConvergenceError(f"power iteration on the closed class {g[:10]} did not reach "
                                            f"||pi P - pi||_1 < {tol:g} in {k} steps (residual {res:.3g})")
-            residual = max(residual, float(np.abs(pc @ Pc - pc).sum()))
+            used.add(how)
+            residual = max(residual, float(np.abs(Pc.T @ pc - pc).sum()))
             pi = np.zeros(self.n_states)
             pi[g] = pc
             per_class.append(pi)
-            periods.append(_period(self.P, g))
-        unique = len(closed_classes) == 1
-        return Stationary(per_class[0] if unique else None, unique, closed_classes, per_class, periods,
-                          residual=residual, doubly_stochastic=is_doubly_stochastic(self.P), method=method)
+            periods.append(_period(self._csr, g))
+        unique = len(shut) == 1
+        return Stationary(per_class[0] if unique else None, unique, shut, per_class, periods,
+                          residual=residual, doubly_stochastic=is_doubly_stochastic(self.P),
+                          method="+".join(sorted(used)))
 
     def stationary_distribution(self) -> np.ndarray:
         """The unique stationary distribution; raises :class:`ModelError` naming the closed classes if not unique."""
@@ -346,15 +398,20 @@ class MarkovChain:
         """A trajectory ``x_0, ..., x_steps`` (``steps + 1`` states); ``x_0`` drawn from ``start``."""
         if not isinstance(rng, np.random.Generator):
             raise ModelError("sample needs an explicit numpy.random.Generator (np.random.default_rng(seed))")
-        cum = np.cumsum(self.P, axis=1)
-        cum[:, -1] = 1.0
+        P = self._csr
+        # running sums of each row's probabilities, once: row i spans indptr[i]:indptr[i+1]
+        total = np.cumsum(P.data)
+        row_start = np.repeat(np.r_[0.0, total][P.indptr[:-1]], np.diff(P.indptr))
+        cum = total - row_start
         init = np.cumsum(self.initial_distribution(start))
         init[-1] = 1.0
         u = rng.random(int(steps) + 1)
         out = np.empty(int(steps) + 1, dtype=np.int64)
-        out[0] = np.searchsorted(init, u[0], side="right")
+        out[0] = min(int(np.searchsorted(init, u[0], side="right")), self.n_states - 1)
         for t in range(1, out.size):
-            out[t] = np.searchsorted(cum[out[t - 1]], u[t], side="right")
+            lo, hi = P.indptr[out[t - 1]], P.indptr[out[t - 1] + 1]
+            k = lo + int(np.searchsorted(cum[lo:hi], u[t] * cum[hi - 1], side="right"))
+            out[t] = P.indices[min(k, hi - 1)]
         return out
 
     def with_rewards(self, rewards: Any, gamma: float) -> "MarkovRewardProcess":
@@ -395,7 +452,7 @@ class MarkovRewardProcess(MarkovChain):
 
     def __init__(self, P: Any, rewards: Any, gamma: float, *, terminal: Sequence[int] | None = None,
                  state_labels: Sequence[str] | None = None, name: str | None = None, atol: float = DEFAULT_ATOL) -> None:
-        super().__init__(P, state_labels, name, atol)
+        super().__init__(P.toarray() if sp.issparse(P) else P, state_labels, name, atol)
         self.gamma = validate_gamma(gamma)
         R = np.asarray(rewards, dtype=np.float64)
         S = self.n_states

@@ -39,18 +39,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse.csgraph import connected_components
 
 from bellmanrl.errors import ConfigError, MultichainError
-from bellmanrl.mdp.chain import gth_stationary, iterative_stationary
+from bellmanrl.mdp.chain import GTH_MAX_STATES, closed_classes, gth_stationary, iterative_stationary
 from bellmanrl.mdp.model import CSRArrays, TabularMDP, policy_matrix
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.result import SolverResult
-
-#: Recurrent classes up to this size get their stationary distribution by GTH elimination (dense).
-GTH_MAX_STATES = 2000
-
 
 @dataclass(frozen=True)
 class AverageRewardConfig:
@@ -101,15 +96,6 @@ def average_arrays(mdp: TabularMDP) -> CSRArrays:
 
 def _csr(arr: CSRArrays) -> sp.csr_matrix:
     return sp.csr_matrix((arr.data, arr.indices, arr.indptr), shape=(arr.n_states * arr.n_actions, arr.n_states))
-
-
-def closed_classes(P: sp.csr_matrix) -> list[np.ndarray]:
-    """The closed communicating classes of the chain (or union graph) ``P`` (square, sparse)."""
-    n, labels = connected_components(P, directed=True, connection="strong")
-    src, dst = P.nonzero()
-    leaves = np.zeros(n, dtype=bool)
-    leaves[labels[src][labels[src] != labels[dst]]] = True
-    return [np.flatnonzero(labels == c) for c in range(n) if not leaves[c]]
 
 
 def _names(mdp: TabularMDP, classes: list[np.ndarray]) -> str:
