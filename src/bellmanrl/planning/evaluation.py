@@ -174,7 +174,7 @@ def evaluate_policy(
             delta = kernels.gauss_seidel_expectation(pol, V, gamma)
         residuals.append(delta)
         if history is not None:
-            history.append(V.copy())
+            history.append(mdp.values_with_terminals(V))  # a copy; terminals at their utilities if any
         if delta < theta:
             converged = True
             break
