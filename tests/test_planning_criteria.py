@@ -260,3 +260,16 @@ def test_rationals_of_the_forest_gain():
     assert pi2 * 4 == Fraction(324, 100)
     res = average_policy_iteration(TabularMDP.from_pymdptoolbox(*forest(), 0.9))
     assert res.gain == pytest.approx(float(pi2 * 4), abs=1e-14)
+
+
+def test_average_reward_counts_transitions_into_terminal_states():
+    """0 -> 1 -> 2 (terminal, absorbing): one recurrent class {2}, gain 0, bias = reward still to come."""
+    P = np.zeros((3, 1, 3))
+    P[0, 0, 1] = P[1, 0, 2] = P[2, 0, 2] = 1.0
+    R = np.zeros((3, 1, 3))
+    R[0, 0, 1], R[1, 0, 2] = 3.0, 5.0
+    mdp = TabularMDP(P, R, 1.0, terminal=[2])
+    for solver in (relative_value_iteration, average_policy_iteration):
+        res = solver(mdp)
+        assert res.converged and res.gain == pytest.approx(0.0, abs=1e-12)
+        np.testing.assert_allclose(res.bias, [8.0, 5.0, 0.0], atol=1e-12)

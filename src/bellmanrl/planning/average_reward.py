@@ -73,16 +73,17 @@ class AverageRewardConfig:
 
 # ---------------------------------------------------------------------- the undiscounted model
 def average_arrays(mdp: TabularMDP) -> CSRArrays:
-    """Kernel arrays of the full stochastic model: the Bellman rows plus a self-loop at every terminal row.
+    """Kernel arrays of the full stochastic model: every transition, and a self-loop at every terminal row.
 
-    The discounted solvers drop terminal columns (value 0); here a terminal state is what it
-    is in the long run, an absorbing state with reward 0.
+    The discounted solvers drop the terminal columns (value 0 as a successor); here a terminal
+    state is what it is in the long run, an absorbing state with reward 0, reached as before.
     """
     S, A = mdp.n_states, mdp.n_actions
-    P = mdp.bellman_csr()
+    keep = sp.diags(np.repeat(~mdp.terminal, A).astype(np.float64), format="csr")
     term_rows = np.flatnonzero(np.repeat(mdp.terminal, A))
-    loops = sp.csr_matrix((np.ones(term_rows.size), (term_rows, term_rows // A)), shape=P.shape)
-    full = (P + loops).tocsr()
+    loops = sp.csr_matrix((np.ones(term_rows.size), (term_rows, term_rows // A)), shape=mdp.P_csr.shape)
+    full = (keep @ mdp.P_csr + loops).tocsr()
+    full.eliminate_zeros()
     full.sort_indices()
     return CSRArrays(
         np.ascontiguousarray(full.indptr, dtype=np.int64),
