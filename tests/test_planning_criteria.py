@@ -273,3 +273,12 @@ def test_average_reward_counts_transitions_into_terminal_states():
         res = solver(mdp)
         assert res.converged and res.gain == pytest.approx(0.0, abs=1e-12)
         np.testing.assert_allclose(res.bias, [8.0, 5.0, 0.0], atol=1e-12)
+
+
+def test_average_policy_iteration_gains_improve():
+    """From the worst start (0, 1), gain 2.5, policy iteration climbs to 35/9 (hand values in the RVI test)."""
+    res = average_policy_iteration(TabularMDP.from_pymdptoolbox(P2, R2, 0.9), policy0=np.array([0, 1]))
+    gains = res.extra["gains"]
+    assert gains[0] == pytest.approx(2.5) and gains[-1] == pytest.approx(35 / 9)
+    assert all(b >= a - 1e-12 for a, b in zip(gains, gains[1:]))
+    assert res.residuals[-1] < 1e-12 and len(res.residuals) == len(gains)

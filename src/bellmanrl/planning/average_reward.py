@@ -281,6 +281,12 @@ def average_policy_iteration(mdp: TabularMDP, policy0: np.ndarray | None = None,
         Budget of improvement steps.
     ref : int
         State pinned to relative value 0 in the evaluation.
+
+    Returns
+    -------
+    SolverResult
+        As :func:`relative_value_iteration`; ``residuals`` holds ``span(T h - h)`` of each
+        evaluated policy and ``extra["gains"]`` their exact gains (non-decreasing).
     """
     t0 = time.perf_counter()
     cfg = AverageRewardConfig(epsilon=epsilon, max_iter=max_iter, ref=ref)
@@ -296,12 +302,14 @@ def average_policy_iteration(mdp: TabularMDP, policy0: np.ndarray | None = None,
         if policy is None:
             raise ConfigError("average-reward policy iteration starts from a deterministic policy (one action per state)")
     gains: list[float] = []
+    spans: list[float] = []
     changed, k, h = 0, 0, np.zeros(S)
     for k in range(1, int(cfg.max_iter) + 1):
         g, h = evaluate_average(mdp, arr, policy, cfg.ref)
         gains.append(g)
         Q = kernels.q_values(arr, h, 1.0)
         best = Q.max(axis=1)
+        spans.append(float(np.ptp(best - h)))
         tol = 1e-10 * max(1.0, float(np.max(np.abs(Q))))
         keep = Q[np.arange(S), policy] >= best - tol
         new = np.where(keep, policy, greedy(Q, tol=tol))
@@ -313,8 +321,7 @@ def average_policy_iteration(mdp: TabularMDP, policy0: np.ndarray | None = None,
     reason = (f"policy stable after {k} evaluations" if stable
               else f"budget max_iter={cfg.max_iter} spent with {changed} state(s) still changing")
     res = _finish(mdp, arr, h, t0=t0, algo="average-reward policy iteration", cfg=cfg, iterations=k,
-                  residuals=[], converged=stable, reason=reason, extra={"ref": cfg.ref, "gains": gains})
-    res.residuals = np.asarray(gains)
+                  residuals=spans, converged=stable, reason=reason, extra={"ref": cfg.ref, "gains": gains})
     if stable and res.residual >= cfg.epsilon:
         res.converged = False
         res.stop_reason += f"; but span(T h - h) = {res.residual:.3g} >= epsilon {cfg.epsilon:.3g}"
