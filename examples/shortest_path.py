@@ -67,13 +67,16 @@ def main(argv=None) -> int:
         return "inf" if x > big / 2 else f"{x:g}"
 
     print(f"{mdp.name}: {n} nodes, {len(graph)} edges, target {labels[target]}")
-    print("round k   " + "  ".join(f"{lab:>5}" for lab in labels) + "   (distance -V_k from value iteration; = Bellman-Ford d_k)")
+    print("round k   " + "  ".join(f"{lab:>5}" for lab in labels)
+          + "   (distance -V_k from value iteration; = Bellman-Ford d_k)")
     agree = True
     for k, V in enumerate(vi.history):
         dist = -V + 0.0  # no "-0" for the target
-        same = np.all((dist > big / 2) == np.isinf(bf[k])) and np.allclose(dist[np.isfinite(bf[k])], bf[k][np.isfinite(bf[k])])
-        agree &= bool(same)
-        print(f"  {k:<7} " + "  ".join(f"{show(x):>5}" for x in dist) + ("" if same else "   <- differs from Bellman-Ford!"))
+        reached = np.isfinite(bf[k])
+        same = bool(np.all((dist < big / 2) == reached) and np.allclose(dist[reached], bf[k][reached]))
+        agree &= same
+        row = "  ".join(f"{show(x):>5}" for x in dist)
+        print(f"  {k:<7} {row}" + ("" if same else "   <- differs from Bellman-Ford!"))
     changed = [labels[v] for v in range(n) if bf[n][v] < bf[n - 1][v]]
     if changed:
         print(f"negative cycle: round {n} (= number of nodes) still lowers the distance of {', '.join(changed)}, "
