@@ -121,6 +121,10 @@ def test_frozenlake_careful_to_careful_plus(capsys):
     d, _ = solve_json(capsys, "bellmanrl/FrozenLake-v0", "--gamma", "0.99", "--algo", "evaluate", "--policy",
                       "LUUULLULUDLLLRRL", "--theta", "1e-12")
     assert d["V"][0] == pytest.approx(0.4079, abs=5e-5)
+    d, _ = solve_json(capsys, "bellmanrl/FrozenLake-v0", "--gamma", "0.99", "--algo", "policy-iteration", "--policy",
+                      "LUUULLULUDLLLRRL")
+    assert d["changes"][0] == 2 and d["policy"] == [0, 3, 3, 3, 0, 0, 0, 0, 3, 1, 0, 0, 0, 2, 1, 0]  # Careful+
+    assert d["V"][0] == pytest.approx(0.5420, abs=5e-5)
 
 
 # ---------------------------------------------------------------------- five rooms
