@@ -15,7 +15,7 @@ from bellmanrl.planning.average_reward import (
     relative_value_iteration,
 )
 from bellmanrl.planning.backups import bellman_residual, expectation_backup, optimality_backup, q_backup
-from bellmanrl.planning.evaluation import evaluate_exact, evaluate_policy, never_terminating
+from bellmanrl.planning.evaluation import evaluate_exact, evaluate_policy, never_terminating, policy_value
 from bellmanrl.planning.finite_horizon import FiniteHorizonConfig, finite_horizon
 from bellmanrl.planning.improvement import PolicyImprovement, extract_policy, improve_policy, q_from_v
 from bellmanrl.planning.linear_programming import LinearProgrammingConfig, linear_programming
@@ -60,6 +60,7 @@ __all__ = [
     "never_terminating",
     "optimality_backup",
     "policy_iteration",
+    "policy_value",
     "proper_start_policy",
     "q_backup",
     "q_from_v",
