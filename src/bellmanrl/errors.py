@@ -85,3 +85,7 @@ class SpaceError(BellmanRLError, ValueError):
 
 class MultichainError(ModelError):
     """An average-reward solver met a policy with two or more recurrent classes (a multichain model)."""
+
+
+class ResourceLimitError(BellmanRLError, ValueError):
+    """A request would need more memory than the machine has available (the message gives the estimate)."""

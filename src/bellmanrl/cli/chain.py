@@ -67,15 +67,17 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps < 0:
         raise ConfigError(f"--steps must be >= 0, got {args.steps}")
+    if args.sample is not None and args.sample < 0:
+        raise ConfigError(f"--sample must be >= 0, got {args.sample}")
     chain = make_chain(args.chain)
     pi0 = parse_initial(args.initial, chain)
-    seq = chain.distributions(pi0, args.steps)
+    # Only a short table needs the history; a long run streams to pi_K (one vector of memory).
+    shown = list(enumerate(chain.distributions(pi0, args.steps))) if args.steps <= TABLE_STEPS else \
+        [(0, pi0), (args.steps, chain.distribution(pi0, args.steps))]
     st = chain.stationary(method=args.method)
     labels = list(chain.state_labels)
     traj = None
     if args.sample is not None:
-        if args.sample < 0:
-            raise ConfigError(f"--sample must be >= 0, got {args.sample}")
         traj = chain.sample(args.sample, np.random.default_rng(args.seed), start=pi0)
     if args.json:
         out = {
@@ -83,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
             "states": labels,
             "initial": pi0,
             "steps": args.steps,
-            "distribution": seq[-1],
+            "distribution": shown[-1][1],
             "stationary": st.distribution,
             "unique": st.unique,
             "closed_classes": [[labels[i] for i in g] for g in st.closed_classes],
@@ -100,9 +102,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"{chain.name}: {len(labels)} states")
     print(f"{'k':>5}  " + "  ".join(f"{s:>8}" for s in labels))
-    rows = range(len(seq)) if args.steps <= TABLE_STEPS else (0, len(seq) - 1)
-    for k in rows:
-        print(f"{k:>5}  {_fmt(seq[k])}")
+    for k, pi in shown:
+        print(f"{k:>5}  {_fmt(pi)}")
     if args.stationary:
         if st.unique:
             print(f"{'pi':>5}  {_fmt(st.distribution)}   (stationary: pi P = pi, sum 1)")

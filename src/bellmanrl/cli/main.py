@@ -18,9 +18,12 @@ import pkgutil
 import sys
 
 from bellmanrl import __version__
-from bellmanrl.errors import BellmanRLError
+from bellmanrl.errors import BellmanRLError, ConfigError
 
 EXIT_USER_ERROR = 2
+#: Every command's ``--seed`` lies in 0..MAX_SEED: NumPy refuses negative seeds, torch seeds
+#: above 2**64, and seeds are offset per run (SEED + k), so one range holds for all of them.
+MAX_SEED = 2**32 - 1
 
 
 class _Parser(argparse.ArgumentParser):
@@ -55,6 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USER_ERROR
     try:
+        _check_common(args)
         return int(args.func(args) or 0)
     except BellmanRLError as exc:
         if os.environ.get("BELLMANRL_DEBUG"):
@@ -67,6 +71,12 @@ def main(argv: list[str] | None = None) -> int:
         name = getattr(exc, "filename", None) or ""
         print(f"bellmanrl: error: {exc.strerror or exc}: {name}".rstrip(": "), file=sys.stderr)
         return EXIT_USER_ERROR
+    except MemoryError:
+        # Sizes are estimated before allocating; this is the backstop for one that was not.
+        if os.environ.get("BELLMANRL_DEBUG"):
+            raise
+        print("bellmanrl: error: out of memory: the request is larger than this machine can hold", file=sys.stderr)
+        return EXIT_USER_ERROR
     except BrokenPipeError:
         # Output piped into e.g. `head` that closed early: not an error of ours or the user's.
         try:
@@ -77,6 +87,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("bellmanrl: interrupted", file=sys.stderr)
         return 130
+
+
+def _check_common(args: argparse.Namespace) -> None:
+    """Checks shared by every command: a ``--seed`` in 0..MAX_SEED."""
+    seed = getattr(args, "seed", None)
+    if seed is not None and not (isinstance(seed, int) and 0 <= seed <= MAX_SEED):
+        raise ConfigError(f"--seed must be an integer in 0..{MAX_SEED}, got {seed}")
 
 
 if __name__ == "__main__":

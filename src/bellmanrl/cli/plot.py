@@ -31,6 +31,9 @@ def run(args) -> int:
         raise ConfigError(f"--label given {len(args.label)} times for {len(args.run_dirs)} runs")
     if args.window < 1:
         raise ConfigError(f"--window must be >= 1, got {args.window}")
+    from bellmanrl.paths import IMAGE_SUFFIXES, check_output_file
+
+    check_output_file(args.out or Path(args.run_dirs[0]) / "learning_curve.png", "--out", IMAGE_SUFFIXES)
     curves, infos, seen = [], [], {}
     by_label: dict[str, dict[int, str]] = {}
     for i, d in enumerate(args.run_dirs):

@@ -209,6 +209,10 @@ def estimate(args, true_mdp):
 def run(args) -> int:
     from bellmanrl.cli.common import print_json
 
+    if args.plot is not None:
+        from bellmanrl.paths import IMAGE_SUFFIXES, check_output_file
+
+        check_output_file(args.plot, "--plot", IMAGE_SUFFIXES)
     mdp = load_mdp(args.env, args.env_kwarg, args.gamma, args.gym_packages)
     ks = _ks(args.show_k)
     est = comparison = None

@@ -183,10 +183,14 @@ def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, see
     from bellmanrl.deep.envs import make_env
     from bellmanrl.deep.run import load_run
 
-    out = Path(out)
+    from bellmanrl.paths import VIDEO_SUFFIXES, check_output_file
+
+    out = check_output_file(out, "--out", VIDEO_SUFFIXES)
     suffix = out.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise ConfigError(f"--out must end in .gif or .mp4, got {out.name!r}")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps <= 1000:
+        raise ConfigError(f"--fps must be a number in (0, 1000], got {fps}")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+        raise ConfigError(f"--max-steps must be an integer >= 1, got {max_steps}")
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401

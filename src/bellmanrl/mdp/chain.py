@@ -40,7 +40,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from bellmanrl.errors import ConvergenceError, ModelError, ProbabilityError, ShapeError, StochasticError
-from bellmanrl.mdp.model import DEFAULT_ATOL, validate_gamma, validate_labels
+from bellmanrl.mdp.model import DEFAULT_ATOL, validate_atol, validate_gamma, validate_labels, validate_sparse_structure
+from bellmanrl.resources import check_memory
 
 __all__ = [
     "MarkovChain",
@@ -160,7 +161,23 @@ def is_doubly_stochastic(P: Any, atol: float = 1e-12) -> bool:
     return bool(np.all(np.abs(cols - 1.0) <= atol))
 
 
+#: Dense chains up to this many states take ``pi_0 P^k`` by repeated squaring.
+SQUARING_STATES = 512
+
+
+def _steps(steps: Any) -> int:
+    """A step count as a non-negative int (``ModelError`` otherwise)."""
+    if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, np.integer)):
+        if not (isinstance(steps, (float, np.floating)) and float(steps).is_integer()):
+            raise ModelError(f"steps must be a whole number >= 0, got {steps!r}")
+    k = int(steps)
+    if k < 0:
+        raise ModelError(f"steps must be >= 0, got {steps}")
+    return k
+
+
 def _validate_sparse_stochastic(P: Any, atol: float, labels: Sequence[str]) -> sp.csr_matrix:
+    validate_sparse_structure(P, "transition matrix")
     P = sp.csr_matrix(P, dtype=np.float64)
     P.sum_duplicates()
     P.sort_indices()
@@ -199,7 +216,7 @@ def closed_classes(P: Any) -> list[np.ndarray]:
 def _validate_stochastic(P: Any, atol: float, labels: Sequence[str]) -> np.ndarray:
     try:
         P = np.array(P, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ShapeError(f"transition matrix must be numeric: {exc}") from None
     if P.ndim != 2 or P.shape[0] != P.shape[1] or P.shape[0] == 0:
         raise ShapeError(f"transition matrix must be square (S, S), got shape {P.shape}")
@@ -262,6 +279,7 @@ class MarkovChain:
             n = P.shape[0] if sp.issparse(P) else len(P)
         except TypeError:
             n = 0
+        atol = validate_atol(atol)
         self.state_labels = validate_labels(state_labels, n, "state")
         self.is_sparse = bool(sp.issparse(P))
         if self.is_sparse:
@@ -309,14 +327,38 @@ class MarkovChain:
         return d
 
     def distribution(self, initial: Any = None, steps: int = 1) -> np.ndarray:
-        """The state distribution after ``steps`` steps, ``pi_k = pi_0 P^k``."""
-        return self.distributions(initial, steps)[-1]
+        """The state distribution after ``steps`` steps, ``pi_k = pi_0 P^k``, without the history.
+
+        A small dense chain takes ``P^k`` by repeated squaring (``log2 k`` products); a large or
+        sparse one streams ``pi_{t+1} = pi_t P`` in place, stopping early once ``pi_t`` is a fixed
+        point (every later ``pi`` is the same), so memory stays one vector whatever ``k`` is.
+        """
+        k = _steps(steps)
+        pi = self.initial_distribution(initial)
+        if not self.is_sparse and self.n_states <= SQUARING_STATES:
+            M = np.array(self.P)
+            while k:
+                if k & 1:
+                    pi = pi @ M
+                k >>= 1
+                if k:
+                    M = M @ M
+            return pi
+        for _ in range(k):
+            nxt = pi @ self.P
+            if np.array_equal(nxt, pi):
+                break
+            pi = nxt
+        return np.asarray(pi)
 
     def distributions(self, initial: Any = None, steps: int = 1) -> np.ndarray:
-        """``(steps + 1, S)`` array of ``pi_0, pi_1, ..., pi_k`` (row ``k`` is ``pi_0 P^k``)."""
-        k = int(steps)
-        if k < 0:
-            raise ModelError(f"steps must be >= 0, got {steps}")
+        """``(steps + 1, S)`` array of ``pi_0, pi_1, ..., pi_k`` (row ``k`` is ``pi_0 P^k``).
+
+        Keeps the whole history: a request larger than the available memory is refused with
+        :class:`~bellmanrl.errors.ResourceLimitError`; :meth:`distribution` needs only ``pi_k``.
+        """
+        k = _steps(steps)
+        check_memory(8.0 * (k + 1) * self.n_states, f"the history of {k} steps of a {self.n_states}-state chain")
         out = np.empty((k + 1, self.n_states))
         out[0] = self.initial_distribution(initial)
         for t in range(k):
@@ -403,6 +445,8 @@ class MarkovChain:
         total = np.cumsum(P.data)
         row_start = np.repeat(np.r_[0.0, total][P.indptr[:-1]], np.diff(P.indptr))
         cum = total - row_start
+        steps = _steps(steps)
+        check_memory(24.0 * (steps + 1), f"a trajectory of {steps} steps")
         init = np.cumsum(self.initial_distribution(start))
         init[-1] = 1.0
         u = rng.random(int(steps) + 1)

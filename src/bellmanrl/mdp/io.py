@@ -49,7 +49,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from bellmanrl.errors import ModelError, ModelFileError, PolicyError
-from bellmanrl.mdp.model import AUTO_SPARSE_ENTRIES, DEFAULT_ATOL, TabularMDP, policy_matrix
+from bellmanrl.resources import check_memory
+from bellmanrl.textfiles import parse_json, parse_toml, read_text
+from bellmanrl.mdp.model import AUTO_SPARSE_ENTRIES, DEFAULT_ATOL, TabularMDP, policy_matrix, validate_csr_arrays
 
 __all__ = ["FORMAT", "load_chain", "load_model", "load_policy", "read_table", "save_model"]
 
@@ -62,19 +64,10 @@ TEXT_SUFFIXES = (".json", ".toml")
 def read_table(path: str | Path) -> dict[str, Any]:
     """Parse a JSON or TOML file into a dict (by suffix; JSON is tried for other suffixes)."""
     path = Path(path)
-    if not path.is_file():
+    if not path.is_file() and not path.is_dir():
         raise ModelFileError(f"{path}: no such file")
-    text = path.read_text(encoding="utf-8")
-    if path.suffix.lower() == ".toml":
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ModelFileError(f"{path}: not valid TOML: {exc}") from None
-    else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ModelFileError(f"{path}: not valid JSON: line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    text = read_text(path)
+    data = parse_toml(text, path) if path.suffix.lower() == ".toml" else parse_json(text, path)
     if not isinstance(data, dict):
         raise ModelFileError(f"{path}: expected a table/object at the top level, got {type(data).__name__}")
     return data
@@ -84,7 +77,7 @@ def _names(value: Any, key: str, path: Path) -> tuple[str, ...]:
     if value is None:
         raise ModelFileError(f"{path}: missing key {key!r} (a list of labels or a count)")
     if isinstance(value, bool):
-        raise ModelFileError(f"{path}: {key!r} must be a list of labels or a count, got {value!r}")
+        raise ModelFileError(f"{path}: {key!r} must be a list of labels or a count, got {_short(value)}")
     if isinstance(value, int):
         if value < 1:
             raise ModelFileError(f"{path}: {key!r} count must be >= 1, got {value}")
@@ -95,7 +88,7 @@ def _names(value: Any, key: str, path: Path) -> tuple[str, ...]:
             dup = next(x for x in labels if labels.count(x) > 1)
             raise ModelFileError(f"{path}: {key!r} repeats the label {dup!r}")
         return labels
-    raise ModelFileError(f"{path}: {key!r} must be a non-empty list of labels or a count, got {value!r}")
+    raise ModelFileError(f"{path}: {key!r} must be a non-empty list of labels or a count, got {_short(value)}")
 
 
 def _resolver(labels: Sequence[str], what: str):
@@ -106,9 +99,9 @@ def _resolver(labels: Sequence[str], what: str):
         if isinstance(x, str):
             if x in lookup:
                 return lookup[x]
-            raise ValueError(f"unknown {what} {x!r} (known: {', '.join(labels[:10])}{', ...' if n > 10 else ''})")
+            raise ValueError(f"unknown {what} {_short(x)} (known: {', '.join(labels[:10])}{', ...' if n > 10 else ''})")
         if isinstance(x, bool) or not isinstance(x, (int, float)) or (isinstance(x, float) and not x.is_integer()):
-            raise ValueError(f"{what} must be a label or an index, got {x!r}")
+            raise ValueError(f"{what} must be a label or an index, got {_short(x)}")
         i = int(x)
         if not 0 <= i < n:
             raise ValueError(f"{what} index {i} is out of range 0..{n - 1}")
@@ -119,8 +112,20 @@ def _resolver(labels: Sequence[str], what: str):
 
 def _number(x: Any, what: str) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise ValueError(f"{what} must be a number, got {x!r}")
-    return float(x)
+        raise ValueError(f"{what} must be a number, got {_short(x)}")
+    try:
+        return float(x)
+    except OverflowError:
+        raise ValueError(f"{what} {_short(x)} is too large for a float") from None
+
+
+def _short(x: Any, limit: int = 60) -> str:
+    """``repr(x)`` cut to ``limit`` characters, for messages about huge values."""
+    try:
+        text = repr(x)
+    except ValueError:  # an int too long to print
+        return f"an integer of about {x.bit_length() * 0.30103:.0f} digits"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _state_set(value: Any, resolve, key: str, path: Path) -> list[int]:
@@ -157,6 +162,30 @@ def _initial(value: Any, S: int, resolve, path: Path) -> np.ndarray | None:
     return d
 
 
+def _count(value: Any) -> int:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return max(value, 0)
+    return len(value) if isinstance(value, list) else 0
+
+
+def model_bytes(S: int, A: int, nnz: int) -> float:
+    """Estimated peak bytes of building a :class:`TabularMDP` with ``S`` states, ``A`` actions, ``nnz`` transitions.
+
+    Labels (~100 bytes a state), the per-(s, a) arrays (expected rewards, row pointers,
+    masks: ~64 bytes), the per-transition arrays (CSR copies, rewards, sampling sums: ~160
+    bytes), and the dense ``(S, A, S)`` copies a small model keeps (``sparse="auto"``).
+    """
+    dense = 3 * 8.0 * S * A * S if S * A * S <= AUTO_SPARSE_ENTRIES else 0.0
+    return 100.0 * (S + A) + 64.0 * S * A + 160.0 * nnz + dense
+
+
+def _check_model_size(states: Any, actions: Any, rows: Any, path: Path) -> None:
+    """Refuse, before building anything, a model whose size would not fit in memory."""
+    S, A = _count(states), _count(actions)
+    nnz = len(rows) if isinstance(rows, list) else 0
+    check_memory(model_bytes(S, A, max(nnz, S * A)), f"{path}: a model of {S} states and {A} actions")
+
+
 def load_model(path: str | Path) -> TabularMDP:
     """Read a :class:`TabularMDP` from a ``.json``, ``.toml`` or ``.npz`` model file.
 
@@ -173,6 +202,7 @@ def load_model(path: str | Path) -> TabularMDP:
     fmt = data.get("format", FORMAT)
     if fmt != FORMAT:
         raise ModelFileError(f"{path}: format {fmt!r} is not {FORMAT!r}")
+    _check_model_size(data.get("states"), data.get("actions"), data.get("transitions"), path)
     states = _names(data.get("states"), "states", path)
     actions = _names(data.get("actions"), "actions", path)
     S, A = len(states), len(actions)
@@ -192,7 +222,7 @@ def load_model(path: str | Path) -> TabularMDP:
     for n, row in enumerate(rows, start=1):
         try:
             if not isinstance(row, list) or len(row) not in (4, 5):
-                raise ValueError(f"expected [s, a, s', p] or [s, a, s', p, r], got {row!r}")
+                raise ValueError(f"expected [s, a, s', p] or [s, a, s', p, r], got {_short(row)}")
             s, a, s2 = s_of(row[0]), a_of(row[1]), s_of(row[2])
             p = _number(row[3], "probability")
             r = _number(row[4], "reward") if len(row) == 5 else 0.0
@@ -232,6 +262,9 @@ def load_model(path: str | Path) -> TabularMDP:
         P, R = P.toarray().reshape(S, A, S), R.toarray().reshape(S, A, S)
     initial = _initial(data.get("initial"), S, s_of, path)
     values = _terminal_value_table(data.get("terminal_values"), data.get("terminal"), S, s_of, terminal, path)
+    name = data.get("name")
+    if name is not None and not isinstance(name, str):
+        raise ModelFileError(f"{path}: 'name' must be a string, got {_short(name)}")
     try:
         return TabularMDP(P, R, data["gamma"], terminal=terminal, initial=initial, state_labels=states,
                           action_labels=actions, name=data.get("name") or path.stem, terminal_values=values)
@@ -253,7 +286,7 @@ def _terminal_value_table(value: Any, listed: Any, S: int, resolve, terminal: np
                 raise ValueError(f"a list needs one value per entry of 'terminal' ({len(names)}), got {len(value)}")
             pairs = list(zip(names, value))
         else:
-            raise ValueError(f"expected a table {{state: value}} or a list, got {value!r}")
+            raise ValueError(f"expected a table {{state: value}} or a list, got {_short(value)}")
         for k, v in pairs:
             try:
                 i = resolve(k)
@@ -271,23 +304,90 @@ def _terminal_value_table(value: Any, listed: Any, S: int, resolve, terminal: np
     return out
 
 
+#: Members of a ``.npz`` model: the shapes they must have (``S``, ``A``, ``N`` stored transitions) and kinds.
+NPZ_MEMBERS = {
+    "n_states": ((), "iu"), "n_actions": ((), "iu"), "gamma": ((), "iuf"), "indptr": (("SA+1",), "iu"),
+    "indices": (("N",), "iu"), "data": (("N",), "iuf"), "reward": (("N",), "iuf"), "terminal": (("S",), "biu"),
+    "initial": (("S",), "iuf"), "terminal_values": (("S",), "iuf"), "state_labels": (("S",), "U"),
+    "action_labels": (("A",), "U"), "name": ((), "U"), "format": ((), "U"),
+}
+NPZ_REQUIRED = ("n_states", "n_actions", "indptr", "indices", "data", "reward", "gamma")
+
+
+def _npz_headers(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """``{member: (shape, dtype)}`` of a ``.npz`` file, read from the ``.npy`` headers alone.
+
+    Nothing is decompressed, so a 1 KB file claiming a 1 TB array costs nothing to reject.
+    """
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            out = {}
+            for info in zf.infolist():
+                if not info.filename.endswith(".npy"):
+                    continue
+                with zf.open(info) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+                    shape, _, dtype = read(fh)
+                out[info.filename[:-4]] = (tuple(int(n) for n in shape), np.dtype(dtype))
+            return out
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError, TypeError, SyntaxError) as exc:
+        raise ModelFileError(f"{path}: not a readable .npz file: {exc}") from None
+
+
+def _check_npz_members(path: Path, headers: dict) -> None:
+    """Dtype kinds and ranks of every known member, and the memory of loading them, before loading any."""
+    missing = [k for k in NPZ_REQUIRED if k not in headers]
+    if missing:
+        raise ModelFileError(f"{path}: missing array(s) {', '.join(missing)} "
+                             f"(a bellmanrl .npz model has {', '.join(NPZ_REQUIRED)})")
+    total = 0.0
+    for key, (shape, dtype) in headers.items():
+        if key not in NPZ_MEMBERS:
+            continue
+        want, kinds = NPZ_MEMBERS[key]
+        if dtype.kind not in kinds:
+            kind = {"O": "Python objects", "U": "text", "S": "bytes", "b": "booleans", "c": "complex numbers"}.get(dtype.kind, str(dtype))
+            raise ModelFileError(f"{path}: {key!r} holds {kind}, expected "
+                                 f"{'text' if kinds == 'U' else 'numbers'}")
+        if len(shape) != len(want):
+            raise ModelFileError(f"{path}: {key!r} has shape {shape}, expected a "
+                                 f"{'scalar' if not want else f'{len(want)}-d array'}")
+        total += float(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    check_memory(3 * total, f"{path}: loading its arrays")
+
+
+def _npz_count(z, key: str, path: Path) -> int:
+    n = int(z[key])
+    if n < 1:
+        raise ModelFileError(f"{path}: {key!r} must be >= 1, got {n}")
+    return n
+
+
 def _load_npz(path: Path) -> TabularMDP:
     if not path.is_file():
         raise ModelFileError(f"{path}: no such file")
+    _check_npz_members(path, _npz_headers(path))
     try:
         z = np.load(path, allow_pickle=False)
     except Exception as exc:  # zipfile/np errors: not an npz of ours
         raise ModelFileError(f"{path}: not a readable .npz file: {exc}") from None
-    need = ["n_states", "n_actions", "indptr", "indices", "data", "reward", "gamma"]
-    missing = [k for k in need if k not in z.files]
-    if missing:
-        raise ModelFileError(f"{path}: missing array(s) {', '.join(missing)} (a bellmanrl .npz model has {', '.join(need)})")
-    S, A = int(z["n_states"]), int(z["n_actions"])
-    indptr, indices = z["indptr"], z["indices"]
-    if indptr.shape != (S * A + 1,) or indices.shape != z["data"].shape or z["reward"].shape != z["data"].shape:
+    S, A = _npz_count(z, "n_states", path), _npz_count(z, "n_actions", path)
+    indptr, indices, data, reward = z["indptr"], z["indices"], z["data"], z["reward"]
+    if indptr.shape != (S * A + 1,) or indices.shape != data.shape or reward.shape != data.shape:
         raise ModelFileError(f"{path}: CSR arrays do not fit S={S}, A={A} (indptr needs S*A+1 entries; data, indices, reward one per transition)")
-    P = sp.csr_matrix((z["data"], indices, indptr), shape=(S * A, S))
-    R = sp.csr_matrix((z["reward"], indices, indptr), shape=(S * A, S))
+    try:
+        validate_csr_arrays(indptr, indices, data, (S * A, S), "CSR arrays")
+    except ModelError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+    check_memory(model_bytes(S, A, data.size), f"{path}: a model of {S} states and {A} actions")
+    for key, n in (("terminal", S), ("initial", S), ("terminal_values", S), ("state_labels", S), ("action_labels", A)):
+        if key in z.files and z[key].shape != (n,):
+            raise ModelFileError(f"{path}: {key!r} has {z[key].size} entries, expected {n}")
+    P = sp.csr_matrix((data, indices, indptr), shape=(S * A, S))
+    R = sp.csr_matrix((reward, indices, indptr), shape=(S * A, S))
     labels = {k: [str(x) for x in z[k]] if k in z.files else None for k in ("state_labels", "action_labels")}
     try:
         return TabularMDP(
@@ -417,7 +517,7 @@ def load_chain(path: str | Path):
             raise ModelFileError(f"{path}: row {i} of P has {len(row)} entries, expected {len(P)}")
         for x in row:
             if isinstance(x, bool) or not isinstance(x, (int, float)):
-                raise ModelFileError(f"{path}: row {i} of P has {x!r}, not a number")
+                raise ModelFileError(f"{path}: row {i} of P has {_short(x)}, not a number")
     try:
         return MarkovChain(P, state_labels=labels, name=data.get("name") or path.stem)
     except ModelError as exc:
@@ -445,7 +545,7 @@ def load_policy(path: str | Path, mdp: TabularMDP) -> np.ndarray:
         raise ModelFileError(f"{path}: no such file")
     try:
         if path.suffix.lower() in TEXT_SUFFIXES:
-            data = read_table(path) if path.suffix.lower() == ".toml" else json.loads(path.read_text(encoding="utf-8"))
+            data = read_table(path) if path.suffix.lower() == ".toml" else parse_json(read_text(path), path)
             if isinstance(data, dict):
                 if "policy" not in data:
                     raise ModelFileError(f"{path}: expected a list or a 'policy' key")
@@ -454,7 +554,15 @@ def load_policy(path: str | Path, mdp: TabularMDP) -> np.ndarray:
                 n = len(data) if isinstance(data, list) else "no"
                 raise ModelFileError(f"{path}: policy has {n} entries, the model has {mdp.n_states} states")
             if all(isinstance(x, list) for x in data):
-                return policy_matrix(np.asarray(data, dtype=np.float64), mdp.n_states, mdp.n_actions)
+                if any(len(x) != mdp.n_actions or not all(isinstance(p, (int, float)) and not isinstance(p, bool) for p in x)
+                       for x in data):
+                    raise ModelFileError(f"{path}: a stochastic policy needs {mdp.n_actions} numbers (one per action) "
+                                         "in every row")
+                try:
+                    matrix = np.asarray(data, dtype=np.float64)
+                except OverflowError:
+                    raise ModelFileError(f"{path}: a policy probability is too large for a float") from None
+                return policy_matrix(matrix, mdp.n_states, mdp.n_actions)
             out = []
             resolve = _resolver(mdp.action_labels, "action")
             for s, x in enumerate(data):
@@ -464,9 +572,9 @@ def load_policy(path: str | Path, mdp: TabularMDP) -> np.ndarray:
                     if isinstance(x, str) and len(x) == 1:
                         out.append(int(parse_policy(x, action_labels=mdp.action_labels)[0]))
                     else:
-                        raise ModelFileError(f"{path}: entry {s} ({mdp.state_labels[s]}): unknown action {x!r}") from None
+                        raise ModelFileError(f"{path}: entry {s} ({mdp.state_labels[s]}): unknown action {_short(x)}") from None
             return policy_matrix(np.asarray(out, dtype=np.int64), mdp.n_states, mdp.n_actions).argmax(axis=1)
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path)
         pi = parse_policy(text, action_labels=mdp.action_labels)
         lay = mdp.layout
         if lay is not None and pi.size == lay.rows * lay.cols != mdp.n_states:

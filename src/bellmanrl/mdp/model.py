@@ -59,15 +59,114 @@ DEFAULT_ATOL = 1e-8
 AUTO_SPARSE_ENTRIES = 2_000_000
 
 
+#: The largest ``atol`` accepted: a looser tolerance would let rows summing to 0.5 through.
+MAX_ATOL = 1e-3
+
+
 def validate_gamma(gamma: float) -> float:
-    """Return ``gamma`` as a float, raising :class:`DiscountError` unless it lies in [0, 1]."""
+    """Return ``gamma`` as a float, raising :class:`DiscountError` unless it is a number in [0, 1].
+
+    A string (``"0.9"``) or a boolean (``true``) is refused rather than converted: a model
+    file that says ``gamma = "0.9"`` or ``gamma = true`` is more likely wrong than meant.
+    """
+    if isinstance(gamma, (str, bytes, bool, np.bool_)) or (isinstance(gamma, np.ndarray) and gamma.dtype.kind not in "iuf"):
+        raise DiscountError(f"discount gamma must be a number in [0, 1], got {gamma!r}")
     try:
         g = float(gamma)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise DiscountError(f"discount gamma must be a number in [0, 1], got {gamma!r}") from None
     if not (0.0 <= g <= 1.0):  # also rejects NaN
         raise DiscountError(f"discount gamma must lie in [0, 1], got {g}")
     return g
+
+
+def validate_atol(atol: Any) -> float:
+    """``atol`` as a float in ``[0, MAX_ATOL]``: a tolerance is a rounding allowance, not a licence."""
+    if isinstance(atol, (str, bytes, bool, np.bool_)):
+        raise ModelError(f"atol must be a number in [0, {MAX_ATOL:g}], got {atol!r}")
+    try:
+        tol = float(atol)
+    except (TypeError, ValueError, OverflowError):
+        raise ModelError(f"atol must be a number in [0, {MAX_ATOL:g}], got {atol!r}") from None
+    if not 0.0 <= tol <= MAX_ATOL:
+        raise ModelError(f"atol must lie in [0, {MAX_ATOL:g}] (rows must sum to one up to rounding), got {tol:g}")
+    return tol
+
+
+def _integer_array(x: Any, what: str) -> np.ndarray:
+    arr = np.asarray(x)
+    if arr.ndim != 1 or arr.dtype.kind not in "iu":
+        raise ShapeError(f"{what} must be a 1-d array of integers, got {arr.ndim}-d {arr.dtype}")
+    return arr
+
+
+def validate_csr_arrays(indptr: Any, indices: Any, data: Any, shape: tuple[int, int], what: str = "P") -> None:
+    """Check raw CSR arrays before SciPy or a compiled kernel touches them.
+
+    ``indptr`` must be integer, 1-d, of ``rows + 1`` entries, start at 0, never decrease and end
+    within ``indices``; ``indices`` integer, 1-d, within ``0..cols-1``; ``data`` numeric
+    (integer, float or boolean), 1-d, as long as ``indices``. A crafted matrix that breaks any
+    of these would make compiled code read or write out of bounds (a segmentation fault or
+    ``double free``), so each is a :class:`ShapeError` naming the array.
+    """
+    rows, cols = (int(n) for n in shape)
+    if rows < 0 or cols < 0:
+        raise ShapeError(f"{what} has a negative shape {shape}")
+    indptr = _integer_array(indptr, f"{what}: indptr")
+    indices = _integer_array(indices, f"{what}: indices")
+    data = np.asarray(data)
+    if data.ndim != 1 or data.dtype.kind not in "biuf":
+        raise ShapeError(f"{what}: data must be a 1-d numeric array, got {data.ndim}-d {data.dtype}")
+    if indptr.size != rows + 1:
+        raise ShapeError(f"{what}: indptr has {indptr.size} entries, expected rows + 1 = {rows + 1}")
+    if data.size != indices.size:
+        raise ShapeError(f"{what}: data has {data.size} entries but indices {indices.size}")
+    if indptr[0] != 0:
+        raise ShapeError(f"{what}: indptr must start at 0, got {indptr[0]}")
+    steps = np.diff(indptr)
+    if (steps < 0).any():
+        r = int(np.flatnonzero(steps < 0)[0])
+        raise ShapeError(f"{what}: indptr decreases at row {r} ({indptr[r]} -> {indptr[r + 1]})")
+    if indptr[-1] > indices.size:
+        raise ShapeError(f"{what}: indptr ends at {indptr[-1]}, past the {indices.size} stored entries")
+    used = indices[: int(indptr[-1])]
+    if used.size and (used.min() < 0 or used.max() >= cols):
+        bad = used[(used < 0) | (used >= cols)][0]
+        raise ShapeError(f"{what}: column index {bad} is outside 0..{cols - 1}")
+
+
+def validate_sparse_structure(M: Any, what: str = "P") -> None:
+    """Check a SciPy sparse matrix's index arrays (CSR, CSC, BSR or COO) with :func:`validate_csr_arrays`.
+
+    Formats without index arrays (DOK, LIL, DIA) are built by SciPy's own checked Python code.
+    """
+    shape = tuple(int(n) for n in M.shape)
+    if len(shape) != 2:
+        raise ShapeError(f"{what} must be a 2-d matrix, got shape {shape}")
+    fmt = M.format
+    if fmt == "csr":
+        validate_csr_arrays(M.indptr, M.indices, M.data, shape, what)
+    elif fmt == "csc":
+        validate_csr_arrays(M.indptr, M.indices, M.data, shape[::-1], what)
+    elif fmt == "bsr":
+        R, C = M.blocksize
+        blocks = np.asarray(M.data)
+        if blocks.ndim != 3 or blocks.shape[1:] != (R, C):
+            raise ShapeError(f"{what}: BSR data must have shape (nnz, {R}, {C}), got {blocks.shape}")
+        validate_csr_arrays(M.indptr, M.indices, np.zeros(blocks.shape[0], dtype=blocks.dtype), (shape[0] // R, shape[1] // C), what)
+    elif fmt == "coo":
+        coords = [_integer_array(c, f"{what}: coordinates") for c in M.coords] if hasattr(M, "coords") else \
+            [_integer_array(M.row, f"{what}: row"), _integer_array(M.col, f"{what}: col")]
+        data = np.asarray(M.data)
+        if data.ndim != 1 or data.dtype.kind not in "biuf":
+            raise ShapeError(f"{what}: data must be a 1-d numeric array, got {data.ndim}-d {data.dtype}")
+        for c, n in zip(coords, shape):
+            if c.size != data.size:
+                raise ShapeError(f"{what}: {c.size} coordinates for {data.size} entries")
+            if c.size and (c.min() < 0 or c.max() >= n):
+                raise ShapeError(f"{what}: index {c[(c < 0) | (c >= n)][0]} is outside 0..{n - 1}")
+    elif np.asarray(M.data).dtype.kind not in "biufO":
+        raise ShapeError(f"{what}: entries must be numeric, got {np.asarray(M.data).dtype}")
 
 
 @dataclass(frozen=True)
@@ -164,7 +263,7 @@ class TabularMDP:
     ) -> None:
         self.layout = layout
         self.gamma = validate_gamma(gamma)
-        self.atol = float(atol)
+        self.atol = validate_atol(atol)
         self.name = name
         csr, S, A, dense_P = _as_transition_csr(P)
         self.n_states, self.n_actions = S, A
@@ -298,6 +397,9 @@ class TabularMDP:
         both packages compute the same expected rewards). A list whose length is not ``A``
         is read as the ``(S,)`` vector, as pymdptoolbox reads it.
         """
+        for a, Pa in enumerate(P):
+            if sp.issparse(Pa):
+                validate_sparse_structure(Pa, f"P[{a}]")
         mats = [sp.csr_matrix(Pa, dtype=np.float64) for Pa in P]
         if not mats:
             raise ShapeError("P has no actions (pymdptoolbox layout: A matrices of shape (S, S))")
@@ -689,11 +791,20 @@ def _terminal_mask(terminal: Any, S: int) -> np.ndarray:
     mask = np.zeros(S, dtype=bool)
     if terminal is None:
         return mask
-    t = np.asarray(terminal)
+    try:
+        t = np.asarray(terminal)
+    except (TypeError, ValueError, OverflowError):
+        raise ShapeError(f"terminal states must be integer indices or a boolean mask, got {terminal!r}"[:300]) from None
     if t.dtype == bool:
         if t.shape != (S,):
             raise ShapeError(f"terminal mask has shape {t.shape}, expected ({S},)")
         return t.copy()
+    if t.dtype.kind == "f" and t.size and not np.all(np.isfinite(t) & (t == np.round(t))):
+        raise ShapeError(f"terminal states must be integer indices or a boolean mask, got {terminal!r}")
+    if t.size and t.dtype.kind not in "iuf":
+        raise ShapeError(f"terminal states must be integer indices or a boolean mask, got {t.dtype} entries")
+    if t.size and t.dtype.kind == "f" and np.abs(t).max() > 2**62:
+        raise ShapeError(f"terminal state {t[np.abs(t) > 2**62][0]:g} is out of range 0..{S - 1}")
     t = t.astype(np.int64).ravel()
     if t.size and ((t < 0).any() or (t >= S).any()):
         bad = int(t[(t < 0) | (t >= S)][0])
@@ -705,6 +816,7 @@ def _terminal_mask(terminal: Any, S: int) -> np.ndarray:
 def _as_transition_csr(P: Any) -> tuple[sp.csr_matrix, int, int, np.ndarray | None]:
     """Normalize P to CSR ``(S*A, S)``; return it with S, A and the dense input if any."""
     if sp.issparse(P):
+        validate_sparse_structure(P, "sparse P")
         csr = sp.csr_matrix(P, dtype=np.float64)
         n_rows, S = csr.shape
         if S == 0 or n_rows % S != 0:
@@ -793,6 +905,7 @@ def _aligned_rewards(R: Any, csr: sp.csr_matrix, S: int, A: int, mdp: TabularMDP
     rows = np.repeat(np.arange(S * A), np.diff(csr.indptr))
     cols = csr.indices
     if sp.issparse(R):
+        validate_sparse_structure(R, "sparse R")
         Rc = sp.csr_matrix(R, dtype=np.float64)
         if Rc.shape != (S * A, S):
             raise ShapeError(f"sparse R must have shape (S*A, S) = ({S * A}, {S}), got {Rc.shape}")

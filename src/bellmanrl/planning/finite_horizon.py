@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from bellmanrl.resources import check_memory
+
 from bellmanrl.errors import ConfigError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
@@ -79,6 +81,7 @@ def finite_horizon(mdp: TabularMDP, horizon: int, h: Any = None) -> SolverResult
     t0 = time.perf_counter()
     cfg = FiniteHorizonConfig(horizon=int(horizon) if isinstance(horizon, (int, np.integer)) else horizon)
     N, S = cfg.horizon, mdp.n_states
+    check_memory(16.0 * (N + 1) * S, f"a {N}-stage horizon over {S} states (values and policies of every stage)")
     arr = kernels.effective_arrays(mdp)
     values = np.empty((N + 1, S))
     policies = np.empty((N, S), dtype=np.int64)

@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from bellmanrl.resources import check_memory
+
 from bellmanrl.errors import ConfigError, ImproperPolicyError, ModelFileError
 from bellmanrl.mdp.model import TabularMDP
 
@@ -127,6 +129,7 @@ def sample_transitions(mdp: TabularMDP, per_pair: int, rng: np.random.Generator)
     arr = mdp.sampling_arrays()
     A, n = mdp.n_actions, int(per_pair)
     rows = np.flatnonzero(np.repeat(~mdp.terminal, A))
+    check_memory(48.0 * rows.size * n, f"{n} samples for each of {rows.size} (s, a) pairs")
     u = rng.random((rows.size, n))
     picks = np.empty((rows.size, n), dtype=np.int64)
     for i, row in enumerate(rows):  # one vectorised search per (s, a) row

@@ -96,16 +96,10 @@ def parse_episodes(data: Any, source: str = "episodes") -> list[list[Step]]:
 
 def load_episodes(path: str | Path) -> list[list[Step]]:
     """Read and validate an episodes file (JSON)."""
+    from bellmanrl.textfiles import parse_json, read_text
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ModelFileError(f"{p}: not a UTF-8 text file ({exc.reason})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"{p}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    return parse_episodes(data, str(p))
+    return parse_episodes(parse_json(read_text(p), p), str(p))
 
 
 def predict_offline(

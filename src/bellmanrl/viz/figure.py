@@ -24,7 +24,9 @@ def new_figure(width: float, height: float, layout: str | None = "constrained") 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """Write ``fig`` to ``path`` (format from the suffix, parent folders created) and return the path."""
-    path = Path(path)
+    from bellmanrl.paths import IMAGE_SUFFIXES, check_output_file
+
+    path = check_output_file(path, "figure", IMAGE_SUFFIXES)
     path.parent.mkdir(parents=True, exist_ok=True)
     if fig.canvas is None or not hasattr(fig.canvas, "print_figure"):
         FigureCanvasAgg(fig)
