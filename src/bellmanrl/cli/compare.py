@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from bellmanrl.errors import ConfigError
 from bellmanrl.cli.tune import add_backend_arguments, add_objective_arguments, backend_of, objective_spec, progress_echo
 
 
@@ -44,4 +45,7 @@ def _run(args) -> int:
         print_json(result.to_json())
     else:
         print(result.summary, end="")
+    if result.rows and all(row["seeds"] == 0 for row in result.rows):
+        first = next((row["errors"][0] for row in result.rows if row.get("errors")), "no message")
+        raise ConfigError(f"every seed of every algorithm failed (first: {first})")
     return 0

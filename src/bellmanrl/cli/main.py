@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     except BellmanRLError as exc:
         if os.environ.get("BELLMANRL_DEBUG"):
             raise
-        print(f"bellmanrl: error: {exc}", file=sys.stderr)
+        print(f"bellmanrl: error: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_USER_ERROR
     except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         if os.environ.get("BELLMANRL_DEBUG"):
@@ -87,6 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("bellmanrl: interrupted", file=sys.stderr)
         return 130
+
+
+def one_line(message: str) -> str:
+    """A message on one line: a library's multi-line text (a PyTorch size mismatch) joined with '; '."""
+    parts = [" ".join(ln.split()) for ln in message.splitlines()]
+    return "; ".join(p for p in parts if p) or "(no detail)"
 
 
 def _check_common(args: argparse.Namespace) -> None:

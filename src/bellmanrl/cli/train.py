@@ -44,6 +44,8 @@ def register(subparsers) -> None:
     p.add_argument("--save-replay", action="store_true", help="include the replay buffer in checkpoints (exact resume of learning)")
     p.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard event files")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off anyway when stderr is not a terminal)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start again in a --run-dir that already holds a run (its run files are replaced)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -62,7 +64,8 @@ def run(args) -> int:
         given = [flag for flag, v in (("ALGO", args.algo), ("--env", args.env_id), ("--config", args.config),
                                        ("--set", args.set), ("--preset", args.preset), ("--seed", args.seed),
                                        ("--run-dir", args.run_dir), ("--device", args.device),
-                                       ("--env-kwarg", args.env_kwarg), ("--gym-packages", args.gym_packages)) if v]
+                                       ("--env-kwarg", args.env_kwarg), ("--gym-packages", args.gym_packages),
+                                       ("--overwrite", args.overwrite)) if v]
         if given:
             raise ConfigError(f"--resume continues a run with its own config; drop {', '.join(given)} "
                               f"(only --timesteps may change)")
@@ -94,7 +97,7 @@ def run(args) -> int:
                                         config_file=args.config, overrides=overrides)
         check_env_id(config.env_id, config.gym_packages)
         run_dir = Path(args.run_dir) if args.run_dir else new_run_dir(module.NAME, config.env_id, f"s{config.seed}", create=False)
-        the_run = Run(run_dir, algo=module.NAME, config=config, **run_kwargs)
+        the_run = Run(run_dir, algo=module.NAME, config=config, overwrite=args.overwrite, **run_kwargs)
         result = module.train(config, the_run, progress=not args.no_progress)
     summary = {
         "algo": module.NAME, "env_id": config.env_id, "steps": result.steps, "episodes": int(result.episode_returns.size),

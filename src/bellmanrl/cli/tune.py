@@ -138,4 +138,6 @@ def _run(args) -> int:
         print_json(result.to_json())
     else:
         print(result.summary, end="")
+    if result.new_trials and result.new_failed == result.new_trials:
+        raise ConfigError(f"all {result.new_trials} trials of this call failed (first: {result.first_error or 'no message'})")
     return 0

@@ -26,6 +26,10 @@ class ReplayBuffer:
                  obs_dtype=np.float32, action_shape: tuple[int, ...] = (), action_dtype=np.int64):
         if capacity < 1:
             raise ConfigError(f"buffer_size must be >= 1, got {capacity}")
+        from bellmanrl.resources import check_memory
+
+        per = 2 * np.dtype(obs_dtype).itemsize * int(np.prod(obs_shape)) + np.dtype(action_dtype).itemsize * int(np.prod(action_shape)) + 8
+        check_memory(float(capacity) * per, f"a replay buffer of buffer_size={capacity}")
         self.capacity = int(capacity)
         self.rng = rng
         self.obs = np.zeros((capacity, *obs_shape), dtype=obs_dtype)

@@ -23,9 +23,11 @@ import io
 import json
 import math
 import os
+import shutil
 import sys
 import time
 import tomllib
+import warnings
 import zipfile
 from collections import deque
 from dataclasses import dataclass, field
@@ -34,7 +36,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bellmanrl.errors import CheckpointError, ConfigError
+from bellmanrl.errors import BellmanRLError, CheckpointError, ConfigError
+from bellmanrl.paths import check_output_dir
 
 CHECKPOINT_FORMAT = "bellmanrl-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -43,6 +46,8 @@ EPISODES_NAME = "episodes.csv"
 SCALARS_NAME = "scalars.jsonl"
 CONFIG_NAME = "config.toml"
 RESUMES_NAME = "resumes.txt"
+#: What a run writes into its folder (all that ``--overwrite`` removes).
+RUN_FILES = (CHECKPOINT_NAME, EPISODES_NAME, SCALARS_NAME, CONFIG_NAME, RESUMES_NAME, "tb")
 EPISODE_HEADER = ["step", "episode", "return", "length", "seconds"]
 
 
@@ -125,6 +130,33 @@ class TrainResult:
 # --------------------------------------------------------------------------- checkpoints
 
 
+def clean_stale_temporaries(folder: Path) -> list[Path]:
+    """Remove ``.NAME.tmp-PID`` files of :func:`atomic_write_bytes` whose writer is gone; return them.
+
+    A process killed between writing its temporary file and the rename leaves one behind; the
+    next start in the same folder deletes it. A live process's temporary file is left alone.
+    """
+    removed = []
+    for tmp in Path(folder).glob(".*.tmp-*"):
+        pid = tmp.name.rsplit("-", 1)[-1]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+            alive = int(pid) != os.getpid()  # our own leftover (an earlier call in this process) is stale
+        except ProcessLookupError:
+            alive = False
+        except (PermissionError, OverflowError):
+            alive = True
+        if not alive:
+            try:
+                tmp.unlink()
+                removed.append(tmp)
+            except OSError:
+                pass
+    return removed
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that readers see the old file or the new one, never half."""
     path = Path(path)
@@ -166,7 +198,9 @@ def load_checkpoint(path: str | Path) -> dict:
     if not zipfile.is_zipfile(path):
         raise CheckpointError(f"{path} is corrupt or not a checkpoint (not a PyTorch zip archive)")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch's own warnings about a refused pickle would precede our one line
+            warnings.simplefilter("ignore")
+            state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
         lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
         detail = [ln for ln in lines if "Unsupported" in ln or "global" in ln.lower()]
@@ -177,11 +211,25 @@ def load_checkpoint(path: str | Path) -> dict:
         raise CheckpointError(f"{path} is corrupt or not a checkpoint ({first})") from exc
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path} is a PyTorch file but not a bellmanrl checkpoint (no '{CHECKPOINT_FORMAT}' marker)")
-    if int(state.get("format_version", -1)) > CHECKPOINT_VERSION:
-        raise CheckpointError(f"{path} was written by a newer bellmanrl (format {state.get('format_version')})")
+    version = state.get("format_version", -1)
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise CheckpointError(f"{path} has format_version {str(version)[:40]!r}, not an integer; it is damaged or foreign")
+    if version > CHECKPOINT_VERSION:
+        raise CheckpointError(f"{path} was written by a newer bellmanrl (format {version})")
     for key in ("algo", "config", "step"):
         if key not in state:
             raise CheckpointError(f"{path} lacks {key!r}; it is damaged or foreign")
+    step = state["step"]
+    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+        raise CheckpointError(f"{path} has step {str(step)[:40]!r}, not a count of steps; it is damaged or foreign")
+    if not isinstance(state["config"], dict):
+        raise CheckpointError(f"{path} has a config that is not a table; it is damaged or foreign")
+    if not isinstance(state["algo"], str):
+        raise CheckpointError(f"{path} names no algorithm; it is damaged or foreign")
+    counts = state.get("log_counts", {})
+    if not isinstance(counts, dict) or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0
+                                               for v in counts.values()):
+        raise CheckpointError(f"{path} has log counts that are not counts; it is damaged or foreign")
     return state
 
 
@@ -192,9 +240,22 @@ def load_run(run_dir: str | Path):
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise CheckpointError(f"run folder {run_dir} does not exist")
+    if not (run_dir / CHECKPOINT_NAME).exists() and (run_dir / EPISODES_NAME).exists():
+        raise CheckpointError(f"run folder {run_dir} holds a run stopped before its first checkpoint, so it cannot be "
+                              f"resumed; start it again with --run-dir {run_dir} --overwrite")
     state = load_checkpoint(run_dir / CHECKPOINT_NAME)
     module = get_algorithm(str(state["algo"]))
-    config = config_from_dict(module.Config, dict(state["config"]))
+    try:
+        config = config_from_dict(module.Config, dict(state["config"]))
+    except BellmanRLError as exc:
+        raise CheckpointError(f"{run_dir / CHECKPOINT_NAME}: its config is not valid: {exc}") from None
+    try:  # the networks must fit the weights: a damaged checkpoint fails here, not mid-run
+        module.make_policy(state, config)
+    except BellmanRLError:
+        raise
+    except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, IndexError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise CheckpointError(f"{run_dir / CHECKPOINT_NAME}: its weights do not fit its config ({first})") from None
     return module, config, state
 
 
@@ -223,7 +284,8 @@ class Run:
 
     def __init__(self, run_dir: str | Path | None, *, algo: str = "", config: Any = None,
                  checkpoint_every: int = 10_000, tensorboard: bool = True, save_replay: bool = False,
-                 echo: Callable[[str], None] | None = None, _resume_from: dict | None = None):
+                 echo: Callable[[str], None] | None = None, overwrite: bool = False,
+                 _resume_from: dict | None = None):
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.algo = algo
         self.config = config
@@ -249,14 +311,21 @@ class Run:
         self._sc_fh = None
         self._tensorboard = bool(tensorboard)
         self._resume_from = _resume_from
+        self._overwrite = bool(overwrite)
         if self.run_dir is None:
             return
+        check_output_dir(self.run_dir, "--run-dir")
+        clean_stale_temporaries(self.run_dir)
         if _resume_from is None:
-            if (self.run_dir / CHECKPOINT_NAME).exists() or (self.run_dir / EPISODES_NAME).exists():
-                raise ConfigError(f"run folder {self.run_dir} already holds a run; use --resume {self.run_dir} "
-                                  f"or another --run-dir")
+            holds = [n for n in RUN_FILES if (self.run_dir / n).exists()]
+            if holds and not self._overwrite:
+                if (self.run_dir / CHECKPOINT_NAME).exists():
+                    raise ConfigError(f"run folder {self.run_dir} already holds a run; use --resume {self.run_dir}, "
+                                      f"another --run-dir, or --overwrite to start it again")
+                raise ConfigError(f"run folder {self.run_dir} holds a run stopped before its first checkpoint; "
+                                  f"start it again with --overwrite, or use another --run-dir")
         else:
-            self._cut_logs(_resume_from)
+            self._check_logs(_resume_from)
 
     def _open(self) -> None:
         """Create the folder and open the logs (at :meth:`start`, so a config error writes nothing)."""
@@ -264,6 +333,16 @@ class Run:
             return
         _resume_from, tensorboard = self._resume_from, self._tensorboard
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        if _resume_from is None and self._overwrite:
+            for name in RUN_FILES:  # only our own files: anything else the user keeps there stays
+                target = self.run_dir / name
+                if target.is_dir():
+                    shutil.rmtree(target)
+                elif target.exists():
+                    target.unlink()
+        if _resume_from is not None:
+            self._cut_logs(_resume_from)
+            self._write_config()  # a resume may extend total_timesteps: config.toml says so
         if _resume_from is None:
             self._write_config()
             self._ep_fh = open(self.run_dir / EPISODES_NAME, "w", newline="", encoding="utf-8")
@@ -301,8 +380,25 @@ class Run:
             data["config"] = {k: v for k, v in config_to_dict(self.config).items() if v is not None}
         atomic_write_bytes(self.run_dir / CONFIG_NAME, tomli_w.dumps(data).encode("utf-8"))
 
+    def _check_logs(self, state: dict) -> None:
+        """Before anything is written: the episode log must hold every row the checkpoint counted."""
+        n_ep = int(state.get("log_counts", {}).get("episodes", 0))
+        ep_path = self.run_dir / EPISODES_NAME
+        have = 0
+        if ep_path.exists():
+            try:
+                with open(ep_path, newline="", encoding="utf-8") as fh:
+                    have = sum(1 for row in csv.reader(fh) if len(row) == len(EPISODE_HEADER)) - 1
+            except (UnicodeDecodeError, csv.Error) as exc:
+                raise CheckpointError(f"{ep_path} is damaged ({exc}); the run cannot be resumed") from None
+        if have < n_ep:
+            raise CheckpointError(f"{ep_path} has {max(have, 0)} episodes but the checkpoint expects {n_ep}")
+        self._start_step = int(state["step"])
+        self._seconds_before = float(state.get("seconds", 0.0))
+        self._last_ckpt_step = int(state["step"])
+
     def _cut_logs(self, state: dict) -> None:
-        """Cut logs back to the rows the checkpoint knew, and reload them into memory."""
+        """Cut logs back to the rows the checkpoint knew, and reload them into memory (at :meth:`start`)."""
         counts = state.get("log_counts", {})
         n_ep = int(counts.get("episodes", 0))
         n_sc = int(counts.get("scalars", 0))
@@ -482,17 +578,26 @@ def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise CheckpointError(f"{run_dir} has no {EPISODES_NAME}; is it a bellmanrl run folder?")
     steps, rets, lens = [], [], []
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header != EPISODE_HEADER:
-            raise CheckpointError(f"{path} does not start with the header {','.join(EPISODE_HEADER)}")
-        for row in reader:
-            if len(row) != len(EPISODE_HEADER):
-                continue
-            steps.append(int(row[0]))
-            rets.append(float(row[2]))
-            lens.append(int(row[3]))
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header != EPISODE_HEADER:
+                raise CheckpointError(f"{path} does not start with the header {','.join(EPISODE_HEADER)}")
+            for n, row in enumerate(reader, start=2):
+                if len(row) != len(EPISODE_HEADER):
+                    continue  # a half-written last line of a killed run
+                try:
+                    step, ret, length = int(row[0]), float(row[2]), int(row[3])
+                except ValueError:
+                    raise CheckpointError(f"{path}: line {n} is damaged ({','.join(row)[:80]!r})") from None
+                if not math.isfinite(ret) and not math.isnan(ret):
+                    raise CheckpointError(f"{path}: line {n} has an infinite return")
+                steps.append(step)
+                rets.append(ret)
+                lens.append(length)
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise CheckpointError(f"{path} is damaged or not a text file ({str(exc)[:100]})") from None
     return {"step": np.asarray(steps, dtype=np.int64), "return": np.asarray(rets),
             "length": np.asarray(lens, dtype=np.int64)}
 
@@ -502,13 +607,18 @@ def read_resumes(run_dir: str | Path) -> list[int]:
     path = Path(run_dir) / RESUMES_NAME
     if not path.is_file():
         return []
-    return [int(line) for line in path.read_text(encoding="utf-8").split() if line.strip().isdigit()]
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise CheckpointError(f"{path} is damaged or not a text file") from None
+    return [int(line) for line in text.split() if line.strip().isdigit() and len(line) < 20]
 
 
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:
     """``config.toml`` of a run as data (``algo`` and ``config``)."""
+    from bellmanrl.textfiles import parse_toml, read_text
+
     path = Path(run_dir) / CONFIG_NAME
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise CheckpointError(f"{path} is not valid TOML: {exc}") from exc
+    if not path.exists():
+        raise FileNotFoundError(2, "No such file or directory", str(path))
+    return parse_toml(read_text(path, CheckpointError), path, CheckpointError)

@@ -34,6 +34,8 @@ from bellmanrl.errors import ConfigError
 from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, map_unordered
 from bellmanrl.experiments.objectives import ObjectiveSpec, algorithm_family, known_optimum, run_seed
+from bellmanrl.paths import check_output_dir
+from bellmanrl.textfiles import parse_toml, read_text
 from bellmanrl.runs import new_run_dir
 from bellmanrl.stats import METHODS, interval
 
@@ -78,10 +80,7 @@ def read_entries(labels: list[str], params_file: str | Path | None = None) -> li
     tables: dict[str, Any] = {}
     if params_file is not None:
         path = Path(params_file)
-        try:
-            tables = tomllib.loads(path.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"--params {path}: not valid TOML ({exc})") from None
+        tables = parse_toml(read_text(path, ConfigError), f"--params {path}", ConfigError)
         for name, table in tables.items():
             if not isinstance(table, Mapping):
                 raise ConfigError(f"--params {path}: {name!r} must be a table [{name}] of parameters")
@@ -92,7 +91,16 @@ def read_entries(labels: list[str], params_file: str | Path | None = None) -> li
     entries = []
     for label in labels:
         table = dict(tables.get(label, {}))
-        algo = str(table.pop("algo", label))
+        algo = table.pop("algo", label)
+        if label in tables and "algo" in tables[label]:
+            # A data file names algorithms from the registry only: "module:function" would import
+            # and run code named by a file someone may have sent (custom objectives stay with the
+            # command line's ALGO and the Python API, where the user types them).
+            if not isinstance(algo, str) or ":" in algo:
+                raise ConfigError(f"--params {params_file}: [{label}] algo = {str(algo)[:60]!r}: a --params file may "
+                                  "only name a registered algorithm (custom 'module:function' objectives are given "
+                                  "as ALGO on the command line or through the Python API)")
+        algo = str(algo)
         algorithm_family(algo)  # UnknownAlgorithmError now, not in every worker
         entries.append(Entry(label, algo, table))
     return entries
@@ -124,6 +132,7 @@ def compare(
     t0 = time.perf_counter()
     labels = [e.label for e in entries]
     run_dir = Path(run_dir) if run_dir is not None else new_run_dir("compare", "+".join(labels), spec.env)
+    check_output_dir(run_dir, "--run-dir")
     run_dir.mkdir(parents=True, exist_ok=True)
     specs = {e.label: replace(spec, algo=e.algo) for e in entries}
     res.write_json(

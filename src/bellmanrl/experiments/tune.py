@@ -30,6 +30,7 @@ import json
 import multiprocessing
 import sys
 import time
+import uuid
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -41,8 +42,12 @@ from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, ray_remote, ray_session, unwrap_ray_error
 from bellmanrl.experiments.objectives import ObjectiveSpec, known_optimum, run_trial
 from bellmanrl.experiments.spaces import SearchSpace
+from bellmanrl.paths import check_output_dir
 from bellmanrl.runs import new_run_dir, slug
 
+#: Seconds between a running trial's heartbeats, and of silence after which it counts as dead.
+HEARTBEAT_S = 10
+GRACE_S = 30
 #: Settings that must agree when a study is continued: mixing objectives would make its
 #: trials incomparable.
 _OBJECTIVE_KEYS = ("algo", "env", "env_kwargs", "seeds", "episodes", "fixed", "measure")
@@ -65,6 +70,10 @@ class TuneResult:
     wall_seconds: float
     files: list[Path] = field(default_factory=list)
     summary: str = ""
+    new_failed: int = 0
+    """Trials this call started that failed."""
+    first_error: str | None = None
+    """The error of this call's first failed trial."""
 
     def to_json(self) -> dict[str, Any]:
         """The ``--json`` object."""
@@ -105,8 +114,13 @@ def open_storage(url: str):
     sqlite = url.startswith("sqlite")
     if sqlite:
         kwargs["engine_kwargs"] = {"connect_args": {"timeout": 60}}
+    # A trial's process beats every HEARTBEAT_S; one silent for GRACE_S (killed) is marked FAIL
+    # by fail_stale_trials when the study is next opened, instead of staying RUNNING for good.
+    kwargs.update(heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S)
     try:
-        storage = optuna.storages.RDBStorage(url, **kwargs)
+        with warnings.catch_warnings():  # heartbeats are marked experimental by Optuna
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            storage = optuna.storages.RDBStorage(url, **kwargs)
         if sqlite:
             _fast_sqlite(storage.engine)
         return storage
@@ -187,6 +201,9 @@ def open_study(url: str, study_name: str, spec: ObjectiveSpec, *, seed: int = 0,
         direction="maximize",
         load_if_exists=True,
     )
+    with warnings.catch_warnings():  # Optuna marks fail_stale_trials experimental
+        warnings.simplefilter("ignore")
+        optuna.storages.fail_stale_trials(study)
     wanted = _normal(spec.settings())
     recorded = study.user_attrs.get("objective")
     if recorded is None:
@@ -211,11 +228,18 @@ def _normal(obj: Any) -> Any:
 # --------------------------------------------------------------------------- the objective
 
 
-def make_objective(spec: ObjectiveSpec, space: SearchSpace, prune: bool = True) -> Callable[[Any], float]:
-    """The Optuna objective: suggest parameters, run the seeds, report, record the outcome."""
+def make_objective(spec: ObjectiveSpec, space: SearchSpace, prune: bool = True,
+                   call_id: str | None = None) -> Callable[[Any], float]:
+    """The Optuna objective: suggest parameters, run the seeds, report, record the outcome.
+
+    ``call_id`` tags every trial with the ``tune`` call that ran it, so two calls sharing a
+    study each count their own trials.
+    """
     import optuna
 
     def objective(trial) -> float:
+        if call_id is not None:
+            trial.set_user_attr("call", call_id)
         params = space.suggest(trial)
 
         def report(k: int, value: float) -> None:
@@ -274,7 +298,8 @@ def _claim_and_run(study, objective, counter, trials: int, callbacks) -> None:
         study.optimize(objective, n_trials=1, catch=(Exception,), callbacks=callbacks)
 
 
-def _local_worker(url: str, study_name: str, spec: ObjectiveSpec, space: SearchSpace, trials: int, counter, seed: int, prune: bool, verbose: bool) -> None:
+def _local_worker(url: str, study_name: str, spec: ObjectiveSpec, space: SearchSpace, trials: int, counter, seed: int,
+                  prune: bool, verbose: bool, call_id: str | None = None) -> None:
     """A worker process: load the shared study and claim trials until the call has enough."""
     import optuna
 
@@ -282,12 +307,13 @@ def _local_worker(url: str, study_name: str, spec: ObjectiveSpec, space: SearchS
     study = optuna.load_study(study_name=study_name, storage=open_storage(url), sampler=_sampler(seed, True), pruner=_pruner(prune))
     echo = (lambda s: print(s, file=sys.stderr, flush=True)) if verbose else None
     try:
-        _claim_and_run(study, make_objective(spec, space, prune), counter, trials, [_progress(echo)])
+        _claim_and_run(study, make_objective(spec, space, prune, call_id), counter, trials, [_progress(echo)])
     except KeyboardInterrupt:  # Ctrl-C reaches every process of the group; the parent reports it
         sys.exit(130)
 
 
-def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Backend, seed: int, prune: bool, echo) -> list[str]:
+def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Backend, seed: int, prune: bool, echo,
+                        call_id: str | None = None) -> list[str]:
     """``jobs - 1`` spawned worker processes plus this process, sharing the study's storage.
 
     This process works too, so it starts trials at once while the others are still importing.
@@ -298,7 +324,7 @@ def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Back
     procs = [
         ctx.Process(
             target=_local_worker,
-            args=(url, study.study_name, spec, space, trials, counter, seed + 1000 * (i + 1), prune, echo is not None),
+            args=(url, study.study_name, spec, space, trials, counter, seed + 1000 * (i + 1), prune, echo is not None, call_id),
             daemon=False,  # a worker may start processes of its own (vectorized environments)
         )
         for i in range(backend.jobs - 1)
@@ -306,7 +332,7 @@ def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Back
     for p in procs:
         p.start()
     try:
-        _claim_and_run(study, make_objective(spec, space, prune), counter, trials, [_progress(echo)])
+        _claim_and_run(study, make_objective(spec, space, prune, call_id), counter, trials, [_progress(echo)])
         for p in procs:
             p.join()
     except BaseException:
@@ -323,7 +349,8 @@ def _ray_trial(spec: ObjectiveSpec, params: dict[str, Any]):
     return run_trial(spec, params)
 
 
-def _run_ray(study, spec: ObjectiveSpec, space: SearchSpace, n_trials: int, backend: Backend, echo) -> None:
+def _run_ray(study, spec: ObjectiveSpec, space: SearchSpace, n_trials: int, backend: Backend, echo,
+             call_id: str | None = None) -> None:
     import optuna
     from optuna.trial import TrialState
 
@@ -336,6 +363,8 @@ def _run_ray(study, spec: ObjectiveSpec, space: SearchSpace, n_trials: int, back
             while launched < n_trials or pending:
                 while launched < n_trials and len(pending) < backend.jobs:
                     trial = study.ask()
+                    if call_id is not None:
+                        trial.set_user_attr("call", call_id)
                     params = space.suggest(trial)
                     pending[remote.remote(spec, params)] = trial
                     launched += 1
@@ -416,12 +445,14 @@ def tune(
         space = space.without(overlap)  # a --param fixes it for every trial
     t0 = time.perf_counter()
     run_dir = Path(run_dir) if run_dir is not None else new_run_dir("tune", spec.algo_name, spec.env)
+    check_output_dir(run_dir, "--run-dir")
     run_dir.mkdir(parents=True, exist_ok=True)
     url = storage_url(storage, run_dir)
     name = study_name or f"{slug(spec.algo_name)}-{slug(spec.env)}"
     parallel = backend.jobs > 1
     study = open_study(url, name, spec, seed=seed, parallel=parallel, prune=prune)
     n_before = len(study.trials)
+    call_id = uuid.uuid4().hex
     res.write_json(
         run_dir / "settings.json",
         {
@@ -445,18 +476,19 @@ def tune(
     interrupted = False
     try:
         if backend.kind == "ray":
-            _run_ray(study, spec, space, trials, backend, echo)
+            _run_ray(study, spec, space, trials, backend, echo, call_id)
         elif backend.jobs == 1:
-            study.optimize(make_objective(spec, space, prune), n_trials=trials, catch=(Exception,), callbacks=[_progress(echo)])
+            study.optimize(make_objective(spec, space, prune, call_id), n_trials=trials, catch=(Exception,),
+                           callbacks=[_progress(echo)])
         else:
-            for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo):
+            for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo, call_id):
                 if echo:
                     echo(line)
     except KeyboardInterrupt:
         interrupted = True  # write what finished (trials.csv, figures, summary), then stop
     wall = time.perf_counter() - t0
     study = optuna.load_study(study_name=name, storage=open_storage(url))
-    result = _finish(study, spec, space, url, run_dir, n_before, wall, backend)
+    result = _finish(study, spec, space, url, run_dir, n_before, wall, backend, call_id)
     if interrupted:
         if echo:
             echo(f"interrupted: finished trials are kept in {_safe(url)}; results so far in {run_dir}")
@@ -500,7 +532,8 @@ def importance_caveat(n_complete: int) -> str:
     return f"warning: only {n_complete} complete trials (< {IMPORTANCE_MIN_TRIALS}): mostly noise"
 
 
-def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, backend: Backend) -> TuneResult:
+def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, backend: Backend,
+            call_id: str | None = None) -> TuneResult:
     import optuna
     from optuna.trial import TrialState
 
@@ -539,7 +572,8 @@ def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, 
     except (RuntimeError, ValueError) as exc:  # e.g. no parameter varies across complete trials
         importance_note = f"not computed ({exc})"
     counts = {s: sum(1 for r in rows if r["state"] == s) for s in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
-    new_rows = rows[n_before:]
+    mine = {t.number for t in study.get_trials(deepcopy=False) if call_id is not None and t.user_attrs.get("call") == call_id}
+    new_rows = [r for r in rows if r["number"] in mine] if call_id is not None else rows[n_before:]
     new_counts = {s: sum(1 for r in new_rows if r["state"] == s) for s in counts}
     what = {
         "exact": f"exact value of the greedy policy (v_pi . initial, problem's discount), mean over {spec.seeds} seeds",
@@ -582,6 +616,8 @@ def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, 
         wall_seconds=wall,
         files=files,
         summary=text,
+        new_failed=new_counts["FAIL"],
+        first_error=next((r.get("error") for r in new_rows if r["state"] == "FAIL" and r.get("error")), None),
     )
     res.write_json(run_dir / "result.json", result.to_json())
     return result

@@ -298,6 +298,10 @@ def learn(
     if int(track_every) < 0:
         raise ConfigError(f"track_every must be non-negative, got {track_every}")
     seed_list = _seed_list(seeds, config.seed)
+    from bellmanrl.resources import check_memory
+
+    # returns and lengths of every episode of every seed are kept (16 bytes each, with the copies made)
+    check_memory(48.0 * len(seed_list) * config.episodes, f"{len(seed_list)} seed(s) x {config.episodes} episodes")
 
     # -- what is the problem?
     created = None
