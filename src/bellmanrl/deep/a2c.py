@@ -176,8 +176,10 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         n_updates += 1
         loss_value = float(loss.detach())
         if n_updates % 20 == 0 or not np.isfinite(loss_value):
+            # Stable-Baselines3's names; entropy_loss is minus the entropy, one update per rollout
             run.log_scalars(step, {"loss": loss_value, "policy_loss": float(pg_loss.detach()), "value_loss": float(v_loss.detach()),
-                                   "entropy": float(ent.detach()), "learning_rate": opt.param_groups[0]["lr"]})
+                                   "entropy_loss": -float(ent.detach()), "explained_variance": pgm.explained_variance(values, ret),
+                                   "learning_rate": opt.param_groups[0]["lr"], "n_updates": step // n_batch})
         if not run.check_finite(step, loss_value):
             break
         run.maybe_checkpoint(step, state_fn)

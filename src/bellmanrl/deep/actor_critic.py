@@ -153,7 +153,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         k += 1
         if k == config.log_every:
             s = (sums / k).tolist()
-            run.log_scalars(step, {"loss": s[0] + s[1], "actor_loss": s[0], "critic_loss": s[1], "entropy": s[2]})
+            # Stable-Baselines3's names (actor_loss and critic_loss as its SAC logs them)
+            run.log_scalars(step, {"loss": s[0] + s[1], "actor_loss": s[0], "critic_loss": s[1], "entropy_loss": -s[2]})
             sums.zero_()
             k = 0
         run.maybe_checkpoint(step, state_fn)

@@ -378,7 +378,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                     break
             if step >= next_log:
                 eps = linear_schedule(c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction, step / total)
-                row = {"epsilon": eps, "updates": n_updates}
+                # Stable-Baselines3's names: epsilon is rollout/exploration_rate in TensorBoard
+                row = {"exploration_rate": eps, "n_updates": n_updates, "learning_rate": c.learning_rate}
                 if phases:  # losses computed here, once a row, not after every phase
                     tds_all = torch.cat([t for t, _, _ in phases])
                     q_all = tds_all + torch.cat([y for _, y, _ in phases])

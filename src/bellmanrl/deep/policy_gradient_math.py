@@ -270,3 +270,20 @@ def linear_schedule(start: float, end: float, progress: float) -> float:
     """
     p = min(max(float(progress), 0.0), 1.0)
     return start + (end - start) * p
+
+
+def explained_variance(values, returns) -> float:
+    """``1 - Var[R - V] / Var[R]``: the share of the returns' variance the critic predicts.
+
+    1 is a perfect critic, 0 one no better than a constant, negative one worse than a constant
+    (Stable-Baselines3's ``train/explained_variance``). NaN when the returns do not vary.
+    Accepts NumPy arrays or tensors; computed in float64 over every element.
+    """
+    v = np.asarray(values.detach() if isinstance(values, torch.Tensor) else values, dtype=np.float64).ravel()
+    r = np.asarray(returns.detach() if isinstance(returns, torch.Tensor) else returns, dtype=np.float64).ravel()
+    if v.shape != r.shape:
+        raise ShapeError(f"values and returns must have the same number of elements, got {v.size} and {r.size}")
+    var_r = float(np.var(r))
+    if var_r == 0.0:
+        return float("nan")
+    return float(1.0 - np.var(r - v) / var_r)

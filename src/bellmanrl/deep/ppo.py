@@ -300,8 +300,11 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
                 break  # early stop; the losses of this update are then not logged (NaN)
         s = (stats / n_mb).tolist() if n_mb else [float("nan")] * 4 + [0.0]
-        run.log_scalars(step, {"loss": s[0], "policy_loss": s[1], "value_loss": s[2], "entropy": s[3],
-                               "clip_fraction": s[4], "approx_kl": approx_kl, "learning_rate": lr, "clip_range": clip})
+        # Stable-Baselines3's names; entropy_loss is minus the entropy, n_updates counts gradient steps
+        run.log_scalars(step, {"loss": s[0], "policy_gradient_loss": s[1], "value_loss": s[2], "entropy_loss": -s[3],
+                               "clip_fraction": s[4], "approx_kl": approx_kl,
+                               "explained_variance": pgm.explained_variance(b_val, b_ret),
+                               "learning_rate": lr, "clip_range": clip, "n_updates": opt.t})
         if not run.check_finite(step, s[0] if n_mb else approx_kl):
             break
         run.maybe_checkpoint(step, state_fn)

@@ -236,8 +236,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm, foreach=True)
         opt.step()
         loss_value = float(loss.detach())
-        run.log_scalars(step, {"loss": loss_value, "policy_loss": float(pg_loss.detach()),
-                               "value_loss": float(v_loss.detach()), "entropy": float(ent.detach())})
+        run.log_scalars(step, {"loss": loss_value, "policy_loss": float(pg_loss.detach()),  # Stable-Baselines3's names
+                               "value_loss": float(v_loss.detach()), "entropy_loss": -float(ent.detach())})
         if not run.check_finite(step, loss_value):
             break
         run.maybe_checkpoint(step, state_fn)

@@ -5,13 +5,17 @@ A run folder holds::
     config.toml      the resolved config (``algo`` and a ``[config]`` table), read back as data
     episodes.csv     step,episode,return,length,seconds -- one row per finished episode
     scalars.jsonl    one JSON object per logged training statistic row ({"step": ..., "loss": ...})
-    tb/              TensorBoard event files (``tensorboard --logdir RUN_DIR/tb``)
+    tb/              TensorBoard event files (``tensorboard --logdir RUN_DIR/tb``), Stable-Baselines3's tag names
     checkpoint.pt    the latest good checkpoint, replaced atomically (write temp, ``os.replace``)
 
 Rows are appended and flushed as they happen, so a killed run leaves readable logs. A checkpoint
 records how many rows each log had when it was taken; resuming cuts the logs back to those
 counts (and TensorBoard purges later events), so a resumed run's logs have neither duplicates
-nor gaps. Checkpoints hold only tensors and plain types and load with
+nor gaps. TensorBoard tags are the ones dashboards built for Stable-Baselines3 read
+(:func:`tensorboard_tag`): at every statistics row ``rollout/ep_rew_mean`` and
+``rollout/ep_len_mean`` (last 100 episodes), ``time/fps``, and each statistic under ``train/``
+(``rollout/exploration_rate`` for DQN's epsilon); each finished episode also goes to
+``episode/return`` and ``episode/length``. Checkpoints hold only tensors and plain types and load with
 ``torch.load(..., weights_only=True)``; anything else is a :class:`CheckpointError`.
 """
 
@@ -34,6 +38,7 @@ from typing import Any, Callable
 import numpy as np
 
 from bellmanrl.errors import CheckpointError, ConfigError
+from bellmanrl.progress import Progress
 
 CHECKPOINT_FORMAT = "bellmanrl-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -42,6 +47,21 @@ EPISODES_NAME = "episodes.csv"
 SCALARS_NAME = "scalars.jsonl"
 CONFIG_NAME = "config.toml"
 EPISODE_HEADER = ["step", "episode", "return", "length", "seconds"]
+#: Episodes in the ``rollout/ep_rew_mean`` window (Stable-Baselines3's ``stats_window_size``).
+STATS_WINDOW = 100
+#: Statistics whose Stable-Baselines3 tag is not under ``train/``.
+_TAG_GROUPS = {"exploration_rate": "rollout"}
+
+
+def tensorboard_tag(key: str) -> str:
+    """The TensorBoard tag of a logged statistic, as Stable-Baselines3 names it.
+
+    A key with a ``/`` is already a tag; ``exploration_rate`` is ``rollout/exploration_rate``;
+    every other statistic (``loss``, ``value_loss``, ``approx_kl`` ...) is ``train/KEY``.
+    """
+    if "/" in key:
+        return key
+    return f"{_TAG_GROUPS.get(key, 'train')}/{key}"
 
 
 # --------------------------------------------------------------------------- threads and RNGs
@@ -234,13 +254,13 @@ class Run:
         self.lengths: list[int] = []
         self.ep_steps: list[int] = []
         self.scalars: list[dict] = []
-        self._recent = deque(maxlen=20)
+        self._recent = deque(maxlen=STATS_WINDOW)
+        self._recent_len = deque(maxlen=STATS_WINDOW)
         self._next_ckpt = self.checkpoint_every if self.checkpoint_every > 0 else math.inf
         self._last_ckpt_step = -1
-        self._bar = None
+        self._progress: Progress | None = None
         self._t0 = time.perf_counter()
         self._seconds_before = 0.0
-        self._last_bar = 0.0
         self._start_step = 0
         self._tb = None
         self._ep_fh = None
@@ -323,6 +343,7 @@ class Run:
             self.returns.append(float(r[2]))
             self.lengths.append(int(r[3]))
             self._recent.append(float(r[2]))
+            self._recent_len.append(int(r[3]))
         sc_path = self.run_dir / SCALARS_NAME
         lines = []
         if sc_path.exists():
@@ -341,7 +362,11 @@ class Run:
     # ------------------------------------------------------------------ used by train()
 
     def start(self, total_timesteps: int, progress: bool = False, start_step: int | None = None) -> None:
-        """Begin (or continue) the loop: start the clock and the progress bar."""
+        """Begin (or continue) the loop: start the clock and, with ``progress``, the progress report.
+
+        The report is a tqdm bar on a terminal and a status line every few seconds otherwise
+        (:class:`bellmanrl.progress.Progress`); it is refreshed in :meth:`maybe_checkpoint`.
+        """
         self._open()
         if start_step is not None:
             self._start_step = int(start_step)
@@ -351,10 +376,9 @@ class Run:
             k = self._start_step // self.checkpoint_every + 1
             self._next_ckpt = k * self.checkpoint_every
         if progress:
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=total_timesteps, initial=self._start_step, unit="step", dynamic_ncols=True,
-                             disable=not sys.stderr.isatty(), leave=True)
+            env_id = getattr(self.config, "env_id", None)
+            desc = " ".join(str(x) for x in ("train", self.algo, env_id) if x)
+            self._progress = Progress(desc, total=self.total_timesteps, unit="step", initial=self._start_step)
 
     @property
     def seconds(self) -> float:
@@ -368,6 +392,7 @@ class Run:
         self.lengths.append(int(length))
         self.ep_steps.append(int(step))
         self._recent.append(ret)
+        self._recent_len.append(int(length))
         if self._ep_fh is not None:
             self._ep_fh.write(f"{int(step)},{len(self.returns)},{ret!r},{int(length)},{self.seconds:.3f}\n")
             self._ep_fh.flush()
@@ -376,7 +401,12 @@ class Run:
             self._tb.add_scalar("episode/length", int(length), int(step))
 
     def log_scalars(self, step: int, values: dict[str, float]) -> None:
-        """Record training statistics at ``step`` (losses, epsilon, learning rate ...)."""
+        """Record training statistics at ``step`` (losses, exploration rate, learning rate ...).
+
+        Keys follow Stable-Baselines3's names where it has one (``loss``, ``value_loss``,
+        ``entropy_loss``, ``explained_variance``, ``n_updates`` ...); TensorBoard gets them under
+        :func:`tensorboard_tag`, beside the rollout means and ``time/fps`` of this moment.
+        """
         row = {"step": int(step)}
         row.update({k: float(v) for k, v in values.items()})
         self.scalars.append(row)
@@ -384,8 +414,17 @@ class Run:
             self._sc_fh.write(json.dumps(row) + "\n")
             self._sc_fh.flush()
         if self._tb is not None:
+            step = int(step)
+            if self._recent:
+                self._tb.add_scalar("rollout/ep_rew_mean", float(np.mean(self._recent)), step)
+                self._tb.add_scalar("rollout/ep_len_mean", float(np.mean(self._recent_len)), step)
+            self._tb.add_scalar("time/fps", self.fps(step), step)
             for k, v in values.items():
-                self._tb.add_scalar(f"train/{k}", float(v), int(step))
+                self._tb.add_scalar(tensorboard_tag(k), float(v), step)
+
+    def fps(self, step: int) -> float:
+        """Environment steps per second of this segment (a resumed run counts from its checkpoint)."""
+        return (int(step) - self._start_step) / max(time.perf_counter() - self._t0, 1e-9)
 
     def check_finite(self, step: int, value: float, name: str = "loss") -> bool:
         """False (and stop the run with a message) when ``value`` is NaN or infinite."""
@@ -398,22 +437,21 @@ class Run:
         return False
 
     def maybe_checkpoint(self, step: int, state_fn: Callable[[], dict]) -> bool:
-        """Refresh the progress bar; write a checkpoint when one is due. True if one was written."""
-        if self._bar is not None:
-            now = time.perf_counter()
-            if now - self._last_bar > 0.5:
-                self._last_bar = now
-                self._bar.n = int(step)
-                mean = np.mean(self._recent) if self._recent else float("nan")
-                sps = (step - self._start_step) / max(now - self._t0, 1e-9)
-                self._bar.set_postfix(episodes=len(self.returns), ret=f"{mean:.1f}", sps=f"{sps:.0f}", refresh=False)
-                self._bar.refresh()
+        """Refresh the progress report; write a checkpoint when one is due. True if one was written."""
+        p = self._progress
+        if p is not None and p.due():
+            p.update(int(step), **self._progress_fields())
         if self.should_stop or step < self._next_ckpt:
             return False
         self.checkpoint(step, state_fn())
         while self._next_ckpt <= step:
             self._next_ckpt += self.checkpoint_every
         return True
+
+    def _progress_fields(self) -> dict[str, Any]:
+        """Episodes so far and the mean return of the last 20, as the summary of ``train`` counts them."""
+        last = list(self._recent)[-20:]
+        return {"episodes": len(self.returns), "return": float(np.mean(last))} if last else {"episodes": 0}
 
     def checkpoint(self, step: int, state: dict) -> None:
         """Write ``state`` plus the run's fields as the checkpoint (atomically)."""
@@ -444,9 +482,8 @@ class Run:
             state = state_fn()
             if self._last_ckpt_step != step or self.run_dir is None:
                 self.checkpoint(step, state)
-        if self._bar is not None:
-            self._bar.n = int(step)
-            self._bar.close()
+        if self._progress is not None:
+            self._progress.close(int(step), **self._progress_fields())
         self.close()
         return TrainResult(
             episode_returns=np.asarray(self.returns, dtype=np.float64),
