@@ -39,7 +39,7 @@ DEFAULT_INTERVAL = 10.0
 #: The environment variable that sets the interval in seconds.
 INTERVAL_ENV = "BELLMANRL_PROGRESS_INTERVAL"
 #: Shortest wait of the heartbeat thread, so an interval of 0 does not spin.
-_MIN_HEARTBEAT = 0.05
+_MIN_HEARTBEAT = 0.5
 
 
 def progress_interval() -> float:
@@ -94,7 +94,8 @@ class Progress:
     unit
         Name of one unit (``"step"``, ``"trial"``, ``"seed"``, ``"iteration"``).
     initial
-        Units already done (a resumed run), not counted in the rate.
+        Units already done (a resumed run), not counted in the rate; ``None``: the count is not
+        known until the first :meth:`update` (one long call watched by the heartbeat).
     quiet
         Write nothing.
     interval
@@ -107,19 +108,21 @@ class Progress:
         Also write the status from a background thread while the caller is busy in one long call.
     rate
         Show units per second (off for work whose units are few and uneven, such as trials).
+    delay
+        Seconds before a terminal bar appears, so quick work leaves no bar behind.
     """
 
-    def __init__(self, desc: str, total: int | None = None, unit: str = "step", *, initial: int = 0,
+    def __init__(self, desc: str, total: int | None = None, unit: str = "step", *, initial: int | None = 0,
                  quiet: bool = False, interval: float | None = None, stream: IO[str] | None = None,
-                 tty: bool | None = None, heartbeat: bool = False, rate: bool = True):
+                 tty: bool | None = None, heartbeat: bool = False, rate: bool = True, delay: float = 0.0):
         self.desc = desc
         self.total = None if total is None else int(total)
         self.unit = unit
         self.quiet = bool(quiet)
-        self.n = int(initial)
+        self.n = None if initial is None else int(initial)
         self.fields: dict[str, Any] = {}
         self.lines_written = 0
-        self._initial = int(initial)
+        self._initial = 0 if initial is None else int(initial)
         self._rate = bool(rate)
         self._stream = stream if stream is not None else sys.stderr
         self._interval = progress_interval() if interval is None else float(interval)
@@ -138,8 +141,8 @@ class Progress:
         if tty:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.total, initial=self.n, desc=desc, unit=unit, file=self._stream,
-                             dynamic_ncols=True, leave=True, mininterval=0.5)
+            self._bar = tqdm(total=self.total, initial=self.n or 0, desc=desc, unit=unit, file=self._stream,
+                             dynamic_ncols=True, leave=True, mininterval=0.5, delay=float(delay))
             self._next = self._t0 + 0.5
         if heartbeat:
             self._thread = threading.Thread(target=self._beat, name="bellmanrl-progress", daemon=True)
@@ -174,7 +177,7 @@ class Progress:
                 print(line, file=self._stream, flush=True)
 
     def close(self, n: int | None = None, **fields: Any) -> None:
-        """Finish: the final status (a last line if any line was written before), close the bar."""
+        """Finish: the final status (a line when the work outlasted the interval), close the bar."""
         if self._closed:
             return
         self._closed = True
@@ -190,7 +193,7 @@ class Progress:
             if self._bar is not None:
                 self._refresh_bar()
                 self._bar.close()
-            elif self.lines_written:
+            elif self.lines_written or self.elapsed >= self._interval:
                 self._line(time.perf_counter(), final=True)
 
     def __enter__(self) -> "Progress":
@@ -212,20 +215,23 @@ class Progress:
         elapsed = now - self._t0
         parts = []
         units = f"{self.unit}s"
-        if self.total is not None:
-            pct = 100.0 * self.n / self.total if self.total else 100.0
-            parts.append(f"{self.n:,}/{self.total:,} {units} ({pct:.1f}%)")
+        n = self.n
+        if n is None:
+            parts.append("running")
+        elif self.total is not None:
+            pct = 100.0 * n / self.total if self.total else 100.0
+            parts.append(f"{n:,}/{self.total:,} {units} ({pct:.1f}%)")
         else:
-            parts.append(f"{self.n:,} {units}")
-        speed = (self.n - self._initial) / elapsed if elapsed > 0 else 0.0
-        if self._rate and self.n > self._initial:
+            parts.append(f"{n:,} {self.unit if n == 1 else units}")
+        speed = (n - self._initial) / elapsed if n is not None and elapsed > 0 else 0.0
+        if self._rate and n is not None and n > self._initial:
             parts.append(f"{speed:,.0f} {units}/s" if speed >= 10 else f"{speed:.3g} {units}/s")
         parts += [f"{k.replace('_', ' ')} {_number(v)}" for k, v in self.fields.items()]
         clock = _duration(elapsed)
         if final:
             clock += ", done"
-        elif self.total is not None and speed > 0 and self.n < self.total:
-            clock += f", ~{_duration((self.total - self.n) / speed)} left"
+        elif self.total is not None and speed > 0 and n < self.total:
+            clock += f", ~{_duration((self.total - n) / speed)} left"
         parts.append(clock)
         return f"{self.desc}: " + " | ".join(parts)
 
@@ -245,7 +251,8 @@ class Progress:
         self.lines_written += 1
 
     def _refresh_bar(self) -> None:
-        self._bar.n = self.n
+        if self.n is not None:
+            self._bar.n = self.n
         if self.fields:
             self._bar.set_postfix({k: _number(v) for k, v in self.fields.items()}, refresh=False)
         self._bar.refresh()

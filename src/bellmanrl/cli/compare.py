@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bellmanrl.cli.tune import add_backend_arguments, add_objective_arguments, backend_of, objective_spec, progress_echo
+from bellmanrl.cli.tune import add_backend_arguments, add_objective_arguments, backend_of, objective_spec, progress_reporter
 
 
 def register(sub) -> None:
@@ -31,15 +31,17 @@ def _run(args) -> int:
     labels = [a.strip() for a in args.algos.split(",") if a.strip()]
     entries = read_entries(labels, args.params)
     spec = objective_spec(args, entries[0].algo)
-    result = compare(
-        entries,
-        spec,
-        ci=args.ci,
-        backend=backend_of(args),
-        run_dir=args.run_dir,
-        echo=progress_echo(args),
-        command=["bellmanrl", *sys.argv[1:]],
-    )
+    with progress_reporter(args, f"compare {args.algos} {args.env}", len(entries) * spec.seeds, "seed") as prog:
+        result = compare(
+            entries,
+            spec,
+            ci=args.ci,
+            backend=backend_of(args),
+            run_dir=args.run_dir,
+            echo=None if prog.quiet else prog.note,
+            command=["bellmanrl", *sys.argv[1:]],
+            progress=prog,
+        )
     if args.json:
         print_json(result.to_json())
     else:

@@ -38,6 +38,7 @@ def register(sub) -> None:
     p.add_argument("--policy", default=None, help="prediction: the evaluated policy, 'random' or letters such as LDRU...")
     p.add_argument("--env-kwarg", action="append", default=[], metavar="K=V", help="environment argument (repeatable)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr (a status line every 10 s while learning)")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save learning curve, error and policy")
     p.set_defaults(func=_run)
 
@@ -63,7 +64,7 @@ def _resolve_env(name: str, kwargs: dict):
 
 def _run(args) -> int:
     from bellmanrl.cli.common import parse_kwargs, print_json
-    from bellmanrl.tabular import TabularConfig, get_algorithm, learn
+    from bellmanrl.tabular import TabularConfig, get_algorithm
     from bellmanrl.tabular.api import model_of
 
     spec = get_algorithm(args.algo)
@@ -87,7 +88,7 @@ def _run(args) -> int:
         from bellmanrl.mdp.policy import parse_policy
 
         policy = parse_policy(args.policy, mdp)
-    res = learn(spec.name, env, config, seeds=args.seeds, path=args.path, track_every=track, policy=policy)
+    res = _learn_watched(args, spec.name, env, config, track, policy)
     if args.plot is not None:
         from bellmanrl.viz.curves import plot_learning_summary
 
@@ -104,6 +105,21 @@ def _run(args) -> int:
     if args.plot is not None:
         print(f"figure: {args.plot}")
     return 0
+
+
+def _learn_watched(args, algo: str, env, config, track: int, policy):
+    """``learn`` with progress on stderr: the compiled fast path runs every episode in one call,
+    so the status says how long it has run (a heartbeat), and the last line what it did."""
+    from bellmanrl.progress import Progress
+    from bellmanrl.tabular import learn
+
+    with Progress(f"learn {algo} {args.env}", unit="episode", initial=None, quiet=args.quiet, heartbeat=True,
+                  rate=False, delay=1.0) as prog:
+        prog.update(seeds=args.seeds, episodes_per_seed=config.episodes)
+        res = learn(algo, env, config, seeds=args.seeds, path=args.path, track_every=track, policy=policy)
+        prog.close(int(res.returns.size), env_steps=res.env_steps, steps_per_s=round(res.steps_per_second),
+                   final_return=float(res.final_returns.mean()))
+    return res
 
 
 def _print_tables(res) -> None:

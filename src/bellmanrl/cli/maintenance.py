@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 
@@ -22,6 +21,7 @@ def register(sub) -> None:
     c.add_argument("--deep", action="store_true", help="add DQN and PPO rows (one machine; slow: ~1 min per seed)")
     c.add_argument("--deep-steps", type=int, default=20_000, help="environment steps per deep run (default 20000)")
     c.add_argument("--json", action="store_true", help="print one JSON object with the rows")
+    c.add_argument("--quiet", action="store_true", help="no progress on stderr (a line per row, a status every 10 s)")
     c.add_argument("--plot", type=Path, default=None, help="save a bar chart (PNG) of the rows")
     c.set_defaults(func=_compare)
 
@@ -49,6 +49,7 @@ def _load(args, multi: bool = False):
 def _compare(args) -> int:
     from bellmanrl.cli.common import print_json
     from bellmanrl.maintenance.compare import CompareSettings, compare, format_table, plot_rows
+    from bellmanrl.progress import Progress
 
     cfg = _load(args, args.multi)
     if args.multi and cfg.n_machines == 1:
@@ -58,8 +59,13 @@ def _compare(args) -> int:
         episodes=args.episodes, seeds=args.seeds, train_episodes=train, seed=args.seed, learners=not args.no_learners,
         deep=args.deep, deep_steps=args.deep_steps,
     )
-    echo = None if args.json else (lambda msg: print(msg, file=sys.stderr))
-    result = compare(cfg, settings, echo=echo)
+    with Progress(f"maintenance compare ({cfg.n_machines} machine{'s' if cfg.n_machines > 1 else ''})", unit="row", quiet=args.quiet, heartbeat=True,
+                  rate=False) as prog:
+        def echo(line: str) -> None:  # one line per finished row of the table
+            prog.note(line)
+            prog.update(prog.n + 1)
+
+        result = compare(cfg, settings, echo=None if prog.quiet else echo)
     if args.plot is not None:
         plot_rows(result, args.plot)
         result["plot"] = str(args.plot)

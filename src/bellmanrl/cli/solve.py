@@ -43,6 +43,7 @@ def register(subparsers) -> None:
     p.add_argument("--max-iter", type=int, metavar="N", help="iteration budget")
     p.add_argument("--show-k", metavar="K,...", help="also print v_k for these k (evaluate and value-iteration), e.g. 1,2,3")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr (a status line every 10 s on long solves)")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="save the value heatmap with arrows and the residual curve")
     p.set_defaults(func=run)
 
@@ -87,13 +88,15 @@ def _ks(text: str | None) -> list[int]:
     return ks
 
 
-def solve(args, mdp):
-    """Run the chosen solver on ``mdp``; return the SolverResult."""
+def solve(args, mdp, callback=None):
+    """Run the chosen solver on ``mdp``; return the SolverResult (``callback(iteration, residual)``: progress)."""
     from bellmanrl.errors import ConfigError
     from bellmanrl.planning import evaluate_policy, modified_policy_iteration, policy_iteration, value_iteration
 
     history = bool(_ks(args.show_k))
     kw = {} if args.max_iter is None else {"max_iter": args.max_iter}
+    if callback is not None:
+        kw["callback"] = callback
     if args.algo == "evaluate":
         policy = resolve_policy(args.policy or "random", mdp)
         return evaluate_policy(mdp, policy, theta=1e-8 if args.theta is None else args.theta,
@@ -124,7 +127,7 @@ def run(args) -> int:
 
     mdp = load_mdp(args.env, args.env_kwarg, args.gamma)
     ks = _ks(args.show_k)
-    res = solve(args, mdp)
+    res = _solve_watched(args, mdp)
     if args.plot is not None:
         _plot(mdp, res, args.plot)
     if args.json:
@@ -141,6 +144,17 @@ def run(args) -> int:
         if args.plot is not None:
             print(f"figure: {args.plot}")
     return 0 if res.converged else 1
+
+
+def _solve_watched(args, mdp):
+    """:func:`solve` with progress on stderr: iterations and residual, a line every few seconds on long solves."""
+    from bellmanrl.progress import Progress
+
+    with Progress(f"solve {args.algo} {args.env}", unit="iteration", quiet=getattr(args, "quiet", False),
+                  heartbeat=True, delay=1.0) as prog:
+        res = solve(args, mdp, callback=None if prog.quiet else (lambda k, r: prog.update(k, residual=r)))
+        prog.close(res.iterations, residual=res.residual)
+    return res
 
 
 # ---------------------------------------------------------------------- text output

@@ -41,7 +41,8 @@ def register(subparsers) -> None:
     p.add_argument("--checkpoint-every", type=int, default=10_000, metavar="N", help="steps between checkpoints (0: only at the end)")
     p.add_argument("--save-replay", action="store_true", help="include the replay buffer in checkpoints (exact resume of learning)")
     p.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard event files")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off anyway when stderr is not a terminal)")
+    p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
+                   help="no progress on stderr (a bar on a terminal, a status line every 10 s otherwise)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -79,7 +80,7 @@ def run(args) -> int:
             the_run.close()
             raise ConfigError(f"run {args.resume} is already at step {state['step']} of {config.total_timesteps}; "
                               f"pass --timesteps N with a larger N to train further")
-        result = module.train(config, the_run, resume_state=state, progress=not args.no_progress)
+        result = module.train(config, the_run, resume_state=state, progress=not args.quiet)
     else:
         if not args.algo:
             raise ConfigError("train needs ALGO (e.g. 'bellmanrl train dqn --env CartPole-v1') or --resume RUN_DIR")
@@ -92,7 +93,7 @@ def run(args) -> int:
         check_env_id(config.env_id)
         run_dir = Path(args.run_dir) if args.run_dir else _default_run_dir(module.NAME, config.env_id, config.seed)
         the_run = Run(run_dir, algo=module.NAME, config=config, **run_kwargs)
-        result = module.train(config, the_run, progress=not args.no_progress)
+        result = module.train(config, the_run, progress=not args.quiet)
     summary = {
         "algo": module.NAME, "env_id": config.env_id, "steps": result.steps, "episodes": int(result.episode_returns.size),
         "mean_return_last_20": result.mean_return(20), "seconds": round(result.seconds, 2),

@@ -45,7 +45,7 @@ def add_backend_arguments(p) -> None:
                    help="Ray cluster to join (e.g. auto, HOST:6379, ray://HOST:10001); default: start a local instance")
     p.add_argument("--run-dir", type=Path, default=None, help="output folder (default runs/KIND-ALGO-ENV-DATE)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr (a line per finished run, a status every 10 s)")
 
 
 def objective_spec(args, algo):
@@ -73,11 +73,11 @@ def backend_of(args):
     return Backend(args.backend, args.jobs, args.ray_address)
 
 
-def progress_echo(args):
-    """Progress lines go to stderr, so ``--json`` output on stdout stays one object."""
-    if args.quiet:
-        return None
-    return lambda line: print(line, file=sys.stderr, flush=True)
+def progress_reporter(args, desc: str, total: int, unit: str):
+    """The command's :class:`~bellmanrl.progress.Progress` on stderr (so ``--json`` on stdout stays one object)."""
+    from bellmanrl.progress import Progress
+
+    return Progress(desc, total=total, unit=unit, quiet=args.quiet, heartbeat=True, rate=False)
 
 
 def register(sub) -> None:
@@ -116,19 +116,21 @@ def _run(args) -> int:
         raise ConfigError(f"{args.algo} is a custom objective: give its search space with --space FILE.toml")
     else:
         space = default_space(args.algo, config_fields(args.algo), family)
-    result = tune(
-        spec,
-        space,
-        args.trials,
-        run_dir=args.run_dir,
-        storage=args.storage,
-        study_name=args.study,
-        backend=backend_of(args),
-        seed=args.seed,
-        prune=not args.no_prune,
-        echo=progress_echo(args),
-        command=["bellmanrl", *sys.argv[1:]],
-    )
+    with progress_reporter(args, f"tune {args.algo} {args.env}", args.trials, "trial") as prog:
+        result = tune(
+            spec,
+            space,
+            args.trials,
+            run_dir=args.run_dir,
+            storage=args.storage,
+            study_name=args.study,
+            backend=backend_of(args),
+            seed=args.seed,
+            prune=not args.no_prune,
+            echo=None if prog.quiet else prog.note,
+            command=["bellmanrl", *sys.argv[1:]],
+            progress=prog,
+        )
     if args.json:
         print_json(result.to_json())
     else:

@@ -35,6 +35,7 @@ from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, map_unordered
 from bellmanrl.experiments.objectives import ObjectiveSpec, algorithm_family, run_seed
 from bellmanrl.experiments.stats import METHODS, interval
+from bellmanrl.progress import Progress
 
 
 @dataclass(frozen=True)
@@ -111,12 +112,15 @@ def compare(
     run_dir: str | Path | None = None,
     echo: Callable[[str], None] | None = None,
     command: list[str] | None = None,
+    progress: Progress | None = None,
 ) -> CompareResult:
     """Run every entry for ``spec.seeds`` seeds and summarize with 95% intervals.
 
     ``spec`` supplies the environment, seeds, budget and fixed parameters; its ``algo`` is
     replaced by each entry's. ``ci`` is ``"t"`` (Student-t) or ``"bootstrap"`` (percentile,
-    seeded): see :mod:`bellmanrl.experiments.stats`.
+    seeded): see :mod:`bellmanrl.experiments.stats`. ``echo`` gets a line per finished
+    (algorithm, seed); ``progress`` is told how many of them are done (its ``total`` is the
+    caller's to set: entries x seeds).
     """
     if ci not in METHODS:
         raise ConfigError(f"--ci must be one of {', '.join(METHODS)}, got {ci!r}")
@@ -151,6 +155,8 @@ def compare(
             outcomes[key] = out
             if echo:
                 echo(f"{key[0]} seed {key[1]}: {out.value:.6g} ({out.seconds:.1f} s)")
+        if progress is not None:
+            progress.update(len(outcomes) + len(errors), **({"failed": len(errors)} if errors else {}))
     wall = time.perf_counter() - t0
     return _finish(entries, spec, outcomes, errors, ci, run_dir, wall)
 

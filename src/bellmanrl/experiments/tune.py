@@ -41,6 +41,7 @@ from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, ray_remote, ray_session, unwrap_ray_error
 from bellmanrl.experiments.objectives import ObjectiveSpec, run_trial
 from bellmanrl.experiments.spaces import SearchSpace
+from bellmanrl.progress import Progress
 
 #: Settings that must agree when a study is continued: mixing objectives would make its
 #: trials incomparable.
@@ -242,18 +243,29 @@ def _record(trial, out) -> None:
     trial.set_user_attr("env_steps", int(out.env_steps))
 
 
-def _progress(echo: Callable[[str], None] | None):
+def _finished(study) -> int:
+    """Trials of the study that have ended (complete, pruned or failed), every worker's."""
+    return sum(t.state.is_finished() for t in study.get_trials(deepcopy=False))
+
+
+def _progress(echo: Callable[[str], None] | None, progress: Progress | None = None, base: int = 0):
+    """The per-trial callback: a line per finished trial, and trials done / best value to ``progress``."""
     def callback(study, trial) -> None:
-        if echo is None:
-            return
-        if trial.state.name == "PRUNED":
-            steps = sorted(trial.intermediate_values)
-            value = f" after {steps[-1]} seed(s), running mean {trial.intermediate_values[steps[-1]]:.6g}" if steps else ""
-        else:
-            value = "" if trial.value is None else f" value {trial.value:.6g}"
-        err = trial.user_attrs.get("error")
-        tail = f" ({err})" if err else ""
-        echo(f"trial {trial.number}: {trial.state.name.lower()}{value} {json.dumps(trial.params)}{tail}")
+        if echo is not None:
+            if trial.state.name == "PRUNED":
+                steps = sorted(trial.intermediate_values)
+                value = f" after {steps[-1]} seed(s), running mean {trial.intermediate_values[steps[-1]]:.6g}" if steps else ""
+            else:
+                value = "" if trial.value is None else f" value {trial.value:.6g}"
+            err = trial.user_attrs.get("error")
+            tail = f" ({err})" if err else ""
+            echo(f"trial {trial.number}: {trial.state.name.lower()}{value} {json.dumps(trial.params)}{tail}")
+        if progress is not None:
+            try:
+                best = {"best": study.best_value}
+            except ValueError:  # no complete trial yet
+                best = {}
+            progress.update(_finished(study) - base, **best)
 
     return callback
 
@@ -286,7 +298,8 @@ def _local_worker(url: str, study_name: str, spec: ObjectiveSpec, space: SearchS
         sys.exit(130)
 
 
-def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Backend, seed: int, prune: bool, echo) -> list[str]:
+def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Backend, seed: int, prune: bool, echo,
+                        callback=None) -> list[str]:
     """``jobs - 1`` spawned worker processes plus this process, sharing the study's storage.
 
     This process works too, so it starts trials at once while the others are still importing.
@@ -305,7 +318,7 @@ def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Back
     for p in procs:
         p.start()
     try:
-        _claim_and_run(study, make_objective(spec, space, prune), counter, trials, [_progress(echo)])
+        _claim_and_run(study, make_objective(spec, space, prune), counter, trials, [callback or _progress(echo)])
         for p in procs:
             p.join()
     except BaseException:
@@ -322,11 +335,11 @@ def _ray_trial(spec: ObjectiveSpec, params: dict[str, Any]):
     return run_trial(spec, params)
 
 
-def _run_ray(study, spec: ObjectiveSpec, space: SearchSpace, n_trials: int, backend: Backend, echo) -> None:
+def _run_ray(study, spec: ObjectiveSpec, space: SearchSpace, n_trials: int, backend: Backend, echo, callback=None) -> None:
     import optuna
     from optuna.trial import TrialState
 
-    callback = _progress(echo)
+    callback = callback or _progress(echo)
     with ray_session(backend.jobs, backend.ray_address) as ray:
         remote = ray_remote(ray, _ray_trial)
         pending: dict[Any, Any] = {}
@@ -379,6 +392,7 @@ def tune(
     prune: bool = True,
     echo: Callable[[str], None] | None = None,
     command: list[str] | None = None,
+    progress: Progress | None = None,
 ) -> TuneResult:
     """Run ``trials`` more trials of a study and write the run folder.
 
@@ -403,6 +417,9 @@ def tune(
         Use the median pruner on per-seed intermediate values.
     echo
         Called with one progress line per finished trial (``None``: silent).
+    progress
+        Told the trials done in this call and the best value after each trial (its ``total``
+        is for the caller to set, usually ``trials``); ``None``: no status.
     """
     import optuna
 
@@ -442,13 +459,15 @@ def tune(
 
     (run_dir / "space.toml").write_text(f"# search space of this call (from {space.source})\n" + tomli_w.dumps(space.to_dict()), encoding="utf-8")
     interrupted = False
+    callback = _progress(echo, progress, _finished(study))
     try:
         if backend.kind == "ray":
-            _run_ray(study, spec, space, trials, backend, echo)
+            _run_ray(study, spec, space, trials, backend, echo, callback)
         elif backend.jobs == 1:
-            study.optimize(make_objective(spec, space, prune), n_trials=trials, catch=(Exception,), callbacks=[_progress(echo)])
+            study.optimize(make_objective(spec, space, prune), n_trials=trials, catch=(Exception,), callbacks=[callback])
         else:
-            for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo):
+            for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo,
+                                            callback):
                 if echo:
                     echo(line)
     except KeyboardInterrupt:

@@ -20,6 +20,7 @@ whose value diverges.
 from __future__ import annotations
 
 import time
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -115,6 +116,7 @@ def evaluate_policy(
     max_iter: int | None = None,
     return_history: bool = False,
     V0: np.ndarray | None = None,
+    callback: Callable[[int, float], None] | None = None,
 ) -> SolverResult:
     """Iterative policy evaluation, stopping when ``||v_{k+1} - v_k||_inf < theta``.
 
@@ -134,6 +136,8 @@ def evaluate_policy(
         Keep ``v_0, v_1, ..., v_k`` in ``result.history``.
     V0 : array_like, optional
         Start values (default zeros; terminal states are always 0).
+    callback : callable, optional
+        Called as ``callback(iteration, residual)`` after each sweep (progress reports).
 
     Returns
     -------
@@ -173,6 +177,8 @@ def evaluate_policy(
         else:
             delta = kernels.gauss_seidel_expectation(pol, V, gamma)
         residuals.append(delta)
+        if callback is not None:
+            callback(len(residuals), delta)
         if history is not None:
             history.append(V.copy())
         if delta < theta:

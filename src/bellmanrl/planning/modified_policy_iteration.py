@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -50,8 +51,11 @@ def modified_policy_iteration(
     epsilon: float = 1e-6,
     max_iter: int | None = None,
     V0: np.ndarray | None = None,
+    callback: Callable[[int, float], None] | None = None,
 ) -> SolverResult:
     """Solve an MDP by modified policy iteration.
+
+    ``callback(n, residual)``, when given, is called after each improvement (progress reports).
 
     Returns
     -------
@@ -78,6 +82,8 @@ def modified_policy_iteration(
         sweeps += 1
         n += 1
         residuals.append(delta)
+        if callback is not None:
+            callback(n, delta)
         if budget is None:
             budget = sweeps_needed(delta, thr, gamma) if gamma < 1.0 else max(1, EPISODIC_MAX_SWEEPS // (cfg.m + 1))
         if delta < thr:

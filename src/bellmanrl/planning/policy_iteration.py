@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -93,6 +94,7 @@ def policy_iteration(
     max_iter: int = 1000,
     evaluation: str = "auto",
     return_history: bool = False,
+    callback: Callable[[int, float], None] | None = None,
 ) -> SolverResult:
     """Solve an MDP by policy iteration.
 
@@ -110,6 +112,8 @@ def policy_iteration(
         How each policy is evaluated.
     return_history : bool
         Keep the values of every evaluated policy in ``result.history``.
+    callback : callable, optional
+        Called as ``callback(iteration, residual)`` after each improvement step (the residual: Bellman optimality residual of the evaluated policy) (progress reports).
 
     Returns
     -------
@@ -183,6 +187,8 @@ def policy_iteration(
         new_policy, n_changed, res, r0, Q = kernels.improve(arr, V, gamma, policy, atol)
         Q_of = V
         residuals.append(res)
+        if callback is not None:
+            callback(k, res)
         changes.append(n_changed)
         prev_res = res
         if n_changed == 0:

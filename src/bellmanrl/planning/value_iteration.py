@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -81,6 +82,7 @@ def value_iteration(
     method: str = "jacobi",
     V0: np.ndarray | None = None,
     return_history: bool = False,
+    callback: Callable[[int, float], None] | None = None,
 ) -> SolverResult:
     """Solve an MDP by value iteration with the epsilon-optimality stopping rule.
 
@@ -97,6 +99,8 @@ def value_iteration(
         Start values (default zeros).
     return_history : bool
         Keep ``V_0, ..., V_k`` in ``result.history``.
+    callback : callable, optional
+        Called as ``callback(iteration, residual)`` after each sweep (progress reports).
 
     Returns
     -------
@@ -124,6 +128,8 @@ def value_iteration(
             delta = kernels.gauss_seidel_optimality(arr, V, gamma)
         k += 1
         residuals.append(delta)
+        if callback is not None:
+            callback(k, delta)
         if history is not None:
             history.append(V.copy())
         if budget is None:
