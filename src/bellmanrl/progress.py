@@ -260,5 +260,7 @@ class Progress:
     def _beat(self) -> None:
         wait = max(self._interval, _MIN_HEARTBEAT) if self._bar is None else 0.5
         while not self._stop.wait(wait):
+            if self.total is not None and self.n is not None and self.n >= self.total:
+                continue  # all counted; the rest (writing results) ends with close()
             if time.perf_counter() >= self._next:
                 self._write(time.perf_counter())

@@ -117,7 +117,7 @@ def _learn_watched(args, algo: str, env, config, track: int, policy):
                   rate=False, delay=1.0) as prog:
         prog.update(seeds=args.seeds, episodes_per_seed=config.episodes)
         res = learn(algo, env, config, seeds=args.seeds, path=args.path, track_every=track, policy=policy)
-        prog.close(int(res.returns.size), env_steps=res.env_steps, steps_per_s=round(res.steps_per_second),
+        prog.close(int(res.returns.size), env_steps=res.env_steps, steps_per_second=round(res.steps_per_second),
                    final_return=float(res.final_returns.mean()))
     return res
 

@@ -150,8 +150,8 @@ def _solve_watched(args, mdp):
     """:func:`solve` with progress on stderr: iterations and residual, a line every few seconds on long solves."""
     from bellmanrl.progress import Progress
 
-    with Progress(f"solve {args.algo} {args.env}", unit="iteration", quiet=getattr(args, "quiet", False),
-                  heartbeat=True, delay=1.0) as prog:
+    with Progress(f"solve {args.algo} {args.env}", unit="iteration", initial=None,
+                  quiet=args.quiet, heartbeat=True, delay=1.0) as prog:
         res = solve(args, mdp, callback=None if prog.quiet else (lambda k, r: prog.update(k, residual=r)))
         prog.close(res.iterations, residual=res.residual)
     return res
