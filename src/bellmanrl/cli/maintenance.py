@@ -59,8 +59,8 @@ def _compare(args) -> int:
         episodes=args.episodes, seeds=args.seeds, train_episodes=train, seed=args.seed, learners=not args.no_learners,
         deep=args.deep, deep_steps=args.deep_steps,
     )
-    with Progress(f"maintenance compare ({cfg.n_machines} machine{'s' if cfg.n_machines > 1 else ''})", unit="row", quiet=args.quiet, heartbeat=True,
-                  rate=False) as prog:
+    machines = f"{cfg.n_machines} machine{'s' if cfg.n_machines > 1 else ''}"
+    with Progress(f"maintenance compare ({machines})", unit="row", quiet=args.quiet, heartbeat=True, rate=False) as prog:
         def echo(line: str) -> None:  # one line per finished row of the table
             prog.note(line)
             prog.update(prog.n + 1)

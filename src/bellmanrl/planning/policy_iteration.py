@@ -113,7 +113,8 @@ def policy_iteration(
     return_history : bool
         Keep the values of every evaluated policy in ``result.history``.
     callback : callable, optional
-        Called as ``callback(iteration, residual)`` after each improvement step (the residual: Bellman optimality residual of the evaluated policy) (progress reports).
+        Called as ``callback(k, residual)`` after the k-th improvement step, with the Bellman
+        optimality residual of the policy just evaluated (progress reports).
 
     Returns
     -------
