@@ -175,3 +175,19 @@ def test_quiet_removes_the_status_lines_of_train(tmp_path, capsys, monkeypatch):
     capsys.readouterr()
     assert main([*_with_dirs("train", args, tmp_path / "loud")]) == 0  # the same run without --quiet does report
     assert "train ppo CartPole-v1: 512/512 steps" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- the planning solvers' hook
+
+
+def test_solvers_call_back_once_per_iteration_with_the_residual_they_record():
+    from bellmanrl.envs import make_mdp
+    from bellmanrl.planning import evaluate_policy, modified_policy_iteration, policy_iteration, value_iteration
+
+    mdp = make_mdp("bellmanrl/FrozenLake-v0").with_gamma(0.9)
+    for solver in (value_iteration, policy_iteration, modified_policy_iteration,
+                   lambda m, callback: evaluate_policy(m, [0] * m.n_states, callback=callback)):
+        calls = []
+        res = solver(mdp, callback=lambda k, r: calls.append((k, r)))
+        assert [k for k, _ in calls] == list(range(1, len(calls) + 1))
+        assert res.iterations > 0 and [r for _, r in calls] == list(res.residuals)
