@@ -75,7 +75,8 @@ def test_heartbeat_reports_while_the_caller_is_busy_in_one_call():
         time.sleep(0.8)  # a compiled kernel that runs every episode in one call
         p.close(4000, env_steps=123_456)
     lines = out.getvalue().splitlines()
-    assert lines[0].startswith("learn q-learning FrozenLake: running | seeds 2 | ")
+    running = [ln for ln in lines if ln.startswith("learn q-learning FrozenLake: running | seeds 2 | ")]
+    assert len(running) >= 2  # the update's own line, then the thread's while the caller slept
     assert lines[-1].startswith("learn q-learning FrozenLake: 4,000 episodes | seeds 2 | env steps 123,456 | ")
     assert lines[-1].endswith("done")
 
