@@ -89,6 +89,12 @@ def test_a_terminal_gets_a_tqdm_bar_not_status_lines():
     text = out.getvalue()
     assert "\r" in text and "train dqn CartPole-v1" in text and "100/100" in text
     assert "steps (" not in text  # not the plain status line
+    out = io.StringIO()
+    p = Progress("learn", unit="episode", initial=None, interval=0.0, stream=out, tty=True)
+    assert out.getvalue() == "\rlearn: running, 00:00"  # no count to show while one call runs
+    p.close(4000, seeds=2)
+    last = out.getvalue().rsplit("\r", 1)[-1]
+    assert last.startswith("learn: 4000episode [00:00") and "seeds=2" in last
 
 
 def test_update_costs_nothing_measurable_when_no_line_is_due():

@@ -38,6 +38,8 @@ from bellmanrl.errors import ConfigError
 DEFAULT_INTERVAL = 10.0
 #: The environment variable that sets the interval in seconds.
 INTERVAL_ENV = "BELLMANRL_PROGRESS_INTERVAL"
+#: tqdm's format while the count is not known yet (one long call watched by the heartbeat).
+_RUNNING_BAR = "{desc}: running, {elapsed}{postfix}"
 #: Shortest wait of the heartbeat thread, so an interval of 0 does not spin.
 _MIN_HEARTBEAT = 0.5
 
@@ -142,7 +144,8 @@ class Progress:
             from tqdm import tqdm
 
             self._bar = tqdm(total=self.total, initial=self.n or 0, desc=desc, unit=unit, file=self._stream,
-                             dynamic_ncols=True, leave=True, mininterval=0.5, delay=float(delay))
+                             dynamic_ncols=True, leave=True, mininterval=0.5, delay=float(delay),
+                             bar_format=_RUNNING_BAR if self.n is None else None)
             self._next = self._t0 + 0.5
         if heartbeat:
             self._thread = threading.Thread(target=self._beat, name="bellmanrl-progress", daemon=True)
@@ -253,6 +256,8 @@ class Progress:
     def _refresh_bar(self) -> None:
         if self.n is not None:
             self._bar.n = self.n
+            if self._bar.bar_format == _RUNNING_BAR:
+                self._bar.bar_format = None  # the count is known now: tqdm's usual bar
         if self.fields:
             self._bar.set_postfix({k: _number(v) for k, v in self.fields.items()}, refresh=False)
         self._bar.refresh()
