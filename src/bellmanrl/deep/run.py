@@ -494,7 +494,9 @@ class Run:
         )
 
     def close(self) -> None:
-        """Close the log files and the TensorBoard writer (safe to call twice)."""
+        """Close the log files, the TensorBoard writer and the progress report (safe to call twice)."""
+        if self._progress is not None:
+            self._progress.close()
         for fh in (self._ep_fh, self._sc_fh):
             if fh is not None and not fh.closed:
                 fh.close()
