@@ -17,6 +17,7 @@ import torch
 from bellmanrl.deep import dqn
 from bellmanrl.deep.run import Run, load_checkpoint, load_run, read_episodes
 from bellmanrl.errors import CheckpointError
+from killed_run import train_until_killed
 
 SMALL = dict(env_id="CartPole-v1", total_timesteps=3000, seed=3, learning_starts=500, train_freq=4, gradient_steps=1,
              batch_size=32, hidden=(32,), target_update_interval=200, learning_rate=1e-3, log_interval=250)
@@ -66,28 +67,13 @@ def test_corrupt_foreign_and_unsafe_checkpoints_are_refused(tmp_path):
         load_checkpoint(tmp_path / "missing")
 
 
-class _Crash(RuntimeError):
-    pass
-
-
-def test_resumed_run_equals_uninterrupted_run_in_logged_steps(tmp_path, monkeypatch):
+def test_resumed_run_equals_uninterrupted_run_in_logged_steps(tmp_path):
     cfg = dqn.Config(**SMALL)
     kw = dict(algo="dqn", config=cfg, checkpoint_every=1000, tensorboard=False)
     full = dqn.train(cfg, Run(tmp_path / "full", **kw))
 
     # The same run killed at step ~1700: its checkpoint is at 1000, its logs already run past it.
-    crash_run = Run(tmp_path / "crash", **kw)
-    original = Run.log_episode
-
-    def log_then_crash(self, step, ret, length):
-        original(self, step, ret, length)
-        if step > 1700:
-            raise _Crash
-    monkeypatch.setattr(Run, "log_episode", log_then_crash)
-    with pytest.raises(_Crash):
-        dqn.train(cfg, crash_run)
-    crash_run.close()
-    monkeypatch.setattr(Run, "log_episode", original)
+    train_until_killed(dqn, cfg, Run(tmp_path / "crash", **kw), after_step=1700)
     assert read_episodes(tmp_path / "crash")["step"].max() > 1700
 
     run, state, module, config = Run.resume(tmp_path / "crash", checkpoint_every=1000, tensorboard=False)

@@ -10,6 +10,7 @@ import pytest
 from bellmanrl.deep import dqn, ppo
 from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.run import Run, read_episodes, tensorboard_tag
+from killed_run import train_until_killed
 
 pytest.importorskip("tensorboard", reason="the optional TensorBoard package is not installed")
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
@@ -62,24 +63,9 @@ def test_ppo_and_dqn_write_the_tags_sb3_dashboards_read(tmp_path):
     assert "train/q_mean" in tags and "train/epsilon" not in tags
 
 
-class _Crash(RuntimeError):
-    pass
-
-
-def test_after_kill_and_resume_readers_see_each_step_once(tmp_path, monkeypatch):
-    cfg = dqn.Config(**DQN_SMALL)
-    run = Run(tmp_path / "r", algo="dqn", config=cfg, checkpoint_every=1000)
-    original = Run.log_episode
-
-    def log_then_crash(self, step, ret, length):  # killed at ~1700 steps, its checkpoint at 1000
-        original(self, step, ret, length)
-        if step > 1700:
-            raise _Crash
-    monkeypatch.setattr(Run, "log_episode", log_then_crash)
-    with pytest.raises(_Crash):
-        dqn.train(cfg, run)
-    run.close()
-    monkeypatch.setattr(Run, "log_episode", original)
+def test_after_kill_and_resume_readers_see_each_step_once(tmp_path):
+    cfg = dqn.Config(**DQN_SMALL)  # killed at ~1700 steps, its checkpoint at 1000
+    train_until_killed(dqn, cfg, Run(tmp_path / "r", algo="dqn", config=cfg, checkpoint_every=1000), after_step=1700)
     (first,) = list((tmp_path / "r" / "tb").iterdir())
     before = _scalars(first)
     assert max(before["train/loss"]) == 1500 and max(before["episode/return"]) > 1700  # events past the checkpoint
