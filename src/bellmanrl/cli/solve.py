@@ -98,17 +98,16 @@ def solve(args, mdp, callback=None):
 
     history = bool(_ks(args.show_k))
     kw = {} if args.max_iter is None else {"max_iter": args.max_iter}
-    if callback is not None:
-        kw["callback"] = callback
     if args.algo == "evaluate":
         policy = resolve_policy(args.policy or "random", mdp)
         return evaluate_policy(mdp, policy, theta=1e-8 if args.theta is None else args.theta,
-                               method=args.method or "synchronous", return_history=history, **kw)
+                               method=args.method or "synchronous", return_history=history, callback=callback, **kw)
     eps = 1e-6 if args.theta is None else args.theta
     if args.algo == "value-iteration":
         if args.policy:
             raise ConfigError("--policy is used by --algo evaluate and policy-iteration, not value-iteration")
-        return value_iteration(mdp, epsilon=eps, method=args.method or "jacobi", return_history=history, **kw)
+        return value_iteration(mdp, epsilon=eps, method=args.method or "jacobi", return_history=history,
+                               callback=callback, **kw)
     if history:
         raise ConfigError("--show-k needs --algo evaluate or value-iteration (the v_k sequence)")
     if args.algo == "policy-iteration":
@@ -117,12 +116,13 @@ def solve(args, mdp, callback=None):
             start = resolve_policy(args.policy, mdp)
             if start.ndim != 1:
                 raise ConfigError("policy iteration starts from a deterministic policy (one action per state)")
-        return policy_iteration(mdp, policy0=start, epsilon=eps, evaluation=args.method or "auto", **kw)
+        return policy_iteration(mdp, policy0=start, epsilon=eps, evaluation=args.method or "auto", callback=callback,
+                                **kw)
     if args.policy:
         raise ConfigError("--policy is used by --algo evaluate and policy-iteration, not modified-policy-iteration")
     if args.method:
         raise ConfigError("--method does not apply to modified-policy-iteration")
-    return modified_policy_iteration(mdp, m=args.m, epsilon=eps, **kw)
+    return modified_policy_iteration(mdp, m=args.m, epsilon=eps, callback=callback, **kw)
 
 
 def run(args) -> int:
