@@ -164,7 +164,11 @@ class Progress:
         if n is not None:
             self.n = int(n)
         if fields:
-            self.fields.update(fields)
+            if self._thread is not None:
+                with self._lock:  # the heartbeat thread may be reading them
+                    self.fields.update(fields)
+            else:
+                self.fields.update(fields)
         now = time.perf_counter()
         if now >= self._next:
             self._write(now)
