@@ -260,7 +260,7 @@ def _progress(echo: Callable[[str], None] | None, progress: Progress | None = No
             err = trial.user_attrs.get("error")
             tail = f" ({err})" if err else ""
             echo(f"trial {trial.number}: {trial.state.name.lower()}{value} {json.dumps(trial.params)}{tail}")
-        if progress is not None:
+        if progress is not None and not progress.quiet:  # two storage queries a trial, only when shown
             try:
                 best = {"best": study.best_value}
             except ValueError:  # no complete trial yet
