@@ -260,7 +260,7 @@ def _progress(echo: Callable[[str], None] | None, progress: Progress | None = No
             err = trial.user_attrs.get("error")
             tail = f" ({err})" if err else ""
             echo(f"trial {trial.number}: {trial.state.name.lower()}{value} {json.dumps(trial.params)}{tail}")
-        if progress is not None and not progress.quiet:  # two storage queries a trial, only when shown
+        if progress is not None:  # two storage queries a trial, so only for a report that is shown
             try:
                 best = {"best": study.best_value}
             except ValueError:  # no complete trial yet
@@ -459,7 +459,8 @@ def tune(
 
     (run_dir / "space.toml").write_text(f"# search space of this call (from {space.source})\n" + tomli_w.dumps(space.to_dict()), encoding="utf-8")
     interrupted = False
-    callback = _progress(echo, progress, _finished(study))
+    shown = progress is not None and not progress.quiet
+    callback = _progress(echo, progress if shown else None, _finished(study) if shown else 0)
     try:
         if backend.kind == "ray":
             _run_ray(study, spec, space, trials, backend, echo, callback)
