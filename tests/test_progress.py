@@ -198,3 +198,12 @@ def test_solvers_call_back_once_per_iteration_with_the_residual_they_record():
         res = solver(mdp, callback=lambda k, r: calls.append((k, r)))
         assert [k for k, _ in calls] == list(range(1, len(calls) + 1))
         assert res.iterations > 0 and [r for _, r in calls] == list(res.residuals)
+
+
+def test_failed_work_ends_without_a_done_line():
+    out = io.StringIO()
+    with pytest.raises(ConfigError):
+        with Progress("learn", initial=None, interval=0.0, stream=out, tty=False, heartbeat=True) as p:
+            p.update(seeds=1)
+            raise ConfigError("bad input found mid-way")
+    assert out.getvalue().splitlines() == ["learn: running | seeds 1 | 0 s"]

@@ -127,7 +127,7 @@ class Progress:
         self._initial = 0 if initial is None else int(initial)
         self._rate = bool(rate)
         self._stream = stream if stream is not None else sys.stderr
-        self._interval = progress_interval() if interval is None else float(interval)
+        self._interval = float(interval) if interval is not None else (0.0 if self.quiet else progress_interval())
         self._t0 = time.perf_counter()
         self._next = self._t0 + self._interval
         self._lock = threading.Lock()
@@ -206,8 +206,18 @@ class Progress:
     def __enter__(self) -> "Progress":
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is None:
+            self.close()
+            return
+        # the work failed: stop reporting, without a last line that would read as success
+        self._closed = True
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        if self._bar is not None:
+            with self._lock:
+                self._bar.close()
 
     # ------------------------------------------------------------------ writing
 
