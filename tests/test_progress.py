@@ -191,9 +191,11 @@ def test_solvers_call_back_once_per_iteration_with_the_residual_they_record():
     from bellmanrl.envs import make_mdp
     from bellmanrl.planning import evaluate_policy, modified_policy_iteration, policy_iteration, value_iteration
 
-    mdp = make_mdp("bellmanrl/FrozenLake-v0").with_gamma(0.9)
-    for solver in (value_iteration, policy_iteration, modified_policy_iteration,
-                   lambda m, callback: evaluate_policy(m, [0] * m.n_states, callback=callback)):
+    lake = make_mdp("bellmanrl/FrozenLake-v0").with_gamma(0.9)
+    book = make_mdp("bellmanrl/RussellNorvig4x3-v0", terminal_utilities=True)  # value iteration's first backup
+    cases = [(lake, value_iteration), (book, value_iteration), (lake, policy_iteration),
+             (lake, modified_policy_iteration), (lake, lambda m, callback: evaluate_policy(m, [0] * m.n_states, callback=callback))]
+    for mdp, solver in cases:
         calls = []
         res = solver(mdp, callback=lambda k, r: calls.append((k, r)))
         assert [k for k, _ in calls] == list(range(1, len(calls) + 1))

@@ -20,16 +20,15 @@ straight into one flat buffer (:mod:`bellmanrl.deep.flat`), clip plus Adam in on
 The minibatches of a training phase are drawn and gathered at once, and (without Double DQN)
 their targets come from one chunked forward pass of the target net, which does not move within
 a phase. Acting is a compiled forward pass over NumPy views of the weights. Torch runs on one
-thread by default: on this two-core machine a second torch thread spins while Python works
+thread by default: on a machine with few cores a second torch thread spins while Python works
 and slows the whole loop down. Denormals are flushed to zero
 (:func:`~bellmanrl.deep.run.set_torch_threads`), which keeps Adam on dead units at full speed.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import torch
@@ -39,7 +38,7 @@ from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import QNetwork
-from bellmanrl.deep.policies import compiled_mlp
+from bellmanrl.deep.mlp_backprop import compiled_mlp
 from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
@@ -113,7 +112,7 @@ class Config:
     """Initial importance-weight exponent beta, annealed linearly to 1 over training."""
     per_eps: float = 1e-6
     """Added to |TD error| so that no priority is zero."""
-    adam_eps: float = 1e-8
+    optimizer_eps: float = 1e-8
     """Adam's epsilon."""
     hand_gradients: bool = True
     """Plain MLP Q networks on CPU: the written-out gradient step of :mod:`bellmanrl.deep.q_step`
@@ -122,6 +121,9 @@ class Config:
     """Torch intra-op threads (small networks run fastest on one or two)."""
     log_interval: int = 1_000
     """Environment steps between rows of training statistics."""
+
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
 
     def __post_init__(self):
         def need(cond: bool, msg: str):
@@ -232,7 +234,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     q_target.load_state_dict(q.state_dict())
     q_target.requires_grad_(False)
     flat, flat_target = FlatParams(q), FlatParams(q_target, grad=False)
-    opt = FlatAdam(flat, c.learning_rate, eps=c.adam_eps)
+    opt = FlatAdam(flat, c.learning_rate, eps=c.optimizer_eps)
     obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
     if c.prioritized:
         buffer: ReplayBuffer = PrioritizedReplayBuffer(c.buffer_size, obs_shape, rng_replay, alpha=c.per_alpha,
