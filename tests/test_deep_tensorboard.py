@@ -53,6 +53,12 @@ def test_ppo_and_dqn_write_the_tags_sb3_dashboards_read(tmp_path):
     assert sb3_ppo <= set(tags), sorted(sb3_ppo - set(tags))
     assert {"episode/return", "episode/length"} <= set(tags)  # bellmanrl's per-episode tags beside them
     assert tags["train/loss"] == list(range(256, 1025, 256))  # one row per rollout, at its env step
+    assert "train/std" not in tags  # a categorical policy has no standard deviation
+
+    cfg = ppo.Config(env_id="Pendulum-v1", total_timesteps=256, n_steps=64, n_envs=2, batch_size=64, n_epochs=1,
+                     hidden=(16,), seed=0)
+    ppo.train(cfg, Run(tmp_path / "pendulum", algo="ppo", config=cfg))
+    assert "train/std" in _scalars(tmp_path / "pendulum" / "tb")  # SB3's, for Gaussian policies
 
     cfg = dqn.Config(**{**DQN_SMALL, "total_timesteps": 1000})
     dqn.train(cfg, Run(tmp_path / "dqn", algo="dqn", config=cfg))

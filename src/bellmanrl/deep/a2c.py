@@ -192,7 +192,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             # Stable-Baselines3's names; entropy_loss is minus the entropy, one update per rollout
             run.log_scalars(step, {"loss": loss_value, "policy_loss": float(pg_loss.detach()), "value_loss": float(v_loss.detach()),
                                    "entropy_loss": -float(ent.detach()), "explained_variance": pgm.explained_variance(values, ret),
-                                   "learning_rate": opt.param_groups[0]["lr"], "n_updates": step // n_batch})
+                                   "learning_rate": opt.param_groups[0]["lr"], "n_updates": step // n_batch,
+                                   **({} if model.discrete else {"std": float(model.log_std.detach().exp().mean())})})
         if not run.check_finite(step, loss_value):
             break
         run.maybe_checkpoint(step, state_fn)

@@ -317,7 +317,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         run.log_scalars(step, {"loss": s[0], "policy_gradient_loss": s[1], "value_loss": s[2], "entropy_loss": -s[3],
                                "clip_fraction": s[4], "approx_kl": approx_kl,
                                "explained_variance": pgm.explained_variance(b_val, b_ret),
-                               "learning_rate": lr, "clip_range": clip, "n_updates": opt.t})
+                               "learning_rate": lr, "clip_range": clip, "n_updates": opt.t,
+                               **({} if model.discrete else {"std": float(model.log_std.detach().exp().mean())})})
         if not run.check_finite(step, s[0] if n_mb else approx_kl):
             break
         run.maybe_checkpoint(step, state_fn)
