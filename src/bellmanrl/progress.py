@@ -10,11 +10,12 @@ stream of carriage returns, so it writes one plain line every ``interval`` secon
 The interval defaults to :data:`DEFAULT_INTERVAL` seconds and is read from the environment
 variable ``BELLMANRL_PROGRESS_INTERVAL`` (``0`` writes a line at every update: tests use it).
 ``quiet=True`` silences everything. Work that finishes within the interval writes no line at
-all, so small runs stay silent; work that wrote lines ends with a final one.
+all, so small runs stay silent; work that outlasts it ends with a final line marked ``done``
+(work that fails ends without one).
 
 Cost: :meth:`Progress.update` reads the clock and returns when nothing is due, well under a
 microsecond, so callers may call it once per loop iteration of Python code. Compiled kernels
-that run a whole job in one call (the tabular fast path, a planning sweep) are covered by
+that run a whole job in one call (the tabular fast path, a large linear solve) are covered by
 ``heartbeat=True``: a daemon thread that writes the status (elapsed time, and whatever the last
 update said) every interval while the caller is busy; it sleeps in between and costs nothing.
 
