@@ -124,7 +124,7 @@ def test_registry_and_config_parsing():
     dqn = get_algorithm("dqn")
     cfg = config_from_dict(dqn.Config, {"hidden": [32, 16], "learning_rate": 1, "total_timesteps": 1e4, "double": True})
     assert cfg.hidden == (32, 16) and cfg.learning_rate == 1.0 and cfg.total_timesteps == 10_000 and cfg.double
-    with pytest.raises(ConfigError, match="unknown config field"):
+    with pytest.raises(ConfigError, match=r"unknown hyperparameter 'learning_rat' \(did you mean 'learning_rate'\?\) for dqn"):
         config_from_dict(dqn.Config, {"learning_rat": 1e-3})
     with pytest.raises(ConfigError, match="must be true or false"):
         config_from_dict(dqn.Config, {"double": 1})

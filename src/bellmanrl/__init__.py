@@ -8,7 +8,8 @@ Families follow the way a learner meets the field:
 - :mod:`bellmanrl.deep` -- DQN, policy gradients, actor-critic, PPO;
 - :mod:`bellmanrl.envs` -- Gymnasium environments that carry their exact model;
 - :mod:`bellmanrl.maintenance` -- predictive maintenance with Weibull failures;
-- :mod:`bellmanrl.experiments` -- tuning, comparisons, distributed runs.
+- :mod:`bellmanrl.experiments` -- tuning, comparisons, distributed runs;
+- :mod:`bellmanrl.agents` -- ``bellmanrl.PPO``, ``bellmanrl.QLearning`` ...: agents driven from Python.
 """
 
 from bellmanrl.errors import BellmanRLError
@@ -20,4 +21,21 @@ __version__ = "0.1.0"
 import bellmanrl.envs  # noqa: E402,F401
 import bellmanrl.maintenance.registration  # noqa: E402,F401
 
-__all__ = ["BellmanRLError", "__version__"]
+#: The agents at the top level (``bellmanrl.PPO``), imported on first use so that
+#: ``import bellmanrl`` stays light (no torch until a deep agent is asked for).
+AGENTS = ("DQN", "PPO", "A2C", "REINFORCE", "ActorCritic",
+          "QLearning", "SARSA", "ExpectedSARSA", "DoubleQLearning", "MonteCarloControl")
+
+__all__ = ["BellmanRLError", "__version__", *AGENTS]
+
+
+def __getattr__(name: str):
+    if name in AGENTS:
+        import bellmanrl.agents
+
+        return getattr(bellmanrl.agents, name)
+    raise AttributeError(f"module 'bellmanrl' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(AGENTS))

@@ -81,3 +81,21 @@ class CheckpointError(BellmanRLError):
 
 class SpaceError(BellmanRLError, ValueError):
     """An environment's observation or action space is not one the algorithm can use (e.g. continuous)."""
+
+
+def unknown_fields_error(unknown, known, what: str) -> ConfigError:
+    """A one-line :class:`ConfigError` for unknown field names, naming the closest valid one.
+
+    ``unknown`` and ``known`` are field names; ``what`` says whose fields they are ("ppo",
+    "TabularConfig"). The closest known name comes from :func:`difflib.get_close_matches`, so
+    a misspelled ``learning_rat`` is answered with ``learning_rate``.
+    """
+    import difflib
+
+    unknown, known = sorted(unknown), sorted(known)
+    hints = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
+        hints.append(f"{name!r} (did you mean {close[0]!r}?)" if close else repr(name))
+    return ConfigError(f"unknown hyperparameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)} for {what}; "
+                       f"known: {', '.join(known)}")

@@ -37,19 +37,28 @@ def summarize_returns(returns: Sequence[float]) -> dict:
 
 
 def run_episodes(act: Callable[[np.ndarray, bool], np.ndarray], env_id: str, episodes: int, seed: int,
-                 deterministic: bool = True, env_fn: Callable | None = None, max_steps: int | None = None) -> tuple[list[float], list[int]]:
-    """Returns and lengths of ``episodes`` episodes (episode i reset with seed ``seed + i``)."""
+                 deterministic: bool = True, env_fn: Callable | None = None, max_steps: int | None = None,
+                 prepare: bool = True) -> tuple[list[float], list[int]]:
+    """Returns and lengths of ``episodes`` episodes (episode i reset with seed ``seed + i``).
+
+    ``act`` sees each observation as a batch of one, prepared as a deep agent's were in training
+    (:func:`~bellmanrl.deep.envs.prepare_observations`); ``prepare=False`` hands it the raw
+    observation (tabular agents key their tables by it).
+    """
     from bellmanrl.deep.envs import make_env, prepare_observations
     from bellmanrl.envs import make
 
-    env = prepare_observations(make(env_fn)) if env_fn is not None else make_env(env_id)
+    if env_fn is not None:
+        env = prepare_observations(make(env_fn)) if prepare else make(env_fn)
+    else:
+        env = make_env(env_id) if prepare else make(env_id)
     rets, lens = [], []
     try:
         for i in range(episodes):
             obs, _ = env.reset(seed=int(seed) + i)
             total, n, done = 0.0, 0, False
             while not done:
-                action = act(np.asarray(obs)[None], deterministic)[0]
+                action = act(np.asarray(obs)[None] if prepare else [obs], deterministic)[0]
                 obs, r, term, trunc, _ = env.step(action.item() if np.ndim(action) == 0 else action)
                 total += float(r)
                 n += 1
@@ -68,19 +77,35 @@ def evaluate(run_dir: str | Path, episodes: int = 20, deterministic: bool = True
     arguments, ``gym_packages`` are imported first."""
     from bellmanrl.deep.run import load_run
 
-    if episodes < 1:
-        raise ConfigError(f"--episodes must be >= 1, got {episodes}")
-    from bellmanrl.deep.envs import env_fn_for
-
     module, config, state = load_run(run_dir)
     config = with_env_overrides(config, env_kwargs, gym_packages)
-    act = module.make_policy(state, config)
+    return evaluate_state(module, config, state, episodes, deterministic, seed)
+
+
+def evaluate_state(module, config, state: dict, episodes: int = 20, deterministic: bool = True,
+                   seed: int | None = None, env_fn: Callable | None = None) -> dict:
+    """The record :func:`evaluate` returns, for a checkpoint ``state`` of ``module`` held in memory.
+
+    ``env_fn`` (a zero-argument factory) replaces building the environment from
+    ``config.env_id``: a Python agent trained on an environment instance evaluates on it.
+    """
+    from bellmanrl.deep.envs import env_fn_for
+    from bellmanrl.envs import make
+
+    if episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {episodes}")
+    act = module.make_policy(state, config, env_fn=env_fn)
     seed = config.seed + 10_000 if seed is None else seed
-    rets, lens = run_episodes(act, config.env_id, episodes, seed, deterministic, env_fn=env_fn_for(config))
+    rets, lens = run_episodes(act, config.env_id, episodes, seed, deterministic, env_fn=env_fn or env_fn_for(config))
     out = summarize_returns(rets)
     out.update(algo=module.NAME, env_id=config.env_id, step=int(state["step"]), deterministic=deterministic,
                lengths=lens, seed=seed)
-    exact = exact_report(act, config)
+    env = make(env_fn) if env_fn is not None else None
+    try:
+        exact = exact_report(act, config, env=env)
+    finally:
+        if env is not None:
+            env.close()
     if exact is not None:
         out["exact"] = exact
     return out
@@ -92,15 +117,14 @@ def exact_report(act: Callable[[np.ndarray, bool], np.ndarray], config, env=None
     For an environment with ``Discrete`` observations over the states of its exact model
     (FrozenLake, the grids, Taxi, CliffWalking, ``Maintenance-v0``), the agent acts
     greedily on every state's (one-hot) observation; that policy is evaluated exactly under
-    the problem's own discount and compared with the optimum: ``value`` and ``optimal`` are
-    start-state values (``initial . v``), ``share`` is ``value / optimal`` when the optimum is
-    positive, ``regret`` is ``optimal - value``. ``None`` when there is no such model.
+    the problem's own discount and compared with the optimum
+    (:func:`~bellmanrl.tabular.exact.compare_with_optimum`). ``None`` when there is no such model.
     """
     from gymnasium import spaces
 
     from bellmanrl.deep.envs import prepare_observations
     from bellmanrl.envs import make, model_of
-    from bellmanrl.tabular.exact import evaluate_policy_exact, optimal_values, start_value
+    from bellmanrl.tabular.exact import compare_with_optimum
 
     own = env is None
     if own:
@@ -123,20 +147,10 @@ def exact_report(act: Callable[[np.ndarray, bool], np.ndarray], config, env=None
             states = range(lo, min(lo + 1024, mdp.n_states))
             obs = np.stack([flatten(obs_space, s) for s in states]).astype(np.float32)
             policy[lo:lo + len(obs)] = np.asarray(act(obs, True), dtype=np.int64).reshape(-1)
-        v_pi = evaluate_policy_exact(mdp, policy)
-        v_star = optimal_values(mdp)
-        value, optimal = float(start_value(mdp, v_pi)), float(start_value(mdp, v_star))
     finally:
         if own:
             env.close()
-    return {
-        "value": value,
-        "optimal": optimal,
-        "share": value / optimal if optimal > 0 and np.isfinite(value) else None,
-        "regret": optimal - value,
-        "gamma": float(mdp.gamma),
-        "policy": policy.tolist(),
-    }
+    return compare_with_optimum(mdp, policy)
 
 
 def with_env_overrides(config, env_kwargs: dict | None = None, gym_packages=()):

@@ -20,9 +20,9 @@ script and exposes exactly these names::
             ...
 
     def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None,
-              progress: bool = False) -> TrainResult: ...
+              progress: bool = False, env_fn: Callable | None = None) -> TrainResult: ...
 
-    def make_policy(checkpoint_state: dict, config: Config
+    def make_policy(checkpoint_state: dict, config: Config, env_fn: Callable | None = None
                     ) -> Callable[[np.ndarray, bool], np.ndarray]: ...
 
 Rules for ``train`` (see :mod:`bellmanrl.deep.run` for the helpers):
@@ -54,7 +54,8 @@ Rules for ``train`` (see :mod:`bellmanrl.deep.run` for the helpers):
 
 ``make_policy`` rebuilds the acting network from ``checkpoint_state`` and returns
 ``act(obs_batch, deterministic) -> actions`` (NumPy in, NumPy out), used by ``bellmanrl
-evaluate`` and ``bellmanrl record``.
+evaluate``, ``bellmanrl record`` and the Python agents (:mod:`bellmanrl.agents`); ``env_fn``,
+as in ``train``, makes the environment when ``config.env_id`` does not name a registered one.
 
 Presets
 -------
@@ -67,6 +68,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import sys
 import tomllib
 import types
 import typing
@@ -74,7 +76,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from bellmanrl.errors import ConfigError, UnknownAlgorithmError
+from bellmanrl.errors import ConfigError, UnknownAlgorithmError, unknown_fields_error
 
 #: Algorithm name -> module path (imported lazily: torch loads only when asked).
 ALGORITHMS: dict[str, str] = {
@@ -209,14 +211,14 @@ def config_from_dict(config_cls: type, values: dict[str, Any], base: Any = None)
     """Build ``config_cls`` from plain data (TOML tables, ``--set`` pairs), checking names and types.
 
     ``base`` (an instance) supplies the values not given; otherwise the class defaults do.
-    Unknown keys raise :class:`ConfigError` naming them and listing the known fields.
+    Unknown keys raise :class:`ConfigError` naming each with the closest known field.
     """
     hints = typing.get_type_hints(config_cls)
     fields = {f.name for f in dataclasses.fields(config_cls)}
-    unknown = sorted(set(values) - fields)
+    unknown = set(values) - fields
     if unknown:
-        raise ConfigError(f"unknown config field(s) {', '.join(unknown)} for {config_cls.__module__}; "
-                          f"known: {', '.join(sorted(fields))}")
+        raise unknown_fields_error(unknown, fields, getattr(sys.modules.get(config_cls.__module__), "NAME",
+                                                            config_cls.__module__))
     kwargs = dataclasses.asdict(base) if base is not None else {}
     kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in kwargs.items()}
     for key, value in values.items():

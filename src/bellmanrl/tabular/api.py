@@ -245,6 +245,7 @@ def learn(
     gym_packages: list[str] | tuple[str, ...] | None = None,
     threads: int | None = None,
     exact: bool = True,
+    initial: Any = None,
 ) -> LearnResult:
     """Run a tabular algorithm for ``config.episodes`` episodes on each of several seeds.
 
@@ -276,6 +277,9 @@ def learn(
         When a model exists, compare with the exact answer at the end (``V_target``,
         ``final_greedy_value``, ``optimal_start_value``; V* is cached per model). False skips it,
         for tuning loops on large models; tracking (``track_every``) still needs it.
+    initial : array, optional
+        Start from this table instead of ``config.q_init``: ``(S, A)`` action values (control) or
+        ``(S,)`` state values (prediction), indexed by the environment's state indices.
 
     Returns
     -------
@@ -356,16 +360,24 @@ def learn(
 
     if spec.kind == "prediction" and policy is not None and not callable(policy) and mdp is not None:
         policy_matrix(policy, mdp.n_states, mdp.n_actions)  # validate early, named PolicyError
+    if initial is not None:
+        initial = np.asarray(initial, dtype=np.float64)
+        if not np.all(np.isfinite(initial)):
+            raise ConfigError("the starting table holds a NaN or infinite value")
+        if mdp is not None:
+            want = (mdp.n_states, mdp.n_actions) if spec.kind == "control" else (mdp.n_states,)
+            if initial.shape != want:
+                raise ConfigError(f"starting table has shape {initial.shape}; {spec.name} on this model needs {want}")
     try:
         if chosen == "fast":
             out = _run_fast(spec, mdp, config, seed_list, gamma, config.max_steps or spec_steps or DEFAULT_MAX_STEPS,
-                            track_every, policy, threads)
+                            track_every, policy, threads, initial)
         else:
             # an environment without a time limit of its own gets DEFAULT_MAX_STEPS, so no episode runs forever
             steps_cap = config.max_steps or (None if spec_steps else DEFAULT_MAX_STEPS)
             out = _run_generic(spec, factory, config.replace(max_steps=steps_cap) if steps_cap != config.max_steps
                                else config, seed_list, gamma, track_every if mdp is not None else 0, policy,
-                               close=not reuse)
+                               close=not reuse, initial=initial)
     finally:
         if created is not None and hasattr(created, "close"):
             created.close()
@@ -373,7 +385,7 @@ def learn(
                    **out)
 
 
-def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, policy, threads):
+def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, policy, threads, initial=None):
     arr = mdp.sampling_arrays()
     S, A, K, E = mdp.n_states, mdp.n_actions, len(seed_list), config.episodes
     n_snap = E // track_every if track_every else 0
@@ -389,8 +401,10 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
         expl = config.exploration_strategy()
         expl_params = expl.schedule.params()
         Q = np.full((K, S, A), float(config.q_init))
+        if initial is not None:
+            Q[:] = initial
         # Double Q's second table (unused by the others, same shape so one compiled kernel fits all)
-        Q2 = np.full((K, S, A), float(config.q_init)) if spec.tables == 2 else np.zeros((K, S, A))
+        Q2 = Q.copy() if spec.tables == 2 else np.zeros((K, S, A))
         snaps = np.zeros((K, n_snap, S, A))
 
         def call(episodes, Qa, Q2a, ret, lens, sn, st):
@@ -421,6 +435,8 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
     pol = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
     policy_cum = np.cumsum(pol, axis=1)
     V = np.full((K, S), float(config.q_init))
+    if initial is not None:
+        V[:] = initial
     snaps = np.zeros((K, n_snap, S))
 
     def callp(episodes, Va, ret, lens, sn, st):
@@ -437,11 +453,12 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
             "wall": wall, "compile_s": compile_s, "states": list(range(S))}
 
 
-def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True):
+def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True, initial=None):
     t0 = time.perf_counter()
     runs = [
         run_generic(spec.episode, factory, config, seed, gamma, tables=spec.tables, policy=policy,
-                    snapshot_every=track_every, prediction=spec.kind == "prediction", close=close)
+                    snapshot_every=track_every, prediction=spec.kind == "prediction", close=close,
+                    initial=initial)
         for seed in seed_list
     ]
     wall = time.perf_counter() - t0

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from bellmanrl.errors import ConfigError
+from bellmanrl.errors import ConfigError, unknown_fields_error
 from bellmanrl.tabular.exploration import EXPLORATIONS, Exploration, make_exploration
 from bellmanrl.tabular.schedules import (
     Constant,
@@ -166,9 +166,9 @@ class TabularConfig:
     def from_dict(cls, params: dict[str, Any]) -> "TabularConfig":
         """Build from a dict (e.g. Optuna's ``trial.params``); unknown keys raise ConfigError."""
         names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(params) - names)
+        unknown = set(params) - names
         if unknown:
-            raise ConfigError(f"unknown TabularConfig field(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
+            raise unknown_fields_error(unknown, names, "TabularConfig")
         return cls(**params)
 
     def replace(self, **changes: Any) -> "TabularConfig":

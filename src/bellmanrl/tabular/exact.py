@@ -80,3 +80,25 @@ def greedy_policy(Q: np.ndarray) -> np.ndarray:
 def start_value(mdp: TabularMDP, V: np.ndarray) -> float:
     """Expected value of the start state: ``sum_s initial(s) V(s)``."""
     return float(np.dot(mdp.initial, np.nan_to_num(V, nan=0.0)))
+
+
+def compare_with_optimum(mdp: TabularMDP, policy: np.ndarray, gamma: float | None = None) -> dict:
+    """The exact start value of a deterministic ``policy`` beside the optimum's, as plain data.
+
+    ``value`` and ``optimal`` are start-state values (``initial . v``) under ``gamma`` (the
+    model's own by default); ``share`` is ``value / optimal`` when the optimum is positive,
+    ``regret`` is ``optimal - value``. This is the ``exact`` entry of ``bellmanrl evaluate``
+    and of the agents' ``evaluate``, for deep and tabular learners alike.
+    """
+    m = _with_gamma(mdp, gamma)
+    policy = np.asarray(policy, dtype=np.int64).reshape(-1)
+    value = start_value(m, evaluate_policy_exact(m, policy))
+    optimal = start_value(m, optimal_values(mdp, gamma))
+    return {
+        "value": value,
+        "optimal": optimal,
+        "share": value / optimal if optimal > 0 and np.isfinite(value) else None,
+        "regret": optimal - value,
+        "gamma": float(m.gamma),
+        "policy": policy.tolist(),
+    }

@@ -110,6 +110,7 @@ class GenericRun:
         gamma: float,
         tables: int = 1,
         policy: Any = None,
+        initial: Any = None,
     ) -> None:
         self.env = env
         self.config = config
@@ -130,6 +131,8 @@ class GenericRun:
         self.N: list[list[int]] = [[0] * A for _ in range(n0)]
         self.V: list[float] = [init] * n0
         self.NV: list[int] = [0] * n0
+        if initial is not None:
+            self._load_initial(initial, tables)
         self.episode = 0
         self.global_step = 0
         self.steps_this_episode = 0
@@ -340,6 +343,21 @@ class GenericRun:
                 return a
         return self.n_actions - 1
 
+    def _load_initial(self, initial: Any, tables: int) -> None:
+        """Start from a given table: ``(S, A)`` action values or ``(S,)`` state values (Discrete states)."""
+        arr = np.asarray(initial, dtype=np.float64)
+        if self.n_known is None:
+            raise SpaceError("a starting table needs Discrete observations (its rows are the state indices)")
+        if arr.shape == (self.n_known, self.n_actions):
+            self.Q = arr.tolist()
+            if self.Q2 is not None:
+                self.Q2 = arr.tolist()
+        elif arr.shape == (self.n_known,):
+            self.V = arr.tolist()
+        else:
+            raise SpaceError(f"starting table has shape {arr.shape}; expected ({self.n_known}, {self.n_actions}) or "
+                             f"({self.n_known},)")
+
     # ------------------------------------------------------------------ results
     def q_array(self, which: int = 0) -> np.ndarray:
         """The table as an ``(n_rows, A)`` array (Double Q: the average of both tables)."""
@@ -363,10 +381,11 @@ def run_generic(
     snapshot_every: int = 0,
     prediction: bool = False,
     close: bool = True,
+    initial: Any = None,
 ) -> dict[str, Any]:
     """Run one seed on the generic path; returns the table, returns per episode and snapshots."""
     env = make_env()
-    run = GenericRun(env, config, seed, gamma, tables=tables, policy=policy)
+    run = GenericRun(env, config, seed, gamma, tables=tables, policy=policy, initial=initial)
     E = config.episodes
     returns = np.zeros(E)
     lengths = np.zeros(E, dtype=np.int64)
