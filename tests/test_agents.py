@@ -294,3 +294,17 @@ def test_tabular_agent_on_an_unregistered_env_needs_env_to_load(tmp_path):
     assert np.array_equal(loaded.Q, agent.Q)
     with pytest.raises(Exception, match="holds a q-learning agent"):
         bellmanrl.SARSA.load(path)
+
+
+def test_an_instance_keeps_its_keyword_arguments_in_the_saved_run(tmp_path):
+    """A saved agent evaluates later on the environment it learned on, not on the default one."""
+    lake = gym.make("FrozenLake-v1", is_slippery=False)
+    agent = bellmanrl.PPO(lake, seed=0, n_envs=2, n_steps=16, batch_size=32, n_epochs=1).learn(32)
+    assert agent.config.env_id == "FrozenLake-v1" and agent.config.env_kwargs["is_slippery"] is False
+    loaded = bellmanrl.PPO.load(agent.save(tmp_path / "deep"))
+    assert loaded.config.env_kwargs["is_slippery"] is False
+    assert loaded.evaluate(episodes=2)["exact"] == agent.evaluate(episodes=2)["exact"]
+    tab = bellmanrl.QLearning(gym.make("FrozenLake-v1", is_slippery=False), seed=0).learn(200)
+    back = bellmanrl.QLearning.load(tab.save(tmp_path / "tab"))
+    assert back.env == "FrozenLake-v1" and back.env_kwargs["is_slippery"] is False
+    assert back.evaluate(episodes=2)["exact"]["optimal"] == pytest.approx(1.0)

@@ -34,37 +34,38 @@ import numpy as np
 from bellmanrl.errors import ConfigError, SpaceError, unknown_fields_error
 
 
-def _resolve_env(env: Any, n_envs: int) -> tuple[str | None, Callable | None]:
-    """``(env_id, env_fn)`` for an id, an instance or a factory.
+def _resolve_env(env: Any, n_envs: int) -> tuple[str, Callable | None, dict[str, Any]]:
+    """``(env_id, env_fn, env_kwargs)`` for an id, an instance or a factory.
 
-    An id gives ``(canonical id, None)`` (the id is resolved when the Config is built). An
-    instance gives ``lambda: env`` when one environment is stepped, and copies built from its
-    registered spec for ``n_envs > 1`` (refused in one line when it has none); a factory is
-    used as it is. The id recorded is the spec's id where there is one, else the class name.
+    An id gives ``(id, None, {})`` (the id is resolved when the Config is built). An instance
+    gives ``lambda: env`` when one environment is stepped, and copies built from its registered
+    spec for ``n_envs > 1`` (refused in one line when it has none); a factory is used as it is.
+    What is recorded of the environment is :func:`~bellmanrl.agents.common.recorded_env`'s.
     """
+    from bellmanrl.agents.common import recorded_env
     from bellmanrl.envs import make
 
     if isinstance(env, str):
-        return env, None
+        return env, None, {}
     if not callable(env) and not (hasattr(env, "step") and hasattr(env, "reset")):
         raise ConfigError(f"env must be an environment id, a gymnasium.Env or a callable that makes one, "
                           f"got {type(env).__name__}")
     is_instance = hasattr(env, "step") and hasattr(env, "reset") and not isinstance(env, type)
     sample = make(env)  # a factory's first environment, or the instance itself
     spec = getattr(sample, "spec", None)
-    env_id = spec.id if spec is not None and spec.id else type(sample.unwrapped).__name__
+    env_id, _, kwargs = recorded_env(sample)
     if not is_instance:
         sample.close()
-        return env_id, env
+        return env_id, env, kwargs
     if n_envs == 1:
-        return env_id, lambda: env
+        return env_id, lambda: env, kwargs
     if spec is None or not spec.id:
         raise ConfigError(f"n_envs={n_envs} needs copies of the environment, and this {type(env).__name__} instance "
                           f"has no registered spec to build them from; pass a callable that makes one "
                           f"(e.g. lambda: {type(env).__name__}()) or n_envs=1")
     import gymnasium
 
-    return env_id, lambda: gymnasium.make(spec)
+    return env_id, lambda: gymnasium.make(spec), kwargs
 
 
 def _is_single(obs: Any, space) -> bool:
@@ -115,15 +116,17 @@ class DeepAgent:
         if set(hyperparameters) - known:
             raise unknown_fields_error(set(hyperparameters) - known, known, module.NAME)
         n_envs = int(hyperparameters.get("n_envs", _field_default(module.Config, "n_envs")))
-        env_id, self._env_fn = _resolve_env(env, n_envs)
+        env_id, self._env_fn, spec_kwargs = _resolve_env(env, n_envs)
         if self._env_fn is None:
             from bellmanrl.envs.resolve import canonical_id
 
             env_id = canonical_id(env_id, tuple(hyperparameters.get("gym_packages", ()) or ()))
         overrides = {**hyperparameters, "seed": seed}
+        if spec_kwargs and "env_kwargs" not in hyperparameters:
+            overrides["env_kwargs"] = spec_kwargs
         self.module, self.config = resolve_config(self.algo, env_id, preset=preset, overrides=overrides)
         if n_envs != self.config.n_envs and self._env_fn is not None:  # a preset changed n_envs
-            _, self._env_fn = _resolve_env(env, self.config.n_envs)
+            self._env_fn = _resolve_env(env, self.config.n_envs)[1]
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.state: dict | None = None
         self.num_timesteps = 0
@@ -283,7 +286,7 @@ class DeepAgent:
         agent.module, agent.config = module, config
         agent._env_fn = None
         if env is not None:
-            env_id, agent._env_fn = _resolve_env(env, config.n_envs)
+            env_id, agent._env_fn, _ = _resolve_env(env, config.n_envs)
             if agent._env_fn is None:
                 from bellmanrl.envs.resolve import canonical_id
 

@@ -31,14 +31,19 @@ TABLE_NAME = "q_table.npz"
 AGENT_NAME = "agent.toml"
 
 
-def _env_label(env: Any) -> tuple[str, bool]:
-    """``(what to record for env, whether it is an id the one door resolves)``."""
+def _env_label(env: Any) -> tuple[str, bool, dict[str, Any]]:
+    """``(what to record for env, whether the one door rebuilds it by that id, its kwargs)``."""
+    from bellmanrl.agents.common import recorded_env
+    from bellmanrl.envs import make
+
     if isinstance(env, str):
-        return env, True
-    spec = getattr(env, "spec", None)
-    if spec is not None and spec.id:
-        return spec.id, True
-    return type(getattr(env, "unwrapped", env)).__name__, False
+        return env, True, {}
+    built = make(env)
+    try:
+        return recorded_env(built)
+    finally:
+        if built is not env:
+            built.close()
 
 
 class TabularAgent:
@@ -85,7 +90,8 @@ class TabularAgent:
         self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7919]))
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}({_env_label(self.env)[0]!r}, episodes_done={self.episodes_done})"
+        env = self.env if isinstance(self.env, str) else type(self.env).__name__
+        return f"{type(self).__name__}({env!r}, episodes_done={self.episodes_done})"
 
     # ------------------------------------------------------------------ learning
 
@@ -185,6 +191,7 @@ class TabularAgent:
         """Mean, std (population), ci95 of the mean, returns and lengths of ``episodes``
         greedy episodes (seeded ``seed + 10_000`` onward, as deep agents' are), and ``exact``:
         the greedy policy's exact start value beside the optimum's, where there is a model."""
+        from bellmanrl.agents.common import recorded_env
         from bellmanrl.deep.evaluation import run_episodes, summarize_returns
         from bellmanrl.envs import model_of
         from bellmanrl.tabular.config import DEFAULT_MAX_STEPS
@@ -197,6 +204,7 @@ class TabularAgent:
         seed = self.config.seed + 10_000 if seed is None else int(seed)
         env = self._make_env()
         found = model_of(env)
+        env_id = self.env if isinstance(self.env, str) else recorded_env(env)[0]
         has_limit = getattr(getattr(env, "spec", None), "max_episode_steps", None) is not None
         cap = self.config.max_steps or (None if has_limit else DEFAULT_MAX_STEPS)
 
@@ -206,7 +214,7 @@ class TabularAgent:
         rets, lens = run_episodes(act, "", episodes, seed, deterministic, env_fn=lambda: env, max_steps=cap,
                                   prepare=False)
         out = summarize_returns(rets)
-        out.update(algo=self.algo, env_id=_env_label(self.env)[0], episodes_done=self.episodes_done,
+        out.update(algo=self.algo, env_id=env_id, episodes_done=self.episodes_done,
                    deterministic=deterministic, lengths=lens, seed=seed)
         if found is not None and len(self.states) == found.mdp.n_states:
             out["exact"] = compare_with_optimum(found.mdp, self.policy, self.config.gamma)
@@ -219,7 +227,7 @@ class TabularAgent:
         import tomli_w
 
         self._table()
-        label, resolvable = _env_label(self.env)
+        label, resolvable, spec_kwargs = _env_label(self.env)
         if any(not isinstance(s, (int, np.integer)) for s in self.states):
             raise SpaceError("saving needs Discrete observations (the table's rows are state indices)")
         path = Path(path)
@@ -228,7 +236,7 @@ class TabularAgent:
                  lengths=np.asarray(self.lengths, dtype=np.int64))
         config = {k: v for k, v in self.config.to_dict().items() if v is not None}
         data = {"format": AGENT_FORMAT, "algo": self.algo, "env": label, "env_is_id": resolvable,
-                "env_kwargs": self.env_kwargs, "gym_packages": list(self.gym_packages),
+                "env_kwargs": self.env_kwargs or spec_kwargs, "gym_packages": list(self.gym_packages),
                 "episodes_done": self.episodes_done, "config": config}
         (path / AGENT_NAME).write_text(tomli_w.dumps(data), encoding="utf-8")
         return path
