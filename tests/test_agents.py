@@ -164,6 +164,9 @@ def test_save_refuses_a_folder_that_is_not_a_run(tmp_path):
     agent.save(tmp_path / "run")  # an existing run folder is replaced
     with pytest.raises(ConfigError, match="holds a ppo run"):
         bellmanrl.DQN.load(tmp_path / "run")
+    from bellmanrl.agents import DeepAgent
+
+    assert type(DeepAgent.load(tmp_path / "run")) is bellmanrl.PPO  # the folder says which algorithm
 
 
 def test_unknown_hyperparameter_names_the_closest_field():
@@ -308,3 +311,24 @@ def test_an_instance_keeps_its_keyword_arguments_in_the_saved_run(tmp_path):
     back = bellmanrl.QLearning.load(tab.save(tmp_path / "tab"))
     assert back.env == "FrozenLake-v1" and back.env_kwargs["is_slippery"] is False
     assert back.evaluate(episodes=2)["exact"]["optimal"] == pytest.approx(1.0)
+
+
+def test_tabular_agent_on_a_model_of_your_own(tmp_path):
+    """A hand-made chain s0 -> s1 -> goal: 'stay' (0) earns nothing, 'go' (1) moves on, and
+    reaching the goal from s1 pays 1, so V*(s0) = gamma * 1 = 0.9 (one discount on the way)."""
+    from bellmanrl.mdp.model import TabularMDP
+
+    P = np.zeros((3, 2, 3))
+    P[0, 0, 0] = P[1, 0, 1] = P[2, :, 2] = 1.0
+    P[0, 1, 1] = P[1, 1, 2] = 1.0
+    R = np.zeros((3, 2))
+    R[1, 1] = 1.0
+    mdp = TabularMDP(P, R, 0.9, terminal=[2], initial=[1.0, 0.0, 0.0], name="chain")
+    agent = bellmanrl.QLearning(mdp, seed=0, alpha=0.5, epsilon=0.3).learn(200)
+    assert agent.result.path == "fast"
+    assert agent.predict(0)[0] == 1 and agent.predict(1)[0] == 1
+    record = agent.evaluate(episodes=3)
+    assert record["env_id"] == "chain" and record["returns"] == [1.0, 1.0, 1.0]
+    assert record["exact"]["optimal"] == pytest.approx(0.9) and record["exact"]["value"] == pytest.approx(0.9)
+    loaded = bellmanrl.QLearning.load(agent.save(tmp_path / "chain"), env=mdp)
+    assert np.array_equal(loaded.Q, agent.Q)

@@ -153,19 +153,21 @@ class DeepAgent:
 
         if int(total_timesteps) < 1:
             raise ConfigError(f"total_timesteps must be >= 1, got {total_timesteps}")
-        self.config = dataclasses.replace(self.config, total_timesteps=self.num_timesteps + int(total_timesteps))
+        config = dataclasses.replace(self.config, total_timesteps=self.num_timesteps + int(total_timesteps))
         resume = self.state
         if self.run_dir is None:
             # in memory: keep DQN's replay buffer in the state, so continuing learns exactly on
-            run = Run(None, algo=self.module.NAME, config=self.config, save_replay=True)
+            run = Run(None, algo=self.module.NAME, config=config, save_replay=True)
         elif self.state is None:
-            run = Run(self.run_dir, algo=self.module.NAME, config=self.config)
+            run = Run(self.run_dir, algo=self.module.NAME, config=config)
         else:
             resume = load_checkpoint(self.run_dir / CHECKPOINT_NAME)
-            run = Run(self.run_dir, algo=self.module.NAME, config=self.config, _resume_from=resume)
-        result = self.module.train(self.config, run, resume_state=resume, progress=progress_bar, env_fn=self._env_fn)
-        if result.state is None:  # stopped on a non-finite loss: the agent keeps its last good state
-            raise ConfigError(f"training stopped: {result.stop_reason}")
+            run = Run(self.run_dir, algo=self.module.NAME, config=config, _resume_from=resume)
+        result = self.module.train(config, run, resume_state=resume, progress=progress_bar, env_fn=self._env_fn)
+        if result.state is None:  # stopped on a non-finite loss
+            raise ConfigError(f"training stopped: {result.stop_reason}; the agent keeps its state from before "
+                              f"this learn() call (step {self.num_timesteps})")
+        self.config = config
         if self.run_dir is not None:  # a resumed run folder reloads its logs: the result holds the whole run
             self.episode_returns, self.episode_lengths, self.episode_steps, self.scalars = [], [], [], []
         self.episode_returns += result.episode_returns.tolist()

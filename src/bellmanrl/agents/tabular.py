@@ -34,11 +34,13 @@ AGENT_NAME = "agent.toml"
 def _env_label(env: Any) -> tuple[str, bool, dict[str, Any]]:
     """``(what to record for env, whether the one door rebuilds it by that id, its kwargs)``."""
     from bellmanrl.agents.common import recorded_env
-    from bellmanrl.envs import make
+    from bellmanrl.mdp.model import TabularMDP
 
     if isinstance(env, str):
         return env, True, {}
-    built = make(env)
+    if isinstance(env, TabularMDP):
+        return env.name or "TabularMDP", False, {}
+    built = _build(env)
     try:
         return recorded_env(built)
     finally:
@@ -46,14 +48,29 @@ def _env_label(env: Any) -> tuple[str, bool, dict[str, Any]]:
             built.close()
 
 
+def _build(env: Any, env_kwargs: dict | None = None, gym_packages=()):
+    """The environment ``env`` names: through the one door, or a model's own :class:`TabularEnv`."""
+    from bellmanrl.envs import make
+    from bellmanrl.mdp.model import TabularMDP
+
+    if isinstance(env, TabularMDP):
+        from bellmanrl.envs.tabular_env import TabularEnv
+
+        return TabularEnv(env)
+    if isinstance(env, str):
+        return make(env, gym_packages=gym_packages, **(env_kwargs or {}))
+    return make(env)
+
+
 class TabularAgent:
     """One control algorithm of :mod:`bellmanrl.tabular` behind an SB3-shaped interface.
 
     Parameters
     ----------
-    env : str, gymnasium.Env or callable
-        An id the one door resolves (``"Taxi-v3"``, ``"bellmanrl/FrozenLake-v0"``), an instance
-        with ``Discrete`` actions, or a zero-argument callable returning one.
+    env : str, gymnasium.Env, callable or TabularMDP
+        An id the one door resolves (``"Taxi-v4"``, ``"bellmanrl/FrozenLake-v0"``), an instance
+        with ``Discrete`` actions, a zero-argument callable returning one, or a model (its
+        episodes are sampled from it).
     seed : int
         The seed of the first :meth:`learn`; later calls derive theirs from it.
     env_kwargs : dict, optional
@@ -136,11 +153,7 @@ class TabularAgent:
         return self.Q
 
     def _make_env(self):
-        from bellmanrl.envs import make
-
-        if isinstance(self.env, str):
-            return make(self.env, gym_packages=self.gym_packages, **self.env_kwargs)
-        return make(self.env)
+        return _build(self.env, self.env_kwargs, self.gym_packages)
 
     def _key_fn(self):
         """How an observation becomes a row key (as learning keyed it), and the space."""
@@ -149,7 +162,7 @@ class TabularAgent:
 
             env = self._make_env()
             space = env.observation_space
-            if isinstance(self.env, str):
+            if env is not self.env:
                 env.close()
             self._key = (observation_key_fn(space)[0], space)
         return self._key
@@ -194,6 +207,7 @@ class TabularAgent:
         from bellmanrl.agents.common import recorded_env
         from bellmanrl.deep.evaluation import run_episodes, summarize_returns
         from bellmanrl.envs import model_of
+        from bellmanrl.mdp.model import TabularMDP
         from bellmanrl.tabular.config import DEFAULT_MAX_STEPS
         from bellmanrl.tabular.exact import compare_with_optimum
 
@@ -204,7 +218,7 @@ class TabularAgent:
         seed = self.config.seed + 10_000 if seed is None else int(seed)
         env = self._make_env()
         found = model_of(env)
-        env_id = self.env if isinstance(self.env, str) else recorded_env(env)[0]
+        env_id = _env_label(self.env)[0] if isinstance(self.env, (str, TabularMDP)) else recorded_env(env)[0]
         has_limit = getattr(getattr(env, "spec", None), "max_episode_steps", None) is not None
         cap = self.config.max_steps or (None if has_limit else DEFAULT_MAX_STEPS)
 
