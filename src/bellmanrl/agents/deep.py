@@ -185,7 +185,7 @@ class DeepAgent:
         if self.state is None:
             raise ConfigError(f"this {type(self).__name__} has not learned yet: call learn() or load() first")
         if self._act is None:
-            self._act = self.module.make_policy(self.state, self.config, env_fn=self._env_fn)
+            self._act = self.module.make_policy(self.state, self.config)
         return self._act
 
     def _observations(self) -> tuple[Any, Callable[[Any], Any]]:

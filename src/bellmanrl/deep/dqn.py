@@ -400,12 +400,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 # --------------------------------------------------------------------------- acting from a checkpoint
 
 
-def make_policy(checkpoint_state: dict, config: Config, env_fn: Callable | None = None
-                ) -> Callable[[np.ndarray, bool], np.ndarray]:
-    """``act(obs_batch, deterministic)``: greedy Q actions, or epsilon-greedy with the final epsilon.
-
-    The checkpoint holds the observation shape and action count, so no environment is built
-    (``env_fn`` is accepted for the protocol's sake and not called)."""
+def make_policy(checkpoint_state: dict, config: Config) -> Callable[[np.ndarray, bool], np.ndarray]:
+    """``act(obs_batch, deterministic)``: greedy Q actions, or epsilon-greedy with the final epsilon."""
     set_torch_threads(config.torch_threads)
     try:
         obs_shape = tuple(int(d) for d in checkpoint_state["obs_shape"])

@@ -94,7 +94,7 @@ def evaluate_state(module, config, state: dict, episodes: int = 20, deterministi
 
     if episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {episodes}")
-    act = module.make_policy(state, config, env_fn=env_fn)
+    act = module.make_policy(state, config)
     seed = config.seed + 10_000 if seed is None else seed
     rets, lens = run_episodes(act, config.env_id, episodes, seed, deterministic, env_fn=env_fn or env_fn_for(config))
     out = summarize_returns(rets)

@@ -81,13 +81,11 @@ def space_info(envs) -> SpaceInfo:
     raise ConfigError(f"unsupported action space {act_space}: Discrete or Box only")
 
 
-def spaces_of(config, env_fn: Callable | None = None) -> SpaceInfo:
-    """:func:`space_info` of one fresh environment of ``config`` (for ``make_policy``, without a
-    vector env); ``env_fn``, a zero-argument factory, replaces building it from ``config.env_id``."""
+def spaces_of(config) -> SpaceInfo:
+    """:func:`space_info` of one fresh environment of ``config`` (for ``make_policy``, without a vector env)."""
     from bellmanrl.deep import envs as _envs
-    from bellmanrl.envs import make
 
-    env = _envs.env_fn_for(config)() if env_fn is None else _envs.prepare_observations(make(env_fn))
+    env = _envs.env_fn_for(config)()
     try:
         return space_info(_envs.SameStepVectorEnv([lambda: env]))
     finally:
@@ -547,13 +545,12 @@ def restore_training(resume_state: dict, model: "ActorCritic", opt: torch.optim.
     restore_rng(resume_state["rng"], {})
 
 
-def policy_from_checkpoint(build_model, checkpoint_state: dict, config, env_fn: Callable | None = None) -> Callable:
+def policy_from_checkpoint(build_model, checkpoint_state: dict, config) -> Callable:
     """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record.
 
-    ``build_model(config, info)`` is the algorithm's own network constructor; ``env_fn`` makes
-    the environment whose spaces it needs when ``config.env_id`` does not name it.
+    ``build_model(config, info)`` is the algorithm's own network constructor.
     """
-    info = spaces_of(config, env_fn)
+    info = spaces_of(config)
     model = build_model(config, info)
     model.load_state_dict(checkpoint_state["model"])
     return make_actor_fn(model, info[3], info[4], seed=config.seed)

@@ -317,6 +317,6 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     return run.finish(step, state_fn)
 
 
-def make_policy(checkpoint_state: dict, config: Config, env_fn: Callable | None = None):
+def make_policy(checkpoint_state: dict, config: Config):
     """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
-    return policy_from_checkpoint(build_model, checkpoint_state, config, env_fn)
+    return policy_from_checkpoint(build_model, checkpoint_state, config)

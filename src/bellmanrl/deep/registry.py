@@ -22,7 +22,7 @@ script and exposes exactly these names::
     def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None,
               progress: bool = False, env_fn: Callable | None = None) -> TrainResult: ...
 
-    def make_policy(checkpoint_state: dict, config: Config, env_fn: Callable | None = None
+    def make_policy(checkpoint_state: dict, config: Config
                     ) -> Callable[[np.ndarray, bool], np.ndarray]: ...
 
 Rules for ``train`` (see :mod:`bellmanrl.deep.run` for the helpers):
@@ -54,8 +54,7 @@ Rules for ``train`` (see :mod:`bellmanrl.deep.run` for the helpers):
 
 ``make_policy`` rebuilds the acting network from ``checkpoint_state`` and returns
 ``act(obs_batch, deterministic) -> actions`` (NumPy in, NumPy out), used by ``bellmanrl
-evaluate``, ``bellmanrl record`` and the Python agents (:mod:`bellmanrl.agents`); ``env_fn``,
-as in ``train``, makes the environment when ``config.env_id`` does not name a registered one.
+evaluate``, ``bellmanrl record`` and the Python agents (:mod:`bellmanrl.agents`).
 
 Presets
 -------
