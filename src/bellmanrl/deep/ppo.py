@@ -21,7 +21,7 @@ parameter is a view of one flat buffer, so gradient clipping and Adam are one co
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import torch
@@ -70,7 +70,7 @@ class Config:
     activation : Activation of the hidden layers.
     ortho_init : Orthogonal initialization (SB3/baselines default).
     log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
-    adam_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
+    optimizer_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
     hand_gradients : Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd.
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
@@ -101,9 +101,12 @@ class Config:
     activation: str = "tanh"
     ortho_init: bool = True
     log_std_init: float = 0.0
-    adam_eps: float = 1e-5
+    optimizer_eps: float = 1e-5
     hand_gradients: bool = True
     torch_threads: int | None = 1
+
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
 
     def __post_init__(self):
         check_common(self)
@@ -217,13 +220,13 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     obs_dim, discrete, act_dim, low, high = info[:5]
     model = build_model(config, info)
     flat = FlatParams(model)  # every parameter a view of one buffer: clip + Adam are one compiled call
-    opt = FlatAdam(flat, config.learning_rate, eps=config.adam_eps)
+    opt = FlatAdam(flat, config.learning_rate, eps=config.optimizer_eps)
     gen = torch.Generator().manual_seed(config.seed)
     if resume_state:
         restore_training(resume_state, model, opt, gen)
 
     def state_fn() -> dict:
-        return training_state(model, opt, gen, step)
+        return training_state(model, opt, gen, step, info)
 
     T, N = config.n_steps, config.n_envs
     buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
