@@ -332,3 +332,23 @@ def test_tabular_agent_on_a_model_of_your_own(tmp_path):
     assert record["exact"]["optimal"] == pytest.approx(0.9) and record["exact"]["value"] == pytest.approx(0.9)
     loaded = bellmanrl.QLearning.load(agent.save(tmp_path / "chain"), env=mdp)
     assert np.array_equal(loaded.Q, agent.Q)
+
+
+def test_predict_prepares_images_and_dicts_as_training_did():
+    from test_deep_observations import DictCorridor, HWCCorridor
+
+    image_agent = bellmanrl.DQN(HWCCorridor, seed=0, n_envs=1, learning_starts=16, batch_size=8, gradient_steps=1,
+                                buffer_size=200).learn(32)
+    env = HWCCorridor()
+    img, _ = env.reset(seed=0)
+    action, _ = image_agent.predict(img)  # one (36, 36, 3) uint8 picture
+    assert isinstance(action, int)
+    actions, _ = image_agent.predict(np.stack([img, img]))
+    assert actions.shape == (2,) and actions[0] == action
+
+    dict_agent = bellmanrl.PPO(DictCorridor, seed=0, n_envs=1, n_steps=16, batch_size=16, n_epochs=1).learn(32)
+    obs = {"cell": 2, "t": np.array([0.0], np.float32)}
+    action, _ = dict_agent.predict(obs)
+    assert isinstance(action, int)
+    actions, _ = dict_agent.predict([obs, {"cell": 0, "t": np.array([0.0], np.float32)}])
+    assert actions.shape == (2,) and actions[0] == action
