@@ -104,6 +104,7 @@ class TabularAgent:
         self.lengths: list[int] = []
         self.result = None
         self._key = None
+        self._rows: dict | None = None  # row of each state key, for predict
         self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7919]))
 
     def __repr__(self) -> str:
@@ -131,7 +132,7 @@ class TabularAgent:
         res = learn(self.algo, self.env, config, seeds=[seed], env_kwargs=self.env_kwargs or None,
                     gym_packages=self.gym_packages or None, initial=self.Q)
         self.result = res
-        self.Q, self.states = np.asarray(res.Q, dtype=np.float64), list(res.states)
+        self.Q, self.states, self._rows = np.asarray(res.Q, dtype=np.float64), list(res.states), None
         self.returns += res.returns[0].tolist()
         self.lengths += res.lengths[0].tolist()
         self.episodes_done += int(episodes)
@@ -169,7 +170,9 @@ class TabularAgent:
 
     def _row_actions(self, keys: list[Any], deterministic: bool) -> np.ndarray:
         Q = self._table()
-        rows = {k: i for i, k in enumerate(self.states)}
+        if self._rows is None or len(self._rows) != len(self.states):
+            self._rows = {k: i for i, k in enumerate(self.states)}
+        rows = self._rows
         out = np.empty(len(keys), dtype=np.int64)
         for j, k in enumerate(keys):
             i = rows.get(k)
