@@ -352,3 +352,13 @@ def test_predict_prepares_images_and_dicts_as_training_did():
     assert isinstance(action, int)
     actions, _ = dict_agent.predict([obs, {"cell": 0, "t": np.array([0.0], np.float32)}])
     assert actions.shape == (2,) and actions[0] == action
+
+
+def test_a_learn_that_diverges_leaves_the_agent_as_it_was():
+    agent = bellmanrl.A2C("CartPole-v1", seed=0, n_envs=2, n_steps=8, learning_rate=1e30, max_grad_norm=1e30)
+    total = agent.config.total_timesteps
+    with pytest.raises(ConfigError, match=r"training stopped: loss became (nan|inf).*keeps its state from before"):
+        agent.learn(400)
+    assert agent.state is None and agent.num_timesteps == 0 and agent.config.total_timesteps == total
+    with pytest.raises(ConfigError, match="has not learned yet"):
+        agent.predict(np.zeros(4, dtype=np.float32))
