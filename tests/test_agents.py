@@ -155,6 +155,21 @@ def test_bellmanrl_evaluate_reads_a_saved_agent(tmp_path):
     assert set(mine) <= set(cli) | {"lengths"}
 
 
+@pytest.mark.slow
+def test_an_agent_on_a_module_id_saves_a_run_the_cli_rebuilds(tmp_path, monkeypatch):
+    """``module:Env-vN`` keeps its module in the run, so ``bellmanrl evaluate`` imports it again."""
+    monkeypatch.chdir(SRC.parent)  # examples/ is importable from the repository root
+    agent = bellmanrl.PPO("examples.my_envs:WindyCorridor-v0", seed=0, env_kwargs={"discrete": True},
+                          n_envs=2, n_steps=16, batch_size=32, n_epochs=1).learn(64)
+    assert agent.config.env_id == "examples.my_envs:WindyCorridor-v0"
+    assert isinstance(agent.predict(0)[0], int)  # Discrete(6) observations, one-hot inside
+    path = agent.save(tmp_path / "windy")
+    out = subprocess.run([sys.executable, "-m", "bellmanrl", "evaluate", str(path), "--episodes", "2", "--json"],
+                         capture_output=True, text=True, env=_env(), timeout=180, cwd=SRC.parent)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["returns"] == agent.evaluate(episodes=2)["returns"]
+
+
 def test_save_refuses_a_folder_that_is_not_a_run(tmp_path):
     agent = bellmanrl.PPO("CartPole-v1", **DEEP["PPO"]).learn(64)
     (tmp_path / "notes.txt").write_text("mine")
