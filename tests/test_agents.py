@@ -193,6 +193,8 @@ def test_unknown_hyperparameter_names_the_closest_field():
         bellmanrl.QLearning("bellmanrl/FrozenLake-v0", epsilonn=0.1)
     with pytest.raises(ConfigError, match="has not learned yet"):
         bellmanrl.PPO("CartPole-v1").predict(np.zeros(4))
+    with pytest.warns(DeprecationWarning, match="now called 'optimizer_eps'"):  # an old name still reads
+        assert bellmanrl.PPO("CartPole-v1", adam_eps=1e-6).config.optimizer_eps == 1e-6
 
 
 def test_user_env_instance_and_callable(tmp_path):

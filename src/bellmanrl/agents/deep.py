@@ -113,8 +113,9 @@ class DeepAgent:
 
         module = get_algorithm(self.algo)
         known = {f.name for f in dataclasses.fields(module.Config)} - {"env_id", "seed"}
-        if set(hyperparameters) - known:
-            raise unknown_fields_error(set(hyperparameters) - known, known, module.NAME)
+        renamed = set(getattr(module.Config, "RENAMED_FIELDS", {}))  # old names: read with a DeprecationWarning
+        if set(hyperparameters) - known - renamed:
+            raise unknown_fields_error(set(hyperparameters) - known - renamed, known, module.NAME)
         n_envs = int(hyperparameters.get("n_envs", _field_default(module.Config, "n_envs")))
         env_id, self._env_fn, spec_kwargs = _resolve_env(env, n_envs)
         if self._env_fn is None:
