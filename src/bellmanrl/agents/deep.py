@@ -63,9 +63,10 @@ def _resolve_env(env: Any, n_envs: int) -> tuple[str, Callable | None, dict[str,
         raise ConfigError(f"n_envs={n_envs} needs copies of the environment, and this {type(env).__name__} instance "
                           f"has no registered spec to build them from; pass a callable that makes one "
                           f"(e.g. lambda: {type(env).__name__}()) or n_envs=1")
-    import gymnasium
-
-    return env_id, lambda: gymnasium.make(spec), kwargs
+    copy_kwargs = dict(spec.kwargs or {})
+    if spec.max_episode_steps is not None:
+        copy_kwargs["max_episode_steps"] = spec.max_episode_steps
+    return env_id, lambda: make(spec.id, **copy_kwargs), kwargs
 
 
 def _is_single(obs: Any, space) -> bool:
