@@ -83,6 +83,10 @@ class SpaceError(BellmanRLError, ValueError):
     """An environment's observation or action space is not one the algorithm can use (e.g. continuous)."""
 
 
+class MultichainError(ModelError):
+    """An average-reward solver met a policy with two or more recurrent classes (a multichain model)."""
+
+
 def unknown_fields_error(unknown, known, what: str) -> ConfigError:
     """A one-line :class:`ConfigError` for unknown field names, naming the closest valid one.
 

@@ -11,14 +11,18 @@ import numpy as np
 __all__ = ["policy_table", "value_table"]
 
 
-def value_table(mdp, V: np.ndarray) -> str:
-    """Values on the grid (solid cells ``#``), or one ``state  value`` line per state."""
+def value_table(mdp, V: np.ndarray, digits: int = 3) -> str:
+    """Values on the grid (solid cells ``#``) with ``digits`` decimals, or one ``state  value`` line per state.
+
+    ``bellmanrl solve`` prints its ``v_k`` tables with 4 decimals, enough for the lectures'
+    hand-computed sweeps (0.5184).
+    """
     lay = mdp.layout
     if lay is None:
         w = max(len(s) for s in mdp.state_labels)
         return "\n".join(f"  {lab:<{w}}  {v: .4f}" for lab, v in zip(mdp.state_labels, V))
     grid = lay.to_grid(V)
-    cells = [["#" if np.isnan(x) else f"{x:.3f}" for x in row] for row in grid]
+    cells = [["#" if np.isnan(x) else f"{x:.{digits}f}" for x in row] for row in grid]
     w = max(len(c) for row in cells for c in row)
     return "\n".join("  " + " ".join(c.rjust(w) for c in row) for row in cells)
 
