@@ -379,3 +379,15 @@ def test_a_learn_that_diverges_leaves_the_agent_as_it_was():
     assert agent.state is None and agent.num_timesteps == 0 and agent.config.total_timesteps == total
     with pytest.raises(ConfigError, match="has not learned yet"):
         agent.predict(np.zeros(4, dtype=np.float32))
+
+
+def test_a_second_learn_builds_on_the_first_table():
+    """Q-learning on Taxi, its greedy policy measured exactly against V*: 300 episodes reach
+    under 70% of the optimum (58% here), 300 more from that table over 80% (86%), and 1500 + 1500
+    within 1%. Were the second call to start from zeros, it would stay near the first's share."""
+    kw = dict(seed=0, alpha=0.5, epsilon=0.1)
+    agent = bellmanrl.QLearning("Taxi-v4", **kw).learn(300)
+    assert agent.evaluate(episodes=2)["exact"]["share"] < 0.7
+    assert agent.learn(300).evaluate(episodes=2)["exact"]["share"] > 0.8
+    agent = bellmanrl.QLearning("Taxi-v4", **kw).learn(1500).learn(1500)
+    assert agent.evaluate(episodes=2)["exact"]["share"] > 0.99
