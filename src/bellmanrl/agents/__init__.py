@@ -4,7 +4,7 @@
 >>> from bellmanrl import PPO, QLearning                                   # doctest: +SKIP
 >>> agent = PPO("CartPole-v1", seed=0).learn(20_000)                       # doctest: +SKIP
 >>> action, _ = agent.predict(obs)                                         # doctest: +SKIP
->>> agent.save("runs/ppo-cartpole")       # a run folder: `bellmanrl evaluate runs/ppo-cartpole`
+>>> agent.save("runs/ppo-cartpole")     # a run folder: bellmanrl evaluate  # doctest: +SKIP
 
 - :mod:`bellmanrl.agents.deep`: :class:`DQN`, :class:`PPO`, :class:`A2C`, :class:`REINFORCE`,
   :class:`ActorCritic` over :mod:`bellmanrl.deep` (torch is imported when one is used);
