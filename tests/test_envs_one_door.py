@@ -310,3 +310,21 @@ def test_deep_training_on_a_model_env_reports_the_exact_value(tmp_path):
     ev = subprocess.run([sys.executable, "-m", "bellmanrl", "evaluate", "r", "--episodes", "3", "--json"],
                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert json.loads(ev.stdout)["exact"]["value"] == pytest.approx(exact["value"])
+
+
+def test_learn_saves_an_agent_that_evaluate_and_python_load(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "bellmanrl", "learn", "q-learning", "bellmanrl/FrozenLake-v0",
+                        "--env-kwarg", "is_slippery=false", "--episodes", "400", "--epsilon", "0.3", "--save", "q"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    ev = subprocess.run([sys.executable, "-m", "bellmanrl", "evaluate", "q", "--episodes", "3", "--json"],
+                        capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert ev.returncode == 0, ev.stderr
+    out = json.loads(ev.stdout)
+    assert out["algo"] == "q-learning" and out["exact"]["optimal"] == pytest.approx(1.0)
+    from bellmanrl import QLearning
+
+    agent = QLearning.load(tmp_path / "q")
+    assert agent.env_kwargs == {"is_slippery": False} and agent.episodes_done == 400
+    action, _ = agent.predict(0)
+    assert isinstance(action, (int, np.integer))

@@ -58,6 +58,12 @@ def _build(env: Any, env_kwargs: dict | None = None, gym_packages=()):
 
         return TabularEnv(env)
     if isinstance(env, str):
+        from bellmanrl.envs import is_file_name, make_mdp
+
+        if is_file_name(env):  # a model file: episodes are sampled from its model
+            from bellmanrl.envs.tabular_env import TabularEnv
+
+            return TabularEnv(make_mdp(env))
         return make(env, gym_packages=gym_packages, **(env_kwargs or {}))
     return make(env)
 
@@ -257,6 +263,23 @@ class TabularAgent:
                 "episodes_done": self.episodes_done, "config": config}
         (path / AGENT_NAME).write_text(tomli_w.dumps(data), encoding="utf-8")
         return path
+
+    @classmethod
+    def from_result(cls, result, env: Any, env_kwargs: dict | None = None, gym_packages=()) -> "TabularAgent":
+        """The agent a :func:`bellmanrl.tabular.learn` run amounts to (its mean table over seeds;
+        the first seed's episodes), e.g. to :meth:`save` what ``bellmanrl learn --save`` learned."""
+        by_name = {c.algo: c for c in (QLearning, SARSA, ExpectedSARSA, DoubleQLearning, MonteCarloControl)}
+        if result.Q is None or result.algo not in by_name:
+            raise ConfigError(f"{result.algo} learns no Q table an agent can act from (control algorithms: "
+                              f"{', '.join(by_name)})")
+        klass = by_name[result.algo] if not cls.algo else cls
+        agent = klass(env, seed=result.config.seed, env_kwargs=env_kwargs, gym_packages=gym_packages)
+        agent.config = result.config
+        agent.result = result
+        agent.Q, agent.states = np.asarray(result.Q, dtype=np.float64), list(result.states)
+        agent.returns, agent.lengths = result.returns[0].tolist(), result.lengths[0].tolist()
+        agent.episodes_done = int(result.config.episodes)
+        return agent
 
     @classmethod
     def load(cls, path: str | Path, env: Any = None) -> "TabularAgent":

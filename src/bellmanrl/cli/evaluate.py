@@ -21,8 +21,19 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from bellmanrl.deep.evaluation import evaluate
 
-    out = evaluate(args.run_dir, episodes=args.episodes, deterministic=not args.stochastic, seed=args.seed,
-                   env_kwargs=parse_env_kwargs(args.env_kwarg), gym_packages=args.gym_packages)
+    from pathlib import Path
+
+    from bellmanrl.agents.tabular import AGENT_NAME, TabularAgent
+
+    if (Path(args.run_dir) / AGENT_NAME).is_file():  # a tabular agent saved by `learn --save` or agent.save
+        agent = TabularAgent.load(args.run_dir)
+        out = agent.evaluate(episodes=args.episodes, deterministic=not args.stochastic, seed=args.seed)
+        out.setdefault("algo", agent.algo)
+        out.setdefault("env_id", agent.env if isinstance(agent.env, str) else type(agent.env).__name__)
+        out.setdefault("step", agent.episodes_done)
+    else:
+        out = evaluate(args.run_dir, episodes=args.episodes, deterministic=not args.stochastic, seed=args.seed,
+                       env_kwargs=parse_env_kwargs(args.env_kwarg), gym_packages=args.gym_packages)
     if args.json:
         print_json(out)
     else:

@@ -42,6 +42,9 @@ def register(sub) -> None:
     add_env_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save learning curve, error and policy")
+    p.add_argument("--save", type=Path, default=None, metavar="DIR",
+                   help="save the learned agent (Q table and config) into DIR: `bellmanrl evaluate DIR` and "
+                        "QLearning.load(DIR) read it")
     p.set_defaults(func=_run)
 
 
@@ -90,6 +93,13 @@ def _run(args) -> int:
 
         policy = parse_policy(args.policy, mdp)
     res = learn(spec.name, env, config, seeds=args.seeds, path=args.path, track_every=track, policy=policy)
+    if args.save is not None:
+        from bellmanrl.agents.tabular import TabularAgent
+        from bellmanrl.cli.common import typed_env_kwargs
+        from bellmanrl.envs import is_file_name
+
+        kwargs = {} if is_file_name(args.env) else typed_env_kwargs(args.env, args.env_kwarg, args.gym_packages)
+        TabularAgent.from_result(res, args.env, kwargs, args.gym_packages).save(args.save)
     if args.plot is not None:
         from bellmanrl.viz.curves import plot_learning_summary
 
@@ -99,12 +109,16 @@ def _run(args) -> int:
         out["env"] = args.env
         if args.plot is not None:
             out["plot"] = str(args.plot)
+        if args.save is not None:
+            out["saved"] = str(args.save)
         print_json(out)
         return 0
     print(res.summary())
     _print_tables(res)
     if args.plot is not None:
         print(f"figure: {args.plot}")
+    if args.save is not None:
+        print(f"agent saved in {args.save}: bellmanrl evaluate {args.save}")
     return 0
 
 
