@@ -107,7 +107,7 @@ def open_storage(url: str):
     if sqlite:
         kwargs["engine_kwargs"] = {"connect_args": {"timeout": 60}}
     try:
-        storage = optuna.storages.RDBStorage(url, **kwargs)
+        storage = _rdb_storage(optuna, url, kwargs)
         if sqlite:
             _fast_sqlite(storage.engine)
         return storage
@@ -118,6 +118,29 @@ def open_storage(url: str):
         raise ConfigError(f"storage {_safe(url)} needs the module {driver!r}{hint}") from None
     except (sqlalchemy.exc.SQLAlchemyError, ValueError) as exc:
         raise ConfigError(f"cannot open storage {_safe(url)}: {str(exc).splitlines()[0]}") from None
+
+
+#: What Optuna says when another process is creating the same storage's tables right now.
+_CREATING = ("already exists", "record does not exist", "no such table")
+
+
+def _rdb_storage(optuna, url: str, kwargs: dict[str, Any], attempts: int = 20):
+    """``RDBStorage(url)``, retried while another process is creating its schema.
+
+    Two processes opening a new study file at once (``tune --jobs``, two ``tune`` commands, a
+    reader watching a study being created) race on creating the tables and the version
+    record; the loser sees "table ... already exists" or "Record does not exist" for a moment.
+    """
+    import time
+
+    for k in range(attempts - 1):
+        try:
+            return optuna.storages.RDBStorage(url, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - only the creation race is retried, below
+            if not any(m in str(exc).lower() for m in _CREATING):
+                raise
+            time.sleep(0.1 * (k + 1))
+    return optuna.storages.RDBStorage(url, **kwargs)
 
 
 def _fast_sqlite(engine) -> None:
