@@ -43,6 +43,7 @@ from bellmanrl.experiments.backends import Backend, ray_remote, ray_session, unw
 from bellmanrl.experiments.objectives import ObjectiveSpec, known_optimum, run_trial
 from bellmanrl.experiments.spaces import SearchSpace
 from bellmanrl.paths import check_output_dir
+from bellmanrl.progress import Progress
 from bellmanrl.runs import new_run_dir, slug
 
 #: Seconds between a running trial's heartbeats, and of silence after which it counts as dead.
@@ -118,9 +119,7 @@ def open_storage(url: str):
     # by fail_stale_trials when the study is next opened, instead of staying RUNNING for good.
     kwargs.update(heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S)
     try:
-        with warnings.catch_warnings():  # heartbeats are marked experimental by Optuna
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            storage = optuna.storages.RDBStorage(url, **kwargs)
+        storage = _rdb_storage(optuna, url, kwargs)
         if sqlite:
             _fast_sqlite(storage.engine)
         return storage
@@ -131,6 +130,33 @@ def open_storage(url: str):
         raise ConfigError(f"storage {_safe(url)} needs the module {driver!r}{hint}") from None
     except (sqlalchemy.exc.SQLAlchemyError, ValueError) as exc:
         raise ConfigError(f"cannot open storage {_safe(url)}: {str(exc).splitlines()[0]}") from None
+
+
+#: What Optuna says when another process is creating the same storage's tables right now.
+_CREATING = ("already exists", "record does not exist", "no such table")
+
+
+def _rdb_storage(optuna, url: str, kwargs: dict[str, Any], attempts: int = 20):
+    """``RDBStorage(url)``, retried while another process is creating its schema.
+
+    Two processes opening a new study file at once (``tune --jobs``, two ``tune`` commands, a
+    reader watching a study being created) race on creating the tables and the version
+    record; the loser sees "table ... already exists" or "Record does not exist" for a moment.
+    """
+    import time
+
+    for k in range(attempts - 1):
+        try:
+            with warnings.catch_warnings():  # heartbeats are marked experimental by Optuna
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.storages.RDBStorage(url, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - only the creation race is retried, below
+            if not any(m in str(exc).lower() for m in _CREATING):
+                raise
+            time.sleep(0.1 * (k + 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.storages.RDBStorage(url, **kwargs)
 
 
 def _fast_sqlite(engine) -> None:
@@ -267,18 +293,29 @@ def _record(trial, out) -> None:
     trial.set_user_attr("env_steps", int(out.env_steps))
 
 
-def _progress(echo: Callable[[str], None] | None):
+def _finished(study) -> int:
+    """Trials of the study that have ended (complete, pruned or failed), every worker's."""
+    return sum(t.state.is_finished() for t in study.get_trials(deepcopy=False))
+
+
+def _progress(echo: Callable[[str], None] | None, progress: Progress | None = None, base: int = 0):
+    """The per-trial callback: a line per finished trial, and trials done / best value to ``progress``."""
     def callback(study, trial) -> None:
-        if echo is None:
-            return
-        if trial.state.name == "PRUNED":
-            steps = sorted(trial.intermediate_values)
-            value = f" after {steps[-1]} seed(s), running mean {trial.intermediate_values[steps[-1]]:.6g}" if steps else ""
-        else:
-            value = "" if trial.value is None else f" value {trial.value:.6g}"
-        err = trial.user_attrs.get("error")
-        tail = f" ({err})" if err else ""
-        echo(f"trial {trial.number}: {trial.state.name.lower()}{value} {json.dumps(trial.params)}{tail}")
+        if echo is not None:
+            if trial.state.name == "PRUNED":
+                steps = sorted(trial.intermediate_values)
+                value = f" after {steps[-1]} seed(s), running mean {trial.intermediate_values[steps[-1]]:.6g}" if steps else ""
+            else:
+                value = "" if trial.value is None else f" value {trial.value:.6g}"
+            err = trial.user_attrs.get("error")
+            tail = f" ({err})" if err else ""
+            echo(f"trial {trial.number}: {trial.state.name.lower()}{value} {json.dumps(trial.params)}{tail}")
+        if progress is not None:  # two storage queries a trial, so only for a report that is shown
+            try:
+                best = {"best": study.best_value}
+            except ValueError:  # no complete trial yet
+                best = {}
+            progress.update(_finished(study) - base, **best)
 
     return callback
 
@@ -313,7 +350,7 @@ def _local_worker(url: str, study_name: str, spec: ObjectiveSpec, space: SearchS
 
 
 def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Backend, seed: int, prune: bool, echo,
-                        call_id: str | None = None) -> list[str]:
+                        callback=None, call_id: str | None = None) -> list[str]:
     """``jobs - 1`` spawned worker processes plus this process, sharing the study's storage.
 
     This process works too, so it starts trials at once while the others are still importing.
@@ -332,7 +369,7 @@ def _run_local_parallel(study, url: str, spec, space, trials: int, backend: Back
     for p in procs:
         p.start()
     try:
-        _claim_and_run(study, make_objective(spec, space, prune, call_id), counter, trials, [_progress(echo)])
+        _claim_and_run(study, make_objective(spec, space, prune, call_id), counter, trials, [callback or _progress(echo)])
         for p in procs:
             p.join()
     except BaseException:
@@ -349,12 +386,12 @@ def _ray_trial(spec: ObjectiveSpec, params: dict[str, Any]):
     return run_trial(spec, params)
 
 
-def _run_ray(study, spec: ObjectiveSpec, space: SearchSpace, n_trials: int, backend: Backend, echo,
+def _run_ray(study, spec: ObjectiveSpec, space: SearchSpace, n_trials: int, backend: Backend, echo, callback=None,
              call_id: str | None = None) -> None:
     import optuna
     from optuna.trial import TrialState
 
-    callback = _progress(echo)
+    callback = callback or _progress(echo)
     with ray_session(backend.jobs, backend.ray_address) as ray:
         remote = ray_remote(ray, _ray_trial)
         pending: dict[Any, Any] = {}
@@ -409,6 +446,7 @@ def tune(
     prune: bool = True,
     echo: Callable[[str], None] | None = None,
     command: list[str] | None = None,
+    progress: Progress | None = None,
 ) -> TuneResult:
     """Run ``trials`` more trials of a study and write the run folder.
 
@@ -433,6 +471,9 @@ def tune(
         Use the median pruner on per-seed intermediate values.
     echo
         Called with one progress line per finished trial (``None``: silent).
+    progress
+        Told the trials done in this call and the best value after each trial (its ``total``
+        is for the caller to set, usually ``trials``); ``None``: no status.
     """
     import optuna
 
@@ -474,14 +515,16 @@ def tune(
 
     (run_dir / "space.toml").write_text(f"# search space of this call (from {space.source})\n" + tomli_w.dumps(space.to_dict()), encoding="utf-8")
     interrupted = False
+    shown = progress is not None and not progress.quiet
+    callback = _progress(echo, progress if shown else None, _finished(study) if shown else 0)
     try:
         if backend.kind == "ray":
-            _run_ray(study, spec, space, trials, backend, echo, call_id)
+            _run_ray(study, spec, space, trials, backend, echo, callback, call_id)
         elif backend.jobs == 1:
-            study.optimize(make_objective(spec, space, prune, call_id), n_trials=trials, catch=(Exception,),
-                           callbacks=[_progress(echo)])
+            study.optimize(make_objective(spec, space, prune, call_id), n_trials=trials, catch=(Exception,), callbacks=[callback])
         else:
-            for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo, call_id):
+            for line in _run_local_parallel(study, url, spec, space, trials, backend, seed + n_before, prune, echo,
+                                            callback, call_id):
                 if echo:
                     echo(line)
     except KeyboardInterrupt:
