@@ -310,3 +310,99 @@ CHAIN_CASES += [Case("chain-unknown", ("chain", "NoChain"))]
 @pytest.mark.parametrize("case", MODEL_CASES + SOLVE_CASES + CHAIN_CASES, ids=str)
 def test_bad_input_is_one_line(case, tmp_path):
     check_case(case, tmp_path)
+
+
+# ----------------------------------------------------------------- learn, predict, tune, compare, maintenance
+LEARN = ("learn", "q-learning", "{d}/m.toml")
+LEARN_OPTIONS = [
+    ("episodes-zero", ["--episodes", "0"]), ("episodes-negative", ["--episodes", "-5"]),
+    ("episodes-float", ["--episodes", "1e12"]), ("episodes-huge", ["--episodes", "1000000000000"]),
+    ("seeds-zero", ["--seeds", "0"]), ("seeds-huge", ["--seeds", "100000000000", "--episodes", "10"]),
+    ("alpha-zero", ["--alpha", "0"]), ("alpha-two", ["--alpha", "2"]), ("alpha-nan", ["--alpha", "nan"]),
+    ("gamma-two", ["--gamma", "2"]), ("epsilon-two", ["--epsilon", "2"]), ("epsilon-negative", ["--epsilon", "-0.1"]),
+    ("max-steps-negative", ["--max-steps", "-1"]), ("n-step-zero", ["--algo-placeholder"]),
+    ("seed-negative", ["--seed", "-1"]), ("seed-huge", ["--seed", str(2**70)]),
+    ("track-every-negative", ["--track-every", "-1"]), ("temperature-zero", ["--exploration", "boltzmann", "--temperature", "0"]),
+    ("plot-folder", ["--episodes", "10", "--plot", "{d}"]), ("plot-suffix", ["--episodes", "10", "--plot", "{d}/x.xyz"]),
+    ("plot-unwritable", ["--episodes", "10", "--plot", "/proc/nowhere/x.png"]),
+    ("policy-for-control", ["--policy", "RRR"]), ("env-kwarg-unknown", ["--env-kwarg", "size=3"]),
+]
+CLI_CASES = [Case(f"learn-{k}", (*LEARN, *argv), OK) for k, argv in LEARN_OPTIONS if argv != ["--algo-placeholder"]]
+CLI_CASES += [
+    Case("learn-n-step-zero", ("learn", "n-step-sarsa", "{d}/m.toml", "--n-step", "0"), OK),
+    Case("learn-lambda-two", ("learn", "sarsa-lambda", "{d}/m.toml", "--lambda", "2"), OK),
+    Case("learn-unknown-algo", ("learn", "no-such", "{d}/m.toml"), OK),
+    Case("learn-unknown-env", ("learn", "q-learning", "NoSuchEnv-v0")),
+    Case("learn-binary-model", ("learn", "q-learning", "{d}/m.json"), {"m.json": b"\x00\xff\xfe"}),
+    Case("learn-frozenlake-kwarg-type", ("learn", "q-learning", "bellmanrl/FrozenLake-v0", "--env-kwarg", "success_rate=abc")),
+    Case("learn-frozenlake-kwarg-size", ("learn", "q-learning", "bellmanrl/FrozenLake-v0", "--env-kwarg", "size=abc")),
+    Case("learn-frozenlake-kwarg-desc", ("learn", "q-learning", "bellmanrl/FrozenLake-v0", "--env-kwarg", "desc=5")),
+    Case("learn-kwarg-no-equals", ("learn", "q-learning", "bellmanrl/FrozenLake-v0", "--env-kwarg", "size")),
+    Case("learn-prediction-policy-bad", ("learn", "td0", "{d}/m.toml", "--policy", "{d}/p.json"),
+         {**OK, "p.json": "[[0.5], [1]]"}),
+]
+for key, text in EPISODE_FILES.items():
+    CLI_CASES.append(Case(f"predict-episodes-{key}", ("predict", "td0", "--episodes-file", "{d}/e.json"), {"e.json": text}))
+CLI_CASES += [
+    Case("predict-missing", ("predict", "td0", "--episodes-file", "{d}/nope.json")),
+    Case("predict-gamma-two", ("predict", "td0", "--episodes-file", "{d}/e.json", "--gamma", "2"),
+         {"e.json": "[[[0, 0, 1.0]]]"}),
+    Case("predict-sweeps-zero", ("predict", "td0", "--episodes-file", "{d}/e.json", "--sweeps", "0"),
+         {"e.json": "[[[0, 0, 1.0]]]"}),
+]
+OBJ = ("q-learning", "FrozenLake-v1", "--episodes", "5", "--quiet")
+CLI_CASES += [
+    Case("tune-run-dir-file", ("tune", *OBJ, "--trials", "1", "--run-dir", "{d}/f"), {"f": "x"}),
+    Case("tune-run-dir-under-file", ("tune", *OBJ, "--trials", "1", "--run-dir", "{d}/f/x"), {"f": "x"}),
+    Case("tune-every-trial-fails", ("tune", *OBJ, "--trials", "2", "--param", "nosuch=3", "--run-dir", "{d}/t")),
+    Case("tune-bad-param-value", ("tune", *OBJ, "--trials", "2", "--param", "alpha=7", "--run-dir", "{d}/t")),
+    Case("tune-trials-negative", ("tune", *OBJ, "--trials", "-1", "--run-dir", "{d}/t")),
+    Case("tune-seeds-zero", ("tune", *OBJ, "--trials", "1", "--seeds", "0", "--run-dir", "{d}/t")),
+    Case("tune-seed-negative", ("tune", *OBJ, "--trials", "1", "--seed", "-1", "--run-dir", "{d}/t")),
+    Case("tune-space-binary", ("tune", *OBJ, "--trials", "1", "--space", "{d}/s.toml", "--run-dir", "{d}/t"),
+         {"s.toml": b"\xff\xfe\x00"}),
+    Case("tune-space-bad", ("tune", *OBJ, "--trials", "1", "--space", "{d}/s.toml", "--run-dir", "{d}/t"),
+         {"s.toml": "[alpha]\nlow = 'x'\n"}),
+    Case("tune-space-unknown-param", ("tune", *OBJ, "--trials", "1", "--space", "{d}/s.toml", "--run-dir", "{d}/t"),
+         {"s.toml": "[warp]\nlow = 0.1\nhigh = 0.5\n"}),
+    Case("tune-space-nested", ("tune", *OBJ, "--trials", "1", "--space", "{d}/s.toml", "--run-dir", "{d}/t"),
+         {"s.toml": "x = " + "[" * 3000 + "]" * 3000}),
+    Case("tune-storage-bad", ("tune", *OBJ, "--trials", "1", "--storage", "nosuchdb://x", "--run-dir", "{d}/t")),
+    Case("tune-unknown-algo", ("tune", "no-such", "FrozenLake-v1", "--trials", "1", "--run-dir", "{d}/t")),
+    Case("compare-run-dir-file", ("compare", *OBJ, "--seeds", "1", "--run-dir", "{d}/f"), {"f": "x"}),
+    Case("compare-every-seed-fails", ("compare", *OBJ, "--seeds", "2", "--param", "alpha=7", "--run-dir", "{d}/c")),
+    Case("compare-params-imports-code", ("compare", "a", "FrozenLake-v1", "--episodes", "5", "--quiet", "--params", "{d}/p.toml",
+                                         "--run-dir", "{d}/c"), {"p.toml": '[a]\nalgo = "os:system"\n'}),
+    Case("compare-params-algo-number", ("compare", "a", "FrozenLake-v1", "--episodes", "5", "--quiet", "--params", "{d}/p.toml",
+                                        "--run-dir", "{d}/c"), {"p.toml": "[a]\nalgo = 5\n"}),
+    Case("compare-params-binary", ("compare", *OBJ, "--params", "{d}/p.toml", "--run-dir", "{d}/c"), {"p.toml": b"\xff\x00"}),
+    Case("compare-params-not-table", ("compare", *OBJ, "--params", "{d}/p.toml", "--run-dir", "{d}/c"),
+         {"p.toml": "q-learning = 3\n"}),
+    Case("compare-duplicate", ("compare", "q-learning,q-learning", "FrozenLake-v1", "--run-dir", "{d}/c")),
+    Case("compare-ci-unknown", ("compare", *OBJ, "--ci", "magic", "--run-dir", "{d}/c")),
+    Case("maintenance-config-binary", ("maintenance", "solve", "--config", "{d}/m.toml"), {"m.toml": b"\xff\xfe\x00"}),
+    Case("maintenance-config-nested", ("maintenance", "solve", "--config", "{d}/m.toml"),
+         {"m.toml": "x = " + "[" * 3000 + "]" * 3000}),
+    Case("maintenance-config-missing", ("maintenance", "solve", "--config", "{d}/nope.toml")),
+    Case("maintenance-set-bad", ("maintenance", "solve", "--set", "scales=abc")),
+    Case("maintenance-set-unknown", ("maintenance", "solve", "--set", "warp=1")),
+    Case("train-config-binary", ("train", "dqn", "--env", "CartPole-v1", "--config", "{d}/c.toml", "--run-dir", "{d}/r"),
+         {"c.toml": b"\xff\xfe\x00"}),
+    Case("train-config-nested", ("train", "dqn", "--env", "CartPole-v1", "--config", "{d}/c.toml", "--run-dir", "{d}/r"),
+         {"c.toml": "x = " + "[" * 3000 + "]" * 3000}),
+    Case("train-buffer-huge", ("train", "dqn", "--env", "CartPole-v1", "--set", "buffer_size=1000000000000",
+                               "--timesteps", "100", "--run-dir", "{d}/r", "--no-tensorboard")),
+    Case("train-set-unknown", ("train", "dqn", "--env", "CartPole-v1", "--set", "warp=1", "--run-dir", "{d}/r")),
+    Case("train-set-type", ("train", "dqn", "--env", "CartPole-v1", "--set", "learning_rate=fast", "--run-dir", "{d}/r")),
+    Case("train-timesteps-negative", ("train", "dqn", "--env", "CartPole-v1", "--timesteps", "-1", "--run-dir", "{d}/r")),
+    Case("train-seed-negative", ("train", "dqn", "--env", "CartPole-v1", "--seed", "-1", "--run-dir", "{d}/r")),
+    Case("train-seed-huge", ("train", "dqn", "--env", "CartPole-v1", "--seed", str(2**70), "--run-dir", "{d}/r")),
+    Case("train-checkpoint-every-negative", ("train", "dqn", "--env", "CartPole-v1", "--checkpoint-every", "-1")),
+    Case("train-continuous-env", ("train", "dqn", "--env", "Pendulum-v1", "--run-dir", "{d}/r")),
+    Case("train-no-algo", ("train", "--env", "CartPole-v1")),
+]
+
+
+@pytest.mark.parametrize("case", CLI_CASES, ids=str)
+def test_command_bad_input_is_one_line(case, tmp_path):
+    check_case(case, tmp_path)

@@ -13,6 +13,9 @@ Families follow the way a learner meets the field:
 """
 
 from bellmanrl.errors import BellmanRLError
+from bellmanrl.numba_cache import ensure_writable_cache
+
+ensure_writable_cache()  # before anything imports Numba
 
 __version__ = "0.1.0"
 

@@ -260,12 +260,14 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
     """Read a TOML config file as data. A ``[config]`` table is used when present."""
+    from bellmanrl.textfiles import parse_toml, read_text
+
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
-    return dict(data.get("config", data))
+    data = parse_toml(read_text(path, ConfigError), path, ConfigError)
+    config = data.get("config", data)
+    if not isinstance(config, dict):
+        raise ConfigError(f"{path}: [config] must be a table of config fields")
+    return dict(config)
 
 
 def resolve_config(algo: str, env_id: str | None = None, *, preset: str | None = None,

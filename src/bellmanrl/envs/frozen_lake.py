@@ -103,6 +103,8 @@ def parse_desc(desc: str | Sequence[str]) -> tuple[str, ...]:
             desc = desc.replace(sep, "\n")
         rows = tuple(r.strip() for r in desc.splitlines() if r.strip())
     else:
+        if not isinstance(desc, Sequence) and not hasattr(desc, "__array__"):
+            raise ConfigError(f"FrozenLake map must be rows of S F H G (a string or a list of strings), got {desc!r}")
         rows = tuple(_row_text(r) for r in desc)
     if not rows:
         raise ConfigError("FrozenLake map is empty")

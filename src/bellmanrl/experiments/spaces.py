@@ -220,11 +220,10 @@ def space_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> SearchSp
 
 def load_space(path: str | Path) -> SearchSpace:
     """Read a search space from a TOML file; errors name the file and the parameter."""
+    from bellmanrl.textfiles import parse_toml, read_text
+
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"search space {path}: not valid TOML ({exc})") from None
+    data = parse_toml(read_text(path, ConfigError), f"search space {path}", ConfigError)
     if "params" in data and isinstance(data["params"], Mapping) and len(data) == 1:
         data = data["params"]  # also accept everything under one [params] table
     return space_from_dict(data, str(path))

@@ -239,11 +239,12 @@ def load_config(source: str | Path | Mapping[str, Any] | MaintenanceConfig | Non
         path = Path(text_source)
         if not path.exists():
             raise ConfigError(f"no maintenance preset or TOML file {text_source!r} (presets: {', '.join(preset_names())})")
-        text, where = path.read_text(encoding="utf-8"), str(path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+        from bellmanrl.textfiles import read_text
+
+        text, where = read_text(path, ConfigError), str(path)
+    from bellmanrl.textfiles import parse_toml
+
+    data = parse_toml(text, where, ConfigError)
     if "maintenance" in data and isinstance(data["maintenance"], Mapping):
         data = data["maintenance"]
     return MaintenanceConfig.from_mapping(data, where=where).with_overrides(**overrides)

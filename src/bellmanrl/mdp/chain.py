@@ -316,7 +316,10 @@ class MarkovChain:
             d = np.zeros(S)
             d[self.index(initial)] = 1.0
             return d
-        d = np.asarray(initial, dtype=np.float64).ravel()
+        try:
+            d = np.asarray(initial, dtype=np.float64).ravel()
+        except (TypeError, ValueError, OverflowError):
+            raise ShapeError(f"initial distribution must be {S} numbers, got {str(initial)[:80]}") from None
         if d.shape != (S,):
             raise ShapeError(f"initial distribution has {d.size} entries, the chain has {S} states")
         if not np.all(np.isfinite(d)) or (d < 0).any():

@@ -717,7 +717,10 @@ class TabularMDP:
         if initial is None:
             mask = ~self.terminal if (~self.terminal).any() else np.ones(S, dtype=bool)
             return mask / mask.sum()
-        d = np.asarray(initial, dtype=np.float64).ravel()
+        try:
+            d = np.asarray(initial, dtype=np.float64).ravel()
+        except (TypeError, ValueError, OverflowError):
+            raise ShapeError(f"initial distribution must be {S} numbers, got {str(initial)[:80]}") from None
         if d.shape != (S,):
             raise ShapeError(f"initial distribution has {d.size} entries, expected {S} (one per state)")
         if not np.all(np.isfinite(d)) or (d < 0).any():

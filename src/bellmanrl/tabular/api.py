@@ -301,10 +301,12 @@ def learn(
         raise ConfigError(f"path must be one of {', '.join(PATHS)}, got {path!r}")
     if int(track_every) < 0:
         raise ConfigError(f"track_every must be non-negative, got {track_every}")
-    seed_list = _seed_list(seeds, config.seed)
     from bellmanrl.resources import check_memory
 
     # returns and lengths of every episode of every seed are kept (16 bytes each, with the copies made)
+    n_seeds = int(seeds) if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool) else 1
+    check_memory(48.0 * max(n_seeds, 1) * config.episodes, f"{n_seeds} seed(s) x {config.episodes} episodes")
+    seed_list = _seed_list(seeds, config.seed)
     check_memory(48.0 * len(seed_list) * config.episodes, f"{len(seed_list)} seed(s) x {config.episodes} episodes")
 
     # -- what is the problem?
