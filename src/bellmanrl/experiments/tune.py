@@ -133,7 +133,7 @@ def open_storage(url: str):
 
 
 #: What Optuna says when another process is creating the same storage's tables right now.
-_CREATING = ("already exists", "record does not exist", "no such table")
+_CREATING = ("already exists", "record does not exist", "no such table", "unique constraint failed: alembic_version")
 
 
 def _rdb_storage(optuna, url: str, kwargs: dict[str, Any], attempts: int = 20):
