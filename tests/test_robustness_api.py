@@ -153,7 +153,7 @@ def test_numba_cache_moves_to_a_temporary_folder_when_nothing_is_writable(monkey
 
 
 # ---------------------------------------------------------------------------------- fuzz
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(max_examples=int(__import__("os").environ.get("FUZZ_EXAMPLES", "60")), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 ints = st.integers(min_value=-(2**40), max_value=2**40)
 
 

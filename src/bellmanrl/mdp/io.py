@@ -81,6 +81,7 @@ def _names(value: Any, key: str, path: Path) -> tuple[str, ...]:
     if isinstance(value, int):
         if value < 1:
             raise ModelFileError(f"{path}: {key!r} count must be >= 1, got {value}")
+        check_memory(100.0 * value, f"{path}: {key} = {value} (a label for each)")
         return tuple(str(i) for i in range(value))
     if isinstance(value, list) and value:
         labels = tuple(str(v) for v in value)
@@ -156,6 +157,8 @@ def _initial(value: Any, S: int, resolve, path: Path) -> np.ndarray | None:
     numeric = isinstance(value, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
     if numeric and len(value) == S and all(0 <= x <= 1 for x in value) and abs(sum(value) - 1.0) <= 1e-8:
         return np.asarray(value, dtype=np.float64)  # probabilities per state
+    if isinstance(value, list) and not value:
+        raise ModelFileError(f"{path}: initial: an empty list names no start state")
     starts = _state_set(value, resolve, "initial", path)  # one state or a list of states: uniform over them
     d = np.zeros(S)
     d[starts] = 1.0 / len(starts)
