@@ -57,7 +57,8 @@ def check_output_file(path: str | Path, flag: str, suffixes: Iterable[str] | Non
         if allowed == IMAGE_SUFFIXES:
             allowed = image_suffixes()
         if path.suffix.lower() not in allowed:
-            raise ConfigError(f"{flag} {path}: unknown file type {path.suffix or '(none)'!r}; use one of {', '.join(allowed)}")
+            names = ", ".join(allowed[:-1]) + " or " + allowed[-1] if len(allowed) > 1 else allowed[0]
+            raise ConfigError(f"{flag} must end in {names}, got {path.name!r}")
     if path.exists() and not os.access(path, os.W_OK):
         raise ConfigError(f"{flag} {path}: the file exists and is not writable")
     parent = _writable_parent(path)
