@@ -167,3 +167,61 @@ def test_two_tune_processes_sharing_a_study_count_their_own_trials(tmp_path):
     results = [json.loads(out) for out, _ in outs]
     assert [r["new_trials"] for r in results] == [3, 4]
     assert max(len(r["trials"]) for r in results) == 7
+
+
+# ----------------------------------------------------------------------------- comparisons
+def test_compare_writes_each_seed_as_it_finishes_and_resumes_from_them(tmp_path):
+    from bellmanrl.experiments.compare import PARTIAL_NAME
+
+    d = tmp_path / "cmp"
+    args = ["compare", "q-learning", "FrozenLake-v1", "--seeds", "2", "--episodes", "30", "--run-dir", str(d),
+            "--json", "--quiet"]
+    first = run_cli(args)
+    assert first.status == 0, first.stderr
+    lines = (d / PARTIAL_NAME).read_text().splitlines()
+    assert len(lines) == 2
+    values = json.loads(first.stdout)["rows"][0]["values"]
+    # as if killed after seed 0 finished (its recorded value marked) and mid-way through writing seed 1
+    rec = json.loads(next(ln for ln in lines if json.loads(ln)["seed"] == 0))
+    rec["value"] = 123.0
+    (d / PARTIAL_NAME).write_text(json.dumps(rec) + "\n" + '{"label": "q-learn')
+    again = run_cli(args)
+    assert again.status == 0, again.stderr
+    row = json.loads(again.stdout)["rows"][0]
+    by_seed = dict(zip(row["seed_ids"], row["values"]))
+    assert by_seed[0] == 123.0  # taken from the file, not recomputed
+    assert by_seed[1] == pytest.approx(dict(zip(json.loads(first.stdout)["rows"][0]["seed_ids"], values))[1])
+    kept = [json.loads(ln) for ln in (d / PARTIAL_NAME).read_text().splitlines() if ln.startswith('{"label": "q-learning"')]
+    assert sorted(r["seed"] for r in kept) == [0, 1]  # the recomputed seed 1 was not glued to the cut line
+    # another objective (more episodes) reuses nothing
+    third = run_cli([*args[:6], "40", *args[7:]])
+    assert third.status == 0 and 123.0 not in json.loads(third.stdout)["rows"][0]["values"]
+
+
+@pytest.mark.slow
+def test_compare_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
+    import signal
+
+    from bellmanrl.experiments.compare import PARTIAL_NAME
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    base = [sys.executable, "-m", "bellmanrl", "compare", "q-learning,sarsa", "FrozenLake-v1", "--seeds", "3",
+            "--episodes", "3000", "--json", "--quiet"]
+    clean = subprocess.run([*base, "--run-dir", str(tmp_path / "clean")], env=env, capture_output=True, text=True,
+                           timeout=300)
+    assert clean.returncode == 0, clean.stderr
+    d = tmp_path / "killed"
+    proc = subprocess.Popen([*base, "--run-dir", str(d)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if (d / PARTIAL_NAME).is_file() and len((d / PARTIAL_NAME).read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = len((d / PARTIAL_NAME).read_text().splitlines())
+    assert 1 <= done_before < 6, "the kill came too late to test a resume"
+    resumed = subprocess.run([*base, "--run-dir", str(d)], env=env, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    a, b = json.loads(clean.stdout)["rows"], json.loads(resumed.stdout)["rows"]
+    assert [(r["algo"], r["seed_ids"], r["values"]) for r in a] == [(r["algo"], r["seed_ids"], r["values"]) for r in b]

@@ -33,7 +33,7 @@ import numpy as np
 from bellmanrl.errors import ConfigError
 from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, map_unordered
-from bellmanrl.experiments.objectives import ObjectiveSpec, algorithm_family, known_optimum, run_seed
+from bellmanrl.experiments.objectives import ObjectiveSpec, SeedOutcome, algorithm_family, known_optimum, run_seed
 from bellmanrl.paths import check_output_dir
 from bellmanrl.textfiles import parse_toml, read_text
 from bellmanrl.progress import Progress
@@ -151,9 +151,13 @@ def compare(
             "versions": res.versions(),
         },
     )
-    items = [(specs[e.label], dict(e.params), seed) for e in entries for seed in spec.seed_list()]
-    keys = [(e.label, seed) for e in entries for seed in spec.seed_list()]
-    outcomes: dict[tuple[str, int], Any] = {}
+    signatures = {e.label: _signature(e, spec) for e in entries}
+    outcomes: dict[tuple[str, int], Any] = read_finished_seeds(run_dir / PARTIAL_NAME, signatures)
+    items = [(specs[e.label], dict(e.params), seed) for e in entries for seed in spec.seed_list()
+             if (e.label, seed) not in outcomes]
+    keys = [(e.label, seed) for e in entries for seed in spec.seed_list() if (e.label, seed) not in outcomes]
+    if outcomes and echo:
+        echo(f"resuming: {len(outcomes)} of {len(outcomes) + len(keys)} seeds already finished in {run_dir / PARTIAL_NAME}")
     errors: dict[tuple[str, int], str] = {}
     for i, out, exc in map_unordered(_run_item, items, backend):
         key = keys[i]
@@ -163,12 +167,70 @@ def compare(
                 echo(f"{key[0]} seed {key[1]}: failed ({errors[key]})")
         else:
             outcomes[key] = out
+            append_finished_seed(run_dir / PARTIAL_NAME, key, signatures[key[0]], out)
             if echo:
                 echo(f"{key[0]} seed {key[1]}: {out.value:.6g} ({out.seconds:.1f} s)")
         if progress is not None:
             progress.update(len(outcomes) + len(errors), **({"failed": len(errors)} if errors else {}))
     wall = time.perf_counter() - t0
     return _finish(entries, spec, outcomes, errors, ci, run_dir, wall)
+
+
+#: Each finished seed, one JSON line, written as it finishes: a killed comparison resumes from it.
+PARTIAL_NAME = "seeds.partial.jsonl"
+
+
+def _signature(entry: Entry, spec: ObjectiveSpec) -> str:
+    """What a finished seed was computed for: the algorithm, its parameters and the objective."""
+    import json
+
+    from bellmanrl.jsonable import to_jsonable
+
+    return json.dumps(to_jsonable({"algo": _name(entry.algo), "params": dict(entry.params),
+                                   "objective": {**spec.settings(), "algo": None}}), sort_keys=True)
+
+
+def append_finished_seed(path: Path, key: tuple[str, int], signature: str, out: SeedOutcome) -> None:
+    """Append one finished seed to ``path`` and flush it to disk before the next one is reported."""
+    import json
+    import os
+
+    line = json.dumps({"label": key[0], "seed": int(key[1]), "signature": signature, "value": float(out.value),
+                       "measure": out.measure, "curve": [float(x) for x in np.asarray(out.curve).ravel()],
+                       "env_steps": int(out.env_steps), "seconds": float(out.seconds)})
+    cut = False  # a line cut short by a kill must not swallow this one
+    if path.is_file() and path.stat().st_size:
+        with open(path, "rb") as fh:
+            fh.seek(-1, os.SEEK_END)
+            cut = fh.read(1) != b"\n"
+    with open(path, "a", encoding="utf-8") as fh:
+        fh.write(("\n" if cut else "") + line + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def read_finished_seeds(path: Path, signatures: dict[str, str]) -> dict[tuple[str, int], SeedOutcome]:
+    """The seeds ``path`` records as finished for these very entries (a half-written last line is skipped)."""
+    import json
+
+    found: dict[tuple[str, int], SeedOutcome] = {}
+    if not path.is_file():
+        return found
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path} is damaged (not text); remove it to start the comparison again") from None
+    for line in lines:
+        try:
+            d = json.loads(line)
+            key, sig = (str(d["label"]), int(d["seed"])), d["signature"]
+            out = SeedOutcome(float(d["value"]), str(d["measure"]), np.asarray(d["curve"], dtype=float),
+                              int(d["env_steps"]), float(d["seconds"]))
+        except (ValueError, KeyError, TypeError):
+            continue  # a line cut short by a kill
+        if signatures.get(key[0]) == sig:
+            found[key] = out
+    return found
 
 
 def _finish(entries, spec: ObjectiveSpec, outcomes, errors, ci: str, run_dir: Path, wall: float) -> CompareResult:
