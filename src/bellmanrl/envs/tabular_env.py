@@ -51,7 +51,9 @@ class TabularEnv(gymnasium.Env):
     ``observation_space = Discrete(S)`` (the state index), ``action_space = Discrete(A)``.
 
     ## Starting state
-    Drawn from ``mdp.initial`` with the generator seeded by ``reset(seed=...)``.
+    Drawn from ``mdp.initial`` with the generator seeded by ``reset(seed=...)``;
+    ``reset(options={"state": s})`` starts in ``s`` instead (exploring starts), and
+    :meth:`start_states` lists the states it accepts.
 
     ## Info
     ``{"prob": P(s'|s,a)}`` after a step (``{"prob": initial[s]}`` after a reset), as
@@ -103,6 +105,11 @@ class TabularEnv(gymnasium.Env):
         arr = self._arr
         self.s = int(np.searchsorted(arr.initial_cumprob, self.np_random.random(), side="right"))
         self.s = min(self.s, self.mdp.n_states - 1)
+        if options and "state" in options:  # an exploring start: begin in the state asked for
+            s = options["state"]
+            if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or not 0 <= int(s) < self.mdp.n_states:
+                raise ConfigError(f"reset options['state'] must be a state index in 0..{self.mdp.n_states - 1}, got {s!r}")
+            self.s = int(s)
         self.lastaction = None
         return self.s, {"prob": float(self.mdp.initial[self.s])}
 
@@ -119,6 +126,10 @@ class TabularEnv(gymnasium.Env):
         self.lastaction = a
         terminated = bool(arr.terminal[self.s])
         return self.s, float(arr.reward[k]), terminated, False, {"prob": float(prob)}
+
+    def start_states(self) -> list[int]:
+        """States an episode may start in with ``reset(options={"state": s})``: the non-terminal ones."""
+        return [int(s) for s in np.flatnonzero(~self.mdp.terminal)]
 
     def render(self):
         if self.render_mode == "ansi":

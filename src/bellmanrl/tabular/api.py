@@ -22,7 +22,19 @@ import numpy as np
 
 from bellmanrl.errors import ConfigError, UnknownAlgorithmError, UnknownEnvironmentError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
-from bellmanrl.tabular import double_q, expected_sarsa, kernels, mc_control, mc_prediction, n_step, q_learning, sarsa, sarsa_lambda, td0
+from bellmanrl.tabular import (
+    double_q,
+    expected_sarsa,
+    kernels,
+    mc_control,
+    mc_exploring_starts,
+    mc_prediction,
+    n_step,
+    q_learning,
+    sarsa,
+    sarsa_lambda,
+    td0,
+)
 from bellmanrl.tabular.config import DEFAULT_MAX_STEPS, TabularConfig
 from bellmanrl.tabular.exact import evaluate_policy_exact, greedy_policy, optimal_values, start_value
 from bellmanrl.tabular.generic import check_action_space, observation_key_fn, run_generic
@@ -38,6 +50,11 @@ class AlgorithmSpec:
     code: int  # kernel code
     tables: int = 1
     summary: str = ""
+    #: What the algorithm needs of an environment: "episodic" (episodes end), "start-state"
+    #: (resettable to a chosen state: exploring starts), "model" (an exact model, e.g. planning).
+    needs: tuple[str, ...] = ("episodic",)
+    #: Whether a compiled kernel exists (else every run takes the generic path).
+    fast: bool = True
 
 
 ALGORITHMS: dict[str, AlgorithmSpec] = {
@@ -61,6 +78,9 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
                       summary="n-step SARSA (config.n_step; n = 1 is SARSA)"),
         AlgorithmSpec("sarsa-lambda", "control", sarsa_lambda.episode, kernels.CODE_SARSA_LAMBDA,
                       summary="SARSA(lambda) with eligibility traces (config.lambda_, config.trace)"),
+        AlgorithmSpec("mc-exploring-starts", "control", mc_exploring_starts.episode, kernels.CODE_MC_EXPLORING_STARTS,
+                      summary="Monte Carlo control with exploring starts, greedy policy (Fig. 5.2)",
+                      needs=("episodic", "start-state")),
     )
 }
 PATHS = ("auto", "fast", "generic")
@@ -186,7 +206,7 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     aliases = {"qlearning": "q-learning", "q": "q-learning", "td": "td0", "td-0": "td0", "doubleq": "double-q",
                "double-q-learning": "double-q", "mc": "mc-control", "expectedsarsa": "expected-sarsa",
                "nstep-sarsa": "n-step-sarsa", "n-step": "n-step-sarsa", "sarsa(lambda)": "sarsa-lambda",
-               "sarsa-λ": "sarsa-lambda"}
+               "sarsa-λ": "sarsa-lambda", "mc-es": "mc-exploring-starts"}
     key = aliases.get(key, key)
     if key in ALGORITHMS:
         return ALGORITHMS[key]
@@ -370,8 +390,10 @@ def learn(
 
     needs_env = config.use_action_mask or callable(policy)
     if path == "auto":
-        chosen = "fast" if (mdp is not None and not needs_env) else "generic"
+        chosen = "fast" if (mdp is not None and not needs_env and spec.fast) else "generic"
     elif path == "fast":
+        if not spec.fast:
+            raise ConfigError(f"{spec.name} has no compiled kernel; use path='generic' or 'auto'")
         if mdp is None:
             raise ConfigError("path='fast' needs an environment that carries an exact model (env.unwrapped.mdp)")
         if needs_env:

@@ -145,6 +145,7 @@ class GenericRun:
         self._scratch = [0.0] * A
         self.use_mask = bool(config.use_action_mask)
         self._first_reset = True
+        self._start_states: list[Any] | None = None
         self.last_obs: Any = None
         self.policy = self._prepare_policy(policy)
 
@@ -192,13 +193,16 @@ class GenericRun:
             raise SpaceError(f"info['action_mask'] has {len(m)} entries, the action space {self.n_actions}")
         return m
 
-    def reset(self) -> tuple[int, list[bool] | None]:
-        """Start an episode; returns the start state's row and its action mask (or None)."""
+    def reset(self, options: dict | None = None) -> tuple[int, list[bool] | None]:
+        """Start an episode; returns the start state's row and its action mask (or None).
+
+        ``options`` go to ``env.reset`` (``{"state": obs}`` asks a resettable environment to start there).
+        """
         if self._first_reset:
-            obs, info = self.env.reset(seed=self.seed)
+            obs, info = self.env.reset(seed=self.seed, options=options)
             self._first_reset = False
         else:
-            obs, info = self.env.reset()
+            obs, info = self.env.reset(options=options)
         self.steps_this_episode = 0
         self.last_obs = obs
         return self.row(obs), self._mask(info)
@@ -216,6 +220,29 @@ class GenericRun:
             truncated = True
         self.last_obs = obs
         return self.row(obs), float(r), bool(terminated), bool(truncated) and not terminated, self._mask(info)
+
+    def start_states(self) -> list[Any]:
+        """The observations an episode may start in (``env.start_states()``), for exploring starts.
+
+        Raises ConfigError when the environment cannot be reset to a chosen state: it must offer
+        ``start_states()`` and honour ``reset(options={"state": obs})``, as every bellmanrl tabular
+        environment and :class:`~bellmanrl.envs.blackjack.BlackjackExploringStarts` do.
+        """
+        if self._start_states is None:
+            fn = getattr(self.env, "start_states", None) or getattr(self.env.unwrapped, "start_states", None)
+            if fn is None:
+                from bellmanrl.errors import ConfigError
+
+                raise ConfigError(
+                    f"{type(self.env.unwrapped).__name__} cannot be reset to a chosen state (no start_states() and "
+                    "reset(options={'state': ...})); exploring starts need one"
+                )
+            self._start_states = list(fn())
+            if not self._start_states:
+                from bellmanrl.errors import ConfigError
+
+                raise ConfigError("the environment lists no start states")
+        return self._start_states
 
     # ------------------------------------------------------------------ exploration and rates
     def exploration_parameter(self) -> float:

@@ -30,6 +30,7 @@ CODE_Q_LEARNING, CODE_SARSA, CODE_EXPECTED_SARSA, CODE_DOUBLE_Q, CODE_MC_CONTROL
 CODE_MC_FIRST_VISIT, CODE_MC_EVERY_VISIT, CODE_TD0 = range(5, 8)
 CODE_N_STEP_SARSA = 8
 CODE_SARSA_LAMBDA = 9
+CODE_MC_EXPLORING_STARTS = 10
 
 _jit = njit(cache=True, nogil=True)
 
@@ -37,6 +38,7 @@ _jit = njit(cache=True, nogil=True)
 # kernels compile them inline while Python callers get the plain functions.
 from bellmanrl.tabular.exploration import (  # noqa: E402
     boltzmann_action,
+    greedy_action,
     boltzmann_probs,
     epsilon_greedy_action,
     epsilon_greedy_probs,
@@ -311,6 +313,52 @@ def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
     return total, steps
 
 
+@_jit
+def mc_exploring_starts_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r,
+                                stamp, rng):
+    """Monte Carlo ES (mirrors ``mc_exploring_starts.episode``): a uniform non-terminal start state and a
+    uniform first action, then the greedy policy (exact ties broken at random); first-visit updates."""
+    S = Q.shape[0]
+    s = min(int(next_uniform(rng) * S), S - 1)
+    while terminal[s]:  # rejection: uniform over the non-terminal states
+        s = min(int(next_uniform(rng) * S), S - 1)
+    a = min(int(next_uniform(rng) * A), A - 1)
+    s2 = s
+    steps = 0
+    total = 0.0
+    while True:
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        gstep[0] += 1
+        buf_s[steps] = s
+        buf_a[steps] = a
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+        a = greedy_action(Q[s], next_uniform(rng))
+    g = 0.0
+    if not terminal[s2]:  # truncated: bootstrap from the greedy policy's value of the last state
+        g = Q[s2, 0]
+        for b in range(1, A):
+            if Q[s2, b] > g:
+                g = Q[s2, b]
+    first = np.empty(steps, dtype=np.bool_)
+    for t in range(steps):
+        x = buf_s[t] * A + buf_a[t]
+        first[t] = stamp[x] != ep
+        stamp[x] = ep
+    for t in range(steps - 1, -1, -1):
+        g = buf_r[t] + gamma * g
+        if first[t]:
+            st = buf_s[t]
+            at = buf_a[t]
+            Q[st, at] = mc_update(Q[st, at], g, rate(alpha_params, ep, N, st, at))
+    return total, steps
+
+
 # One compiled loop over episodes per algorithm (explicit, so each compiles only on first use
 # and caches to disk; a loop taking the episode function as an argument would not cache).
 @_jit
@@ -389,6 +437,17 @@ def _mc_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, ga
         _snapshot(snaps, ep, snap_every, Q, Q2, False)
 
 
+@_jit
+def _mc_exploring_starts_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                              kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
+    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, True)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = mc_exploring_starts_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
+            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
+        _snapshot(snaps, ep, snap_every, Q, Q2, False)
+
+
 def run_control(
     algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
     kind, expl, alpha_params, rng_states, snap_every, Q, Q2, returns, lengths, snaps, threads=None,
@@ -417,6 +476,7 @@ _CONTROL_SEEDS = {
     CODE_EXPECTED_SARSA: _expected_sarsa_seed,
     CODE_DOUBLE_Q: _double_q_seed,
     CODE_MC_CONTROL: _mc_control_seed,
+    CODE_MC_EXPLORING_STARTS: _mc_exploring_starts_seed,
 }
 
 
