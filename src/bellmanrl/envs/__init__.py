@@ -205,3 +205,5 @@ def make_chain(name: str):
 
 
 import bellmanrl.maintenance.registration  # noqa: E402,F401  (registers the maintenance environments)
+import bellmanrl.envs.blackjack  # noqa: E402,F401  (registers bellmanrl/Blackjack-v0)
+import bellmanrl.envs.sutton_barto  # noqa: E402,F401  (registers RandomWalk, OneState, DynaMaze)

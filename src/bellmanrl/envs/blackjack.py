@@ -195,3 +195,10 @@ class BlackjackExploringStarts(gymnasium.Wrapper):
             base.dealer = [dealer, base.dealer[1]]
             obs = base._get_obs()
         return obs, info
+
+
+from bellmanrl.envs.registry import register_env  # noqa: E402
+
+register_env("bellmanrl/Blackjack-v0", "bellmanrl.envs.blackjack:BlackjackEnv",
+             "Blackjack, infinite deck, exact model: 200 decision states, stick or hit (Sutton & Barto Example 5.1)",
+             mdp_factory=blackjack_mdp)

@@ -30,6 +30,7 @@ from bellmanrl.tabular import (
     mc_exploring_starts,
     mc_prediction,
     n_step,
+    off_policy_mc,
     q_learning,
     sarsa,
     sarsa_lambda,
@@ -81,6 +82,11 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         AlgorithmSpec("mc-exploring-starts", "control", mc_exploring_starts.episode, kernels.CODE_MC_EXPLORING_STARTS,
                       summary="Monte Carlo control with exploring starts, greedy policy (Fig. 5.2)",
                       needs=("episodic", "start-state")),
+        AlgorithmSpec("off-policy-mc-prediction", "prediction", off_policy_mc.prediction_episode,
+                      kernels.CODE_OFF_POLICY_MC_PREDICTION,
+                      summary="off-policy MC prediction of v_pi from a behaviour policy (config.importance_sampling)"),
+        AlgorithmSpec("off-policy-mc", "control", off_policy_mc.control_episode, kernels.CODE_OFF_POLICY_MC,
+                      summary="off-policy MC control: epsilon-greedy behaviour, greedy target, importance sampling"),
     )
 }
 PATHS = ("auto", "fast", "generic")
@@ -301,6 +307,8 @@ def learn(
     env_kwargs: dict | None = None,
     threads: int | None = None,
     exact: bool = True,
+    behaviour: Any = None,
+    initial: Any = None,
 ) -> LearnResult:
     """Run a tabular algorithm for ``config.episodes`` episodes on each of several seeds.
 
@@ -330,6 +338,12 @@ def learn(
         When a model exists, compare with the exact answer at the end (``V_target``,
         ``final_greedy_value``, ``optimal_start_value``; V* is cached per model). False skips it,
         for tuning loops on large models; tracking (``track_every``) still needs it.
+    behaviour : array, optional
+        Off-policy prediction: the behaviour policy's ``(S,)`` actions or ``(S, A)`` probabilities
+        (default uniform); it must give every action of the target policy a positive probability.
+    initial : array, optional
+        Start from this table instead of ``config.q_init``: ``(S, A)`` action values (control) or
+        ``(S,)`` state values (prediction), indexed by the environment's state indices.
 
     Returns
     -------
@@ -404,16 +418,31 @@ def learn(
 
     if spec.kind == "prediction" and policy is not None and not callable(policy) and mdp is not None:
         policy_matrix(policy, mdp.n_states, mdp.n_actions)  # validate early, named PolicyError
+    if spec.code == kernels.CODE_OFF_POLICY_MC and config.epsilon <= 0.0:
+        raise ConfigError("off-policy-mc behaves epsilon-greedy and needs epsilon > 0 (the behaviour must cover "
+                          "the greedy target)")
+    if behaviour is not None and spec.code != kernels.CODE_OFF_POLICY_MC_PREDICTION:
+        raise ConfigError("a behaviour policy is for off-policy-mc-prediction")
+    if spec.code == kernels.CODE_OFF_POLICY_MC_PREDICTION:
+        _check_coverage(policy, behaviour, mdp)
+    if initial is not None:
+        initial = np.asarray(initial, dtype=np.float64)
+        if not np.all(np.isfinite(initial)):
+            raise ConfigError("the starting table holds a NaN or infinite value")
+        if mdp is not None:
+            want = (mdp.n_states, mdp.n_actions) if spec.kind == "control" else (mdp.n_states,)
+            if initial.shape != want:
+                raise ConfigError(f"starting table has shape {initial.shape}; {spec.name} on this model needs {want}")
     try:
         if chosen == "fast":
             out = _run_fast(spec, mdp, config, seed_list, gamma, config.max_steps or spec_steps or DEFAULT_MAX_STEPS,
-                            track_every, policy, threads)
+                            track_every, policy, threads, behaviour, initial)
         else:
             # an environment without a time limit of its own gets DEFAULT_MAX_STEPS, so no episode runs forever
             steps_cap = config.max_steps or (None if spec_steps else DEFAULT_MAX_STEPS)
             out = _run_generic(spec, factory, config.replace(max_steps=steps_cap) if steps_cap != config.max_steps
                                else config, seed_list, gamma, track_every if mdp is not None else 0, policy,
-                               close=not reuse)
+                               close=not reuse, behaviour=behaviour, initial=initial)
     finally:
         if created is not None and hasattr(created, "close"):
             created.close()
@@ -421,7 +450,24 @@ def learn(
                    **out)
 
 
-def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, policy, threads):
+def _check_coverage(policy, behaviour, mdp) -> None:
+    """Off-policy prediction needs probability arrays, and b(a|s) > 0 wherever pi(a|s) > 0."""
+    if callable(policy) or callable(behaviour):
+        raise ConfigError("off-policy-mc-prediction needs the target and behaviour policies as arrays of probabilities")
+    if mdp is None:
+        return
+    S, A = mdp.n_states, mdp.n_actions
+    pi = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
+    b = np.full((S, A), 1.0 / A) if behaviour is None else policy_matrix(behaviour, S, A)
+    bad = np.argwhere((pi > 0) & (b <= 0) & ~mdp.terminal[:, None])
+    if bad.size:
+        s, a = (int(x) for x in bad[0])
+        raise ConfigError(f"the behaviour policy never takes action {mdp.action_labels[a]} in state "
+                          f"{mdp.state_labels[s]}, which the target policy takes (importance sampling needs coverage)")
+
+
+def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, policy, threads, behaviour=None,
+              initial=None):
     arr = mdp.sampling_arrays()
     S, A, K, E = mdp.n_states, mdp.n_actions, len(seed_list), config.episodes
     n_snap = E // track_every if track_every else 0
@@ -437,11 +483,18 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
         expl = config.exploration_strategy()
         expl_params = expl.schedule.params()
         Q = np.full((K, S, A), float(config.q_init))
+        if initial is not None:
+            Q[:] = initial
         # Double Q's second table (unused by the others, same shape so one compiled kernel fits all)
-        Q2 = np.full((K, S, A), float(config.q_init)) if spec.tables == 2 else np.zeros((K, S, A))
+        Q2 = Q.copy() if spec.tables == 2 else np.zeros((K, S, A))
         snaps = np.zeros((K, n_snap, S, A))
 
         def call(episodes, Qa, Q2a, ret, lens, sn, st):
+            if spec.code == kernels.CODE_OFF_POLICY_MC:
+                kernels.run_off_policy_control(*model_args, float(gamma), int(episodes), int(max_steps),
+                                               float(config.epsilon), config.importance_sampling == "ordinary", st,
+                                               int(track_every), Qa, ret, lens, sn, threads=threads)
+                return
             if spec.code == kernels.CODE_SARSA_LAMBDA:
                 kernels.run_sarsa_lambda(*model_args, float(gamma), int(episodes), int(max_steps),
                                          float(config.lambda_), config.trace == "replacing", int(expl.kind),
@@ -469,9 +522,17 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
     pol = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
     policy_cum = np.cumsum(pol, axis=1)
     V = np.full((K, S), float(config.q_init))
+    if initial is not None:
+        V[:] = initial
     snaps = np.zeros((K, n_snap, S))
 
     def callp(episodes, Va, ret, lens, sn, st):
+        if spec.code == kernels.CODE_OFF_POLICY_MC_PREDICTION:
+            b = np.full((S, A), 1.0 / A) if behaviour is None else policy_matrix(behaviour, S, A)
+            kernels.run_off_policy_prediction(*model_args, float(gamma), int(episodes), int(max_steps), pol, b,
+                                              config.importance_sampling == "ordinary", st, int(track_every), Va,
+                                              ret, lens, sn, threads=threads)
+            return
         kernels.run_prediction(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
                                policy_cum, alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
 
@@ -485,11 +546,13 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
             "wall": wall, "compile_s": compile_s, "states": list(range(S))}
 
 
-def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True):
+def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True, behaviour=None,
+                 initial=None):
     t0 = time.perf_counter()
     runs = [
         run_generic(spec.episode, factory, config, seed, gamma, tables=spec.tables, policy=policy,
-                    snapshot_every=track_every, prediction=spec.kind == "prediction", close=close)
+                    snapshot_every=track_every, prediction=spec.kind == "prediction", close=close,
+                    behaviour=behaviour, initial=initial)
         for seed in seed_list
     ]
     wall = time.perf_counter() - t0

@@ -84,6 +84,14 @@ class TabularConfig:
     lambda_: float = 0.9
     #: Eligibility traces of SARSA(lambda): "accumulating" or "replacing".
     trace: str = "accumulating"
+    #: Off-policy Monte Carlo's estimator: "weighted" or "ordinary" importance sampling.
+    importance_sampling: str = "weighted"
+    #: Dyna-Q, Dyna-Q+, prioritized sweeping: simulated updates from the learned model per real step.
+    planning_steps: int = 5
+    #: Dyna-Q+: exploration bonus kappa sqrt(tau) for a pair last tried tau steps ago.
+    kappa: float = 1e-3
+    #: Prioritized sweeping: queue a pair when its |TD error| exceeds theta.
+    theta: float = 1e-4
     #: Generic path: restrict choices (and the max of targets) to ``info["action_mask"]``.
     use_action_mask: bool = False
     #: Base seed; seed k of a multi-seed run is ``seed + k``.
@@ -157,6 +165,14 @@ class TabularConfig:
             raise ConfigError(f"lambda_ must lie in [0, 1], got {self.lambda_}")
         if self.trace not in ("accumulating", "replacing"):
             raise ConfigError(f"trace must be 'accumulating' or 'replacing', got {self.trace!r}")
+        if self.importance_sampling not in ("weighted", "ordinary"):
+            raise ConfigError(f"importance_sampling must be 'weighted' or 'ordinary', got {self.importance_sampling!r}")
+        if num("planning_steps", self.planning_steps, integer=True) < 0:
+            raise ConfigError(f"planning_steps must be non-negative, got {self.planning_steps}")
+        if num("kappa", self.kappa) < 0.0:
+            raise ConfigError(f"kappa must be non-negative, got {self.kappa}")
+        if num("theta", self.theta) < 0.0:
+            raise ConfigError(f"theta must be non-negative, got {self.theta}")
         if not isinstance(self.use_action_mask, bool):
             raise ConfigError(f"use_action_mask must be true or false, got {self.use_action_mask!r}")
         num("seed", self.seed, integer=True)

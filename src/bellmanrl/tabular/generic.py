@@ -110,6 +110,8 @@ class GenericRun:
         gamma: float,
         tables: int = 1,
         policy: Any = None,
+        behaviour: Any = None,
+        initial: Any = None,
     ) -> None:
         self.env = env
         self.config = config
@@ -130,6 +132,11 @@ class GenericRun:
         self.N: list[list[int]] = [[0] * A for _ in range(n0)]
         self.V: list[float] = [init] * n0
         self.NV: list[int] = [0] * n0
+        # weighted importance sampling's cumulative weights (off-policy Monte Carlo)
+        self.C: list[float] = [0.0] * n0
+        self.CQ: list[list[float]] = [[0.0] * A for _ in range(n0)]
+        if initial is not None:
+            self._load_initial(initial, tables)
         self.episode = 0
         self.global_step = 0
         self.steps_this_episode = 0
@@ -148,6 +155,10 @@ class GenericRun:
         self._start_states: list[Any] | None = None
         self.last_obs: Any = None
         self.policy = self._prepare_policy(policy)
+        self._policy_arg = policy
+        self._behaviour_arg = behaviour
+        self._target_probs: list[list[float]] | None = None
+        self._behaviour_probs: list[list[float]] | None = None
 
     # ------------------------------------------------------------------ randomness
     def uniform(self) -> float:
@@ -179,6 +190,8 @@ class GenericRun:
             self.N.append([0] * self.n_actions)
             self.V.append(init)
             self.NV.append(0)
+            self.C.append(0.0)
+            self.CQ.append([0.0] * self.n_actions)
         return r
 
     # ------------------------------------------------------------------ environment
@@ -367,6 +380,54 @@ class GenericRun:
                 return a
         return self.n_actions - 1
 
+    def _load_initial(self, initial: Any, tables: int) -> None:
+        """Start from a given table: ``(S, A)`` action values or ``(S,)`` state values (Discrete states)."""
+        arr = np.asarray(initial, dtype=np.float64)
+        if self.n_known is None:
+            raise SpaceError("a starting table needs Discrete observations (its rows are the state indices)")
+        if arr.shape == (self.n_known, self.n_actions):
+            self.Q = arr.tolist()
+            if self.Q2 is not None:
+                self.Q2 = arr.tolist()
+        elif arr.shape == (self.n_known,):
+            self.V = arr.tolist()
+        else:
+            raise SpaceError(f"starting table has shape {arr.shape}; expected ({self.n_known}, {self.n_actions}) or "
+                             f"({self.n_known},)")
+
+    def _probability_rows(self, policy: Any, what: str) -> list[list[float]]:
+        if callable(policy):
+            raise PolicyError(f"off-policy Monte Carlo needs the {what} policy's probabilities, not a callable")
+        if self.n_known is None:
+            raise PolicyError("off-policy Monte Carlo needs Discrete observations to index its policies")
+        from bellmanrl.mdp.model import policy_matrix
+
+        if policy is None:
+            return [[1.0 / self.n_actions] * self.n_actions for _ in range(self.n_known)]
+        return policy_matrix(policy, self.n_known, self.n_actions).tolist()
+
+    def target_probs(self) -> list[list[float]]:
+        """pi(a|s) of the evaluated policy as rows (uniform when none was given)."""
+        if self._target_probs is None:
+            self._target_probs = self._probability_rows(self._policy_arg, "target")
+        return self._target_probs
+
+    def behaviour_matrix(self) -> list[list[float]]:
+        """b(a|s) of the behaviour policy of off-policy prediction (uniform when none was given)."""
+        if self._behaviour_probs is None:
+            self._behaviour_probs = self._probability_rows(self._behaviour_arg, "behaviour")
+        return self._behaviour_probs
+
+    def draw(self, probs: list[float]) -> int:
+        """An action drawn from a row of probabilities."""
+        u = self.uniform()
+        acc = 0.0
+        for a in range(self.n_actions - 1):
+            acc += probs[a]
+            if u < acc:
+                return a
+        return self.n_actions - 1
+
     # ------------------------------------------------------------------ results
     def q_array(self, which: int = 0) -> np.ndarray:
         """The table as an ``(n_rows, A)`` array (Double Q: the average of both tables)."""
@@ -390,10 +451,12 @@ def run_generic(
     snapshot_every: int = 0,
     prediction: bool = False,
     close: bool = True,
+    behaviour: Any = None,
+    initial: Any = None,
 ) -> dict[str, Any]:
     """Run one seed on the generic path; returns the table, returns per episode and snapshots."""
     env = make_env()
-    run = GenericRun(env, config, seed, gamma, tables=tables, policy=policy)
+    run = GenericRun(env, config, seed, gamma, tables=tables, policy=policy, behaviour=behaviour, initial=initial)
     E = config.episodes
     returns = np.zeros(E)
     lengths = np.zeros(E, dtype=np.int64)

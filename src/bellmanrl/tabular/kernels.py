@@ -31,6 +31,8 @@ CODE_MC_FIRST_VISIT, CODE_MC_EVERY_VISIT, CODE_TD0 = range(5, 8)
 CODE_N_STEP_SARSA = 8
 CODE_SARSA_LAMBDA = 9
 CODE_MC_EXPLORING_STARTS = 10
+CODE_OFF_POLICY_MC_PREDICTION = 11
+CODE_OFF_POLICY_MC = 12
 
 _jit = njit(cache=True, nogil=True)
 
@@ -52,9 +54,11 @@ from bellmanrl.tabular.updates import (  # noqa: E402
     mc_update,
     move_toward,
     n_step_return,
+    ordinary_is_update,
     q_learning_update,
     sarsa_update,
     td0_update,
+    weighted_is_update,
 )
 
 
@@ -776,5 +780,177 @@ def run_prediction(
             algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
             policy_cum, alpha_params, rng_states[k], snap_every, V[k], returns[k], lengths[k], snaps[k],
         )
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- off-policy Monte Carlo (own kernels)
+@_jit
+def _draw(cum_row, A, rng) -> int:
+    """An action from a row of cumulative probabilities."""
+    u = next_uniform(rng)
+    a = 0
+    while a < A - 1 and u >= cum_row[a]:
+        a += 1
+    return a
+
+
+@_jit
+def off_policy_prediction_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                  target, behaviour_cum, behaviour, ordinary, ep, V, C, N, buf_s, buf_a, buf_r,
+                                  stamp, rng):
+    """Off-policy first-visit MC prediction of v_pi from behaviour b (mirrors ``off_policy_mc.prediction_episode``)."""
+    s = sample_start(init_cum, rng)
+    s2 = s
+    steps = 0
+    total = 0.0
+    while True:
+        a = _draw(behaviour_cum[s], A, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        buf_s[steps] = s
+        buf_a[steps] = a
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+    first = np.empty(steps, dtype=np.bool_)
+    for t in range(steps):
+        x = buf_s[t]
+        first[t] = stamp[x] != ep
+        stamp[x] = ep
+    g = 0.0 if terminal[s2] else V[s2]
+    w = 1.0
+    for t in range(steps - 1, -1, -1):
+        st = buf_s[t]
+        at = buf_a[t]
+        g = buf_r[t] + gamma * g
+        w *= target[st, at] / behaviour[st, at]
+        if first[t]:
+            if ordinary:
+                N[st] += 1
+                V[st] = ordinary_is_update(V[st], N[st], g, w)
+            else:
+                V[st], C[st] = weighted_is_update(V[st], C[st], g, w)
+    return total, steps
+
+
+@_jit
+def _off_policy_prediction_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                                target, behaviour_cum, behaviour, ordinary, rng, snap_every, V, returns, lengths, snaps):
+    S = V.shape[0]
+    C = np.zeros(S)
+    N = np.zeros(S, dtype=np.int64)
+    buf_s = np.empty(max_steps, dtype=np.int64)
+    buf_a = np.empty(max_steps, dtype=np.int64)
+    buf_r = np.empty(max_steps)
+    stamp = np.full(S, -1, dtype=np.int64)
+    j = 0
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = off_policy_prediction_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, target, behaviour_cum,
+            behaviour, ordinary, ep, V, C, N, buf_s, buf_a, buf_r, stamp, rng)
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            snaps[j] = V
+            j += 1
+
+
+def run_off_policy_prediction(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                              target, behaviour, ordinary, rng_states, snap_every, V, returns, lengths, snaps,
+                              threads=None):
+    """Run ``K`` seeds of off-policy MC prediction; ``target`` and ``behaviour`` are ``(S, A)`` probabilities."""
+    behaviour_cum = np.cumsum(behaviour, axis=1)
+
+    def one(k: int) -> None:
+        _off_policy_prediction_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes,
+                                    max_steps, target, behaviour_cum, behaviour, bool(ordinary), rng_states[k],
+                                    snap_every, V[k], returns[k], lengths[k], snaps[k])
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+@_jit
+def off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, epsilon,
+                               ordinary, Q, C, N, probs, buf_s, buf_a, buf_r, buf_b, rng):
+    """Off-policy every-visit MC control (mirrors ``off_policy_mc.control_episode``): behave epsilon-greedy on
+    Q, learn the greedy policy; the backward pass stops at the first action the greedy policy would not take."""
+    s = sample_start(init_cum, rng)
+    s2 = s
+    steps = 0
+    total = 0.0
+    while True:
+        a = epsilon_greedy_action(Q[s], epsilon, next_uniform(rng), next_uniform(rng))
+        epsilon_greedy_probs(Q[s], epsilon, probs)
+        buf_b[steps] = probs[a]  # b(a|s) of the policy that acted
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        buf_s[steps] = s
+        buf_a[steps] = a
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+    g = 0.0
+    if not terminal[s2]:
+        g = Q[s2, 0]
+        for b in range(1, A):
+            if Q[s2, b] > g:
+                g = Q[s2, b]
+    w = 1.0
+    for t in range(steps - 1, -1, -1):
+        st = buf_s[t]
+        at = buf_a[t]
+        g = buf_r[t] + gamma * g
+        b_prob = buf_b[t]
+        if ordinary:
+            N[st, at] += 1
+            Q[st, at] = ordinary_is_update(Q[st, at], N[st, at], g, w)
+        else:
+            Q[st, at], C[st, at] = weighted_is_update(Q[st, at], C[st, at], g, w)
+        best = Q[st, 0]
+        greedy = 0
+        for b in range(1, A):
+            if Q[st, b] > best:
+                best = Q[st, b]
+                greedy = b
+        if at != greedy:
+            if not ordinary:
+                break
+            w = 0.0
+        w /= b_prob
+    return total, steps
+
+
+@_jit
+def _off_policy_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                             epsilon, ordinary, rng, snap_every, Q, returns, lengths, snaps):
+    S = Q.shape[0]
+    C = np.zeros((S, A))
+    N = np.zeros((S, A), dtype=np.int64)
+    probs = np.empty(A)
+    buf_s = np.empty(max_steps, dtype=np.int64)
+    buf_a = np.empty(max_steps, dtype=np.int64)
+    buf_r = np.empty(max_steps)
+    buf_b = np.empty(max_steps)
+    j = 0
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = off_policy_control_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, epsilon, ordinary,
+            Q, C, N, probs, buf_s, buf_a, buf_r, buf_b, rng)
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            snaps[j] = Q
+            j += 1
+
+
+def run_off_policy_control(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                           epsilon, ordinary, rng_states, snap_every, Q, returns, lengths, snaps, threads=None):
+    """Run ``K`` seeds of off-policy MC control (arrays as in :func:`run_control`)."""
+
+    def one(k: int) -> None:
+        _off_policy_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                                 float(epsilon), bool(ordinary), rng_states[k], snap_every, Q[k], returns[k],
+                                 lengths[k], snaps[k])
 
     _map_seeds(one, rng_states.shape[0], threads)

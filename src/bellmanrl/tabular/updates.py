@@ -151,3 +151,25 @@ def first_visit_flags(states) -> list[bool]:
 def mc_update(v: float, g: float, alpha: float) -> float:
     """Monte Carlo update ``V(s) <- V(s) + alpha [G - V(s)]``; ``alpha = 1/N(s)`` is the sample average."""
     return move_toward(v, g, alpha)
+
+
+# ---------------------------------------------------------------------- importance sampling (S&B 5.5-5.7)
+@register_jitable
+def ordinary_is_update(v: float, n: int, g: float, rho: float) -> float:
+    """Ordinary importance sampling as a running mean: ``V <- V + (rho G - V) / n`` (S&B eq. 5.5).
+
+    ``n`` counts this return, including returns whose ratio ``rho`` is 0 (they pull V toward 0).
+    """
+    return v + (rho * g - v) / n
+
+
+@register_jitable
+def weighted_is_update(v: float, c: float, g: float, w: float) -> tuple[float, float]:
+    """Weighted importance sampling, incremental: ``C <- C + W``, ``V <- V + W / C (G - V)`` (S&B eq. 5.8).
+
+    Returns ``(V, C)``; a zero weight leaves both unchanged.
+    """
+    if w == 0.0:
+        return v, c
+    c = c + w
+    return v + (w / c) * (g - v), c

@@ -1,0 +1,97 @@
+"""Off-policy Monte Carlo with importance sampling, prediction and control (Sutton & Barto 5.5-5.7).
+
+Episodes come from a behaviour policy ``b``; returns are reweighted by the importance-sampling
+ratio ``rho_{t:T-1} = prod_k pi(A_k|S_k) / b(A_k|S_k)`` to estimate the target policy ``pi``:
+
+- *ordinary* IS averages ``rho G`` over all returns (unbiased; its variance can be infinite,
+  Example 5.5 / Fig. 5.4): ``V <- V + (rho G - V) / n``;
+- *weighted* IS averages ``G`` with weights ``rho`` (biased, finite variance):
+  ``C <- C + rho``, ``V <- V + rho / C (G - V)``.
+
+Prediction (``off-policy-mc-prediction``, first-visit): ``pi`` is the evaluated policy, ``b`` the
+behaviour policy (uniform random by default); both must be arrays of probabilities. Control
+(``off-policy-mc``, every-visit, the book's box of section 5.7): ``b`` is epsilon-greedy on the
+current Q (constant ``config.epsilon > 0``, so it covers every action), ``pi`` is greedy; the
+backward pass stops at the first action ``pi`` would not have taken (weighted), or gives every
+earlier return weight 0 (ordinary). ``config.importance_sampling`` picks the estimator. Compiled
+twins: ``off_policy_prediction_episode`` and ``off_policy_control_episode`` in
+:mod:`bellmanrl.tabular.kernels`.
+"""
+
+from __future__ import annotations
+
+from bellmanrl.tabular.exploration import epsilon_greedy_action, epsilon_greedy_probs
+from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.updates import first_visit_flags, ordinary_is_update, row_argmax, row_max, weighted_is_update
+
+NAMES = ("off-policy-mc-prediction", "off-policy-mc")
+
+
+def prediction_episode(run: GenericRun) -> tuple[float, int]:
+    """One episode of off-policy first-visit MC prediction; returns (undiscounted return, steps)."""
+    V, C, N = run.V, run.C, run.NV
+    target, behaviour = run.target_probs(), run.behaviour_matrix()
+    s, _ = run.reset()
+    states, actions, rewards = [], [], []
+    while True:
+        a = run.draw(behaviour[s])
+        s2, r, terminated, truncated, _ = run.step(a)
+        states.append(s)
+        actions.append(a)
+        rewards.append(r)
+        if terminated or truncated:
+            break
+        s = s2
+    g = 0.0 if terminated else V[s2]
+    w = 1.0
+    ordinary = run.config.importance_sampling == "ordinary"
+    flags = first_visit_flags(states)
+    for t in range(len(states) - 1, -1, -1):
+        st, at = states[t], actions[t]
+        g = rewards[t] + run.gamma * g
+        w *= target[st][at] / behaviour[st][at]
+        if flags[t]:
+            if ordinary:
+                N[st] += 1
+                V[st] = ordinary_is_update(V[st], N[st], g, w)
+            else:
+                V[st], C[st] = weighted_is_update(V[st], C[st], g, w)
+    return float(sum(rewards)), len(rewards)
+
+
+def control_episode(run: GenericRun) -> tuple[float, int]:
+    """One episode of off-policy every-visit MC control; returns (undiscounted return, steps)."""
+    Q, C, N = run.Q, run.CQ, run.N
+    eps = run.config.epsilon
+    A = run.n_actions
+    probs = [0.0] * A
+    s, _ = run.reset()
+    states, actions, rewards, b_probs = [], [], [], []
+    while True:
+        a = epsilon_greedy_action(Q[s], eps, run.uniform(), run.uniform())
+        epsilon_greedy_probs(Q[s], eps, probs)
+        s2, r, terminated, truncated, _ = run.step(a)
+        states.append(s)
+        actions.append(a)
+        rewards.append(r)
+        b_probs.append(probs[a])
+        if terminated or truncated:
+            break
+        s = s2
+    g = 0.0 if terminated else row_max(Q[s2])
+    w = 1.0
+    ordinary = run.config.importance_sampling == "ordinary"
+    for t in range(len(states) - 1, -1, -1):
+        st, at = states[t], actions[t]
+        g = rewards[t] + run.gamma * g
+        if ordinary:
+            N[st][at] += 1
+            Q[st][at] = ordinary_is_update(Q[st][at], N[st][at], g, w)
+        else:
+            Q[st][at], C[st][at] = weighted_is_update(Q[st][at], C[st][at], g, w)
+        if at != row_argmax(Q[st]):
+            if not ordinary:
+                break
+            w = 0.0
+        w /= b_probs[t]
+    return float(sum(rewards)), len(rewards)
