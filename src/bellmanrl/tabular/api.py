@@ -35,6 +35,7 @@ from bellmanrl.tabular import (
     sarsa,
     sarsa_lambda,
     td0,
+    td_prediction,
 )
 from bellmanrl.tabular.config import DEFAULT_MAX_STEPS, TabularConfig
 from bellmanrl.tabular.exact import evaluate_policy_exact, greedy_policy, optimal_values, start_value
@@ -85,6 +86,13 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         AlgorithmSpec("off-policy-mc-prediction", "prediction", off_policy_mc.prediction_episode,
                       kernels.CODE_OFF_POLICY_MC_PREDICTION,
                       summary="off-policy MC prediction of v_pi from a behaviour policy (config.importance_sampling)"),
+        AlgorithmSpec("n-step-td", "prediction", td_prediction.n_step_episode, kernels.CODE_N_STEP_TD,
+                      summary="n-step TD prediction (config.n_step; n = 1 is TD(0))"),
+        AlgorithmSpec("td-lambda", "prediction", td_prediction.lambda_return_episode, kernels.CODE_TD_LAMBDA,
+                      summary="offline lambda-return algorithm (config.lambda_)"),
+        AlgorithmSpec("td-lambda-online", "prediction", td_prediction.td_lambda_online_episode,
+                      kernels.CODE_TD_LAMBDA_ONLINE,
+                      summary="TD(lambda) with eligibility traces (config.lambda_, config.trace)"),
         AlgorithmSpec("off-policy-mc", "control", off_policy_mc.control_episode, kernels.CODE_OFF_POLICY_MC,
                       summary="off-policy MC control: epsilon-greedy behaviour, greedy target, importance sampling"),
     )
@@ -212,7 +220,8 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     aliases = {"qlearning": "q-learning", "q": "q-learning", "td": "td0", "td-0": "td0", "doubleq": "double-q",
                "double-q-learning": "double-q", "mc": "mc-control", "expectedsarsa": "expected-sarsa",
                "nstep-sarsa": "n-step-sarsa", "n-step": "n-step-sarsa", "sarsa(lambda)": "sarsa-lambda",
-               "sarsa-λ": "sarsa-lambda", "mc-es": "mc-exploring-starts"}
+               "sarsa-λ": "sarsa-lambda", "mc-es": "mc-exploring-starts",
+               "nstep-td": "n-step-td", "td(lambda)": "td-lambda", "td-λ": "td-lambda"}
     key = aliases.get(key, key)
     if key in ALGORITHMS:
         return ALGORITHMS[key]
@@ -532,6 +541,11 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
             kernels.run_off_policy_prediction(*model_args, float(gamma), int(episodes), int(max_steps), pol, b,
                                               config.importance_sampling == "ordinary", st, int(track_every), Va,
                                               ret, lens, sn, threads=threads)
+            return
+        if spec.code in (kernels.CODE_N_STEP_TD, kernels.CODE_TD_LAMBDA, kernels.CODE_TD_LAMBDA_ONLINE):
+            kernels.run_td_family(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
+                                  int(config.n_step), float(config.lambda_), config.trace == "replacing", policy_cum,
+                                  alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
             return
         kernels.run_prediction(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
                                policy_cum, alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)

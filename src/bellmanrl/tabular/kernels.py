@@ -33,6 +33,7 @@ CODE_SARSA_LAMBDA = 9
 CODE_MC_EXPLORING_STARTS = 10
 CODE_OFF_POLICY_MC_PREDICTION = 11
 CODE_OFF_POLICY_MC = 12
+CODE_N_STEP_TD, CODE_TD_LAMBDA, CODE_TD_LAMBDA_ONLINE = 13, 14, 15
 
 _jit = njit(cache=True, nogil=True)
 
@@ -53,11 +54,13 @@ from bellmanrl.tabular.updates import (  # noqa: E402
     expected_value,
     mc_update,
     move_toward,
+    lambda_returns_into,
     n_step_return,
     ordinary_is_update,
     q_learning_update,
     sarsa_update,
     td0_update,
+    trace_bump,
     weighted_is_update,
 )
 
@@ -952,5 +955,168 @@ def run_off_policy_control(indptr, indices, cumprob, reward, terminal, init_cum,
         _off_policy_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
                                  float(epsilon), bool(ordinary), rng_states[k], snap_every, Q[k], returns[k],
                                  lengths[k], snaps[k])
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- n-step TD and TD(lambda) prediction
+@_jit
+def _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng):
+    u = next_uniform(rng)
+    a = 0
+    while a < A - 1 and u >= policy_cum[s, a]:
+        a += 1
+    return sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+
+
+@_jit
+def _v_rate(alpha_params, ep, NV, s) -> float:
+    NV[s] += 1
+    if alpha_params[0] == 0.0:
+        return alpha_params[1]
+    return schedule_value(alpha_params, float(ep), float(NV[s]))
+
+
+@_jit
+def n_step_td_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n, policy_cum,
+                      alpha_params, ep, V, NV, buf_s, buf_r, rng):
+    """n-step TD prediction (mirrors ``td_prediction.n_step_episode``); buffers hold max_steps + 1 entries."""
+    buf_s[0] = sample_start(init_cum, rng)
+    T = -1
+    terminated = False
+    t = 0
+    total = 0.0
+    while True:
+        if T < 0:
+            s2, r = _policy_step(indptr, indices, cumprob, reward, policy_cum, A, buf_s[t], rng)
+            buf_r[t] = r
+            total += r
+            buf_s[t + 1] = s2
+            if terminal[s2]:
+                terminated = True
+                T = t + 1
+            elif t + 1 >= max_steps:
+                T = t + 1
+        tau = t - n + 1
+        if tau >= 0:
+            stop = tau + n
+            if T >= 0 and T < stop:
+                stop = T
+            boot = 0.0
+            if T < 0 or tau + n < T or not terminated:
+                boot = V[buf_s[stop]]
+            g = n_step_return(buf_r, tau, stop, gamma, boot)
+            st = buf_s[tau]
+            V[st] = move_toward(V[st], g, _v_rate(alpha_params, ep, NV, st))
+        if T >= 0 and tau == T - 1:
+            return total, T
+        t += 1
+
+
+@_jit
+def td_lambda_offline_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam,
+                              policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, rng):
+    """Offline lambda-return algorithm (mirrors ``td_prediction.lambda_return_episode``)."""
+    s = sample_start(init_cum, rng)
+    steps = 0
+    total = 0.0
+    while True:
+        s2, r = _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng)
+        buf_s[steps] = s
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        buf_s[steps] = s2
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+    boot = 0.0 if terminal[s2] else V[s2]
+    next_values = np.empty(steps)
+    for t in range(steps):
+        next_values[t] = V[buf_s[t + 1]]
+    targets = np.empty(steps)
+    lambda_returns_into(buf_r, next_values, steps, gamma, lam, boot, targets)
+    for t in range(steps):
+        st = buf_s[t]
+        V[st] = move_toward(V[st], targets[t], _v_rate(alpha_params, ep, NV, st))
+    return total, steps
+
+
+@_jit
+def td_lambda_online_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam,
+                             replacing, policy_cum, alpha_params, ep, V, NV, E, active, rng):
+    """TD(lambda) with eligibility traces (mirrors ``td_prediction.td_lambda_online_episode``)."""
+    s = sample_start(init_cum, rng)
+    steps = 0
+    total = 0.0
+    n_active = 0
+    decay = gamma * lam
+    while True:
+        s2, r = _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng)
+        steps += 1
+        total += r
+        terminated = terminal[s2]
+        discount = 0.0 if terminated else gamma
+        delta = r + discount * V[s2] - V[s]
+        alpha = _v_rate(alpha_params, ep, NV, s)
+        if E[s] == 0.0:
+            active[n_active] = s
+            n_active += 1
+        E[s] = trace_bump(E[s], replacing)
+        j = 0
+        for i in range(n_active):
+            x = active[i]
+            V[x] += alpha * delta * E[x]
+            E[x] *= decay
+            if E[x] < 1e-12:
+                E[x] = 0.0
+            else:
+                active[j] = x
+                j += 1
+        n_active = j
+        if terminated or steps >= max_steps:
+            break
+        s = s2
+    for i in range(n_active):
+        E[active[i]] = 0.0
+    return total, steps
+
+
+@_jit
+def _td_family_seed(code, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n, lam,
+                    replacing, policy_cum, alpha_params, rng, snap_every, V, returns, lengths, snaps):
+    S = V.shape[0]
+    NV = np.zeros(S, dtype=np.int64)
+    buf_s = np.empty(max_steps + 1, dtype=np.int64)
+    buf_r = np.empty(max_steps + 1)
+    E = np.zeros(S)
+    active = np.empty(S, dtype=np.int64)
+    j = 0
+    for ep in range(episodes):
+        if code == CODE_N_STEP_TD:
+            g, m = n_step_td_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
+                                     policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, rng)
+        elif code == CODE_TD_LAMBDA:
+            g, m = td_lambda_offline_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                             max_steps, lam, policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, rng)
+        else:
+            g, m = td_lambda_online_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                            lam, replacing, policy_cum, alpha_params, ep, V, NV, E, active, rng)
+        returns[ep] = g
+        lengths[ep] = m
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            snaps[j] = V
+            j += 1
+
+
+def run_td_family(code, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n, lam,
+                  replacing, policy_cum, alpha_params, rng_states, snap_every, V, returns, lengths, snaps, threads=None):
+    """Run ``K`` seeds of n-step TD, the offline lambda-return algorithm or online TD(lambda) (arrays as in
+    :func:`run_prediction`)."""
+
+    def one(k: int) -> None:
+        _td_family_seed(int(code), indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                        int(n), float(lam), bool(replacing), policy_cum, alpha_params, rng_states[k], snap_every,
+                        V[k], returns[k], lengths[k], snaps[k])
 
     _map_seeds(one, rng_states.shape[0], threads)

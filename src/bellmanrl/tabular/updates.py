@@ -173,3 +173,36 @@ def weighted_is_update(v: float, c: float, g: float, w: float) -> tuple[float, f
         return v, c
     c = c + w
     return v + (w / c) * (g - v), c
+
+
+# ---------------------------------------------------------------------- lambda-returns and traces (S&B ch. 12)
+@register_jitable
+def lambda_returns_into(rewards, next_values, T: int, gamma: float, lam: float, bootstrap: float, out) -> None:
+    """Fill ``out[:T]`` with the lambda-returns of one episode (see :func:`lambda_returns`); compiled twin."""
+    g = bootstrap
+    for t in range(T - 1, -1, -1):
+        if t == T - 1:
+            out[t] = rewards[t] + gamma * bootstrap
+        else:
+            out[t] = rewards[t] + gamma * ((1.0 - lam) * next_values[t] + lam * g)
+        g = out[t]
+
+
+def lambda_returns(rewards, next_values, gamma: float, lam: float, bootstrap: float = 0.0) -> list[float]:
+    """The lambda-returns ``G^lambda_t`` of one episode, backwards (Sutton & Barto eq. 12.3 in recursive form):
+
+        G^lambda_t = r_t + gamma [(1 - lambda) V(S_{t+1}) + lambda G^lambda_{t+1}],
+
+    with ``next_values[t] = V(S_{t+1})`` (the values before the episode's updates) and the last step's
+    target ``r_{T-1} + gamma * bootstrap`` (0 after a terminal state, V of the last state after a
+    truncation). ``lambda = 0`` gives the TD(0) targets, ``lambda = 1`` the Monte Carlo returns.
+    """
+    out = [0.0] * len(rewards)
+    lambda_returns_into(rewards, next_values, len(rewards), gamma, lam, bootstrap, out)
+    return out
+
+
+@register_jitable
+def trace_bump(e: float, replacing: bool) -> float:
+    """The trace of the state just visited: ``e + 1`` (accumulating) or ``1`` (replacing) (S&B eq. 12.5)."""
+    return 1.0 if replacing else e + 1.0
