@@ -24,6 +24,7 @@ from bellmanrl.errors import ConfigError, UnknownAlgorithmError, UnknownEnvironm
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
 from bellmanrl.tabular import (
     double_q,
+    dyna,
     expected_sarsa,
     kernels,
     mc_control,
@@ -31,6 +32,7 @@ from bellmanrl.tabular import (
     mc_prediction,
     n_step,
     off_policy_mc,
+    prioritized_sweeping,
     q_learning,
     sarsa,
     sarsa_lambda,
@@ -95,6 +97,12 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
                       summary="TD(lambda) with eligibility traces (config.lambda_, config.trace)"),
         AlgorithmSpec("off-policy-mc", "control", off_policy_mc.control_episode, kernels.CODE_OFF_POLICY_MC,
                       summary="off-policy MC control: epsilon-greedy behaviour, greedy target, importance sampling"),
+        AlgorithmSpec("dyna-q", "control", dyna.episode, -1, fast=False,
+                      summary="Q-learning plus planning_steps updates from a learned model per step"),
+        AlgorithmSpec("dyna-q-plus", "control", dyna.plus_episode, -1, fast=False,
+                      summary="Dyna-Q with the exploration bonus kappa sqrt(tau) (changing environments)"),
+        AlgorithmSpec("prioritized-sweeping", "control", prioritized_sweeping.episode, -1, fast=False,
+                      summary="planning by a priority queue of large updates (config.planning_steps, theta)"),
     )
 }
 PATHS = ("auto", "fast", "generic")
@@ -221,7 +229,7 @@ def get_algorithm(name: str) -> AlgorithmSpec:
                "double-q-learning": "double-q", "mc": "mc-control", "expectedsarsa": "expected-sarsa",
                "nstep-sarsa": "n-step-sarsa", "n-step": "n-step-sarsa", "sarsa(lambda)": "sarsa-lambda",
                "sarsa-λ": "sarsa-lambda", "mc-es": "mc-exploring-starts",
-               "nstep-td": "n-step-td", "td(lambda)": "td-lambda", "td-λ": "td-lambda"}
+               "nstep-td": "n-step-td", "dynaq": "dyna-q", "dyna-q+": "dyna-q-plus", "td(lambda)": "td-lambda", "td-λ": "td-lambda"}
     key = aliases.get(key, key)
     if key in ALGORITHMS:
         return ALGORITHMS[key]

@@ -153,6 +153,8 @@ class GenericRun:
         self.use_mask = bool(config.use_action_mask)
         self._first_reset = True
         self._start_states: list[Any] | None = None
+        #: What an algorithm keeps across episodes besides the table (Dyna's learned model, ...).
+        self.memory: dict[str, Any] = {}
         self.last_obs: Any = None
         self.policy = self._prepare_policy(policy)
         self._policy_arg = policy
