@@ -12,8 +12,10 @@ def register(sub) -> None:
         description="Run a model-free tabular algorithm on an environment (compiled fast path when the "
         "environment carries its exact model) and compare the result with the exact optimum.",
     )
-    p.add_argument("algo", help="q-learning, sarsa, expected-sarsa, double-q, n-step-sarsa, sarsa-lambda, mc-control (control); "
-                   "td0, mc-first-visit, mc-every-visit (prediction)")
+    p.add_argument("algo", help="q-learning, sarsa, expected-sarsa, double-q, n-step-sarsa, sarsa-lambda, mc-control, "
+                   "mc-exploring-starts, off-policy-mc, dyna-q, dyna-q-plus, prioritized-sweeping (control); "
+                   "td0, mc-first-visit, mc-every-visit, n-step-td, td-lambda, td-lambda-online, "
+                   "off-policy-mc-prediction (prediction)")
     p.add_argument("env", help="a registered environment id (e.g. bellmanrl/FrozenLake-v0) or a model file")
     p.add_argument("--episodes", type=int, default=None, help="episodes per seed (default 1000)")
     p.add_argument("--alpha", type=float, default=None, help="step size in (0, 1] (default 0.1)")
@@ -30,6 +32,20 @@ def register(sub) -> None:
     p.add_argument("--n-step", type=int, default=None, help="n of n-step-sarsa (default 3)")
     p.add_argument("--lambda", dest="lambda_", type=float, default=None, help="trace decay of sarsa-lambda (default 0.9)")
     p.add_argument("--trace", default=None, choices=["accumulating", "replacing"], help="sarsa-lambda's traces")
+    p.add_argument("--planning-steps", type=int, default=None,
+                   help="dyna-q, dyna-q-plus, prioritized-sweeping: simulated updates per real step (default 5)")
+    p.add_argument("--kappa", type=float, default=None, help="dyna-q-plus: exploration bonus weight (default 0.001)")
+    p.add_argument("--theta", type=float, default=None, help="prioritized-sweeping: priority threshold (default 1e-4)")
+    weights = p.add_mutually_exclusive_group()
+    weights.add_argument("--weighted", dest="importance_sampling", action="store_const", const="weighted",
+                         default=None, help="off-policy-mc: weighted importance sampling (the default)")
+    weights.add_argument("--ordinary", dest="importance_sampling", action="store_const", const="ordinary",
+                         help="off-policy-mc: ordinary importance sampling")
+    p.add_argument("--q-init-file", type=Path, default=None, metavar="F",
+                   help="start from this table: JSON (a list of rows, or the output of learn --json) or .npy; "
+                   "(S, A) action values, or (S,) state values for a prediction algorithm")
+    p.add_argument("--behaviour", default=None,
+                   help="off-policy-mc-prediction: the behaviour policy as letters or digits (default uniform)")
     p.add_argument("--seeds", type=int, default=1, help="number of independent seeds")
     p.add_argument("--seed", type=int, default=None, help="base seed (seed k is SEED + k)")
     p.add_argument("--path", default="auto", choices=["auto", "fast", "generic"], help="execution path")
@@ -47,7 +63,40 @@ _FIELDS = {
     "epsilon": "epsilon", "epsilon_decay": "epsilon_decay", "epsilon_min": "epsilon_min",
     "exploration": "exploration", "temperature": "temperature", "ucb_c": "ucb_c", "q_init": "q_init",
     "max_steps": "max_steps", "n_step": "n_step", "lambda_": "lambda_", "trace": "trace", "seed": "seed",
+    "planning_steps": "planning_steps", "kappa": "kappa", "theta": "theta",
+    "importance_sampling": "importance_sampling",
 }
+
+
+def load_table(path: Path):
+    """A starting Q or V table from JSON (rows, or an object with "Q" or "V") or a .npy file."""
+    import json
+
+    import numpy as np
+
+    from bellmanrl.errors import ModelFileError
+
+    if str(path).lower().endswith(".npy"):
+        try:
+            return np.load(path, allow_pickle=False)
+        except ValueError as exc:
+            raise ModelFileError(f"{path}: not a NumPy array file ({exc})") from None
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    if isinstance(data, dict):
+        key = "Q" if data.get("Q") is not None else "V"
+        if key not in data:
+            raise ModelFileError(f"{path}: a JSON object must hold a table under \"Q\" or \"V\"")
+        data = data[key]
+    try:
+        arr = np.asarray(data, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ModelFileError(f"{path}: the table must be a list of numbers or a list of equal-length rows") from None
+    if arr.ndim not in (1, 2):
+        raise ModelFileError(f"{path}: the table must be (S,) or (S, A), got shape {arr.shape}")
+    return arr
 
 
 def _resolve_env(name: str, kwargs: dict):
@@ -79,7 +128,7 @@ def _run(args) -> int:
         if spec.kind != "prediction":
             from bellmanrl.errors import ConfigError
 
-            raise ConfigError("--policy is for prediction algorithms (td0, mc-first-visit, mc-every-visit)")
+            raise ConfigError("--policy is for prediction algorithms (td0, mc-first-visit, n-step-td, td-lambda, ...)")
         if mdp is None:
             from bellmanrl.errors import ConfigError
 
@@ -87,7 +136,17 @@ def _run(args) -> int:
         from bellmanrl.mdp.policy import parse_policy
 
         policy = parse_policy(args.policy, mdp)
-    res = learn(spec.name, env, config, seeds=args.seeds, path=args.path, track_every=track, policy=policy)
+    behaviour = None
+    if args.behaviour:
+        from bellmanrl.errors import ConfigError
+        from bellmanrl.mdp.policy import parse_policy
+
+        if mdp is None:
+            raise ConfigError("--behaviour needs an environment with an exact model (to know its states)")
+        behaviour = parse_policy(args.behaviour, mdp)
+    initial = load_table(args.q_init_file) if args.q_init_file is not None else None
+    res = learn(spec.name, env, config, seeds=args.seeds, path=args.path, track_every=track, policy=policy,
+                behaviour=behaviour, initial=initial)
     if args.plot is not None:
         from bellmanrl.viz.curves import plot_learning_summary
 
@@ -134,8 +193,10 @@ def _print_tables(res) -> None:
     shown = min(len(res.states), 30)
     head = "state" + ("".join(f"  Q[{a}]" for a in range(res.Q.shape[1])) if res.Q is not None else "      V")
     print(head)
+    named = mdp is not None and len(res.states) == mdp.n_states
     for i in range(shown):
         vals = res.Q[i] if res.Q is not None else [res.V[i]]
-        print(f"{str(res.states[i]):>5}" + "".join(f" {v:6.3f}" for v in vals))
+        name = mdp.state_labels[i] if named else res.states[i]
+        print(f"{str(name):>5}" + "".join(f" {v:6.3f}" for v in vals))
     if len(res.states) > shown:
         print(f"... {len(res.states) - shown} more states (use --json)")

@@ -321,7 +321,9 @@ def _batch_prediction(episodes, algo, gamma, alpha, v_init, n, tol, max_iteratio
             return OfflinePrediction(algo, gamma, step, {s: float(V[i]) for i, s in enumerate(labels)},
                                      {s: int(counts[i]) for i, s in enumerate(labels)}, len(episodes),
                                      int(sum(len(e) for e in episodes)), it, [], batch=True)
+    what = f"diverged after {it} passes" if not math.isfinite(change) else \
+        f"did not converge in {max_iterations} passes (last change {change:.3g})"
     raise ConvergenceError(
-        f"batch {algo} did not converge in {max_iterations} passes (last change {change:.3g}); "
-        f"alpha {step:g} may be too large for {int(counts.max())} visits of one state: try alpha < {1.0 / counts.max():.3g}"
+        f"batch {algo} {what}; alpha {step:g} may be too large for {int(counts.max())} visits of one state: "
+        f"try alpha <= {1.0 / counts.max():.3g} (or leave --alpha out)"
     )
