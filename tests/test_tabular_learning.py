@@ -240,7 +240,7 @@ def test_bad_input_raises_named_errors():
 def test_every_algorithm_runs_on_both_paths():
     mdp = chain()
     for name in ALGORITHMS:
-        for path in ("fast", "generic"):
+        for path in ("fast", "generic") if ALGORITHMS[name].fast else ("generic",):
             res = learn(name, mdp, TabularConfig(episodes=20, max_steps=30), seeds=2, path=path)
             assert res.returns.shape == (2, 20) and res.env_steps == int(res.lengths.sum()) > 0
     for expl in ("boltzmann", "ucb"):

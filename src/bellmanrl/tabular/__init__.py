@@ -6,9 +6,13 @@ on the compiled fast path (when an exact model exists) or the generic Python loo
 
 - ``updates``: the update rules as pure functions (``td0_update``, ``sarsa_update``, ...);
 - ``exploration`` and ``schedules``: epsilon-greedy, Boltzmann, UCB; decays and learning rates;
-- one file per algorithm (``q_learning.py``, ``sarsa.py``, ...), each the readable generic
-  loop, with its compiled twin in ``kernels.py``;
-- ``offline``: prediction from recorded episodes; ``exact``: V* and v_pi to compare against.
+- one file per algorithm (``q_learning.py``, ``sarsa.py``, ``mc_exploring_starts.py``,
+  ``off_policy_mc.py``, ``td_prediction.py``, ...), each the readable generic loop, with its
+  compiled twin in ``kernels.py``; ``dyna.py`` and ``prioritized_sweeping.py`` plan with a
+  learned model (generic path only);
+- ``bandits``: the k-armed testbed and the bandit algorithms of chapter 2, compiled;
+- ``offline``: prediction from recorded episodes (incremental or true batch updating);
+  ``exact``: V* and v_pi to compare against.
 """
 
 from bellmanrl.tabular.api import ALGORITHMS, LearnResult, get_algorithm, learn
@@ -18,6 +22,9 @@ from bellmanrl.tabular.offline import load_episodes, predict_offline
 from bellmanrl.tabular.schedules import Constant, ExponentialDecay, InverseCount, LinearDecay, PolynomialCount
 from bellmanrl.tabular.updates import (
     discounted_returns,
+    lambda_returns,
+    ordinary_is_update,
+    weighted_is_update,
     double_q_update,
     n_step_return,
     expected_sarsa_update,
@@ -43,6 +50,9 @@ __all__ = [
     "TabularConfig",
     "load_episodes",
     "n_step_return",
+    "lambda_returns",
+    "ordinary_is_update",
+    "weighted_is_update",
     "predict_offline",
     "discounted_returns",
     "double_q_update",

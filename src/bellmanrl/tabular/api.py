@@ -54,9 +54,12 @@ class AlgorithmSpec:
     code: int  # kernel code
     tables: int = 1
     summary: str = ""
-    #: What the algorithm needs of an environment: "episodic" (episodes end), "start-state"
-    #: (resettable to a chosen state: exploring starts), "model" (an exact model, e.g. planning).
-    needs: tuple[str, ...] = ("episodic",)
+    #: What the algorithm needs of an environment: "episodic" (it learns when an episode ends, so
+    #: episodes must end: a terminal state or a time limit), "start-state" (resettable to a chosen
+    #: state: exploring starts), "deterministic" (its learned model keeps one outcome per pair).
+    #: TD methods, which learn every step, need none of these. An exact model is never needed:
+    #: it selects the compiled path and gives the exact answer to compare with.
+    needs: tuple[str, ...] = ()
     #: Whether a compiled kernel exists (else every run takes the generic path).
     fast: bool = True
 
@@ -65,12 +68,12 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
     spec.name: spec
     for spec in (
         AlgorithmSpec("mc-first-visit", "prediction", mc_prediction.first_visit_episode, kernels.CODE_MC_FIRST_VISIT,
-                      summary="first-visit Monte Carlo prediction of v_pi"),
+                      summary="first-visit Monte Carlo prediction of v_pi", needs=("episodic",)),
         AlgorithmSpec("mc-every-visit", "prediction", mc_prediction.every_visit_episode, kernels.CODE_MC_EVERY_VISIT,
-                      summary="every-visit Monte Carlo prediction of v_pi"),
+                      summary="every-visit Monte Carlo prediction of v_pi", needs=("episodic",)),
         AlgorithmSpec("td0", "prediction", td0.episode, kernels.CODE_TD0, summary="TD(0) prediction of v_pi"),
         AlgorithmSpec("mc-control", "control", mc_control.episode, kernels.CODE_MC_CONTROL,
-                      summary="on-policy first-visit Monte Carlo control, epsilon-soft"),
+                      summary="on-policy first-visit Monte Carlo control, epsilon-soft", needs=("episodic",)),
         AlgorithmSpec("sarsa", "control", sarsa.episode, kernels.CODE_SARSA, summary="on-policy TD control"),
         AlgorithmSpec("q-learning", "control", q_learning.episode, kernels.CODE_Q_LEARNING,
                       summary="off-policy TD control"),
@@ -87,21 +90,23 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
                       needs=("episodic", "start-state")),
         AlgorithmSpec("off-policy-mc-prediction", "prediction", off_policy_mc.prediction_episode,
                       kernels.CODE_OFF_POLICY_MC_PREDICTION,
-                      summary="off-policy MC prediction of v_pi from a behaviour policy (config.importance_sampling)"),
+                      summary="off-policy MC prediction of v_pi from a behaviour policy (config.importance_sampling)",
+                      needs=("episodic",)),
         AlgorithmSpec("n-step-td", "prediction", td_prediction.n_step_episode, kernels.CODE_N_STEP_TD,
                       summary="n-step TD prediction (config.n_step; n = 1 is TD(0))"),
         AlgorithmSpec("td-lambda", "prediction", td_prediction.lambda_return_episode, kernels.CODE_TD_LAMBDA,
-                      summary="offline lambda-return algorithm (config.lambda_)"),
+                      summary="offline lambda-return algorithm (config.lambda_)", needs=("episodic",)),
         AlgorithmSpec("td-lambda-online", "prediction", td_prediction.td_lambda_online_episode,
                       kernels.CODE_TD_LAMBDA_ONLINE,
                       summary="TD(lambda) with eligibility traces (config.lambda_, config.trace)"),
         AlgorithmSpec("off-policy-mc", "control", off_policy_mc.control_episode, kernels.CODE_OFF_POLICY_MC,
-                      summary="off-policy MC control: epsilon-greedy behaviour, greedy target, importance sampling"),
-        AlgorithmSpec("dyna-q", "control", dyna.episode, -1, fast=False,
+                      summary="off-policy MC control: epsilon-greedy behaviour, greedy target, importance sampling",
+                      needs=("episodic",)),
+        AlgorithmSpec("dyna-q", "control", dyna.episode, -1, fast=False, needs=("deterministic",),
                       summary="Q-learning plus planning_steps updates from a learned model per step"),
-        AlgorithmSpec("dyna-q-plus", "control", dyna.plus_episode, -1, fast=False,
+        AlgorithmSpec("dyna-q-plus", "control", dyna.plus_episode, -1, fast=False, needs=("deterministic",),
                       summary="Dyna-Q with the exploration bonus kappa sqrt(tau) (changing environments)"),
-        AlgorithmSpec("prioritized-sweeping", "control", prioritized_sweeping.episode, -1, fast=False,
+        AlgorithmSpec("prioritized-sweeping", "control", prioritized_sweeping.episode, -1, fast=False, needs=("deterministic",),
                       summary="planning by a priority queue of large updates (config.planning_steps, theta)"),
     )
 }

@@ -1,0 +1,47 @@
+"""What each algorithm needs of an environment, and what each registered environment offers."""
+
+import json
+import subprocess
+import sys
+
+import gymnasium
+import pytest
+
+from bellmanrl.envs import make
+from bellmanrl.errors import ConfigError
+from bellmanrl.tabular import ALGORITHMS
+
+
+def test_algorithm_needs():
+    assert ALGORITHMS["mc-exploring-starts"].needs == ("episodic", "start-state")
+    assert ALGORITHMS["q-learning"].needs == ()
+    assert "episodic" in ALGORITHMS["off-policy-mc"].needs and "episodic" in ALGORITHMS["td-lambda"].needs
+    assert not ALGORITHMS["dyna-q"].fast and ALGORITHMS["n-step-td"].fast
+
+
+def test_tabular_env_resets_to_a_state():
+    env = make("bellmanrl/DynaMaze-v0")
+    obs, _ = env.reset(seed=0, options={"state": 5})
+    assert obs == 5 and 5 in env.unwrapped.start_states()
+    assert all(not env.unwrapped.mdp.terminal[s] for s in env.unwrapped.start_states())
+    with pytest.raises(ConfigError, match="state index"):
+        env.reset(options={"state": 999})
+
+
+def test_cli_envs_lists_offers_and_needs():
+    out = subprocess.run([sys.executable, "-m", "bellmanrl", "envs", "--json"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    offers = {e["id"]: e["offers"] for e in data["envs"]}
+    assert offers["bellmanrl/Blackjack-v0"] == ["episodic", "start-state", "model"]
+    assert "deterministic" in offers["bellmanrl/DynaMaze-v0"]
+    assert "deterministic" not in offers["bellmanrl/FrozenLake-v0"]
+    needs = {a["name"]: a["needs"] for a in data["algorithms"]}
+    assert needs["mc-exploring-starts"] == ["episodic", "start-state"]
+    text = subprocess.run([sys.executable, "-m", "bellmanrl", "envs"], capture_output=True, text=True).stdout
+    assert "what they need of an environment" in text and "prioritized-sweeping" in text
+
+
+def test_gymnasium_blackjack_is_listed_by_gymnasium_not_us():
+    # our exact model and Gymnasium's game are different ids; the wrapper bridges the two
+    assert "Blackjack-v1" in gymnasium.envs.registration.registry
