@@ -442,6 +442,28 @@ class GenericRun:
         return np.asarray(self.V, dtype=np.float64)
 
 
+def play_episode(run: GenericRun, choose: Callable[[int, Any], int], first_action: int | None = None,
+                 options: dict | None = None) -> tuple[list[int], list[int], list[float], bool, int]:
+    """Play one whole episode, choosing ``choose(row, mask) -> action`` (``first_action`` first, if given).
+
+    Returns ``(states, actions, rewards, terminated, last)``: the rows visited and the actions taken
+    at each step, the rewards received, whether the episode ended in a terminal state (else a time
+    limit cut it), and the row it stopped in. The Monte Carlo methods learn from this record.
+    """
+    s, mask = run.reset(options)
+    a = first_action if first_action is not None else choose(s, mask)
+    states, actions, rewards = [], [], []
+    while True:
+        s2, r, terminated, truncated, mask2 = run.step(a)
+        states.append(s)
+        actions.append(a)
+        rewards.append(r)
+        if terminated or truncated:
+            return states, actions, rewards, terminated, s2
+        s, mask = s2, mask2
+        a = choose(s, mask)
+
+
 def run_generic(
     episode_fn: Callable[[GenericRun], tuple[float, int]],
     make_env: Callable[[], Any],

@@ -52,12 +52,14 @@ from bellmanrl.tabular.updates import (  # noqa: E402
     double_q_update,
     expected_sarsa_update,
     expected_value,
+    lambda_returns_into,
     mc_update,
     move_toward,
-    lambda_returns_into,
     n_step_return,
     ordinary_is_update,
     q_learning_update,
+    row_argmax,
+    row_max,
     sarsa_update,
     td0_update,
     trace_bump,
@@ -304,7 +306,18 @@ def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
     if not terminal[s2]:  # truncated: bootstrap from the behaviour policy's value of the last state
         behaviour_probs(kind, expl, ep, gstep[0], Q[s2], probs)
         tail = expected_value(Q[s2], probs)
-    # first visits: stamp[x] holds the episode in which pair x was last seen
+    first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp)
+    return total, steps
+
+
+@_jit
+def first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp) -> None:
+    """Monte Carlo's end of episode: move each pair's first visit toward the return that followed it.
+
+    ``stamp[s * A + a]`` holds the episode in which the pair was last seen (first visits are those
+    not yet stamped with ``ep``); ``tail`` is the value the return bootstraps from (0 after a
+    terminal state).
+    """
     first = np.empty(steps, dtype=np.bool_)
     for t in range(steps):
         x = buf_s[t] * A + buf_a[t]
@@ -317,7 +330,6 @@ def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
             st = buf_s[t]
             at = buf_a[t]
             Q[st, at] = mc_update(Q[st, at], g, rate(alpha_params, ep, N, st, at))
-    return total, steps
 
 
 @_jit
@@ -346,23 +358,8 @@ def mc_exploring_starts_episode(indptr, indices, cumprob, reward, terminal, init
             break
         s = s2
         a = greedy_action(Q[s], next_uniform(rng))
-    g = 0.0
-    if not terminal[s2]:  # truncated: bootstrap from the greedy policy's value of the last state
-        g = Q[s2, 0]
-        for b in range(1, A):
-            if Q[s2, b] > g:
-                g = Q[s2, b]
-    first = np.empty(steps, dtype=np.bool_)
-    for t in range(steps):
-        x = buf_s[t] * A + buf_a[t]
-        first[t] = stamp[x] != ep
-        stamp[x] = ep
-    for t in range(steps - 1, -1, -1):
-        g = buf_r[t] + gamma * g
-        if first[t]:
-            st = buf_s[t]
-            at = buf_a[t]
-            Q[st, at] = mc_update(Q[st, at], g, rate(alpha_params, ep, N, st, at))
+    tail = 0.0 if terminal[s2] else row_max(Q[s2])  # truncated: the greedy policy's value of the last state
+    first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp)
     return total, steps
 
 
@@ -895,12 +892,7 @@ def off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_
         if terminal[s2] or steps >= max_steps:
             break
         s = s2
-    g = 0.0
-    if not terminal[s2]:
-        g = Q[s2, 0]
-        for b in range(1, A):
-            if Q[s2, b] > g:
-                g = Q[s2, b]
+    g = 0.0 if terminal[s2] else row_max(Q[s2])
     w = 1.0
     for t in range(steps - 1, -1, -1):
         st = buf_s[t]
@@ -912,13 +904,7 @@ def off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_
             Q[st, at] = ordinary_is_update(Q[st, at], N[st, at], g, w)
         else:
             Q[st, at], C[st, at] = weighted_is_update(Q[st, at], C[st, at], g, w)
-        best = Q[st, 0]
-        greedy = 0
-        for b in range(1, A):
-            if Q[st, b] > best:
-                best = Q[st, b]
-                greedy = b
-        if at != greedy:
+        if at != row_argmax(Q[st]):
             if not ordinary:
                 break
             w = 0.0

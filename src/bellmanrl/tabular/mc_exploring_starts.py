@@ -17,7 +17,7 @@ state. Compiled twin: ``mc_exploring_starts_episode`` in :mod:`bellmanrl.tabular
 from __future__ import annotations
 
 from bellmanrl.tabular.exploration import greedy_action
-from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.generic import GenericRun, play_episode
 from bellmanrl.tabular.updates import discounted_returns, first_visit_flags, mc_update, row_max
 
 NAME = "mc-exploring-starts"
@@ -30,19 +30,10 @@ def episode(run: GenericRun) -> tuple[float, int]:
     Q, A = run.Q, run.n_actions
     starts = run.start_states()
     start = starts[min(int(run.uniform() * len(starts)), len(starts) - 1)]
-    s, _ = run.reset(options={"state": start})
-    a = min(int(run.uniform() * A), A - 1)
-    states, actions, rewards = [], [], []
-    while True:
-        s2, r, terminated, truncated, _ = run.step(a)
-        states.append(s)
-        actions.append(a)
-        rewards.append(r)
-        if terminated or truncated:
-            break
-        s = s2
-        a = greedy_action(Q[s], run.uniform())
-    returns = discounted_returns(rewards, run.gamma, 0.0 if terminated else row_max(Q[s2]))
+    a0 = min(int(run.uniform() * A), A - 1)
+    states, actions, rewards, terminated, last = play_episode(
+        run, lambda s, _: greedy_action(Q[s], run.uniform()), first_action=a0, options={"state": start})
+    returns = discounted_returns(rewards, run.gamma, 0.0 if terminated else row_max(Q[last]))
     pairs = list(zip(states, actions))
     for (st, at), g, first in zip(pairs, returns, first_visit_flags(pairs)):
         if first:

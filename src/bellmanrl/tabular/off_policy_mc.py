@@ -21,7 +21,7 @@ twins: ``off_policy_prediction_episode`` and ``off_policy_control_episode`` in
 from __future__ import annotations
 
 from bellmanrl.tabular.exploration import epsilon_greedy_action, epsilon_greedy_probs
-from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.generic import GenericRun, play_episode
 from bellmanrl.tabular.updates import first_visit_flags, ordinary_is_update, row_argmax, row_max, weighted_is_update
 
 NAMES = ("off-policy-mc-prediction", "off-policy-mc")
@@ -31,18 +31,8 @@ def prediction_episode(run: GenericRun) -> tuple[float, int]:
     """One episode of off-policy first-visit MC prediction; returns (undiscounted return, steps)."""
     V, C, N = run.V, run.C, run.NV
     target, behaviour = run.target_probs(), run.behaviour_matrix()
-    s, _ = run.reset()
-    states, actions, rewards = [], [], []
-    while True:
-        a = run.draw(behaviour[s])
-        s2, r, terminated, truncated, _ = run.step(a)
-        states.append(s)
-        actions.append(a)
-        rewards.append(r)
-        if terminated or truncated:
-            break
-        s = s2
-    g = 0.0 if terminated else V[s2]
+    states, actions, rewards, terminated, last = play_episode(run, lambda s, _: run.draw(behaviour[s]))
+    g = 0.0 if terminated else V[last]
     w = 1.0
     ordinary = run.config.importance_sampling == "ordinary"
     flags = first_visit_flags(states)
@@ -65,20 +55,16 @@ def control_episode(run: GenericRun) -> tuple[float, int]:
     eps = run.config.epsilon
     A = run.n_actions
     probs = [0.0] * A
-    s, _ = run.reset()
-    states, actions, rewards, b_probs = [], [], [], []
-    while True:
+    b_probs: list[float] = []
+
+    def behave(s: int, _mask) -> int:
         a = epsilon_greedy_action(Q[s], eps, run.uniform(), run.uniform())
         epsilon_greedy_probs(Q[s], eps, probs)
-        s2, r, terminated, truncated, _ = run.step(a)
-        states.append(s)
-        actions.append(a)
-        rewards.append(r)
-        b_probs.append(probs[a])
-        if terminated or truncated:
-            break
-        s = s2
-    g = 0.0 if terminated else row_max(Q[s2])
+        b_probs.append(probs[a])  # b(a|s) of the policy that acted
+        return a
+
+    states, actions, rewards, terminated, last = play_episode(run, behave)
+    g = 0.0 if terminated else row_max(Q[last])
     w = 1.0
     ordinary = run.config.importance_sampling == "ordinary"
     for t in range(len(states) - 1, -1, -1):

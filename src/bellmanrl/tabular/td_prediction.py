@@ -16,7 +16,7 @@ in. Compiled twins: ``n_step_td_episode``, ``td_lambda_offline_episode`` and
 
 from __future__ import annotations
 
-from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.generic import GenericRun, play_episode
 from bellmanrl.tabular.updates import lambda_returns, move_toward, n_step_return, trace_bump
 
 NAMES = ("n-step-td", "td-lambda", "td-lambda-online")
@@ -24,15 +24,8 @@ NAMES = ("n-step-td", "td-lambda", "td-lambda-online")
 
 def _play(run: GenericRun) -> tuple[list[int], list[float], bool]:
     """Follow the evaluated policy for one episode: states ``S_0..S_T``, rewards, terminated."""
-    s, _ = run.reset()
-    states, rewards = [s], []
-    while True:
-        s2, r, terminated, truncated, _ = run.step(run.policy_action(s))
-        states.append(s2)
-        rewards.append(r)
-        if terminated or truncated:
-            return states, rewards, terminated
-        s = s2
+    states, _, rewards, terminated, last = play_episode(run, lambda s, _: run.policy_action(s))
+    return states + [last], rewards, terminated
 
 
 def n_step_episode(run: GenericRun) -> tuple[float, int]:
