@@ -40,11 +40,13 @@ def test_dyna_maze_model():
     assert start_value(m, optimal_values(m, 0.95)) == pytest.approx(0.95 ** 13)
 
 
-def test_fig_8_2_more_planning_learns_in_fewer_episodes():
+@pytest.mark.parametrize("path,seeds", [("fast", 30), ("generic", 5)])
+def test_fig_8_2_more_planning_learns_in_fewer_episodes(path, seeds):
     steps = {}
     for n in (0, 5, 50):
-        res = learn("dyna-q", MAZE, TabularConfig(episodes=30, planning_steps=n, alpha=0.1, epsilon=0.1), seeds=5)
-        assert res.path == "generic"
+        res = learn("dyna-q", MAZE, TabularConfig(episodes=30, planning_steps=n, alpha=0.1, epsilon=0.1), seeds=seeds,
+                    path=path)
+        assert res.path == path
         steps[n] = res.lengths.mean(axis=0)
     # total real steps over the 30 episodes falls as planning grows
     totals = {n: steps[n].sum() for n in steps}
@@ -57,8 +59,9 @@ def test_fig_8_2_more_planning_learns_in_fewer_episodes():
 
 
 def test_dyna_q_plus_and_prioritized_sweeping_solve_the_maze():
-    for algo, n in (("dyna-q-plus", 5), ("prioritized-sweeping", 5)):
-        res = learn(algo, MAZE, TabularConfig(episodes=40, planning_steps=n, alpha=0.1, epsilon=0.1), seeds=3)
+    for algo, n, path in (("dyna-q-plus", 5, "fast"), ("dyna-q-plus", 5, "generic"), ("prioritized-sweeping", 5, "auto")):
+        res = learn(algo, MAZE, TabularConfig(episodes=40, planning_steps=n, alpha=0.1, epsilon=0.1), seeds=3,
+                    path=path)
         # the last episodes take about the shortest path (14 steps) plus epsilon's detours
         assert res.lengths[:, -5:].mean() < 22, algo
         assert res.lengths[:, :3].mean() > 100, algo
@@ -66,7 +69,7 @@ def test_dyna_q_plus_and_prioritized_sweeping_solve_the_maze():
     res = learn("prioritized-sweeping", MAZE, TabularConfig(episodes=2, planning_steps=0))
     assert np.all(res.Q == 0.0)
     with pytest.raises(ConfigError, match="no compiled kernel"):
-        learn("dyna-q", MAZE, TabularConfig(episodes=1), path="fast")
+        learn("prioritized-sweeping", MAZE, TabularConfig(episodes=1), path="fast")
 
 
 def run_cli(*args):

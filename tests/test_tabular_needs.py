@@ -16,7 +16,7 @@ def test_algorithm_needs():
     assert ALGORITHMS["mc-exploring-starts"].needs == ("episodic", "start-state")
     assert ALGORITHMS["q-learning"].needs == ()
     assert "episodic" in ALGORITHMS["off-policy-mc"].needs and "episodic" in ALGORITHMS["td-lambda"].needs
-    assert not ALGORITHMS["dyna-q"].fast and ALGORITHMS["n-step-td"].fast
+    assert not ALGORITHMS["prioritized-sweeping"].fast and ALGORITHMS["dyna-q"].fast
 
 
 def test_tabular_env_resets_to_a_state():

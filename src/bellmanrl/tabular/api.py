@@ -102,9 +102,9 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         AlgorithmSpec("off-policy-mc", "control", off_policy_mc.control_episode, kernels.CODE_OFF_POLICY_MC,
                       summary="off-policy MC control: epsilon-greedy behaviour, greedy target, importance sampling",
                       needs=("episodic",)),
-        AlgorithmSpec("dyna-q", "control", dyna.episode, -1, fast=False, needs=("deterministic",),
+        AlgorithmSpec("dyna-q", "control", dyna.episode, kernels.CODE_DYNA_Q, needs=("deterministic",),
                       summary="Q-learning plus planning_steps updates from a learned model per step"),
-        AlgorithmSpec("dyna-q-plus", "control", dyna.plus_episode, -1, fast=False, needs=("deterministic",),
+        AlgorithmSpec("dyna-q-plus", "control", dyna.plus_episode, kernels.CODE_DYNA_Q_PLUS, needs=("deterministic",),
                       summary="Dyna-Q with the exploration bonus kappa sqrt(tau) (changing environments)"),
         AlgorithmSpec("prioritized-sweeping", "control", prioritized_sweeping.episode, -1, fast=False, needs=("deterministic",),
                       summary="planning by a priority queue of large updates (config.planning_steps, theta)"),
@@ -512,6 +512,11 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
         snaps = np.zeros((K, n_snap, S, A))
 
         def call(episodes, Qa, Q2a, ret, lens, sn, st):
+            if spec.code in (kernels.CODE_DYNA_Q, kernels.CODE_DYNA_Q_PLUS):
+                kernels.run_dyna(*model_args, float(gamma), int(episodes), int(max_steps), int(config.planning_steps),
+                                 spec.code == kernels.CODE_DYNA_Q_PLUS, float(config.kappa), int(expl.kind),
+                                 expl_params, alpha_params, st, int(track_every), Qa, ret, lens, sn, threads=threads)
+                return
             if spec.code == kernels.CODE_OFF_POLICY_MC:
                 kernels.run_off_policy_control(*model_args, float(gamma), int(episodes), int(max_steps),
                                                float(config.epsilon), config.importance_sampling == "ordinary", st,

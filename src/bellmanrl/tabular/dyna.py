@@ -11,7 +11,8 @@ Dyna-Q+ adds an exploration bonus ``kappa sqrt(tau)`` to the simulated reward of
 from a visited state, modelled as returning to that state with reward 0. ``planning_steps = 0`` is
 one-step tabular Q-learning. The model assumes deterministic dynamics (the book's tabular Dyna-Q);
 in a stochastic environment it plans with the last outcome of each pair. Planning updates count as
-visits for a count-based learning rate. Generic path only (a learned model lives in Python).
+visits for a count-based learning rate. Compiled twin (the learned model in flat arrays):
+``dyna_episode`` in :mod:`bellmanrl.tabular.kernels`.
 """
 
 from __future__ import annotations

@@ -34,6 +34,7 @@ CODE_MC_EXPLORING_STARTS = 10
 CODE_OFF_POLICY_MC_PREDICTION = 11
 CODE_OFF_POLICY_MC = 12
 CODE_N_STEP_TD, CODE_TD_LAMBDA, CODE_TD_LAMBDA_ONLINE = 13, 14, 15
+CODE_DYNA_Q, CODE_DYNA_Q_PLUS = 16, 17
 
 _jit = njit(cache=True, nogil=True)
 
@@ -1104,5 +1105,91 @@ def run_td_family(code, indptr, indices, cumprob, reward, terminal, init_cum, A,
         _td_family_seed(int(code), indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
                         int(n), float(lam), bool(replacing), policy_cum, alpha_params, rng_states[k], snap_every,
                         V[k], returns[k], lengths[k], snaps[k])
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- Dyna-Q and Dyna-Q+ (own kernel)
+@_jit
+def dyna_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, plus,
+                 kappa, kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pairs,
+                 n_pairs, last_tried, seen, rng):
+    """One episode of Dyna-Q / Dyna-Q+ (mirrors ``dyna._episode``). The learned model lives in flat arrays
+    indexed by ``s * A + a`` (``model_s2 = -1``: never tried); ``pairs[:n_pairs[0]]`` lists the tried pairs."""
+    s = sample_start(init_cum, rng)
+    total = 0.0
+    steps = 0
+    while True:
+        if plus and not seen[s]:  # untried actions of a new state: "back to s with reward 0"
+            seen[s] = True
+            for b in range(A):
+                x = s * A + b
+                if model_s2[x] < 0:
+                    model_s2[x] = s
+                    model_r[x] = 0.0
+                    model_term[x] = False
+                    pairs[n_pairs[0]] = x
+                    n_pairs[0] += 1
+                    last_tried[x] = 0
+        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        Q[s, a] = q_learning_update(Q[s, a], r, 0.0 if terminated else gamma, Q[s2], rate(alpha_params, ep, N, s, a))
+        x = s * A + a
+        if model_s2[x] < 0:
+            pairs[n_pairs[0]] = x
+            n_pairs[0] += 1
+        model_s2[x] = s2
+        model_r[x] = r
+        model_term[x] = terminated
+        last_tried[x] = gstep[0]
+        for _ in range(planning_steps):
+            y = pairs[min(int(next_uniform(rng) * n_pairs[0]), n_pairs[0] - 1)]
+            ps = y // A
+            pa = y - ps * A
+            bonus = kappa * np.sqrt(float(gstep[0] - last_tried[y])) if plus else 0.0
+            Q[ps, pa] = q_learning_update(Q[ps, pa], model_r[y] + bonus, 0.0 if model_term[y] else gamma,
+                                          Q[model_s2[y]], rate(alpha_params, ep, N, ps, pa))
+        if terminated or steps >= max_steps:
+            return total, steps
+        s = s2
+
+
+@_jit
+def _dyna_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, planning_steps,
+               plus, kappa, kind, expl, alpha_params, rng, snap_every, Q, returns, lengths, snaps):
+    S = Q.shape[0]
+    N = np.zeros((S, A), dtype=np.int64)
+    scratch = np.empty(A)
+    gstep = np.zeros(1, dtype=np.int64)
+    model_s2 = np.full(S * A, -1, dtype=np.int64)
+    model_r = np.zeros(S * A)
+    model_term = np.zeros(S * A, dtype=np.bool_)
+    pairs = np.empty(S * A, dtype=np.int64)
+    n_pairs = np.zeros(1, dtype=np.int64)
+    last_tried = np.zeros(S * A, dtype=np.int64)
+    seen = np.zeros(S, dtype=np.bool_)
+    j = 0
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = dyna_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, plus, kappa,
+            kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pairs, n_pairs,
+            last_tried, seen, rng)
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            snaps[j] = Q
+            j += 1
+
+
+def run_dyna(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, planning_steps, plus,
+             kappa, kind, expl, alpha_params, rng_states, snap_every, Q, returns, lengths, snaps, threads=None):
+    """Run ``K`` seeds of Dyna-Q (``plus=False``) or Dyna-Q+ (arrays as in :func:`run_control`)."""
+
+    def one(k: int) -> None:
+        _dyna_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                   int(planning_steps), bool(plus), float(kappa), kind, expl, alpha_params, rng_states[k], snap_every,
+                   Q[k], returns[k], lengths[k], snaps[k])
 
     _map_seeds(one, rng_states.shape[0], threads)
