@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bellmanrl.cli.common import add_env_options
+
 ALGOS = ["mc-first-visit", "mc-every-visit", "td0", "n-step-td", "td-lambda", "off-policy-mc"]
 
 
@@ -46,8 +48,6 @@ def register(sub) -> None:
                          default="weighted", help="off-policy-mc: weighted importance sampling (default)")
     weights.add_argument("--ordinary", dest="importance_sampling", action="store_const", const="ordinary",
                          help="off-policy-mc: ordinary importance sampling")
-    p.add_argument("--env-kwarg", action="append", default=[], metavar="K=V",
-                   help="--env: environment argument (repeatable), e.g. n_states=19")
     p.add_argument("--episodes", type=int, default=1000, help="--env: episodes per seed (default 1000)")
     p.add_argument("--seeds", type=int, default=1, help="--env: independent seeds, averaged")
     p.add_argument("--seed", type=int, default=0, help="--env: base seed")
@@ -55,6 +55,7 @@ def register(sub) -> None:
                    "(default uniform random)")
     p.add_argument("--behaviour", default=None, help="--env, off-policy-mc: the behaviour policy (default uniform)")
     p.add_argument("--json", action="store_true", help="print one JSON object with V keyed by state")
+    add_env_options(p)  # --env-kwarg K=V (e.g. n_states=19) and --gym-packages, for --env
     p.set_defaults(func=_run)
 
 
@@ -100,6 +101,8 @@ def _run(args) -> int:
     algo = _algo_name(args)
     if algo == "off-policy-mc":
         raise ConfigError("off-policy-mc needs --env: an episodes file holds no behaviour probabilities")
+    if args.env_kwarg or args.gym_packages:
+        raise ConfigError("--env-kwarg and --gym-packages are options of --env")
     episodes = load_episodes(args.episodes_file)
     res = predict_offline(episodes, algo, gamma=1.0 if args.gamma is None else args.gamma, alpha=args.alpha,
                           sweeps=args.sweeps, v_init=_v_init(args.v_init, True), n=args.n or 3,
@@ -120,22 +123,22 @@ def _run(args) -> int:
 
 
 def _run_env(args) -> int:
-    from bellmanrl.cli.common import parse_kwargs, print_json
+    from bellmanrl.cli.common import parse_env_kwargs, print_json
     from bellmanrl.cli.learn import _resolve_env
+    from bellmanrl.envs import model_of
     from bellmanrl.errors import ConfigError
     from bellmanrl.mdp.model import TabularMDP
     from bellmanrl.mdp.policy import parse_policy
     from bellmanrl.tabular import TabularConfig, learn
-    from bellmanrl.tabular.api import model_of
 
     if args.batch or args.sweeps != 1:
         raise ConfigError("--batch and --sweeps work on a recorded --episodes-file")
-    if args.env_kwarg and args.episodes_file is not None:
-        raise ConfigError("--env-kwarg is an option of --env")
+
     algo = _algo_name(args)
     name = "off-policy-mc-prediction" if algo == "off-policy-mc" else algo
-    env = _resolve_env(args.env, parse_kwargs(args.env_kwarg))
-    mdp = env if isinstance(env, TabularMDP) else model_of(env)
+    env = _resolve_env(args.env, parse_env_kwargs(args.env_kwarg), args.gym_packages)
+    found = None if isinstance(env, TabularMDP) else model_of(env)
+    mdp = env if isinstance(env, TabularMDP) else (found.mdp if found is not None else None)
     params = {"episodes": args.episodes, "seed": args.seed, "importance_sampling": args.importance_sampling,
               "trace": args.trace}
     if args.gamma is not None:

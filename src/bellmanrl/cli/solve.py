@@ -11,6 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from bellmanrl.cli.common import add_env_options
+from bellmanrl.mdp.tables import policy_table, value_table
+
 ALGOS = ("value-iteration", "policy-iteration", "modified-policy-iteration", "evaluate")
 
 
@@ -27,7 +30,8 @@ def register(subparsers) -> None:
                "  bellmanrl solve bellmanrl/FrozenLake-v0 --gamma 1 --algo evaluate --policy 'LUUU L.L. UDL. .RD.'\n"
                "  bellmanrl solve model.toml --json",
     )
-    p.add_argument("env", metavar="ENV", help="registered environment id or model file")
+    p.add_argument("env", metavar="ENV", help="environment id (bellmanrl's, Gymnasium toy text such as Taxi-v4, "
+                   "module:Env-vN) or model file")
     p.add_argument("--algo", choices=ALGOS, default="value-iteration", help="solver (default value-iteration)")
     p.add_argument("--policy", metavar="POLICY",
                    help="policy to evaluate (and start policy of policy-iteration): 'random', arrows/letters "
@@ -35,7 +39,7 @@ def register(subparsers) -> None:
     p.add_argument("--gamma", type=float, metavar="G", help="discount in [0, 1] (default: the model's)")
     p.add_argument("--theta", type=float, metavar="T",
                    help="accuracy: evaluation's threshold (default 1e-8), the optimality solvers' epsilon (default 1e-6)")
-    p.add_argument("--env-kwarg", action="append", metavar="K=V", default=[], help="argument of the environment (repeatable)")
+    add_env_options(p)
     p.add_argument("--method", metavar="M",
                    help="sweep: jacobi|gauss-seidel (value iteration), synchronous|in-place (evaluate), "
                         "auto|direct|krylov (policy iteration's evaluation)")
@@ -47,13 +51,13 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def load_mdp(env: str, env_kwargs: list[str], gamma: float | None):
-    """The model of ENV with its kwargs, discount replaced if asked."""
-    from bellmanrl.cli.common import parse_kwargs
+def load_mdp(env: str, env_kwargs: list[str], gamma: float | None, gym_packages=()):
+    """The model of ENV with its kwargs (typed from its signature), discount replaced if asked."""
+    from bellmanrl.cli.common import parse_env_kwargs
     from bellmanrl.envs import make_mdp
     from bellmanrl.mdp import validate_gamma
 
-    mdp = make_mdp(env, **parse_kwargs(env_kwargs))
+    mdp = make_mdp(env, gym_packages=gym_packages, **parse_env_kwargs(env_kwargs))
     if gamma is not None:
         mdp = mdp.with_gamma(validate_gamma(gamma))
     return mdp
@@ -122,7 +126,7 @@ def solve(args, mdp):
 def run(args) -> int:
     from bellmanrl.cli.common import print_json
 
-    mdp = load_mdp(args.env, args.env_kwarg, args.gamma)
+    mdp = load_mdp(args.env, args.env_kwarg, args.gamma, args.gym_packages)
     ks = _ks(args.show_k)
     res = solve(args, mdp)
     if args.plot is not None:
@@ -158,50 +162,13 @@ def render(mdp, res, ks: list[int] | None = None) -> str:
     return "\n".join(lines)
 
 
-def value_table(mdp, V: np.ndarray) -> str:
-    """Values on the grid (solid cells ``#``), or one ``state  value`` line per state."""
-    lay = mdp.layout
-    if lay is None:
-        w = max(len(s) for s in mdp.state_labels)
-        return "\n".join(f"  {lab:<{w}}  {v: .4f}" for lab, v in zip(mdp.state_labels, V))
-    grid = lay.to_grid(V)
-    cells = [["#" if np.isnan(x) else f"{x:.3f}" for x in row] for row in grid]
-    w = max(len(c) for row in cells for c in row)
-    return "\n".join("  " + " ".join(c.rjust(w) for c in row) for row in cells)
-
-
-def policy_table(mdp, res) -> str:
-    """Arrows on the grid (terminal cells show their map letter or ``.``), or ``state  action`` lines."""
-    from bellmanrl.mdp import format_policy
-
-    pol = np.asarray(res.policy, dtype=np.int64)
-    note = ""
-    if res.evaluated_policy is not None and not np.all(np.isin(res.evaluated_policy, (0.0, 1.0))):
-        note = "  (stochastic policy evaluated; arrows show the greedy policy of its Q)"
-    lay = mdp.layout
-    if lay is None:
-        w = max(len(s) for s in mdp.state_labels)
-        body = "\n".join(f"  {lab:<{w}}  {mdp.action_labels[a]}" + (" (terminal)" if t else "")
-                         for lab, a, t in zip(mdp.state_labels, pol, mdp.terminal))
-        return body + ("\n" + note if note else "")
-    glyphs = format_policy(pol, mdp.action_labels)
-    rows = [["#"] * lay.cols for _ in range(lay.rows)]
-    for s, (r, c) in enumerate(lay.cell_of_state):
-        if mdp.terminal[s]:
-            ch = lay.cells[r][c]
-            rows[r][c] = ch if ch not in ".FS" else "."
-        else:
-            rows[r][c] = glyphs[s]
-    return "\n".join("  " + " ".join(row) for row in rows) + ("\n" + note if note else "")
-
-
 def _plot(mdp, res, path: Path) -> None:
-    from matplotlib.figure import Figure
+    from bellmanrl.viz.figure import new_figure, save_figure
+    from bellmanrl.viz.grid import iteration_label, plot_residuals, plot_value_grid
 
-    from bellmanrl.viz.grid import plot_residuals, plot_value_grid, save_figure
-
-    fig = Figure(figsize=(10, 4), constrained_layout=True)
+    fig = new_figure(10, 4)
     ax1, ax2 = fig.subplots(1, 2)
     plot_value_grid(mdp, res.V, res.policy, ax=ax1, title=f"{mdp.name or 'model'}: {res.algo}")
-    plot_residuals(res.residuals, ax=ax2, title="residual per iteration", threshold=res.threshold)
+    plot_residuals(res.residuals, ax=ax2, title="residual per iteration", threshold=res.threshold,
+                   xlabel=iteration_label(res.algo))
     save_figure(fig, path)

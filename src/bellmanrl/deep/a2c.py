@@ -6,7 +6,7 @@ makes **one** gradient step on ``-A log pi(a|s) + vf_coef (V - R)^2 - ent_coef H
 target ``R`` is either
 
 * ``returns = "nstep"``: the ``n``-step return ``r_t + ... + gamma^(n-1) r_{t+n-1} + gamma^n V(s_{t+n})``
-  cut at the rollout end (``n = nstep``; ``nstep >= n_steps`` is the classic A2C target), or
+  cut at the rollout end (``n = n_step``; ``n_step >= n_steps`` is the classic A2C target), or
 * ``returns = "gae"``: ``GAE(lambda) + V`` (Stable-Baselines3's A2C, ``gae_lambda = 1`` by default),
 
 and the advantage is ``A = R - V(s)``. A truncated episode bootstraps from ``V`` of its real
@@ -16,7 +16,8 @@ in the paper and SB3, or Adam.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import torch
@@ -37,7 +38,9 @@ class Config:
 
     Attributes
     ----------
-    env_id : Gymnasium environment id.
+    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
+    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
+    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
     total_timesteps : Environment steps over all envs.
     seed : The one seed: network init, action sampling, env resets.
     device : Only "cpu" is supported by this family.
@@ -46,7 +49,7 @@ class Config:
     gamma : Discount factor.
     returns : Critic target: "gae" (GAE(lambda) + V) or "nstep" (n-step returns).
     gae_lambda : GAE parameter (with returns = "gae"; 1.0 = Monte-Carlo within the rollout).
-    nstep : n of the n-step returns (with returns = "nstep").
+    n_step : n of the n-step returns (with returns = "nstep").
     learning_rate : Initial learning rate.
     lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
     optimizer : "rmsprop" (alpha 0.99, as SB3) or "adam".
@@ -63,6 +66,8 @@ class Config:
     """
 
     env_id: str = "CartPole-v1"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    gym_packages: tuple[str, ...] = ()
     total_timesteps: int = 100_000
     seed: int = 0
     device: str = "cpu"
@@ -71,7 +76,7 @@ class Config:
     gamma: float = 0.99
     returns: str = "gae"
     gae_lambda: float = 1.0
-    nstep: int = 5
+    n_step: int = 5
     learning_rate: float = 7e-4
     lr_schedule: str = "constant"
     optimizer: str = "rmsprop"
@@ -86,6 +91,9 @@ class Config:
     log_std_init: float = 0.0
     torch_threads: int | None = 1
 
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"nstep": "n_step"}
+
     def __post_init__(self):
         check_common(self)
         if self.n_steps < 1:
@@ -94,8 +102,8 @@ class Config:
             raise ConfigError(f"returns must be 'gae' or 'nstep', got {self.returns!r}")
         if not 0.0 <= self.gae_lambda <= 1.0:
             raise ConfigError(f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
-        if self.nstep < 1:
-            raise ConfigError(f"nstep must be >= 1, got {self.nstep}")
+        if self.n_step < 1:
+            raise ConfigError(f"n_step must be >= 1, got {self.n_step}")
         if self.lr_schedule not in ("constant", "linear"):
             raise ConfigError(f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
         if self.optimizer not in ("rmsprop", "adam"):
@@ -106,9 +114,10 @@ class Config:
 
 def build_model(config, info: tuple) -> ActorCritic:
     """The actor-critic network of ``config`` for ``info = space_info(envs)``."""
-    obs_dim, discrete, act_dim, _, _ = info
+    obs_dim, discrete, act_dim, _, _ = info[:5]
     return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
-                       ortho_init=config.ortho_init, log_std_init=config.log_std_init)
+                       ortho_init=config.ortho_init, log_std_init=config.log_std_init,
+                       image=getattr(info, "image", None))
 
 
 def _optimizer(config, params) -> torch.optim.Optimizer:
@@ -118,16 +127,18 @@ def _optimizer(config, params) -> torch.optim.Optimizer:
     return torch.optim.Adam(params, lr=config.learning_rate, eps=config.optimizer_eps, foreach=True)
 
 
-def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
+          env_fn: Callable | None = None):
     """Train A2C; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
     run = run if run is not None else Run(None, algo=NAME, config=config)
     set_torch_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     step = int(resume_state["step"]) if resume_state else 0
-    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step)
+    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
+                          gym_packages=config.gym_packages, env_fn=env_fn)
     envs.copy = False  # no deep copy of each step's observations: collect_rollout copies them into its buffer
     info = space_info(envs)
-    obs_dim, discrete, act_dim, low, high = info
+    obs_dim, discrete, act_dim, low, high = info[:5]
     model = build_model(config, info)
     opt = _optimizer(config, model.parameters())
     gen = torch.Generator().manual_seed(config.seed)
@@ -135,7 +146,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         restore_training(resume_state, model, opt, gen)
 
     def state_fn() -> dict:
-        return training_state(model, opt, gen, step)
+        return training_state(model, opt, gen, step, info)
 
     T, N = config.n_steps, config.n_envs
     buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
@@ -155,7 +166,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                                config.gamma, config.gae_lambda)
         else:
             ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(),
-                                     config.gamma, config.nstep)
+                                     config.gamma, config.n_step)
             adv = ret - values
         b_obs = buf.obs.reshape(n_batch, obs_dim)
         b_act = buf.actions.reshape((n_batch,) if discrete else (n_batch, act_dim))

@@ -11,9 +11,9 @@ makes one gradient step on ``-mean_t (G_t - b_t) log pi(a_t|s_t)``, where
   previous batches only so it stays independent of the current actions), or a learned value
   network ``V(s_t)`` fitted to ``G_t`` by least squares (``baseline = "value"``: "REINFORCE with
   baseline", eq. 13.11);
-* optionally the weights are normalized per batch (``normalize = true``); a normalized batch
+* optionally the weights are normalized per batch (``normalize_advantage = true``); a normalized batch
   has its own mean subtracted, so the "mean" baseline then changes nothing (use it with
-  ``normalize = false``).
+  ``normalize_advantage = false``).
 
 Time limits: an episode cut by a time limit has a future the return did not see. With the
 value baseline its reward-to-go bootstraps from ``V`` of the real last observation
@@ -24,7 +24,8 @@ episodes never bootstrap.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import torch
@@ -44,7 +45,9 @@ class Config:
 
     Attributes
     ----------
-    env_id : Gymnasium environment id.
+    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
+    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
+    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
     total_timesteps : Environment steps over all envs (each batch of episodes is finished).
     seed : The one seed: network init, action sampling, env resets.
     device : Only "cpu" is supported by this family.
@@ -54,7 +57,7 @@ class Config:
     returns : Weight of log pi: "reward_to_go" or "total" (the whole-trajectory return).
     baseline : "none", "mean" (running mean of past returns) or "value" (learned V(s)).
     baseline_decay : Decay of the running-mean baseline (b <- decay b + (1 - decay) mean G).
-    normalize : Normalize the weights G - b over each batch.
+    normalize_advantage : Normalize the weights G - b over each batch.
     learning_rate : Adam learning rate of the policy.
     value_learning_rate : Adam learning rate of the value baseline.
     ent_coef : Weight of an entropy bonus (0 = plain REINFORCE).
@@ -67,6 +70,8 @@ class Config:
     """
 
     env_id: str = "CartPole-v1"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    gym_packages: tuple[str, ...] = ()
     total_timesteps: int = 100_000
     seed: int = 0
     device: str = "cpu"
@@ -76,7 +81,7 @@ class Config:
     returns: str = "reward_to_go"
     baseline: str = "value"
     baseline_decay: float = 0.9
-    normalize: bool = True
+    normalize_advantage: bool = True
     learning_rate: float = 3e-3
     value_learning_rate: float = 1e-2
     ent_coef: float = 0.0
@@ -86,6 +91,9 @@ class Config:
     ortho_init: bool = True
     log_std_init: float = 0.0
     torch_threads: int | None = 1
+
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"normalize": "normalize_advantage"}
 
     def __post_init__(self):
         check_common(self)
@@ -105,10 +113,10 @@ class Config:
 
 def build_model(config, info: tuple) -> ActorCritic:
     """Policy network (plus a value network with ``baseline = "value"``) for ``info = space_info(envs)``."""
-    obs_dim, discrete, act_dim, _, _ = info
+    obs_dim, discrete, act_dim, _, _ = info[:5]
     return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation,
                        critic=config.baseline == "value", ortho_init=config.ortho_init,
-                       log_std_init=config.log_std_init)
+                       log_std_init=config.log_std_init, image=getattr(info, "image", None))
 
 
 def episode_weights(rewards: np.ndarray, gamma: float, returns: str, bootstrap: float = 0.0) -> np.ndarray:
@@ -166,7 +174,8 @@ def collect_episodes(envs, model: ActorCritic, n_episodes: int, obs: np.ndarray,
     return episodes, steps
 
 
-def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False):
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
+          env_fn: Callable | None = None):
     """Train REINFORCE; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
     from bellmanrl.deep import envs as _envs
 
@@ -174,9 +183,10 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     set_torch_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     step = int(resume_state["step"]) if resume_state else 0
-    envs, _ = make_envs(config.env_id, config.n_envs, config.seed, step)
+    envs, _ = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
+                          gym_packages=config.gym_packages, env_fn=env_fn)
     info = space_info(envs)
-    _, discrete, _, low, high = info
+    _, discrete, _, low, high = info[:5]
     model = build_model(config, info)
     groups = [{"params": list(model.actor.parameters()) + ([model.log_std] if not discrete else []),
                "lr": config.learning_rate}]
@@ -190,7 +200,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         mean_baseline = [float(resume_state["mean_baseline"]), int(resume_state["baseline_batches"])]
 
     def state_fn() -> dict:
-        return {**training_state(model, opt, gen, step),
+        return {**training_state(model, opt, gen, step, info),
                 "mean_baseline": mean_baseline[0], "baseline_batches": mean_baseline[1]}
 
     params = list(model.parameters())
@@ -224,7 +234,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 mean_baseline[0] = m if mean_baseline[1] == 0 else \
                     config.baseline_decay * mean_baseline[0] + (1 - config.baseline_decay) * m
                 mean_baseline[1] += 1
-        if config.normalize:
+        if config.normalize_advantage:
             weights = pgm.normalize(weights)
         logp, entropy = model.log_prob_entropy(b_obs, b_act)
         pg_loss = -(weights * logp).mean()
