@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import gymnasium
+import numpy as np
 import pytest
 
 from bellmanrl.envs import make
@@ -45,3 +46,20 @@ def test_cli_envs_lists_offers_and_needs():
 def test_gymnasium_blackjack_is_listed_by_gymnasium_not_us():
     # our exact model and Gymnasium's game are different ids; the wrapper bridges the two
     assert "Blackjack-v1" in gymnasium.envs.registration.registry
+
+
+NEW_ALGOS = ["mc-exploring-starts", "off-policy-mc", "off-policy-mc-prediction", "n-step-td", "td-lambda",
+             "td-lambda-online", "dyna-q", "dyna-q-plus", "prioritized-sweeping"]
+
+
+@pytest.mark.parametrize("algo", NEW_ALGOS)
+def test_one_seed_one_result_whatever_the_threads(algo):
+    from bellmanrl.tabular import TabularConfig, learn
+
+    cfg = TabularConfig(episodes=30, seed=3, max_steps=200, planning_steps=3)
+    paths = ("fast", "generic") if ALGORITHMS[algo].fast else ("generic",)
+    for path in paths:
+        a = learn(algo, "bellmanrl/DynaMaze-v0", cfg, seeds=3, path=path, threads=1, exact=False)
+        b = learn(algo, "bellmanrl/DynaMaze-v0", cfg, seeds=3, path=path, threads=2, exact=False)
+        assert np.array_equal(a.V_per_seed, b.V_per_seed) and np.array_equal(a.lengths, b.lengths)
+        assert not np.array_equal(a.lengths[0], a.lengths[1])  # seeds differ from each other

@@ -250,7 +250,9 @@ class GenericRun:
 
                 raise ConfigError(
                     f"{type(self.env.unwrapped).__name__} cannot be reset to a chosen state (no start_states() and "
-                    "reset(options={'state': ...})); exploring starts need one"
+                    "reset(options={'state': ...})); exploring starts need one. Every bellmanrl tabular environment "
+                    "can be; for Gymnasium's Blackjack-v1 use bellmanrl/Blackjack-v0 (its exact model) or wrap it in "
+                    "bellmanrl.envs.blackjack.BlackjackExploringStarts"
                 )
             self._start_states = list(fn())
             if not self._start_states:
