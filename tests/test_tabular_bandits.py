@@ -128,3 +128,10 @@ def test_cli_bandit_json_and_error(tmp_path):
     assert (tmp_path / "b.png").stat().st_size > 0
     bad = subprocess.run([sys.executable, "-m", "bellmanrl", "bandit", "nope"], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown bandit algorithm" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_threads_do_not_change_the_curves():
+    one = run_bandit("ucb", runs=250, steps=100, seed=7, threads=1)
+    two = run_bandit("ucb", runs=250, steps=100, seed=7, threads=2)
+    assert np.array_equal(one.average_reward, two.average_reward)
+    assert np.array_equal(one.optimal_fraction, two.optimal_fraction)

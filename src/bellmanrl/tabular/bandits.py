@@ -33,12 +33,14 @@ from numba.extending import register_jitable
 
 from bellmanrl.errors import ConfigError, UnknownAlgorithmError
 from bellmanrl.tabular.exploration import greedy_action
-from bellmanrl.tabular.kernels import next_uniform
+from bellmanrl.tabular.kernels import _map_seeds, next_uniform
 from bellmanrl.tabular.updates import move_toward
 
 AGENTS = ("greedy", "epsilon-greedy", "optimistic", "ucb", "gradient", "thompson")
 REWARDS = ("gaussian", "bernoulli")
 KIND_EPSILON, KIND_UCB, KIND_GRADIENT, KIND_THOMPSON = range(4)
+#: Runs per block of the compiled loop (blocks run on all cores; their sums add in a fixed order).
+RUN_BLOCK = 100
 
 
 # ---------------------------------------------------------------------- configs
@@ -319,10 +321,11 @@ def _bandit_runs(kind, params, k, steps, bernoulli, mean, nonstationary, walk_st
                         scores[b] = m + sd * _normal(ar)
                 a = greedy_action(scores, next_uniform(ar))
             # the reward, and whether a was optimal (ties: any best arm is optimal)
-            best = q_star[0]
-            for b in range(1, k):
-                if q_star[b] > best:
-                    best = q_star[b]
+            if t == 0 or nonstationary:
+                best = q_star[0]
+                for b in range(1, k):
+                    if q_star[b] > best:
+                        best = q_star[b]
             if q_star[a] == best:
                 optimal_count[t] += 1
             if bernoulli:
@@ -386,11 +389,13 @@ class BanditResult:
 
 
 def run_bandit(agent: BanditAgent | str, testbed: BanditTestbed | None = None, runs: int = 2000, steps: int = 1000,
-               seed: int = 0) -> BanditResult:
+               seed: int = 0, threads: int | None = None) -> BanditResult:
     """``runs`` independent runs of ``agent`` on fresh testbeds, ``steps`` pulls each (compiled).
 
     Run ``i`` draws its testbed and reward noise from ``SeedSequence((seed, i, 0))`` and the agent's
     choices from ``SeedSequence((seed, i, 1))``, so two agents with one seed meet the same problems.
+    Blocks of runs go to ``threads`` threads (default: every core this process may use); the result
+    does not depend on their number.
     """
     import time
 
@@ -400,23 +405,34 @@ def run_bandit(agent: BanditAgent | str, testbed: BanditTestbed | None = None, r
     for name, v in (("runs", runs), ("steps", steps)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
             raise ConfigError(f"{name} must be a positive integer, got {v!r}")
-    reward_sum = np.zeros(steps)
-    optimal = np.zeros(steps, dtype=np.int64)
+    # Runs go in fixed blocks, each summed on its own and on any free core; the blocks' sums are then
+    # added in block order, so the curves do not depend on the number of threads.
+    n_blocks = -(-runs // RUN_BLOCK)
+    reward_sum = np.zeros((n_blocks, steps))
+    optimal = np.zeros((n_blocks, steps), dtype=np.int64)
+    env_rng, agent_rng = _streams(seed, runs, 0), _streams(seed, runs, 1)
+    params = agent.params()
+
+    def block(b: int) -> None:
+        lo, hi = b * RUN_BLOCK, min(runs, (b + 1) * RUN_BLOCK)
+        _bandit_runs(agent.kind, params, int(testbed.arms), int(steps), testbed.rewards == "bernoulli",
+                     float(testbed.mean), bool(testbed.nonstationary), float(testbed.walk_std),
+                     env_rng[lo:hi], agent_rng[lo:hi], reward_sum[b], optimal[b])
+
     t0 = time.perf_counter()
-    _bandit_runs(agent.kind, agent.params(), int(testbed.arms), int(steps), testbed.rewards == "bernoulli",
-                 float(testbed.mean), bool(testbed.nonstationary), float(testbed.walk_std),
-                 _streams(seed, runs, 0), _streams(seed, runs, 1), reward_sum, optimal)
+    _map_seeds(block, n_blocks, threads)
     wall = time.perf_counter() - t0
-    return BanditResult(agent, testbed, int(runs), int(steps), int(seed), reward_sum / runs, optimal / runs, wall)
+    return BanditResult(agent, testbed, int(runs), int(steps), int(seed), reward_sum.sum(axis=0) / runs,
+                        optimal.sum(axis=0) / runs, wall)
 
 
 def compare(agents: list[BanditAgent | str], testbed: BanditTestbed | None = None, runs: int = 2000, steps: int = 1000,
-            seed: int = 0) -> list[BanditResult]:
+            seed: int = 0, threads: int | None = None) -> list[BanditResult]:
     """:func:`run_bandit` for each agent on the same testbeds (Fig. 2.2: ``["greedy", "epsilon-greedy:epsilon=0.01",
     "epsilon-greedy:epsilon=0.1"]``)."""
     if not agents:
         raise ConfigError("name at least one bandit algorithm")
-    return [run_bandit(a, testbed, runs, steps, seed) for a in agents]
+    return [run_bandit(a, testbed, runs, steps, seed, threads) for a in agents]
 
 
 __all__ = ["AGENTS", "BanditAgent", "BanditResult", "BanditTestbed", "compare", "gaussian_posterior", "gradient_bandit_update",
