@@ -126,6 +126,8 @@ def test_cli_bandit_json_and_error(tmp_path):
     assert [r["algo"] for r in data["results"]] == ["greedy", "ucb"]
     assert len(data["results"][0]["optimal_fraction"]) == 100
     assert (tmp_path / "b.png").stat().st_size > 0
+    helped = subprocess.run([sys.executable, "-m", "bellmanrl", "bandit", "--help"], capture_output=True, text=True)
+    assert helped.returncode == 0 and "% optimal" in helped.stdout
     bad = subprocess.run([sys.executable, "-m", "bellmanrl", "bandit", "nope"], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown bandit algorithm" in bad.stderr and "Traceback" not in bad.stderr
 

@@ -25,7 +25,7 @@ def register(sub) -> None:
     p.add_argument("--walk-std", type=float, default=0.01, help="random-walk step of a non-stationary testbed")
     p.add_argument("--seed", type=int, default=0, help="seed of the testbeds and the agents")
     p.add_argument("--json", action="store_true", help="print one JSON object with both curves of every algorithm")
-    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save average reward and % optimal")
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save average reward and %% optimal action against steps")
     p.set_defaults(func=_run)
 
 
