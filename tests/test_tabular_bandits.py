@@ -2,8 +2,6 @@
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -118,18 +116,22 @@ def test_nonstationary_constant_step_beats_sample_average():
     assert const.optimal_fraction[-500:].mean() > avg.optimal_fraction[-500:].mean() + 0.05
 
 
-def test_cli_bandit_json_and_error(tmp_path):
-    cmd = [sys.executable, "-m", "bellmanrl", "bandit", "greedy,ucb", "--runs", "50", "--steps", "100", "--json",
-           "--plot", str(tmp_path / "b.png")]
-    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    data = json.loads(out.stdout)
+def test_cli_bandit_json_and_error(tmp_path, capsys):
+    from bellmanrl.cli.main import main
+
+    assert main(["bandit", "greedy,ucb", "--runs", "50", "--steps", "100", "--json", "--plot",
+                 str(tmp_path / "b.png")]) == 0
+    data = json.loads(capsys.readouterr().out)
     assert [r["algo"] for r in data["results"]] == ["greedy", "ucb"]
     assert len(data["results"][0]["optimal_fraction"]) == 100
     assert (tmp_path / "b.png").stat().st_size > 0
-    helped = subprocess.run([sys.executable, "-m", "bellmanrl", "bandit", "--help"], capture_output=True, text=True)
-    assert helped.returncode == 0 and "% optimal" in helped.stdout
-    bad = subprocess.run([sys.executable, "-m", "bellmanrl", "bandit", "nope"], capture_output=True, text=True)
-    assert bad.returncode == 2 and "unknown bandit algorithm" in bad.stderr and "Traceback" not in bad.stderr
+    assert main(["bandit", "epsilon-greedy:epsilon=2"]) == 2
+    assert "epsilon must lie in [0, 1]" in capsys.readouterr().err
+    assert main(["bandit", "nope"]) == 2
+    assert "unknown bandit algorithm 'nope'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as done:
+        main(["bandit", "--help"])
+    assert done.value.code == 0 and "% optimal" in capsys.readouterr().out
 
 
 def test_threads_do_not_change_the_curves():

@@ -72,26 +72,36 @@ def test_dyna_q_plus_and_prioritized_sweeping_solve_the_maze():
         learn("prioritized-sweeping", MAZE, TabularConfig(episodes=1), path="fast")
 
 
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "bellmanrl", *args], capture_output=True, text=True)
+def run_cli(capsys, *args):
+    """``bellmanrl ARGS`` in this process: (exit status, stdout, stderr)."""
+    from bellmanrl.cli.main import main
+
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
 
 
 def test_learn_cli_replays_one_sarsa_update_from_a_table():
-    out = run_cli("learn", "sarsa", "examples/models/sarsa_step.toml", "--q-init-file",
-                  "examples/tables/sarsa_step_q.json", "--episodes", "1", "--max-steps", "1", "--alpha", "0.1",
-                  "--epsilon", "0", "--json")
+    # end to end, in a subprocess, as a student types it
+    out = subprocess.run([sys.executable, "-m", "bellmanrl", "learn", "sarsa", "examples/models/sarsa_step.toml",
+                          "--q-init-file", "examples/tables/sarsa_step_q.json", "--episodes", "1", "--max-steps", "1",
+                          "--alpha", "0.1", "--epsilon", "0", "--json"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["Q"][0][0] == pytest.approx(0.81)
 
 
-def test_learn_cli_new_algorithms_and_errors(tmp_path):
-    out = run_cli("learn", "dyna-q", MAZE, "--planning-steps", "10", "--episodes", "10", "--json")
-    assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout)["config"]["planning_steps"] == 10
-    out = run_cli("learn", "off-policy-mc", "bellmanrl/Blackjack-v0", "--ordinary", "--episodes", "2000",
-                  "--epsilon", "0.3", "--json")
-    assert out.returncode == 0 and json.loads(out.stdout)["config"]["importance_sampling"] == "ordinary"
+def test_learn_cli_new_algorithms_and_errors(tmp_path, capsys):
+    code, out, err = run_cli(capsys, "learn", "dyna-q", MAZE, "--planning-steps", "10", "--episodes", "10", "--json")
+    assert code == 0, err
+    assert json.loads(out)["config"]["planning_steps"] == 10
+    code, out, err = run_cli(capsys, "learn", "off-policy-mc", "bellmanrl/Blackjack-v0", "--ordinary", "--episodes",
+                             "2000", "--epsilon", "0.3", "--json")
+    assert code == 0 and json.loads(out)["config"]["importance_sampling"] == "ordinary"
     bad = tmp_path / "q.json"
     bad.write_text("[[1, 2], [3]]")
-    out = run_cli("learn", "q-learning", MAZE, "--q-init-file", str(bad), "--episodes", "1")
-    assert out.returncode == 2 and "equal-length rows" in out.stderr
+    code, out, err = run_cli(capsys, "learn", "q-learning", MAZE, "--q-init-file", str(bad), "--episodes", "1")
+    assert code == 2 and "equal-length rows" in err
+    np.save(tmp_path / "q.npy", np.full((47, 4), 0.5))
+    code, out, err = run_cli(capsys, "learn", "q-learning", MAZE, "--q-init-file", str(tmp_path / "q.npy"),
+                             "--episodes", "1", "--max-steps", "1", "--json")
+    assert code == 0 and 0.5 in np.asarray(json.loads(out)["Q"])

@@ -1,8 +1,6 @@
 """What each algorithm needs of an environment, and what each registered environment offers."""
 
 import json
-import subprocess
-import sys
 
 import gymnasium
 import numpy as np
@@ -29,17 +27,19 @@ def test_tabular_env_resets_to_a_state():
         env.reset(options={"state": 999})
 
 
-def test_cli_envs_lists_offers_and_needs():
-    out = subprocess.run([sys.executable, "-m", "bellmanrl", "envs", "--json"], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    data = json.loads(out.stdout)
+def test_cli_envs_lists_offers_and_needs(capsys):
+    from bellmanrl.cli.main import main
+
+    assert main(["envs", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
     offers = {e["id"]: e["offers"] for e in data["envs"]}
     assert offers["bellmanrl/Blackjack-v0"] == ["episodic", "start-state", "model"]
     assert "deterministic" in offers["bellmanrl/DynaMaze-v0"]
     assert "deterministic" not in offers["bellmanrl/FrozenLake-v0"]
     needs = {a["name"]: a["needs"] for a in data["algorithms"]}
     assert needs["mc-exploring-starts"] == ["episodic", "start-state"]
-    text = subprocess.run([sys.executable, "-m", "bellmanrl", "envs"], capture_output=True, text=True).stdout
+    assert main(["envs"]) == 0
+    text = capsys.readouterr().out
     assert "what they need of an environment" in text and "prioritized-sweeping" in text
 
 

@@ -149,19 +149,34 @@ def test_initial_table():
         learn("td0", m, TabularConfig(episodes=1), initial=np.zeros(3))
 
 
-def test_predict_cli(tmp_path):
-    run = lambda *a: subprocess.run([sys.executable, "-m", "bellmanrl", *a], capture_output=True, text=True)  # noqa: E731
-    out = run("predict", "td0", "--episodes-file", "examples/episodes/you_are_the_predictor.json", "--batch", "--json")
-    assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout)["V"] == pytest.approx({"A": 0.75, "B": 0.75}, abs=1e-8)
+def test_predict_cli(tmp_path, capsys):
+    from bellmanrl.cli.main import main
+
+    def run(*args):
+        code = main(list(args))
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    code, out, err = run("predict", "td0", "--episodes-file", "examples/episodes/you_are_the_predictor.json", "--batch",
+                         "--json")
+    assert code == 0, err
+    assert json.loads(out)["V"] == pytest.approx({"A": 0.75, "B": 0.75}, abs=1e-8)
     vfile = tmp_path / "v.json"
     vfile.write_text(json.dumps({"C": 0.5, "B": 0.5, "A": 0.5}))
-    out = run("predict", "td0", "--episodes-file", "examples/episodes/random_walk_one_episode.json", "--v-init",
-              str(vfile), "--json")
-    assert json.loads(out.stdout)["V"]["A"] == pytest.approx(0.45)
-    out = run("predict", "td-lambda", "--online", "--trace", "replacing", "--env", "bellmanrl/RandomWalk-v0",
-              "--lambda", "0.5", "--episodes", "200", "--alpha", "0.05", "--v-init", "0.5", "--json")
-    assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout)["V"]["C"] == pytest.approx(0.5, abs=0.15)
-    bad = run("predict", "off-policy-mc", "--episodes-file", "examples/episodes/you_are_the_predictor.json")
-    assert bad.returncode == 2 and "needs --env" in bad.stderr
+    code, out, err = run("predict", "td0", "--episodes-file", "examples/episodes/random_walk_one_episode.json",
+                         "--v-init", str(vfile), "--json")
+    assert json.loads(out)["V"]["A"] == pytest.approx(0.45)
+    code, out, err = run("predict", "td-lambda", "--online", "--trace", "replacing", "--env", "bellmanrl/RandomWalk-v0",
+                         "--lambda", "0.5", "--episodes", "200", "--alpha", "0.05", "--v-init", "0.5", "--json")
+    assert code == 0, err
+    assert json.loads(out)["V"]["C"] == pytest.approx(0.5, abs=0.15)
+    code, out, err = run("predict", "n-step-td", "--env", "bellmanrl/RandomWalk-v0", "--env-kwarg", "n_states=19",
+                         "--n", "4", "--episodes", "5")
+    assert code == 0 and "exact v_pi" in out and "    S " in out
+    code, out, err = run("predict", "off-policy-mc", "--episodes-file", "examples/episodes/you_are_the_predictor.json")
+    assert code == 2 and "needs --env" in err
+    # end to end once, in a subprocess: one line on stderr, exit 2, no traceback
+    bad = subprocess.run([sys.executable, "-m", "bellmanrl", "predict", "td0", "--episodes-file",
+                          "examples/episodes/you_are_the_predictor.json", "--batch", "--alpha", "1"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "diverged" in bad.stderr and "Traceback" not in bad.stderr
