@@ -139,3 +139,12 @@ def test_threads_do_not_change_the_curves():
     two = run_bandit("ucb", runs=250, steps=100, seed=7, threads=2)
     assert np.array_equal(one.average_reward, two.average_reward)
     assert np.array_equal(one.optimal_fraction, two.optimal_fraction)
+
+
+def test_fig_2_3_optimistic_greedy_overtakes_realistic_epsilon_greedy():
+    opt, real = compare(["optimistic", "epsilon-greedy:alpha=0.1"], runs=1000, steps=1000, seed=6)
+    # early, optimism explores (worse); after a few hundred steps it picks the best arm more often
+    assert opt.optimal_fraction[:5].mean() < real.optimal_fraction[:5].mean()
+    assert opt.optimal_fraction[300:].mean() > real.optimal_fraction[300:].mean() + 0.05
+    # the oscillation of Fig. 2.3: a peak of % optimal near step 11, then a dip
+    assert opt.optimal_fraction[10] > opt.optimal_fraction[20] + 0.1

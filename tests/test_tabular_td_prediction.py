@@ -180,3 +180,24 @@ def test_predict_cli(tmp_path, capsys):
                           "examples/episodes/you_are_the_predictor.json", "--batch", "--alpha", "1"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "diverged" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("path", ["fast", "generic"])
+def test_one_step_limits_are_td0_exactly(path):
+    # same seed, same draws: n-step TD with n = 1 and online TD(lambda) with lambda = 0 are TD(0)
+    cfg = TabularConfig(episodes=50, alpha=0.2, q_init=0.5, seed=4)
+    td0 = learn("td0", "bellmanrl/RandomWalk-v0", cfg, path=path).V
+    assert np.array_equal(learn("n-step-td", "bellmanrl/RandomWalk-v0", cfg.replace(n_step=1), path=path).V, td0)
+    online = learn("td-lambda-online", "bellmanrl/RandomWalk-v0", cfg.replace(lambda_=0.0), path=path).V
+    assert np.allclose(online, td0, atol=1e-12)
+
+
+def test_fig_12_3_offline_lambda_return_minimum_at_intermediate_lambda():
+    m = random_walk_mdp(19, left_reward=-1.0, right_reward=1.0)
+    best = {}
+    for lam in (0.0, 0.4, 0.8, 0.95, 1.0):
+        best[lam] = min(learn("td-lambda", m, TabularConfig(episodes=10, lambda_=lam, alpha=a), seeds=100,
+                              track_every=1).value_rmse.mean() for a in (0.1, 0.2, 0.4, 0.6, 0.8, 1.0))
+    arg = min(best, key=best.get)
+    assert 0.0 < arg < 1.0, best
+    assert best[arg] < best[0.0] - 0.05 and best[arg] < best[1.0] - 0.15
