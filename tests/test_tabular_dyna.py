@@ -105,3 +105,8 @@ def test_learn_cli_new_algorithms_and_errors(tmp_path, capsys):
     code, out, err = run_cli(capsys, "learn", "q-learning", MAZE, "--q-init-file", str(tmp_path / "q.npy"),
                              "--episodes", "1", "--max-steps", "1", "--json")
     assert code == 0 and 0.5 in np.asarray(json.loads(out)["Q"])
+    code, out, err = run_cli(capsys, "learn", "td-lambda", "bellmanrl/RandomWalk-v0", "--online", "--trace",
+                             "replacing", "--episodes", "5", "--json")
+    assert code == 0 and json.loads(out)["algo"] == "td-lambda-online"
+    code, out, err = run_cli(capsys, "learn", "sarsa", MAZE, "--online", "--episodes", "1")
+    assert code == 2 and "--online is an option of td-lambda" in err

@@ -34,7 +34,11 @@ def register(sub) -> None:
     p.add_argument("--max-steps", type=int, default=None, help="time limit per episode")
     p.add_argument("--n-step", type=int, default=None, help="n of n-step-sarsa (default 3)")
     p.add_argument("--lambda", dest="lambda_", type=float, default=None, help="trace decay of sarsa-lambda (default 0.9)")
-    p.add_argument("--trace", default=None, choices=["accumulating", "replacing"], help="sarsa-lambda's traces")
+    p.add_argument("--trace", default=None, choices=["accumulating", "replacing"],
+                   help="the traces of sarsa-lambda and td-lambda --online")
+    p.add_argument("--online", action="store_true",
+                   help="td-lambda: online TD(lambda) with eligibility traces (td-lambda-online) instead of the "
+                   "offline lambda-return")
     p.add_argument("--planning-steps", type=int, default=None,
                    help="dyna-q, dyna-q-plus, prioritized-sweeping: simulated updates per real step (default 5)")
     p.add_argument("--kappa", type=float, default=None, help="dyna-q-plus: exploration bonus weight (default 0.001)")
@@ -117,6 +121,12 @@ def _run(args) -> int:
     from bellmanrl.tabular import TabularConfig, get_algorithm, learn
 
     spec = get_algorithm(args.algo)
+    if args.online:
+        if spec.name not in ("td-lambda", "td-lambda-online"):
+            from bellmanrl.errors import ConfigError
+
+            raise ConfigError("--online is an option of td-lambda")
+        spec = get_algorithm("td-lambda-online")
     params = {field: getattr(args, attr) for attr, field in _FIELDS.items() if getattr(args, attr) is not None}
     config = TabularConfig.from_dict(params)
     env = _resolve_env(args.env, parse_env_kwargs(args.env_kwarg), args.gym_packages)
