@@ -110,3 +110,29 @@ def test_learn_cli_new_algorithms_and_errors(tmp_path, capsys):
     assert code == 0 and json.loads(out)["algo"] == "td-lambda-online"
     code, out, err = run_cli(capsys, "learn", "sarsa", MAZE, "--online", "--episodes", "1")
     assert code == 2 and "--online is an option of td-lambda" in err
+
+
+def test_changing_maze_changes():
+    from bellmanrl.envs.sutton_barto import ChangingMazeEnv
+
+    env = ChangingMazeEnv("blocking", change_after=2)
+    s, _ = env.reset(seed=0)
+    assert env.step(3)[0] == s - 9  # up from S
+    env.step(3)  # now at row 3's wall: two steps taken, the map changes
+    assert env._phase() == 1 and env.reset(seed=1)[0] == s and env._phase() == 0
+
+
+def test_fig_8_4_dyna_q_plus_gets_round_the_blocking_wall_faster():
+    """Blocking maze, 3000 steps, wall moved after 1000: cumulative reward of Dyna-Q+ above Dyna-Q."""
+    reward = {}
+    for algo in ("dyna-q", "dyna-q-plus"):
+        cfg = TabularConfig(episodes=240, planning_steps=50, alpha=1.0, epsilon=0.1, gamma=0.95, kappa=1e-3)
+        res = learn(algo, "bellmanrl/BlockingMaze-v0", cfg, seeds=2)
+        assert res.path == "generic" and res.mdp is None
+        got = []
+        for lengths, returns in zip(res.lengths, res.returns):
+            n = int(np.searchsorted(np.cumsum(lengths), 3000))
+            assert n < len(lengths)  # the run covered 3000 steps
+            got.append(returns[:n].sum())
+        reward[algo] = np.mean(got)
+    assert reward["dyna-q-plus"] > reward["dyna-q"] + 40, reward

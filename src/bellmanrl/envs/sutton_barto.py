@@ -9,13 +9,17 @@ MDP of the infinite-variance example, and the Dyna maze.
   ordinary importance sampling from the uniform behaviour policy has infinite variance.
 - :func:`dyna_maze_mdp` -- Example 8.1: a 6 x 9 maze with obstacles, reward +1 at the goal,
   gamma 0.95.
+- :class:`ChangingMazeEnv` -- Fig. 8.4's blocking maze and Fig. 8.5's shortcut maze, whose wall
+  changes after a number of steps (no fixed model: for Dyna-Q+).
 
 Each is registered as its own environment id (``bellmanrl/RandomWalk-v0``,
-``bellmanrl/OneState-v0``, ``bellmanrl/DynaMaze-v0``).
+``bellmanrl/OneState-v0``, ``bellmanrl/DynaMaze-v0``, ``bellmanrl/BlockingMaze-v0``,
+``bellmanrl/ShortcutMaze-v0``).
 """
 
 from __future__ import annotations
 
+import gymnasium
 import numpy as np
 
 from bellmanrl.envs.gridworld import gridworld_mdp
@@ -24,7 +28,7 @@ from bellmanrl.envs.tabular_env import TabularEnv
 from bellmanrl.errors import ConfigError
 from bellmanrl.mdp.model import TabularMDP
 
-__all__ = ["DYNA_MAZE", "DynaMazeEnv", "OneStateEnv", "RandomWalkEnv", "dyna_maze_mdp", "one_state_mdp",
+__all__ = ["CHANGING_MAZES", "ChangingMazeEnv", "DYNA_MAZE", "DynaMazeEnv", "OneStateEnv", "RandomWalkEnv", "dyna_maze_mdp", "one_state_mdp",
            "random_walk_mdp", "random_walk_values"]
 
 
@@ -139,6 +143,105 @@ class DynaMazeEnv(TabularEnv):
         super().__init__(dyna_maze_mdp(gamma), render_mode=render_mode)
 
 
+#: Fig. 8.4's blocking maze and Fig. 8.5's shortcut maze: (map before, map after the change).
+CHANGING_MAZES = {
+    "blocking": ((
+        "........G",
+        ".........",
+        ".........",
+        "########.",
+        ".........",
+        "...S.....",
+    ), (
+        "........G",
+        ".........",
+        ".........",
+        ".########",
+        ".........",
+        "...S.....",
+    )),
+    "shortcut": ((
+        "........G",
+        ".........",
+        ".........",
+        ".########",
+        ".........",
+        "...S.....",
+    ), (
+        "........G",
+        ".........",
+        ".........",
+        ".#######.",
+        ".........",
+        "...S.....",
+    )),
+}
+
+
+class ChangingMazeEnv(gymnasium.Env):
+    """A maze that changes after a number of steps (Sutton & Barto Fig. 8.4 blocking, Fig. 8.5 shortcut).
+
+    ## Description
+    A 6 x 9 grid, start S, goal G (+1, then a new episode), a wall across the fourth row. After
+    ``change_after`` steps (counted over all episodes since construction) the wall changes: the
+    *blocking* maze closes the short way round on the right and opens one on the left; the
+    *shortcut* maze keeps the long way open and opens a short one on the right. Dyna-Q+'s
+    exploration bonus is for this: a model learned before the change goes stale.
+
+    ## Spaces
+    Observation ``Discrete(54)``, every cell row by row (wall cells are never entered); action
+    ``Discrete(4)``: 0 left, 1 down, 2 right, 3 up. Deterministic moves.
+
+    ## Starting state
+    Always S. A reset with a seed starts a new run (the step count, and so the map, start over);
+    one without continues the run.
+
+    ## Model
+    None exposed: the dynamics change during a run, so no fixed model describes it (learners take
+    the generic path).
+
+    ## Version history
+    - v0: first version.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, kind: str = "shortcut", change_after: int | None = None, gamma: float = 0.95) -> None:
+        if kind not in CHANGING_MAZES:
+            raise ConfigError(f"kind must be one of {', '.join(CHANGING_MAZES)}, got {kind!r}")
+        before, after = CHANGING_MAZES[kind]
+        self.change_after = int(change_after if change_after is not None else (1000 if kind == "blocking" else 3000))
+        self._walls = (before, after)  # both maps number all 54 cells; wall cells are never entered
+        self.observation_space = gymnasium.spaces.Discrete(54)
+        self.action_space = gymnasium.spaces.Discrete(4)
+        self.total_steps = 0
+        self.s = 0
+
+    def _phase(self) -> int:
+        return 1 if self.total_steps >= self.change_after else 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:  # a seeded reset starts a new run: the maze is back to its first map
+            self.total_steps = 0
+        self.s = 5 * 9 + 3
+        return self.s, {}
+
+    def step(self, action: int):
+        a = int(action)
+        if not 0 <= a < 4:
+            raise ConfigError(f"action {action!r} is not in 0..3")
+        grid = self._walls[self._phase()]
+        r, c = divmod(self.s, 9)
+        dr, dc = ((0, -1), (1, 0), (0, 1), (-1, 0))[a]
+        r2, c2 = r + dr, c + dc
+        if 0 <= r2 < 6 and 0 <= c2 < 9 and grid[r2][c2] != "#":
+            self.s = r2 * 9 + c2
+        self.total_steps += 1
+        terminated = grid[self.s // 9][self.s % 9] == "G"
+        return self.s, 1.0 if terminated else 0.0, terminated, False, {}
+
+
 register_env("bellmanrl/RandomWalk-v0", "bellmanrl.envs.sutton_barto:RandomWalkEnv",
              "Random walk (Sutton & Barto Examples 6.2 and 7.1): n states, start in the middle, +1 on the right",
              mdp_factory=random_walk_mdp, max_episode_steps=1000)
@@ -148,3 +251,9 @@ register_env("bellmanrl/OneState-v0", "bellmanrl.envs.sutton_barto:OneStateEnv",
 register_env("bellmanrl/DynaMaze-v0", "bellmanrl.envs.sutton_barto:DynaMazeEnv",
              "The Dyna maze (Sutton & Barto Example 8.1): 6x9 grid with obstacles, +1 at the goal, gamma 0.95",
              mdp_factory=dyna_maze_mdp, max_episode_steps=2000)
+register_env("bellmanrl/BlockingMaze-v0", "bellmanrl.envs.sutton_barto:ChangingMazeEnv",
+             "Blocking maze (Sutton & Barto Fig. 8.4): the short way is walled off after 1000 steps (no fixed model)",
+             kwargs={"kind": "blocking"})
+register_env("bellmanrl/ShortcutMaze-v0", "bellmanrl.envs.sutton_barto:ChangingMazeEnv",
+             "Shortcut maze (Sutton & Barto Fig. 8.5): a shorter way opens after 3000 steps (no fixed model)",
+             kwargs={"kind": "shortcut"})
