@@ -59,17 +59,19 @@ def test_fig_8_2_more_planning_learns_in_fewer_episodes(path, seeds):
 
 
 def test_dyna_q_plus_and_prioritized_sweeping_solve_the_maze():
-    for algo, n, path in (("dyna-q-plus", 5, "fast"), ("dyna-q-plus", 5, "generic"), ("prioritized-sweeping", 5, "auto")):
+    for algo, n, path in (("dyna-q-plus", 5, "fast"), ("dyna-q-plus", 5, "generic"), ("prioritized-sweeping", 5, "fast"),
+                          ("prioritized-sweeping", 5, "generic")):
         res = learn(algo, MAZE, TabularConfig(episodes=40, planning_steps=n, alpha=0.1, epsilon=0.1), seeds=3,
                     path=path)
         # the last episodes take about the shortest path (14 steps) plus epsilon's detours
         assert res.lengths[:, -5:].mean() < 22, algo
         assert res.lengths[:, :3].mean() > 100, algo
     # prioritized sweeping learns only by planning: with no planning steps nothing changes
-    res = learn("prioritized-sweeping", MAZE, TabularConfig(episodes=2, planning_steps=0))
-    assert np.all(res.Q == 0.0)
-    with pytest.raises(ConfigError, match="no compiled kernel"):
-        learn("prioritized-sweeping", MAZE, TabularConfig(episodes=1), path="fast")
+    for path in ("fast", "generic"):
+        res = learn("prioritized-sweeping", MAZE, TabularConfig(episodes=2, planning_steps=0), path=path)
+        assert np.all(res.Q == 0.0)
+    with pytest.raises(ConfigError, match="exact model"):
+        learn("prioritized-sweeping", "bellmanrl/BlockingMaze-v0", TabularConfig(episodes=1), path="fast")
 
 
 def run_cli(capsys, *args):

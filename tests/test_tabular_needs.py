@@ -15,7 +15,7 @@ def test_algorithm_needs():
     assert ALGORITHMS["mc-exploring-starts"].needs == ("episodic", "start-state")
     assert ALGORITHMS["q-learning"].needs == ()
     assert "episodic" in ALGORITHMS["off-policy-mc"].needs and "episodic" in ALGORITHMS["td-lambda"].needs
-    assert not ALGORITHMS["prioritized-sweeping"].fast and ALGORITHMS["dyna-q"].fast
+    assert all(spec.fast for spec in ALGORITHMS.values())  # every algorithm has its compiled twin
 
 
 def test_tabular_env_resets_to_a_state():

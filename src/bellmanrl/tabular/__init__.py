@@ -9,7 +9,7 @@ on the compiled fast path (when an exact model exists) or the generic Python loo
 - one file per algorithm (``q_learning.py``, ``sarsa.py``, ``mc_exploring_starts.py``,
   ``off_policy_mc.py``, ``td_prediction.py``, ...), each the readable generic loop, with its
   compiled twin in ``kernels.py``; ``dyna.py`` and ``prioritized_sweeping.py`` plan with a
-  learned model (prioritized sweeping on the generic path only);
+  learned model;
 - ``bandits``: the k-armed testbed and the bandit algorithms of chapter 2, compiled;
 - ``offline``: prediction from recorded episodes (incremental or true batch updating);
   ``exact``: V* and v_pi to compare against.

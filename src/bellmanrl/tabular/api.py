@@ -108,7 +108,8 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
                       summary="Q-learning plus planning_steps updates from a learned model per step"),
         AlgorithmSpec("dyna-q-plus", "control", dyna.plus_episode, kernels.CODE_DYNA_Q_PLUS, needs=("deterministic",),
                       summary="Dyna-Q with the exploration bonus kappa sqrt(tau) (changing environments)"),
-        AlgorithmSpec("prioritized-sweeping", "control", prioritized_sweeping.episode, -1, fast=False, needs=("deterministic",),
+        AlgorithmSpec("prioritized-sweeping", "control", prioritized_sweeping.episode, kernels.CODE_PRIORITIZED_SWEEPING,
+                      needs=("deterministic",),
                       summary="planning by a priority queue of large updates (config.planning_steps, theta)"),
     )
 }
@@ -486,6 +487,12 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
         snaps = np.zeros((K, n_snap, S, A))
 
         def call(episodes, Qa, Q2a, ret, lens, sn, st):
+            if spec.code == kernels.CODE_PRIORITIZED_SWEEPING:
+                kernels.run_prioritized_sweeping(*model_args, float(gamma), int(episodes), int(max_steps),
+                                                 int(config.planning_steps), float(config.theta), int(expl.kind),
+                                                 expl_params, alpha_params, st, int(track_every), Qa, ret, lens, sn,
+                                                 threads=threads)
+                return
             if spec.code in (kernels.CODE_DYNA_Q, kernels.CODE_DYNA_Q_PLUS):
                 kernels.run_dyna(*model_args, float(gamma), int(episodes), int(max_steps), int(config.planning_steps),
                                  spec.code == kernels.CODE_DYNA_Q_PLUS, float(config.kappa), int(expl.kind),

@@ -35,6 +35,7 @@ CODE_OFF_POLICY_MC_PREDICTION = 11
 CODE_OFF_POLICY_MC = 12
 CODE_N_STEP_TD, CODE_TD_LAMBDA, CODE_TD_LAMBDA_ONLINE = 13, 14, 15
 CODE_DYNA_Q, CODE_DYNA_Q_PLUS = 16, 17
+CODE_PRIORITIZED_SWEEPING = 18
 
 _jit = njit(cache=True, nogil=True)
 
@@ -1191,5 +1192,162 @@ def run_dyna(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, epi
         _dyna_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
                    int(planning_steps), bool(plus), float(kappa), kind, expl, alpha_params, rng_states[k], snap_every,
                    Q[k], returns[k], lengths[k], snaps[k])
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- prioritized sweeping (own kernel)
+@_jit
+def _heap_push(heap_p, heap_x, size, p, x) -> int:
+    """Push ``(p, x)`` on a binary max-heap held in two arrays; returns the new size."""
+    i = size
+    heap_p[i] = p
+    heap_x[i] = x
+    while i > 0:
+        parent = (i - 1) // 2
+        if heap_p[parent] >= heap_p[i]:
+            break
+        heap_p[parent], heap_p[i] = heap_p[i], heap_p[parent]
+        heap_x[parent], heap_x[i] = heap_x[i], heap_x[parent]
+        i = parent
+    return size + 1
+
+
+@_jit
+def _heap_pop(heap_p, heap_x, size):
+    """Remove the top of the max-heap: ``(p, x, new size)``."""
+    p, x = heap_p[0], heap_x[0]
+    size -= 1
+    heap_p[0], heap_x[0] = heap_p[size], heap_x[size]
+    i = 0
+    while True:
+        left, right, top = 2 * i + 1, 2 * i + 2, i
+        if left < size and heap_p[left] > heap_p[top]:
+            top = left
+        if right < size and heap_p[right] > heap_p[top]:
+            top = right
+        if top == i:
+            break
+        heap_p[top], heap_p[i] = heap_p[i], heap_p[top]
+        heap_x[top], heap_x[i] = heap_x[i], heap_x[top]
+        i = top
+    return p, x, size
+
+
+@_jit
+def _queue(heap_p, heap_x, size, best, x, p) -> int:
+    """Queue pair ``x`` with priority ``p`` unless it is queued higher already (stale entries are skipped
+    when popped); a full heap is rebuilt from ``best``, the one live priority of each queued pair."""
+    if p <= best[x]:
+        return size
+    best[x] = p
+    if size == heap_p.shape[0]:
+        size = 0
+        for y in range(best.shape[0]):
+            if best[y] >= 0.0:
+                size = _heap_push(heap_p, heap_x, size, best[y], y)
+        return size
+    return _heap_push(heap_p, heap_x, size, p, x)
+
+
+@_jit
+def prioritized_sweeping_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                 planning_steps, theta, kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2,
+                                 model_r, model_term, pred_head, pred_next, pred_item, n_pred, heap_p, heap_x, heap_n,
+                                 best, rng):
+    """One episode of prioritized sweeping (mirrors ``prioritized_sweeping.episode``). Predecessors of each
+    state are linked lists (``pred_head[s]``, ``pred_next``, ``pred_item``)."""
+    s = sample_start(init_cum, rng)
+    total = 0.0
+    steps = 0
+    while True:
+        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        x = s * A + a
+        model_s2[x] = s2
+        model_r[x] = r
+        model_term[x] = terminated
+        k = pred_head[s2]  # record (s, a) as a predecessor of s2, once
+        while k >= 0 and pred_item[k] != x:
+            k = pred_next[k]
+        if k < 0:
+            pred_item[n_pred[0]] = x
+            pred_next[n_pred[0]] = pred_head[s2]
+            pred_head[s2] = n_pred[0]
+            n_pred[0] += 1
+        p = abs(r + (0.0 if terminated else gamma) * row_max(Q[s2]) - Q[s, a])
+        if p > theta:
+            heap_n[0] = _queue(heap_p, heap_x, heap_n[0], best, x, p)
+        for _ in range(planning_steps):
+            y = -1
+            while heap_n[0] > 0:
+                py, cand, heap_n[0] = _heap_pop(heap_p, heap_x, heap_n[0])
+                if best[cand] == py:
+                    best[cand] = -1.0
+                    y = cand
+                    break
+            if y < 0:
+                break
+            ps = y // A
+            pa = y - ps * A
+            target = model_r[y] + (0.0 if model_term[y] else gamma) * row_max(Q[model_s2[y]])
+            Q[ps, pa] = move_toward(Q[ps, pa], target, rate(alpha_params, ep, N, ps, pa))
+            k = pred_head[ps]
+            while k >= 0:
+                z = pred_item[k]
+                zs = z // A
+                bp = abs(model_r[z] + (0.0 if model_term[z] else gamma) * row_max(Q[ps]) - Q[zs, z - zs * A])
+                if bp > theta:
+                    heap_n[0] = _queue(heap_p, heap_x, heap_n[0], best, z, bp)
+                k = pred_next[k]
+        if terminated or steps >= max_steps:
+            return total, steps
+        s = s2
+
+
+@_jit
+def _prioritized_sweeping_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                               planning_steps, theta, kind, expl, alpha_params, rng, snap_every, Q, returns, lengths,
+                               snaps):
+    S = Q.shape[0]
+    N = np.zeros((S, A), dtype=np.int64)
+    scratch = np.empty(A)
+    gstep = np.zeros(1, dtype=np.int64)
+    model_s2 = np.full(S * A, -1, dtype=np.int64)
+    model_r = np.zeros(S * A)
+    model_term = np.zeros(S * A, dtype=np.bool_)
+    cap = indices.shape[0]  # (s, a) -> s' links: at most the model's transitions
+    pred_head = np.full(S, -1, dtype=np.int64)
+    pred_next = np.empty(cap, dtype=np.int64)
+    pred_item = np.empty(cap, dtype=np.int64)
+    n_pred = np.zeros(1, dtype=np.int64)
+    heap_p = np.empty(4 * S * A + 16)
+    heap_x = np.empty(4 * S * A + 16, dtype=np.int64)
+    heap_n = np.zeros(1, dtype=np.int64)
+    best = np.full(S * A, -1.0)
+    j = 0
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = prioritized_sweeping_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, theta, kind,
+            expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pred_head, pred_next,
+            pred_item, n_pred, heap_p, heap_x, heap_n, best, rng)
+        if snap_every > 0 and (ep + 1) % snap_every == 0:
+            snaps[j] = Q
+            j += 1
+
+
+def run_prioritized_sweeping(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                             planning_steps, theta, kind, expl, alpha_params, rng_states, snap_every, Q, returns,
+                             lengths, snaps, threads=None):
+    """Run ``K`` seeds of prioritized sweeping (arrays as in :func:`run_control`)."""
+
+    def one(k: int) -> None:
+        _prioritized_sweeping_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes,
+                                   max_steps, int(planning_steps), float(theta), kind, expl, alpha_params,
+                                   rng_states[k], snap_every, Q[k], returns[k], lengths[k], snaps[k])
 
     _map_seeds(one, rng_states.shape[0], threads)

@@ -6,7 +6,9 @@ enters the queue with priority ``P = |r + discount max_a' Q(s', a') - Q(s, a)|``
 Then up to ``planning_steps`` times: pop the highest-priority pair, update it from the model, and
 queue every predecessor ``(s_bar, a_bar)`` known to lead to ``s`` whose own priority now exceeds
 ``theta``. A pair already queued keeps the higher of its priorities. All learning happens in the
-planning loop (the book's box): with ``planning_steps = 0`` nothing is learned. Generic path only.
+planning loop (the book's box): with ``planning_steps = 0`` nothing is learned. Compiled twin (the
+queue a binary heap in two arrays, predecessors in linked lists): ``prioritized_sweeping_episode`` in
+:mod:`bellmanrl.tabular.kernels`.
 """
 
 from __future__ import annotations
