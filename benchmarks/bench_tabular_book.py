@@ -8,7 +8,8 @@ Printed in one run:
 2. Monte Carlo with exploring starts on Blackjack: the compiled path on the exact model against
    the generic path on Gymnasium's ``Blackjack-v1`` (through ``BlackjackExploringStarts``);
    episodes per second;
-3. Dyna-Q with 50 planning steps on the Dyna maze: compiled against generic; real steps per second.
+3. Dyna-Q and prioritized sweeping with 50 planning steps on the Dyna maze: compiled against
+   generic; real steps per second (each followed by up to 50 planning updates).
 
 Run: ``.venv/bin/python benchmarks/bench_tabular_book.py [--quick]``.
 """
@@ -79,12 +80,14 @@ def main(argv=None) -> int:
 
     seeds = 5 if args.quick else 20
     dcfg = TabularConfig(episodes=30, planning_steps=50)
-    res = {path: learn("dyna-q", "bellmanrl/DynaMaze-v0", dcfg, seeds=seeds, path=path, exact=False)
-           for path in ("fast", "generic")}
-    print(f"Dyna-Q (50 planning steps), Dyna maze, {seeds} seeds x 30 episodes:")
-    for path, r in res.items():
-        print(f"  {path:<8} {r.env_steps / r.wall_seconds:12,.0f} real steps/s (each with 50 planning updates)")
-    print(f"  -> {res['generic'].wall_seconds / res['fast'].wall_seconds * res['fast'].env_steps / res['generic'].env_steps:.0f}x")
+    for algo in ("dyna-q", "prioritized-sweeping"):
+        res = {path: learn(algo, "bellmanrl/DynaMaze-v0", dcfg, seeds=seeds, path=path, exact=False)
+               for path in ("fast", "generic")}
+        print(f"{algo} (50 planning steps), Dyna maze, {seeds} seeds x 30 episodes:")
+        for path, r in res.items():
+            print(f"  {path:<8} {r.env_steps / r.wall_seconds:12,.0f} real steps/s")
+        rate = {p: r.env_steps / r.wall_seconds for p, r in res.items()}
+        print(f"  -> {rate['fast'] / rate['generic']:.0f}x")
     return 0
 
 
