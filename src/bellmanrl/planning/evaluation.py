@@ -32,7 +32,7 @@ from bellmanrl.errors import ConfigError, ConvergenceError, ImproperPolicyError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels, krylov
-from bellmanrl.planning.result import SolverResult, value_error_bound
+from bellmanrl.planning.result import SolverResult, utility_view, value_error_bound
 
 #: Models with at most this many states are evaluated exactly by sparse LU, larger ones by GMRES.
 DIRECT_MAX_STATES = 2000
@@ -191,7 +191,7 @@ def evaluate_policy(
             delta = kernels.gauss_seidel_expectation(pol, V, gamma)
         residuals.append(delta)
         if history is not None:
-            history.append(V.copy())
+            history.append(mdp.values_with_terminals(V))  # a copy; terminals at their utilities if any
         if delta < theta:
             converged = True
             break
@@ -203,10 +203,12 @@ def evaluate_policy(
     certificate = kernels.expectation_sweep(pol, V, gamma, buf)
     Q = kernels.q_values(kernels.effective_arrays(mdp), V, gamma)
     pi = np.asarray(policy)
+    greedy_pi = pi.astype(np.int64) if pi.ndim == 1 else greedy(Q)
+    V, Q = utility_view(mdp, V, Q)
     return SolverResult(
         V=V,
         Q=Q,
-        policy=pi.astype(np.int64) if pi.ndim == 1 else greedy(Q),
+        policy=greedy_pi,
         iterations=k,
         residuals=np.asarray(residuals),
         converged=converged,
