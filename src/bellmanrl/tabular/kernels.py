@@ -389,6 +389,13 @@ def _snapshot(snaps, ep, snap_every, Q, Q2, double):
 
 
 @_jit
+def _snap_table(snaps, ep, snap_every, table):
+    """Copy ``table`` into ``snaps`` after every ``snap_every``-th episode (one table)."""
+    if snap_every > 0 and (ep + 1) % snap_every == 0:
+        snaps[(ep + 1) // snap_every - 1] = table
+
+
+@_jit
 def _q_learning_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
                      kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
     N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
@@ -563,7 +570,6 @@ def _n_step_seed(
     buf_a = np.empty(max_steps + 1, dtype=np.int64)
     buf_r = np.empty(max_steps + 1)
     gstep = np.zeros(1, dtype=np.int64)
-    k = 0
     for ep in range(episodes):
         g, m = n_step_sarsa_episode(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
@@ -571,9 +577,7 @@ def _n_step_seed(
         )
         returns[ep] = g
         lengths[ep] = m
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[k] = Q
-            k += 1
+        _snap_table(snaps, ep, snap_every, Q)
 
 
 def run_n_step(
@@ -666,7 +670,6 @@ def _sarsa_lambda_seed(
     active = np.empty(S * A, dtype=np.int64)
     scratch = np.empty(A)
     gstep = np.zeros(1, dtype=np.int64)
-    k = 0
     for ep in range(episodes):
         g, m = sarsa_lambda_episode(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam, replacing,
@@ -674,9 +677,7 @@ def _sarsa_lambda_seed(
         )
         returns[ep] = g
         lengths[ep] = m
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[k] = Q
-            k += 1
+        _snap_table(snaps, ep, snap_every, Q)
 
 
 def run_sarsa_lambda(
@@ -758,7 +759,6 @@ def _prediction_seed(
     buf_s = np.empty(cap, dtype=np.int64)
     buf_r = np.empty(cap)
     stamp = np.full(S, -1, dtype=np.int64)
-    j = 0
     for ep in range(episodes):
         g, n = prediction_episode(
             algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
@@ -766,9 +766,7 @@ def _prediction_seed(
         )
         returns[ep] = g
         lengths[ep] = n
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[j] = V
-            j += 1
+        _snap_table(snaps, ep, snap_every, V)
 
 
 def run_prediction(
@@ -848,14 +846,11 @@ def _off_policy_prediction_seed(indptr, indices, cumprob, reward, terminal, init
     buf_a = np.empty(max_steps, dtype=np.int64)
     buf_r = np.empty(max_steps)
     stamp = np.full(S, -1, dtype=np.int64)
-    j = 0
     for ep in range(episodes):
         returns[ep], lengths[ep] = off_policy_prediction_episode(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, target, behaviour_cum,
             behaviour, ordinary, ep, V, C, N, buf_s, buf_a, buf_r, stamp, rng)
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[j] = V
-            j += 1
+        _snap_table(snaps, ep, snap_every, V)
 
 
 def run_off_policy_prediction(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
@@ -925,14 +920,11 @@ def _off_policy_control_seed(indptr, indices, cumprob, reward, terminal, init_cu
     buf_a = np.empty(max_steps, dtype=np.int64)
     buf_r = np.empty(max_steps)
     buf_b = np.empty(max_steps)
-    j = 0
     for ep in range(episodes):
         returns[ep], lengths[ep] = off_policy_control_episode(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, epsilon, ordinary,
             Q, C, N, probs, buf_s, buf_a, buf_r, buf_b, rng)
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[j] = Q
-            j += 1
+        _snap_table(snaps, ep, snap_every, Q)
 
 
 def run_off_policy_control(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
@@ -1079,7 +1071,6 @@ def _td_family_seed(code, indptr, indices, cumprob, reward, terminal, init_cum, 
     buf_r = np.empty(max_steps + 1)
     E = np.zeros(S)
     active = np.empty(S, dtype=np.int64)
-    j = 0
     for ep in range(episodes):
         if code == CODE_N_STEP_TD:
             g, m = n_step_td_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
@@ -1092,9 +1083,7 @@ def _td_family_seed(code, indptr, indices, cumprob, reward, terminal, init_cum, 
                                             lam, replacing, policy_cum, alpha_params, ep, V, NV, E, active, rng)
         returns[ep] = g
         lengths[ep] = m
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[j] = V
-            j += 1
+        _snap_table(snaps, ep, snap_every, V)
 
 
 def run_td_family(code, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n, lam,
@@ -1173,15 +1162,12 @@ def _dyna_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, e
     n_pairs = np.zeros(1, dtype=np.int64)
     last_tried = np.zeros(S * A, dtype=np.int64)
     seen = np.zeros(S, dtype=np.bool_)
-    j = 0
     for ep in range(episodes):
         returns[ep], lengths[ep] = dyna_episode(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, plus, kappa,
             kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pairs, n_pairs,
             last_tried, seen, rng)
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[j] = Q
-            j += 1
+        _snap_table(snaps, ep, snap_every, Q)
 
 
 def run_dyna(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, planning_steps, plus,
@@ -1329,15 +1315,12 @@ def _prioritized_sweeping_seed(indptr, indices, cumprob, reward, terminal, init_
     heap_x = np.empty(4 * S * A + 16, dtype=np.int64)
     heap_n = np.zeros(1, dtype=np.int64)
     best = np.full(S * A, -1.0)
-    j = 0
     for ep in range(episodes):
         returns[ep], lengths[ep] = prioritized_sweeping_episode(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, theta, kind,
             expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pred_head, pred_next,
             pred_item, n_pred, heap_p, heap_x, heap_n, best, rng)
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[j] = Q
-            j += 1
+        _snap_table(snaps, ep, snap_every, Q)
 
 
 def run_prioritized_sweeping(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
