@@ -198,7 +198,8 @@ class ChangingMazeEnv(gymnasium.Env):
 
     ## Model
     None exposed: the dynamics change during a run, so no fixed model describes it (learners take
-    the generic path).
+    the generic path, and their discount is not the model's: the book's 0.95 must be asked for,
+    ``--gamma 0.95``).
 
     ## Version history
     - v0: first version.
@@ -206,7 +207,7 @@ class ChangingMazeEnv(gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, kind: str = "shortcut", change_after: int | None = None, gamma: float = 0.95) -> None:
+    def __init__(self, kind: str = "shortcut", change_after: int | None = None) -> None:
         if kind not in CHANGING_MAZES:
             raise ConfigError(f"kind must be one of {', '.join(CHANGING_MAZES)}, got {kind!r}")
         before, after = CHANGING_MAZES[kind]
