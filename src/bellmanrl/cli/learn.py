@@ -61,6 +61,7 @@ def register(sub) -> None:
     p.add_argument("--policy", default=None, help="prediction: the evaluated policy, 'random' or letters such as LDRU...")
     add_env_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr (a status line every 10 s while learning)")
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="save learning curve, error and policy")
     p.add_argument("--save", type=Path, default=None, metavar="DIR",
                    help="save the learned agent (Q table and config) into DIR: `bellmanrl evaluate DIR` and "
@@ -121,7 +122,7 @@ def _resolve_env(name: str, kwargs: dict, gym_packages=()):
 def _run(args) -> int:
     from bellmanrl.cli.common import parse_env_kwargs, print_json
     from bellmanrl.envs import model_of
-    from bellmanrl.tabular import TabularConfig, get_algorithm, learn
+    from bellmanrl.tabular import TabularConfig, get_algorithm
 
     spec = get_algorithm(args.algo)
     if args.online:
@@ -160,8 +161,7 @@ def _run(args) -> int:
             raise ConfigError("--behaviour needs an environment with an exact model (to know its states)")
         behaviour = parse_policy(args.behaviour, mdp)
     initial = load_table(args.q_init_file) if args.q_init_file is not None else None
-    res = learn(spec.name, env, config, seeds=args.seeds, path=args.path, track_every=track, policy=policy,
-                behaviour=behaviour, initial=initial)
+    res = _learn_watched(args, spec.name, env, config, track, policy, behaviour=behaviour, initial=initial)
     if args.save is not None:
         from bellmanrl.agents.tabular import TabularAgent
         from bellmanrl.cli.common import typed_env_kwargs
@@ -189,6 +189,22 @@ def _run(args) -> int:
     if args.save is not None:
         print(f"agent saved in {args.save}: bellmanrl evaluate {args.save}")
     return 0
+
+
+def _learn_watched(args, algo: str, env, config, track: int, policy, **learn_kwargs):
+    """``learn`` with progress on stderr: the compiled fast path runs every episode in one call,
+    so the status says how long it has run (a heartbeat), and the last line what it did."""
+    from bellmanrl.progress import Progress
+    from bellmanrl.tabular import learn
+
+    with Progress(f"learn {algo} {args.env}", unit="episode", initial=None, quiet=args.quiet, heartbeat=True,
+                  rate=False, delay=1.0) as prog:
+        prog.update(seeds=args.seeds, episodes_per_seed=config.episodes)
+        res = learn(algo, env, config, seeds=args.seeds, path=args.path, track_every=track, policy=policy,
+                    **learn_kwargs)
+        prog.close(int(res.returns.size), env_steps=res.env_steps, steps_per_second=round(res.steps_per_second),
+                   final_return=float(res.final_returns.mean()))
+    return res
 
 
 def _print_tables(res) -> None:
