@@ -154,3 +154,6 @@ def make_chain(name: str):
         return load_chain(name)
     raise unknown(name, list(CHAIN_PRESETS), what="Markov chain")
 
+
+import bellmanrl.envs.blackjack  # noqa: E402,F401  (registers bellmanrl/Blackjack-v0)
+import bellmanrl.envs.sutton_barto  # noqa: E402,F401  (registers RandomWalk, OneState, DynaMaze)

@@ -110,6 +110,7 @@ class GenericRun:
         gamma: float,
         tables: int = 1,
         policy: Any = None,
+        behaviour: Any = None,
         initial: Any = None,
     ) -> None:
         self.env = env
@@ -131,6 +132,9 @@ class GenericRun:
         self.N: list[list[int]] = [[0] * A for _ in range(n0)]
         self.V: list[float] = [init] * n0
         self.NV: list[int] = [0] * n0
+        # weighted importance sampling's cumulative weights (off-policy Monte Carlo)
+        self.C: list[float] = [0.0] * n0
+        self.CQ: list[list[float]] = [[0.0] * A for _ in range(n0)]
         if initial is not None:
             self._load_initial(initial, tables)
         self.episode = 0
@@ -148,8 +152,15 @@ class GenericRun:
         self._scratch = [0.0] * A
         self.use_mask = bool(config.use_action_mask)
         self._first_reset = True
+        self._start_states: list[Any] | None = None
+        #: What an algorithm keeps across episodes besides the table (Dyna's learned model, ...).
+        self.memory: dict[str, Any] = {}
         self.last_obs: Any = None
         self.policy = self._prepare_policy(policy)
+        self._policy_arg = policy
+        self._behaviour_arg = behaviour
+        self._target_probs: list[list[float]] | None = None
+        self._behaviour_probs: list[list[float]] | None = None
 
     # ------------------------------------------------------------------ randomness
     def uniform(self) -> float:
@@ -181,6 +192,8 @@ class GenericRun:
             self.N.append([0] * self.n_actions)
             self.V.append(init)
             self.NV.append(0)
+            self.C.append(0.0)
+            self.CQ.append([0.0] * self.n_actions)
         return r
 
     # ------------------------------------------------------------------ environment
@@ -195,13 +208,16 @@ class GenericRun:
             raise SpaceError(f"info['action_mask'] has {len(m)} entries, the action space {self.n_actions}")
         return m
 
-    def reset(self) -> tuple[int, list[bool] | None]:
-        """Start an episode; returns the start state's row and its action mask (or None)."""
+    def reset(self, options: dict | None = None) -> tuple[int, list[bool] | None]:
+        """Start an episode; returns the start state's row and its action mask (or None).
+
+        ``options`` go to ``env.reset`` (``{"state": obs}`` asks a resettable environment to start there).
+        """
         if self._first_reset:
-            obs, info = self.env.reset(seed=self.seed)
+            obs, info = self.env.reset(seed=self.seed, options=options)
             self._first_reset = False
         else:
-            obs, info = self.env.reset()
+            obs, info = self.env.reset(options=options)
         self.steps_this_episode = 0
         self.last_obs = obs
         return self.row(obs), self._mask(info)
@@ -219,6 +235,31 @@ class GenericRun:
             truncated = True
         self.last_obs = obs
         return self.row(obs), float(r), bool(terminated), bool(truncated) and not terminated, self._mask(info)
+
+    def start_states(self) -> list[Any]:
+        """The observations an episode may start in (``env.start_states()``), for exploring starts.
+
+        Raises ConfigError when the environment cannot be reset to a chosen state: it must offer
+        ``start_states()`` and honour ``reset(options={"state": obs})``, as every bellmanrl tabular
+        environment and :class:`~bellmanrl.envs.blackjack.BlackjackExploringStarts` do.
+        """
+        if self._start_states is None:
+            fn = getattr(self.env, "start_states", None) or getattr(self.env.unwrapped, "start_states", None)
+            if fn is None:
+                from bellmanrl.errors import ConfigError
+
+                raise ConfigError(
+                    f"{type(self.env.unwrapped).__name__} cannot be reset to a chosen state (no start_states() and "
+                    "reset(options={'state': ...})); exploring starts need one. Every bellmanrl tabular environment "
+                    "can be; for Gymnasium's Blackjack-v1 use bellmanrl/Blackjack-v0 (its exact model) or wrap it in "
+                    "bellmanrl.envs.blackjack.BlackjackExploringStarts"
+                )
+            self._start_states = list(fn())
+            if not self._start_states:
+                from bellmanrl.errors import ConfigError
+
+                raise ConfigError("the environment lists no start states")
+        return self._start_states
 
     # ------------------------------------------------------------------ exploration and rates
     def exploration_parameter(self) -> float:
@@ -358,6 +399,39 @@ class GenericRun:
             raise SpaceError(f"starting table has shape {arr.shape}; expected ({self.n_known}, {self.n_actions}) or "
                              f"({self.n_known},)")
 
+    def _probability_rows(self, policy: Any, what: str) -> list[list[float]]:
+        if callable(policy):
+            raise PolicyError(f"off-policy Monte Carlo needs the {what} policy's probabilities, not a callable")
+        if self.n_known is None:
+            raise PolicyError("off-policy Monte Carlo needs Discrete observations to index its policies")
+        from bellmanrl.mdp.model import policy_matrix
+
+        if policy is None:
+            return [[1.0 / self.n_actions] * self.n_actions for _ in range(self.n_known)]
+        return policy_matrix(policy, self.n_known, self.n_actions).tolist()
+
+    def target_probs(self) -> list[list[float]]:
+        """pi(a|s) of the evaluated policy as rows (uniform when none was given)."""
+        if self._target_probs is None:
+            self._target_probs = self._probability_rows(self._policy_arg, "target")
+        return self._target_probs
+
+    def behaviour_matrix(self) -> list[list[float]]:
+        """b(a|s) of the behaviour policy of off-policy prediction (uniform when none was given)."""
+        if self._behaviour_probs is None:
+            self._behaviour_probs = self._probability_rows(self._behaviour_arg, "behaviour")
+        return self._behaviour_probs
+
+    def draw(self, probs: list[float]) -> int:
+        """An action drawn from a row of probabilities."""
+        u = self.uniform()
+        acc = 0.0
+        for a in range(self.n_actions - 1):
+            acc += probs[a]
+            if u < acc:
+                return a
+        return self.n_actions - 1
+
     # ------------------------------------------------------------------ results
     def q_array(self, which: int = 0) -> np.ndarray:
         """The table as an ``(n_rows, A)`` array (Double Q: the average of both tables)."""
@@ -368,6 +442,28 @@ class GenericRun:
     def v_array(self) -> np.ndarray:
         """State values of a prediction run."""
         return np.asarray(self.V, dtype=np.float64)
+
+
+def play_episode(run: GenericRun, choose: Callable[[int, Any], int], first_action: int | None = None,
+                 options: dict | None = None) -> tuple[list[int], list[int], list[float], bool, int]:
+    """Play one whole episode, choosing ``choose(row, mask) -> action`` (``first_action`` first, if given).
+
+    Returns ``(states, actions, rewards, terminated, last)``: the rows visited and the actions taken
+    at each step, the rewards received, whether the episode ended in a terminal state (else a time
+    limit cut it), and the row it stopped in. The Monte Carlo methods learn from this record.
+    """
+    s, mask = run.reset(options)
+    a = first_action if first_action is not None else choose(s, mask)
+    states, actions, rewards = [], [], []
+    while True:
+        s2, r, terminated, truncated, mask2 = run.step(a)
+        states.append(s)
+        actions.append(a)
+        rewards.append(r)
+        if terminated or truncated:
+            return states, actions, rewards, terminated, s2
+        s, mask = s2, mask2
+        a = choose(s, mask)
 
 
 def run_generic(
@@ -381,11 +477,12 @@ def run_generic(
     snapshot_every: int = 0,
     prediction: bool = False,
     close: bool = True,
+    behaviour: Any = None,
     initial: Any = None,
 ) -> dict[str, Any]:
     """Run one seed on the generic path; returns the table, returns per episode and snapshots."""
     env = make_env()
-    run = GenericRun(env, config, seed, gamma, tables=tables, policy=policy, initial=initial)
+    run = GenericRun(env, config, seed, gamma, tables=tables, policy=policy, behaviour=behaviour, initial=initial)
     E = config.episodes
     returns = np.zeros(E)
     lengths = np.zeros(E, dtype=np.int64)
