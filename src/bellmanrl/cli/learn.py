@@ -124,6 +124,10 @@ def _run(args) -> int:
     from bellmanrl.envs import model_of
     from bellmanrl.tabular import TabularConfig, get_algorithm
 
+    if args.plot is not None:  # before learning: an unwritable figure is refused at once
+        from bellmanrl.paths import IMAGE_SUFFIXES, check_output_file
+
+        check_output_file(args.plot, "--plot", IMAGE_SUFFIXES)
     spec = get_algorithm(args.algo)
     if args.online:
         if spec.name not in ("td-lambda", "td-lambda-online"):
