@@ -102,6 +102,8 @@ EPISODE_DAMAGE = {
     "text-step": None,
     "text-return": None,
     "empty": b"",
+    "huge-step": b"step,episode,return,length,seconds\n" + b"9" * 40 + b",0,1.0,5,0.1\n",
+    "infinite-return": b"step,episode,return,length,seconds\n10,0,inf,5,0.1\n",
 }
 
 

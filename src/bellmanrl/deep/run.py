@@ -616,7 +616,10 @@ def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
     path = Path(run_dir) / EPISODES_NAME
     if not path.is_file():
         raise CheckpointError(f"{run_dir} has no {EPISODES_NAME}; is it a bellmanrl run folder?")
-    steps, rets, lens = [], [], []
+    from array import array
+
+    # typed arrays, not lists of Python numbers: 24 bytes a row however long the log is
+    steps, rets, lens = array("q"), array("d"), array("q")
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             reader = csv.reader(fh)
@@ -628,17 +631,17 @@ def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
                     continue  # a half-written last line of a killed run
                 try:
                     step, ret, length = int(row[0]), float(row[2]), int(row[3])
-                except ValueError:
+                    if not math.isfinite(ret) and not math.isnan(ret):
+                        raise ValueError("an infinite return")
+                    steps.append(step)
+                    rets.append(ret)
+                    lens.append(length)
+                except (ValueError, OverflowError):
                     raise CheckpointError(f"{path}: line {n} is damaged ({','.join(row)[:80]!r})") from None
-                if not math.isfinite(ret) and not math.isnan(ret):
-                    raise CheckpointError(f"{path}: line {n} has an infinite return")
-                steps.append(step)
-                rets.append(ret)
-                lens.append(length)
     except (UnicodeDecodeError, csv.Error) as exc:
         raise CheckpointError(f"{path} is damaged or not a text file ({str(exc)[:100]})") from None
-    return {"step": np.asarray(steps, dtype=np.int64), "return": np.asarray(rets),
-            "length": np.asarray(lens, dtype=np.int64)}
+    return {"step": np.frombuffer(steps, dtype=np.int64).copy(), "return": np.frombuffer(rets, dtype=np.float64).copy(),
+            "length": np.frombuffer(lens, dtype=np.int64).copy()}
 
 
 def read_resumes(run_dir: str | Path) -> list[int]:
