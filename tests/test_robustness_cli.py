@@ -406,3 +406,42 @@ CLI_CASES += [
 @pytest.mark.parametrize("case", CLI_CASES, ids=str)
 def test_command_bad_input_is_one_line(case, tmp_path):
     check_case(case, tmp_path)
+
+
+# ----------------------------------------------------------------- generated command lines
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from robustness_harness import problems, run_cli  # noqa: E402
+
+# small numbers (which run), huge ones (which must be refused before any work), and junk text
+_flag_values = st.one_of(st.integers(-1000, 1000).map(str), st.sampled_from([str(2**40), str(2**70), "1e400", "-1e30"]),
+                         st.floats(min_value=-1e3, max_value=1e3, allow_subnormal=False).map(repr),
+                         st.text(alphabet="abc01-.,e/", max_size=8))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flag=st.sampled_from(["--steps", "--sample", "--seed", "--initial"]), value=_flag_values)
+def test_generated_chain_flags_run_or_give_one_line(flag, value):
+    argv = ["chain", "Weather", f"{flag}={value}"]
+    if flag == "--steps":
+        argv.append("--json")
+    if flag == "--seed":
+        argv.append("--sample=3")
+    out = run_cli(argv)
+    if out.status not in (0, 1):  # 1: it ran and reported an unconverged solve, a result and not an error
+        assert not problems(out), f"{argv}: {out.stderr[-500:]}"
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flag=st.sampled_from(["--gamma", "--max-iter", "--from-samples", "--seed"]),
+       value=_flag_values)
+def test_generated_solve_flags_run_or_give_one_line(flag, value, tmp_path):
+    path = tmp_path / "m.toml"
+    path.write_text(MACHINE, encoding="utf-8")
+    argv = ["solve", str(path), f"{flag}={value}", "--json"]
+    if flag == "--seed":
+        argv.append("--from-samples=3")
+    out = run_cli(argv)
+    if out.status not in (0, 1):  # 1: it ran and reported an unconverged solve, a result and not an error
+        assert not problems(out), f"{argv}: {out.stderr[-500:]}"
