@@ -71,7 +71,7 @@ def test_written_out_gradient_equals_autograd(act, huber, weighted):
     per = F.smooth_l1_loss(qsa, y, reduction="none") if huber else (qsa - y) ** 2
     loss = per.mean() if w is None else (w * per).mean()
     ref = torch.autograd.grad(loss, list(q.parameters()))
-    step = q_step.QStep(q, flat, _NoStep(), huber, 0.0, 64)
+    step = q_step.QStep(q, flat, _NoStep(), "huber" if huber else "mse", 0.0, 64)
     td = torch.empty(64)
     with torch.no_grad():
         step(o, a.numpy(), y.numpy(), td.numpy(), None if w is None else w.numpy())

@@ -6,15 +6,21 @@ Reads top to bottom: the config, the network, the acting rule, the update, the l
   ``discount = gamma^k (1 - terminated)`` -- a truncated episode bootstraps from its real last
   observation, a terminated one does not (:mod:`bellmanrl.deep.value_targets`).
 * Target network: copied every ``target_update_interval`` environment steps (``tau = 1``) or
-  moved by Polyak averaging ``theta' <- tau theta + (1 - tau) theta'``.
+  moved by Polyak averaging ``theta' <- tau theta + (1 - tau) theta'``. With
+  ``target_update_interval = 0`` there is none: the online network is its own target, which
+  moves with every update (the lecture's argument for a target network, shown in
+  ``examples/target_network.py``).
 * Schedule: epsilon falls linearly from ``exploration_initial_eps`` to ``exploration_final_eps``
-  over the first ``exploration_fraction`` of ``total_timesteps``; actions are uniform random
-  until ``learning_starts``.
+  over the first ``exploration_fraction`` of ``total_timesteps`` (``exploration_schedule =
+  "linear"``), or is multiplied by ``epsilon_decay`` after every episode down to
+  ``exploration_final_eps`` (``"exponential"``); actions are uniform random until
+  ``learning_starts``.
 * Update: every ``train_freq`` vector steps, ``gradient_steps`` Adam steps on Huber (or squared)
   TD errors, gradient norm clipped to ``max_grad_norm``. The counts follow Stable-Baselines3's
   DQN so that rl-baselines3-zoo hyperparameters mean the same thing here.
 
-Speed: for plain MLP Q networks on CPU the gradient step is written out
+Speed: for the scalar TD losses (Huber, squared; :data:`bellmanrl.deep.q_step.LOSSES` says
+which losses have one) on plain MLP Q networks on CPU the gradient step is written out
 (:mod:`bellmanrl.deep.q_step`, checked against autograd): no graph, weight gradients written
 straight into one flat buffer (:mod:`bellmanrl.deep.flat`), clip plus Adam in one compiled pass.
 The minibatches of a training phase are drawn and gathered at once, and (without Double DQN)
@@ -41,12 +47,15 @@ from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import QNetwork
 from bellmanrl.deep.policies import compiled_mlp
 from bellmanrl.deep.q_step import td_loss
-from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer
+from bellmanrl.deep.replay import NStepWindows, make_replay
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
-from bellmanrl.deep.value_targets import double_q_target, linear_schedule, q_learning_target
+from bellmanrl.deep.value_targets import double_q_target, exponential_schedule, linear_schedule, q_learning_target
 from bellmanrl.errors import CheckpointError, ConfigError
 
 NAME = "dqn"
+
+#: The exploration schedules of DQN and its relatives (``exploration_schedule``).
+EXPLORATION_SCHEDULES = ("linear", "exponential")
 
 
 @dataclass(frozen=True)
@@ -80,17 +89,21 @@ class Config:
     tau: float = 1.0
     """Target update coefficient: 1 copies (hard update), < 1 is Polyak averaging."""
     target_update_interval: int = 10_000
-    """Environment steps between target updates."""
+    """Environment steps between target updates; 0: no target network (the online net is its own target)."""
     train_freq: int = 4
     """Vector steps collected between training phases."""
     gradient_steps: int = 1
     """Gradient steps per training phase; -1 means as many as transitions collected."""
+    exploration_schedule: str = "linear"
+    """``linear`` (over ``exploration_fraction`` of training) or ``exponential`` (times ``epsilon_decay`` per episode)."""
     exploration_fraction: float = 0.1
-    """Fraction of training over which epsilon falls to its final value."""
+    """Fraction of training over which epsilon falls to its final value (linear schedule)."""
     exploration_initial_eps: float = 1.0
     """Epsilon at the start."""
     exploration_final_eps: float = 0.05
-    """Epsilon after the decay (also used by ``evaluate --stochastic``)."""
+    """Epsilon after the decay, the floor of the exponential one (also used by ``evaluate --stochastic``)."""
+    epsilon_decay: float = 0.995
+    """Factor epsilon is multiplied by after each finished episode (exponential schedule)."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden layer sizes of the Q network's MLP."""
     activation: str = "relu"
@@ -137,12 +150,15 @@ class Config:
         need(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")
         need(0.0 <= self.gamma <= 1.0, f"gamma must lie in [0, 1], got {self.gamma}")
         need(0.0 < self.tau <= 1.0, f"tau must lie in (0, 1], got {self.tau}")
-        need(self.target_update_interval >= 1, f"target_update_interval must be >= 1, got {self.target_update_interval}")
+        need(self.target_update_interval >= 0, f"target_update_interval must be >= 0 (0: no target network), got {self.target_update_interval}")
         need(self.train_freq >= 1, f"train_freq must be >= 1, got {self.train_freq}")
         need(self.gradient_steps >= 1 or self.gradient_steps == -1, f"gradient_steps must be >= 1 or -1, got {self.gradient_steps}")
         need(0.0 <= self.exploration_fraction <= 1.0, f"exploration_fraction must lie in [0, 1], got {self.exploration_fraction}")
         for name in ("exploration_initial_eps", "exploration_final_eps"):
             need(0.0 <= getattr(self, name) <= 1.0, f"{name} must lie in [0, 1], got {getattr(self, name)}")
+        need(self.exploration_schedule in EXPLORATION_SCHEDULES,
+             f"exploration_schedule must be one of {', '.join(EXPLORATION_SCHEDULES)}, got {self.exploration_schedule!r}")
+        need(0.0 < self.epsilon_decay <= 1.0, f"epsilon_decay must lie in (0, 1], got {self.epsilon_decay}")
         need(len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), f"hidden sizes must be >= 1, got {self.hidden}")
         need(self.loss in ("huber", "mse"), f"loss must be 'huber' or 'mse', got {self.loss!r}")
         need(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
@@ -157,6 +173,18 @@ class Config:
 
 
 # --------------------------------------------------------------------------- acting
+
+
+def epsilon(config, step: int, episodes: int) -> float:
+    """Exploration rate after ``step`` environment steps and ``episodes`` finished episodes.
+
+    ``config`` is DQN's Config or a relative's with the same exploration fields.
+    """
+    c = config
+    if c.exploration_schedule == "exponential":
+        return exponential_schedule(c.exploration_initial_eps, c.epsilon_decay, c.exploration_final_eps, episodes)
+    return linear_schedule(c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction,
+                           step / c.total_timesteps)
 
 
 def q_values_fn(q: QNetwork, device: torch.device) -> Callable[[np.ndarray], np.ndarray]:
@@ -183,7 +211,7 @@ def epsilon_greedy_actions(q_values_fn, obs: np.ndarray, eps: float, n_actions: 
 # --------------------------------------------------------------------------- building blocks
 
 
-def _spaces(envs) -> tuple[tuple[int, ...], int]:
+def discrete_spaces(envs) -> tuple[tuple[int, ...], int]:
     import gymnasium as gym
 
     act_space = envs.single_action_space
@@ -198,7 +226,7 @@ def build_q(config: Config, obs_shape, n_actions: int) -> QNetwork:
     return QNetwork(obs_shape, n_actions, config.hidden, config.activation, config.dueling)
 
 
-def _check_device(device: str) -> torch.device:
+def check_device(device: str) -> torch.device:
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError("device 'cuda' asked for but torch sees no CUDA device (this build is CPU-only?)")
     return torch.device(device)
@@ -219,44 +247,49 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         run.algo, run.config = NAME, config
     c = config
     set_torch_threads(c.torch_threads)
-    device = _check_device(c.device)
+    device = check_device(c.device)
     torch.manual_seed(c.seed)
     seeds = np.random.SeedSequence(c.seed).spawn(2)
     rng_explore = np.random.default_rng(seeds[0])
     rng_replay = np.random.default_rng(seeds[1])
 
     envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_kwargs=c.env_kwargs, env_fn=env_fn, gym_packages=c.gym_packages)
-    obs_shape, n_actions = _spaces(envs)
+    obs_shape, n_actions = discrete_spaces(envs)
     q = build_q(c, obs_shape, n_actions).to(device)
-    q_target = build_q(c, obs_shape, n_actions).to(device)
-    q_target.load_state_dict(q.state_dict())
-    q_target.requires_grad_(False)
-    flat, flat_target = FlatParams(q), FlatParams(q_target, grad=False)
+    flat = FlatParams(q)
+    has_target = c.target_update_interval > 0
+    if has_target:
+        q_target = build_q(c, obs_shape, n_actions).to(device)
+        q_target.load_state_dict(q.state_dict())
+        q_target.requires_grad_(False)
+        flat_target = FlatParams(q_target, grad=False)
+    else:  # the online network is its own target: it moves with every update
+        q_target, flat_target = q, flat
     opt = FlatAdam(flat, c.learning_rate, eps=c.adam_eps)
     obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
-    if c.prioritized:
-        buffer: ReplayBuffer = PrioritizedReplayBuffer(c.buffer_size, obs_shape, rng_replay, alpha=c.per_alpha,
-                                                       eps=c.per_eps, obs_dtype=obs_dtype)
-    else:
-        buffer = ReplayBuffer(c.buffer_size, obs_shape, rng_replay, obs_dtype=obs_dtype)
+    buffer = make_replay(c, obs_shape, rng_replay, obs_dtype)
     windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None
 
-    step, vec_calls, n_updates = 0, 0, 0
+    step, vec_calls, n_updates, episodes = 0, 0, 0, 0
     if resume_state is not None:
         try:
             q.load_state_dict(resume_state["model"])
-            q_target.load_state_dict(resume_state["target"])
+            if has_target:
+                q_target.load_state_dict(resume_state["target"])
             opt.load_state_dict(resume_state["optimizer"])
             restore_rng(resume_state["rng"], {"explore": rng_explore, "replay": rng_replay})
             step, vec_calls, n_updates = int(resume_state["step"]), int(resume_state["vec_calls"]), int(resume_state["n_updates"])
+            episodes = int(resume_state.get("episodes", 0))
         except (KeyError, RuntimeError, ValueError) as exc:
             raise CheckpointError(f"checkpoint does not fit this DQN config: {exc}") from exc
         if "replay" in resume_state:
             buffer.load_state_dict(resume_state["replay"])
 
-    # The written-out gradient step (plain MLP on CPU); otherwise autograd on the same flat buffers.
-    layers = q_step.mlp_layers(q) if c.hand_gradients and device.type == "cpu" else None
-    fast = q_step.QStep(q, flat, opt, c.loss == "huber", c.max_grad_norm, c.batch_size) if layers is not None else None
+    # The written-out gradient step: chosen by the loss (one whose gradient q_step implements),
+    # then only where its kernel applies (a plain MLP on CPU); otherwise autograd on the same flat buffers.
+    written_out = c.hand_gradients and q_step.has_written_out_gradient(c.loss) and device.type == "cpu"
+    layers = q_step.mlp_layers(q) if written_out else None
+    fast = q_step.QStep(q, flat, opt, c.loss, c.max_grad_norm, c.batch_size) if layers is not None else None
     act_np = compiled_mlp(layers) if layers is not None else q_values_fn(q, device)
     target_layers = q_step.mlp_layers(q_target) if layers is not None else None
 
@@ -272,14 +305,17 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     total = c.total_timesteps
     next_log = (step // c.log_interval + 1) * c.log_interval
     phases: list[tuple] = []  # (td errors, targets, weights) of each phase since the last log row
+    last_obs = None  # observations of the last minibatch: the states of the q_max statistic
 
     def state_fn() -> dict:
         state = {
-            "model": q.state_dict(), "target": q_target.state_dict(), "optimizer": opt.state_dict(),
-            "step": step, "vec_calls": vec_calls, "n_updates": n_updates,
+            "model": q.state_dict(), "optimizer": opt.state_dict(),
+            "step": step, "vec_calls": vec_calls, "n_updates": n_updates, "episodes": episodes,
             "rng": capture_rng({"explore": rng_explore, "replay": rng_replay}),
             "obs_shape": list(obs_shape), "n_actions": n_actions,
         }
+        if has_target:
+            state["target"] = q_target.state_dict()
         if run.save_replay:
             state["replay"] = buffer.state_dict()
         return state
@@ -301,7 +337,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
     def train_phase() -> float:
         """``gradient_steps`` Adam steps; keeps the TD errors for the next log row; returns their sum."""
-        nonlocal n_updates
+        nonlocal n_updates, last_obs
         G, B = gradient_steps, c.batch_size
         tds = torch.empty(G, B, device=device)
         targets = torch.empty(G, B, device=device)
@@ -312,14 +348,15 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         if c.prioritized:
             beta = linear_schedule(c.per_beta0, 1.0, 1.0, step / total)
         else:
-            # One draw and one gather for the whole phase; the target net does not move within a
+            # One draw and one gather for the whole phase; a target net does not move within a
             # phase (it is updated on environment steps), so one forward pass gives all its values.
             idx = buffer.sample_indices(B, G)
             arrays = buffer.take(idx)
             o_all, a_all, r_all, d_all, o2_all = (torch.from_numpy(x).to(device) for x in arrays)
-            q_next_all = target_q(o2_all.reshape(G * B, *obs_shape)).reshape(G, B, n_actions)
-            if not c.double:
-                targets.copy_(q_learning_target(r_all, d_all, q_next_all))
+            if has_target:
+                q_next_all = target_q(o2_all.reshape(G * B, *obs_shape)).reshape(G, B, n_actions)
+                if not c.double:
+                    targets.copy_(q_learning_target(r_all, d_all, q_next_all))
         for g in range(G):
             if c.prioritized:
                 idx_g, w = buffer.sample(B, beta)
@@ -332,7 +369,9 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             else:
                 o, a = o_all[g], a_all[g]
                 a_np = arrays[1][g]
-                if c.double:
+                if not has_target:  # the online net is the target: its values move every step
+                    targets[g] = q_learning_target(r_all[g], d_all[g], online_q(o2_all[g]))
+                elif c.double:
                     targets[g] = double_q_target(r_all[g], d_all[g], q_next_all[g], online_q(o2_all[g]))
             if fast is not None:
                 fast(o, a_np, targets_np[g], tds_np[g], weights_np[g] if c.prioritized else None)
@@ -341,6 +380,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             if c.prioritized:
                 buffer.update_priorities(idx_g, tds[g].cpu().numpy())
         n_updates += G
+        last_obs = o
         phases.append((tds, targets, weights))
         return float(tds.sum())  # finite exactly when every loss of the phase is
 
@@ -351,7 +391,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 if step < c.learning_starts:
                     actions = rng_explore.integers(0, n_actions, size=c.n_envs)
                 else:
-                    eps = linear_schedule(c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction, step / total)
+                    eps = epsilon(c, step, episodes)
                     actions = epsilon_greedy_actions(act_np, obs, eps, n_actions, rng_explore)
                 next_obs, rewards, terminated, truncated, info = envs.step(actions)
                 next_obs = next_obs.astype(obs_dtype, copy=False)
@@ -367,7 +407,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 done = terminated | truncated
                 for ret, length in stats.update(rewards, done):
                     run.log_episode(step, ret, length)
-                if vec_calls % target_every == 0:
+                    episodes += 1
+                if has_target and vec_calls % target_every == 0:
                     if c.tau >= 1.0:
                         flat_target.data.copy_(flat.data)
                     else:
@@ -381,13 +422,14 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 if not run.check_finite(step, td_sum):
                     break
             if step >= next_log:
-                eps = linear_schedule(c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction, step / total)
-                row = {"epsilon": eps, "updates": n_updates}
+                row = {"epsilon": epsilon(c, step, episodes), "updates": n_updates}
                 if phases:  # losses computed here, once a row, not after every phase
                     tds_all = torch.cat([t for t, _, _ in phases])
                     q_all = tds_all + torch.cat([y for _, y, _ in phases])
                     w_all = torch.cat([w for _, _, w in phases]) if c.prioritized else None
                     row.update(loss=float(td_loss(tds_all, huber, w_all).mean()), q_mean=float(q_all.mean()))
+                    with torch.no_grad():  # mean over the last minibatch of max_a Q(s, a): diverges without a target net
+                        row["q_max"] = float(online_q(last_obs).max(dim=-1).values.mean())
                 run.log_scalars(next_log, row)
                 phases.clear()
                 next_log = (step // c.log_interval + 1) * c.log_interval

@@ -174,3 +174,100 @@ class QNetwork(nn.Module):
         if self.flat:
             obs = obs.flatten(1)
         return self.head(self.body(obs))
+
+
+class NoisyLinear(nn.Module):
+    """A linear layer with factorised Gaussian parameter noise (Fortunato et al. 2018, eq. 10-11).
+
+    ``y = (mu_W + sigma_W * eps_W) x + mu_b + sigma_b * eps_b`` with ``eps_W = f(eps_out) f(eps_in)^T``,
+    ``eps_b = f(eps_out)``, ``f(x) = sgn(x) sqrt|x|`` and ``eps_in, eps_out`` standard normal: p + q
+    draws per layer instead of p q. ``mu`` starts uniform in ``+-1/sqrt(p)``, ``sigma`` at
+    ``sigma0 / sqrt(p)``. The noise is redrawn by :meth:`reset_noise` from ``generator`` (an
+    explicit, seeded CPU ``torch.Generator``); in eval mode (``module.eval()``) the layer is the
+    deterministic mean layer ``mu_W x + mu_b``, which is what evaluation acts with.
+    """
+
+    def __init__(self, in_features: int, out_features: int, sigma0: float = 0.5,
+                 generator: torch.Generator | None = None):
+        super().__init__()
+        if in_features < 1 or out_features < 1 or sigma0 < 0:
+            raise ConfigError(f"bad NoisyLinear: in {in_features}, out {out_features}, sigma0 {sigma0}")
+        self.in_features, self.out_features = int(in_features), int(out_features)
+        self.generator = generator
+        bound = 1.0 / math.sqrt(in_features)
+        self.weight_mu = nn.Parameter(torch.empty(out_features, in_features).uniform_(-bound, bound))
+        self.weight_sigma = nn.Parameter(torch.full((out_features, in_features), sigma0 * bound))
+        self.bias_mu = nn.Parameter(torch.empty(out_features).uniform_(-bound, bound))
+        self.bias_sigma = nn.Parameter(torch.full((out_features,), sigma0 * bound))
+        self.register_buffer("eps_in", torch.zeros(in_features), persistent=False)
+        self.register_buffer("eps_out", torch.zeros(out_features), persistent=False)
+        self.reset_noise()
+
+    @staticmethod
+    def _f(x: torch.Tensor) -> torch.Tensor:
+        return x.sign() * x.abs().sqrt()
+
+    def reset_noise(self) -> None:
+        """Draw new factorised noise (``f`` of p + q standard normals)."""
+        # drawn on the CPU generator and copied to the layer's device, so one seed gives one noise anywhere
+        self.eps_in.copy_(self._f(torch.randn(self.in_features, generator=self.generator)))
+        self.eps_out.copy_(self._f(torch.randn(self.out_features, generator=self.generator)))
+
+    def noise(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The current ``(eps_W, eps_b)``."""
+        return torch.outer(self.eps_out, self.eps_in), self.eps_out
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training:
+            return nn.functional.linear(x, self.weight_mu, self.bias_mu)
+        eps_w, eps_b = self.noise()
+        return nn.functional.linear(x, self.weight_mu + self.weight_sigma * eps_w, self.bias_mu + self.bias_sigma * eps_b)
+
+
+def reset_noise(module: nn.Module) -> None:
+    """Redraw the noise of every :class:`NoisyLinear` inside ``module``."""
+    for m in module.modules():
+        if isinstance(m, NoisyLinear):
+            m.reset_noise()
+
+
+class DistributionalQNetwork(nn.Module):
+    """Per action, ``n_outputs`` numbers: C51's atom logits or QR-DQN's quantiles, shape (B, A, K).
+
+    The body is :class:`SmallCNN` for images, else an MLP; the head is linear or dueling
+    (``V(s) + A(s, a) - mean_a A(s, a)`` per atom, Wang et al. 2016 as Rainbow uses it). With
+    ``noisy`` every fully connected layer is a :class:`NoisyLinear` drawing from ``generator``
+    (Rainbow: the CNN's convolutions stay deterministic).
+    """
+
+    def __init__(self, obs_shape: Sequence[int], n_actions: int, n_outputs: int, hidden: Sequence[int] = (64, 64),
+                 act: str = "relu", dueling: bool = False, noisy: bool = False, noisy_std: float = 0.5,
+                 generator: torch.Generator | None = None):
+        super().__init__()
+        obs_shape = tuple(int(d) for d in obs_shape)
+        self.n_actions, self.n_outputs = int(n_actions), int(n_outputs)
+
+        def linear(i: int, o: int) -> nn.Module:
+            return NoisyLinear(i, o, noisy_std, generator) if noisy else nn.Linear(i, o)
+
+        act_cls = activation(act)
+        if len(obs_shape) == 3:
+            self.body: nn.Module = SmallCNN(obs_shape)
+            feat = self.body.out_features
+        else:
+            layers: list[nn.Module] = [nn.Flatten()]
+            feat = int(math.prod(obs_shape))
+            for h in hidden:
+                layers += [linear(feat, h), act_cls()]
+                feat = h
+            self.body = nn.Sequential(*layers)
+        self.dueling = bool(dueling)
+        self.advantage = linear(feat, self.n_actions * self.n_outputs)
+        self.value = linear(feat, self.n_outputs) if dueling else None
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        h = self.body(obs)
+        adv = self.advantage(h).view(-1, self.n_actions, self.n_outputs)
+        if self.value is None:
+            return adv
+        return self.value(h).unsqueeze(1) + adv - adv.mean(dim=1, keepdim=True)

@@ -20,6 +20,8 @@ and the updated weights against autograd and ``torch.optim.Adam``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from numba import njit
@@ -28,6 +30,38 @@ from torch import nn
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.policies import mlp_forward as forward
 from bellmanrl.deep.policies import plain_mlp
+from bellmanrl.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Loss:
+    """A loss a Q learner may train on, and whether :class:`QStep` has its gradient written out."""
+
+    name: str
+    """The ``loss`` value in a Config."""
+    written_out: bool
+    """True when :class:`QStep`'s kernel computes exactly this loss's gradient."""
+    what: str
+    """One line for messages and docs."""
+
+
+#: Every loss of the Q-learning family. The written-out step is chosen by the loss it implements
+#: (the scalar TD loss on one action's Q value), so a new loss (distributional cross-entropy,
+#: quantile Huber) can never silently receive the scalar Huber gradient: it is declared here
+#: with ``written_out=False`` and :class:`QStep` refuses it.
+LOSSES: dict[str, Loss] = {
+    "huber": Loss("huber", True, "Huber (smooth L1, delta 1) on the scalar TD error"),
+    "mse": Loss("mse", True, "squared scalar TD error"),
+    "categorical": Loss("categorical", False, "cross-entropy to the projected categorical target (C51)"),
+    "quantile_huber": Loss("quantile_huber", False, "quantile Huber loss between quantile sets (QR-DQN)"),
+}
+
+
+def has_written_out_gradient(loss: str) -> bool:
+    """Whether :class:`QStep` implements the gradient of ``loss`` (a :data:`LOSSES` name)."""
+    if loss not in LOSSES:
+        raise ConfigError(f"unknown loss {loss!r}; known: {', '.join(LOSSES)}")
+    return LOSSES[loss].written_out
 
 
 def mlp_layers(q: nn.Module) -> tuple[list[nn.Linear], str] | None:
@@ -128,16 +162,21 @@ class QStep:
     ----------
     q, flat, opt
         The online network, its :class:`FlatParams` and :class:`FlatAdam`.
-    huber
-        Huber (smooth L1, delta 1) loss if true, else the squared error.
+    loss
+        A :data:`LOSSES` name whose gradient is written out here (``huber`` or ``mse``);
+        any other loss raises :class:`~bellmanrl.errors.ConfigError`.
     max_grad_norm
         Global gradient-norm clip (<= 0: none).
     batch_size
         Rows of every minibatch (the buffers are preallocated for it).
     """
 
-    def __init__(self, q: nn.Module, flat: FlatParams, opt: FlatAdam, huber: bool, max_grad_norm: float,
+    def __init__(self, q: nn.Module, flat: FlatParams, opt: FlatAdam, loss: str, max_grad_norm: float,
                  batch_size: int):
+        if not has_written_out_gradient(loss):
+            raise ConfigError(f"the written-out Q step implements the scalar TD losses only, not {loss!r} "
+                              f"({LOSSES[loss].what}); train it by autograd")
+        huber = loss == "huber"
         layers = mlp_layers(q)
         if layers is None:
             raise ValueError("QStep needs a plain MLP Q network (no dueling head, no CNN)")

@@ -79,6 +79,9 @@ from bellmanrl.errors import ConfigError, UnknownAlgorithmError
 #: Algorithm name -> module path (imported lazily: torch loads only when asked).
 ALGORITHMS: dict[str, str] = {
     "dqn": "bellmanrl.deep.dqn",
+    "c51": "bellmanrl.deep.c51",
+    "qrdqn": "bellmanrl.deep.qrdqn",
+    "rainbow": "bellmanrl.deep.rainbow",
     "reinforce": "bellmanrl.deep.reinforce",
     "actor-critic": "bellmanrl.deep.actor_critic",
     "a2c": "bellmanrl.deep.a2c",

@@ -165,6 +165,15 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         self.max_priority = float(state["max_priority"])
 
 
+def make_replay(config, obs_shape: tuple[int, ...], rng: np.random.Generator, obs_dtype=np.float32) -> ReplayBuffer:
+    """The replay buffer a Q learner's ``config`` asks for (its ``buffer_size``, ``prioritized``,
+    ``per_alpha`` and ``per_eps`` fields): uniform or proportional prioritized."""
+    if config.prioritized:
+        return PrioritizedReplayBuffer(config.buffer_size, obs_shape, rng, alpha=config.per_alpha,
+                                       eps=config.per_eps, obs_dtype=obs_dtype)
+    return ReplayBuffer(config.buffer_size, obs_shape, rng, obs_dtype=obs_dtype)
+
+
 class NStepWindows:
     """Turn one-step transitions of ``n_envs`` environments into n-step ones (Sutton 1988).
 

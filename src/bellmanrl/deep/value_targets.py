@@ -131,3 +131,89 @@ def linear_schedule(start: float, end: float, fraction: float, progress: float) 
     if fraction <= 0.0 or progress >= fraction:
         return end
     return start + (end - start) * progress / fraction
+
+
+def exponential_schedule(start: float, decay: float, floor: float, episodes: int) -> float:
+    """Epsilon multiplied by ``decay`` after every finished episode, never below ``floor``.
+
+    ``max(floor, start * decay^episodes)``: the schedule of the lecture's DQN agent (for
+    example ``decay = 0.995``), beside SB3's linear one (:func:`linear_schedule`).
+    """
+    return max(float(floor), float(start) * float(decay) ** int(episodes))
+
+
+# --------------------------------------------------------------------------- distributional
+
+
+def categorical_projection(probs_t, r_t, discount_t, support):
+    """Project the distribution of ``r_t + discount_t * Z`` onto the fixed ``support`` (C51).
+
+    Bellemare et al. (2017), Algorithm 1: each atom ``z_j`` with probability ``p_j`` moves to
+    ``Tz_j = clip(r + discount z_j, v_min, v_max)`` and its mass is split between the two
+    neighbouring atoms in proportion to closeness; a ``Tz_j`` on an atom keeps all its mass
+    there. Terminal transitions (``discount = 0``) put all mass next to ``r``.
+
+    Parameters
+    ----------
+    probs_t : torch.Tensor, shape (B, K)
+        Probabilities of the next state's distribution (rows sum to 1).
+    r_t, discount_t : torch.Tensor, shape (B,)
+        Reward (or n-step return) and bootstrap discount ``gamma^k (1 - terminated)``.
+    support : torch.Tensor, shape (K,)
+        Equally spaced atoms from ``v_min`` to ``v_max``.
+
+    Returns
+    -------
+    torch.Tensor, shape (B, K)
+        The projected target distribution (rows sum to 1).
+    """
+    import torch
+
+    k = support.shape[0]
+    v_min, v_max = float(support[0]), float(support[-1])
+    dz = (v_max - v_min) / (k - 1)
+    tz = (r_t[:, None] + discount_t[:, None] * support[None, :]).clamp(v_min, v_max)
+    b = (tz - v_min) / dz
+    lower = b.floor().clamp(0, k - 1)
+    upper = b.ceil().clamp(0, k - 1)
+    w_upper = b - lower  # 0 when b sits on an atom: then lower == upper takes all the mass
+    w_lower = 1.0 - w_upper
+    out = torch.zeros_like(probs_t)
+    out.scatter_add_(1, lower.long(), probs_t * w_lower)
+    out.scatter_add_(1, upper.long(), probs_t * w_upper)
+    return out
+
+
+def categorical_cross_entropy(log_probs, target_probs):
+    """``-sum_i m_i log p_i`` per row: C51's loss (and its replay priority), shape (B,)."""
+    return -(target_probs * log_probs).sum(-1)
+
+
+def quantile_midpoints(n: int):
+    """``tau_hat_i = (2i + 1) / (2n)``, i = 0..n-1: the quantile levels QR-DQN regresses on."""
+    import torch
+
+    return (torch.arange(n, dtype=torch.float32) + 0.5) / n
+
+
+def quantile_huber_loss(quantiles, targets, kappa: float = 1.0):
+    """Quantile Huber loss of QR-DQN (Dabney et al. 2018, eq. 10), one value per row.
+
+    With ``u_ij = T theta_j - theta_i``,
+    ``rho_ij = |tau_hat_i - 1{u_ij < 0}| * L_kappa(u_ij) / kappa``,
+    and the loss of a row is ``sum_i mean_j rho_ij`` (sb3-contrib's reduction).
+
+    Parameters
+    ----------
+    quantiles : torch.Tensor, shape (B, N)
+        Predicted quantiles ``theta_i`` of the taken action, at levels :func:`quantile_midpoints`.
+    targets : torch.Tensor, shape (B, M)
+        Target samples ``T theta_j = r + discount theta'_j`` (held fixed).
+    kappa : float
+        Huber threshold (1 in the paper).
+    """
+    n = quantiles.shape[-1]
+    tau = quantile_midpoints(n).to(quantiles.device)
+    u = targets[:, None, :] - quantiles[:, :, None]  # (B, N, M)
+    weight = (tau[None, :, None] - (u.detach() < 0).float()).abs()
+    return (weight * huber(u, kappa) / kappa).mean(-1).sum(-1)

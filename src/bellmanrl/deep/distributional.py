@@ -1,0 +1,391 @@
+"""What C51, QR-DQN and Rainbow share: their config fields and their replay-and-update loop.
+
+The three learn a return *distribution* per action instead of one Q value: a network gives K
+numbers per action (atom logits for C51, quantiles for QR-DQN), the greedy action maximises
+the distribution's mean, and the loss compares the predicted distribution of the taken action
+with a target distribution built from the next state. What differs between them is a
+:class:`Head`: how K numbers become a mean, how the target is built, which loss compares them.
+Each algorithm file (:mod:`~bellmanrl.deep.c51`, :mod:`~bellmanrl.deep.qrdqn`,
+:mod:`~bellmanrl.deep.rainbow`) declares its Config and its Head and calls :func:`train`.
+
+The loop is DQN's (:mod:`bellmanrl.deep.dqn`), with the same field names and meanings
+(Stable-Baselines3's): uniform or prioritized replay over ``(s, a, G, discount, s')``
+(:func:`~bellmanrl.deep.replay.make_replay`), n-step windows, a target network copied every
+``target_update_interval`` steps (0: none), epsilon-greedy with a linear or exponential
+schedule (:func:`bellmanrl.deep.dqn.epsilon`) or, with ``noisy``, noisy networks and no
+epsilon. Gradients come from autograd: the written-out step of :mod:`~bellmanrl.deep.q_step`
+implements the scalar TD losses only, and each Head names its loss in
+:data:`~bellmanrl.deep.q_step.LOSSES`, which says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar
+
+import numpy as np
+import torch
+
+from bellmanrl.deep import envs as envs_mod
+from bellmanrl.deep import q_step
+from bellmanrl.deep.dqn import EXPLORATION_SCHEDULES, check_device, discrete_spaces, epsilon, epsilon_greedy_actions
+from bellmanrl.deep.flat import FlatAdam, FlatParams
+from bellmanrl.deep.networks import ACTIVATIONS, DistributionalQNetwork, reset_noise
+from bellmanrl.deep.replay import NStepWindows, make_replay
+from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.deep.value_targets import linear_schedule
+from bellmanrl.errors import CheckpointError, ConfigError
+
+
+@dataclass(frozen=True)
+class DistributionalConfig:
+    """Fields every distributional Q learner has; names and meanings are DQN's (SB3's)."""
+
+    ALGO: ClassVar[str] = "distributional"
+
+    env_id: str = "CartPole-v1"
+    """Gymnasium environment id (discrete actions)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the environment (``--env-kwarg k=v``)."""
+    gym_packages: tuple[str, ...] = ()
+    """Modules imported before the environment is made: they register it (``--gym-packages``)."""
+    total_timesteps: int = 100_000
+    """Environment steps to train for, summed over all environments."""
+    seed: int = 0
+    """The one seed: environments, exploration, replay, network init and noise derive from it."""
+    device: str = "cpu"
+    """Torch device, ``cpu`` or ``cuda``."""
+    n_envs: int = 1
+    """Environments stepped together (a vector step adds ``n_envs`` transitions)."""
+    learning_rate: float = 1e-4
+    """Adam step size."""
+    buffer_size: int = 100_000
+    """Replay capacity in transitions."""
+    learning_starts: int = 1_000
+    """Environment steps of uniform random actions before learning begins."""
+    batch_size: int = 32
+    """Transitions per gradient step."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 1.0
+    """Target update coefficient: 1 copies (hard update), < 1 is Polyak averaging."""
+    target_update_interval: int = 10_000
+    """Environment steps between target updates; 0: no target network (the online net is its own target)."""
+    train_freq: int = 4
+    """Vector steps collected between training phases."""
+    gradient_steps: int = 1
+    """Gradient steps per training phase; -1 means as many as transitions collected."""
+    exploration_schedule: str = "linear"
+    """``linear`` (over ``exploration_fraction`` of training) or ``exponential`` (times ``epsilon_decay`` per episode)."""
+    exploration_fraction: float = 0.1
+    """Fraction of training over which epsilon falls to its final value (linear schedule)."""
+    exploration_initial_eps: float = 1.0
+    """Epsilon at the start."""
+    exploration_final_eps: float = 0.05
+    """Epsilon after the decay, the floor of the exponential one (also used by ``evaluate --stochastic``)."""
+    epsilon_decay: float = 0.995
+    """Factor epsilon is multiplied by after each finished episode (exponential schedule)."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer sizes of the MLP body (image observations use the Nature CNN)."""
+    activation: str = "relu"
+    """Hidden activation (relu, tanh, elu, gelu, silu)."""
+    max_grad_norm: float = 10.0
+    """Clip the global gradient norm to this (<= 0: no clipping)."""
+    double: bool = False
+    """Double target: the online net picks the next action, the target net's distribution is used."""
+    dueling: bool = False
+    """Dueling head per atom: V(s) + A(s, a) - mean_a A(s, a)."""
+    noisy: bool = False
+    """Factorised Gaussian NoisyLinear layers explore instead of epsilon-greedy (epsilon is 0)."""
+    noisy_std: float = 0.5
+    """sigma0 of the NoisyLinear layers (initial sigma = sigma0 / sqrt(fan_in))."""
+    n_step: int = 1
+    """Length of the multi-step return in the target."""
+    prioritized: bool = False
+    """Proportional prioritized replay, priority = the transition's loss (cross-entropy for C51)."""
+    per_alpha: float = 0.6
+    """Priority exponent alpha of prioritized replay."""
+    per_beta0: float = 0.4
+    """Initial importance-weight exponent beta, annealed linearly to 1 over training."""
+    per_eps: float = 1e-6
+    """Added to the loss so that no priority is zero."""
+    adam_eps: float = 1e-8
+    """Adam's epsilon (C51 and Rainbow used 0.01 / batch_size)."""
+    torch_threads: int = 1
+    """Torch intra-op threads (small networks run fastest on one or two)."""
+    log_interval: int = 1_000
+    """Environment steps between rows of training statistics."""
+
+    def need(self, cond: bool, msg: str) -> None:
+        """Raise :class:`ConfigError` with ``msg`` (prefixed by the algorithm) unless ``cond``."""
+        if not cond:
+            raise ConfigError(f"{self.ALGO} config: {msg}")
+
+    def __post_init__(self):
+        need = self.need
+        need(isinstance(self.env_id, str) and self.env_id != "", "env_id must be a non-empty string")
+        need(self.total_timesteps >= 1, f"total_timesteps must be >= 1, got {self.total_timesteps}")
+        need(self.device in ("cpu", "cuda") or self.device.startswith("cuda:"), f"device must be cpu or cuda, got {self.device!r}")
+        need(self.n_envs >= 1, f"n_envs must be >= 1, got {self.n_envs}")
+        need(self.learning_rate > 0, f"learning_rate must be > 0, got {self.learning_rate}")
+        need(self.buffer_size >= self.batch_size >= 1, f"need buffer_size >= batch_size >= 1, got {self.buffer_size}, {self.batch_size}")
+        need(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")
+        need(0.0 <= self.gamma <= 1.0, f"gamma must lie in [0, 1], got {self.gamma}")
+        need(0.0 < self.tau <= 1.0, f"tau must lie in (0, 1], got {self.tau}")
+        need(self.target_update_interval >= 0, f"target_update_interval must be >= 0 (0: no target network), got {self.target_update_interval}")
+        need(self.train_freq >= 1, f"train_freq must be >= 1, got {self.train_freq}")
+        need(self.gradient_steps >= 1 or self.gradient_steps == -1, f"gradient_steps must be >= 1 or -1, got {self.gradient_steps}")
+        need(self.exploration_schedule in EXPLORATION_SCHEDULES,
+             f"exploration_schedule must be one of {', '.join(EXPLORATION_SCHEDULES)}, got {self.exploration_schedule!r}")
+        need(0.0 <= self.exploration_fraction <= 1.0, f"exploration_fraction must lie in [0, 1], got {self.exploration_fraction}")
+        for name in ("exploration_initial_eps", "exploration_final_eps"):
+            need(0.0 <= getattr(self, name) <= 1.0, f"{name} must lie in [0, 1], got {getattr(self, name)}")
+        need(0.0 < self.epsilon_decay <= 1.0, f"epsilon_decay must lie in (0, 1], got {self.epsilon_decay}")
+        need(len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), f"hidden sizes must be >= 1, got {self.hidden}")
+        need(self.activation in ACTIVATIONS, f"activation must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
+        need(self.noisy_std >= 0, f"noisy_std must be >= 0, got {self.noisy_std}")
+        need(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
+        need(0.0 <= self.per_alpha <= 1.0, f"per_alpha must lie in [0, 1], got {self.per_alpha}")
+        need(0.0 <= self.per_beta0 <= 1.0, f"per_beta0 must lie in [0, 1], got {self.per_beta0}")
+        need(self.per_eps > 0, f"per_eps must be > 0, got {self.per_eps}")
+        need(self.adam_eps > 0, f"adam_eps must be > 0, got {self.adam_eps}")
+        need(self.torch_threads >= 1, f"torch_threads must be >= 1, got {self.torch_threads}")
+        need(self.log_interval >= 1, f"log_interval must be >= 1, got {self.log_interval}")
+
+
+@dataclass(frozen=True)
+class Head:
+    """What makes one distributional learner: its outputs per action, their mean, its target and loss.
+
+    All functions take and return torch tensors; ``K`` is ``n_outputs``.
+    """
+
+    loss: str
+    """A :data:`bellmanrl.deep.q_step.LOSSES` name (declares that no written-out gradient is used)."""
+    n_outputs: int
+    """K, the numbers per action (atoms or quantiles)."""
+    expected_q: Callable[[torch.Tensor], torch.Tensor]
+    """Network outputs (B, A, K) -> the mean of each action's distribution (B, A)."""
+    target: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+    """``(outputs of the bootstrap action (B, K), r (B,), discount (B,)) ->`` target (B, K)."""
+    loss_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+    """``(outputs of the taken action (B, K), target (B, K)) ->`` loss per transition (B,)."""
+
+    def __post_init__(self):
+        if q_step.has_written_out_gradient(self.loss):
+            raise ConfigError(f"a distributional head's loss is trained by autograd; {self.loss!r} is a scalar TD loss")
+
+
+def build_network(config: DistributionalConfig, head: Head, obs_shape, n_actions: int,
+                  generator: torch.Generator | None = None) -> DistributionalQNetwork:
+    """The network of ``config``: K outputs per action, dueling and noisy as asked."""
+    c = config
+    return DistributionalQNetwork(obs_shape, n_actions, head.n_outputs, c.hidden, c.activation, c.dueling,
+                                  c.noisy, c.noisy_std, generator)
+
+
+def _noise_generator(seed: int) -> torch.Generator:
+    state = np.random.SeedSequence([seed, 104729]).generate_state(1)[0]
+    return torch.Generator().manual_seed(int(state))
+
+
+def train(config: DistributionalConfig, head: Head, name: str, run: Run | None = None, *,
+          resume_state: dict | None = None, progress: bool = False, env_fn: Callable | None = None) -> TrainResult:
+    """Train the distributional learner ``head`` as ``config`` says; log into ``run``.
+
+    ``name`` is the algorithm's registered name (for the run folder); ``env_fn`` (a
+    zero-argument env factory) replaces making ``config.env_id``, for test environments.
+    """
+    run = run if run is not None else Run(None, algo=name, config=config)
+    if not run.algo:
+        run.algo, run.config = name, config
+    c = config
+    set_torch_threads(c.torch_threads)
+    device = check_device(c.device)
+    torch.manual_seed(c.seed)
+    seeds = np.random.SeedSequence(c.seed).spawn(2)
+    rng_explore = np.random.default_rng(seeds[0])
+    rng_replay = np.random.default_rng(seeds[1])
+    noise_gen = _noise_generator(c.seed)
+
+    envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_kwargs=c.env_kwargs, env_fn=env_fn, gym_packages=c.gym_packages)
+    obs_shape, n_actions = discrete_spaces(envs)
+    net = build_network(c, head, obs_shape, n_actions, noise_gen).to(device)
+    flat = FlatParams(net)
+    has_target = c.target_update_interval > 0
+    if has_target:
+        target_net = build_network(c, head, obs_shape, n_actions, noise_gen).to(device)
+        target_net.load_state_dict(net.state_dict())
+        target_net.requires_grad_(False)
+        flat_target = FlatParams(target_net, grad=False)
+    else:  # the online network is its own target
+        target_net, flat_target = net, flat
+    opt = FlatAdam(flat, c.learning_rate, eps=c.adam_eps)
+    obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
+    buffer = make_replay(c, obs_shape, rng_replay, obs_dtype)
+    windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None
+
+    step, vec_calls, n_updates, episodes = 0, 0, 0, 0
+    if resume_state is not None:
+        try:
+            net.load_state_dict(resume_state["model"])
+            if has_target:
+                target_net.load_state_dict(resume_state["target"])
+            opt.load_state_dict(resume_state["optimizer"])
+            restore_rng(resume_state["rng"], {"explore": rng_explore, "replay": rng_replay})
+            noise_gen.set_state(resume_state["noise_rng"])
+            step, vec_calls, n_updates = int(resume_state["step"]), int(resume_state["vec_calls"]), int(resume_state["n_updates"])
+            episodes = int(resume_state["episodes"])
+        except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+            raise CheckpointError(f"checkpoint does not fit this {name} config: {exc}") from exc
+        if "replay" in resume_state:
+            buffer.load_state_dict(resume_state["replay"])
+
+    def q_values(obs_np: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return head.expected_q(net(torch.from_numpy(obs_np).to(device))).cpu().numpy()
+
+    def state_fn() -> dict:
+        state = {
+            "model": net.state_dict(), "optimizer": opt.state_dict(),
+            "step": step, "vec_calls": vec_calls, "n_updates": n_updates, "episodes": episodes,
+            "rng": capture_rng({"explore": rng_explore, "replay": rng_replay}), "noise_rng": noise_gen.get_state(),
+            "obs_shape": list(obs_shape), "n_actions": n_actions,
+        }
+        if has_target:
+            state["target"] = target_net.state_dict()
+        if run.save_replay:
+            state["replay"] = buffer.state_dict()
+        return state
+
+    rows = torch.arange(c.batch_size, device=device)
+
+    def gradient_step(o, a, r, d, o2, w) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One Adam step on the head's loss; returns (loss per transition, mean Q of a, max_a Q)."""
+        if c.noisy:  # fresh noise for every update (Fortunato et al. 2018, Algorithm 1)
+            reset_noise(net)
+            if has_target:
+                reset_noise(target_net)
+        with torch.no_grad():
+            next_out = target_net(o2)
+            select = net(o2) if (c.double and has_target) else next_out
+            a_star = head.expected_q(select).argmax(dim=-1)
+            y = head.target(next_out[rows, a_star], r, d)
+        out = net(o)
+        per = head.loss_fn(out[rows, a], y)
+        loss = per.mean() if w is None else (w * per).mean()
+        flat.grad.zero_()
+        loss.backward()
+        opt.step(c.max_grad_norm)
+        with torch.no_grad():
+            q = head.expected_q(out.detach())
+            return per.detach(), q[rows, a].mean(), q.max(dim=-1).values.mean()
+
+    gradient_steps = c.gradient_steps if c.gradient_steps > 0 else c.train_freq * c.n_envs
+    target_every = max(c.target_update_interval // c.n_envs, 1)
+    stats = envs_mod.EpisodeStats(c.n_envs)
+    obs = envs_mod.reset(envs, envs_mod.episode_seed(c.seed, step)).astype(obs_dtype, copy=False)
+    gamma = np.float32(c.gamma)
+    total = c.total_timesteps
+    next_log = (step // c.log_interval + 1) * c.log_interval
+    logged: list[tuple] = []  # (loss, weighted?, q of a, max q) per update since the last log row
+
+    def train_phase() -> float:
+        nonlocal n_updates
+        beta = linear_schedule(c.per_beta0, 1.0, 1.0, step / total)
+        idx_all = None if c.prioritized else buffer.sample_indices(c.batch_size, gradient_steps)
+        loss_sum = 0.0
+        for g in range(gradient_steps):
+            if c.prioritized:
+                idx, w_np = buffer.sample(c.batch_size, beta)
+                w = torch.from_numpy(w_np).to(device)
+            else:
+                idx, w = idx_all[g], None
+            o, a, r, d, o2 = (torch.from_numpy(x).to(device) for x in buffer.take(idx))
+            per, q_a, q_max = gradient_step(o, a, r, d, o2, w)
+            if c.prioritized:
+                buffer.update_priorities(idx, per.cpu().numpy())
+            loss = per.mean() if w is None else (w * per).mean()
+            logged.append((loss, q_a, q_max))
+            loss_sum += float(loss)
+        n_updates += gradient_steps
+        return loss_sum
+
+    def explore_rate() -> float:
+        return 0.0 if c.noisy else epsilon(c, step, episodes)
+
+    run.start(total, progress=progress, start_step=step)
+    try:
+        while step < total and not run.should_stop:
+            for _ in range(c.train_freq):
+                if step < c.learning_starts:
+                    actions = rng_explore.integers(0, n_actions, size=c.n_envs)
+                else:
+                    actions = epsilon_greedy_actions(q_values, obs, explore_rate(), n_actions, rng_explore)
+                next_obs, rewards, terminated, truncated, info = envs.step(actions)
+                next_obs = next_obs.astype(obs_dtype, copy=False)
+                real_next = envs_mod.real_next_obs(next_obs, terminated, truncated, info)
+                if windows is None:
+                    buffer.add(obs, actions, rewards, gamma * (1.0 - terminated), real_next)
+                else:
+                    ready = windows.push(obs, actions, rewards, terminated, truncated, real_next)
+                    if ready is not None:
+                        buffer.add(*ready)
+                step += c.n_envs
+                vec_calls += 1
+                for ret, length in stats.update(rewards, terminated | truncated):
+                    run.log_episode(step, ret, length)
+                    episodes += 1
+                if has_target and vec_calls % target_every == 0:
+                    if c.tau >= 1.0:
+                        flat_target.data.copy_(flat.data)
+                    else:
+                        flat_target.data.lerp_(flat.data, c.tau)
+                obs = next_obs
+                if step >= total:
+                    break
+            if step > c.learning_starts and len(buffer) >= c.batch_size:
+                if not run.check_finite(step, train_phase()):
+                    break
+            if step >= next_log:
+                row = {"epsilon": explore_rate(), "updates": n_updates}
+                if logged:
+                    stacked = torch.stack([torch.stack(t) for t in logged])
+                    row.update(loss=float(stacked[:, 0].mean()), q_mean=float(stacked[:, 1].mean()),
+                               q_max=float(stacked[-1, 2]))
+                run.log_scalars(next_log, row)
+                logged.clear()
+                next_log = (step // c.log_interval + 1) * c.log_interval
+            run.maybe_checkpoint(step, state_fn)
+    finally:
+        envs.close()
+    return run.finish(step, state_fn)
+
+
+def make_policy(checkpoint_state: dict, config: DistributionalConfig, head: Head
+                ) -> Callable[[np.ndarray, bool], np.ndarray]:
+    """``act(obs_batch, deterministic)``: greedy by the distribution's mean (noisy layers at their
+    mean weights), or epsilon-greedy with the final epsilon."""
+    set_torch_threads(config.torch_threads)
+    try:
+        obs_shape = tuple(int(d) for d in checkpoint_state["obs_shape"])
+        n_actions = int(checkpoint_state["n_actions"])
+        net = build_network(config, head, obs_shape, n_actions)
+        net.load_state_dict(checkpoint_state["model"])
+    except (KeyError, RuntimeError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint does not hold a {config.ALGO} network that fits its config: {exc}") from exc
+    net.eval()  # NoisyLinear acts with its mean weights: evaluation is deterministic
+    rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7919]))
+    dtype = np.uint8 if len(obs_shape) == 3 else np.float32
+
+    def q_values(obs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return head.expected_q(net(torch.from_numpy(obs))).numpy()
+
+    def act(obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        obs = np.asarray(obs, dtype=dtype)
+        if deterministic:
+            return q_values(obs).argmax(axis=-1)
+        return epsilon_greedy_actions(q_values, obs, config.exploration_final_eps, n_actions, rng)
+
+    return act

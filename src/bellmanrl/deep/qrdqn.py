@@ -1,0 +1,72 @@
+"""QR-DQN: distributional DQN by quantile regression (Dabney, Rowland, Bellemare and Munos 2018).
+
+Reads top to bottom: the config, the head (mean, target, loss), train, make_policy.
+
+The return of each action is represented by ``n_quantiles`` values ``theta_i``, the quantiles at
+levels ``tau_hat_i = (2i + 1) / (2N)``; no support to choose. The greedy action maximises their
+mean; the target samples are ``r + discount theta'_j`` of the next state's bootstrap action,
+and the loss is the quantile Huber loss
+(:func:`~bellmanrl.deep.value_targets.quantile_huber_loss`), the same as sb3-contrib's QR-DQN,
+so that rl-baselines3-zoo's hyperparameters (``--preset zoo``) mean the same here. The loop is
+the one shared with C51 and Rainbow (:mod:`bellmanrl.deep.distributional`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, ClassVar
+
+import numpy as np
+import torch
+
+from bellmanrl.deep import distributional
+from bellmanrl.deep.distributional import DistributionalConfig, Head
+from bellmanrl.deep.run import Run, TrainResult
+from bellmanrl.deep.value_targets import quantile_huber_loss
+
+NAME = "qrdqn"
+
+
+@dataclass(frozen=True)
+class Config(DistributionalConfig):
+    """Hyperparameters of QR-DQN: DQN's (SB3's names) plus the number of quantiles."""
+
+    ALGO: ClassVar[str] = NAME
+
+    n_quantiles: int = 200
+    """Quantiles per action (sb3-contrib's default; the zoo uses 10 to 170)."""
+    kappa: float = 1.0
+    """Threshold of the quantile Huber loss."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.need(self.n_quantiles >= 1, f"n_quantiles must be >= 1, got {self.n_quantiles}")
+        self.need(self.kappa > 0, f"kappa must be > 0, got {self.kappa}")
+
+
+def head(config: Config) -> Head:
+    """QR-DQN's head: quantiles per action, their mean, shifted-and-scaled targets, quantile Huber loss."""
+
+    def expected_q(quantiles: torch.Tensor) -> torch.Tensor:
+        return quantiles.mean(dim=-1)
+
+    def target(next_quantiles: torch.Tensor, r: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+        return r[:, None] + d[:, None] * next_quantiles
+
+    def loss_fn(quantiles: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+        return quantile_huber_loss(quantiles, targets, config.kappa)
+
+    return Head(loss="quantile_huber", n_outputs=config.n_quantiles, expected_q=expected_q, target=target,
+                loss_fn=loss_fn)
+
+
+def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
+          env_fn: Callable | None = None) -> TrainResult:
+    """Train QR-DQN as ``config`` says (see :func:`bellmanrl.deep.distributional.train`)."""
+    return distributional.train(config, head(config), NAME, run, resume_state=resume_state, progress=progress,
+                                env_fn=env_fn)
+
+
+def make_policy(checkpoint_state: dict, config: Config) -> Callable[[np.ndarray, bool], np.ndarray]:
+    """``act(obs_batch, deterministic)``: greedy by the mean of the quantiles."""
+    return distributional.make_policy(checkpoint_state, config, head(config))
