@@ -1,12 +1,12 @@
 """Advantage actor-critic (A2C), the synchronous batched form of A3C (Mnih et al. 2016).
 
-Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.policies.ActorCritic`),
+Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.networks.ActorCritic`),
 the loop. Each iteration collects ``n_steps`` steps from ``n_envs`` vectorized environments and
 makes **one** gradient step on ``-A log pi(a|s) + vf_coef (V - R)^2 - ent_coef H``, where the
 target ``R`` is either
 
 * ``returns = "nstep"``: the ``n``-step return ``r_t + ... + gamma^(n-1) r_{t+n-1} + gamma^n V(s_{t+n})``
-  cut at the rollout end (``n = nstep``; ``nstep >= n_steps`` is the classic A2C target), or
+  cut at the rollout end (``n = n_step``; ``n_step >= n_steps`` is the classic A2C target), or
 * ``returns = "gae"``: ``GAE(lambda) + V`` (Stable-Baselines3's A2C, ``gae_lambda = 1`` by default),
 
 and the advantage is ``A = R - V(s)``. A truncated episode bootstraps from ``V`` of its real
@@ -17,15 +17,17 @@ in the paper and SB3, or Adam.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.policies import (ActorCritic, check_common, collect_rollout, EpisodeTracker, make_envs,
-                                     policy_from_checkpoint, restore_training, Rollout, space_info,
-                                     training_state)
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.networks import ActorCritic
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_config import check_common
+from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -49,7 +51,7 @@ class Config:
     gamma : Discount factor.
     returns : Critic target: "gae" (GAE(lambda) + V) or "nstep" (n-step returns).
     gae_lambda : GAE parameter (with returns = "gae"; 1.0 = Monte-Carlo within the rollout).
-    nstep : n of the n-step returns (with returns = "nstep").
+    n_step : n of the n-step returns (with returns = "nstep").
     learning_rate : Initial learning rate.
     lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
     optimizer : "rmsprop" (alpha 0.99, as SB3) or "adam".
@@ -76,7 +78,7 @@ class Config:
     gamma: float = 0.99
     returns: str = "gae"
     gae_lambda: float = 1.0
-    nstep: int = 5
+    n_step: int = 5
     learning_rate: float = 7e-4
     lr_schedule: str = "constant"
     optimizer: str = "rmsprop"
@@ -91,6 +93,9 @@ class Config:
     log_std_init: float = 0.0
     torch_threads: int | None = 1
 
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"nstep": "n_step"}
+
     def __post_init__(self):
         check_common(self)
         if self.n_steps < 1:
@@ -99,8 +104,8 @@ class Config:
             raise ConfigError(f"returns must be 'gae' or 'nstep', got {self.returns!r}")
         if not 0.0 <= self.gae_lambda <= 1.0:
             raise ConfigError(f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
-        if self.nstep < 1:
-            raise ConfigError(f"nstep must be >= 1, got {self.nstep}")
+        if self.n_step < 1:
+            raise ConfigError(f"n_step must be >= 1, got {self.n_step}")
         if self.lr_schedule not in ("constant", "linear"):
             raise ConfigError(f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
         if self.optimizer not in ("rmsprop", "adam"):
@@ -147,7 +152,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
     T, N = config.n_steps, config.n_envs
     buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
-    tracker = EpisodeTracker(N)
+    tracker = EpisodeStats(N)
     n_batch = T * N
     params = list(model.parameters())
     run.start(config.total_timesteps, progress=progress, start_step=step)
@@ -163,7 +168,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                                config.gamma, config.gae_lambda)
         else:
             ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(),
-                                     config.gamma, config.nstep)
+                                     config.gamma, config.n_step)
             adv = ret - values
         b_obs = buf.obs.reshape(n_batch, obs_dim)
         b_act = buf.actions.reshape((n_batch,) if discrete else (n_batch, act_dim))

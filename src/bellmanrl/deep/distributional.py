@@ -109,8 +109,8 @@ class DistributionalConfig:
     """Initial importance-weight exponent beta, annealed linearly to 1 over training."""
     per_eps: float = 1e-6
     """Added to the loss so that no priority is zero."""
-    adam_eps: float = 1e-8
-    """Adam's epsilon (C51 and Rainbow used 0.01 / batch_size)."""
+    optimizer_eps: float = 1e-8
+    """Epsilon of Adam (C51 and Rainbow used 0.01 / batch_size)."""
     torch_threads: int = 1
     """Torch intra-op threads (small networks run fastest on one or two)."""
     log_interval: int = 1_000
@@ -148,7 +148,7 @@ class DistributionalConfig:
         need(0.0 <= self.per_alpha <= 1.0, f"per_alpha must lie in [0, 1], got {self.per_alpha}")
         need(0.0 <= self.per_beta0 <= 1.0, f"per_beta0 must lie in [0, 1], got {self.per_beta0}")
         need(self.per_eps > 0, f"per_eps must be > 0, got {self.per_eps}")
-        need(self.adam_eps > 0, f"adam_eps must be > 0, got {self.adam_eps}")
+        need(self.optimizer_eps > 0, f"optimizer_eps must be > 0, got {self.optimizer_eps}")
         need(self.torch_threads >= 1, f"torch_threads must be >= 1, got {self.torch_threads}")
         need(self.log_interval >= 1, f"log_interval must be >= 1, got {self.log_interval}")
 
@@ -220,7 +220,7 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
         flat_target = FlatParams(target_net, grad=False)
     else:  # the online network is its own target
         target_net, flat_target = net, flat
-    opt = FlatAdam(flat, c.learning_rate, eps=c.adam_eps)
+    opt = FlatAdam(flat, c.learning_rate, eps=c.optimizer_eps)
     obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
     buffer = make_replay(c, obs_shape, rng_replay, obs_dtype)
     windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None

@@ -48,7 +48,7 @@ class Config(DistributionalConfig):
     """Prioritized replay, priority = cross-entropy."""
     per_alpha: float = 0.5
     """Priority exponent (the paper's omega)."""
-    adam_eps: float = 1.5e-4
+    optimizer_eps: float = 1.5e-4
     """Adam's epsilon (the paper's)."""
 
     def __post_init__(self):
