@@ -182,6 +182,7 @@ def test_tour_section_trains_writes_its_figure_and_run_folders(tmp_path):
     ep = read_episodes(tmp_path / "deep-dqn-cartpole")
     assert ep["step"].size > 0 and ep["step"].max() <= 1000
     assert load_checkpoint(tmp_path / "deep-dqn-cartpole")["step"] == 1000
+    assert (tmp_path / "deep_target_network.png").is_file() and "no target network: mean max-Q" in sec.text
 
 
 def test_save_replay_puts_the_buffer_in_the_checkpoint_and_resume_reads_it(tmp_path):

@@ -35,3 +35,12 @@ def test_exploration_comparison(tmp_path):
     assert len(lines) == 10  # 2 algorithms x 5 strategies
     assert "optimum V*(start) = 0.5420" in out
     assert (tmp_path / "exploration_comparison.png").stat().st_size > 10_000
+
+
+def test_target_network_example_shows_q_diverging_without_a_target(tmp_path):
+    out = run_example("target_network.py", "--quick", "--out", str(tmp_path))
+    with_t, without = (ln for ln in out.splitlines() if "target network:" in ln)
+    q = [float(ln.split("max-Q at the end ")[1].split()[0]) for ln in (with_t, without)]
+    assert with_t.startswith("target network") and without.startswith("no target network")
+    assert q[0] < 100 < q[1], out  # 1 / (1 - gamma) = 100 bounds every return; only the moving target passes it
+    assert (tmp_path / "target_network.png").stat().st_size > 10_000

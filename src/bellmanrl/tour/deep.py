@@ -1,4 +1,5 @@
-"""The deep-RL section of ``bellmanrl tour``: DQN and PPO learn CartPole, with learning curves."""
+"""The deep-RL section of ``bellmanrl tour``: DQN and PPO learn CartPole, with learning curves,
+and DQN without its target network diverges."""
 
 from __future__ import annotations
 
@@ -49,4 +50,15 @@ def section(ctx: TourContext) -> TourSection:
                                title=f"Deep RL on CartPole-v1 (seed {ctx.seed})", optimum=BEST_RETURN["CartPole-v1"])
     lines.append("Run folders (config, episodes.csv, checkpoint): " + ", ".join(str(d) for d in run_dirs))
     lines.append("Try: bellmanrl train dqn --env CartPole-v1 --preset zoo   then   bellmanrl evaluate RUN_DIR")
-    return TourSection(title="Deep RL: DQN and PPO learn CartPole", text="\n".join(lines), figures=[fig])
+
+    # The lecture's reason for the target network: the same DQN, same seeds, with and without one.
+    from bellmanrl.deep import target_network_study
+
+    t0 = time.perf_counter()
+    study = target_network_study.compare(range(2 if ctx.quick else 3), 1_500 if ctx.quick else 5_000, eval_episodes=3)
+    lines.append(f"Why DQN has a target network ({time.perf_counter() - t0:.1f} s; the same seeds, "
+                 f"target_update_interval 10 against 0):")
+    lines += ["  " + line for line in target_network_study.summary(study)]
+    lines.append("  More seeds and steps: python examples/target_network.py")
+    fig_target = target_network_study.plot(study, ctx.run_dir / "deep_target_network.png")
+    return TourSection(title="Deep RL: DQN and PPO learn CartPole", text="\n".join(lines), figures=[fig, fig_target])
