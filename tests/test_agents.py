@@ -27,6 +27,12 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 DEEP = {
     "DQN": dict(learning_starts=64, buffer_size=1000, batch_size=16, train_freq=4, gradient_steps=1,
                 target_update_interval=100),
+    "C51": dict(learning_starts=64, buffer_size=1000, batch_size=16, train_freq=4, gradient_steps=1,
+                target_update_interval=100, n_atoms=11),
+    "QRDQN": dict(learning_starts=64, buffer_size=1000, batch_size=16, train_freq=4, gradient_steps=1,
+                  target_update_interval=100, n_quantiles=8),
+    "Rainbow": dict(learning_starts=64, buffer_size=1000, batch_size=16, train_freq=4, gradient_steps=1,
+                    target_update_interval=100, n_atoms=11),
     "PPO": dict(n_envs=2, n_steps=32, batch_size=64, n_epochs=2),
     "A2C": dict(n_envs=2, n_steps=8),
     "REINFORCE": dict(n_envs=2),

@@ -23,7 +23,7 @@ import bellmanrl.maintenance.registration  # noqa: E402,F401
 
 #: The agents at the top level (``bellmanrl.PPO``), imported on first use so that
 #: ``import bellmanrl`` stays light (no torch until a deep agent is asked for).
-AGENTS = ("DQN", "PPO", "A2C", "REINFORCE", "ActorCritic",
+AGENTS = ("DQN", "C51", "QRDQN", "Rainbow", "PPO", "A2C", "REINFORCE", "ActorCritic",
           "QLearning", "SARSA", "ExpectedSARSA", "DoubleQLearning", "MonteCarloControl")
 
 __all__ = ["BellmanRLError", "__version__", *AGENTS]

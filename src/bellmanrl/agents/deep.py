@@ -318,7 +318,7 @@ def _field_default(config_cls: type, name: str) -> Any:
 
 
 def _agent_class(name: str) -> type:
-    return {cls.algo: cls for cls in (DQN, PPO, A2C, REINFORCE, ActorCritic)}[name]
+    return {cls.algo: cls for cls in (DQN, C51, QRDQN, Rainbow, PPO, A2C, REINFORCE, ActorCritic)}[name]
 
 
 class DQN(DeepAgent):
@@ -326,6 +326,25 @@ class DQN(DeepAgent):
     (:mod:`bellmanrl.deep.dqn`; hyperparameters named as SB3's ``DQN``)."""
 
     algo = "dqn"
+
+
+class C51(DeepAgent):
+    """Categorical distributional DQN (Bellemare et al. 2017) (:mod:`bellmanrl.deep.c51`)."""
+
+    algo = "c51"
+
+
+class QRDQN(DeepAgent):
+    """Quantile-regression DQN (Dabney et al. 2018), as sb3-contrib's ``QRDQN`` (:mod:`bellmanrl.deep.qrdqn`)."""
+
+    algo = "qrdqn"
+
+
+class Rainbow(DeepAgent):
+    """Rainbow (Hessel et al. 2018): C51 with double, dueling, n-step, PER and noisy nets, each switchable
+    (:mod:`bellmanrl.deep.rainbow`)."""
+
+    algo = "rainbow"
 
 
 class PPO(DeepAgent):
