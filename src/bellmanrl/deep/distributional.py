@@ -12,7 +12,7 @@ The loop is DQN's (:mod:`bellmanrl.deep.dqn`), with the same field names and mea
 (Stable-Baselines3's): uniform or prioritized replay over ``(s, a, G, discount, s')``
 (:func:`~bellmanrl.deep.replay.make_replay`), n-step windows, a target network copied every
 ``target_update_interval`` steps (0: none), epsilon-greedy with a linear or exponential
-schedule (:func:`bellmanrl.deep.dqn.epsilon`) or, with ``noisy``, noisy networks and no
+schedule (:func:`bellmanrl.deep.q_config.epsilon`) or, with ``noisy``, noisy networks and no
 epsilon. Gradients come from autograd: the written-out step of :mod:`~bellmanrl.deep.q_step`
 implements the scalar TD losses only, and each Head names its loss in
 :data:`~bellmanrl.deep.q_step.LOSSES`, which says so.
@@ -20,137 +20,38 @@ implements the scalar TD losses only, and each Head names its loss in
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from dataclasses import dataclass
+from typing import Callable, ClassVar
 
 import numpy as np
 import torch
 
 from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
-from bellmanrl.deep.dqn import EXPLORATION_SCHEDULES, check_device, discrete_spaces, epsilon, epsilon_greedy_actions
-from bellmanrl.deep.flat import FlatAdam, FlatParams
-from bellmanrl.deep.networks import ACTIVATIONS, DistributionalQNetwork, reset_noise
-from bellmanrl.deep.replay import NStepWindows, make_replay
+from bellmanrl.deep.dqn import check_device, discrete_spaces, epsilon_greedy_actions
+from bellmanrl.deep.flat import FlatAdam, FlatParams, update_target
+from bellmanrl.deep.networks import DistributionalQNetwork, reset_noise
+from bellmanrl.deep.q_config import QConfig, epsilon
+from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
 from bellmanrl.deep.value_targets import linear_schedule
 from bellmanrl.errors import CheckpointError, ConfigError
 
 
 @dataclass(frozen=True)
-class DistributionalConfig:
-    """Fields every distributional Q learner has; names and meanings are DQN's (SB3's)."""
+class DistributionalConfig(QConfig):
+    """DQN's fields (:class:`~bellmanrl.deep.q_config.QConfig`) plus noisy networks."""
 
     ALGO: ClassVar[str] = "distributional"
 
-    env_id: str = "CartPole-v1"
-    """Gymnasium environment id (discrete actions)."""
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments of the environment (``--env-kwarg k=v``)."""
-    gym_packages: tuple[str, ...] = ()
-    """Modules imported before the environment is made: they register it (``--gym-packages``)."""
-    total_timesteps: int = 100_000
-    """Environment steps to train for, summed over all environments."""
-    seed: int = 0
-    """The one seed: environments, exploration, replay, network init and noise derive from it."""
-    device: str = "cpu"
-    """Torch device, ``cpu`` or ``cuda``."""
-    n_envs: int = 1
-    """Environments stepped together (a vector step adds ``n_envs`` transitions)."""
-    learning_rate: float = 1e-4
-    """Adam step size."""
-    buffer_size: int = 100_000
-    """Replay capacity in transitions."""
-    learning_starts: int = 1_000
-    """Environment steps of uniform random actions before learning begins."""
-    batch_size: int = 32
-    """Transitions per gradient step."""
-    gamma: float = 0.99
-    """Discount factor."""
-    tau: float = 1.0
-    """Target update coefficient: 1 copies (hard update), < 1 is Polyak averaging."""
-    target_update_interval: int = 10_000
-    """Environment steps between target updates; 0: no target network (the online net is its own target)."""
-    train_freq: int = 4
-    """Vector steps collected between training phases."""
-    gradient_steps: int = 1
-    """Gradient steps per training phase; -1 means as many as transitions collected."""
-    exploration_schedule: str = "linear"
-    """``linear`` (over ``exploration_fraction`` of training) or ``exponential`` (times ``epsilon_decay`` per episode)."""
-    exploration_fraction: float = 0.1
-    """Fraction of training over which epsilon falls to its final value (linear schedule)."""
-    exploration_initial_eps: float = 1.0
-    """Epsilon at the start."""
-    exploration_final_eps: float = 0.05
-    """Epsilon after the decay, the floor of the exponential one (also used by ``evaluate --stochastic``)."""
-    epsilon_decay: float = 0.995
-    """Factor epsilon is multiplied by after each finished episode (exponential schedule)."""
-    hidden: tuple[int, ...] = (64, 64)
-    """Hidden layer sizes of the MLP body (image observations use the Nature CNN)."""
-    activation: str = "relu"
-    """Hidden activation (relu, tanh, elu, gelu, silu)."""
-    max_grad_norm: float = 10.0
-    """Clip the global gradient norm to this (<= 0: no clipping)."""
-    double: bool = False
-    """Double target: the online net picks the next action, the target net's distribution is used."""
-    dueling: bool = False
-    """Dueling head per atom: V(s) + A(s, a) - mean_a A(s, a)."""
     noisy: bool = False
     """Factorised Gaussian NoisyLinear layers explore instead of epsilon-greedy (epsilon is 0)."""
     noisy_std: float = 0.5
     """sigma0 of the NoisyLinear layers (initial sigma = sigma0 / sqrt(fan_in))."""
-    n_step: int = 1
-    """Length of the multi-step return in the target."""
-    prioritized: bool = False
-    """Proportional prioritized replay, priority = the transition's loss (cross-entropy for C51)."""
-    per_alpha: float = 0.6
-    """Priority exponent alpha of prioritized replay."""
-    per_beta0: float = 0.4
-    """Initial importance-weight exponent beta, annealed linearly to 1 over training."""
-    per_eps: float = 1e-6
-    """Added to the loss so that no priority is zero."""
-    optimizer_eps: float = 1e-8
-    """Epsilon of Adam (C51 and Rainbow used 0.01 / batch_size)."""
-    torch_threads: int = 1
-    """Torch intra-op threads (small networks run fastest on one or two)."""
-    log_interval: int = 1_000
-    """Environment steps between rows of training statistics."""
-
-    def need(self, cond: bool, msg: str) -> None:
-        """Raise :class:`ConfigError` with ``msg`` (prefixed by the algorithm) unless ``cond``."""
-        if not cond:
-            raise ConfigError(f"{self.ALGO} config: {msg}")
 
     def __post_init__(self):
-        need = self.need
-        need(isinstance(self.env_id, str) and self.env_id != "", "env_id must be a non-empty string")
-        need(self.total_timesteps >= 1, f"total_timesteps must be >= 1, got {self.total_timesteps}")
-        need(self.device in ("cpu", "cuda") or self.device.startswith("cuda:"), f"device must be cpu or cuda, got {self.device!r}")
-        need(self.n_envs >= 1, f"n_envs must be >= 1, got {self.n_envs}")
-        need(self.learning_rate > 0, f"learning_rate must be > 0, got {self.learning_rate}")
-        need(self.buffer_size >= self.batch_size >= 1, f"need buffer_size >= batch_size >= 1, got {self.buffer_size}, {self.batch_size}")
-        need(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")
-        need(0.0 <= self.gamma <= 1.0, f"gamma must lie in [0, 1], got {self.gamma}")
-        need(0.0 < self.tau <= 1.0, f"tau must lie in (0, 1], got {self.tau}")
-        need(self.target_update_interval >= 0, f"target_update_interval must be >= 0 (0: no target network), got {self.target_update_interval}")
-        need(self.train_freq >= 1, f"train_freq must be >= 1, got {self.train_freq}")
-        need(self.gradient_steps >= 1 or self.gradient_steps == -1, f"gradient_steps must be >= 1 or -1, got {self.gradient_steps}")
-        need(self.exploration_schedule in EXPLORATION_SCHEDULES,
-             f"exploration_schedule must be one of {', '.join(EXPLORATION_SCHEDULES)}, got {self.exploration_schedule!r}")
-        need(0.0 <= self.exploration_fraction <= 1.0, f"exploration_fraction must lie in [0, 1], got {self.exploration_fraction}")
-        for name in ("exploration_initial_eps", "exploration_final_eps"):
-            need(0.0 <= getattr(self, name) <= 1.0, f"{name} must lie in [0, 1], got {getattr(self, name)}")
-        need(0.0 < self.epsilon_decay <= 1.0, f"epsilon_decay must lie in (0, 1], got {self.epsilon_decay}")
-        need(len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), f"hidden sizes must be >= 1, got {self.hidden}")
-        need(self.activation in ACTIVATIONS, f"activation must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
-        need(self.noisy_std >= 0, f"noisy_std must be >= 0, got {self.noisy_std}")
-        need(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
-        need(0.0 <= self.per_alpha <= 1.0, f"per_alpha must lie in [0, 1], got {self.per_alpha}")
-        need(0.0 <= self.per_beta0 <= 1.0, f"per_beta0 must lie in [0, 1], got {self.per_beta0}")
-        need(self.per_eps > 0, f"per_eps must be > 0, got {self.per_eps}")
-        need(self.optimizer_eps > 0, f"optimizer_eps must be > 0, got {self.optimizer_eps}")
-        need(self.torch_threads >= 1, f"torch_threads must be >= 1, got {self.torch_threads}")
-        need(self.log_interval >= 1, f"log_interval must be >= 1, got {self.log_interval}")
+        super().__post_init__()
+        self.need(self.noisy_std >= 0, f"noisy_std must be >= 0, got {self.noisy_std}")
 
 
 @dataclass(frozen=True)
@@ -322,25 +223,14 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
                     actions = rng_explore.integers(0, n_actions, size=c.n_envs)
                 else:
                     actions = epsilon_greedy_actions(q_values, obs, explore_rate(), n_actions, rng_explore)
-                next_obs, rewards, terminated, truncated, info = envs.step(actions)
-                next_obs = next_obs.astype(obs_dtype, copy=False)
-                real_next = envs_mod.real_next_obs(next_obs, terminated, truncated, info)
-                if windows is None:
-                    buffer.add(obs, actions, rewards, gamma * (1.0 - terminated), real_next)
-                else:
-                    ready = windows.push(obs, actions, rewards, terminated, truncated, real_next)
-                    if ready is not None:
-                        buffer.add(*ready)
+                next_obs, rewards, done = step_into_replay(envs, obs, actions, buffer, windows, gamma, obs_dtype)
                 step += c.n_envs
                 vec_calls += 1
-                for ret, length in stats.update(rewards, terminated | truncated):
+                for ret, length in stats.update(rewards, done):
                     run.log_episode(step, ret, length)
                     episodes += 1
                 if has_target and vec_calls % target_every == 0:
-                    if c.tau >= 1.0:
-                        flat_target.data.copy_(flat.data)
-                    else:
-                        flat_target.data.lerp_(flat.data, c.tau)
+                    update_target(flat_target, flat, c.tau)
                 obs = next_obs
                 if step >= total:
                     break

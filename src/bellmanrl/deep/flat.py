@@ -54,6 +54,15 @@ class FlatParams:
         return [p.detach().numpy() for p in self.params]
 
 
+def update_target(target: FlatParams, online: FlatParams, tau: float) -> None:
+    """Copy ``online`` into ``target`` (``tau >= 1``) or move it by Polyak averaging,
+    ``theta' <- tau theta + (1 - tau) theta'``: one operation on one flat tensor."""
+    if tau >= 1.0:
+        target.data.copy_(online.data)
+    else:
+        target.data.lerp_(online.data, tau)
+
+
 def clip_grad_norm_flat(grad: torch.Tensor, max_norm: float) -> torch.Tensor:
     """Scale ``grad`` in place so that its L2 norm is at most ``max_norm``; return the norm before.
 

@@ -174,6 +174,28 @@ def make_replay(config, obs_shape: tuple[int, ...], rng: np.random.Generator, ob
     return ReplayBuffer(config.buffer_size, obs_shape, rng, obs_dtype=obs_dtype)
 
 
+def step_into_replay(envs, obs: np.ndarray, actions: np.ndarray, buffer: ReplayBuffer, windows: "NStepWindows | None",
+                     gamma: float, obs_dtype=np.float32) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One vector step of ``envs`` stored as transitions; returns ``(next_obs, rewards, done)``.
+
+    The stored next observation is the real last one of a finished episode
+    (:func:`bellmanrl.deep.envs.real_next_obs`), the discount ``gamma (1 - terminated)`` (a
+    truncation bootstraps), or the closed n-step windows when ``windows`` is given.
+    """
+    from bellmanrl.deep.envs import real_next_obs
+
+    next_obs, rewards, terminated, truncated, info = envs.step(actions)
+    next_obs = next_obs.astype(obs_dtype, copy=False)
+    real_next = real_next_obs(next_obs, terminated, truncated, info)
+    if windows is None:
+        buffer.add(obs, actions, rewards, np.float32(gamma) * (1.0 - terminated), real_next)
+    else:
+        ready = windows.push(obs, actions, rewards, terminated, truncated, real_next)
+        if ready is not None:
+            buffer.add(*ready)
+    return next_obs, rewards, terminated | truncated
+
+
 class NStepWindows:
     """Turn one-step transitions of ``n_envs`` environments into n-step ones (Sutton 1988).
 
