@@ -22,7 +22,7 @@ import torch
 from test_deep_dqn_learning import Corridor
 
 from bellmanrl.deep import c51, distributional, q_step, qrdqn, rainbow
-from bellmanrl.deep.evaluation import run_episodes
+from bellmanrl.deep.evaluation import record, run_episodes
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import DistributionalQNetwork, NoisyLinear, QNetwork
 from bellmanrl.deep.value_targets import (categorical_cross_entropy, categorical_projection, quantile_huber_loss,
@@ -238,6 +238,8 @@ def test_cli_trains_evaluates_and_resumes_c51_qrdqn_and_rainbow(tmp_path, capsys
         assert json.loads(capsys.readouterr().out)["steps"] == 800
         assert main(["evaluate", str(run_dir), "--episodes", "2", "--json"]) == 0
         assert len(json.loads(capsys.readouterr().out)["returns"]) == 2
+    info = record(tmp_path / "rainbow", tmp_path / "episode.gif", max_steps=10, fps=20)
+    assert (tmp_path / "episode.gif").stat().st_size > 1000 and info["frames"] >= 2
     assert main(["train", "rainbow", "--set", "n_atoms=1", "--run-dir", str(tmp_path / "bad")]) == 2
     assert "rainbow config: n_atoms must be >= 2" in capsys.readouterr().err
 
