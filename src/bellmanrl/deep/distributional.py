@@ -29,7 +29,7 @@ import torch
 from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
 from bellmanrl.deep.dqn import check_device, discrete_spaces, epsilon_greedy_actions
-from bellmanrl.deep.flat import FlatAdam, FlatParams, update_target
+from bellmanrl.deep.flat import FlatAdam, online_and_target, update_target
 from bellmanrl.deep.networks import DistributionalQNetwork, reset_noise
 from bellmanrl.deep.q_config import QConfig, epsilon
 from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
@@ -112,15 +112,9 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
     envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_kwargs=c.env_kwargs, env_fn=env_fn, gym_packages=c.gym_packages)
     obs_shape, n_actions = discrete_spaces(envs)
     net = build_network(c, head, obs_shape, n_actions, noise_gen).to(device)
-    flat = FlatParams(net)
-    has_target = c.target_update_interval > 0
-    if has_target:
-        target_net = build_network(c, head, obs_shape, n_actions, noise_gen).to(device)
-        target_net.load_state_dict(net.state_dict())
-        target_net.requires_grad_(False)
-        flat_target = FlatParams(target_net, grad=False)
-    else:  # the online network is its own target
-        target_net, flat_target = net, flat
+    has_target = c.target_update_interval > 0  # else the online network is its own target
+    flat, target_net, flat_target = online_and_target(
+        net, lambda: build_network(c, head, obs_shape, n_actions, noise_gen).to(device), has_target)
     opt = FlatAdam(flat, c.learning_rate, eps=c.optimizer_eps)
     obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
     buffer = make_replay(c, obs_shape, rng_replay, obs_dtype)

@@ -42,7 +42,7 @@ import torch.nn.functional as F
 
 from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
-from bellmanrl.deep.flat import FlatAdam, FlatParams, update_target
+from bellmanrl.deep.flat import FlatAdam, online_and_target, update_target
 from bellmanrl.deep.networks import QNetwork
 from bellmanrl.deep.mlp_backprop import compiled_mlp
 from bellmanrl.deep.q_config import QConfig, epsilon
@@ -148,15 +148,8 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_kwargs=c.env_kwargs, env_fn=env_fn, gym_packages=c.gym_packages)
     obs_shape, n_actions = discrete_spaces(envs)
     q = build_q(c, obs_shape, n_actions).to(device)
-    flat = FlatParams(q)
-    has_target = c.target_update_interval > 0
-    if has_target:
-        q_target = build_q(c, obs_shape, n_actions).to(device)
-        q_target.load_state_dict(q.state_dict())
-        q_target.requires_grad_(False)
-        flat_target = FlatParams(q_target, grad=False)
-    else:  # the online network is its own target: it moves with every update
-        q_target, flat_target = q, flat
+    has_target = c.target_update_interval > 0  # else the online network is its own target
+    flat, q_target, flat_target = online_and_target(q, lambda: build_q(c, obs_shape, n_actions).to(device), has_target)
     opt = FlatAdam(flat, c.learning_rate, eps=c.optimizer_eps)
     obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
     buffer = make_replay(c, obs_shape, rng_replay, obs_dtype)

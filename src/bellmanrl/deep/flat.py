@@ -54,6 +54,19 @@ class FlatParams:
         return [p.detach().numpy() for p in self.params]
 
 
+def online_and_target(net: nn.Module, build_target, separate: bool) -> tuple[FlatParams, nn.Module, FlatParams]:
+    """``(flat, target, flat_target)`` of a value learner: ``net``'s flat parameters and a frozen
+    copy made by ``build_target()`` loaded with ``net``'s weights -- or, when not ``separate``
+    (``target_update_interval = 0``), ``net`` itself, the online network as its own target."""
+    flat = FlatParams(net)
+    if not separate:
+        return flat, net, flat
+    target = build_target()
+    target.load_state_dict(net.state_dict())
+    target.requires_grad_(False)
+    return flat, target, FlatParams(target, grad=False)
+
+
 def update_target(target: FlatParams, online: FlatParams, tau: float) -> None:
     """Copy ``online`` into ``target`` (``tau >= 1``) or move it by Polyak averaging,
     ``theta' <- tau theta + (1 - tau) theta'``: one operation on one flat tensor."""

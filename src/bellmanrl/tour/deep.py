@@ -16,6 +16,8 @@ def section(ctx: TourContext) -> TourSection:
     Budgets are small (about 10 s on an idle two-core machine; DQN gets only 8k steps and learns
     partly, PPO gets 20k and usually reaches the maximum): the point is to see learning
     happen and where the run folder is, not a tuned result (``bellmanrl train --preset zoo``).
+    Then the same DQN with and without its target network on 3 seeds of 5000 steps (about 13 s
+    with the machine shared, less idle; ``examples/target_network.py`` runs it larger).
     """
     from bellmanrl.deep import dqn
     from bellmanrl.deep.evaluation import BEST_RETURN, plot_learning_curves, run_episodes
