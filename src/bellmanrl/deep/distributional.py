@@ -183,7 +183,7 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
     gamma = np.float32(c.gamma)
     total = c.total_timesteps
     next_log = (step // c.log_interval + 1) * c.log_interval
-    logged: list[tuple] = []  # (loss, weighted?, q of a, max q) per update since the last log row
+    logged: list[tuple] = []  # (loss, mean Q of the taken actions, mean max Q) per update since the last log row
 
     def train_phase() -> float:
         nonlocal n_updates
