@@ -48,8 +48,8 @@ def test_exponential_schedule_by_hand_and_in_the_log():
     for row in run.scalars:
         episodes = int((res.episode_steps <= row["step"]).sum())
         # the row at step s is written after the vector step that reached s: episodes ended by then count
-        assert row["epsilon"] == pytest.approx(max(0.2, 0.9 ** episodes), rel=1e-6)
-    assert run.scalars[-1]["epsilon"] == pytest.approx(0.2)
+        assert row["exploration_rate"] == pytest.approx(max(0.2, 0.9 ** episodes), rel=1e-6)
+    assert run.scalars[-1]["exploration_rate"] == pytest.approx(0.2)
     assert res.state["episodes"] == res.episode_returns.size
     with pytest.raises(ConfigError, match="exploration_schedule must be one of linear, exponential"):
         dqn.Config(exploration_schedule="cosine")

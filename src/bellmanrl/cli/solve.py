@@ -73,6 +73,7 @@ def register(subparsers) -> None:
                           "states and actions, solve it, and report its greedy policy on ENV")
     p.add_argument("--seed", type=int, default=0, help="seed of --from-samples (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr (a status line every 10 s on long solves)")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="save the value heatmap with arrows and the residual curve")
     p.set_defaults(func=run)
 
@@ -117,8 +118,8 @@ def _ks(text: str | None) -> list[int]:
     return ks
 
 
-def solve(args, mdp):
-    """Run the chosen solver on ``mdp``; return the SolverResult."""
+def solve(args, mdp, callback=None):
+    """Run the chosen solver on ``mdp``; return the SolverResult (``callback(iteration, residual)``: progress)."""
     from bellmanrl.errors import ConfigError
     from bellmanrl.planning import evaluate_policy, modified_policy_iteration, policy_iteration, value_iteration
 
@@ -127,7 +128,7 @@ def solve(args, mdp):
     if args.algo == "evaluate":
         policy = resolve_policy(args.policy or "random", mdp)
         return evaluate_policy(mdp, policy, theta=1e-8 if args.theta is None else args.theta,
-                               method=args.method or "synchronous", return_history=history, **kw)
+                               method=args.method or "synchronous", return_history=history, callback=callback, **kw)
     if args.horizon is not None and args.algo != "finite-horizon":
         raise ConfigError("--horizon is used by --algo finite-horizon")
     if args.algo == "finite-horizon":
@@ -144,7 +145,8 @@ def solve(args, mdp):
     if args.algo == "value-iteration":
         if args.policy:
             raise ConfigError("--policy is used by --algo evaluate and policy-iteration, not value-iteration")
-        return value_iteration(mdp, epsilon=eps, method=args.method or "jacobi", return_history=history, **kw)
+        return value_iteration(mdp, epsilon=eps, method=args.method or "jacobi", return_history=history,
+                               callback=callback, **kw)
     if history:
         raise ConfigError("--show-k needs --algo evaluate or value-iteration (the v_k sequence)")
     if args.algo == "policy-iteration":
@@ -153,12 +155,13 @@ def solve(args, mdp):
             start = resolve_policy(args.policy, mdp)
             if start.ndim != 1:
                 raise ConfigError("policy iteration starts from a deterministic policy (one action per state)")
-        return policy_iteration(mdp, policy0=start, epsilon=eps, evaluation=args.method or "auto", **kw)
+        return policy_iteration(mdp, policy0=start, epsilon=eps, evaluation=args.method or "auto", callback=callback,
+                                **kw)
     if args.policy:
         raise ConfigError("--policy is used by --algo evaluate and policy-iteration, not modified-policy-iteration")
     if args.method:
         raise ConfigError("--method does not apply to modified-policy-iteration")
-    return modified_policy_iteration(mdp, m=args.m, epsilon=eps, **kw)
+    return modified_policy_iteration(mdp, m=args.m, epsilon=eps, callback=callback, **kw)
 
 
 def _finite_horizon(args, mdp):
@@ -217,7 +220,7 @@ def run(args) -> int:
 
         true_mdp, est = mdp, estimate(args, mdp)
         mdp = est.mdp
-    res = solve(args, mdp)
+    res = _solve_watched(args, mdp)
     if est is not None:
         comparison = compare_on_true_model(res.policy, true_mdp)
     if args.plot is not None:
@@ -244,6 +247,17 @@ def run(args) -> int:
         if args.plot is not None:
             print(f"figure: {args.plot}")
     return 0 if res.converged else 1
+
+
+def _solve_watched(args, mdp):
+    """:func:`solve` with progress on stderr: iterations and residual, a line every few seconds on long solves."""
+    from bellmanrl.progress import Progress
+
+    with Progress(f"solve {args.algo} {args.env}", unit="iteration", initial=None,
+                  quiet=args.quiet, heartbeat=True, delay=1.0) as prog:
+        res = solve(args, mdp, callback=None if prog.quiet else (lambda k, r: prog.update(k, residual=r)))
+        prog.close(res.iterations, **({} if res.residual is None else {"residual": res.residual}))
+    return res
 
 
 def render_comparison(c: dict) -> str:

@@ -232,7 +232,8 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
                 if not run.check_finite(step, train_phase()):
                     break
             if step >= next_log:
-                row = {"epsilon": explore_rate(), "updates": n_updates}
+                # Stable-Baselines3's names (rollout/exploration_rate, train/n_updates in TensorBoard)
+                row = {"exploration_rate": explore_rate(), "n_updates": n_updates, "learning_rate": c.learning_rate}
                 if logged:
                     stacked = torch.stack([torch.stack(t) for t in logged])
                     row.update(loss=float(stacked[:, 0].mean()), q_mean=float(stacked[:, 1].mean()),

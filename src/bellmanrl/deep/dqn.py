@@ -295,7 +295,9 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 if not run.check_finite(step, td_sum):
                     break
             if step >= next_log:
-                row = {"epsilon": epsilon(c, step, episodes), "updates": n_updates}
+                # Stable-Baselines3's names: epsilon is rollout/exploration_rate in TensorBoard
+                row = {"exploration_rate": epsilon(c, step, episodes), "n_updates": n_updates,
+                       "learning_rate": c.learning_rate}
                 if phases:  # losses computed here, once a row, not after every phase
                     tds_all = torch.cat([t for t, _, _ in phases])
                     q_all = tds_all + torch.cat([y for _, y, _ in phases])
