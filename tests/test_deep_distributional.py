@@ -255,3 +255,14 @@ def test_shipped_preset_reaches_475_on_cartpole(module):
     res = module.train(cfg)
     rets, _ = run_episodes(module.make_policy(res.state, cfg), "CartPole-v1", 20, 10_000)
     assert np.mean(rets) >= 475.0, rets
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
+@pytest.mark.parametrize("module", [c51, qrdqn, rainbow], ids=["c51", "qrdqn", "rainbow"])
+def test_cuda_smoke(module):
+    cfg = module.Config(env_id="CartPole-v1", total_timesteps=400, learning_starts=100, batch_size=16, hidden=(16,),
+                        gradient_steps=2, device="cuda", seed=0)
+    res = module.train(cfg)
+    assert res.steps == 400 and all(torch.isfinite(v).all() for v in res.state["model"].values())
+    rets, _ = run_episodes(module.make_policy(res.state, cfg), "CartPole-v1", 1, 0)
+    assert rets[0] >= 1
