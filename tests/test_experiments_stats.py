@@ -97,15 +97,16 @@ def test_params_file_labels_one_algorithm_twice(tmp_path):
     from bellmanrl.experiments.compare import read_entries
 
     path = tmp_path / "params.toml"
-    path.write_text(f'[tuned]\nalgo = "{__name__}:per_seed_value"\noffset = 100.0\n\n'
-                    f'["{__name__}:per_seed_value"]\noffset = 0.5\n')
-    entries = read_entries(["tuned", f"{__name__}:per_seed_value"], path)
+    # A data file names registered algorithms only (it must never import code): "tuned" is
+    # Q-learning with other parameters, beside Q-learning as it comes.
+    path.write_text('[tuned]\nalgo = "q-learning"\nalpha = 0.5\n\n["q-learning"]\nalpha = 0.05\n')
+    entries = read_entries(["tuned", "q-learning"], path)
     assert [(e.label, e.algo, dict(e.params)) for e in entries] == [
-        ("tuned", f"{__name__}:per_seed_value", {"offset": 100.0}),
-        (f"{__name__}:per_seed_value", f"{__name__}:per_seed_value", {"offset": 0.5}),
+        ("tuned", "q-learning", {"alpha": 0.5}),
+        ("q-learning", "q-learning", {"alpha": 0.05}),
     ]
-    spec = ObjectiveSpec(entries[0].algo, "FrozenLake-v1", seeds=2)
+    spec = ObjectiveSpec(entries[0].algo, "FrozenLake-v1", seeds=2, episodes=50)
     out = compare(entries, spec, run_dir=tmp_path / "run")
-    assert [r["values"] for r in out.rows] == [[100.0, 101.0], [0.5, 1.5]]
+    assert [r["algo"] for r in out.rows] == ["tuned", "q-learning"] and all(len(r["values"]) == 2 for r in out.rows)
     with pytest.raises(ConfigError, match="listed twice"):
         read_entries(["tuned", "tuned"], path)
