@@ -27,13 +27,14 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from _record import BenchmarkRecord
 
 ROOT = Path(__file__).resolve().parent
 EVAL_SEED = 10_000
@@ -136,8 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny budgets (a smoke run, figures meaningless)")
     ap.add_argument("--sb3-flush-denormals", action="store_true",
                     help="run SB3 with flush-to-zero on too (bellmanrl turns it on; SB3's default is off)")
-    ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON (benchmarks/_record.py)")
     args = ap.parse_args(argv)
+    record = BenchmarkRecord("bench_deep")
     import torch
 
     torch.set_num_threads(args.threads)
@@ -171,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
             sb3_s, sb3_eval = run_sb3_dqn(env_id, steps, seed, episodes, args.sb3_flush_denormals)
             row = {"case": case, "env_id": env_id, "steps": steps, "seed": seed, "ours_s": ours_s, "sb3_s": sb3_s,
                    "ours_eval": ours_eval, "sb3_eval": sb3_eval, "threads": args.threads,
-                   "sb3_flush_denormals": args.sb3_flush_denormals}
+                   "sb3_flush_denormals": args.sb3_flush_denormals, "ratio": round(sb3_s / ours_s, 2)}
             _print_row(row)
             rows.append(row)
     if rows:
@@ -181,7 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     except OSError:
         pass
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+        record.rows = rows
+        print(f"wrote {record.write(args.json)}")
     return 0
 
 

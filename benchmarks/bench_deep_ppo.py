@@ -21,12 +21,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from _record import BenchmarkRecord
 
 ENV_ID = "CartPole-v1"
 STEPS = 100_000
@@ -106,7 +107,8 @@ def run(seeds=(0, 1, 2), quick: bool = False, threads: int = 1, echo=None, sb3_f
         sb3 = run_sb3(int(seed), steps, episodes, sb3_flush_denormals)
         row = {"case": "ppo-cartpole", "seed": int(seed), "steps": steps, "threads": torch.get_num_threads(),
                "ours_s": ours[0], "ours_eval": ours[1], "ours_eval_std": ours[2],
-               "sb3_s": sb3[0], "sb3_eval": sb3[1], "sb3_eval_std": sb3[2], "sb3_flush_denormals": sb3_flush_denormals}
+               "sb3_s": sb3[0], "sb3_eval": sb3[1], "sb3_eval_std": sb3[2], "sb3_flush_denormals": sb3_flush_denormals,
+               "ratio": round(sb3[0] / ours[0], 2)}
         rows.append(row)
         if echo is not None:
             echo(row)
@@ -126,8 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads for both libraries")
     ap.add_argument("--sb3-flush-denormals", action="store_true",
                     help="run SB3 with flush-to-zero on too (bellmanrl turns it on; SB3's default is off)")
-    ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON (benchmarks/_record.py)")
     args = ap.parse_args(argv)
+    record = BenchmarkRecord("bench_deep_ppo")
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
@@ -142,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nmeans over {len(rows)} seed(s): bellmanrl {ours:.1f} s (eval {np.mean([r['ours_eval'] for r in rows]):.1f})"
           f"  SB3 {sb3:.1f} s (eval {np.mean([r['sb3_eval'] for r in rows]):.1f})  ratio {sb3 / ours:.2f}x")
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+        record.rows = rows
+        print(f"wrote {record.write(args.json)}")
     return 0
 
 

@@ -9,7 +9,7 @@ Three figures, each for both libraries and their ratio:
    sparse model; Gymnasium: constructing ``FrozenLakeEnv`` fills its ``P`` dict table -- and,
    separately, that plus ``TabularMDP.from_gymnasium`` to get arrays a planner can use).
 
-Run: ``.venv/bin/python benchmarks/bench_envs.py [--steps N]``.
+Run: ``.venv/bin/python benchmarks/bench_envs.py [--steps N] [--json PATH]``.
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ import numpy as np
 from bellmanrl.envs import make, make_mdp
 from bellmanrl.envs.frozen_lake import random_map
 from bellmanrl.mdp import TabularMDP
+
+from _record import BenchmarkRecord
 
 
 def steps_per_second(env, n: int, seed: int = 0) -> float:
@@ -51,7 +53,9 @@ def _timed(fn) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=200_000)
+    parser.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
     args = parser.parse_args()
+    record = BenchmarkRecord("bench_envs")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {os.cpu_count()} CPUs, load average (1 min) {load:.1f}; gymnasium {gymnasium.__version__}")
 
@@ -64,6 +68,7 @@ def main() -> None:
         a = steps_per_second(ours, args.steps)
         b = steps_per_second(peer, args.steps)
         print(f"{label:<32} bellmanrl {a:>10,.0f} steps/s   gymnasium {b:>10,.0f} steps/s   ratio {a / b:5.2f}x")
+        record.add(measure=f"steps/s, {label}", bellmanrl=round(a), gymnasium=round(b), ratio=round(a / b, 2))
 
     desc = list(random_map(64, 0.8, 0))
     t_ours = best_of(lambda: make_mdp("bellmanrl/FrozenLake-v0", desc=desc))
@@ -78,6 +83,12 @@ def main() -> None:
     print(f"{'':<32} gymnasium {t_table:>10.3f} s   (P dict table only)   ratio {t_table / t_ours:5.2f}x")
     print(f"{'':<32} gymnasium {t_peer:>10.3f} s   (P table + TabularMDP.from_gymnasium, dense)   "
           f"ratio {t_peer / t_ours:5.1f}x")
+    record.add(measure="seconds to the exact model of a 64x64 random map (P dict table only)",
+               bellmanrl=round(t_ours, 4), gymnasium=round(t_table, 4), ratio=round(t_table / t_ours, 1))
+    record.add(measure="seconds to the exact model of a 64x64 random map (P table + TabularMDP.from_gymnasium)",
+               bellmanrl=round(t_ours, 4), gymnasium=round(t_peer, 4), ratio=round(t_peer / t_ours, 1))
+    if args.json:
+        print(f"wrote {record.write(args.json)}")
 
 
 if __name__ == "__main__":
