@@ -1,13 +1,13 @@
 # The two commands of the README:
 #   make setup   -- create .venv, install bellmanrl (editable) with what the tour needs, run the tour
-#   make test    -- install test dependencies if missing, run the whole test suite
+#   make test    -- install test and docs dependencies if missing, run the whole test suite
 PYTHON ?= python3
 VENV := .venv
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.bellmanrl-installed
 TEST_STAMP := $(VENV)/.bellmanrl-test-installed
 
-.PHONY: setup install test tour bench clean
+.PHONY: setup install test tour bench docs clean
 
 setup: install tour
 
@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 $(TEST_STAMP): $(STAMP)
-	$(PIP) install --quiet -e ".[all,test]"
+	$(PIP) install --quiet -e ".[all,test,docs]"
 	touch $(TEST_STAMP)
 
 tour: $(STAMP)
@@ -34,5 +34,8 @@ bench: $(STAMP)
 	$(PIP) install --quiet -e ".[all,bench]"
 	for b in benchmarks/bench_*.py; do $(VENV)/bin/python $$b || exit 1; done
 
+docs: $(TEST_STAMP)
+	$(VENV)/bin/mkdocs build --strict
+
 clean:
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) runs site .pytest_cache
