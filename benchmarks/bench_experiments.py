@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _record import BenchmarkRecord
+
 ENV = "bellmanrl/Maintenance-v0"
 FALLBACK_ENV = "FrozenLake-v1"
 
@@ -90,7 +92,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=1,
                     help="repeat every configuration, alternating the order; the minimum counts (for loaded machines)")
     ap.add_argument("--skip-ray", action="store_true")
+    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
     args = ap.parse_args()
+    record = BenchmarkRecord("bench_experiments")
 
     import optuna
 
@@ -202,6 +206,13 @@ def main() -> None:
     peer_s = best["peer: optuna n_jobs=2"]
     print(f"ours (2 processes) vs peer (optuna threads, n_jobs=2): {two:.2f} s vs {peer_s:.2f} s, ratio {peer_s / two:.2f}x")
     print(f"end: {_load()}")
+    for label, walls in times.items():
+        record.add(configuration=label, trials=args.trials, seconds=round(min(walls), 2),
+                   speed_up_over_1_worker=round(one / min(walls), 2))
+    record.add(configuration="machine check: 2 processes over 1 on pure CPU work (start, end)",
+               speed_up_over_1_worker=[round(checks[0], 2), round(checks[-1], 2)])
+    if args.json:
+        print(f"wrote {record.write(args.json)}")
 
 
 if __name__ == "__main__":

@@ -27,6 +27,8 @@ import time
 import gymnasium
 import numpy as np
 
+from _record import BenchmarkRecord
+
 import bellmanrl.envs  # noqa: F401  (registers the environments)
 from bellmanrl.envs.registry import make_parallel
 from bellmanrl.maintenance.config import load_config
@@ -70,7 +72,9 @@ def plain_parallel_loop(env, steps: int, seed: int = 0) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller budgets")
+    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
     args = ap.parse_args()
+    record = BenchmarkRecord("bench_maintenance")
     k = 0.2 if args.quick else 1.0
     steps = int(100_000 * k)
     cfg = load_config()
@@ -82,6 +86,9 @@ def main() -> None:
     plain = best_of(plain_loop, wrapped.unwrapped, steps)
     print(f"plain loop, gymnasium.make(Maintenance-v0)  : {plain_wrapped:12,.0f} steps/s")
     print(f"plain loop, unwrapped Maintenance-v0        : {plain:12,.0f} steps/s   (the reference)")
+    record.add(what="plain Python loop, unwrapped Maintenance-v0 (the peer)", steps_per_s=round(plain), ratio=1.0)
+    record.add(what="plain Python loop, gymnasium.make(Maintenance-v0)", steps_per_s=round(plain_wrapped),
+               ratio=round(plain_wrapped / plain, 2))
 
     tab = dict(alpha=0.1, epsilon=0.1, gamma=cfg.gamma, max_steps=cfg.horizon, seed=0)
     gen_eps = max(20, int(300 * k))
@@ -90,6 +97,7 @@ def main() -> None:
     gen = res.steps_per_second
     print(f"q-learning, generic path (Weibull env)      : {gen:12,.0f} steps/s   ({res.env_steps:,} steps; "
           f"x{gen / plain:.2f} the plain loop)")
+    record.add(what="Q-learning, generic path (Weibull env)", steps_per_s=round(gen), ratio=round(gen / plain, 2))
 
     fast_eps = int(20_000 * k)
     env_model = gymnasium.make("bellmanrl/Maintenance-v0", dynamics="model")
@@ -102,16 +110,22 @@ def main() -> None:
           f"x{fast1 / plain:,.0f} the plain loop)")
     print(f"q-learning, fast path, 2 seeds in parallel  : {fast2:12,.0f} steps/s   ({res2.env_steps:,} steps; "
           f"x{fast2 / plain:,.0f} the plain loop)")
+    record.add(what="Q-learning, fast path (exact model), 1 seed", steps_per_s=round(fast1), ratio=round(fast1 / plain))
+    record.add(what="Q-learning, fast path, 2 seeds in parallel", steps_per_s=round(fast2), ratio=round(fast2 / plain))
 
     penv = make_parallel("bellmanrl/MultiMaintenance-v0")
     multi = best_of(plain_parallel_loop, penv, int(50_000 * k))
     print(f"plain loop, MultiMaintenance-v0 (2 machines): {multi:12,.0f} steps/s   (x{multi / plain:.2f} the single-machine loop)")
+    record.add(what="plain Python loop, MultiMaintenance-v0 (2 machines)", steps_per_s=round(multi), ratio=round(multi / plain, 2))
     iql_eps = max(10, int(100 * k))
     mcfg = load_config("multi")
     t0 = time.perf_counter()
     train_iql(mcfg, IQLConfig(episodes=iql_eps), seed=0)
     iql = iql_eps * mcfg.horizon / (time.perf_counter() - t0)
     print(f"independent Q-learners (2 machines)         : {iql:12,.0f} steps/s   (x{iql / multi:.2f} the multi plain loop)")
+    record.add(what="independent Q-learners, 2 machines", steps_per_s=round(iql), ratio=round(iql / plain, 2))
+    if args.json:
+        print(f"wrote {record.write(args.json)}")
 
 
 if __name__ == "__main__":

@@ -30,6 +30,8 @@ import warnings
 
 import numpy as np
 
+from _record import BenchmarkRecord
+
 
 def rss_gib() -> float:
     """Peak resident memory of this process so far, GiB."""
@@ -54,7 +56,7 @@ def timed(fn, *args, **kwargs):
 
 
 # ---------------------------------------------------------------------- part 1
-def versus_pymdptoolbox(S: int, eps: float, seed: int) -> None:
+def versus_pymdptoolbox(S: int, eps: float, seed: int, record: BenchmarkRecord) -> None:
     import scipy.sparse as sp
 
     from bellmanrl.planning import policy_iteration, value_iteration, vi_threshold
@@ -83,6 +85,8 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int) -> None:
         ours[name] = (best, res, r)
         print(f"bellmanrl {name:32s}: {best * 1e3:9.1f} ms  iterations {res.iterations:5d}  "
               f"||TV-V|| = {r:.2e} ({'PASS' if r <= thr else 'FAIL'})  converged={res.converged}")
+        record.add(states=S, solver=f"bellmanrl {name}", seconds=round(best, 4), iterations=res.iterations,
+                   residual=float(f"{r:.2e}"), check="PASS" if r <= thr else "FAIL")
     V_star = ours["policy iteration (GMRES)"][1].V
     jacobi_sweeps = ours["value iteration (Jacobi)"][1].iterations
 
@@ -103,17 +107,21 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int) -> None:
     print(f"pymdptoolbox util.check (input validation): {t_check:.2f} s, peak RSS {rss0:.2f} -> {rss_gib():.2f} GiB "
           f"(its row-sum test broadcasts an (S,1) matrix against (S,): a dense S x S array per action); "
           f"warnings: {', '.join(kinds) or 'none'}")
+    record.add(states=S, solver="pymdptoolbox util.check (input validation)", seconds=round(t_check, 2))
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         vi, t_build = timed(mdptoolbox.mdp.ValueIteration, P, R, mdp.gamma, epsilon=eps)
     print(f"pymdptoolbox ValueIteration constructor (check + iteration bound): {t_build:.2f} s (max_iter {vi.max_iter})")
+    record.add(states=S, solver="pymdptoolbox ValueIteration constructor", seconds=round(t_build, 2))
     _, t_run = timed(vi.run)
     V_peer = np.array(vi.V)
     r_peer = bellman_residual(mdp, V_peer)
     print(f"pymdptoolbox ValueIteration.run as shipped: {t_run * 1e3:9.1f} ms  iterations {vi.iter:5d}  "
           f"||TV-V|| = {r_peer:.2e} ({'PASS' if r_peer <= thr else 'FAIL'}); "
           f"max|V - V*| = {np.max(np.abs(V_peer - V_star)):.3g}: it stopped on the span of V_k+1 - V_k")
+    record.add(states=S, solver="pymdptoolbox ValueIteration.run as shipped", seconds=round(t_run, 4), iterations=vi.iter,
+               residual=float(f"{r_peer:.2e}"), check="PASS" if r_peer <= thr else "FAIL")
 
     # The same loop, its span test disabled, for as many sweeps as the residual test needs
     # (the constructed object is reused: run() starts again from V = 0).
@@ -130,6 +138,8 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int) -> None:
         n += max(1, n // 20)
     print(f"pymdptoolbox value iteration to an epsilon-optimal V: {t_full * 1e3:9.1f} ms  iterations {vi2.iter:5d}  "
           f"||TV-V|| = {r2:.2e} ({'PASS' if r2 <= thr else 'FAIL'})")
+    record.add(states=S, solver="pymdptoolbox value iteration to the residual test", seconds=round(t_full, 4),
+               iterations=vi2.iter, residual=float(f"{r2:.2e}"), check="PASS" if r2 <= thr else "FAIL")
     t_ours = ours["policy iteration (GMRES)"][0]
     print(f"RATIO time to epsilon-optimal V, pymdptoolbox VI run / bellmanrl PI: {t_full / t_ours:8.1f}x "
           f"({t_full:.3f} s vs {t_ours:.4f} s)")
@@ -139,7 +149,7 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int) -> None:
 
 
 # ---------------------------------------------------------------------- part 2
-def million(S: int, eps: float, seed: int, scipy_sweeps: int) -> None:
+def million(S: int, eps: float, seed: int, scipy_sweeps: int, record: BenchmarkRecord) -> None:
     import numba
 
     from bellmanrl.planning import kernels, policy_iteration, vi_threshold
@@ -166,6 +176,8 @@ def million(S: int, eps: float, seed: int, scipy_sweeps: int) -> None:
     print(f"  memory: peak RSS {rss_gib():.2f} GiB; effective bandwidth {bytes_moved / dt / 1e9:.1f} GB/s "
           f"({bytes_moved / 1e9:.1f} GB of CSR data, indices and gathered values touched)")
     print(f"  target < 10 s: {'MET' if dt < 10 else 'NOT MET'} in this run")
+    record.add(states=S, solver="bellmanrl policy iteration (GMRES)", seconds=round(dt, 2), iterations=res.iterations,
+               residual=float(f"{r:.2e}"), check="PASS" if r <= thr else "FAIL", peak_rss_gib=round(rss_gib(), 2))
 
     # Plain SciPy value iteration for comparison: a few sweeps, extrapolated to the sweeps it needs.
     P = mdp.P_csr
@@ -181,6 +193,8 @@ def million(S: int, eps: float, seed: int, scipy_sweeps: int) -> None:
     print(f"plain SciPy value iteration: {per * 1e3:.0f} ms per sweep x ~{need} sweeps to the threshold = "
           f"~{per * need:.0f} s (extrapolated from {scipy_sweeps} sweeps)")
     print(f"RATIO plain SciPy VI (extrapolated) / bellmanrl PI: {per * need / dt:.0f}x")
+    record.add(states=S, solver=f"plain SciPy value iteration, {need} sweeps extrapolated from {scipy_sweeps}",
+               seconds=round(per * need, 1), iterations=need)
 
 
 def main() -> None:
@@ -192,14 +206,18 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-peer", action="store_true", help="skip part 1")
     ap.add_argument("--skip-large", action="store_true", help="skip part 2")
+    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
     args = ap.parse_args()
+    record = BenchmarkRecord("bench_planning")
     small, large, sweeps = (1_000, 50_000, 3) if args.quick else (args.states, args.large, 5)
     print(f"bench_planning: {load()}")
     # The large model first, so its peak memory is not pymdptoolbox's densified input check.
     if not args.skip_large:
-        million(large, args.epsilon, args.seed, sweeps)
+        million(large, args.epsilon, args.seed, sweeps, record)
     if not args.skip_peer:
-        versus_pymdptoolbox(small, args.epsilon, args.seed)
+        versus_pymdptoolbox(small, args.epsilon, args.seed, record)
+    if args.json:
+        print(f"wrote {record.write(args.json)}")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from _record import BenchmarkRecord
+
 from bellmanrl.tabular import TabularConfig, learn
 from bellmanrl.tabular.kernels import default_threads
 
@@ -62,7 +64,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     ap.add_argument("--repeats", type=int, default=3, help="repetitions of each measurement; the fastest counts")
+    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
     args = ap.parse_args()
+    record = BenchmarkRecord("bench_tabular")
     loop_eps = 300 if args.quick else 3000
     fast_eps = 20_000 if args.quick else 400_000
     cfg = dict(alpha=ALPHA, gamma=GAMMA, epsilon=EPSILON)
@@ -77,6 +81,7 @@ def main() -> None:
 
     loop_rate, steps, secs = best_of(R, loop)
     print(f"plain Python loop over gymnasium FrozenLake-v1: {steps:,} steps in {secs:.2f} s = {loop_rate:,.0f} steps/s")
+    record.add(what="plain Python loop over gymnasium FrozenLake-v1 (the peer)", steps_per_s=round(loop_rate), ratio=1.0)
 
     env = gym.make("FrozenLake-v1", is_slippery=True)
 
@@ -89,6 +94,7 @@ def main() -> None:
         f"bellmanrl generic path (same env):            {res.env_steps:,} steps in {res.wall_seconds:.2f} s = "
         f"{rate:,.0f} steps/s  -> {rate / loop_rate:.2f}x the loop"
     )
+    record.add(what="generic path, same env", steps_per_s=round(rate), ratio=round(rate / loop_rate, 2))
     one, res = best_of(R, lambda: run("fast", fast_eps, 1, threads=1))
     print(
         f"bellmanrl fast path, 1 seed, 1 thread:        {res.env_steps:,} steps in {res.wall_seconds:.3f} s = "
@@ -98,13 +104,19 @@ def main() -> None:
         f"   learned greedy policy: exact start value {res.final_greedy_value:.4f} "
         f"(optimum {res.optimal_start_value:.4f})"
     )
+    record.add(what="fast path, 1 seed, 1 thread", steps_per_s=round(one), ratio=round(one / loop_rate),
+               greedy_start_value=round(res.final_greedy_value, 4), optimum=round(res.optimal_start_value, 4))
     for k in (1, 2, 4):
         rate, res = best_of(R, lambda: run("fast", fast_eps, k))
         print(
             f"bellmanrl fast path, {k} seed(s), all cores:    {res.env_steps:,} steps in {res.wall_seconds:.3f} s = "
             f"{rate:,.0f} steps/s total ({rate / one:.2f}x one seed on one thread)"
         )
+        record.add(what=f"fast path, {k} seed(s), all cores", steps_per_s=round(rate), ratio=round(rate / loop_rate),
+                   scaling=round(rate / one, 2))
     env.close()
+    if args.json:
+        print(f"wrote {record.write(args.json)}")
 
 
 if __name__ == "__main__":
