@@ -251,3 +251,17 @@ def test_site_builds_strictly(tmp_path) -> None:
     assert (tmp_path / "site" / "reference" / "cli" / "index.html").exists()
     cli = (tmp_path / "site" / "reference" / "cli" / "index.html").read_text()
     assert "--timesteps" in cli and "--episodes-file" in cli  # generated from the parsers
+
+
+def test_benchmark_records_are_shown_with_date_and_machine() -> None:
+    # Every recorded run under docs/benchmarks/data/ says when and where it ran, and a page shows it.
+    pages = "\n".join(p.read_text(encoding="utf-8") for p in (ROOT / "docs" / "benchmarks").glob("*.md"))
+    records = sorted((ROOT / "docs" / "benchmarks" / "data").glob("*.json"))
+    assert records
+    for path in records:
+        record = json.loads(path.read_text())
+        meta = record["meta"]
+        assert re.fullmatch(r"\d{4}-\d\d-\d\d \d\d:\d\d", meta["started"]), path.name
+        assert meta["machine"]["cpus"] and meta["machine"]["cpu"], path.name
+        assert record["rows"] and all(isinstance(r, dict) for r in record["rows"]), path.name
+        assert f"<!-- benchmark-table: {path.name} -->" in pages, f"{path.name} is on no benchmark page"

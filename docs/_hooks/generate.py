@@ -63,14 +63,16 @@ def _option_row(action: argparse.Action) -> str:
 def _command_section(name: str, parser: argparse.ArgumentParser, level: int) -> list[str]:
     lines = [f"{'#' * level} `{name}`", ""]
     if parser.description:
-        lines += [parser.description, ""]
-    lines += ["```text", parser.format_usage().strip().removeprefix("usage: "), "```", ""]
+        lines += [parser.description.replace("%%", "%"), ""]
+    usage = parser.format_usage().rstrip().removeprefix("usage: ").splitlines()
+    usage = [usage[0], *(u.removeprefix(" " * len("usage: ")) for u in usage[1:])]
+    lines += ["```text", *usage, "```", ""]
     rows = [_option_row(a) for a in parser._actions
             if not isinstance(a, (argparse._HelpAction, argparse._SubParsersAction))]
     if rows:
         lines += ["| argument | meaning |", "|---|---|", *rows, ""]
     if parser.epilog:
-        lines += ["```text", parser.epilog.strip(), "```", ""]
+        lines += ["```text", parser.epilog.strip().replace("%%", "%"), "```", ""]
     for sub_name, sub in _subparsers(parser).items():
         lines += _command_section(f"{name} {sub_name}", sub, level + 1)
     return lines
