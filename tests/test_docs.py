@@ -193,7 +193,8 @@ def _run_console(box: _Sandbox, block: Block) -> None:
     assert commands, f"{block.name}: a console block without a `$ ` command (use ```text for output alone)"
     for cmd, shown in commands:
         proc = subprocess.run(cmd, shell=True, executable="/bin/bash", cwd=box.folder(block.page),
-                              env=box.env, capture_output=True, text=True, timeout=BLOCK_TIMEOUT_S)
+                              env=box.env, capture_output=True, text=True, timeout=BLOCK_TIMEOUT_S,
+                              stdin=subprocess.DEVNULL)
         shows_error = bool(shown) and shown[0].startswith("bellmanrl: error:")
         where = f"{block.name}: `$ {cmd}` exited {proc.returncode}"
         if shows_error:
