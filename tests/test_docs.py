@@ -154,7 +154,9 @@ class _Sandbox:
 # A page's Python blocks run in one namespace in a separate interpreter, so that what they
 # import or switch on (threads, float modes, Matplotlib state) stays out of the test process.
 _WORKER = textwrap.dedent('''
-    import contextlib, io, json, sys, traceback
+    import contextlib, io, json, os, sys, traceback
+    replies = os.fdopen(os.dup(1), "w")  # the protocol; whatever writes to fd 1 itself goes to the log
+    os.dup2(2, 1)
     namespace = {"__name__": "__main__"}
     for line in sys.stdin:
         request = json.loads(line)
@@ -165,8 +167,8 @@ _WORKER = textwrap.dedent('''
             reply = {"ok": True, "output": out.getvalue()}
         except BaseException:
             reply = {"ok": False, "output": out.getvalue(), "error": traceback.format_exc()}
-        sys.stdout.write(json.dumps(reply) + "\\n")
-        sys.stdout.flush()
+        replies.write(json.dumps(reply) + "\\n")
+        replies.flush()
 ''')
 
 
@@ -266,3 +268,17 @@ def test_benchmark_records_are_shown_with_date_and_machine() -> None:
         assert meta["machine"]["cpus"] and meta["machine"]["cpu"], path.name
         assert record["rows"] and all(isinstance(r, dict) for r in record["rows"]), path.name
         assert f"<!-- benchmark-table: {path.name} -->" in pages, f"{path.name} is on no benchmark page"
+
+
+def test_harness_fails_what_does_not_run(sandbox) -> None:
+    # The checks above mean something only if a broken snippet fails them.
+    page = ROOT / "docs" / "harness-check.md"  # never written: only names the sandbox folder
+    with pytest.raises(AssertionError, match="exited 2"):
+        _run_console(sandbox, Block(page, 1, "console", "$ bellmanrl chain Wether"))
+    with pytest.raises(AssertionError, match="expected the one-line error"):
+        _run_console(sandbox, Block(page, 1, "console", "$ bellmanrl chain Weather\nbellmanrl: error: x"))
+    _run_console(sandbox, Block(page, 1, "console", "$ bellmanrl chain Wether\nbellmanrl: error: unknown"))
+    with pytest.raises(pytest.fail.Exception, match="NameError"):
+        _run_python(sandbox, Block(page, 1, "python", "x = undefined_name"))
+    _run_python(sandbox, Block(page, 5, "python", "y = 1"))
+    _run_python(sandbox, Block(page, 9, "python", "assert y == 1  # one namespace per page"))
