@@ -34,6 +34,8 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions:
+              - docs/_hooks/sphinx_roles.py:SphinxRoles
             docstring_style: numpy
             show_submodules: true
             show_source: false
