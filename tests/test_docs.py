@@ -282,3 +282,15 @@ def test_harness_fails_what_does_not_run(sandbox) -> None:
         _run_python(sandbox, Block(page, 1, "python", "x = undefined_name"))
     _run_python(sandbox, Block(page, 5, "python", "y = 1"))
     _run_python(sandbox, Block(page, 9, "python", "assert y == 1  # one namespace per page"))
+
+
+def test_sphinx_roles_become_code() -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("sphinx_roles", ROOT / "docs" / "_hooks" / "sphinx_roles.py")
+    roles = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(roles)
+    assert roles.plain_roles("a :class:`~bellmanrl.mdp.TabularMDP` b") == "a `TabularMDP` b"
+    assert roles.plain_roles(":func:`bellmanrl.mdp.greedy`, :mod:`~x.y`") == "`bellmanrl.mdp.greedy`, `y`"
+    assert roles.plain_roles(":meth:`the checkpoint <Run.checkpoint>`") == "`the checkpoint`"
+    assert roles.plain_roles("``code`` and `x`") == "``code`` and `x`"
