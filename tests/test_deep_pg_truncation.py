@@ -19,7 +19,9 @@ import pytest
 import torch
 
 from bellmanrl.deep import a2c, actor_critic, ppo, reinforce
-from bellmanrl.deep.policies import ActorCritic, EpisodeTracker, Rollout, collect_rollout, make_envs, space_info
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.networks import ActorCritic
+from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import Run
 
 L = 4
@@ -64,7 +66,7 @@ def test_rollout_values_the_real_last_observation(env_id, expect_trunc):
     envs, obs = make_envs(env_id, 2, seed=0)
     model = ValueIsHundredTimesObs(*space_info(envs)[:3], hidden=(4,))
     buf = Rollout.empty(6, 2, 1, True, 2)
-    obs, _ = collect_rollout(envs, model, buf, obs, torch.Generator().manual_seed(0), EpisodeTracker(2), Run(None), 0)
+    obs, _ = collect_rollout(envs, model, buf, obs, torch.Generator().manual_seed(0), EpisodeStats(2), Run(None), 0)
     # steps 0..5 see t = 0,1,2,3 | 0,1; step 3 ends the episode (the env returns the reset obs 0)
     np.testing.assert_array_equal(buf.truncated[:, 0], [0, 0, 0, expect_trunc, 0, 0])
     np.testing.assert_array_equal(buf.terminated[:, 0], [0, 0, 0, 1 - expect_trunc, 0, 0])
@@ -94,7 +96,7 @@ LEARNERS = {
     "ppo": (ppo, dict(n_envs=4, n_steps=16, batch_size=64, n_epochs=10, gae_lambda=0.95, learning_rate=3e-3,
                       lr_schedule="constant", clip_schedule="constant", hidden=(16,)), 4_000),
     "a2c": (a2c, dict(n_envs=4, n_steps=8, learning_rate=1e-2, optimizer="adam", hidden=(16,)), 6_000),
-    "actor-critic": (actor_critic, dict(n_envs=4, critic_learning_rate=1e-2, hidden=(16,)), 2_000),
+    "actor-critic": (actor_critic, dict(n_envs=4, value_learning_rate=1e-2, hidden=(16,)), 2_000),
     "reinforce": (reinforce, dict(n_envs=4, batch_episodes=4, value_learning_rate=2e-2, hidden=(16,)), 4_000),
 }
 

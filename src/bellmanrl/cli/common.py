@@ -6,9 +6,10 @@ import json
 import sys
 from typing import Any
 
-import numpy as np
-
 from bellmanrl.errors import ConfigError
+from bellmanrl.jsonable import to_jsonable
+
+__all__ = ["add_env_options", "parse_env_kwargs", "parse_kwargs", "parse_value", "print_json", "to_jsonable", "typed_env_kwargs"]
 
 
 def parse_value(text: str) -> Any:
@@ -67,21 +68,6 @@ def typed_env_kwargs(env_id: str, pairs: list[str] | None, gym_packages=()) -> d
     from bellmanrl.envs.resolve import typed_kwargs
 
     return typed_kwargs(env_id, parse_env_kwargs(pairs), gym_packages)
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Convert NumPy scalars and arrays (recursively) to plain Python for ``json.dumps``."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None if np.isnan(obj) else (1e308 if obj > 0 else -1e308)
-    return obj
 
 
 def print_json(obj: Any) -> None:

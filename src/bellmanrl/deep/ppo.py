@@ -1,6 +1,6 @@
 """Proximal policy optimization with the clipped surrogate (Schulman et al. 2017).
 
-Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.policies.ActorCritic`),
+Reads top to bottom: the config, the network (:class:`~bellmanrl.deep.networks.ActorCritic`),
 the loop. Each iteration collects ``n_steps`` steps from ``n_envs`` vectorized environments,
 computes GAE advantages (truncated episodes bootstrap from ``V`` of their real last
 observation, terminated ones do not), then runs ``n_epochs`` passes of shuffled minibatches
@@ -21,17 +21,19 @@ parameter is a view of one flat buffer, so gradient clipping and Adam are one co
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.flat import FlatAdam, FlatParams
-from bellmanrl.deep.policies import (_LOG_SQRT_2PI, _set_grad, ActorCritic, check_common,
-                                     collect_rollout, EpisodeTracker, make_envs, mlp_backward,
-                                     mlp_forward, plain_mlp, policy_from_checkpoint, restore_training,
-                                     Rollout, space_info, training_state)
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.mlp_backprop import _set_grad, mlp_backward, mlp_forward, plain_mlp
+from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_config import check_common
+from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -70,7 +72,7 @@ class Config:
     activation : Activation of the hidden layers.
     ortho_init : Orthogonal initialization (SB3/baselines default).
     log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
-    adam_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
+    optimizer_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
     hand_gradients : Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd.
     torch_threads : torch intra-op threads (None: leave torch's choice).
     """
@@ -101,9 +103,12 @@ class Config:
     activation: str = "tanh"
     ortho_init: bool = True
     log_std_init: float = 0.0
-    adam_eps: float = 1e-5
+    optimizer_eps: float = 1e-5
     hand_gradients: bool = True
     torch_threads: int | None = 1
+
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
 
     def __post_init__(self):
         check_common(self)
@@ -172,7 +177,7 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
     else:
         inv_std = torch.exp(-model.log_std)
         z = (actions - out) * inv_std
-        logp = (-0.5 * z * z - model.log_std - _LOG_SQRT_2PI).sum(-1)
+        logp = (-0.5 * z * z - model.log_std - LOG_SQRT_2PI).sum(-1)
     ratio = torch.exp(logp - old_log_prob)
     surr1 = ratio * advantages
     surr2 = torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * advantages
@@ -191,7 +196,7 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
         g_out = gl * z * inv_std
         _set_grad(model.log_std, (gl * (z * z - 1.0)).sum(0) - ent_coef)
         if want_loss:
-            ent_each = (0.5 + _LOG_SQRT_2PI + model.log_std).sum(-1).expand(B)
+            ent_each = (0.5 + LOG_SQRT_2PI + model.log_std).sum(-1).expand(B)
     mlp_backward(actor, a_in, g_out)
     err = v - returns
     mlp_backward(critic, c_in, (err * (2.0 * vf_coef / B)).unsqueeze(1))
@@ -217,7 +222,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     obs_dim, discrete, act_dim, low, high = info[:5]
     model = build_model(config, info)
     flat = FlatParams(model)  # every parameter a view of one buffer: clip + Adam are one compiled call
-    opt = FlatAdam(flat, config.learning_rate, eps=config.adam_eps)
+    opt = FlatAdam(flat, config.learning_rate, eps=config.optimizer_eps)
     gen = torch.Generator().manual_seed(config.seed)
     if resume_state:
         restore_training(resume_state, model, opt, gen)
@@ -227,7 +232,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
     T, N = config.n_steps, config.n_envs
     buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
-    tracker = EpisodeTracker(N)
+    tracker = EpisodeStats(N)
     n_batch = T * N
     run.start(config.total_timesteps, progress=progress, start_step=step)
     hand = hand_gradient_layers(model, config) if config.hand_gradients else None

@@ -11,9 +11,9 @@ makes one gradient step on ``-mean_t (G_t - b_t) log pi(a_t|s_t)``, where
   previous batches only so it stays independent of the current actions), or a learned value
   network ``V(s_t)`` fitted to ``G_t`` by least squares (``baseline = "value"``: "REINFORCE with
   baseline", eq. 13.11);
-* optionally the weights are normalized per batch (``normalize = true``); a normalized batch
+* optionally the weights are normalized per batch (``normalize_advantage = true``); a normalized batch
   has its own mean subtracted, so the "mean" baseline then changes nothing (use it with
-  ``normalize = false``).
+  ``normalize_advantage = false``).
 
 Time limits: an episode cut by a time limit has a future the return did not see. With the
 value baseline its reward-to-go bootstraps from ``V`` of the real last observation
@@ -25,14 +25,16 @@ episodes never bootstrap.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.policies import (ActorCritic, check_common, env_actions, make_envs,
-                                     policy_from_checkpoint, restore_training, space_info, training_state)
+from bellmanrl.deep.envs import make_envs, space_info
+from bellmanrl.deep.networks import ActorCritic, env_actions
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_config import check_common
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -57,7 +59,7 @@ class Config:
     returns : Weight of log pi: "reward_to_go" or "total" (the whole-trajectory return).
     baseline : "none", "mean" (running mean of past returns) or "value" (learned V(s)).
     baseline_decay : Decay of the running-mean baseline (b <- decay b + (1 - decay) mean G).
-    normalize : Normalize the weights G - b over each batch.
+    normalize_advantage : Normalize the weights G - b over each batch.
     learning_rate : Adam learning rate of the policy.
     value_learning_rate : Adam learning rate of the value baseline.
     ent_coef : Weight of an entropy bonus (0 = plain REINFORCE).
@@ -81,7 +83,7 @@ class Config:
     returns: str = "reward_to_go"
     baseline: str = "value"
     baseline_decay: float = 0.9
-    normalize: bool = True
+    normalize_advantage: bool = True
     learning_rate: float = 3e-3
     value_learning_rate: float = 1e-2
     ent_coef: float = 0.0
@@ -91,6 +93,9 @@ class Config:
     ortho_init: bool = True
     log_std_init: float = 0.0
     torch_threads: int | None = 1
+
+    #: Old names of renamed fields, still read from config files and saved runs for one release.
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"normalize": "normalize_advantage"}
 
     def __post_init__(self):
         check_common(self)
@@ -231,7 +236,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 mean_baseline[0] = m if mean_baseline[1] == 0 else \
                     config.baseline_decay * mean_baseline[0] + (1 - config.baseline_decay) * m
                 mean_baseline[1] += 1
-        if config.normalize:
+        if config.normalize_advantage:
             weights = pgm.normalize(weights)
         logp, entropy = model.log_prob_entropy(b_obs, b_act)
         pg_loss = -(weights * logp).mean()

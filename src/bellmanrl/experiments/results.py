@@ -10,17 +10,15 @@ Layout (one folder per call; ``runs/<kind>-<algo>-<env>-<stamp>`` unless ``--run
     *.png             figures
     summary.txt       a short text summary, also printed
 
-Figures use Matplotlib's non-interactive Agg backend, so runs work on machines without a
-display (and inside Ray workers).
+Figures are made by :func:`bellmanrl.viz.figure.new_figure` (the Agg canvas, no pyplot), so
+runs work on machines without a display (and inside Ray workers).
 """
 
 from __future__ import annotations
 
 import csv
-import datetime as _dt
 import json
 import platform
-import re
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -28,24 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from bellmanrl.cli.common import to_jsonable
-
-
-def slug(text: str) -> str:
-    """A file-name-safe version of an algorithm or environment name."""
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "run"
-
-
-def new_run_dir(kind: str, *names: str, root: str | Path = "runs") -> Path:
-    """A fresh ``runs/<kind>-<names>-YYYYmmdd-HHMMSS`` folder (suffixed when it exists), created."""
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path(root) / "-".join([kind, *(slug(n) for n in names), stamp])
-    path, k = base, 1
-    while path.exists():
-        path = Path(f"{base}-{k}")
-        k += 1
-    path.mkdir(parents=True)
-    return path
+from bellmanrl.jsonable import to_jsonable
+from bellmanrl.stats import mean_band, moving_average
 
 
 def versions() -> dict[str, str]:
@@ -99,26 +81,23 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 # --------------------------------------------------------------------------- figures
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_history(
     path: Path,
     numbers: Sequence[int],
     values: Sequence[float],
     title: str,
     pruned: Sequence[tuple[int, float]] = (),
+    optimum: float | None = None,
 ) -> Path:
-    """Optimization history: each finished trial's value, the best so far (maximizing), and
-    pruned trials at the running mean they were stopped with."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    """Optimization history: each finished trial's value, the best so far (maximizing),
+    pruned trials at the running mean they were stopped with, and the optimum (the best
+    value any trial can reach) as a dashed line where it is known."""
+    from matplotlib.ticker import MaxNLocator
+
+    from bellmanrl.viz.figure import new_figure
+
+    fig = new_figure(6.4, 4.0, layout="tight")
+    ax = fig.add_subplot()
     if pruned:
         pn, pv = zip(*pruned)
         ax.scatter(pn, pv, s=22, marker="x", color="0.55", label="pruned (running mean)", zorder=2)
@@ -129,30 +108,32 @@ def plot_history(
     ax.scatter(n, v, s=18, color="tab:blue", label="trial value", zorder=3)
     if v.size:
         ax.step(n, np.maximum.accumulate(v), where="post", color="tab:red", label="best so far")
+    if optimum is not None:
+        ax.axhline(optimum, color="k", ls="--", lw=1, label=f"optimum ({optimum:.4g})")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # trials are counted, not measured
     ax.set_xlabel("trial number")
     ax.set_ylabel("objective (higher is better)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=9)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
-def plot_importance(path: Path, importances: Mapping[str, float], title: str) -> Path:
-    """Parameter importances (fANOVA) as horizontal bars, most important on top."""
-    plt = _pyplot()
+def plot_importance(path: Path, importances: Mapping[str, float], title: str, caveat: str = "") -> Path:
+    """Parameter importances (PED-ANOVA) as horizontal bars, most important on top; ``caveat``
+    (too few trials, say) is written in red under the title."""
+    from bellmanrl.viz.figure import new_figure
+
     names = list(importances)[::-1]
     vals = [importances[k] for k in names]
-    fig, ax = plt.subplots(figsize=(6.4, 0.5 * len(names) + 1.5))
+    fig = new_figure(6.4, 0.5 * len(names) + 1.5, layout="tight")
+    ax = fig.add_subplot()
     ax.barh(names, vals, color="tab:green")
     ax.set_xlabel("importance (PED-ANOVA, normalized to sum 1)")
-    ax.set_title(title)
+    ax.set_title(title if not caveat else f"{title}\n{caveat}", color="black" if not caveat else "tab:red", fontsize=10)
     ax.set_xlim(0, max(1e-9, max(vals)) * 1.1)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -164,11 +145,12 @@ def plot_curves(
     window: int | None = None,
 ) -> Path:
     """Overlay of learning curves: per algorithm the mean over seeds of the smoothed episode
-    return, with a t-based band of the given coverage around it."""
-    from scipy import stats as sps
+    return, with a t-based band of the given coverage around it, clipped to the range of
+    the returns."""
+    from bellmanrl.viz.figure import new_figure
 
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    fig = new_figure(7.0, 4.2, layout="tight")
+    ax = fig.add_subplot()
     for algo, per_seed in curves.items():
         per_seed = [np.asarray(c, dtype=float) for c in per_seed if np.size(c)]
         if not per_seed:
@@ -176,28 +158,30 @@ def plot_curves(
         length = min(c.size for c in per_seed)
         M = np.stack([c[:length] for c in per_seed])
         w = window or max(1, length // 50)
-        M = smooth(M, w)
+        M = np.atleast_2d(moving_average(M, w))
         x = np.arange(M.shape[1]) + w
-        mean = M.mean(axis=0)
+        # a mean of episode returns cannot leave the range of the returns (a success rate stays in [0, 1])
+        mean, low, high = mean_band(M, band, lower=float(min(c.min() for c in per_seed)),
+                                    upper=float(max(c.max() for c in per_seed)))
         (line,) = ax.plot(x, mean, label=f"{algo} ({len(per_seed)} seeds)")
         if M.shape[0] > 1:
-            half = sps.t.ppf(0.5 + band / 2, M.shape[0] - 1) * M.std(axis=0, ddof=1) / np.sqrt(M.shape[0])
-            ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+            ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("episode")
     ax.set_ylabel("episode return (moving average)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
-def plot_comparison(path: Path, rows: Sequence[Mapping[str, Any]], title: str) -> Path:
-    """Per algorithm: every seed's value as a dot and the mean with its interval as a bar."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 0.6 * len(rows) + 1.8))
+def plot_comparison(path: Path, rows: Sequence[Mapping[str, Any]], title: str, optimum: float | None = None) -> Path:
+    """Per algorithm: every seed's value as a dot and the mean with its interval as a bar;
+    the optimum, where it is known, as a dashed line."""
+    from bellmanrl.viz.figure import new_figure
+
+    fig = new_figure(6.4, 0.6 * len(rows) + 1.8, layout="tight")
+    ax = fig.add_subplot()
     for y, r in enumerate(rows):
         vals = np.asarray(r.get("values") or [], dtype=float)
         ax.scatter(vals, np.full(vals.size, y), s=16, color="0.5", zorder=2)
@@ -207,24 +191,16 @@ def plot_comparison(path: Path, rows: Sequence[Mapping[str, Any]], title: str) -
                 ax.errorbar(r["mean"], y, xerr=[[r["mean"] - lo], [hi - r["mean"]]], fmt="o", color="tab:red", capsize=5, zorder=3)
             else:
                 ax.plot(r["mean"], y, "o", color="tab:red", zorder=3)
+    if optimum is not None:
+        ax.axvline(optimum, color="k", ls="--", lw=1, label=f"optimum ({optimum:.4g})")
+        ax.legend(loc="best", fontsize=8)
     ax.set_yticks(range(len(rows)), [r["algo"] for r in rows])
     ax.invert_yaxis()
     ax.set_xlabel("value per seed (grey), mean and interval (red)")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, axis="x")
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
-
-
-def smooth(M: np.ndarray, window: int) -> np.ndarray:
-    """Trailing moving average over the last axis (valid part only: length - window + 1)."""
-    M = np.atleast_2d(np.asarray(M, dtype=float))
-    if window <= 1 or M.shape[1] < window:
-        return M
-    c = np.cumsum(np.pad(M, ((0, 0), (1, 0))), axis=1)
-    return (c[:, window:] - c[:, :-window]) / window
 
 
 def write_summary(path: Path, lines: Iterable[str]) -> str:
