@@ -128,6 +128,8 @@ def plot_value_grid(mdp: TabularMDP, V: Any, policy: Any = None, ax: Axes | None
     label : str
         What the colours are, written on the colour bar.
 
+    Notes
+    -----
     A model without a layout is drawn as one row of cells named by its state labels. The
     start states (at most :data:`MAX_START_MARKS`) get a dashed outline and "start", terminal
     states a solid outline and their mark ("goal", "hole", "+", ...).
