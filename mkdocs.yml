@@ -71,6 +71,8 @@ nav:
           - bellmanrl.maintenance: reference/api/maintenance.md
           - bellmanrl.experiments: reference/api/experiments.md
           - bellmanrl.viz: reference/api/viz.md
+          - bellmanrl.stats: reference/api/stats.md
+          - bellmanrl.runs: reference/api/runs.md
           - bellmanrl.errors: reference/api/errors.md
   - Benchmarks:
       - At a glance: benchmarks/index.md
