@@ -54,7 +54,10 @@ nav:
   - Home: index.md
   - Tutorials:
       - Environments and models: tutorials/environments.md
+      - Bring your own problem: tutorials/your-own-problem.md
       - Planning: tutorials/planning.md
+      - Planning criteria: tutorials/planning-criteria.md
+      - The lectures' worked examples: tutorials/lecture-examples.md
       - Tabular learning: tutorials/tabular.md
       - Deep RL: tutorials/deep.md
       - Predictive maintenance: tutorials/maintenance.md
