@@ -25,7 +25,23 @@ import numpy as np
 from bellmanrl.errors import ConfigError, UnknownAlgorithmError, UnknownEnvironmentError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
 from bellmanrl.stats import final_return
-from bellmanrl.tabular import double_q, expected_sarsa, kernels, mc_control, mc_prediction, n_step, q_learning, sarsa, sarsa_lambda, td0
+from bellmanrl.tabular import (
+    double_q,
+    dyna,
+    expected_sarsa,
+    kernels,
+    mc_control,
+    mc_exploring_starts,
+    mc_prediction,
+    n_step,
+    off_policy_mc,
+    prioritized_sweeping,
+    q_learning,
+    sarsa,
+    sarsa_lambda,
+    td0,
+    td_prediction,
+)
 from bellmanrl.tabular.config import DEFAULT_MAX_STEPS, TabularConfig
 from bellmanrl.tabular.exact import evaluate_policy_exact, greedy_policy, optimal_values, start_value
 from bellmanrl.tabular.generic import check_action_space, observation_key_fn, run_generic
@@ -41,18 +57,26 @@ class AlgorithmSpec:
     code: int  # kernel code
     tables: int = 1
     summary: str = ""
+    #: What the algorithm needs of an environment: "episodic" (it learns when an episode ends, so
+    #: episodes must end: a terminal state or a time limit), "start-state" (resettable to a chosen
+    #: state: exploring starts), "deterministic" (its learned model keeps one outcome per pair).
+    #: TD methods, which learn every step, need none of these. An exact model is never needed:
+    #: it selects the compiled path and gives the exact answer to compare with.
+    needs: tuple[str, ...] = ()
+    #: Whether a compiled kernel exists (else every run takes the generic path).
+    fast: bool = True
 
 
 ALGORITHMS: dict[str, AlgorithmSpec] = {
     spec.name: spec
     for spec in (
         AlgorithmSpec("mc-first-visit", "prediction", mc_prediction.first_visit_episode, kernels.CODE_MC_FIRST_VISIT,
-                      summary="first-visit Monte Carlo prediction of v_pi"),
+                      summary="first-visit Monte Carlo prediction of v_pi", needs=("episodic",)),
         AlgorithmSpec("mc-every-visit", "prediction", mc_prediction.every_visit_episode, kernels.CODE_MC_EVERY_VISIT,
-                      summary="every-visit Monte Carlo prediction of v_pi"),
+                      summary="every-visit Monte Carlo prediction of v_pi", needs=("episodic",)),
         AlgorithmSpec("td0", "prediction", td0.episode, kernels.CODE_TD0, summary="TD(0) prediction of v_pi"),
         AlgorithmSpec("mc-control", "control", mc_control.episode, kernels.CODE_MC_CONTROL,
-                      summary="on-policy first-visit Monte Carlo control, epsilon-soft"),
+                      summary="on-policy first-visit Monte Carlo control, epsilon-soft", needs=("episodic",)),
         AlgorithmSpec("sarsa", "control", sarsa.episode, kernels.CODE_SARSA, summary="on-policy TD control"),
         AlgorithmSpec("q-learning", "control", q_learning.episode, kernels.CODE_Q_LEARNING,
                       summary="off-policy TD control"),
@@ -64,6 +88,30 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
                       summary="n-step SARSA (config.n_step; n = 1 is SARSA)"),
         AlgorithmSpec("sarsa-lambda", "control", sarsa_lambda.episode, kernels.CODE_SARSA_LAMBDA,
                       summary="SARSA(lambda) with eligibility traces (config.lambda_, config.trace)"),
+        AlgorithmSpec("mc-exploring-starts", "control", mc_exploring_starts.episode, kernels.CODE_MC_EXPLORING_STARTS,
+                      summary="Monte Carlo control with exploring starts, greedy policy (Fig. 5.2)",
+                      needs=("episodic", "start-state")),
+        AlgorithmSpec("off-policy-mc-prediction", "prediction", off_policy_mc.prediction_episode,
+                      kernels.CODE_OFF_POLICY_MC_PREDICTION,
+                      summary="off-policy MC prediction of v_pi from a behaviour policy (config.importance_sampling)",
+                      needs=("episodic",)),
+        AlgorithmSpec("n-step-td", "prediction", td_prediction.n_step_episode, kernels.CODE_N_STEP_TD,
+                      summary="n-step TD prediction (config.n_step; n = 1 is TD(0))"),
+        AlgorithmSpec("td-lambda", "prediction", td_prediction.lambda_return_episode, kernels.CODE_TD_LAMBDA,
+                      summary="offline lambda-return algorithm (config.lambda_)", needs=("episodic",)),
+        AlgorithmSpec("td-lambda-online", "prediction", td_prediction.td_lambda_online_episode,
+                      kernels.CODE_TD_LAMBDA_ONLINE,
+                      summary="TD(lambda) with eligibility traces (config.lambda_, config.trace)"),
+        AlgorithmSpec("off-policy-mc", "control", off_policy_mc.control_episode, kernels.CODE_OFF_POLICY_MC,
+                      summary="off-policy MC control: epsilon-greedy behaviour, greedy target, importance sampling",
+                      needs=("episodic",)),
+        AlgorithmSpec("dyna-q", "control", dyna.episode, kernels.CODE_DYNA_Q, needs=("deterministic",),
+                      summary="Q-learning plus planning_steps updates from a learned model per step"),
+        AlgorithmSpec("dyna-q-plus", "control", dyna.plus_episode, kernels.CODE_DYNA_Q_PLUS, needs=("deterministic",),
+                      summary="Dyna-Q with the exploration bonus kappa sqrt(tau) (changing environments)"),
+        AlgorithmSpec("prioritized-sweeping", "control", prioritized_sweeping.episode, kernels.CODE_PRIORITIZED_SWEEPING,
+                      needs=("deterministic",),
+                      summary="planning by a priority queue of large updates (config.planning_steps, theta)"),
     )
 }
 PATHS = ("auto", "fast", "generic")
@@ -189,7 +237,8 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     aliases = {"qlearning": "q-learning", "q": "q-learning", "td": "td0", "td-0": "td0", "doubleq": "double-q",
                "double-q-learning": "double-q", "mc": "mc-control", "expectedsarsa": "expected-sarsa",
                "nstep-sarsa": "n-step-sarsa", "n-step": "n-step-sarsa", "sarsa(lambda)": "sarsa-lambda",
-               "sarsa-λ": "sarsa-lambda"}
+               "sarsa-λ": "sarsa-lambda", "mc-es": "mc-exploring-starts",
+               "nstep-td": "n-step-td", "dynaq": "dyna-q", "dyna-q+": "dyna-q-plus", "td(lambda)": "td-lambda", "td-λ": "td-lambda"}
     key = aliases.get(key, key)
     if key in ALGORITHMS:
         return ALGORITHMS[key]
@@ -246,6 +295,8 @@ def learn(
     gym_packages: list[str] | tuple[str, ...] | None = None,
     threads: int | None = None,
     exact: bool = True,
+    behaviour: Any = None,
+    initial: Any = None,
 ) -> LearnResult:
     """Run a tabular algorithm for ``config.episodes`` episodes on each of several seeds.
 
@@ -277,6 +328,12 @@ def learn(
         When a model exists, compare with the exact answer at the end (``V_target``,
         ``final_greedy_value``, ``optimal_start_value``; V* is cached per model). False skips it,
         for tuning loops on large models; tracking (``track_every``) still needs it.
+    behaviour : array, optional
+        Off-policy prediction: the behaviour policy's ``(S,)`` actions or ``(S, A)`` probabilities
+        (default uniform); it must give every action of the target policy a positive probability.
+    initial : array, optional
+        Start from this table instead of ``config.q_init``: ``(S, A)`` action values (control) or
+        ``(S,)`` state values (prediction), indexed by the environment's state indices.
 
     Returns
     -------
@@ -345,8 +402,10 @@ def learn(
 
     needs_env = config.use_action_mask or callable(policy)
     if path == "auto":
-        chosen = "fast" if (samples and not needs_env) else "generic"
+        chosen = "fast" if (samples and not needs_env and spec.fast) else "generic"
     elif path == "fast":
+        if not spec.fast:
+            raise ConfigError(f"{spec.name} has no compiled kernel; use path='generic' or 'auto'")
         if not samples:
             raise ConfigError("path='fast' needs an environment that carries an exact model (env.unwrapped.mdp)")
         if needs_env:
@@ -357,16 +416,31 @@ def learn(
 
     if spec.kind == "prediction" and policy is not None and not callable(policy) and mdp is not None:
         policy_matrix(policy, mdp.n_states, mdp.n_actions)  # validate early, named PolicyError
+    if spec.code == kernels.CODE_OFF_POLICY_MC and config.epsilon <= 0.0:
+        raise ConfigError("off-policy-mc behaves epsilon-greedy and needs epsilon > 0 (the behaviour must cover "
+                          "the greedy target)")
+    if behaviour is not None and spec.code != kernels.CODE_OFF_POLICY_MC_PREDICTION:
+        raise ConfigError("a behaviour policy is for off-policy-mc-prediction")
+    if spec.code == kernels.CODE_OFF_POLICY_MC_PREDICTION:
+        _check_coverage(policy, behaviour, mdp)
+    if initial is not None:
+        initial = np.asarray(initial, dtype=np.float64)
+        if not np.all(np.isfinite(initial)):
+            raise ConfigError("the starting table holds a NaN or infinite value")
+        if mdp is not None:
+            want = (mdp.n_states, mdp.n_actions) if spec.kind == "control" else (mdp.n_states,)
+            if initial.shape != want:
+                raise ConfigError(f"starting table has shape {initial.shape}; {spec.name} on this model needs {want}")
     try:
         if chosen == "fast":
             out = _run_fast(spec, mdp, config, seed_list, gamma, config.max_steps or spec_steps or DEFAULT_MAX_STEPS,
-                            track_every, policy, threads)
+                            track_every, policy, threads, behaviour, initial)
         else:
             # an environment without a time limit of its own gets DEFAULT_MAX_STEPS, so no episode runs forever
             steps_cap = config.max_steps or (None if spec_steps else DEFAULT_MAX_STEPS)
             out = _run_generic(spec, factory, config.replace(max_steps=steps_cap) if steps_cap != config.max_steps
                                else config, seed_list, gamma, track_every if mdp is not None else 0, policy,
-                               close=not reuse)
+                               close=not reuse, behaviour=behaviour, initial=initial)
     finally:
         if created is not None and hasattr(created, "close"):
             created.close()
@@ -374,7 +448,24 @@ def learn(
                    **out)
 
 
-def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, policy, threads):
+def _check_coverage(policy, behaviour, mdp) -> None:
+    """Off-policy prediction needs probability arrays, and b(a|s) > 0 wherever pi(a|s) > 0."""
+    if callable(policy) or callable(behaviour):
+        raise ConfigError("off-policy-mc-prediction needs the target and behaviour policies as arrays of probabilities")
+    if mdp is None:
+        return
+    S, A = mdp.n_states, mdp.n_actions
+    pi = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
+    b = np.full((S, A), 1.0 / A) if behaviour is None else policy_matrix(behaviour, S, A)
+    bad = np.argwhere((pi > 0) & (b <= 0) & ~mdp.terminal[:, None])
+    if bad.size:
+        s, a = (int(x) for x in bad[0])
+        raise ConfigError(f"the behaviour policy never takes action {mdp.action_labels[a]} in state "
+                          f"{mdp.state_labels[s]}, which the target policy takes (importance sampling needs coverage)")
+
+
+def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, policy, threads, behaviour=None,
+              initial=None):
     arr = mdp.sampling_arrays()
     S, A, K, E = mdp.n_states, mdp.n_actions, len(seed_list), config.episodes
     n_snap = E // track_every if track_every else 0
@@ -390,11 +481,29 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
         expl = config.exploration_strategy()
         expl_params = expl.schedule.params()
         Q = np.full((K, S, A), float(config.q_init))
+        if initial is not None:
+            Q[:] = initial
         # Double Q's second table (unused by the others, same shape so one compiled kernel fits all)
-        Q2 = np.full((K, S, A), float(config.q_init)) if spec.tables == 2 else np.zeros((K, S, A))
+        Q2 = Q.copy() if spec.tables == 2 else np.zeros((K, S, A))
         snaps = np.zeros((K, n_snap, S, A))
 
         def call(episodes, Qa, Q2a, ret, lens, sn, st):
+            if spec.code == kernels.CODE_PRIORITIZED_SWEEPING:
+                kernels.run_prioritized_sweeping(*model_args, float(gamma), int(episodes), int(max_steps),
+                                                 int(config.planning_steps), float(config.theta), int(expl.kind),
+                                                 expl_params, alpha_params, st, int(track_every), Qa, ret, lens, sn,
+                                                 threads=threads)
+                return
+            if spec.code in (kernels.CODE_DYNA_Q, kernels.CODE_DYNA_Q_PLUS):
+                kernels.run_dyna(*model_args, float(gamma), int(episodes), int(max_steps), int(config.planning_steps),
+                                 spec.code == kernels.CODE_DYNA_Q_PLUS, float(config.kappa), int(expl.kind),
+                                 expl_params, alpha_params, st, int(track_every), Qa, ret, lens, sn, threads=threads)
+                return
+            if spec.code == kernels.CODE_OFF_POLICY_MC:
+                kernels.run_off_policy_control(*model_args, float(gamma), int(episodes), int(max_steps),
+                                               float(config.epsilon), config.importance_sampling == "ordinary", st,
+                                               int(track_every), Qa, ret, lens, sn, threads=threads)
+                return
             if spec.code == kernels.CODE_SARSA_LAMBDA:
                 kernels.run_sarsa_lambda(*model_args, float(gamma), int(episodes), int(max_steps),
                                          float(config.lambda_), config.trace == "replacing", int(expl.kind),
@@ -422,9 +531,22 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
     pol = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
     policy_cum = np.cumsum(pol, axis=1)
     V = np.full((K, S), float(config.q_init))
+    if initial is not None:
+        V[:] = initial
     snaps = np.zeros((K, n_snap, S))
 
     def callp(episodes, Va, ret, lens, sn, st):
+        if spec.code == kernels.CODE_OFF_POLICY_MC_PREDICTION:
+            b = np.full((S, A), 1.0 / A) if behaviour is None else policy_matrix(behaviour, S, A)
+            kernels.run_off_policy_prediction(*model_args, float(gamma), int(episodes), int(max_steps), pol, b,
+                                              config.importance_sampling == "ordinary", st, int(track_every), Va,
+                                              ret, lens, sn, threads=threads)
+            return
+        if spec.code in (kernels.CODE_N_STEP_TD, kernels.CODE_TD_LAMBDA, kernels.CODE_TD_LAMBDA_ONLINE):
+            kernels.run_td_family(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
+                                  int(config.n_step), float(config.lambda_), config.trace == "replacing", policy_cum,
+                                  alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
+            return
         kernels.run_prediction(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
                                policy_cum, alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
 
@@ -438,11 +560,13 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
             "wall": wall, "compile_s": compile_s, "states": list(range(S))}
 
 
-def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True):
+def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True, behaviour=None,
+                 initial=None):
     t0 = time.perf_counter()
     runs = [
         run_generic(spec.episode, factory, config, seed, gamma, tables=spec.tables, policy=policy,
-                    snapshot_every=track_every, prediction=spec.kind == "prediction", close=close)
+                    snapshot_every=track_every, prediction=spec.kind == "prediction", close=close,
+                    behaviour=behaviour, initial=initial)
         for seed in seed_list
     ]
     wall = time.perf_counter() - t0

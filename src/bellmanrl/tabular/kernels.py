@@ -30,6 +30,12 @@ CODE_Q_LEARNING, CODE_SARSA, CODE_EXPECTED_SARSA, CODE_DOUBLE_Q, CODE_MC_CONTROL
 CODE_MC_FIRST_VISIT, CODE_MC_EVERY_VISIT, CODE_TD0 = range(5, 8)
 CODE_N_STEP_SARSA = 8
 CODE_SARSA_LAMBDA = 9
+CODE_MC_EXPLORING_STARTS = 10
+CODE_OFF_POLICY_MC_PREDICTION = 11
+CODE_OFF_POLICY_MC = 12
+CODE_N_STEP_TD, CODE_TD_LAMBDA, CODE_TD_LAMBDA_ONLINE = 13, 14, 15
+CODE_DYNA_Q, CODE_DYNA_Q_PLUS = 16, 17
+CODE_PRIORITIZED_SWEEPING = 18
 
 _jit = njit(cache=True, nogil=True)
 
@@ -37,6 +43,7 @@ _jit = njit(cache=True, nogil=True)
 # kernels compile them inline while Python callers get the plain functions.
 from bellmanrl.tabular.exploration import (  # noqa: E402
     boltzmann_action,
+    greedy_action,
     boltzmann_probs,
     epsilon_greedy_action,
     epsilon_greedy_probs,
@@ -47,12 +54,18 @@ from bellmanrl.tabular.updates import (  # noqa: E402
     double_q_update,
     expected_sarsa_update,
     expected_value,
+    lambda_returns_into,
     mc_update,
     move_toward,
     n_step_return,
+    ordinary_is_update,
     q_learning_update,
+    row_argmax,
+    row_max,
     sarsa_update,
     td0_update,
+    trace_bump,
+    weighted_is_update,
 )
 
 
@@ -295,7 +308,18 @@ def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
     if not terminal[s2]:  # truncated: bootstrap from the behaviour policy's value of the last state
         behaviour_probs(kind, expl, ep, gstep[0], Q[s2], probs)
         tail = expected_value(Q[s2], probs)
-    # first visits: stamp[x] holds the episode in which pair x was last seen
+    first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp)
+    return total, steps
+
+
+@_jit
+def first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp) -> None:
+    """Monte Carlo's end of episode: move each pair's first visit toward the return that followed it.
+
+    ``stamp[s * A + a]`` holds the episode in which the pair was last seen (first visits are those
+    not yet stamped with ``ep``); ``tail`` is the value the return bootstraps from (0 after a
+    terminal state).
+    """
     first = np.empty(steps, dtype=np.bool_)
     for t in range(steps):
         x = buf_s[t] * A + buf_a[t]
@@ -308,6 +332,36 @@ def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
             st = buf_s[t]
             at = buf_a[t]
             Q[st, at] = mc_update(Q[st, at], g, rate(alpha_params, ep, N, st, at))
+
+
+@_jit
+def mc_exploring_starts_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r,
+                                stamp, rng):
+    """Monte Carlo ES (mirrors ``mc_exploring_starts.episode``): a uniform non-terminal start state and a
+    uniform first action, then the greedy policy (exact ties broken at random); first-visit updates."""
+    S = Q.shape[0]
+    s = min(int(next_uniform(rng) * S), S - 1)
+    while terminal[s]:  # rejection: uniform over the non-terminal states
+        s = min(int(next_uniform(rng) * S), S - 1)
+    a = min(int(next_uniform(rng) * A), A - 1)
+    s2 = s
+    steps = 0
+    total = 0.0
+    while True:
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        gstep[0] += 1
+        buf_s[steps] = s
+        buf_a[steps] = a
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+        a = greedy_action(Q[s], next_uniform(rng))
+    tail = 0.0 if terminal[s2] else row_max(Q[s2])  # truncated: the greedy policy's value of the last state
+    first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp)
     return total, steps
 
 
@@ -332,6 +386,13 @@ def _snapshot(snaps, ep, snap_every, Q, Q2, double):
             snaps[k] = 0.5 * (Q + Q2)
         else:
             snaps[k] = Q
+
+
+@_jit
+def _snap_table(snaps, ep, snap_every, table):
+    """Copy ``table`` into ``snaps`` after every ``snap_every``-th episode (one table)."""
+    if snap_every > 0 and (ep + 1) % snap_every == 0:
+        snaps[(ep + 1) // snap_every - 1] = table
 
 
 @_jit
@@ -389,6 +450,17 @@ def _mc_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, ga
         _snapshot(snaps, ep, snap_every, Q, Q2, False)
 
 
+@_jit
+def _mc_exploring_starts_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                              kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
+    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, True)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = mc_exploring_starts_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
+            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
+        _snapshot(snaps, ep, snap_every, Q, Q2, False)
+
+
 def run_control(
     algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
     kind, expl, alpha_params, rng_states, snap_every, Q, Q2, returns, lengths, snaps, threads=None,
@@ -417,6 +489,7 @@ _CONTROL_SEEDS = {
     CODE_EXPECTED_SARSA: _expected_sarsa_seed,
     CODE_DOUBLE_Q: _double_q_seed,
     CODE_MC_CONTROL: _mc_control_seed,
+    CODE_MC_EXPLORING_STARTS: _mc_exploring_starts_seed,
 }
 
 
@@ -497,7 +570,6 @@ def _n_step_seed(
     buf_a = np.empty(max_steps + 1, dtype=np.int64)
     buf_r = np.empty(max_steps + 1)
     gstep = np.zeros(1, dtype=np.int64)
-    k = 0
     for ep in range(episodes):
         g, m = n_step_sarsa_episode(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
@@ -505,9 +577,7 @@ def _n_step_seed(
         )
         returns[ep] = g
         lengths[ep] = m
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[k] = Q
-            k += 1
+        _snap_table(snaps, ep, snap_every, Q)
 
 
 def run_n_step(
@@ -600,7 +670,6 @@ def _sarsa_lambda_seed(
     active = np.empty(S * A, dtype=np.int64)
     scratch = np.empty(A)
     gstep = np.zeros(1, dtype=np.int64)
-    k = 0
     for ep in range(episodes):
         g, m = sarsa_lambda_episode(
             indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam, replacing,
@@ -608,9 +677,7 @@ def _sarsa_lambda_seed(
         )
         returns[ep] = g
         lengths[ep] = m
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[k] = Q
-            k += 1
+        _snap_table(snaps, ep, snap_every, Q)
 
 
 def run_sarsa_lambda(
@@ -692,7 +759,6 @@ def _prediction_seed(
     buf_s = np.empty(cap, dtype=np.int64)
     buf_r = np.empty(cap)
     stamp = np.full(S, -1, dtype=np.int64)
-    j = 0
     for ep in range(episodes):
         g, n = prediction_episode(
             algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
@@ -700,9 +766,7 @@ def _prediction_seed(
         )
         returns[ep] = g
         lengths[ep] = n
-        if snap_every > 0 and (ep + 1) % snap_every == 0:
-            snaps[j] = V
-            j += 1
+        _snap_table(snaps, ep, snap_every, V)
 
 
 def run_prediction(
@@ -716,5 +780,557 @@ def run_prediction(
             algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
             policy_cum, alpha_params, rng_states[k], snap_every, V[k], returns[k], lengths[k], snaps[k],
         )
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- off-policy Monte Carlo (own kernels)
+@_jit
+def _draw(cum_row, A, rng) -> int:
+    """An action from a row of cumulative probabilities."""
+    u = next_uniform(rng)
+    a = 0
+    while a < A - 1 and u >= cum_row[a]:
+        a += 1
+    return a
+
+
+@_jit
+def off_policy_prediction_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                  target, behaviour_cum, behaviour, ordinary, ep, V, C, N, buf_s, buf_a, buf_r,
+                                  stamp, rng):
+    """Off-policy first-visit MC prediction of v_pi from behaviour b (mirrors ``off_policy_mc.prediction_episode``)."""
+    s = sample_start(init_cum, rng)
+    s2 = s
+    steps = 0
+    total = 0.0
+    while True:
+        a = _draw(behaviour_cum[s], A, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        buf_s[steps] = s
+        buf_a[steps] = a
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+    first = np.empty(steps, dtype=np.bool_)
+    for t in range(steps):
+        x = buf_s[t]
+        first[t] = stamp[x] != ep
+        stamp[x] = ep
+    g = 0.0 if terminal[s2] else V[s2]
+    w = 1.0
+    for t in range(steps - 1, -1, -1):
+        st = buf_s[t]
+        at = buf_a[t]
+        g = buf_r[t] + gamma * g
+        w *= target[st, at] / behaviour[st, at]
+        if first[t]:
+            if ordinary:
+                N[st] += 1
+                V[st] = ordinary_is_update(V[st], N[st], g, w)
+            else:
+                V[st], C[st] = weighted_is_update(V[st], C[st], g, w)
+    return total, steps
+
+
+@_jit
+def _off_policy_prediction_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                                target, behaviour_cum, behaviour, ordinary, rng, snap_every, V, returns, lengths, snaps):
+    S = V.shape[0]
+    C = np.zeros(S)
+    N = np.zeros(S, dtype=np.int64)
+    buf_s = np.empty(max_steps, dtype=np.int64)
+    buf_a = np.empty(max_steps, dtype=np.int64)
+    buf_r = np.empty(max_steps)
+    stamp = np.full(S, -1, dtype=np.int64)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = off_policy_prediction_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, target, behaviour_cum,
+            behaviour, ordinary, ep, V, C, N, buf_s, buf_a, buf_r, stamp, rng)
+        _snap_table(snaps, ep, snap_every, V)
+
+
+def run_off_policy_prediction(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                              target, behaviour, ordinary, rng_states, snap_every, V, returns, lengths, snaps,
+                              threads=None):
+    """Run ``K`` seeds of off-policy MC prediction; ``target`` and ``behaviour`` are ``(S, A)`` probabilities."""
+    behaviour_cum = np.cumsum(behaviour, axis=1)
+
+    def one(k: int) -> None:
+        _off_policy_prediction_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes,
+                                    max_steps, target, behaviour_cum, behaviour, bool(ordinary), rng_states[k],
+                                    snap_every, V[k], returns[k], lengths[k], snaps[k])
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+@_jit
+def off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, epsilon,
+                               ordinary, Q, C, N, probs, buf_s, buf_a, buf_r, buf_b, rng):
+    """Off-policy every-visit MC control (mirrors ``off_policy_mc.control_episode``): behave epsilon-greedy on
+    Q, learn the greedy policy; the backward pass stops at the first action the greedy policy would not take."""
+    s = sample_start(init_cum, rng)
+    s2 = s
+    steps = 0
+    total = 0.0
+    while True:
+        a = epsilon_greedy_action(Q[s], epsilon, next_uniform(rng), next_uniform(rng))
+        epsilon_greedy_probs(Q[s], epsilon, probs)
+        buf_b[steps] = probs[a]  # b(a|s) of the policy that acted
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        buf_s[steps] = s
+        buf_a[steps] = a
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+    g = 0.0 if terminal[s2] else row_max(Q[s2])
+    w = 1.0
+    for t in range(steps - 1, -1, -1):
+        st = buf_s[t]
+        at = buf_a[t]
+        g = buf_r[t] + gamma * g
+        b_prob = buf_b[t]
+        if ordinary:
+            N[st, at] += 1
+            Q[st, at] = ordinary_is_update(Q[st, at], N[st, at], g, w)
+        else:
+            Q[st, at], C[st, at] = weighted_is_update(Q[st, at], C[st, at], g, w)
+        if at != row_argmax(Q[st]):
+            if not ordinary:
+                break
+            w = 0.0
+        w /= b_prob
+    return total, steps
+
+
+@_jit
+def _off_policy_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                             epsilon, ordinary, rng, snap_every, Q, returns, lengths, snaps):
+    S = Q.shape[0]
+    C = np.zeros((S, A))
+    N = np.zeros((S, A), dtype=np.int64)
+    probs = np.empty(A)
+    buf_s = np.empty(max_steps, dtype=np.int64)
+    buf_a = np.empty(max_steps, dtype=np.int64)
+    buf_r = np.empty(max_steps)
+    buf_b = np.empty(max_steps)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = off_policy_control_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, epsilon, ordinary,
+            Q, C, N, probs, buf_s, buf_a, buf_r, buf_b, rng)
+        _snap_table(snaps, ep, snap_every, Q)
+
+
+def run_off_policy_control(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                           epsilon, ordinary, rng_states, snap_every, Q, returns, lengths, snaps, threads=None):
+    """Run ``K`` seeds of off-policy MC control (arrays as in :func:`run_control`)."""
+
+    def one(k: int) -> None:
+        _off_policy_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                                 float(epsilon), bool(ordinary), rng_states[k], snap_every, Q[k], returns[k],
+                                 lengths[k], snaps[k])
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- n-step TD and TD(lambda) prediction
+@_jit
+def _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng):
+    u = next_uniform(rng)
+    a = 0
+    while a < A - 1 and u >= policy_cum[s, a]:
+        a += 1
+    return sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+
+
+@_jit
+def _v_rate(alpha_params, ep, NV, s) -> float:
+    NV[s] += 1
+    if alpha_params[0] == 0.0:
+        return alpha_params[1]
+    return schedule_value(alpha_params, float(ep), float(NV[s]))
+
+
+@_jit
+def n_step_td_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n, policy_cum,
+                      alpha_params, ep, V, NV, buf_s, buf_r, rng):
+    """n-step TD prediction (mirrors ``td_prediction.n_step_episode``); buffers hold max_steps + 1 entries."""
+    buf_s[0] = sample_start(init_cum, rng)
+    T = -1
+    terminated = False
+    t = 0
+    total = 0.0
+    while True:
+        if T < 0:
+            s2, r = _policy_step(indptr, indices, cumprob, reward, policy_cum, A, buf_s[t], rng)
+            buf_r[t] = r
+            total += r
+            buf_s[t + 1] = s2
+            if terminal[s2]:
+                terminated = True
+                T = t + 1
+            elif t + 1 >= max_steps:
+                T = t + 1
+        tau = t - n + 1
+        if tau >= 0:
+            stop = tau + n
+            if T >= 0 and T < stop:
+                stop = T
+            boot = 0.0
+            if T < 0 or tau + n < T or not terminated:
+                boot = V[buf_s[stop]]
+            g = n_step_return(buf_r, tau, stop, gamma, boot)
+            st = buf_s[tau]
+            V[st] = move_toward(V[st], g, _v_rate(alpha_params, ep, NV, st))
+        if T >= 0 and tau == T - 1:
+            return total, T
+        t += 1
+
+
+@_jit
+def td_lambda_offline_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam,
+                              policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, rng):
+    """Offline lambda-return algorithm (mirrors ``td_prediction.lambda_return_episode``)."""
+    s = sample_start(init_cum, rng)
+    steps = 0
+    total = 0.0
+    while True:
+        s2, r = _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng)
+        buf_s[steps] = s
+        buf_r[steps] = r
+        steps += 1
+        total += r
+        buf_s[steps] = s2
+        if terminal[s2] or steps >= max_steps:
+            break
+        s = s2
+    boot = 0.0 if terminal[s2] else V[s2]
+    next_values = np.empty(steps)
+    for t in range(steps):
+        next_values[t] = V[buf_s[t + 1]]
+    targets = np.empty(steps)
+    lambda_returns_into(buf_r, next_values, steps, gamma, lam, boot, targets)
+    for t in range(steps):
+        st = buf_s[t]
+        V[st] = move_toward(V[st], targets[t], _v_rate(alpha_params, ep, NV, st))
+    return total, steps
+
+
+@_jit
+def td_lambda_online_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam,
+                             replacing, policy_cum, alpha_params, ep, V, NV, E, active, rng):
+    """TD(lambda) with eligibility traces (mirrors ``td_prediction.td_lambda_online_episode``)."""
+    s = sample_start(init_cum, rng)
+    steps = 0
+    total = 0.0
+    n_active = 0
+    decay = gamma * lam
+    while True:
+        s2, r = _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng)
+        steps += 1
+        total += r
+        terminated = terminal[s2]
+        discount = 0.0 if terminated else gamma
+        delta = r + discount * V[s2] - V[s]
+        alpha = _v_rate(alpha_params, ep, NV, s)
+        if E[s] == 0.0:
+            active[n_active] = s
+            n_active += 1
+        E[s] = trace_bump(E[s], replacing)
+        j = 0
+        for i in range(n_active):
+            x = active[i]
+            V[x] += alpha * delta * E[x]
+            E[x] *= decay
+            if E[x] < 1e-12:
+                E[x] = 0.0
+            else:
+                active[j] = x
+                j += 1
+        n_active = j
+        if terminated or steps >= max_steps:
+            break
+        s = s2
+    for i in range(n_active):
+        E[active[i]] = 0.0
+    return total, steps
+
+
+@_jit
+def _td_family_seed(code, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n, lam,
+                    replacing, policy_cum, alpha_params, rng, snap_every, V, returns, lengths, snaps):
+    S = V.shape[0]
+    NV = np.zeros(S, dtype=np.int64)
+    buf_s = np.empty(max_steps + 1, dtype=np.int64)
+    buf_r = np.empty(max_steps + 1)
+    E = np.zeros(S)
+    active = np.empty(S, dtype=np.int64)
+    for ep in range(episodes):
+        if code == CODE_N_STEP_TD:
+            g, m = n_step_td_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
+                                     policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, rng)
+        elif code == CODE_TD_LAMBDA:
+            g, m = td_lambda_offline_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                             max_steps, lam, policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, rng)
+        else:
+            g, m = td_lambda_online_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                            lam, replacing, policy_cum, alpha_params, ep, V, NV, E, active, rng)
+        returns[ep] = g
+        lengths[ep] = m
+        _snap_table(snaps, ep, snap_every, V)
+
+
+def run_td_family(code, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n, lam,
+                  replacing, policy_cum, alpha_params, rng_states, snap_every, V, returns, lengths, snaps, threads=None):
+    """Run ``K`` seeds of n-step TD, the offline lambda-return algorithm or online TD(lambda) (arrays as in
+    :func:`run_prediction`)."""
+
+    def one(k: int) -> None:
+        _td_family_seed(int(code), indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                        int(n), float(lam), bool(replacing), policy_cum, alpha_params, rng_states[k], snap_every,
+                        V[k], returns[k], lengths[k], snaps[k])
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- Dyna-Q and Dyna-Q+ (own kernel)
+@_jit
+def dyna_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, plus,
+                 kappa, kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pairs,
+                 n_pairs, last_tried, seen, rng):
+    """One episode of Dyna-Q / Dyna-Q+ (mirrors ``dyna._episode``). The learned model lives in flat arrays
+    indexed by ``s * A + a`` (``model_s2 = -1``: never tried); ``pairs[:n_pairs[0]]`` lists the tried pairs."""
+    s = sample_start(init_cum, rng)
+    total = 0.0
+    steps = 0
+    while True:
+        if plus and not seen[s]:  # untried actions of a new state: "back to s with reward 0"
+            seen[s] = True
+            for b in range(A):
+                x = s * A + b
+                if model_s2[x] < 0:
+                    model_s2[x] = s
+                    model_r[x] = 0.0
+                    model_term[x] = False
+                    pairs[n_pairs[0]] = x
+                    n_pairs[0] += 1
+                    last_tried[x] = 0
+        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        Q[s, a] = q_learning_update(Q[s, a], r, 0.0 if terminated else gamma, Q[s2], rate(alpha_params, ep, N, s, a))
+        x = s * A + a
+        if model_s2[x] < 0:
+            pairs[n_pairs[0]] = x
+            n_pairs[0] += 1
+        model_s2[x] = s2
+        model_r[x] = r
+        model_term[x] = terminated
+        last_tried[x] = gstep[0]
+        for _ in range(planning_steps):
+            y = pairs[min(int(next_uniform(rng) * n_pairs[0]), n_pairs[0] - 1)]
+            ps = y // A
+            pa = y - ps * A
+            bonus = kappa * np.sqrt(float(gstep[0] - last_tried[y])) if plus else 0.0
+            Q[ps, pa] = q_learning_update(Q[ps, pa], model_r[y] + bonus, 0.0 if model_term[y] else gamma,
+                                          Q[model_s2[y]], rate(alpha_params, ep, N, ps, pa))
+        if terminated or steps >= max_steps:
+            return total, steps
+        s = s2
+
+
+@_jit
+def _dyna_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, planning_steps,
+               plus, kappa, kind, expl, alpha_params, rng, snap_every, Q, returns, lengths, snaps):
+    S = Q.shape[0]
+    N = np.zeros((S, A), dtype=np.int64)
+    scratch = np.empty(A)
+    gstep = np.zeros(1, dtype=np.int64)
+    model_s2 = np.full(S * A, -1, dtype=np.int64)
+    model_r = np.zeros(S * A)
+    model_term = np.zeros(S * A, dtype=np.bool_)
+    pairs = np.empty(S * A, dtype=np.int64)
+    n_pairs = np.zeros(1, dtype=np.int64)
+    last_tried = np.zeros(S * A, dtype=np.int64)
+    seen = np.zeros(S, dtype=np.bool_)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = dyna_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, plus, kappa,
+            kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pairs, n_pairs,
+            last_tried, seen, rng)
+        _snap_table(snaps, ep, snap_every, Q)
+
+
+def run_dyna(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, planning_steps, plus,
+             kappa, kind, expl, alpha_params, rng_states, snap_every, Q, returns, lengths, snaps, threads=None):
+    """Run ``K`` seeds of Dyna-Q (``plus=False``) or Dyna-Q+ (arrays as in :func:`run_control`)."""
+
+    def one(k: int) -> None:
+        _dyna_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                   int(planning_steps), bool(plus), float(kappa), kind, expl, alpha_params, rng_states[k], snap_every,
+                   Q[k], returns[k], lengths[k], snaps[k])
+
+    _map_seeds(one, rng_states.shape[0], threads)
+
+
+# ---------------------------------------------------------------------- prioritized sweeping (own kernel)
+@_jit
+def _heap_push(heap_p, heap_x, size, p, x) -> int:
+    """Push ``(p, x)`` on a binary max-heap held in two arrays; returns the new size."""
+    i = size
+    heap_p[i] = p
+    heap_x[i] = x
+    while i > 0:
+        parent = (i - 1) // 2
+        if heap_p[parent] >= heap_p[i]:
+            break
+        heap_p[parent], heap_p[i] = heap_p[i], heap_p[parent]
+        heap_x[parent], heap_x[i] = heap_x[i], heap_x[parent]
+        i = parent
+    return size + 1
+
+
+@_jit
+def _heap_pop(heap_p, heap_x, size):
+    """Remove the top of the max-heap: ``(p, x, new size)``."""
+    p, x = heap_p[0], heap_x[0]
+    size -= 1
+    heap_p[0], heap_x[0] = heap_p[size], heap_x[size]
+    i = 0
+    while True:
+        left, right, top = 2 * i + 1, 2 * i + 2, i
+        if left < size and heap_p[left] > heap_p[top]:
+            top = left
+        if right < size and heap_p[right] > heap_p[top]:
+            top = right
+        if top == i:
+            break
+        heap_p[top], heap_p[i] = heap_p[i], heap_p[top]
+        heap_x[top], heap_x[i] = heap_x[i], heap_x[top]
+        i = top
+    return p, x, size
+
+
+@_jit
+def _queue(heap_p, heap_x, size, best, x, p) -> int:
+    """Queue pair ``x`` with priority ``p`` unless it is queued higher already (stale entries are skipped
+    when popped); a full heap is rebuilt from ``best``, the one live priority of each queued pair."""
+    if p <= best[x]:
+        return size
+    best[x] = p
+    if size == heap_p.shape[0]:
+        size = 0
+        for y in range(best.shape[0]):
+            if best[y] >= 0.0:
+                size = _heap_push(heap_p, heap_x, size, best[y], y)
+        return size
+    return _heap_push(heap_p, heap_x, size, p, x)
+
+
+@_jit
+def prioritized_sweeping_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                 planning_steps, theta, kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2,
+                                 model_r, model_term, pred_head, pred_next, pred_item, n_pred, heap_p, heap_x, heap_n,
+                                 best, rng):
+    """One episode of prioritized sweeping (mirrors ``prioritized_sweeping.episode``). Predecessors of each
+    state are linked lists (``pred_head[s]``, ``pred_next``, ``pred_item``)."""
+    s = sample_start(init_cum, rng)
+    total = 0.0
+    steps = 0
+    while True:
+        a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
+        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        steps += 1
+        gstep[0] += 1
+        total += r
+        terminated = terminal[s2]
+        x = s * A + a
+        model_s2[x] = s2
+        model_r[x] = r
+        model_term[x] = terminated
+        k = pred_head[s2]  # record (s, a) as a predecessor of s2, once
+        while k >= 0 and pred_item[k] != x:
+            k = pred_next[k]
+        if k < 0:
+            pred_item[n_pred[0]] = x
+            pred_next[n_pred[0]] = pred_head[s2]
+            pred_head[s2] = n_pred[0]
+            n_pred[0] += 1
+        p = abs(r + (0.0 if terminated else gamma) * row_max(Q[s2]) - Q[s, a])
+        if p > theta:
+            heap_n[0] = _queue(heap_p, heap_x, heap_n[0], best, x, p)
+        for _ in range(planning_steps):
+            y = -1
+            while heap_n[0] > 0:
+                py, cand, heap_n[0] = _heap_pop(heap_p, heap_x, heap_n[0])
+                if best[cand] == py:
+                    best[cand] = -1.0
+                    y = cand
+                    break
+            if y < 0:
+                break
+            ps = y // A
+            pa = y - ps * A
+            target = model_r[y] + (0.0 if model_term[y] else gamma) * row_max(Q[model_s2[y]])
+            Q[ps, pa] = move_toward(Q[ps, pa], target, rate(alpha_params, ep, N, ps, pa))
+            k = pred_head[ps]
+            while k >= 0:
+                z = pred_item[k]
+                zs = z // A
+                bp = abs(model_r[z] + (0.0 if model_term[z] else gamma) * row_max(Q[ps]) - Q[zs, z - zs * A])
+                if bp > theta:
+                    heap_n[0] = _queue(heap_p, heap_x, heap_n[0], best, z, bp)
+                k = pred_next[k]
+        if terminated or steps >= max_steps:
+            return total, steps
+        s = s2
+
+
+@_jit
+def _prioritized_sweeping_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                               planning_steps, theta, kind, expl, alpha_params, rng, snap_every, Q, returns, lengths,
+                               snaps):
+    S = Q.shape[0]
+    N = np.zeros((S, A), dtype=np.int64)
+    scratch = np.empty(A)
+    gstep = np.zeros(1, dtype=np.int64)
+    model_s2 = np.full(S * A, -1, dtype=np.int64)
+    model_r = np.zeros(S * A)
+    model_term = np.zeros(S * A, dtype=np.bool_)
+    cap = indices.shape[0]  # (s, a) -> s' links: at most the model's transitions
+    pred_head = np.full(S, -1, dtype=np.int64)
+    pred_next = np.empty(cap, dtype=np.int64)
+    pred_item = np.empty(cap, dtype=np.int64)
+    n_pred = np.zeros(1, dtype=np.int64)
+    heap_p = np.empty(4 * S * A + 16)
+    heap_x = np.empty(4 * S * A + 16, dtype=np.int64)
+    heap_n = np.zeros(1, dtype=np.int64)
+    best = np.full(S * A, -1.0)
+    for ep in range(episodes):
+        returns[ep], lengths[ep] = prioritized_sweeping_episode(
+            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, theta, kind,
+            expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pred_head, pred_next,
+            pred_item, n_pred, heap_p, heap_x, heap_n, best, rng)
+        _snap_table(snaps, ep, snap_every, Q)
+
+
+def run_prioritized_sweeping(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
+                             planning_steps, theta, kind, expl, alpha_params, rng_states, snap_every, Q, returns,
+                             lengths, snaps, threads=None):
+    """Run ``K`` seeds of prioritized sweeping (arrays as in :func:`run_control`)."""
+
+    def one(k: int) -> None:
+        _prioritized_sweeping_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes,
+                                   max_steps, int(planning_steps), float(theta), kind, expl, alpha_params,
+                                   rng_states[k], snap_every, Q[k], returns[k], lengths[k], snaps[k])
 
     _map_seeds(one, rng_states.shape[0], threads)
