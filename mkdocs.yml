@@ -59,7 +59,11 @@ nav:
       - Planning criteria: tutorials/planning-criteria.md
       - The lectures' worked examples: tutorials/lecture-examples.md
       - Tabular learning: tutorials/tabular.md
+      - Tabular methods: tutorials/tabular-methods.md
+      - Bandits: tutorials/bandits.md
       - Deep RL: tutorials/deep.md
+      - Agents in Python: tutorials/agents.md
+      - Watching long work: tutorials/watching.md
       - Predictive maintenance: tutorials/maintenance.md
       - Experiments: tutorials/experiments.md
   - Reference:
