@@ -20,7 +20,7 @@ Usage::
     python benchmarks/bench_deep.py --only dqn-cartpole --seeds 0
     python benchmarks/bench_deep.py --quick              # tiny budgets: checks that it runs
 
-Rows are printed as they finish; ``--json FILE`` also writes them.
+Rows are printed as they finish; ``--json PATH`` also writes them, with date and machine (``_record.py``).
 """
 
 from __future__ import annotations
