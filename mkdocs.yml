@@ -62,6 +62,7 @@ nav:
       - Tabular methods: tutorials/tabular-methods.md
       - Bandits: tutorials/bandits.md
       - Deep RL: tutorials/deep.md
+      - The DQN family: tutorials/dqn-family.md
       - Agents in Python: tutorials/agents.md
       - Watching long work: tutorials/watching.md
       - Predictive maintenance: tutorials/maintenance.md
