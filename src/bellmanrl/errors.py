@@ -103,3 +103,7 @@ def unknown_fields_error(unknown, known, what: str) -> ConfigError:
         hints.append(f"{name!r} (did you mean {close[0]!r}?)" if close else repr(name))
     return ConfigError(f"unknown hyperparameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)} for {what}; "
                        f"known: {', '.join(known)}")
+
+
+class ResourceLimitError(BellmanRLError, ValueError):
+    """A request would need more memory than the machine has available (the message gives the estimate)."""
