@@ -69,6 +69,7 @@ nav:
       - Experiments: tutorials/experiments.md
   - Reference:
       - Command line: reference/cli.md
+      - What bellmanrl guarantees: guarantees.md
       - Python API: reference/api.md
       - API by package:
           - bellmanrl.mdp: reference/api/mdp.md
