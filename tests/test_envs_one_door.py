@@ -328,3 +328,13 @@ def test_learn_saves_an_agent_that_evaluate_and_python_load(tmp_path):
     assert agent.env_kwargs == {"is_slippery": False} and agent.episodes_done == 400
     action, _ = agent.predict(0)
     assert isinstance(action, (int, np.integer))
+
+
+def test_frozenlake_random_map_arguments_are_checked():
+    with pytest.raises(ConfigError, match="apply to map_name='random' only"):
+        make_mdp("bellmanrl/FrozenLake-v0", size=CliValue("-3"))
+    from bellmanrl.errors import BellmanRLError
+
+    with pytest.raises(BellmanRLError, match="needs about .* of memory"):
+        make_mdp("bellmanrl/FrozenLake-v0", map_name="random", size=100_000)
+    assert make_mdp("bellmanrl/FrozenLake-v0", map_name="random", size=5).n_states == 25

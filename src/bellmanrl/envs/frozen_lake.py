@@ -75,6 +75,11 @@ def random_map(size: int = 8, p: float = 0.8, seed: int = 0) -> tuple[str, ...]:
     size = int(size)
     if size < 2:
         raise ConfigError(f"random FrozenLake map needs size >= 2, got {size}")
+    from bellmanrl.resources import check_memory
+
+    # the sparse model: size^2 states x 4 moves x up to 3 outcomes, each with its probability,
+    # reward and index in the CSR matrices and in the arrays that build them (~64 bytes)
+    check_memory(64.0 * 12 * float(size) ** 2, f"a random {size}x{size} FrozenLake model")
     p = float(p)
     if not (0.0 < p <= 1.0):
         raise ConfigError(f"random FrozenLake map needs 0 < p <= 1 (probability a cell is frozen), got {p}")
@@ -120,9 +125,14 @@ def parse_desc(desc: str | Sequence[str]) -> tuple[str, ...]:
 
 
 def _resolve_map(desc, map_name, size, p, map_seed) -> tuple[str, ...]:
+    random = desc is None and (map_name is None or map_name == "random")
+    if not random and (size, p, map_seed) != (8, 0.8, 0):
+        # size, p and map_seed shape a random map only: given with a fixed map they would be ignored
+        raise ConfigError("size, p and map_seed apply to map_name='random' only; "
+                          f"this map is {'desc' if desc is not None else repr(map_name)}")
     if desc is not None:
         return parse_desc(desc)
-    if map_name is None or map_name == "random":
+    if random:
         return random_map(size, p, map_seed)
     if map_name not in MAPS:
         raise ConfigError(f"unknown FrozenLake map_name {map_name!r}; use '4x4', '8x8', 'random' or give desc")
