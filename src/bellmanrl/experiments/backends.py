@@ -11,8 +11,10 @@ and nothing else.
 - ``ray`` submits each item as a Ray task needing one CPU. With no address a local Ray
   instance is started with ``num_cpus = jobs``, no dashboard and worker logs kept out of the
   terminal (settings that start in a few seconds); with an address, ``ray.init(address=...)``
-  joins that cluster. An instance this module started is shut down when the work is done; one
-  that was already running (a test fixture, a notebook) is left running.
+  joins that cluster. A task lost with its node (a machine of the cluster died) is resubmitted
+  to a surviving node; an exception a task raises is a result and is not retried. An instance
+  this module started is shut down when the work is done; one that was already running (a test
+  fixture, a notebook) is left running.
 """
 
 from __future__ import annotations
@@ -91,9 +93,21 @@ def ray_session(jobs: int, address: str | None = None):
             ray.shutdown()
 
 
+#: How often Ray resubmits a task whose worker or node died under it (a killed node, a worker
+#: killed for memory). An exception the task itself raises is never retried: it is a result.
+RAY_SYSTEM_RETRIES = 3
+
+
 def ray_remote(ray, func: Callable[..., Any]):
-    """``func`` as a Ray remote function needing one CPU and no retries (a failure is a result)."""
-    return ray.remote(num_cpus=1, max_retries=0)(func)
+    """``func`` as a Ray remote function needing one CPU.
+
+    A task lost to a system failure (its worker process or its whole node died) is resubmitted,
+    up to :data:`RAY_SYSTEM_RETRIES` times, to whichever node is alive: the work items are pure
+    functions of their arguments, so a rerun gives the result the lost run would have given.
+    An exception raised by the task is not retried (``retry_exceptions=False``): a crashing
+    trial or seed is reported as failed, once.
+    """
+    return ray.remote(num_cpus=1, max_retries=RAY_SYSTEM_RETRIES, retry_exceptions=False)(func)
 
 
 def map_unordered(
