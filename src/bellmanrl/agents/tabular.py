@@ -7,9 +7,13 @@ with a fresh random stream (seeded from the seed and the episodes done). Explora
 step-size schedules count the episodes of each call from zero: a decaying epsilon starts
 again at ``epsilon`` on each call.
 
-:meth:`TabularAgent.save` writes a folder with ``q_table.npz`` (the table, the return and
-length of every episode) and ``agent.toml`` (algorithm, environment, config);
-:meth:`TabularAgent.load` reads it back (plain arrays, no pickle). :meth:`TabularAgent.evaluate`
+:meth:`TabularAgent.save` writes a folder with ``q_table-HASH.npz`` (the table, the return and
+length of every episode) and ``agent.toml`` (algorithm, environment, config, and the table's
+file name and SHA-256); :meth:`TabularAgent.load` reads it back (plain arrays, no pickle).
+Saving over an earlier agent never loses it: the new table goes to a new file, then
+``agent.toml`` is replaced atomically (the one moment the folder switches to the new agent),
+then the old table is removed, so a save killed at any point leaves the old agent or the new
+one, whole. A folder written before this scheme (``q_table.npz``) still loads. :meth:`TabularAgent.evaluate`
 returns the record the deep agents' ``evaluate`` does: mean, std, ci95 of the greedy policy's
 returns, and ``exact`` (its exact start value beside the optimum's) where the environment
 carries a model.
@@ -18,16 +22,19 @@ carries a model.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import io
 import tomllib
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
+from bellmanrl.atomicfiles import atomic_write_bytes, clean_stale_temporaries
 from bellmanrl.errors import CheckpointError, ConfigError, SpaceError, unknown_fields_error
 
 AGENT_FORMAT = "bellmanrl-tabular-agent"
-TABLE_NAME = "q_table.npz"
+TABLE_NAME = "q_table.npz"  # the table of a folder saved before tables were named by their hash
 AGENT_NAME = "agent.toml"
 
 
@@ -255,13 +262,22 @@ class TabularAgent:
             raise SpaceError("saving needs Discrete observations (the table's rows are state indices)")
         path = Path(path)
         path.mkdir(parents=True, exist_ok=True)
-        np.savez(path / TABLE_NAME, Q=self.Q, returns=np.asarray(self.returns),
-                 lengths=np.asarray(self.lengths, dtype=np.int64))
+        clean_stale_temporaries(path)  # left by a save that was killed
+        buf = io.BytesIO()
+        np.savez(buf, Q=self.Q, returns=np.asarray(self.returns), lengths=np.asarray(self.lengths, dtype=np.int64))
+        table = buf.getvalue()
+        digest = hashlib.sha256(table).hexdigest()
+        table_name = f"q_table-{digest[:16]}.npz"
+        atomic_write_bytes(path / table_name, table)
         config = {k: v for k, v in self.config.to_dict().items() if v is not None}
         data = {"format": AGENT_FORMAT, "algo": self.algo, "env": label, "env_is_id": resolvable,
                 "env_kwargs": self.env_kwargs or spec_kwargs, "gym_packages": list(self.gym_packages),
-                "episodes_done": self.episodes_done, "config": config}
-        (path / AGENT_NAME).write_text(tomli_w.dumps(data), encoding="utf-8")
+                "episodes_done": self.episodes_done, "config": config,
+                "table": table_name, "table_sha256": digest}
+        atomic_write_bytes(path / AGENT_NAME, tomli_w.dumps(data).encode("utf-8"))  # the switch to the new agent
+        for old in [path / TABLE_NAME, *path.glob("q_table-*.npz")]:
+            if old.name != table_name and old.is_file():
+                old.unlink()
         return path
 
     @classmethod
@@ -290,7 +306,13 @@ class TabularAgent:
         path = Path(path)
         try:
             data = tomllib.loads((path / AGENT_NAME).read_text(encoding="utf-8"))
-            with np.load(path / TABLE_NAME, allow_pickle=False) as arrays:
+            table_name = data.get("table", TABLE_NAME)
+            if not isinstance(table_name, str) or Path(table_name).name != table_name:
+                raise ValueError(f"table = {table_name!r} is not a file name in the folder")
+            table = (path / table_name).read_bytes()
+            if "table_sha256" in data and hashlib.sha256(table).hexdigest() != data["table_sha256"]:
+                raise ValueError(f"{table_name} does not match the SHA-256 recorded in {AGENT_NAME} (damaged)")
+            with np.load(io.BytesIO(table), allow_pickle=False) as arrays:
                 Q, returns, lengths = arrays["Q"], arrays["returns"], arrays["lengths"]
         except (OSError, KeyError, ValueError, tomllib.TOMLDecodeError) as exc:
             raise CheckpointError(f"{path} is not a saved tabular agent ({type(exc).__name__}: {exc})") from exc

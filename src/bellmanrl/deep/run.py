@@ -40,6 +40,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from bellmanrl.atomicfiles import atomic_write_bytes, clean_stale_temporaries  # noqa: F401 - re-exported
 from bellmanrl.errors import BellmanRLError, CheckpointError, ConfigError
 from bellmanrl.paths import check_output_dir
 from bellmanrl.progress import Progress
@@ -148,44 +149,6 @@ class TrainResult:
 
 
 # --------------------------------------------------------------------------- checkpoints
-
-
-def clean_stale_temporaries(folder: Path) -> list[Path]:
-    """Remove ``.NAME.tmp-PID`` files of :func:`atomic_write_bytes` whose writer is gone; return them.
-
-    A process killed between writing its temporary file and the rename leaves one behind; the
-    next start in the same folder deletes it. A live process's temporary file is left alone.
-    """
-    removed = []
-    for tmp in Path(folder).glob(".*.tmp-*"):
-        pid = tmp.name.rsplit("-", 1)[-1]
-        if not pid.isdigit():
-            continue
-        try:
-            os.kill(int(pid), 0)
-            alive = int(pid) != os.getpid()  # our own leftover (an earlier call in this process) is stale
-        except ProcessLookupError:
-            alive = False
-        except (PermissionError, OverflowError):
-            alive = True
-        if not alive:
-            try:
-                tmp.unlink()
-                removed.append(tmp)
-            except OSError:
-                pass
-    return removed
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see the old file or the new one, never half."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def save_checkpoint(path: Path, state: dict) -> None:

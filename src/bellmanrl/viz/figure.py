@@ -23,12 +23,21 @@ def new_figure(width: float, height: float, layout: str | None = "constrained") 
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix, parent folders created) and return the path."""
+    """Write ``fig`` to ``path`` (format from the suffix, parent folders created) and return the path.
+
+    The file is replaced atomically: a command killed while saving leaves the old figure or the
+    new one, never a truncated image.
+    """
+    import io
+
+    from bellmanrl.atomicfiles import atomic_write_bytes
     from bellmanrl.paths import IMAGE_SUFFIXES, check_output_file
 
     path = check_output_file(path, "figure", IMAGE_SUFFIXES)
     path.parent.mkdir(parents=True, exist_ok=True)
     if fig.canvas is None or not hasattr(fig.canvas, "print_figure"):
         FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=dpi)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=path.suffix[1:].lower(), dpi=dpi)
+    atomic_write_bytes(path, buf.getvalue())
     return path
