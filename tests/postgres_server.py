@@ -38,7 +38,12 @@ def postgres_server(root: Path, base: Path):
 
     ``base`` is the tests' temporary folder (made reachable for the unprivileged user).
     """
-    if pgserver is not None:
+    if os.geteuid() == 0:  # PostgreSQL refuses root; its unprivileged user must reach the folder
+        os.chmod(root, 0o777)
+        for parent in root.parents:
+            if str(parent).startswith(str(base)):
+                os.chmod(parent, os.stat(parent).st_mode | 0o711)
+    if pgserver is not None:  # as root it runs the server as its own user, "pgserver"
         server = pgserver.get_server(root / "pgdata", cleanup_mode="stop")
         try:
             yield server.get_uri()
@@ -47,13 +52,7 @@ def postgres_server(root: Path, base: Path):
         return
     bindir = Path(INITDB).parent
     data = root / "data"
-    as_user: list[str] = []
-    if os.geteuid() == 0:
-        os.chmod(root, 0o777)
-        for parent in root.parents:  # the unprivileged user must reach the folder
-            if str(parent).startswith(str(base)):
-                os.chmod(parent, os.stat(parent).st_mode | 0o711)
-        as_user = ["runuser", "-u", "nobody", "--"]
+    as_user = ["runuser", "-u", "nobody", "--"] if os.geteuid() == 0 else []
     subprocess.run([*as_user, str(bindir / "initdb"), "-D", str(data), "-A", "trust", "-U", "postgres"],
                    check=True, capture_output=True, timeout=120)
     port = _free_port()

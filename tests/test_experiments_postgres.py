@@ -15,7 +15,7 @@ from test_experiments_tune import SPACE  # noqa: F401 - same space and objective
 
 import test_experiments_tune as _tune_tests
 
-pytestmark = pytest.mark.skipif(not AVAILABLE, reason=MISSING)
+pytestmark = [pytest.mark.skipif(not AVAILABLE, reason=MISSING), pytest.mark.slow]  # a server start: seconds
 
 
 @pytest.fixture(scope="module")
