@@ -15,7 +15,7 @@ from typing import Any
 
 from bellmanrl.errors import BellmanRLError, ModelFileError
 
-__all__ = ["parse_json", "parse_toml", "read_text"]
+__all__ = ["check_text_head", "parse_json", "parse_toml", "read_text"]
 
 
 def read_text(path: str | Path, error: type[BellmanRLError] = ModelFileError) -> str:
@@ -29,14 +29,19 @@ def read_text(path: str | Path, error: type[BellmanRLError] = ModelFileError) ->
         raise error(f"{path}: no such file") from None
     except OSError as exc:
         raise error(f"{path}: cannot read: {exc.strerror or exc}") from None
-    if b"\x00" in raw[:8192] and not raw.startswith((b"\xff\xfe", b"\xfe\xff")):
-        raise error(f"{path}: a binary file, not UTF-8 text")
+    check_text_head(raw[:8192], path, error)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise error(f"{path}: not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}); "
                     "save it as UTF-8") from None
     return text.removeprefix("\ufeff")
+
+
+def check_text_head(head: bytes, path: str | Path, error: type[BellmanRLError] = ModelFileError) -> None:
+    """Refuse a file whose first bytes ``head`` show it is binary (a NUL byte outside a UTF-16 BOM file)."""
+    if b"\x00" in head[:8192] and not head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise error(f"{path}: a binary file, not UTF-8 text")
 
 
 def parse_json(text: str, path: str | Path, error: type[BellmanRLError] = ModelFileError) -> Any:

@@ -41,6 +41,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from array import array
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -182,15 +183,83 @@ def model_bytes(S: int, A: int, nnz: int) -> float:
     return 100.0 * (S + A) + 64.0 * S * A + 160.0 * nnz + dense
 
 
-def _check_model_size(states: Any, actions: Any, rows: Any, path: Path) -> None:
+def _check_model_size(states: Any, actions: Any, nnz: int, path: Path) -> None:
     """Refuse, before building anything, a model whose size would not fit in memory."""
     S, A = _count(states), _count(actions)
-    nnz = len(rows) if isinstance(rows, list) else 0
     check_memory(model_bytes(S, A, max(nnz, S * A)), f"{path}: a model of {S} states and {A} actions")
+
+
+#: Bytes held per transition row while a model file is read (two int64 keys, two float64 values).
+ROW_BYTES = 32
+
+
+def _model_source(path: Path) -> tuple[dict[str, Any], Any]:
+    """The file's top-level table and its ``transitions`` (a list, or an iterator over the rows).
+
+    A JSON file is read as a stream (:class:`~bellmanrl.jsonstream.JsonStream`): when
+    ``states`` and ``actions`` come before ``transitions`` (as :func:`save_model` writes them),
+    the rows are handed out one at a time and the keys after them are added to the table once
+    the rows are read, so a file of hundreds of megabytes needs little more than the arrays
+    the model is built from. A TOML file (and a JSON file listing its states after its rows) is
+    parsed whole.
+    """
+    if path.suffix.lower() != ".json":
+        data = read_table(path)
+        return data, data.get("transitions")
+    from bellmanrl.jsonstream import JsonStream
+
+    if not path.is_file() and not path.is_dir():
+        raise ModelFileError(f"{path}: no such file")
+    js = JsonStream(path)
+    try:
+        if js.peek() != "{":
+            found = js.value() if js.peek() else None
+            raise ModelFileError(f"{path}: expected a table/object at the top level, got {type(found).__name__}")
+        js.expect("{")
+        data: dict[str, Any] = {}
+        if js.peek() == "}":
+            js.expect("}")
+            js.end()
+            js.close()
+            return data, None
+        while True:
+            key = js.key()
+            if key == "transitions" and js.peek() == "[" and "states" in data and "actions" in data:
+                return data, _rows_then_rest(js, data)
+            data[key] = js.value()
+            if js.expect(",}") == "}":
+                js.end()
+                js.close()
+                return data, data.get("transitions")
+    except BaseException:
+        js.close()
+        raise
+
+
+def _check_format(data: dict[str, Any], path: Path) -> None:
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise ModelFileError(f"{path}: format {_short(fmt)} is not {FORMAT!r}")
+
+
+def _rows_then_rest(js, data: dict[str, Any]):
+    """Yield the rows of ``transitions``; then read the keys after them into ``data`` and close."""
+    try:
+        yield from js.elements()
+        while js.expect(",}") == ",":
+            key = js.key()
+            data[key] = js.value()
+        js.end()
+    finally:
+        js.close()
 
 
 def load_model(path: str | Path) -> TabularMDP:
     """Read a :class:`TabularMDP` from a ``.json``, ``.toml`` or ``.npz`` model file.
+
+    A JSON file is streamed (its rows are never all held as Python objects), so a file of
+    hundreds of megabytes loads in a few times its size; the memory a model needs is
+    estimated before it is built and a model that would not fit is refused with the estimate.
 
     Raises
     ------
@@ -201,27 +270,21 @@ def load_model(path: str | Path) -> TabularMDP:
     path = Path(path)
     if path.suffix.lower() == ".npz":
         return _load_npz(path)
-    data = read_table(path)
-    fmt = data.get("format", FORMAT)
-    if fmt != FORMAT:
-        raise ModelFileError(f"{path}: format {fmt!r} is not {FORMAT!r}")
-    _check_model_size(data.get("states"), data.get("actions"), data.get("transitions"), path)
+    data, rows = _model_source(path)
+    _check_format(data, path)
+    streamed = rows is not None and not isinstance(rows, list)
+    if streamed:  # the row count is known only once they are read: bound it by the file's size
+        check_memory(ROW_BYTES * path.stat().st_size / 10, f"{path}: reading its rows")
+    _check_model_size(data.get("states"), data.get("actions"), len(rows) if isinstance(rows, list) else 0, path)
     states = _names(data.get("states"), "states", path)
     actions = _names(data.get("actions"), "actions", path)
     S, A = len(states), len(actions)
     s_of, a_of = _resolver(states, "state"), _resolver(actions, "action")
-    if "gamma" not in data:
-        raise ModelFileError(f"{path}: missing key 'gamma' (the discount, in [0, 1])")
-    rows = data.get("transitions")
-    if not isinstance(rows, list) or not rows:
+    if not streamed and (not isinstance(rows, list) or not rows):
         raise ModelFileError(f"{path}: missing or empty 'transitions' (rows [s, a, s', p] or [s, a, s', p, r])")
-    terminal = np.zeros(S, dtype=bool)
-    if data.get("terminal") is not None:
-        terminal[_state_set(data["terminal"], s_of, "terminal", path)] = True
 
-    seen: dict[tuple[int, int, int], int] = {}
-    rows_of: dict[tuple[int, int], list[int]] = {}
-    keys, probs, rewards = [], [], []
+    # One row at a time into flat arrays (32 bytes a row); what needs all rows is checked after.
+    keys_sa, keys_s2, probs, rewards = array("q"), array("q"), array("d"), array("d")
     for n, row in enumerate(rows, start=1):
         try:
             if not isinstance(row, list) or len(row) not in (4, 5):
@@ -229,38 +292,42 @@ def load_model(path: str | Path) -> TabularMDP:
             s, a, s2 = s_of(row[0]), a_of(row[1]), s_of(row[2])
             p = _number(row[3], "probability")
             r = _number(row[4], "reward") if len(row) == 5 else 0.0
-            where = f"({states[s]}, {actions[a]} -> {states[s2]})"
-            if math.isnan(p) or p < 0 or p > 1 + DEFAULT_ATOL:
-                raise ValueError(f"probability {p} of {where} is {'NaN' if math.isnan(p) else 'outside [0, 1]'}")
-            if not math.isfinite(r):
+            if math.isnan(p) or p < 0 or p > 1 + DEFAULT_ATOL or not math.isfinite(r):
+                where = f"({states[s]}, {actions[a]} -> {states[s2]})"
+                if math.isnan(p) or p < 0 or p > 1 + DEFAULT_ATOL:
+                    raise ValueError(f"probability {p} of {where} is {'NaN' if math.isnan(p) else 'outside [0, 1]'}")
                 raise ValueError(f"reward {r} of {where} is not finite")
-            if terminal[s] and r != 0.0 and p > 0:
-                raise ValueError(f"terminal state {states[s]!r} has outgoing reward {r}; put it on the transition into it")
-            if (s, a, s2) in seen:
-                raise ValueError(f"{where} repeats row {seen[(s, a, s2)]}")
         except ValueError as exc:
             raise ModelFileError(f"{path}: row {n}: {exc}") from None
-        seen[(s, a, s2)] = n
-        rows_of.setdefault((s, a), []).append(n)
-        keys.append((s * A + a, s2))
+        keys_sa.append(s * A + a)
+        keys_s2.append(s2)
         probs.append(p)
         rewards.append(r)
+    if not keys_sa:
+        raise ModelFileError(f"{path}: missing or empty 'transitions' (rows [s, a, s', p] or [s, a, s', p, r])")
+    _check_format(data, path)  # again: the keys after a streamed 'transitions' are read now
+    if "gamma" not in data:
+        raise ModelFileError(f"{path}: missing key 'gamma' (the discount, in [0, 1])")
+    sa, s2 = np.frombuffer(keys_sa, dtype=np.int64), np.frombuffer(keys_s2, dtype=np.int64)
+    p_arr, r_arr = np.frombuffer(probs, dtype=np.float64), np.frombuffer(rewards, dtype=np.float64)
+    check_memory(model_bytes(S, A, sa.size), f"{path}: a model of {S} states, {A} actions and {sa.size} transitions")
+    terminal = np.zeros(S, dtype=bool)
+    if data.get("terminal") is not None:
+        terminal[_state_set(data["terminal"], s_of, "terminal", path)] = True
+    _check_rows(path, states, actions, terminal, sa, s2, p_arr, r_arr)
 
-    k = np.asarray(keys, dtype=np.int64)
-    P = sp.csr_matrix((np.asarray(probs), (k[:, 0], k[:, 1])), shape=(S * A, S))
-    R = sp.csr_matrix((np.asarray(rewards), (k[:, 0], k[:, 1])), shape=(S * A, S))
+    P = sp.csr_matrix((p_arr, (sa, s2)), shape=(S * A, S))
+    R = sp.csr_matrix((r_arr, (sa, s2)), shape=(S * A, S))
     sums = np.asarray(P.sum(axis=1)).ravel()
-    for s in range(S):
-        if terminal[s]:
-            continue
-        for a in range(A):
-            if abs(sums[s * A + a] - 1.0) > DEFAULT_ATOL:
-                listed = rows_of.get((s, a))
-                which = f"rows {', '.join(map(str, listed))}" if listed else "no rows"
-                raise ModelFileError(
-                    f"{path}: {which} for (s={states[s]}, a={actions[a]}): probabilities sum to "
-                    f"{sums[s * A + a]:.12g}, not 1"
-                )
+    off = (np.abs(sums - 1.0) > DEFAULT_ATOL) & ~np.repeat(terminal, A)
+    if off.any():
+        k = int(np.flatnonzero(off)[0])
+        s, a = divmod(k, A)
+        listed = np.flatnonzero(sa == k) + 1
+        which = f"rows {', '.join(map(str, listed[:20]))}" if listed.size else "no rows"
+        raise ModelFileError(
+            f"{path}: {which} for (s={states[s]}, a={actions[a]}): probabilities sum to {sums[k]:.12g}, not 1"
+        )
     if S * A * S <= AUTO_SPARSE_ENTRIES:
         P, R = P.toarray().reshape(S, A, S), R.toarray().reshape(S, A, S)
     initial = _initial(data.get("initial"), S, s_of, path)
@@ -273,6 +340,26 @@ def load_model(path: str | Path) -> TabularMDP:
                           action_labels=actions, name=data.get("name") or path.stem, terminal_values=values)
     except ModelError as exc:
         raise ModelFileError(f"{path}: {exc}") from None
+
+
+def _check_rows(path: Path, states, actions, terminal: np.ndarray, sa: np.ndarray, s2: np.ndarray,
+                p: np.ndarray, r: np.ndarray) -> None:
+    """The checks that need every row: a reward leaving a terminal state, a repeated (s, a, s')."""
+    A = len(actions)
+    bad = terminal[sa // A] & (r != 0.0) & (p > 0)
+    if bad.any():
+        n = int(np.flatnonzero(bad)[0])
+        raise ModelFileError(f"{path}: row {n + 1}: terminal state {states[sa[n] // A]!r} has outgoing reward "
+                             f"{r[n]}; put it on the transition into it")
+    code = sa * len(states) + s2
+    order = np.argsort(code, kind="stable")
+    repeats = np.flatnonzero(code[order][1:] == code[order][:-1])
+    if repeats.size:
+        later = int(order[repeats + 1].min())
+        first = int(np.flatnonzero(code == code[later])[0])
+        s, a = divmod(int(sa[later]), A)
+        where = f"({states[s]}, {actions[a]} -> {states[s2[later]]})"
+        raise ModelFileError(f"{path}: row {later + 1}: {where} repeats row {first + 1}")
 
 
 def _terminal_value_table(value: Any, listed: Any, S: int, resolve, terminal: np.ndarray, path: Path) -> np.ndarray | None:

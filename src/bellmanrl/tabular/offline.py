@@ -83,41 +83,80 @@ def parse_episodes(data: Any, source: str = "episodes") -> list[list[Step]]:
     """Validate the decoded JSON of an episodes file; raise ModelFileError naming episode and step."""
     if not isinstance(data, list):
         raise ModelFileError(f"{source}: expected a list of episodes, got {type(data).__name__}")
-    if not data:
-        raise ModelFileError(f"{source}: the file holds no episodes")
+    return _collect_episodes(iter(data), source)
+
+
+def _collect_episodes(episodes, source: str) -> list[list[Step]]:
+    """The checked episodes of the iterable ``episodes`` (one decoded episode at a time).
+
+    Labels are shared: every occurrence of a state or action string is the same object, so a
+    long file costs about 100 bytes a step, whatever the length of its labels.
+    """
     out: list[list[Step]] = []
-    width = None
-    for i, ep in enumerate(data, start=1):
-        if not isinstance(ep, list) or not ep:
-            raise ModelFileError(f"{source}: episode {i} must be a non-empty list of steps, got {json.dumps(ep)[:60]}")
-        steps: list[Step] = []
-        for j, step in enumerate(ep, start=1):
-            where = f"{source}: episode {i}, step {j}"
-            if not isinstance(step, list) or len(step) not in (2, 3):
-                raise ModelFileError(f"{where}: a step is [state, reward] or [state, action, reward], got {json.dumps(step)[:60]}")
-            if width is None:
-                width = len(step)
-            elif len(step) != width:
-                raise ModelFileError(f"{where}: has {len(step)} entries but earlier steps have {width}")
-            state, reward = step[0], step[-1]
-            action = step[1] if len(step) == 3 else None
-            if not _is_label(state):
-                raise ModelFileError(f"{where}: state must be a string or an integer, got {json.dumps(state)}")
-            if action is not None and not _is_label(action):
-                raise ModelFileError(f"{where}: action must be a string or an integer, got {json.dumps(action)}")
-            if isinstance(reward, bool) or not isinstance(reward, (int, float)) or not math.isfinite(reward):
-                raise ModelFileError(f"{where}: reward must be a finite number, got {json.dumps(reward)}")
-            steps.append((state, action, float(reward)))
-        out.append(steps)
+    width: list[int] = []
+    labels: dict[Any, Any] = {}
+    for i, ep in enumerate(episodes, start=1):
+        out.append(_parse_episode(i, ep, width, labels, source))
+    if not out:
+        raise ModelFileError(f"{source}: the file holds no episodes")
     return out
 
 
+def _parse_episode(i: int, ep: Any, width: list[int], labels: dict[Any, Any], source: str) -> list[Step]:
+    if not isinstance(ep, list) or not ep:
+        raise ModelFileError(f"{source}: episode {i} must be a non-empty list of steps, got {_dump(ep)}")
+    steps: list[Step] = []
+    for j, step in enumerate(ep, start=1):
+        where = f"{source}: episode {i}, step {j}"
+        if not isinstance(step, list) or len(step) not in (2, 3):
+            raise ModelFileError(f"{where}: a step is [state, reward] or [state, action, reward], got {_dump(step)}")
+        if not width:
+            width.append(len(step))
+        elif len(step) != width[0]:
+            raise ModelFileError(f"{where}: has {len(step)} entries but earlier steps have {width[0]}")
+        state, reward = step[0], step[-1]
+        action = step[1] if len(step) == 3 else None
+        if not _is_label(state):
+            raise ModelFileError(f"{where}: state must be a string or an integer, got {_dump(state)}")
+        if action is not None and not _is_label(action):
+            raise ModelFileError(f"{where}: action must be a string or an integer, got {_dump(action)}")
+        if isinstance(reward, bool) or not isinstance(reward, (int, float)) or not math.isfinite(reward):
+            raise ModelFileError(f"{where}: reward must be a finite number, got {_dump(reward)}")
+        state = labels.setdefault(state, state)
+        if action is not None:
+            action = labels.setdefault(action, action)
+        steps.append((state, action, float(reward)))
+    return steps
+
+
+def _dump(x: Any) -> str:
+    """``x`` as JSON for a message, cut to 60 characters."""
+    try:
+        return json.dumps(x)[:60]
+    except (RecursionError, ValueError):
+        return "a value nested too deeply to show"
+
+
+#: Peak bytes of reading an episodes file, per byte of the file (a step of ~16 bytes of JSON
+#: becomes a ~100-byte tuple; measured on files of short and long labels).
+EPISODE_BYTES_PER_FILE_BYTE = 8
+
+
 def load_episodes(path: str | Path) -> list[list[Step]]:
-    """Read and validate an episodes file (JSON)."""
-    from bellmanrl.textfiles import parse_json, read_text
+    """Read and validate an episodes file (JSON), one episode at a time.
+
+    The file is streamed (:func:`bellmanrl.jsonstream.iter_json_array`): its text and its
+    decoded lists are never held whole, only the checked steps. The memory that takes is
+    estimated from the file's size first, and a file too large for the available memory is
+    refused with the estimate before anything is read.
+    """
+    from bellmanrl.jsonstream import iter_json_array
+    from bellmanrl.resources import check_memory
 
     p = Path(path)
-    return parse_episodes(parse_json(read_text(p), p), str(p))
+    if p.is_file():
+        check_memory(EPISODE_BYTES_PER_FILE_BYTE * p.stat().st_size, f"{p}: reading its episodes")
+    return _collect_episodes(iter_json_array(p, expected="a list of episodes"), str(p))
 
 
 def _initial_value(v_init: float | dict, s: Any) -> float:
