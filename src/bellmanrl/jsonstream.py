@@ -61,6 +61,8 @@ class JsonStream:
         head = self._fh.read(CHUNK)
         check_text_head(head, self.path, error)
         self._feed(head)
+        while not self._buf and self._more():  # a character may span reads
+            pass
         self._buf = self._buf.removeprefix("\ufeff")
 
     def close(self) -> None:
