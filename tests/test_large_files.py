@@ -1,9 +1,9 @@
 """Large JSON models and episodes files: streamed in bounded memory, or refused up front with an estimate.
 
-``json.loads`` of a model file holds its bytes, its text and every row as Python lists at once
-(19 times the file's size for the model below, 10 times for the episodes, measured); the streamed reader holds a buffer and the arrays
-the model is built from. The memory bounds below are several times below what whole-file
-parsing takes, so a return to it fails them.
+``json.loads`` of a model file holds its bytes, its text and every row as Python lists at once:
+19 times the file's size for the model below and 10 times for the episodes (measured). The
+streamed reader holds a buffer and what the caller keeps (3.4 and 4.8 times), so the bounds
+below fail if whole-file parsing comes back.
 """
 
 import json

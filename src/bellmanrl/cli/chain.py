@@ -32,6 +32,7 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (distribution, stationary, unique, closed_classes, ...)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr (a status line every 10 s on large chains)")
     p.set_defaults(func=run)
 
 
@@ -71,14 +72,24 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--sample must be >= 0, got {args.sample}")
     chain = make_chain(args.chain)
     pi0 = parse_initial(args.initial, chain)
-    # Only a short table needs the history; a long run streams to pi_K (one vector of memory).
-    shown = list(enumerate(chain.distributions(pi0, args.steps))) if args.steps <= TABLE_STEPS else \
-        [(0, pi0), (args.steps, chain.distribution(pi0, args.steps))]
-    st = chain.stationary(method=args.method)
-    labels = list(chain.state_labels)
-    traj = None
-    if args.sample is not None:
-        traj = chain.sample(args.sample, np.random.default_rng(args.seed), start=pi0)
+    from bellmanrl.progress import Progress
+
+    # A large chain takes a while: a status line (the phase, the step or iteration, the
+    # residual of an iterative stationary solve) every interval, as the other long commands do.
+    with Progress(f"chain {args.chain}", unit="step", initial=None, quiet=getattr(args, "quiet", False),
+                  heartbeat=True, delay=1.0) as prog:
+        prog.update(states=chain.n_states, phase="distribution")
+        # Only a short table needs the history; a long run streams to pi_K (one vector of memory).
+        shown = list(enumerate(chain.distributions(pi0, args.steps))) if args.steps <= TABLE_STEPS else \
+            [(0, pi0), (args.steps, chain.distribution(pi0, args.steps, callback=prog.update))]
+        prog.update(phase="stationary")
+        st = chain.stationary(method=args.method, callback=lambda k, r: prog.update(k, residual=r))
+        labels = list(chain.state_labels)
+        traj = None
+        if args.sample is not None:
+            prog.update(phase="sample")
+            traj = chain.sample(args.sample, np.random.default_rng(args.seed), start=pi0)
+        prog.close(phase="done")
     if args.json:
         out = {
             "chain": chain.name,

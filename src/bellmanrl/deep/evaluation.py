@@ -221,6 +221,7 @@ def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, see
     try:
         obs, _ = env.reset(seed=int(seed))
         frames.append(env.render())
+        _check_frames_memory(np.asarray(frames[0]), max_steps)
         total, n, done = 0.0, 0, False
         while not done and n < max_steps:
             action = act(np.asarray(obs)[None], deterministic)[0]
@@ -238,6 +239,16 @@ def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, see
         imageio.mimsave(out, frames, fps=fps, macro_block_size=2)  # keep the frame size (even sides)
     return {"out": str(out), "frames": len(frames), "frames_written": frames_in_file(out), "return": total,
             "length": n}
+
+
+def _check_frames_memory(first: np.ndarray, max_steps: int) -> None:
+    """Refuse an episode whose frames could not all be held: they stay in memory until the file is
+    written, and the writer makes a copy of each (palette conversion, encoding)."""
+    from bellmanrl.resources import check_memory
+
+    shape = "x".join(str(d) for d in first.shape[:2][::-1]) or "scalar"
+    check_memory(2.0 * first.nbytes * (max_steps + 1),
+                 f"record --max-steps {max_steps} (up to {max_steps + 1} frames of {shape} pixels, held until written)")
 
 
 def frames_in_file(path: str | Path) -> int:

@@ -31,7 +31,7 @@ summing to one too), in which case the uniform distribution is stationary.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -124,14 +124,16 @@ def gth_stationary(P: np.ndarray) -> np.ndarray:
 
 
 def iterative_stationary(P: Any, tol: float = 1e-12, max_iter: int = 1_000_000,
-                         x0: np.ndarray | None = None) -> tuple[np.ndarray, float, int, bool]:
+                         x0: np.ndarray | None = None,
+                         callback: Callable[[int, float], None] | None = None) -> tuple[np.ndarray, float, int, bool]:
     """Stationary distribution of an irreducible (sparse) chain by power iteration on ``(I + P) / 2``.
 
     The lazy chain has the same stationary distribution and is aperiodic, so the iteration
     converges for every irreducible ``P``; its speed is set by the second eigenvalue, so
     weakly coupled chains converge slowly (use :func:`gth_stationary` when ``P`` fits in
     memory dense). The residual ``||x P - x||_1`` is computed on the returned vector: that
-    is the certificate, and ``converged`` says whether it fell below ``tol``.
+    is the certificate, and ``converged`` says whether it fell below ``tol``. ``callback(k,
+    residual)`` is told each residual measured (every tenth iteration), for progress reports.
 
     Returns
     -------
@@ -147,6 +149,8 @@ def iterative_stationary(P: Any, tol: float = 1e-12, max_iter: int = 1_000_000,
         y = PT @ x
         if k % 10 == 0 or k == 1:
             residual = float(np.abs(y - x).sum())
+            if callback is not None:
+                callback(k, residual)
             if residual < tol:
                 return x, residual, k, True
         x = 0.5 * (x + y)
@@ -329,12 +333,14 @@ class MarkovChain:
             raise StochasticError(f"initial distribution sums to {d.sum():.12g}, not 1")
         return d
 
-    def distribution(self, initial: Any = None, steps: int = 1) -> np.ndarray:
+    def distribution(self, initial: Any = None, steps: int = 1,
+                     callback: Callable[[int], None] | None = None) -> np.ndarray:
         """The state distribution after ``steps`` steps, ``pi_k = pi_0 P^k``, without the history.
 
         A small dense chain takes ``P^k`` by repeated squaring (``log2 k`` products); a large or
         sparse one streams ``pi_{t+1} = pi_t P`` in place, stopping early once ``pi_t`` is a fixed
         point (every later ``pi`` is the same), so memory stays one vector whatever ``k`` is.
+        ``callback(t)`` is told each step ``t`` done on the streaming path, for progress reports.
         """
         k = _steps(steps)
         pi = self.initial_distribution(initial)
@@ -347,11 +353,13 @@ class MarkovChain:
                 if k:
                     M = M @ M
             return pi
-        for _ in range(k):
+        for t in range(k):
             nxt = pi @ self.P
             if np.array_equal(nxt, pi):
                 break
             pi = nxt
+            if callback is not None:
+                callback(t + 1)
         return np.asarray(pi)
 
     def distributions(self, initial: Any = None, steps: int = 1) -> np.ndarray:
@@ -382,7 +390,8 @@ class MarkovChain:
         """Whether every state reaches every other (one communicating class)."""
         return len(self.classes()[0]) == 1
 
-    def stationary(self, method: str = "auto", tol: float = 1e-12, max_iter: int = 1_000_000) -> Stationary:
+    def stationary(self, method: str = "auto", tol: float = 1e-12, max_iter: int = 1_000_000,
+                   callback: Callable[[int, float], None] | None = None) -> Stationary:
         """Stationary distribution(s): solve ``pi P = pi``, ``sum(pi) = 1`` on each closed class.
 
         The distribution is unique exactly when there is one closed class; see the module
@@ -397,6 +406,8 @@ class MarkovChain:
             one, iterative beyond.
         tol, max_iter : float, int
             Residual target and budget of ``"iterative"``.
+        callback : callable, optional
+            ``callback(k, residual)`` during ``"iterative"`` solves, for progress reports.
 
         Raises
         ------
@@ -416,7 +427,7 @@ class MarkovChain:
             if how == "gth":
                 pc = gth_stationary(Pc.toarray())
             else:
-                pc, res, k, ok = iterative_stationary(Pc, tol=tol, max_iter=max_iter)
+                pc, res, k, ok = iterative_stationary(Pc, tol=tol, max_iter=max_iter, callback=callback)
                 if not ok:
                     raise ConvergenceError(f"power iteration on the closed class {g[:10]} did not reach "
                                            f"||pi P - pi||_1 < {tol:g} in {k} steps (residual {res:.3g})")

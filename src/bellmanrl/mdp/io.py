@@ -29,7 +29,9 @@ file name and, where it applies, the rows involved.
 ``.npz`` files hold the CSR arrays of :class:`~bellmanrl.mdp.TabularMDP` (``indptr``,
 ``indices``, ``data``, ``reward``) and ``gamma``, ``terminal``, ``initial``, the labels.
 
-Chain file: ``states = [...]`` and ``P = [[...], ...]`` (rows sum to 1), optional ``name``.
+Chain file: ``states = [...]`` and ``P = [[...], ...]`` (rows sum to 1), optional ``name``; or,
+for a large sparse chain, ``states`` (labels or a count) and ``transitions = [[s, s', p], ...]``
+(one row per nonzero entry), streamed like a model's rows.
 
 Policy file (:func:`load_policy`): a JSON list of actions (indices or labels), a JSON list
 of distributions (one list of action probabilities per state), either optionally under a
@@ -193,12 +195,12 @@ def _check_model_size(states: Any, actions: Any, nnz: int, path: Path) -> None:
 ROW_BYTES = 32
 
 
-def _model_source(path: Path) -> tuple[dict[str, Any], Any]:
+def _model_source(path: Path, needs: tuple[str, ...] = ("states", "actions")) -> tuple[dict[str, Any], Any]:
     """The file's top-level table and its ``transitions`` (a list, or an iterator over the rows).
 
     A JSON file is read as a stream (:class:`~bellmanrl.jsonstream.JsonStream`): when
     ``states`` and ``actions`` come before ``transitions`` (as :func:`save_model` writes them),
-    the rows are handed out one at a time and the keys after them are added to the table once
+    (the keys in ``needs``) the rows are handed out one at a time and the keys after them are added to the table once
     the rows are read, so a file of hundreds of megabytes needs little more than the arrays
     the model is built from. A TOML file (and a JSON file listing its states after its rows) is
     parsed whole.
@@ -224,7 +226,7 @@ def _model_source(path: Path) -> tuple[dict[str, Any], Any]:
             return data, None
         while True:
             key = js.key()
-            if key == "transitions" and js.peek() == "[" and "states" in data and "actions" in data:
+            if key == "transitions" and js.peek() == "[" and all(k in data for k in needs):
                 return data, _rows_then_rest(js, data)
             data[key] = js.value()
             if js.expect(",}") == "}":
@@ -594,10 +596,13 @@ def load_chain(path: str | Path):
     from bellmanrl.mdp.chain import MarkovChain
 
     path = Path(path)
-    data = read_table(path)
+    data, rows = _model_source(path, needs=("states",))
+    if rows is not None:
+        return _sparse_chain(path, data, rows)
     P = data.get("P")
     if P is None:
-        raise ModelFileError(f"{path}: missing key 'P' (the transition matrix, one list per state)")
+        raise ModelFileError(f"{path}: missing key 'P' (the transition matrix, one list per state) or "
+                             "'transitions' (rows [s, s', p] of a sparse chain)")
     states = data.get("states")
     labels = list(_names(states, "states", path)) if states is not None else None
     if not isinstance(P, list) or not all(isinstance(r, list) for r in P):
@@ -610,6 +615,48 @@ def load_chain(path: str | Path):
                 raise ModelFileError(f"{path}: row {i} of P has {_short(x)}, not a number")
     try:
         return MarkovChain(P, state_labels=labels, name=data.get("name") or path.stem)
+    except ModelError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+
+
+def _sparse_chain(path: Path, data: dict[str, Any], rows):
+    """A sparse :class:`~bellmanrl.mdp.chain.MarkovChain` from ``states`` and rows ``[s, s', p]``."""
+    from bellmanrl.mdp.chain import MarkovChain
+
+    if data.get("P") is not None:
+        raise ModelFileError(f"{path}: give the chain as 'P' or as 'transitions', not both")
+    if isinstance(rows, list):
+        _check_model_size(data.get("states"), 1, len(rows), path)
+    else:
+        check_memory(ROW_BYTES * path.stat().st_size / 8, f"{path}: reading its rows")
+    states = _names(data.get("states"), "states", path)
+    s_of = _resolver(states, "state")
+    src, dst, probs = array("q"), array("q"), array("d")
+    for n, row in enumerate(rows, start=1):
+        try:
+            if not isinstance(row, list) or len(row) != 3:
+                raise ValueError(f"expected [s, s', p], got {_short(row)}")
+            s, s2, p = s_of(row[0]), s_of(row[1]), _number(row[2], "probability")
+        except ValueError as exc:
+            raise ModelFileError(f"{path}: row {n}: {exc}") from None
+        src.append(s)
+        dst.append(s2)
+        probs.append(p)
+    S = len(states)
+    i, j = np.frombuffer(src, dtype=np.int64), np.frombuffer(dst, dtype=np.int64)
+    code = i * S + j
+    order = np.argsort(code, kind="stable")
+    repeats = np.flatnonzero(code[order][1:] == code[order][:-1])
+    if repeats.size:
+        later = int(order[repeats + 1].min())
+        first = int(np.flatnonzero(code == code[later])[0])
+        raise ModelFileError(f"{path}: row {later + 1}: ({states[i[later]]} -> {states[j[later]]}) repeats row {first + 1}")
+    P = sp.csr_matrix((np.frombuffer(probs, dtype=np.float64), (i, j)), shape=(S, S))
+    name = data.get("name")
+    if name is not None and not isinstance(name, str):
+        raise ModelFileError(f"{path}: 'name' must be a string, got {_short(name)}")
+    try:
+        return MarkovChain(P, state_labels=states, name=name or path.stem)
     except ModelError as exc:
         raise ModelFileError(f"{path}: {exc}") from None
 
