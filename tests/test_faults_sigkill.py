@@ -235,3 +235,50 @@ def test_learn_seeds_sigkilled_at_random_moments_never_loses_the_saved_agent(tmp
     np.testing.assert_array_equal(QLearning.load(saved).Q, finished.Q)
     assert len(list(saved.glob("q_table*.npz"))) == 1 and not list(saved.glob(".*.tmp-*"))
     assert states  # at least one kill landed (recorded which the folder held, for a failing run's report)
+
+
+# --------------------------------------------------------------------------- every algorithm, in-process
+
+SMALL_CONFIGS = {
+    "dqn": dict(learning_starts=200, log_interval=200, buffer_size=5000),
+    "c51": dict(learning_starts=200, log_interval=200, buffer_size=5000),
+    "qrdqn": dict(learning_starts=200, log_interval=200, buffer_size=5000, n_quantiles=20),
+    "rainbow": dict(learning_starts=200, log_interval=200, buffer_size=5000),
+    "reinforce": dict(n_envs=4),
+    "actor-critic": dict(n_envs=4, log_interval=50),
+    "a2c": dict(n_envs=4),
+    "ppo": dict(n_envs=4, n_steps=32, batch_size=64, n_epochs=2),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", list(SMALL_CONFIGS))
+def test_every_algorithm_stopped_past_a_checkpoint_resumes_to_exact_counts(algo, tmp_path):
+    """The cheap complement of the SIGKILL tests above, for each of the eight algorithms: the run
+    stops where a kill would (logs past the last checkpoint, nothing after), then resumes."""
+    import importlib
+
+    from bellmanrl.deep.registry import ALGORITHMS
+    from bellmanrl.deep.run import Run, load_checkpoint
+    from killed_run import train_until_killed
+
+    module = importlib.import_module(ALGORITHMS[algo])
+    total = 2560  # a whole number of rollouts of every on-policy learner here (4 x 32, 4 x 5)
+    cfg = module.Config(env_id="CartPole-v1", total_timesteps=total, seed=5, hidden=(16,), **SMALL_CONFIGS[algo])
+    kw = dict(algo=algo, config=cfg, checkpoint_every=800, tensorboard=False)
+    train_until_killed(module, cfg, Run(tmp_path / "run", **kw), after_step=1300)
+    at_kill = load_checkpoint(tmp_path / "run")["step"]
+    assert 800 <= at_kill <= 1300
+    run, state, mod, config = Run.resume(tmp_path / "run", checkpoint_every=800, tensorboard=False)
+    assert state["step"] == at_kill and config == cfg
+    resumed = mod.train(config, run, resume_state=state)
+    if algo == "reinforce":  # it finishes each batch of episodes, so it ends past the budget: where an uninterrupted run ends
+        total = module.train(cfg, Run(tmp_path / "full", **kw)).steps
+    assert resumed.steps == total and load_checkpoint(tmp_path / "run")["step"] == total
+    with open(tmp_path / "run" / "episodes.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["episode"]) for r in rows] == list(range(1, len(rows) + 1))
+    steps = [int(r["step"]) for r in rows]
+    assert all(b >= a for a, b in zip(steps, steps[1:])) and steps[-1] <= total
+    logged = [json.loads(line)["step"] for line in (tmp_path / "run" / "scalars.jsonl").read_text().splitlines()]
+    assert all(b > a for a, b in zip(logged, logged[1:])), "a statistics row was logged twice"
