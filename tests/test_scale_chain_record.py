@@ -10,6 +10,7 @@ from bellmanrl.errors import ModelFileError
 from bellmanrl.mdp.chain import MarkovChain
 from bellmanrl.mdp.io import load_chain
 from robustness_harness import problems, run_cli
+from test_deep_record import run_dir  # noqa: F401 - the same small trained run
 
 
 def _ring(path, S: int):
@@ -91,18 +92,6 @@ def test_chain_distribution_and_iterative_solve_report_their_steps():
     chain.stationary(method="iterative", callback=lambda k, r: residuals.append((k, r)))
     assert residuals[0][0] == 1 and all(b[0] - a[0] == 10 or a[0] == 1 for a, b in zip(residuals, residuals[1:]))
     assert residuals[-1][1] < 1e-12
-
-
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    from bellmanrl.deep import dqn
-    from bellmanrl.deep.run import Run
-
-    d = tmp_path_factory.mktemp("rec") / "run"
-    cfg = dqn.Config(env_id="CartPole-v1", total_timesteps=300, learning_starts=200, train_freq=4, hidden=(16,),
-                     log_interval=5000)
-    dqn.train(cfg, Run(d, algo="dqn", config=cfg, tensorboard=False))
-    return d
 
 
 def test_record_estimates_the_memory_of_its_frames_before_the_episode(run_dir, tmp_path):
