@@ -177,3 +177,17 @@ def test_kernel_generator_is_seeded_and_uniform():
     # deciles each hold about 10% (a chi-square test at 10 bins, generous bound)
     counts = np.histogram(a, bins=10, range=(0, 1))[0]
     assert ((counts - 20_000) ** 2 / 20_000).sum() < 40
+
+
+def test_step_kernels_compile_without_reference_counting():
+    # Every array argument and row view of a step was an atomic count update under Numba's
+    # reference counting (most of a step's time); the step functions are compiled without it.
+    # The allocating helpers they call keep it, explicitly (Numba would inherit the caller's flag).
+    from bellmanrl.tabular import kernels
+
+    for name in ("next_uniform", "sample_next", "choose", "rate", "q_learning_episode", "sarsa_episode",
+                 "expected_sarsa_episode", "double_q_episode", "mc_control_episode", "n_step_sarsa_episode",
+                 "sarsa_lambda_episode", "dyna_episode", "prioritized_sweeping_episode", "n_step_td_episode"):
+        assert getattr(kernels, name).targetoptions.get("_nrt") is False, name
+    for name in ("first_visit_q_backup", "prediction_episode", "td_lambda_offline_episode", "uniforms"):
+        assert getattr(kernels, name).targetoptions.get("_nrt") is True, name

@@ -37,7 +37,17 @@ CODE_N_STEP_TD, CODE_TD_LAMBDA, CODE_TD_LAMBDA_ONLINE = 13, 14, 15
 CODE_DYNA_Q, CODE_DYNA_Q_PLUS = 16, 17
 CODE_PRIORITIZED_SWEEPING = 18
 
-_jit = njit(cache=True, nogil=True)
+#: ``_nrt=True`` is Numba's default, spelled out: a function called from a step function below
+#: would otherwise inherit the caller's ``_nrt=False`` and could not allocate.
+_jit = njit(cache=True, nogil=True, _nrt=True)
+#: The per-step functions (draws, sampled transitions, action choices, learning rates, the
+#: episodes themselves) allocate nothing, so they compile without Numba's reference counting:
+#: with it, every array argument and row view (``Q[s]``) of every step was an atomic increment
+#: and decrement of the array's count, a dozen a step, and those made most of a step's time
+#: (Q-learning on slippery FrozenLake: about 140 ns a step with them, under 30 ns without).
+#: Safe because nothing they make outlives the call: they return numbers, never a view, and the
+#: caller holds every array they are given.
+_step = njit(cache=True, nogil=True, _nrt=False)
 
 # The shared pure functions: marked ``register_jitable`` where they are defined, so the
 # kernels compile them inline while Python callers get the plain functions.
@@ -88,12 +98,12 @@ def seed_states(seeds) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- random numbers
-@_jit
+@_step
 def _rotl(x, k):
     return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
 
 
-@_jit
+@_step
 def next_uniform(state) -> float:
     """Next uniform number in [0, 1) of a xoroshiro128+ generator (53 random bits)."""
     s0 = state[0]
@@ -115,7 +125,7 @@ def uniforms(state, n):
 
 
 # ---------------------------------------------------------------------- model sampling
-@_jit
+@_step
 def sample_start(init_cum, rng) -> int:
     """A start state from the initial distribution's cumulative sums."""
     u = next_uniform(rng)
@@ -125,7 +135,7 @@ def sample_start(init_cum, rng) -> int:
     return s
 
 
-@_jit
+@_step
 def sample_next(indptr, indices, cumprob, reward, row, rng):
     """``(s', r)`` drawn from CSR row ``row = s * A + a`` (linear scan: rows are short)."""
     lo = indptr[row]
@@ -137,7 +147,7 @@ def sample_next(indptr, indices, cumprob, reward, row, rng):
     return indices[k], reward[k]
 
 
-@_jit
+@_step
 def choose(kind, params, ep, gstep, q_row, counts_row, scratch, rng) -> int:
     """The exploration strategy's action (kinds as in :mod:`bellmanrl.tabular.exploration`)."""
     t = float(gstep) if params[4] == 1.0 else float(ep)
@@ -151,7 +161,7 @@ def choose(kind, params, ep, gstep, q_row, counts_row, scratch, rng) -> int:
     return ucb_action(q_row, counts_row, par)
 
 
-@_jit
+@_step
 def behaviour_probs(kind, params, ep, gstep, q_row, out) -> None:
     """Action probabilities of the behaviour policy (Expected SARSA's expectation)."""
     t = float(gstep) if params[4] == 1.0 else float(ep)
@@ -164,7 +174,7 @@ def behaviour_probs(kind, params, ep, gstep, q_row, out) -> None:
         epsilon_greedy_probs(q_row, 0.0, out)
 
 
-@_jit
+@_step
 def rate(alpha_params, ep, counts, s, a) -> float:
     """Learning rate of this update of (s, a); counts the visit first."""
     counts[s, a] += 1
@@ -182,7 +192,7 @@ def rate(alpha_params, ep, counts, s, a) -> float:
 # generator ``rng``. Each returns ``(undiscounted return, steps)``.
 
 
-@_jit
+@_step
 def q_learning_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
                        kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
     """Q-learning (mirrors ``q_learning.episode``)."""
@@ -203,7 +213,7 @@ def q_learning_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
         s = s2
 
 
-@_jit
+@_step
 def sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
                   kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
     """SARSA (mirrors ``sarsa.episode``): the next action is drawn before the update."""
@@ -231,7 +241,7 @@ def sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma
         a = a2
 
 
-@_jit
+@_step
 def expected_sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
                            kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
     """Expected SARSA (mirrors ``expected_sarsa.episode``)."""
@@ -257,7 +267,7 @@ def expected_sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum,
         s = s2
 
 
-@_jit
+@_step
 def double_q_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
                      kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
     """Double Q-learning (mirrors ``double_q.episode``): behave on Q + Q2, a coin picks the table."""
@@ -284,7 +294,7 @@ def double_q_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, ga
         s = s2
 
 
-@_jit
+@_step
 def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
                        kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng):
     """First-visit MC control (mirrors ``mc_control.episode``); buffers hold ``max_steps`` steps."""
@@ -334,7 +344,7 @@ def first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_param
             Q[st, at] = mc_update(Q[st, at], g, rate(alpha_params, ep, N, st, at))
 
 
-@_jit
+@_step
 def mc_exploring_starts_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
                                 kind, expl, alpha_params, ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r,
                                 stamp, rng):
@@ -513,7 +523,7 @@ def _map_seeds(one, K: int, threads: int | None) -> None:
 
 
 # ---------------------------------------------------------------------- n-step SARSA (own kernel)
-@_jit
+@_step
 def n_step_sarsa_episode(
     indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
     kind, expl, alpha_params, ep, gstep, Q, N, scratch, buf_s, buf_a, buf_r, rng,
@@ -596,7 +606,7 @@ def run_n_step(
 
 
 # ---------------------------------------------------------------------- SARSA(lambda) (own kernel)
-@_jit
+@_step
 def sarsa_lambda_episode(
     indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam, replacing,
     kind, expl, alpha_params, ep, gstep, Q, N, E, active, scratch, rng,
@@ -785,7 +795,7 @@ def run_prediction(
 
 
 # ---------------------------------------------------------------------- off-policy Monte Carlo (own kernels)
-@_jit
+@_step
 def _draw(cum_row, A, rng) -> int:
     """An action from a row of cumulative probabilities."""
     u = next_uniform(rng)
@@ -867,7 +877,7 @@ def run_off_policy_prediction(indptr, indices, cumprob, reward, terminal, init_c
     _map_seeds(one, rng_states.shape[0], threads)
 
 
-@_jit
+@_step
 def off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, epsilon,
                                ordinary, Q, C, N, probs, buf_s, buf_a, buf_r, buf_b, rng):
     """Off-policy every-visit MC control (mirrors ``off_policy_mc.control_episode``): behave epsilon-greedy on
@@ -940,7 +950,7 @@ def run_off_policy_control(indptr, indices, cumprob, reward, terminal, init_cum,
 
 
 # ---------------------------------------------------------------------- n-step TD and TD(lambda) prediction
-@_jit
+@_step
 def _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng):
     u = next_uniform(rng)
     a = 0
@@ -949,7 +959,7 @@ def _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng):
     return sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
 
 
-@_jit
+@_step
 def _v_rate(alpha_params, ep, NV, s) -> float:
     NV[s] += 1
     if alpha_params[0] == 0.0:
@@ -957,7 +967,7 @@ def _v_rate(alpha_params, ep, NV, s) -> float:
     return schedule_value(alpha_params, float(ep), float(NV[s]))
 
 
-@_jit
+@_step
 def n_step_td_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n, policy_cum,
                       alpha_params, ep, V, NV, buf_s, buf_r, rng):
     """n-step TD prediction (mirrors ``td_prediction.n_step_episode``); buffers hold max_steps + 1 entries."""
@@ -1022,7 +1032,7 @@ def td_lambda_offline_episode(indptr, indices, cumprob, reward, terminal, init_c
     return total, steps
 
 
-@_jit
+@_step
 def td_lambda_online_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam,
                              replacing, policy_cum, alpha_params, ep, V, NV, E, active, rng):
     """TD(lambda) with eligibility traces (mirrors ``td_prediction.td_lambda_online_episode``)."""
@@ -1100,7 +1110,7 @@ def run_td_family(code, indptr, indices, cumprob, reward, terminal, init_cum, A,
 
 
 # ---------------------------------------------------------------------- Dyna-Q and Dyna-Q+ (own kernel)
-@_jit
+@_step
 def dyna_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, plus,
                  kappa, kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pairs,
                  n_pairs, last_tried, seen, rng):
@@ -1183,7 +1193,7 @@ def run_dyna(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, epi
 
 
 # ---------------------------------------------------------------------- prioritized sweeping (own kernel)
-@_jit
+@_step
 def _heap_push(heap_p, heap_x, size, p, x) -> int:
     """Push ``(p, x)`` on a binary max-heap held in two arrays; returns the new size."""
     i = size
@@ -1199,7 +1209,7 @@ def _heap_push(heap_p, heap_x, size, p, x) -> int:
     return size + 1
 
 
-@_jit
+@_step
 def _heap_pop(heap_p, heap_x, size):
     """Remove the top of the max-heap: ``(p, x, new size)``."""
     p, x = heap_p[0], heap_x[0]
@@ -1220,7 +1230,7 @@ def _heap_pop(heap_p, heap_x, size):
     return p, x, size
 
 
-@_jit
+@_step
 def _queue(heap_p, heap_x, size, best, x, p) -> int:
     """Queue pair ``x`` with priority ``p`` unless it is queued higher already (stale entries are skipped
     when popped); a full heap is rebuilt from ``best``, the one live priority of each queued pair."""
@@ -1236,7 +1246,7 @@ def _queue(heap_p, heap_x, size, best, x, p) -> int:
     return _heap_push(heap_p, heap_x, size, p, x)
 
 
-@_jit
+@_step
 def prioritized_sweeping_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
                                  planning_steps, theta, kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2,
                                  model_r, model_term, pred_head, pred_next, pred_item, n_pred, heap_p, heap_x, heap_n,
