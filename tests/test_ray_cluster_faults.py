@@ -27,7 +27,7 @@ from bellmanrl.experiments.tune import tune
 ray = pytest.importorskip("ray", reason="Ray is not installed (the [distributed] extra)")
 pytestmark = pytest.mark.slow
 
-SECONDS_PER_ITEM = 1.5  # long enough for the kill to land while an item runs on the second node
+SECONDS_PER_ITEM = 1.0  # an item's length on the surviving node
 
 
 def seeded_score(params, seed, spec):
@@ -42,7 +42,8 @@ def seeded_score(params, seed, spec):
 
     node = _ray.get_runtime_context().get_node_id()
     Path(params["markers"], f"{params.get('x', 0.0):.6f}-{seed}-{node}-{os.getpid()}").touch()
-    time.sleep(SECONDS_PER_ITEM)
+    # On the node about to be killed an item runs until the kill (so it always lands mid-item).
+    time.sleep(60 if node == params["doomed_node"] else SECONDS_PER_ITEM)
     noise = np.random.default_rng(seed).normal(scale=0.01)
     return float(-((params.get("x", 0.5) - 0.3) ** 2) + noise)
 
@@ -99,10 +100,11 @@ def test_compare_and_tune_finish_with_the_fault_free_results_when_a_node_dies(tw
     cluster, second = two_nodes
     backend = Backend("ray", jobs=2, ray_address=cluster.address)
 
-    # compare: 2 entries x 3 seeds; the second node is killed while one of its seeds runs.
+    # compare: 2 entries x 2 seeds; the second node is killed while one of its seeds runs.
     markers = tmp_path / "compare-markers"
     markers.mkdir()
-    spec = ObjectiveSpec(seeded_score, "FrozenLake-v1", seeds=3, fixed={"markers": str(markers)})
+    spec = ObjectiveSpec(seeded_score, "FrozenLake-v1", seeds=2,
+                         fixed={"markers": str(markers), "doomed_node": second.node_id})
     entries = [Entry("near", seeded_score, {"x": 0.25}), Entry("far", seeded_score, {"x": 0.9})]
     killed: dict = {}
     watcher = _kill_when_started_on(cluster, second, markers, killed)
@@ -116,28 +118,29 @@ def test_compare_and_tune_finish_with_the_fault_free_results_when_a_node_dies(tw
     by_label = {r["algo"]: r for r in out.rows}  # "algo" holds the label
     for label, x in (("near", 0.25), ("far", 0.9)):
         row = by_label[label]
-        assert row["seeds"] == 3 and row["seed_ids"] == [0, 1, 2]  # every seed accounted for
-        assert row["values"] == [_value_without_ray({"x": x}, s) for s in range(3)]  # = the fault-free values
+        assert row["seeds"] == 2 and row["seed_ids"] == [0, 1]  # every seed accounted for
+        assert row["values"] == [_value_without_ray({"x": x}, s) for s in range(2)]  # = the fault-free values
     lines = (tmp_path / "compare" / "seeds.partial.jsonl").read_text().splitlines()
-    assert len(lines) == 6  # each seed written once: no duplicate from the resubmission
+    assert len(lines) == 4  # each seed written once: no duplicate from the resubmission
 
-    # tune: the same fault again, on a fresh second node, during a 6-trial study.
+    # tune: the same fault again, on a fresh second node, during a 4-trial study.
     third = cluster.add_node(num_cpus=1)
     cluster.wait_for_nodes()
     markers = tmp_path / "tune-markers"
     markers.mkdir()
-    spec = ObjectiveSpec(seeded_score, "FrozenLake-v1", seeds=1, fixed={"markers": str(markers)})
+    spec = ObjectiveSpec(seeded_score, "FrozenLake-v1", seeds=1,
+                         fixed={"markers": str(markers), "doomed_node": third.node_id})
     space = space_from_dict({"x": {"low": 0.0, "high": 1.0}}, "test space")
     killed = {}
     watcher = _kill_when_started_on(cluster, third, markers, killed)
-    study = tune(spec, space, 6, run_dir=tmp_path / "tune", backend=backend, seed=7)
+    study = tune(spec, space, 4, run_dir=tmp_path / "tune", backend=backend, seed=7)
     watcher.join(timeout=5)
     assert "at" in killed, "no trial ever started on the second node: the fault was not injected"
-    assert study.new_trials == 6 and len(study.trials) == 6
-    assert [t["state"] for t in study.trials] == ["COMPLETE"] * 6  # no trial lost to the dead node
-    # The fault-free study: the same seeded sampler proposes the same points (all six are
+    assert study.new_trials == 4 and len(study.trials) == 4
+    assert [t["state"] for t in study.trials] == ["COMPLETE"] * 4  # no trial lost to the dead node
+    # The fault-free study: the same seeded sampler proposes the same points (all four are
     # start-up trials, drawn independently of the results), and each scores its fault-free value.
-    clean = tune(ObjectiveSpec(_fault_free, "FrozenLake-v1", seeds=1), space, 6, run_dir=tmp_path / "clean", seed=7)
+    clean = tune(ObjectiveSpec(_fault_free, "FrozenLake-v1", seeds=1), space, 4, run_dir=tmp_path / "clean", seed=7)
     assert [t["params"]["x"] for t in study.trials] == [t["params"]["x"] for t in clean.trials]
     assert [t["value"] for t in study.trials] == [t["value"] for t in clean.trials]
     assert study.best_value == clean.best_value
