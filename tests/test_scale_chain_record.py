@@ -60,6 +60,9 @@ def test_sparse_chain_file_errors_name_the_row(rows, message, tmp_path):
     path.write_text(json.dumps({"states": 2, "transitions": rows}))
     with pytest.raises(ModelFileError, match=message):
         load_chain(path)
+    out = run_cli(["chain", str(path), "--steps", "3"])  # the command: one line, exit status 2
+    assert not problems(out), out.stderr
+    assert out.stderr.startswith(f"bellmanrl: error: {path}")
     both = tmp_path / "both.json"
     both.write_text(json.dumps({"states": 2, "P": [[0, 1], [1, 0]], "transitions": rows}))
     with pytest.raises(ModelFileError, match="not both"):
