@@ -199,9 +199,7 @@ def test_learn_seeds_sigkilled_at_random_moments_never_loses_the_saved_agent(tmp
     from bellmanrl.agents.tabular import QLearning
 
     saved, figure = tmp_path / "agent", tmp_path / "figures" / "learn.png"
-    first = subprocess.run(_bellmanrl("learn", "q-learning", "FrozenLake-v1", "--episodes", "200", "--seed", "1",
-                                      "--save", str(saved), "--quiet"), env=ENV, capture_output=True, timeout=120)
-    assert first.returncode == 0, first.stderr
+    _agent(200).save(saved)  # the user's earlier work
     earlier = QLearning.load(saved)
     cmd = _bellmanrl("learn", "q-learning", "FrozenLake-v1", "--seeds", "4", "--episodes", "20000", "--seed", "2",
                      "--save", str(saved), "--plot", str(figure), "--quiet")
