@@ -52,7 +52,7 @@ def test_a_json_model_loads_in_a_few_times_its_size(tmp_path):
     assert loaded == {(s, a, s2): (p, r) for s, a, s2, p, r in data["transitions"]}
 
 
-@pytest.mark.parametrize("chunk", [1, 3, 16, 4096])
+@pytest.mark.parametrize("chunk", [1, 2, 3, 5, 16, 4096])
 def test_values_split_across_buffer_boundaries_read_the_same(chunk, tmp_path, monkeypatch):
     from bellmanrl.envs import make_mdp
 
@@ -61,6 +61,8 @@ def test_values_split_across_buffer_boundaries_read_the_same(chunk, tmp_path, mo
     episodes = [[["A", "right", 0], ["B", "left", 1.5e-3]], [[7, 0, -12345678901234567], ["\u00e9t\u00e9", "up", 2.5]]]
     epath = tmp_path / "episodes.json"
     epath.write_text("\ufeff" + json.dumps(episodes, indent=3), encoding="utf-8")
+    text = path.read_text()  # literals cut at a boundary are read whole too
+    path.write_text(text.replace('"gamma"', '"note": [true, false, null, -Infinity, "a\\"b"], "gamma"', 1))
     monkeypatch.setattr(jsonstream, "CHUNK", chunk)
     back = load_model(path)
     np.testing.assert_array_equal(back.P_csr.toarray(), mdp.P_csr.toarray())
@@ -115,3 +117,29 @@ def test_an_episodes_file_is_streamed_and_refused_up_front_when_too_big(tmp_path
     monkeypatch.setenv("BELLMANRL_MEMORY_LIMIT", "4M")
     with pytest.raises(ResourceLimitError, match=r"episodes.json: reading its episodes needs about 1\d\.\d MiB"):
         _peak(load_episodes, path)
+
+
+def test_every_value_is_read_whole_at_every_cut(tmp_path, monkeypatch):
+    """Each kind of JSON value, cut by the buffer at every offset, decodes as json.loads does."""
+    doc = {"note": [True, False, None, -1.5e-300, 12345678901234567890, "a\"b\u00e9\U0001F600", [], {}],
+           "transitions": [[0, "x", 1, 0.25], [2, "y", 3, 1.0]]}
+    monkeypatch.setattr(jsonstream, "CHUNK", 1)
+    for pad in range(12):
+        text = " " * pad + json.dumps(doc)
+        path = tmp_path / f"doc{pad}.json"
+        path.write_text(text, encoding="utf-8")
+        for chunk in range(1, 12):
+            monkeypatch.setattr(jsonstream, "CHUNK", chunk)
+            with jsonstream.JsonStream(path) as js:
+                js.expect("{")
+                assert js.key() == "note" and js.value() == doc["note"]
+                js.expect(",")
+                assert js.key() == "transitions" and list(js.elements()) == doc["transitions"]
+                js.expect("}")
+                js.end()
+    literal = tmp_path / "literals.json"
+    literal.write_text("[" + ", ".join(["true", "false", "null", "-Infinity", "NaN"] * 3) + "]")
+    for chunk in range(1, 12):
+        monkeypatch.setattr(jsonstream, "CHUNK", chunk)
+        got = list(jsonstream.iter_json_array(literal))
+        assert got[:3] == [True, False, None] and got[3] == float("-inf") and np.isnan(got[4]) and len(got) == 15

@@ -136,7 +136,7 @@ class JsonStream:
                 obj, end = _DECODER.raw_decode(self._buf, self._pos)
             except json.JSONDecodeError as exc:
                 # Ran out of text (the value goes on past the buffer): read more and try again.
-                near_end = exc.pos >= len(self._buf) - 2 or exc.msg.startswith("Unterminated string")
+                near_end = exc.pos >= len(self._buf) - 16 or exc.msg.startswith("Unterminated string")
                 if near_end and self._more(size):
                     size *= 2
                     continue
