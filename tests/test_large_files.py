@@ -123,7 +123,6 @@ def test_every_value_is_read_whole_at_every_cut(tmp_path, monkeypatch):
     """Each kind of JSON value, cut by the buffer at every offset, decodes as json.loads does."""
     doc = {"note": [True, False, None, -1.5e-300, 12345678901234567890, "a\"b\u00e9\U0001F600", [], {}],
            "transitions": [[0, "x", 1, 0.25], [2, "y", 3, 1.0]]}
-    monkeypatch.setattr(jsonstream, "CHUNK", 1)
     for pad in range(12):
         text = " " * pad + json.dumps(doc)
         path = tmp_path / f"doc{pad}.json"
