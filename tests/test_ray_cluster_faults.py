@@ -48,6 +48,14 @@ def seeded_score(params, seed, spec):
     return float(-((params.get("x", 0.5) - 0.3) ** 2) + noise)
 
 
+def always_raises(params, seed, spec):
+    """An objective that fails: its exception is a result, never retried (one marker a call)."""
+    import os
+
+    Path(params["markers"] + "-raised", f"{seed}-{os.getpid()}-{time.monotonic_ns()}").touch()
+    raise RuntimeError(f"seed {seed} raises")
+
+
 def _value_without_ray(params, seed):
     noise = np.random.default_rng(seed).normal(scale=0.01)
     return float(-((params.get("x", 0.5) - 0.3) ** 2) + noise)
@@ -100,12 +108,15 @@ def test_compare_and_tune_finish_with_the_fault_free_results_when_a_node_dies(tw
     cluster, second = two_nodes
     backend = Backend("ray", jobs=2, ray_address=cluster.address)
 
-    # compare: 2 entries x 2 seeds; the second node is killed while one of its seeds runs.
+    # compare: 2 entries x 2 seeds, and one whose seeds raise; the second node is killed while
+    # one of its seeds runs.
     markers = tmp_path / "compare-markers"
     markers.mkdir()
+    (tmp_path / "compare-markers-raised").mkdir()
     spec = ObjectiveSpec(seeded_score, "FrozenLake-v1", seeds=2,
                          fixed={"markers": str(markers), "doomed_node": second.node_id})
-    entries = [Entry("near", seeded_score, {"x": 0.25}), Entry("far", seeded_score, {"x": 0.9})]
+    entries = [Entry("near", seeded_score, {"x": 0.25}), Entry("far", seeded_score, {"x": 0.9}),
+               Entry("raises", always_raises, {})]
     killed: dict = {}
     watcher = _kill_when_started_on(cluster, second, markers, killed)
     out = compare(entries, spec, backend=backend, run_dir=tmp_path / "compare")
@@ -120,6 +131,9 @@ def test_compare_and_tune_finish_with_the_fault_free_results_when_a_node_dies(tw
         row = by_label[label]
         assert row["seeds"] == 2 and row["seed_ids"] == [0, 1]  # every seed accounted for
         assert row["values"] == [_value_without_ray({"x": x}, s) for s in range(2)]  # = the fault-free values
+    assert by_label["raises"]["seeds"] == 0 and by_label["raises"]["failed"] == 2
+    assert "RuntimeError: seed 0 raises" in by_label["raises"]["errors"][0]
+    assert sorted(p.name.split("-")[0] for p in (tmp_path / "compare-markers-raised").iterdir()) == ["0", "1"]  # once each
     lines = (tmp_path / "compare" / "seeds.partial.jsonl").read_text().splitlines()
     assert len(lines) == 4  # each seed written once: no duplicate from the resubmission
 
