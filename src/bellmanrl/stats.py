@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import stdtrit  # the t quantile; scipy.stats takes seconds to import
 
 from bellmanrl.errors import ConfigError
 
@@ -127,6 +126,8 @@ def t_half_width(samples, confidence: float = 0.95, axis: int = 0) -> np.ndarray
     if n < 2:
         half = np.full(np.delete(x.shape, axis) if x.ndim else (), np.inf)
     else:
+        from scipy.special import stdtrit  # the t quantile (here: scipy.special costs ~0.2 s to import)
+
         half = stdtrit(n - 1, 0.5 + c / 2.0) * x.std(axis=axis, ddof=1) / np.sqrt(n)
     return float(half) if np.ndim(half) == 0 else half
 

@@ -147,7 +147,6 @@ def exact_report(act: Callable[[np.ndarray, bool], np.ndarray], config, env=None
 
     from bellmanrl.deep.envs import prepare_observations
     from bellmanrl.envs import make, model_of
-    from bellmanrl.tabular.exact import compare_with_optimum
 
     own = env is None
     if own:
@@ -173,6 +172,8 @@ def exact_report(act: Callable[[np.ndarray, bool], np.ndarray], config, env=None
     finally:
         if own:
             env.close()
+    from bellmanrl.tabular.exact import compare_with_optimum  # only here: it imports the tabular family
+
     return compare_with_optimum(mdp, policy)
 
 

@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from bellmanrl.errors import ConvergenceError, ModelError, ProbabilityError, ShapeError, StochasticError
 from bellmanrl.mdp.model import DEFAULT_ATOL, validate_atol, validate_gamma, validate_labels, validate_sparse_structure
@@ -204,6 +203,8 @@ def closed_classes(P: Any) -> list[np.ndarray]:
     distribution lives on these, and a chain (or a policy's chain) with more than one of them
     is not unichain.
     """
+    from scipy.sparse.csgraph import connected_components  # here: it imports scipy.sparse.linalg
+
     G = sp.csr_matrix(P)
     G.eliminate_zeros()
     n, labels = connected_components(G, directed=True, connection="strong")
@@ -370,6 +371,8 @@ class MarkovChain:
 
     def classes(self) -> tuple[list[list[int]], list[bool]]:
         """Communicating classes (sorted lists of states) and whether each is closed."""
+        from scipy.sparse.csgraph import connected_components
+
         G = self._csr.copy()
         G.eliminate_zeros()
         n, labels = connected_components(G, directed=True, connection="strong")
