@@ -114,3 +114,27 @@ def test_compiled_improvement_follows_the_same_rule_as_improve_policy():
         assert res == pytest.approx(np.max(np.abs(Q.max(axis=1) - V)))
         np.testing.assert_allclose(r0, Q[np.arange(S), new] - V)
         np.testing.assert_allclose(Qk, Q, atol=1e-14)
+
+
+@pytest.mark.parametrize("n", [7, 300_000])  # the serial kernel and the parallel one (chunks of states)
+def test_gram_schmidt_projection_pass(n):
+    from bellmanrl.planning import kernels
+
+    rng = np.random.default_rng(n)
+    B = rng.standard_normal((5, n))
+    w = rng.standard_normal(n)
+    h = np.array([0.5, -2.0, 1.0])
+    # coefficients only: w untouched
+    w0 = w.copy()
+    coef, norm = kernels.project(B, 3, w0)
+    assert np.array_equal(w0, w)
+    np.testing.assert_allclose(coef, B[:3] @ w, rtol=1e-12, atol=1e-9)
+    assert norm == pytest.approx(np.linalg.norm(w), rel=1e-12)
+    # subtract h @ B[:3] in place, then the coefficients and norm of the result
+    ref = w - h @ B[:3]
+    coef, norm = kernels.project(B, 3, w0, h)
+    np.testing.assert_allclose(w0, ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(coef, B[:3] @ ref, rtol=1e-12, atol=1e-9)
+    assert norm == pytest.approx(np.linalg.norm(ref), rel=1e-12)
+    _, norm2 = kernels.project(B, 3, w0, np.zeros(3), dots=False)
+    assert norm2 == pytest.approx(norm, rel=1e-14)

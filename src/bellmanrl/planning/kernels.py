@@ -402,16 +402,6 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
 
 # ---------------------------------------------------------------------- Krylov basis products
 @numba.njit(parallel=True, cache=True)
-def _basis_dots(B, k, w, out):
-    n = w.shape[0]
-    for i in numba.prange(k):
-        acc = 0.0
-        for t in range(n):
-            acc += B[i, t] * w[t]
-        out[i] = acc
-
-
-@numba.njit(parallel=True, cache=True)
 def _subtract_combination(B, k, h, w):
     n = w.shape[0]
     for t in numba.prange(n):
@@ -472,30 +462,11 @@ def norms(x: np.ndarray) -> tuple[float, float, float]:
 
 
 @numba.njit(cache=True)
-def _basis_dots_serial(B, k, w, out):
-    for i in range(k):
-        acc = 0.0
-        for t in range(w.shape[0]):
-            acc += B[i, t] * w[t]
-        out[i] = acc
-
-
-@numba.njit(cache=True)
 def _subtract_combination_serial(B, k, h, w):
     for i in range(k):
         c = h[i]
         for t in range(w.shape[0]):
             w[t] -= c * B[i, t]
-
-
-def basis_dots(B: np.ndarray, k: int, w: np.ndarray) -> np.ndarray:
-    """``B[:k] @ w`` (the Gram-Schmidt coefficients), in Numba's threads rather than BLAS's."""
-    out = np.empty(k)
-    if w.shape[0] < PARALLEL_MIN_ROWS:
-        _basis_dots_serial(B, k, w, out)
-        return out
-    _basis_dots(B, k, w, out)
-    return out
 
 
 def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) -> None:
@@ -505,6 +476,74 @@ def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) ->
         return
     with _scheduled(per_row=True):
         _subtract_combination(B, k, np.ascontiguousarray(h, dtype=np.float64), w)
+
+
+@numba.njit(parallel=True, cache=True)
+def _project(B, k, h, w, subtract, dots, part, chunk):
+    # Per chunk of entries: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots) and ||w||^2.
+    # The chunk of B read by the subtraction is still in cache for the dot products.
+    n = w.shape[0]
+    for c in numba.prange(part.shape[0]):
+        lo = c * chunk
+        hi = min(n, lo + chunk)
+        if subtract:
+            for i in range(k):
+                hc = h[i]
+                for t in range(lo, hi):
+                    w[t] -= hc * B[i, t]
+        if dots:
+            for i in range(k):
+                acc = 0.0
+                for t in range(lo, hi):
+                    acc += B[i, t] * w[t]
+                part[c, i] = acc
+        sq = 0.0
+        for t in range(lo, hi):
+            sq += w[t] * w[t]
+        part[c, k] = sq
+
+
+@numba.njit(cache=True)
+def _project_serial(B, k, h, w, subtract, dots, part, chunk):
+    n = w.shape[0]
+    if subtract:
+        for i in range(k):
+            hc = h[i]
+            for t in range(n):
+                w[t] -= hc * B[i, t]
+    if dots:
+        for i in range(k):
+            acc = 0.0
+            for t in range(n):
+                acc += B[i, t] * w[t]
+            part[0, i] = acc
+    sq = 0.0
+    for t in range(n):
+        sq += w[t] * w[t]
+    part[0, k] = sq
+
+
+def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, dots: bool = True
+            ) -> tuple[np.ndarray, float]:
+    """One pass of Gram-Schmidt against the rows ``B[:k]``: ``w -= h @ B[:k]`` in place (when ``h``
+    is given), then the coefficients ``B[:k] @ w`` (when ``dots``) and ``||w||_2``.
+
+    Fused so that a GMRES step reads its basis three times (coefficients; subtraction and the
+    re-orthogonalization's coefficients; subtraction and the norm) in three parallel regions,
+    where separate products read it four times in five regions.
+    """
+    n = w.shape[0]
+    parallel = n >= PARALLEL_MIN_ROWS
+    n_chunks = _n_chunks(n) if parallel else 1
+    part = np.zeros((n_chunks, k + 1))
+    hv = np.zeros(max(k, 1)) if h is None else np.ascontiguousarray(h, dtype=np.float64)
+    if parallel:
+        with _scheduled(per_row=False):
+            _project(B, k, hv, w, h is not None, dots, part, CHUNK)
+    else:
+        _project_serial(B, k, hv, w, h is not None, dots, part, max(n, 1))
+    sums = part.sum(axis=0)
+    return sums[:k], float(np.sqrt(sums[k]))
 
 
 def warm_up() -> None:
@@ -528,3 +567,4 @@ def warm_up() -> None:
     apply_I_minus_gamma_P(pol, V, 0.5)
     improve(arr, V, 0.5, np.array([0, 1]), 1e-12)
     norms(V)
+    project(np.ones((2, 2)), 1, V.copy(), np.ones(1))

@@ -4,9 +4,9 @@ Why our own: the certificates of the planning solvers are sup-norm Bellman resid
 GMRES minimizes the 2-norm; this version stops a cycle on a 2-norm estimate, then checks the
 true sup-norm residual and continues until it is below the asked tolerance. Orthogonalization
 is classical Gram-Schmidt done twice (CGS2, as stable as modified Gram-Schmidt) with the basis
-held as rows of one array, so every step is two BLAS matrix-vector products and one sparse
-product (Saad & Schultz 1986; Giraud et al. 2005 for CGS2). The basis products run in Numba's
-threads (:func:`kernels.basis_dots`), not BLAS's, so two thread pools never fight over the cores.
+held as rows of one array, so every step is one sparse product and three fused passes over the
+basis (:func:`kernels.project`; Saad & Schultz 1986; Giraud et al. 2005 for CGS2). The basis
+products run in Numba's threads, not BLAS's, so two thread pools never fight over the cores.
 
 The operator ``I - gamma P_pi`` of a random model has one eigenvalue near ``1 - gamma`` (the
 constant direction) and the rest in a disk around 1, so GMRES needs a few dozen products
@@ -84,12 +84,10 @@ def gmres(
         for j in range(m):
             w = matvec(basis[j] if precond is None else precond(basis[j]))
             used += 1
-            h = kernels.basis_dots(basis, j + 1, w)
-            kernels.subtract_combination(basis, j + 1, h, w)
-            h2 = kernels.basis_dots(basis, j + 1, w)
-            kernels.subtract_combination(basis, j + 1, h2, w)
+            h, _ = kernels.project(basis, j + 1, w)  # CGS2: coefficients,
+            h2, _ = kernels.project(basis, j + 1, w, h)  # subtract them and take them again,
+            _, hn = kernels.project(basis, j + 1, w, h2, dots=False)  # subtract those; the norm
             h += h2
-            hn = kernels.norms(w)[0]
             col = np.empty(j + 2)
             col[: j + 1] = h
             col[j + 1] = hn
