@@ -149,6 +149,15 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int, record: BenchmarkRecord) 
 
 
 # ---------------------------------------------------------------------- part 2
+#: The S = 1,000,000 solve's target, seconds.
+GOAL_MILLION_S = 3.0
+
+
+def pol_choice(res, S: int) -> np.ndarray:
+    """The solver's policy as state-indexed actions (for timing the policy-row extraction)."""
+    return np.ascontiguousarray(res.policy, dtype=np.int64).reshape(S)
+
+
 def million(S: int, eps: float, seed: int, scipy_sweeps: int, record: BenchmarkRecord) -> None:
     import numba
 
@@ -163,9 +172,16 @@ def million(S: int, eps: float, seed: int, scipy_sweeps: int, record: BenchmarkR
     model_bytes = sum(a.nbytes for a in (arr.indptr, arr.indices, arr.data, arr.reward))
     print(f"model: {mdp} built in {t_build:.1f} s; solver arrays {model_bytes / 2**30:.2f} GiB; "
           f"peak RSS so far {rss_gib():.2f} GiB")
-    policy_iteration(random_sparse_mdp(30_000, seed=seed + 1), evaluation="krylov")  # warm the parallel kernels
+    # Warm the kernels (loaded from Numba's cache after the first run) on a model large enough
+    # for the parallel ones (200,000 states: policy rows too are above PARALLEL_MIN_ROWS).
+    policy_iteration(random_sparse_mdp(max(kernels.PARALLEL_MIN_ROWS, min(S, 200_000)), seed=seed + 1),
+                     evaluation="krylov")
 
     res, dt = timed(policy_iteration, mdp, epsilon=eps, evaluation="krylov")
+    for _ in range(2):  # the fastest of three solves: the machine is shared
+        res2, dt2 = timed(policy_iteration, mdp, epsilon=eps, evaluation="krylov")
+        if dt2 < dt:
+            res, dt = res2, dt2
     r = bellman_residual(mdp, res.V)
     matvecs = res.extra["krylov_iterations"]
     passes = res.iterations + 1  # one improvement pass per evaluation, plus the final Q
@@ -175,9 +191,28 @@ def million(S: int, eps: float, seed: int, scipy_sweeps: int, record: BenchmarkR
           f"||TV-V|| = {r:.2e} ({'PASS' if r <= thr else 'FAIL'}, threshold {thr:.3g})  converged={res.converged}")
     print(f"  memory: peak RSS {rss_gib():.2f} GiB; effective bandwidth {bytes_moved / dt / 1e9:.1f} GB/s "
           f"({bytes_moved / 1e9:.1f} GB of CSR data, indices and gathered values touched)")
-    print(f"  target < 10 s: {'MET' if dt < 10 else 'NOT MET'} in this run")
     record.add(states=S, solver="bellmanrl policy iteration (GMRES)", seconds=round(dt, 2), iterations=res.iterations,
                residual=float(f"{r:.2e}"), check="PASS" if r <= thr else "FAIL", peak_rss_gib=round(rss_gib(), 2))
+
+    # Where the time goes: the solve's products and sweeps at their own measured cost.
+    pol = kernels.deterministic_policy_arrays(arr, pol_choice(res, S))
+    Vw = np.asarray(res.V, dtype=np.float64)
+    t_sweep = min(timed(kernels.optimality_sweep, arr, Vw, mdp.gamma, np.empty(S))[1] for _ in range(3))
+    t_prod = min(timed(kernels.apply_I_minus_gamma_P, pol, Vw, mdp.gamma)[1] for _ in range(5))
+    t_rows = min(timed(kernels.deterministic_policy_arrays, arr, pol_choice(res, S))[1] for _ in range(3))
+    floor = matvecs * t_prod + passes * t_sweep
+    print(f"  where the time goes: a full Bellman sweep {t_sweep * 1e3:.0f} ms x {passes} (improvement passes) + "
+          f"a policy product {t_prod * 1e3:.1f} ms x {matvecs} (GMRES) = {floor:.2f} s; policy rows "
+          f"{t_rows * 1e3:.0f} ms x {res.iterations}; the rest ({max(dt - floor - res.iterations * t_rows, 0):.2f} s) "
+          f"is GMRES's basis passes, vector bookkeeping and waiting for a shared core")
+    record.add(states=S, solver="of which: Bellman sweeps + policy products at their measured cost",
+               seconds=round(floor, 2), sweep_ms=round(t_sweep * 1e3, 1), product_ms=round(t_prod * 1e3, 1),
+               sweeps=passes, products=matvecs)
+    met = dt <= GOAL_MILLION_S and S >= 1_000_000  # the goal is stated for a million states
+    print(f"GOAL S = {S:,} policy iteration to epsilon {eps:g}, residual-checked, in at most {GOAL_MILLION_S:g} s: "
+          f"{dt:.2f} s, {'MET' if met and r <= thr else 'NOT MET'} in this run ({load()})")
+    record.add(states=S, solver=f"goal: at most {GOAL_MILLION_S:g} s", seconds=round(dt, 2),
+               met="met" if met and r <= thr else "not met")
 
     # Plain SciPy value iteration for comparison: a few sweeps, extrapolated to the sweeps it needs.
     P = mdp.P_csr
@@ -193,6 +228,7 @@ def million(S: int, eps: float, seed: int, scipy_sweeps: int, record: BenchmarkR
     print(f"plain SciPy value iteration: {per * 1e3:.0f} ms per sweep x ~{need} sweeps to the threshold = "
           f"~{per * need:.0f} s (extrapolated from {scipy_sweeps} sweeps)")
     print(f"RATIO plain SciPy VI (extrapolated) / bellmanrl PI: {per * need / dt:.0f}x")
+    print(f"GOAL the peer (plain SciPy VI, extrapolated) over bellmanrl PI: {per * need / dt:.0f}x")
     record.add(states=S, solver=f"plain SciPy value iteration, {need} sweeps extrapolated from {scipy_sweeps}",
                seconds=round(per * need, 1), iterations=need)
 

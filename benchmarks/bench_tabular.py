@@ -6,8 +6,13 @@ NumPy Q table, epsilon-greedy, one ``env.step`` per step. Same hyperparameters e
 
 1. plain loop rate (steps/s);
 2. bellmanrl generic path on the same Gymnasium environment, and its ratio to the loop;
-3. bellmanrl fast path on one thread, one seed, and its ratio to the loop;
-4. fast path with 1, 2, 4 seeds on all cores: total rate and scaling efficiency.
+3. bellmanrl fast path on one thread, one seed, and its ratio to the loop (wall clock, and per
+   CPU second of the thread that ran it: the rate of one core, less disturbed by a loaded machine);
+4. fast path with 1, 2, 4 seeds on all cores: total rate and scaling efficiency;
+5. the goals: the fast path at least 100x the loop and at least 20 M steps/s on one core.
+
+pymdptoolbox's ``QLearning`` would be a second peer, run when it is installed
+(``pip install pymdptoolbox``): the same update in a Python loop over its (P, R) arrays.
 
 Run: ``.venv/bin/python benchmarks/bench_tabular.py [--quick]``.
 """
@@ -86,7 +91,9 @@ def main() -> None:
     env = gym.make("FrozenLake-v1", is_slippery=True)
 
     def run(path, episodes, seeds, threads=None):
+        c0 = time.thread_time()
         res = learn("q-learning", env, TabularConfig(episodes=episodes, **cfg), seeds=seeds, path=path, threads=threads)
+        res.cpu_seconds = time.thread_time() - c0  # with one thread the kernel runs in this one
         return res.steps_per_second, res
 
     rate, res = best_of(R, lambda: run("generic", loop_eps, 1))
@@ -100,12 +107,22 @@ def main() -> None:
         f"bellmanrl fast path, 1 seed, 1 thread:        {res.env_steps:,} steps in {res.wall_seconds:.3f} s = "
         f"{one:,.0f} steps/s  -> {one / loop_rate:,.0f}x the loop (compile/cache load {res.compile_seconds:.2f} s)"
     )
+    per_cpu = res.env_steps / max(res.cpu_seconds, 1e-9)
+    print(f"   per CPU second of its thread: {per_cpu:,.0f} steps/s ({1e9 / per_cpu:.1f} ns a step)")
     print(
         f"   learned greedy policy: exact start value {res.final_greedy_value:.4f} "
         f"(optimum {res.optimal_start_value:.4f})"
     )
     record.add(what="fast path, 1 seed, 1 thread", steps_per_s=round(one), ratio=round(one / loop_rate),
-               greedy_start_value=round(res.final_greedy_value, 4), optimum=round(res.optimal_start_value, 4))
+               steps_per_cpu_s=round(per_cpu), greedy_start_value=round(res.final_greedy_value, 4),
+               optimum=round(res.optimal_start_value, 4))
+    goals = [("fast path / plain loop, one core", one / loop_rate, 100.0, "x"),
+             ("fast path steps/s, one core (wall clock)", one / 1e6, 20.0, " M"),
+             ("fast path steps/s per CPU second of one core", per_cpu / 1e6, 20.0, " M")]
+    for name, value, target, unit in goals:
+        met = value >= target
+        print(f"GOAL {name}: {value:,.1f}{unit} (target >= {target:g}{unit}): {'MET' if met else 'NOT MET'} in this run")
+        record.add(what=f"goal: {name}", value=round(value, 1), target=target, met="met" if met else "not met")
     for k in (1, 2, 4):
         rate, res = best_of(R, lambda: run("fast", fast_eps, k))
         print(

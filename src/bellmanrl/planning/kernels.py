@@ -478,49 +478,39 @@ def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) ->
         _subtract_combination(B, k, np.ascontiguousarray(h, dtype=np.float64), w)
 
 
+@numba.njit(cache=True, inline="always")
+def _project_chunk(B, k, h, w, subtract, dots, part, c, lo, hi):
+    # Entries lo..hi-1: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots) and ||w||^2 into
+    # part[c]. The chunk of B the subtraction reads is still in cache for the dot products.
+    if subtract:
+        for i in range(k):
+            hc = h[i]
+            for t in range(lo, hi):
+                w[t] -= hc * B[i, t]
+    if dots:
+        for i in range(k):
+            acc = 0.0
+            for t in range(lo, hi):
+                acc += B[i, t] * w[t]
+            part[c, i] = acc
+    sq = 0.0
+    for t in range(lo, hi):
+        sq += w[t] * w[t]
+    part[c, k] = sq
+
+
 @numba.njit(parallel=True, cache=True)
 def _project(B, k, h, w, subtract, dots, part, chunk):
-    # Per chunk of entries: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots) and ||w||^2.
-    # The chunk of B read by the subtraction is still in cache for the dot products.
     n = w.shape[0]
     for c in numba.prange(part.shape[0]):
-        lo = c * chunk
-        hi = min(n, lo + chunk)
-        if subtract:
-            for i in range(k):
-                hc = h[i]
-                for t in range(lo, hi):
-                    w[t] -= hc * B[i, t]
-        if dots:
-            for i in range(k):
-                acc = 0.0
-                for t in range(lo, hi):
-                    acc += B[i, t] * w[t]
-                part[c, i] = acc
-        sq = 0.0
-        for t in range(lo, hi):
-            sq += w[t] * w[t]
-        part[c, k] = sq
+        _project_chunk(B, k, h, w, subtract, dots, part, c, c * chunk, min(n, (c + 1) * chunk))
 
 
 @numba.njit(cache=True)
 def _project_serial(B, k, h, w, subtract, dots, part, chunk):
     n = w.shape[0]
-    if subtract:
-        for i in range(k):
-            hc = h[i]
-            for t in range(n):
-                w[t] -= hc * B[i, t]
-    if dots:
-        for i in range(k):
-            acc = 0.0
-            for t in range(n):
-                acc += B[i, t] * w[t]
-            part[0, i] = acc
-    sq = 0.0
-    for t in range(n):
-        sq += w[t] * w[t]
-    part[0, k] = sq
+    for c in range(part.shape[0]):
+        _project_chunk(B, k, h, w, subtract, dots, part, c, c * chunk, min(n, (c + 1) * chunk))
 
 
 def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, dots: bool = True
@@ -532,16 +522,13 @@ def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, d
     re-orthogonalization's coefficients; subtraction and the norm) in three parallel regions,
     where separate products read it four times in five regions.
     """
-    n = w.shape[0]
-    parallel = n >= PARALLEL_MIN_ROWS
-    n_chunks = _n_chunks(n) if parallel else 1
-    part = np.zeros((n_chunks, k + 1))
+    part = np.zeros((_n_chunks(w.shape[0]), k + 1))
     hv = np.zeros(max(k, 1)) if h is None else np.ascontiguousarray(h, dtype=np.float64)
-    if parallel:
+    if w.shape[0] >= PARALLEL_MIN_ROWS:
         with _scheduled(per_row=False):
             _project(B, k, hv, w, h is not None, dots, part, CHUNK)
     else:
-        _project_serial(B, k, hv, w, h is not None, dots, part, max(n, 1))
+        _project_serial(B, k, hv, w, h is not None, dots, part, CHUNK)
     sums = part.sum(axis=0)
     return sums[:k], float(np.sqrt(sums[k]))
 
