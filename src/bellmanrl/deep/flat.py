@@ -116,6 +116,36 @@ def _clip_adam_kernel(p, g, m, v, max_norm, lr, b1, b2, eps, t):  # pragma: no c
         p[i] -= step_size * mi / (np.sqrt(vi) * inv_bc2 + fe)
 
 
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _clip_adam_rows_kernel(p, g, m, v, max_norm, lr, b1, b2, eps, t, active):  # pragma: no cover - compiled
+    """:func:`_clip_adam_kernel` on every row ``k`` of ``[K, P]`` arrays where ``active[k]``:
+    K independent clipped Adam steps (one per seed, its own norm, rate and step count) in one call."""
+    for k in range(p.shape[0]):
+        if active[k]:
+            _clip_adam_kernel(p[k], g[k], m[k], v[k], max_norm, lr[k], b1, b2, eps, t[k])
+
+
+def adam_state(t: int, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor, lr: float, betas, eps: float) -> dict:
+    """:class:`FlatAdam`'s checkpoint format: moments (copied) and step count as plain tensors and numbers."""
+    return {"kind": "flat-adam", "step": int(t), "exp_avg": exp_avg.clone(), "exp_avg_sq": exp_avg_sq.clone(),
+            "lr": float(lr), "betas": [float(b) for b in betas], "eps": float(eps)}
+
+
+def load_adam_state(state: dict, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor) -> int:
+    """Copy the moments of an :func:`adam_state` into ``exp_avg`` / ``exp_avg_sq``; return its step count.
+
+    A state for other parameters, or a malformed one, raises :class:`CheckpointError`.
+    """
+    try:
+        if state.get("kind") != "flat-adam" or state["exp_avg"].shape != exp_avg.shape:
+            raise CheckpointError("optimizer state in the checkpoint does not fit this network")
+        exp_avg.copy_(state["exp_avg"])
+        exp_avg_sq.copy_(state["exp_avg_sq"])
+        return int(state["step"])
+    except (KeyError, AttributeError, TypeError) as exc:
+        raise CheckpointError(f"optimizer state in the checkpoint is malformed: {exc}") from exc
+
+
 class FlatAdam:
     """Adam (Kingma & Ba 2015) over a :class:`FlatParams`: ``torch.optim.Adam``'s update.
 
@@ -153,16 +183,8 @@ class FlatAdam:
 
     def state_dict(self) -> dict:
         """Moments and step count as plain tensors (weights-only loadable)."""
-        return {"kind": "flat-adam", "step": self.t, "exp_avg": self.exp_avg.clone(),
-                "exp_avg_sq": self.exp_avg_sq.clone(), "lr": self.lr, "betas": list(self.betas), "eps": self.eps}
+        return adam_state(self.t, self.exp_avg, self.exp_avg_sq, self.lr, self.betas, self.eps)
 
     def load_state_dict(self, state: dict) -> None:
         """Restore what :meth:`state_dict` saved; a state for other parameters raises CheckpointError."""
-        try:
-            if state.get("kind") != "flat-adam" or state["exp_avg"].shape != self.exp_avg.shape:
-                raise CheckpointError("optimizer state in the checkpoint does not fit this network")
-            self.exp_avg.copy_(state["exp_avg"])
-            self.exp_avg_sq.copy_(state["exp_avg_sq"])
-            self.t = int(state["step"])
-        except (KeyError, AttributeError, TypeError) as exc:
-            raise CheckpointError(f"optimizer state in the checkpoint is malformed: {exc}") from exc
+        self.t = load_adam_state(state, self.exp_avg, self.exp_avg_sq)

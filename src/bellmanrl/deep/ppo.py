@@ -28,12 +28,14 @@ import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.flat import FlatAdam, FlatParams
-from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info, spaces_of
 from bellmanrl.deep.mlp_backprop import _set_grad, mlp_backward, mlp_forward, plain_mlp
 from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import check_common
-from bellmanrl.deep.rollout import Rollout, collect_rollout
+from bellmanrl.deep.pg_config import check_common, check_seed_configs
+from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
+from bellmanrl.deep.seed_batch import SeedBatch, plain_mlp_batchable
+from bellmanrl.deep.stacked import StackedAdam, stacked_backward, stacked_forward, stacked_mlp
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -329,3 +331,187 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 def make_policy(checkpoint_state: dict, config: Config):
     """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
     return policy_from_checkpoint(build_model, checkpoint_state, config)
+
+
+# --------------------------------------------------------------------------- K seeds at once
+
+
+@torch.no_grad()
+def stacked_loss_and_grads(discrete: bool, actor: tuple, critic: tuple, log_std, obs, actions, old_log_prob,
+                           advantages, returns, clip, vf_coef: float, ent_coef: float, onehot=None,
+                           want_loss: bool = False):
+    """:func:`loss_and_grads` for K seeds at once: every tensor has a leading seed axis.
+
+    ``actor`` and ``critic`` are :func:`~bellmanrl.deep.stacked.stacked_mlp` layers, ``log_std``
+    the stacked ``(values, grads)`` of the Gaussian log-sigmas (None for discrete actions),
+    ``obs [K, B, obs_dim]``, ``actions [K, B]`` or ``[K, B, act_dim]``, the others ``[K, B]``
+    and ``clip`` a float64 array ``[K]`` (each seed's clip range). Seed ``k``'s gradients are those of its own
+    loss only (the same formulas; each is a mean over its own ``B`` samples); they are written
+    into the stacked gradient buffer. Returns ``log pi(a|s)`` ``[K, B]`` and, with
+    ``want_loss``, each seed's loss, policy loss, value loss and entropy (each ``[K]``).
+    """
+    B = obs.shape[1]
+    out, a_in = stacked_forward(actor, obs)
+    v, c_in = stacked_forward(critic, obs)
+    v = v.squeeze(-1)
+    if discrete:
+        logp_all = torch.log_softmax(out, dim=-1)
+        logp = logp_all.gather(2, actions.unsqueeze(2)).squeeze(2)
+    else:
+        ls, g_ls = log_std
+        inv_std = torch.exp(-ls).unsqueeze(1)
+        z = (actions - out) * inv_std
+        logp = (-0.5 * z * z - ls.unsqueeze(1) - LOG_SQRT_2PI).sum(-1)
+    ratio = torch.exp(logp - old_log_prob)
+    surr1 = ratio * advantages
+    lo = torch.from_numpy((1.0 - clip).astype(np.float32)).unsqueeze(1)  # rounded as a float clip is
+    hi = torch.from_numpy((1.0 + clip).astype(np.float32)).unsqueeze(1)
+    surr2 = torch.clamp(ratio, lo, hi) * advantages
+    g_logp = (surr1 * (surr1 <= surr2)).mul_(-1.0 / B)
+    if discrete:
+        p = torch.exp(logp_all)
+        if onehot is None:
+            onehot = torch.zeros_like(p).scatter_(2, actions.unsqueeze(2), 1.0)
+        g_out = (onehot - p).mul_(g_logp.unsqueeze(2))
+        if ent_coef or want_loss:
+            ent_each = -(p * logp_all).sum(-1)
+        if ent_coef:
+            g_out.add_(p * (logp_all + ent_each.unsqueeze(2)), alpha=ent_coef / B)
+    else:
+        gl = g_logp.unsqueeze(2)
+        g_out = gl * z * inv_std
+        g_ls.copy_((gl * (z * z - 1.0)).sum(1) - ent_coef)
+        if want_loss:
+            ent_each = (0.5 + LOG_SQRT_2PI + ls).sum(-1, keepdim=True).expand(-1, B)
+    stacked_backward(actor, a_in, g_out)
+    err = v - returns
+    stacked_backward(critic, c_in, (err * (2.0 * vf_coef / B)).unsqueeze(2))
+    if not want_loss:
+        return logp
+    pg_loss = -torch.min(surr1, surr2).mean(1)
+    v_loss = (err * err).mean(1)
+    ent = ent_each.mean(1)
+    return logp, pg_loss + vf_coef * v_loss - ent_coef * ent, pg_loss, v_loss, ent
+
+
+def batchable(config: Config, model: ActorCritic) -> bool:
+    """Whether :func:`train_seeds` batches ``config``'s seeds: plain MLPs (vector observations), the
+    written-out gradient (``hand_gradients``, no value clipping) and no ``target_kl`` early stop.
+    Anything else (a CNN, autograd, per-seed early stopping) runs the seeds one after the other."""
+    return (config.hand_gradients and config.target_kl is None and plain_mlp_batchable(model)
+            and hand_gradient_layers(model, config) is not None)
+
+
+def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[dict | None] | None = None,
+                progress: bool = False, env_fn: Callable | None = None) -> list:
+    """Train one PPO agent per config (identical but for ``seed``) together; one TrainResult a seed.
+
+    Each seed is the run :func:`train` makes for its config: its own environments, network,
+    Adam state (a row of one :class:`~bellmanrl.deep.stacked.StackedAdam`, clipped to its own
+    gradient norm), generator (actions and minibatch order), advantage normalization and run
+    folder (``runs[k]``: logs and checkpoints as a single run writes them, loadable by
+    :func:`make_policy`, resumable here with ``resume_states[k]`` or by :func:`train`). Only the
+    arithmetic is shared: the K networks act and learn in stacked batched products
+    (:mod:`bellmanrl.deep.stacked`). A seed whose loss goes non-finite stops alone.
+
+    The same random streams are drawn as by :func:`train`; the numbers differ from it by
+    float32 rounding only (the stacked products and torch's tanh against the single path's
+    GEMMs and compiled acting), so a seed's run is a statistically equivalent run, not the
+    identical one (``tests/test_deep_pg_seeds.py``). Configurations the stacked path does not
+    cover (:func:`batchable`) fall back to calling :func:`train` seed after seed.
+    """
+    resume_states = check_seed_configs(configs, runs, resume_states)
+    c0 = configs[0]
+    probe = build_model(c0, spaces_of(c0) if env_fn is None else _probe_info(c0, env_fn))
+    if not batchable(c0, probe):
+        return [train(c, r, resume_state=s, progress=progress, env_fn=env_fn)
+                for c, r, s in zip(configs, runs, resume_states)]
+    sb = SeedBatch(configs, runs, resume_states, build_model, env_fn)
+    K, N, T = sb.K, sb.N, c0.n_steps
+    obs_dim, discrete, act_dim, low, high = sb.info[:5]
+    opt = StackedAdam(sb.params, c0.learning_rate, eps=c0.optimizer_eps)
+    sb.restore([opt.row(k) for k in range(K)])
+    actor = stacked_mlp(sb.params, plain_mlp(sb.models[0].actor))
+    critic = stacked_mlp(sb.params, plain_mlp(sb.models[0].critic))
+    log_std = None if discrete else sb.params.stacked(sb.models[0].log_std)
+    n_batch = T * N
+    whole = c0.batch_size >= n_batch
+    seed_rows = torch.arange(K).unsqueeze(1)
+    sb.start(progress)
+    while sb.active.any():
+        collect_seed_rollouts(sb.seed_envs, sb.models, actor, None if discrete else log_std[0], sb.buf, sb.obs,
+                              sb.gens, sb.trackers, sb.runs, sb.steps, sb.active, low, high)
+        live = sb.live()
+        done = sb.steps / c0.total_timesteps  # SB3's 1 - progress_remaining, per seed
+        lr = np.array([pgm.linear_schedule(c0.learning_rate, 0.0, d) for d in done]) if c0.lr_schedule == "linear" \
+            else np.full(K, c0.learning_rate)
+        clip = np.array([pgm.linear_schedule(c0.clip_range, 0.0, d) for d in done]) if c0.clip_schedule == "linear" \
+            else np.full(K, c0.clip_range)
+        opt.lr[:] = lr
+        clip_eff = np.maximum(clip, 1e-8)  # a clip annealed to exactly 0 still defines the loss
+        clip_t = torch.from_numpy(clip_eff.astype(np.float32)).unsqueeze(1)
+
+        buf = sb.buf
+        adv, ret = pgm.gae(buf.rewards, buf.values.numpy(), buf.next_values(), buf.terminated, buf.truncated,
+                           c0.gamma, c0.gae_lambda)  # column by column: each seed's own envs
+        b_obs = sb.seed_major(buf.obs)
+        b_act = sb.seed_major(buf.actions)
+        b_logp = sb.seed_major(buf.log_probs)
+        b_val = sb.seed_major(buf.values)
+        b_adv = torch.from_numpy(sb.seed_major(adv).astype(np.float32))
+        b_ret = torch.from_numpy(sb.seed_major(ret).astype(np.float32))
+        if c0.normalize_advantage and whole:
+            for k in live:
+                b_adv[k] = pgm.normalize(b_adv[k])
+        b_onehot = torch.zeros(K, n_batch, act_dim).scatter_(2, b_act.unsqueeze(2), 1.0) if discrete else None
+        stats = torch.zeros(K, 5)
+        n_mb = 0
+        kls = []
+        for epoch in range(c0.n_epochs):
+            last_epoch = epoch == c0.n_epochs - 1
+            if not whole:
+                perm = torch.stack([torch.randperm(n_batch, generator=sb.gens[k]) if sb.active[k]
+                                    else torch.arange(n_batch) for k in range(K)])
+            for start in range(0, n_batch, c0.batch_size):
+                if whole:
+                    mb = (b_obs, b_act, b_logp, b_adv, b_ret, b_onehot)
+                else:
+                    idx = perm[:, start:start + c0.batch_size]
+                    mb = tuple(None if x is None else x[seed_rows, idx]
+                               for x in (b_obs, b_act, b_logp, b_adv, b_ret, b_onehot))
+                    if c0.normalize_advantage and idx.shape[1] > 1:
+                        for k in live:
+                            mb[3][k] = pgm.normalize(mb[3][k])
+                mb_obs, mb_act, mb_logp, mb_adv, mb_ret, mb_onehot = mb
+                res = stacked_loss_and_grads(discrete, actor, critic, log_std, mb_obs, mb_act, mb_logp, mb_adv,
+                                             mb_ret, clip_eff, c0.vf_coef, c0.ent_coef, mb_onehot,
+                                             want_loss=last_epoch)
+                opt.step(c0.max_grad_norm, sb.active)
+                if last_epoch:
+                    logp, loss, pg_loss, v_loss, ent = res
+                    log_ratio = logp - mb_logp
+                    kls.append(((log_ratio.exp() - 1) - log_ratio).mean(1))
+                    frac = ((log_ratio.exp() - 1.0).abs() > clip_t).float().mean(1)
+                    stats += torch.stack([loss, pg_loss, v_loss, ent, frac], 1)
+                    n_mb += 1
+        s = (stats / n_mb).tolist()
+        approx_kl = torch.stack(kls).mean(0).tolist()
+        for k in live:
+            sk = s[k]
+            sb.runs[k].log_scalars(int(sb.steps[k]), {
+                "loss": sk[0], "policy_gradient_loss": sk[1], "value_loss": sk[2], "entropy_loss": -sk[3],
+                "clip_fraction": sk[4], "approx_kl": approx_kl[k],
+                "explained_variance": pgm.explained_variance(b_val[k], b_ret[k]),
+                "learning_rate": float(lr[k]), "clip_range": float(clip[k]), "n_updates": int(opt.t[k]),
+                **({} if discrete else {"std": float(log_std[0][k].exp().mean())})})
+            sb.after_update(k, sk[0])
+    return sb.results
+
+
+def _probe_info(config: Config, env_fn: Callable):
+    """The spaces of one environment of ``env_fn`` (to decide whether the seeds can be batched)."""
+    envs, _ = make_envs(config.env_id, 1, config.seed, env_fn=env_fn)
+    try:
+        return space_info(envs)
+    finally:
+        envs.close()

@@ -156,3 +156,86 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
             buf.final_values[t, idx] = v[k:k + len(idx)].numpy()
             k += len(idx)
     return obs, step
+
+
+def seed_major(x, K: int):
+    """``[T, K*N, ...]`` (time-major, seed ``k``'s envs in columns ``kN..kN+N-1``) to ``[K, T*N, ...]``.
+
+    Row ``t*N + i`` of seed ``k`` is its env ``i`` at step ``t``, the order in which a
+    single-seed rollout flattens its ``[T, N]`` buffer. Works on tensors and arrays (a copy).
+    """
+    T, KN = x.shape[:2]
+    N = KN // K
+    rest = tuple(x.shape[2:])
+    return x.reshape(T, K, N, *rest).swapaxes(0, 1).reshape(K, T * N, *rest)
+
+
+def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, log_std: torch.Tensor | None,
+                          buf: Rollout, obs: np.ndarray, generators: list[torch.Generator],
+                          trackers: list[EpisodeStats], runs: list, steps: np.ndarray, active: np.ndarray,
+                          low=None, high=None) -> None:
+    """:func:`collect_rollout` for K seeds at once: fill ``buf`` (``T x K*N``) with ``T`` steps of each active seed.
+
+    ``envs`` is a :class:`~bellmanrl.deep.seed_envs.SeedEnvs` (seed ``k``'s own vector env of ``N``
+    environments, all stepped in one call), ``obs[k]`` (``[K, N, obs_dim]``,
+    float32, updated in place) its current observations, ``generators[k]`` its action sampler;
+    seed ``k``'s envs fill columns ``kN .. kN+N-1`` of ``buf``. The K policies act in one
+    stacked forward pass (``actor`` from :func:`~bellmanrl.deep.stacked.stacked_mlp`,
+    ``log_std`` its ``[K, act_dim]`` Gaussian log-sigmas); each seed then draws its own noise
+    from its own generator in the shapes a single-seed rollout draws, steps its own envs and
+    logs its own episodes to ``runs[k]``. ``steps[k]`` grows by ``N`` a vector step. Seeds not
+    ``active`` (stopped or done) are neither stepped nor drawn for; their columns keep stale
+    values. The critic values are computed per seed afterwards, as in :func:`collect_rollout`.
+    """
+    from bellmanrl.deep.stacked import stacked_forward
+
+    T, KN = buf.rewards.shape
+    K = envs.K
+    N = KN // K
+    discrete = models[0].discrete
+    live = [int(k) for k in np.flatnonzero(active)]
+    finals: list[list[tuple[int, np.ndarray, np.ndarray]]] = [[] for _ in range(K)]
+    x = torch.from_numpy(obs)
+    b_obs = buf.obs.numpy().reshape(T, K, N, -1)
+    b_act = buf.actions.numpy().reshape((T, K, N) + (() if discrete else (-1,)))
+    b_logp = buf.log_probs.numpy().reshape(T, K, N)
+    rew, term_b, trunc_b = (a.reshape(T, K, N) for a in (buf.rewards, buf.terminated, buf.truncated))
+    if not discrete:
+        ls = log_std.detach().numpy()
+        std, logp_const = np.exp(ls)[:, None, :], -(ls + LOG_SQRT_2PI).sum(-1)[:, None]
+    with torch.no_grad():
+        for t in range(T):
+            out = stacked_forward(actor, x)[0].numpy()
+            noise = np.full(out.shape, 0.5, dtype=np.float32)
+            for k in live:
+                noise[k] = (torch.rand if discrete else torch.randn)(out.shape[1:], generator=generators[k]).numpy()
+            if discrete:
+                a_np, logp_np = _gumbel_max(out.reshape(KN, -1), noise.reshape(KN, -1))
+                a_np, logp_np = a_np.reshape(K, N), logp_np.reshape(K, N)
+            else:
+                a_np = out + std * noise
+                logp_np = -0.5 * (noise * noise).sum(-1) + logp_const
+            b_obs[t] = obs
+            b_act[t] = a_np
+            b_logp[t] = logp_np
+            env_a = a_np if discrete else np.clip(a_np, low, high)
+            for k, idx, fo in envs.step(env_a, live, obs, rew[t], term_b[t], trunc_b[t]):
+                finals[k].append((t, idx, fo))
+            for k in live:
+                steps[k] += N
+                for ret, length in trackers[k].update(rew[t, k], (term_b[t, k] + trunc_b[t, k]) > 0):
+                    runs[k].log_episode(steps[k], ret, length)
+        if buf.last_values is None:
+            buf.last_values = np.zeros(KN)
+        buf.final_values[:] = 0.0
+        for k in live:
+            cols = slice(k * N, (k + 1) * N)
+            parts = [buf.obs[:, cols].reshape(T * N, -1), torch.from_numpy(obs[k])]
+            parts += [torch.from_numpy(f[2]) for f in finals[k]]
+            v = models[k].value(torch.cat(parts))
+            buf.values[:, cols] = v[:T * N].reshape(T, N)
+            buf.last_values[cols] = v[T * N:T * N + N].numpy()
+            j = T * N + N
+            for t, idx, fo in finals[k]:
+                buf.final_values[t, k * N + idx] = v[j:j + len(idx)].numpy()
+                j += len(idx)
