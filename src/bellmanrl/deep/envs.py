@@ -218,13 +218,18 @@ class EpisodeStats:
         self.lengths = np.zeros(n_envs, dtype=np.int64)
 
     def update(self, rewards: np.ndarray, done: np.ndarray) -> list[tuple[float, int]]:
+        return [(ret, length) for _, ret, length in self.update_indexed(rewards, done)]
+
+    def update_indexed(self, rewards: np.ndarray, done: np.ndarray) -> list[tuple[int, float, int]]:
+        """:meth:`update`, each ended episode with the index of its env: ``(env, return, length)``."""
         self.returns += rewards
         self.lengths += 1
         if not done.any():
             return []
-        ended = [(float(self.returns[i]), int(self.lengths[i])) for i in np.flatnonzero(done)]
-        self.returns[done] = 0.0
-        self.lengths[done] = 0
+        idx = np.flatnonzero(done)
+        ended = [(int(i), float(self.returns[i]), int(self.lengths[i])) for i in idx]
+        self.returns[idx] = 0.0
+        self.lengths[idx] = 0
         return ended
 
     def reset(self) -> None:

@@ -34,7 +34,7 @@ from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
 from bellmanrl.deep.pg_config import check_common, check_seed_configs
 from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
-from bellmanrl.deep.seed_batch import SeedBatch, plain_mlp_batchable
+from bellmanrl.deep.seed_batch import SeedBatch
 from bellmanrl.deep.stacked import StackedAdam, stacked_backward, stacked_forward, stacked_mlp
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
@@ -398,8 +398,7 @@ def batchable(config: Config, model: ActorCritic) -> bool:
     """Whether :func:`train_seeds` batches ``config``'s seeds: plain MLPs (vector observations), the
     written-out gradient (``hand_gradients``, no value clipping) and no ``target_kl`` early stop.
     Anything else (a CNN, autograd, per-seed early stopping) runs the seeds one after the other."""
-    return (config.hand_gradients and config.target_kl is None and plain_mlp_batchable(model)
-            and hand_gradient_layers(model, config) is not None)
+    return config.hand_gradients and config.target_kl is None and hand_gradient_layers(model, config) is not None
 
 
 def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[dict | None] | None = None,
@@ -440,7 +439,7 @@ def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[d
     sb.start(progress)
     while sb.active.any():
         collect_seed_rollouts(sb.seed_envs, sb.models, actor, None if discrete else log_std[0], sb.buf, sb.obs,
-                              sb.gens, sb.trackers, sb.runs, sb.steps, sb.active, low, high)
+                              sb.gens, sb.tracker, sb.runs, sb.steps, sb.active, low, high)
         live = sb.live()
         done = sb.steps / c0.total_timesteps  # SB3's 1 - progress_remaining, per seed
         lr = np.array([pgm.linear_schedule(c0.learning_rate, 0.0, d) for d in done]) if c0.lr_schedule == "linear" \

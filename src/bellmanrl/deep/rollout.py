@@ -172,13 +172,14 @@ def seed_major(x, K: int):
 
 def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, log_std: torch.Tensor | None,
                           buf: Rollout, obs: np.ndarray, generators: list[torch.Generator],
-                          trackers: list[EpisodeStats], runs: list, steps: np.ndarray, active: np.ndarray,
+                          tracker: EpisodeStats, runs: list, steps: np.ndarray, active: np.ndarray,
                           low=None, high=None) -> None:
     """:func:`collect_rollout` for K seeds at once: fill ``buf`` (``T x K*N``) with ``T`` steps of each active seed.
 
     ``envs`` is a :class:`~bellmanrl.deep.seed_envs.SeedEnvs` (seed ``k``'s own vector env of ``N``
     environments, all stepped in one call), ``obs[k]`` (``[K, N, obs_dim]``,
-    float32, updated in place) its current observations, ``generators[k]`` its action sampler;
+    float32, updated in place) its current observations, ``generators[k]`` its action sampler,
+    ``tracker`` the running returns of all ``K*N`` environments (seed ``k``'s in ``kN ...``);
     seed ``k``'s envs fill columns ``kN .. kN+N-1`` of ``buf``. The K policies act in one
     stacked forward pass (``actor`` from :func:`~bellmanrl.deep.stacked.stacked_mlp`,
     ``log_std`` its ``[K, act_dim]`` Gaussian log-sigmas); each seed then draws its own noise
@@ -194,6 +195,7 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, log_std
     N = KN // K
     discrete = models[0].discrete
     live = [int(k) for k in np.flatnonzero(active)]
+    live_cols = np.repeat(np.asarray(active, dtype=bool), N)  # the columns of the seeds stepped
     finals: list[list[tuple[int, np.ndarray, np.ndarray]]] = [[] for _ in range(K)]
     x = torch.from_numpy(obs)
     b_obs = buf.obs.numpy().reshape(T, K, N, -1)
@@ -203,12 +205,20 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, log_std
     if not discrete:
         ls = log_std.detach().numpy()
         std, logp_const = np.exp(ls)[:, None, :], -(ls + LOG_SQRT_2PI).sum(-1)[:, None]
+    if discrete:  # a whole rollout's uniforms per seed in one draw: the same numbers as T draws of (N, A)
+        A = int(models[0].act_dim)
+        uniforms = np.full((T, K, N, A), 0.5, dtype=np.float32)
+        for k in live:
+            uniforms[:, k] = torch.rand((T, N, A), generator=generators[k]).numpy()
     with torch.no_grad():
         for t in range(T):
             out = stacked_forward(actor, x)[0].numpy()
-            noise = np.full(out.shape, 0.5, dtype=np.float32)
-            for k in live:
-                noise[k] = (torch.rand if discrete else torch.randn)(out.shape[1:], generator=generators[k]).numpy()
+            if discrete:
+                noise = uniforms[t]
+            else:  # normals are drawn step by step: torch's batched normal sampler orders its draws differently
+                noise = np.zeros(out.shape, dtype=np.float32)
+                for k in live:
+                    noise[k] = torch.randn(out.shape[1:], generator=generators[k]).numpy()
             if discrete:
                 a_np, logp_np = _gumbel_max(out.reshape(KN, -1), noise.reshape(KN, -1))
                 a_np, logp_np = a_np.reshape(K, N), logp_np.reshape(K, N)
@@ -221,10 +231,10 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, log_std
             env_a = a_np if discrete else np.clip(a_np, low, high)
             for k, idx, fo in envs.step(env_a, live, obs, rew[t], term_b[t], trunc_b[t]):
                 finals[k].append((t, idx, fo))
-            for k in live:
-                steps[k] += N
-                for ret, length in trackers[k].update(rew[t, k], (term_b[t, k] + trunc_b[t, k]) > 0):
-                    runs[k].log_episode(steps[k], ret, length)
+            steps[live] += N
+            ended = ((term_b[t] + trunc_b[t]).reshape(KN) > 0) & live_cols
+            for i, ret, length in tracker.update_indexed(np.where(live_cols, rew[t].reshape(KN), 0.0), ended):
+                runs[i // N].log_episode(steps[i // N], ret, length)
         if buf.last_values is None:
             buf.last_values = np.zeros(KN)
         buf.final_values[:] = 0.0

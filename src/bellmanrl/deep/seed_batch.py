@@ -5,7 +5,7 @@
 
 * its environments (its own vector env of ``n_envs``, reset with its own seed, exactly as
   ``train`` makes them), its network (initialized under ``torch.manual_seed(seed)`` as ``train``
-  does), its action/minibatch generator and its episode tracker;
+  does), its action/minibatch generator and the running returns of its envs;
 * its :class:`~bellmanrl.deep.run.Run`: logs, checkpoints and the NaN stop. A checkpoint holds
   what a single-seed checkpoint holds (:func:`~bellmanrl.deep.pg_checkpoint.training_state`:
   the network's own weights, its optimizer row, its generator, the global torch RNG state its
@@ -68,7 +68,7 @@ class SeedBatch:
         self.seed_envs = SeedEnvs(self.envs)
         self.params = StackedParams(self.models)
         self.gens = [torch.Generator().manual_seed(c.seed) for c in configs]
-        self.trackers = [EpisodeStats(self.N) for _ in configs]
+        self.tracker = EpisodeStats(self.K * self.N)  # seed k's envs in kN ... kN+N-1
         self.resume_states = resume_states
         obs_dim, discrete, act_dim = self.info[:3]
         self.buf = Rollout.empty(c0.n_steps, self.K * self.N, obs_dim, discrete, act_dim)

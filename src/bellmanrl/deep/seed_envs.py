@@ -96,6 +96,7 @@ class SeedEnvs:
                 self._wrapped = [e for v in vec_envs for e in v.envs]
                 self._state = np.stack([np.asarray(c.state, dtype=np.float64) for c in self._cartpole])
                 self._elapsed = np.zeros(len(pairs), dtype=np.int64)
+                self._all_rows = np.arange(len(pairs))
 
     @property
     def batched(self) -> bool:
@@ -122,37 +123,29 @@ class SeedEnvs:
 
     def _step_cartpole(self, actions, live, obs, rewards, terminated, truncated):
         K, N = self.K, self.N
-        rows = np.concatenate([np.arange(k * N, (k + 1) * N) for k in live]) if len(live) < K else None
-        state = self._state if rows is None else self._state[rows]
-        new, term = cartpole_step(state, np.asarray(actions).reshape(K * N)[rows if rows is not None else slice(None)],
-                                  self._cartpole[0])
-        elapsed = (self._elapsed if rows is None else self._elapsed[rows]) + 1
-        trunc = elapsed >= self._limit if self._limit is not None else np.zeros_like(term)
-        o = new.astype(np.float32)
-        done = term | trunc
-        finals = []
-        for j in np.flatnonzero(done):  # the env's own reset: its own generator draws the next start
-            i = j if rows is None else rows[j]
-            self._wrapped[i].reset()
-            new[j] = self._cartpole[i].state
-            elapsed[j] = 0
-        cut = trunc & ~term
-        if rows is None:
-            self._state[:] = new
-            self._elapsed[:] = elapsed
+        if len(live) == K:
+            rows = self._all_rows
         else:
-            self._state[rows] = new
-            self._elapsed[rows] = elapsed
-        o_next = new.astype(np.float32)
-        seeds = np.arange(K).repeat(N) if rows is None else rows // N
-        cols = np.tile(np.arange(N), K) if rows is None else rows % N
-        obs[seeds, cols] = o_next
-        rewards[seeds, cols] = 1.0
-        terminated[seeds, cols] = term
-        truncated[seeds, cols] = trunc
-        for j in np.flatnonzero(cut):
-            finals.append((int(seeds[j]), np.array([cols[j]]), o[j:j + 1]))
-        return finals
+            rows = np.concatenate([np.arange(k * N, (k + 1) * N) for k in live])
+        new, term = cartpole_step(self._state[rows], np.asarray(actions).reshape(K * N)[rows], self._cartpole[0])
+        elapsed = self._elapsed[rows] + 1
+        trunc = elapsed >= self._limit if self._limit is not None else np.zeros_like(term)
+        done = term | trunc
+        final = new[done].astype(np.float32)  # the real last observations (SAME_STEP autoreset)
+        for j in np.flatnonzero(done):  # the env's own reset: its own generator draws the next start
+            self._wrapped[rows[j]].reset()
+            new[j] = self._cartpole[rows[j]].state
+            elapsed[j] = 0
+        self._state[rows] = new
+        self._elapsed[rows] = elapsed
+        flat = (obs.reshape(K * N, -1), rewards.reshape(K * N), terminated.reshape(K * N), truncated.reshape(K * N))
+        flat[0][rows] = new
+        flat[1][rows] = 1.0
+        flat[2][rows] = term
+        flat[3][rows] = trunc
+        cut = (trunc & ~term)[done]
+        return [(int(rows[j] // N), np.array([rows[j] % N]), final[i:i + 1])
+                for i, j in enumerate(np.flatnonzero(done)) if cut[i]]
 
     def close(self, k: int) -> None:
         """Close seed ``k``'s environments."""

@@ -27,7 +27,7 @@ from bellmanrl.deep.flat import _clip_adam_rows_kernel, adam_state, load_adam_st
 from bellmanrl.errors import ConfigError
 
 _threshold_backward = torch.ops.aten.threshold_backward
-_tanh_backward = torch.ops.aten.tanh_backward  # g (1 - h^2) in one pass
+_tanh_backward = torch.ops.aten.tanh_backward.grad_input  # g (1 - h^2) in one pass, written into g
 
 
 class StackedParams:
@@ -116,7 +116,7 @@ def stacked_backward(layers: tuple[list, str], inputs: list[torch.Tensor], g: to
         torch.sum(g, 1, out=gb) if gb.is_contiguous() else gb.copy_(g.sum(1))
         if j:
             g = torch.bmm(g, w)
-            g = _threshold_backward(g, x, 0.0) if kind == "relu" else _tanh_backward(g, x)
+            g = _threshold_backward(g, x, 0.0) if kind == "relu" else _tanh_backward(g, x, grad_input=g)
 
 
 class StackedAdam:
