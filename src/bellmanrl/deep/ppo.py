@@ -438,7 +438,7 @@ def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[d
     seed_rows = torch.arange(K).unsqueeze(1)
     sb.start(progress)
     while sb.active.any():
-        collect_seed_rollouts(sb.seed_envs, sb.models, actor, None if discrete else log_std[0], sb.buf, sb.obs,
+        collect_seed_rollouts(sb.seed_envs, sb.models, actor, critic, None if discrete else log_std[0], sb.buf, sb.obs,
                               sb.gens, sb.tracker, sb.runs, sb.steps, sb.active, low, high)
         live = sb.live()
         done = sb.steps / c0.total_timesteps  # SB3's 1 - progress_remaining, per seed

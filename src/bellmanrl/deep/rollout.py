@@ -170,7 +170,7 @@ def seed_major(x, K: int):
     return x.reshape(T, K, N, *rest).swapaxes(0, 1).reshape(K, T * N, *rest)
 
 
-def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, log_std: torch.Tensor | None,
+def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, critic: tuple, log_std: torch.Tensor | None,
                           buf: Rollout, obs: np.ndarray, generators: list[torch.Generator],
                           tracker: EpisodeStats, runs: list, steps: np.ndarray, active: np.ndarray,
                           low=None, high=None) -> None:
@@ -186,7 +186,8 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, log_std
     from its own generator in the shapes a single-seed rollout draws, steps its own envs and
     logs its own episodes to ``runs[k]``. ``steps[k]`` grows by ``N`` a vector step. Seeds not
     ``active`` (stopped or done) are neither stepped nor drawn for; their columns keep stale
-    values. The critic values are computed per seed afterwards, as in :func:`collect_rollout`.
+    values. The critic values are computed afterwards, as in :func:`collect_rollout`, in one
+    stacked pass of the K critics (``critic``).
     """
     from bellmanrl.deep.stacked import stacked_forward
 
@@ -235,17 +236,16 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, log_std
             ended = ((term_b[t] + trunc_b[t]).reshape(KN) > 0) & live_cols
             for i, ret, length in tracker.update_indexed(np.where(live_cols, rew[t].reshape(KN), 0.0), ended):
                 runs[i // N].log_episode(steps[i // N], ret, length)
-        if buf.last_values is None:
-            buf.last_values = np.zeros(KN)
+        # V(s_t) and V(s_T) of every seed in one stacked pass; V of truncated episodes' last
+        # observations (rare) per seed
+        v = stacked_forward(critic, torch.cat([seed_major(buf.obs, K), torch.from_numpy(obs)], 1))[0].squeeze(-1)
+        buf.values.copy_(v[:, :T * N].reshape(K, T, N).transpose(0, 1).reshape(T, KN))
+        buf.last_values = v[:, T * N:].reshape(KN).numpy().astype(np.float64)
         buf.final_values[:] = 0.0
         for k in live:
-            cols = slice(k * N, (k + 1) * N)
-            parts = [buf.obs[:, cols].reshape(T * N, -1), torch.from_numpy(obs[k])]
-            parts += [torch.from_numpy(f[2]) for f in finals[k]]
-            v = models[k].value(torch.cat(parts))
-            buf.values[:, cols] = v[:T * N].reshape(T, N)
-            buf.last_values[cols] = v[T * N:T * N + N].numpy()
-            j = T * N + N
-            for t, idx, fo in finals[k]:
-                buf.final_values[t, k * N + idx] = v[j:j + len(idx)].numpy()
-                j += len(idx)
+            if finals[k]:
+                fv = models[k].value(torch.cat([torch.from_numpy(f[2]) for f in finals[k]])).numpy()
+                j = 0
+                for t, idx, fo in finals[k]:
+                    buf.final_values[t, k * N + idx] = fv[j:j + len(idx)]
+                    j += len(idx)
