@@ -24,17 +24,20 @@ import numpy as np
 import pytest
 import torch
 
-from bellmanrl.deep import ppo
+from bellmanrl.deep import a2c, ppo
 from bellmanrl.deep.envs import make_envs
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.mlp_backprop import plain_mlp
 from bellmanrl.deep.networks import ActorCritic
 from bellmanrl.deep.run import Run, load_checkpoint, read_episodes
 from bellmanrl.deep.seed_envs import SeedEnvs
-from bellmanrl.deep.stacked import StackedAdam, StackedParams, stacked_mlp
+from bellmanrl.deep.stacked import StackedAdam, StackedParams, StackedRMSprop, stacked_mlp
 from bellmanrl.errors import ConfigError
 
 PPO_SMALL = dict(env_id="CartPole-v1", n_envs=4, n_steps=64, batch_size=128, n_epochs=4)
+A2C_SMALL = dict(env_id="CartPole-v1", n_envs=4, n_steps=8)
+SMALL = {ppo: PPO_SMALL, a2c: A2C_SMALL}
+MODULES = pytest.mark.parametrize("module", [ppo, a2c], ids=lambda m: m.NAME)
 
 
 def _configs(module, seeds, **kw):
@@ -76,6 +79,38 @@ def test_stacked_ppo_gradients_are_each_seeds_own(discrete, act_name, ent_coef):
             np.testing.assert_allclose(p.grad.numpy(), q.grad.numpy(), rtol=1e-4, atol=1e-6, err_msg=f"{k} {name}")
 
 
+@pytest.mark.parametrize("discrete, ent_coef", [(True, 0.01), (False, 0.02)])
+def test_stacked_a2c_gradients_are_autograds_per_seed(discrete, ent_coef):
+    from bellmanrl.deep import policy_gradient_math as pgm
+    from bellmanrl.deep.stacked_pg import stacked_actor_critic_grads
+
+    K, B = 2, 40
+    torch.manual_seed(4)
+    models = [ActorCritic(3, discrete, 2, hidden=(16, 16)) for _ in range(K)]
+    refs = [ActorCritic(3, discrete, 2, hidden=(16, 16)) for _ in range(K)]
+    for m, r in zip(models, refs):
+        r.load_state_dict(m.state_dict())
+    params = StackedParams(models)
+    obs, adv, ret = torch.randn(K, B, 3), torch.randn(K, B), torch.randn(K, B)
+    act = torch.randint(0, 2, (K, B)) if discrete else torch.randn(K, B, 2)
+    log_std = None if discrete else params.stacked(models[0].log_std)
+
+    def surrogate(logp):
+        return adv * (-1.0 / B), lambda: -(adv * logp).mean(1)
+
+    _, loss, *_ = stacked_actor_critic_grads(discrete, stacked_mlp(params, plain_mlp(models[0].actor)),
+                                             stacked_mlp(params, plain_mlp(models[0].critic)), log_std, obs, act,
+                                             ret, 0.5, ent_coef, surrogate, want_loss=True)
+    for k, ref in enumerate(refs):  # A2C's own autograd loss (a2c.train)
+        logp, entropy = ref.log_prob_entropy(obs[k], act[k])
+        ref_loss = -(adv[k] * logp).mean() + 0.5 * pgm.clipped_value_loss(ref.value(obs[k]), ret[k]) \
+            - ent_coef * entropy.mean()
+        ref_loss.backward()
+        assert float(loss[k]) == pytest.approx(float(ref_loss.detach()), rel=1e-5)
+        for (name, p), q in zip(models[k].named_parameters(), ref.parameters()):
+            np.testing.assert_allclose(p.grad.numpy(), q.grad.numpy(), rtol=1e-4, atol=1e-6, err_msg=f"{k} {name}")
+
+
 def test_stacked_adam_rows_are_flat_adams_and_inactive_rows_stay():
     torch.manual_seed(1)
     models = [ActorCritic(4, True, 2, hidden=(8,)) for _ in range(3)]
@@ -101,6 +136,41 @@ def test_stacked_adam_rows_are_flat_adams_and_inactive_rows_stay():
     assert opt.row(0).state_dict()["step"] == 5 and opt.row(2).state_dict()["step"] == 0
     for key in ("exp_avg", "exp_avg_sq"):
         np.testing.assert_array_equal(opt.row(1).state_dict()[key].numpy(), ref_opts[1].state_dict()[key].numpy())
+
+
+def test_stacked_rmsprop_rows_are_torch_rmsprops_and_checkpoint_as_them():
+    torch.manual_seed(2)
+    models = [ActorCritic(4, True, 2, hidden=(8,)) for _ in range(2)]
+    refs = [ActorCritic(4, True, 2, hidden=(8,)) for _ in range(2)]
+    for m, r in zip(models, refs):
+        r.load_state_dict(m.state_dict())
+    params = StackedParams(models)
+    opt = StackedRMSprop(params, 7e-3, alpha=0.99, eps=1e-5)
+    ref_opts = [torch.optim.RMSprop(r.parameters(), lr=7e-3, alpha=0.99, eps=1e-5, foreach=True) for r in refs]
+    for i in range(4):
+        g = torch.randn(2, params.P) * (10.0 if i == 1 else 0.1)
+        params.grad.copy_(g)
+        opt.step(0.5, np.array([True, True]))
+        for k, (r, o) in enumerate(zip(refs, ref_opts)):
+            off = 0
+            for p in r.parameters():
+                p.grad = g[k, off:off + p.numel()].view_as(p).clone()
+                off += p.numel()
+            torch.nn.utils.clip_grad_norm_(list(r.parameters()), 0.5, foreach=True)
+            o.step()
+            flat = torch.cat([p.detach().reshape(-1) for p in r.parameters()])
+            np.testing.assert_allclose(params.data[k].numpy(), flat.numpy(), rtol=1e-5, atol=1e-7)
+    row = opt.row(1, torch.optim.RMSprop(models[1].parameters(), lr=7e-3, alpha=0.99, eps=1e-5, foreach=True))
+    state = row.state_dict()
+    ref_state = ref_opts[1].state_dict()
+    assert state["param_groups"][0].keys() == ref_state["param_groups"][0].keys()
+    for j, st in ref_state["state"].items():
+        assert float(state["state"][j]["step"]) == float(st["step"]) == 4
+        np.testing.assert_allclose(state["state"][j]["square_avg"].numpy(), st["square_avg"].numpy(), rtol=1e-5)
+    fresh = StackedRMSprop(params, 7e-3, alpha=0.99, eps=1e-5)
+    fresh.row(1, torch.optim.RMSprop(models[1].parameters(), lr=7e-3)).load_state_dict(state)
+    np.testing.assert_array_equal(fresh.square_avg[1].numpy(), opt.square_avg[1].numpy())
+    assert fresh.t[1] == 4 and fresh.t[0] == 0
 
 
 def test_batched_cartpole_step_is_gymnasiums():
@@ -134,10 +204,11 @@ def test_batched_cartpole_step_is_gymnasiums():
     assert n_term >= 10 and n_trunc >= 10
 
 
-def test_one_seed_draws_trains_streams_and_differs_by_rounding_only():
-    cfg = ppo.Config(total_timesteps=3_072, seed=3, **PPO_SMALL)
-    single = ppo.train(cfg)
-    (batched,) = ppo.train_seeds([cfg], _mem_runs(ppo, [cfg]))
+@MODULES
+def test_one_seed_draws_trains_streams_and_differs_by_rounding_only(module):
+    cfg = module.Config(total_timesteps=3_072, seed=3, **SMALL[module])
+    single = module.train(cfg)
+    (batched,) = module.train_seeds([cfg], _mem_runs(module, [cfg]))
     n = 40
     assert len(batched.episode_returns) > n
     np.testing.assert_array_equal(batched.episode_returns[:n], single.episode_returns[:n])
@@ -145,10 +216,11 @@ def test_one_seed_draws_trains_streams_and_differs_by_rounding_only():
         np.testing.assert_allclose(batched.state["model"][name].numpy(), w.numpy(), atol=2e-3, err_msg=name)
 
 
-def test_seeds_are_independent():
-    kw = dict(total_timesteps=2_048, **PPO_SMALL)
-    a = ppo.train_seeds(_configs(ppo, (0, 1), **kw), _mem_runs(ppo, _configs(ppo, (0, 1), **kw)))
-    b = ppo.train_seeds(_configs(ppo, (0, 7), **kw), _mem_runs(ppo, _configs(ppo, (0, 7), **kw)))
+@MODULES
+def test_seeds_are_independent(module):
+    kw = dict(total_timesteps=2_048, **SMALL[module])
+    a = module.train_seeds(_configs(module, (0, 1), **kw), _mem_runs(module, _configs(module, (0, 1), **kw)))
+    b = module.train_seeds(_configs(module, (0, 7), **kw), _mem_runs(module, _configs(module, (0, 7), **kw)))
     np.testing.assert_array_equal(a[0].episode_returns, b[0].episode_returns)
     for name, w in a[0].state["model"].items():
         np.testing.assert_array_equal(b[0].state["model"][name].numpy(), w.numpy())
@@ -181,12 +253,13 @@ class PoisonedCartPole(gym.Wrapper):
         return o, (float("nan") if self.poisoned and self.count > 700 else r), te, tr, info
 
 
-def test_a_nan_seed_stops_alone_and_keeps_its_last_good_checkpoint(tmp_path):
-    cfgs = _configs(ppo, (0, 100), total_timesteps=4_096, **PPO_SMALL)
+@MODULES
+def test_a_nan_seed_stops_alone_and_keeps_its_last_good_checkpoint(tmp_path, module):
+    cfgs = _configs(module, (0, 100), total_timesteps=4_096, **SMALL[module])
     messages = []
-    runs = [Run(tmp_path / f"seed-{c.seed}", algo="ppo", config=c, checkpoint_every=512, tensorboard=False,
+    runs = [Run(tmp_path / f"seed-{c.seed}", algo=module.NAME, config=c, checkpoint_every=512, tensorboard=False,
                 echo=messages.append) for c in cfgs]
-    good, bad = ppo.train_seeds(cfgs, runs, env_fn=PoisonedCartPole)
+    good, bad = module.train_seeds(cfgs, runs, env_fn=PoisonedCartPole)
     assert good.stop_reason == "done" and good.steps >= 4_096
     assert "loss became nan" in bad.stop_reason and bad.steps < 4 * 700 + 512
     assert len(messages) == 1
@@ -195,32 +268,36 @@ def test_a_nan_seed_stops_alone_and_keeps_its_last_good_checkpoint(tmp_path):
     assert load_checkpoint(tmp_path / "seed-0")["step"] == good.steps
 
 
-def test_each_seed_checkpoint_loads_alone_and_every_seed_resumes(tmp_path):
-    kw = dict(PPO_SMALL, lr_schedule="constant", clip_schedule="constant")
-    full = _configs(ppo, (0, 1), total_timesteps=2_048, **kw)
+@MODULES
+def test_each_seed_checkpoint_loads_alone_and_every_seed_resumes(tmp_path, module):
+    kw = dict(SMALL[module], **({"lr_schedule": "constant", "clip_schedule": "constant"} if module is ppo else {}))
+    full = _configs(module, (0, 1), total_timesteps=2_048, **kw)
     half = [dataclasses.replace(c, total_timesteps=1_024) for c in full]
-    uninterrupted = ppo.train_seeds(full, _mem_runs(ppo, full))
-    runs = [Run(tmp_path / f"seed-{c.seed}", algo="ppo", config=c, checkpoint_every=0, tensorboard=False)
+    uninterrupted = module.train_seeds(full, _mem_runs(module, full))
+    runs = [Run(tmp_path / f"seed-{c.seed}", algo=module.NAME, config=c, checkpoint_every=0, tensorboard=False)
             for c in half]
-    first = ppo.train_seeds(half, runs)
+    first = module.train_seeds(half, runs)
     obs = np.random.default_rng(0).normal(size=(16, 4)).astype(np.float32)
     resumed_runs, states = [], []
     for k, c in enumerate(half):
         state = load_checkpoint(tmp_path / f"seed-{c.seed}")
-        act = ppo.make_policy(state, c)  # the single-seed loader
+        act = module.make_policy(state, c)  # the single-seed loader
         assert set(np.unique(act(obs, True))) <= {0, 1}
-        np.testing.assert_array_equal(act(obs, True), ppo.make_policy(first[k].state, c)(obs, True))
-        run, st, module, cfg = Run.resume(tmp_path / f"seed-{c.seed}", tensorboard=False)
-        assert module is ppo and cfg == c
+        np.testing.assert_array_equal(act(obs, True), module.make_policy(first[k].state, c)(obs, True))
+        run, st, mod, cfg = Run.resume(tmp_path / f"seed-{c.seed}", tensorboard=False)
+        assert mod is module and cfg == c
         resumed_runs.append(run)
         states.append(st)
-    resumed = ppo.train_seeds(full, resumed_runs, resume_states=states)
+    resumed = module.train_seeds(full, resumed_runs, resume_states=states)
     for k, c in enumerate(full):
         logged = read_episodes(tmp_path / f"seed-{c.seed}")
         n_first = len(first[k].episode_returns)
         np.testing.assert_array_equal(logged["return"][:n_first], uninterrupted[k].episode_returns[:n_first])
         assert len(logged["return"]) == len(resumed[k].episode_returns) > n_first
         assert resumed[k].steps >= 2_048
+    # a seed's checkpoint is a single run's: the single-seed trainer resumes it too
+    single = module.train(full[0], resume_state=states[0])
+    assert single.steps >= 2_048
 
 
 class _Other(gym.Env):

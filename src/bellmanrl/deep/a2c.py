@@ -26,8 +26,12 @@ from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.networks import ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import check_common
-from bellmanrl.deep.rollout import Rollout, collect_rollout
+from bellmanrl.deep.mlp_backprop import plain_mlp
+from bellmanrl.deep.pg_config import check_common, check_seed_configs
+from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
+from bellmanrl.deep.seed_batch import SeedBatch, plain_mlp_batchable, probe_info
+from bellmanrl.deep.stacked import StackedRMSprop, stacked_mlp
+from bellmanrl.deep.stacked_pg import stacked_actor_critic_grads
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -204,3 +208,86 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 def make_policy(checkpoint_state: dict, config: Config):
     """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
     return policy_from_checkpoint(build_model, checkpoint_state, config)
+
+
+# --------------------------------------------------------------------------- K seeds at once
+
+
+def batchable(config: Config, model: ActorCritic) -> bool:
+    """Whether :func:`train_seeds` stacks ``config``'s seeds: plain tanh/relu MLPs (vector
+    observations) and RMSprop. Anything else (a CNN, Adam) runs the seeds one after the other."""
+    return config.optimizer == "rmsprop" and plain_mlp_batchable(model)
+
+
+def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[dict | None] | None = None,
+                progress: bool = False, env_fn: Callable | None = None) -> list:
+    """Train one A2C agent per config (identical but for ``seed``) together; one TrainResult a seed.
+
+    As :func:`bellmanrl.deep.ppo.train_seeds`: each seed is the run :func:`train` makes for its
+    config (its own envs, network, RMSprop state clipped to its own gradient norm, generator,
+    advantage normalization and run folder; its checkpoint is a single run's, RMSprop state in
+    ``torch.optim.RMSprop``'s format), and only the arithmetic is stacked. The gradient is
+    written out (:func:`~bellmanrl.deep.stacked_pg.stacked_actor_critic_grads`, the policy loss
+    ``-A log pi`` giving ``dL/dlog pi = -A / B``) where :func:`train` uses autograd, so a seed's
+    run equals its single run up to float32 rounding: a statistically equivalent run, not the
+    identical one. A seed whose loss goes non-finite stops alone. Configurations not covered
+    (:func:`batchable`) fall back to :func:`train` seed after seed.
+    """
+    resume_states = check_seed_configs(configs, runs, resume_states)
+    c0 = configs[0]
+    if not batchable(c0, build_model(c0, probe_info(c0, env_fn))):
+        return [train(c, r, resume_state=s, progress=progress, env_fn=env_fn)
+                for c, r, s in zip(configs, runs, resume_states)]
+    sb = SeedBatch(configs, runs, resume_states, build_model, env_fn)
+    K, N, T = sb.K, sb.N, c0.n_steps
+    obs_dim, discrete, act_dim, low, high = sb.info[:5]
+    opt = StackedRMSprop(sb.params, c0.learning_rate, alpha=0.99, eps=c0.optimizer_eps)
+    sb.restore([opt.row(k, _optimizer(c0, sb.models[k].parameters())) for k in range(K)])
+    actor = stacked_mlp(sb.params, plain_mlp(sb.models[0].actor))
+    critic = stacked_mlp(sb.params, plain_mlp(sb.models[0].critic))
+    log_std = None if discrete else sb.params.stacked(sb.models[0].log_std)
+    n_batch = T * N
+    n_updates = np.zeros(K, dtype=np.int64)  # counted from this start, as train counts them
+    sb.start(progress)
+    while sb.active.any():
+        collect_seed_rollouts(sb.seed_envs, sb.models, actor, critic, None if discrete else log_std[0], sb.buf,
+                              sb.obs, sb.gens, sb.tracker, sb.runs, sb.steps, sb.active, low, high)
+        live = sb.live()
+        if c0.lr_schedule == "linear":
+            opt.lr[:] = [pgm.linear_schedule(c0.learning_rate, 0.0, s / c0.total_timesteps) for s in sb.steps]
+        buf = sb.buf
+        values = buf.values.numpy()
+        if c0.returns == "gae":  # column by column: each seed's own envs
+            adv, ret = pgm.gae(buf.rewards, values, buf.next_values(), buf.terminated, buf.truncated,
+                               c0.gamma, c0.gae_lambda)
+        else:
+            ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(),
+                                     c0.gamma, c0.n_step)
+            adv = ret - values
+        b_obs, b_act = sb.seed_major(buf.obs), sb.seed_major(buf.actions)
+        b_adv = torch.from_numpy(sb.seed_major(adv).astype(np.float32))
+        b_ret = torch.from_numpy(sb.seed_major(ret).astype(np.float32))
+        if c0.normalize_advantage:
+            for k in live:
+                b_adv[k] = pgm.normalize(b_adv[k])
+
+        def surrogate(logp):
+            return b_adv * (-1.0 / n_batch), lambda: -(b_adv * logp).mean(1)
+
+        _, loss, pg_loss, v_loss, ent = stacked_actor_critic_grads(discrete, actor, critic, log_std, b_obs, b_act,
+                                                                   b_ret, c0.vf_coef, c0.ent_coef, surrogate,
+                                                                   want_loss=True)
+        opt.step(c0.max_grad_norm, sb.active)
+        n_updates[live] += 1
+        losses, pg, vl, en = (x.tolist() for x in (loss, pg_loss, v_loss, ent))
+        v_seed, r_seed = sb.seed_major(values), sb.seed_major(ret)
+        for k in live:
+            if n_updates[k] % 20 == 0 or not np.isfinite(losses[k]):
+                # Stable-Baselines3's names; entropy_loss is minus the entropy, one update per rollout
+                sb.runs[k].log_scalars(int(sb.steps[k]), {
+                    "loss": losses[k], "policy_loss": pg[k], "value_loss": vl[k], "entropy_loss": -en[k],
+                    "explained_variance": pgm.explained_variance(v_seed[k], r_seed[k]),
+                    "learning_rate": float(opt.lr[k]), "n_updates": int(sb.steps[k]) // n_batch,
+                    **({} if discrete else {"std": float(log_std[0][k].exp().mean())})})
+            sb.after_update(k, losses[k])
+    return sb.results

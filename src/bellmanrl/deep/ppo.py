@@ -28,14 +28,15 @@ import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.flat import FlatAdam, FlatParams
-from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info, spaces_of
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.mlp_backprop import _set_grad, mlp_backward, mlp_forward, plain_mlp
 from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
 from bellmanrl.deep.pg_config import check_common, check_seed_configs
 from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
-from bellmanrl.deep.seed_batch import SeedBatch
-from bellmanrl.deep.stacked import StackedAdam, stacked_backward, stacked_forward, stacked_mlp
+from bellmanrl.deep.seed_batch import SeedBatch, probe_info
+from bellmanrl.deep.stacked import StackedAdam, stacked_mlp
+from bellmanrl.deep.stacked_pg import stacked_actor_critic_grads
 from bellmanrl.deep.run import Run, set_torch_threads
 from bellmanrl.errors import ConfigError
 
@@ -336,62 +337,28 @@ def make_policy(checkpoint_state: dict, config: Config):
 # --------------------------------------------------------------------------- K seeds at once
 
 
-@torch.no_grad()
 def stacked_loss_and_grads(discrete: bool, actor: tuple, critic: tuple, log_std, obs, actions, old_log_prob,
                            advantages, returns, clip, vf_coef: float, ent_coef: float, onehot=None,
                            want_loss: bool = False):
     """:func:`loss_and_grads` for K seeds at once: every tensor has a leading seed axis.
 
-    ``actor`` and ``critic`` are :func:`~bellmanrl.deep.stacked.stacked_mlp` layers, ``log_std``
-    the stacked ``(values, grads)`` of the Gaussian log-sigmas (None for discrete actions),
-    ``obs [K, B, obs_dim]``, ``actions [K, B]`` or ``[K, B, act_dim]``, the others ``[K, B]``
-    and ``clip`` a float64 array ``[K]`` (each seed's clip range). Seed ``k``'s gradients are those of its own
-    loss only (the same formulas; each is a mean over its own ``B`` samples); they are written
-    into the stacked gradient buffer. Returns ``log pi(a|s)`` ``[K, B]`` and, with
-    ``want_loss``, each seed's loss, policy loss, value loss and entropy (each ``[K]``).
+    The clipped surrogate's ``dL/dlog pi = -A rho [rho A <= clip(rho) A] / B`` per seed, with
+    ``clip`` a float64 array ``[K]`` (each seed's clip range) and ``old_log_prob``,
+    ``advantages`` ``[K, B]``; the rest is
+    :func:`~bellmanrl.deep.stacked_pg.stacked_actor_critic_grads` (arguments and returns there).
     """
     B = obs.shape[1]
-    out, a_in = stacked_forward(actor, obs)
-    v, c_in = stacked_forward(critic, obs)
-    v = v.squeeze(-1)
-    if discrete:
-        logp_all = torch.log_softmax(out, dim=-1)
-        logp = logp_all.gather(2, actions.unsqueeze(2)).squeeze(2)
-    else:
-        ls, g_ls = log_std
-        inv_std = torch.exp(-ls).unsqueeze(1)
-        z = (actions - out) * inv_std
-        logp = (-0.5 * z * z - ls.unsqueeze(1) - LOG_SQRT_2PI).sum(-1)
-    ratio = torch.exp(logp - old_log_prob)
-    surr1 = ratio * advantages
     lo = torch.from_numpy((1.0 - clip).astype(np.float32)).unsqueeze(1)  # rounded as a float clip is
     hi = torch.from_numpy((1.0 + clip).astype(np.float32)).unsqueeze(1)
-    surr2 = torch.clamp(ratio, lo, hi) * advantages
-    g_logp = (surr1 * (surr1 <= surr2)).mul_(-1.0 / B)
-    if discrete:
-        p = torch.exp(logp_all)
-        if onehot is None:
-            onehot = torch.zeros_like(p).scatter_(2, actions.unsqueeze(2), 1.0)
-        g_out = (onehot - p).mul_(g_logp.unsqueeze(2))
-        if ent_coef or want_loss:
-            ent_each = -(p * logp_all).sum(-1)
-        if ent_coef:
-            g_out.add_(p * (logp_all + ent_each.unsqueeze(2)), alpha=ent_coef / B)
-    else:
-        gl = g_logp.unsqueeze(2)
-        g_out = gl * z * inv_std
-        g_ls.copy_((gl * (z * z - 1.0)).sum(1) - ent_coef)
-        if want_loss:
-            ent_each = (0.5 + LOG_SQRT_2PI + ls).sum(-1, keepdim=True).expand(-1, B)
-    stacked_backward(actor, a_in, g_out)
-    err = v - returns
-    stacked_backward(critic, c_in, (err * (2.0 * vf_coef / B)).unsqueeze(2))
-    if not want_loss:
-        return logp
-    pg_loss = -torch.min(surr1, surr2).mean(1)
-    v_loss = (err * err).mean(1)
-    ent = ent_each.mean(1)
-    return logp, pg_loss + vf_coef * v_loss - ent_coef * ent, pg_loss, v_loss, ent
+
+    def surrogate(logp):
+        ratio = torch.exp(logp - old_log_prob)
+        surr1 = ratio * advantages
+        surr2 = torch.clamp(ratio, lo, hi) * advantages
+        return (surr1 * (surr1 <= surr2)).mul_(-1.0 / B), lambda: -torch.min(surr1, surr2).mean(1)
+
+    return stacked_actor_critic_grads(discrete, actor, critic, log_std, obs, actions, returns, vf_coef, ent_coef,
+                                      surrogate, onehot, want_loss)
 
 
 def batchable(config: Config, model: ActorCritic) -> bool:
@@ -421,7 +388,7 @@ def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[d
     """
     resume_states = check_seed_configs(configs, runs, resume_states)
     c0 = configs[0]
-    probe = build_model(c0, spaces_of(c0) if env_fn is None else _probe_info(c0, env_fn))
+    probe = build_model(c0, probe_info(c0, env_fn))
     if not batchable(c0, probe):
         return [train(c, r, resume_state=s, progress=progress, env_fn=env_fn)
                 for c, r, s in zip(configs, runs, resume_states)]
@@ -506,11 +473,3 @@ def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[d
             sb.after_update(k, sk[0])
     return sb.results
 
-
-def _probe_info(config: Config, env_fn: Callable):
-    """The spaces of one environment of ``env_fn`` (to decide whether the seeds can be batched)."""
-    envs, _ = make_envs(config.env_id, 1, config.seed, env_fn=env_fn)
-    try:
-        return space_info(envs)
-    finally:
-        envs.close()

@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.envs import EpisodeStats, SpaceInfo, make_envs, space_info, spaces_of
 from bellmanrl.deep.networks import ActorCritic
 from bellmanrl.deep.pg_checkpoint import restore_training, training_state
 from bellmanrl.deep.rollout import Rollout, seed_major
@@ -128,3 +128,14 @@ def plain_mlp_batchable(model: ActorCritic) -> bool:
     from bellmanrl.deep.mlp_backprop import plain_mlp
 
     return model.critic is not None and plain_mlp(model.actor) is not None and plain_mlp(model.critic) is not None
+
+
+def probe_info(config, env_fn: Callable | None = None) -> SpaceInfo:
+    """The spaces of one environment of ``config`` (or of ``env_fn``), to decide whether seeds can be stacked."""
+    if env_fn is None:
+        return spaces_of(config)
+    envs, _ = make_envs(config.env_id, 1, config.seed, env_fn=env_fn)
+    try:
+        return space_info(envs)
+    finally:
+        envs.close()

@@ -1,14 +1,15 @@
-"""K networks of one architecture side by side: stacked parameters, batched products, per-seed Adam.
+"""K networks of one architecture side by side: stacked parameters, batched products, per-seed optimizers.
 
 Why: on the CPU a gradient step of a 64x64 MLP is mostly per-call overhead (tens of operator
 calls of a few microseconds each), so K seeds that each make their own calls pay it K times.
 With the K parameter sets stacked on a leading axis, one ``torch.baddbmm`` / ``torch.bmm``
-does the K matrix products of a layer, and one compiled call does the K clipped Adam steps:
-the overhead is paid once and only the arithmetic grows with K.
+does the K matrix products of a layer, and one compiled call does the K clipped Adam (or
+RMSprop) steps: the overhead is paid once and only the arithmetic grows with K.
 
 Nothing is shared between the K networks but the calls: row ``k`` of every stacked tensor is
-network ``k``'s, a batched product never mixes rows, and :class:`StackedAdam` clips and steps
-each row with its own gradient norm, learning rate and step count. Each network stays an
+network ``k``'s, a batched product never mixes rows, and :class:`StackedAdam` /
+:class:`StackedRMSprop` clip and step each row with its own gradient norm, learning rate and
+step count. Each network stays an
 ordinary ``nn.Module`` whose parameters are views into row ``k`` of one ``[K, P]`` buffer laid
 out exactly as :class:`~bellmanrl.deep.flat.FlatParams` lays out one network, so its
 ``state_dict`` and the checkpoint of its optimizer (:meth:`StackedAdam.row`) are those of a
@@ -21,10 +22,11 @@ import math
 
 import numpy as np
 import torch
+from numba import njit
 from torch import nn
 
 from bellmanrl.deep.flat import _clip_adam_rows_kernel, adam_state, load_adam_state
-from bellmanrl.errors import ConfigError
+from bellmanrl.errors import CheckpointError, ConfigError
 
 _threshold_backward = torch.ops.aten.threshold_backward
 _tanh_backward = torch.ops.aten.tanh_backward.grad_input  # g (1 - h^2) in one pass, written into g
@@ -160,3 +162,85 @@ class _AdamRow:
     def load_state_dict(self, state: dict) -> None:
         o, k = self.opt, self.k
         o.t[k] = load_adam_state(state, o.exp_avg[k], o.exp_avg_sq[k])
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _clip_rmsprop_rows_kernel(p, g, v, max_norm, lr, alpha, eps, active):  # pragma: no cover - compiled
+    """Per active row ``k``: clip ``g[k]`` to norm ``max_norm`` (``clip_grad_norm_``'s coefficient),
+    then ``v <- alpha v + (1 - alpha) g^2``, ``p <- p - lr[k] g / (sqrt(v) + eps)`` (torch's RMSprop)."""
+    fa, fc, fe = np.float32(alpha), np.float32(1.0 - alpha), np.float32(eps)
+    for k in range(p.shape[0]):
+        if not active[k]:
+            continue
+        s = np.float32(0.0)
+        for i in range(g.shape[1]):
+            s += g[k, i] * g[k, i]
+        cf = np.float32(min(max_norm / (math.sqrt(s) + 1e-6), 1.0))
+        flr = np.float32(lr[k])
+        for i in range(p.shape[1]):
+            gi = g[k, i] * cf
+            vi = fa * v[k, i] + fc * gi * gi
+            v[k, i] = vi
+            p[k, i] -= flr * gi / (np.sqrt(vi) + fe)
+
+
+class StackedRMSprop:
+    """K independent RMSprops (``torch.optim.RMSprop`` without momentum, not centered) over a :class:`StackedParams`.
+
+    Like :class:`StackedAdam`: row ``k`` has its own square averages and learning rate; :meth:`step`
+    clips each active row to its own gradient norm and steps it, in one compiled call. Seed
+    ``k``'s checkpoint is that of a ``torch.optim.RMSprop`` over its module (:meth:`row`), so a
+    single-seed run reads it.
+    """
+
+    def __init__(self, params: StackedParams, lr: float, alpha: float = 0.99, eps: float = 1e-8):
+        self.params = params
+        self.alpha, self.eps = float(alpha), float(eps)
+        self.lr = np.full(params.K, float(lr))
+        self.t = np.zeros(params.K, dtype=np.int64)
+        self.square_avg = torch.zeros_like(params.data)
+        self._arrays = (params.data.numpy(), params.grad.numpy(), self.square_avg.numpy())
+
+    def step(self, max_grad_norm: float, active: np.ndarray) -> None:
+        """One clipped RMSprop step on each row where ``active``."""
+        self.t += active
+        _clip_rmsprop_rows_kernel(*self._arrays, float(max_grad_norm), self.lr, self.alpha, self.eps, active)
+
+    def row(self, k: int, torch_opt: torch.optim.RMSprop) -> "_RMSpropRow":
+        """Row ``k`` as ``torch_opt`` (an RMSprop over module ``k``'s parameters, used for its state format)."""
+        return _RMSpropRow(self, k, torch_opt)
+
+
+class _RMSpropRow:
+    """One seed's view of a :class:`StackedRMSprop`, reading and writing ``torch.optim.RMSprop`` states."""
+
+    def __init__(self, opt: StackedRMSprop, k: int, torch_opt: torch.optim.Optimizer):
+        self.opt, self.k, self.torch_opt = opt, k, torch_opt
+        self.params = torch_opt.param_groups[0]["params"]
+
+    def _views(self):
+        off = 0
+        for p in self.params:
+            n = p.numel()
+            yield p, self.opt.square_avg[self.k, off:off + n].view_as(p)
+            off += n
+
+    def state_dict(self) -> dict:
+        o, k = self.opt, self.k
+        for g in self.torch_opt.param_groups:
+            g["lr"] = float(o.lr[k])
+        for p, sq in self._views():
+            self.torch_opt.state[p] = {"step": torch.tensor(float(o.t[k])), "square_avg": sq.clone()}
+        return self.torch_opt.state_dict()
+
+    def load_state_dict(self, state: dict) -> None:
+        try:
+            self.torch_opt.load_state_dict(state)
+            steps = set()
+            for p, sq in self._views():
+                st = self.torch_opt.state[p]
+                sq.copy_(st["square_avg"])
+                steps.add(int(st["step"]))
+        except (KeyError, ValueError, RuntimeError, TypeError) as exc:
+            raise CheckpointError(f"optimizer state in the checkpoint does not fit this network: {exc}") from exc
+        self.opt.t[self.k] = max(steps) if steps else 0
