@@ -2,8 +2,8 @@
 
 Why: on the CPU a gradient step of a 64x64 MLP is mostly per-call overhead (tens of operator
 calls of a few microseconds each), so K seeds that each make their own calls pay it K times.
-With the K parameter sets stacked on a leading axis, one ``torch.baddbmm`` / ``torch.bmm``
-does the K matrix products of a layer, and one compiled call does the K clipped Adam (or
+With the K parameter sets stacked on a leading axis, one ``torch.bmm`` does the K matrix
+products of a layer, and one compiled call does the K clipped Adam (or
 RMSprop) steps: the overhead is paid once and only the arithmetic grows with K.
 
 Nothing is shared between the K networks but the calls: row ``k`` of every stacked tensor is
@@ -85,15 +85,17 @@ def stacked_mlp(params: StackedParams, layers: tuple[list[nn.Linear], str]) -> t
 def stacked_forward(layers: tuple[list, str], x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
     """Outputs ``[K, B, out]`` of K stacked MLPs on their own inputs ``x[K, B, in]``, and each layer's input.
 
-    ``h_k <- h_k W_k^T + b_k`` for all k in one ``baddbmm``; tanh is torch's own kernel (the
-    ``2 sigmoid(2u) - 1`` form the single-network path uses is slower on stacks).
+    ``h_k <- h_k W_k^T + b_k`` for all k in one ``bmm`` and an in-place bias add (a few percent
+    faster than ``baddbmm``, whose broadcast copy of the bias into its output costs a pass of
+    its own); tanh is torch's own kernel (the ``2 sigmoid(2u) - 1`` form the single-network
+    path uses is slower on stacks).
     """
     lins, kind = layers
     inputs = [x]
     h = x
     last = len(lins) - 1
     for j, (w, _, b, _) in enumerate(lins):
-        h = torch.baddbmm(b.unsqueeze(1), h, w.transpose(1, 2))
+        h = torch.bmm(h, w.transpose(1, 2)).add_(b.unsqueeze(1))
         if j < last:
             h = torch.relu_(h) if kind == "relu" else torch.tanh_(h)
             inputs.append(h)
