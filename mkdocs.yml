@@ -121,6 +121,7 @@ nav:
           - decisions/threads-and-denormals.md
           - decisions/hand-written-gradients.md
           - decisions/policy-gradient-details.md
+          - decisions/batched-seeds-pg.md
           - decisions/zoo-translation.md
       - Experiments:
           - decisions/what-a-seed-scores.md

@@ -145,3 +145,29 @@ def test_bad_inputs_raise_named_errors():
         pgm.gae([1.0, 2.0], [0.0], [0.0, 0.0], [0, 0], [0, 0], 0.9, 0.9)
     with pytest.raises(ConfigError):
         pgm.n_step_returns([1.0], [0], [0], [0.0], 0.9, 0)
+
+
+def test_policy_head_grads_softmax_by_hand():
+    # pi = (1/4, 3/4), action 1, dL/dlog pi = -2, one sample, entropy bonus 0.1
+    out = torch.tensor([[0.0, np.log(3.0)]])
+    logp, aux = pgm.policy_log_prob(out, torch.tensor([1]))
+    assert logp.item() == pytest.approx(np.log(0.75))
+    g_out, g_ls, ent = pgm.policy_head_grads(aux, torch.tensor([1]), torch.tensor([-2.0]), 0.1)
+    h = -(0.25 * np.log(0.25) + 0.75 * np.log(0.75))
+    d_ent = 0.25 * (np.log(0.25) + h)  # -dH/dlogit_0; -dH/dlogit_1 is its negative
+    np.testing.assert_allclose(g_out.numpy(), [[0.5 + 0.1 * d_ent, -0.5 - 0.1 * d_ent]], rtol=1e-6)
+    assert g_ls is None and ent.item() == pytest.approx(h)
+
+
+def test_policy_head_grads_gaussian_by_hand_and_with_a_seed_axis():
+    # mu = 0, sigma = 2, a = 1: z = 1/2, dlog pi/dmu = z/sigma = 1/4, dlog pi/dlog sigma = z^2 - 1
+    log_std = torch.tensor([np.log(2.0)], dtype=torch.float32)
+    logp, aux = pgm.policy_log_prob(torch.zeros(1, 1), torch.ones(1, 1), log_std)
+    assert logp.item() == pytest.approx(-0.125 - np.log(2.0) - 0.5 * np.log(2 * np.pi), rel=1e-6)
+    g_out, g_ls, ent = pgm.policy_head_grads(aux, torch.ones(1, 1), torch.tensor([1.0]), 0.1, log_std,
+                                             want_entropy=True)
+    assert g_out.item() == pytest.approx(0.25) and g_ls.item() == pytest.approx(-0.75 - 0.1)
+    assert ent.item() == pytest.approx(0.5 * (1 + np.log(2 * np.pi)) + np.log(2.0), rel=1e-6)
+    # a leading seed axis: each seed's numbers are its own
+    logp2, aux2 = pgm.policy_log_prob(torch.zeros(2, 1, 1), torch.ones(2, 1, 1), torch.stack([log_std, log_std * 0]))
+    assert logp2[0].item() == pytest.approx(logp.item()) and logp2[1].item() == pytest.approx(-0.5 - 0.5 * np.log(2 * np.pi))

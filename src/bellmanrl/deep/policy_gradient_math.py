@@ -39,6 +39,8 @@ __all__ = [
     "categorical_entropy",
     "gaussian_entropy",
     "linear_schedule",
+    "policy_log_prob",
+    "policy_head_grads",
 ]
 
 
@@ -287,3 +289,56 @@ def explained_variance(values, returns) -> float:
     if var_r == 0.0:
         return float("nan")
     return float(1.0 - np.var(r - v) / var_r)
+
+
+def policy_log_prob(out: torch.Tensor, actions: torch.Tensor, log_std: torch.Tensor | None = None):
+    """``log pi(a|s)`` of a softmax head (``log_std`` None) or a diagonal Gaussian one, and what
+    :func:`policy_head_grads` needs of it.
+
+    ``out`` is the actor's output ``[..., B, A]`` (logits or means), ``actions`` ``[..., B]``
+    (indices) or ``[..., B, A]``, ``log_std`` ``[..., A]``; any leading axes (a seed axis) pass
+    through. Returns ``(logp [..., B], aux)``: ``log_softmax(out)``, or ``(z, 1/sigma)`` with
+    ``z = (a - mu) / sigma``.
+    """
+    from bellmanrl.deep.networks import LOG_SQRT_2PI
+
+    if log_std is None:
+        logp_all = torch.log_softmax(out, dim=-1)
+        return logp_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1), logp_all
+    inv_std = torch.exp(-log_std).unsqueeze(-2)
+    z = (actions - out) * inv_std
+    return (-0.5 * z * z - log_std.unsqueeze(-2) - LOG_SQRT_2PI).sum(-1), (z, inv_std)
+
+
+def policy_head_grads(aux, actions: torch.Tensor, g_logp: torch.Tensor, ent_coef: float,
+                      log_std: torch.Tensor | None = None, onehot: torch.Tensor | None = None,
+                      want_entropy: bool = False):
+    """The written-out gradient through a policy head of ``L = f(log pi) - ent_coef * mean(H)``.
+
+    Given ``g_logp = dL/dlog pi(a|s)`` ``[..., B]`` and ``aux`` from :func:`policy_log_prob`:
+
+    * softmax: ``dlog pi(a)/dlogits = onehot(a) - pi``; entropy ``dH/dlogits = -pi (log pi + H)``;
+    * Gaussian: ``dlog pi/dmu = z / sigma``, ``dlog pi/dlog sigma = z^2 - 1``, ``dH/dlog sigma = 1``.
+
+    Returns ``(dL/dout [..., B, A], dL/dlog_std [..., A] or None, entropy [..., B] or None)``; the
+    entropy is computed when the loss uses it or ``want_entropy``. The mean is over axis -1 of
+    ``g_logp`` (``B`` samples).
+    """
+    from bellmanrl.deep.networks import LOG_SQRT_2PI
+
+    B = g_logp.shape[-1]
+    if log_std is None:
+        logp_all = aux
+        p = torch.exp(logp_all)
+        if onehot is None:
+            onehot = torch.zeros_like(p).scatter_(-1, actions.unsqueeze(-1), 1.0)
+        g_out = (onehot - p).mul_(g_logp.unsqueeze(-1))
+        ent_each = -(p * logp_all).sum(-1) if ent_coef or want_entropy else None
+        if ent_coef:
+            g_out.add_(p * (logp_all + ent_each.unsqueeze(-1)), alpha=ent_coef / B)
+        return g_out, None, ent_each
+    z, inv_std = aux
+    gl = g_logp.unsqueeze(-1)
+    g_log_std = (gl * (z * z - 1.0)).sum(-2) - ent_coef
+    ent_each = (0.5 + LOG_SQRT_2PI + log_std).sum(-1, keepdim=True).expand(g_logp.shape) if want_entropy else None
+    return gl * z * inv_std, g_log_std, ent_each

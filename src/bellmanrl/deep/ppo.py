@@ -163,8 +163,7 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
 
     * surrogate: ``dL/dlog pi = -A rho [rho A <= clip(rho) A] / B`` (the ``min`` passes the
       gradient only where the unclipped term is the smaller one);
-    * softmax: ``dlog pi(a)/dlogits = onehot(a) - pi``; entropy ``dH/dlogits = -pi (log pi + H)``;
-    * Gaussian: ``dlog pi/dmu = z / sigma``, ``dlog pi/dlog sigma = z^2 - 1`` with ``z = (a - mu)/sigma``;
+    * the policy head and its entropy: :func:`~bellmanrl.deep.policy_gradient_math.policy_head_grads`;
     * value: ``dL/dV = 2 vf_coef (V - R) / B``; then plain backprop through each MLP.
 
     With ``want_loss`` it returns ``(log_prob, loss, policy_loss, value_loss, entropy)`` too.
@@ -174,32 +173,15 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
     out, a_in = mlp_forward(actor, obs)
     v, c_in = mlp_forward(critic, obs)
     v = v.squeeze(-1)
-    if model.discrete:
-        logp_all = torch.log_softmax(out, dim=-1)
-        logp = logp_all.gather(1, actions.unsqueeze(1)).squeeze(1)
-    else:
-        inv_std = torch.exp(-model.log_std)
-        z = (actions - out) * inv_std
-        logp = (-0.5 * z * z - model.log_std - LOG_SQRT_2PI).sum(-1)
+    log_std = None if model.discrete else model.log_std
+    logp, aux = pgm.policy_log_prob(out, actions, log_std)
     ratio = torch.exp(logp - old_log_prob)
     surr1 = ratio * advantages
     surr2 = torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * advantages
     g_logp = (surr1 * (surr1 <= surr2)).mul_(-1.0 / B)
-    if model.discrete:
-        p = torch.exp(logp_all)
-        if onehot is None:
-            onehot = torch.zeros_like(p).scatter_(1, actions.unsqueeze(1), 1.0)
-        g_out = (onehot - p).mul_(g_logp.unsqueeze(1))
-        if ent_coef or want_loss:
-            ent_each = -(p * logp_all).sum(-1)
-        if ent_coef:
-            g_out.add_(p * (logp_all + ent_each.unsqueeze(1)), alpha=ent_coef / B)
-    else:
-        gl = g_logp.unsqueeze(1)
-        g_out = gl * z * inv_std
-        _set_grad(model.log_std, (gl * (z * z - 1.0)).sum(0) - ent_coef)
-        if want_loss:
-            ent_each = (0.5 + LOG_SQRT_2PI + model.log_std).sum(-1).expand(B)
+    g_out, g_log_std, ent_each = pgm.policy_head_grads(aux, actions, g_logp, ent_coef, log_std, onehot, want_loss)
+    if g_log_std is not None:
+        _set_grad(model.log_std, g_log_std)
     mlp_backward(actor, a_in, g_out)
     err = v - returns
     mlp_backward(critic, c_in, (err * (2.0 * vf_coef / B)).unsqueeze(1))

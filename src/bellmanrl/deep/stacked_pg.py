@@ -5,12 +5,10 @@ differ only in the policy loss, a function of ``log pi(a|s)``. :func:`stacked_ac
 does everything around it for K seeds at once (every tensor with a leading seed axis) and takes
 the algorithm's policy loss as ``surrogate(logp) -> (dL/dlogp, loss thunk)``. The chain rule is
 the one of :func:`bellmanrl.deep.ppo.loss_and_grads` (checked against it per seed in
-``tests/test_deep_pg_seeds.py``):
-
-* softmax: ``dlog pi(a)/dlogits = onehot(a) - pi``; entropy ``dH/dlogits = -pi (log pi + H)``;
-* Gaussian: ``dlog pi/dmu = z / sigma``, ``dlog pi/dlog sigma = z^2 - 1`` with ``z = (a - mu)/sigma``,
-  entropy ``dH/dlog sigma = 1``;
-* value: ``dL/dV = 2 vf_coef (V - R) / B``; then plain backprop through each stacked MLP.
+``tests/test_deep_pg_seeds.py``): the policy head and its entropy through
+:func:`~bellmanrl.deep.policy_gradient_math.policy_head_grads` (the same function, a seed axis
+in front), the value by ``dL/dV = 2 vf_coef (V - R) / B``, then plain backprop through each
+stacked MLP.
 """
 
 from __future__ import annotations
@@ -19,7 +17,7 @@ from typing import Callable
 
 import torch
 
-from bellmanrl.deep.networks import LOG_SQRT_2PI
+from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.stacked import stacked_backward, stacked_forward
 
 
@@ -37,37 +35,18 @@ def stacked_actor_critic_grads(discrete: bool, actor: tuple, critic: tuple, log_
     over its own ``B`` samples). Returns ``log pi(a|s)`` ``[K, B]`` and, with ``want_loss``,
     each seed's loss, policy loss, value loss and entropy (each ``[K]``).
     """
-    B = obs.shape[1]
     out, a_in = stacked_forward(actor, obs)
     v, c_in = stacked_forward(critic, obs)
     v = v.squeeze(-1)
-    if discrete:
-        logp_all = torch.log_softmax(out, dim=-1)
-        logp = logp_all.gather(2, actions.unsqueeze(2)).squeeze(2)
-    else:
-        ls, g_ls = log_std
-        inv_std = torch.exp(-ls).unsqueeze(1)
-        z = (actions - out) * inv_std
-        logp = (-0.5 * z * z - ls.unsqueeze(1) - LOG_SQRT_2PI).sum(-1)
+    ls = None if log_std is None else log_std[0]
+    logp, aux = pgm.policy_log_prob(out, actions, ls)
     g_logp, policy_loss = surrogate(logp)
-    if discrete:
-        p = torch.exp(logp_all)
-        if onehot is None:
-            onehot = torch.zeros_like(p).scatter_(2, actions.unsqueeze(2), 1.0)
-        g_out = (onehot - p).mul_(g_logp.unsqueeze(2))
-        if ent_coef or want_loss:
-            ent_each = -(p * logp_all).sum(-1)
-        if ent_coef:
-            g_out.add_(p * (logp_all + ent_each.unsqueeze(2)), alpha=ent_coef / B)
-    else:
-        gl = g_logp.unsqueeze(2)
-        g_out = gl * z * inv_std
-        g_ls.copy_((gl * (z * z - 1.0)).sum(1) - ent_coef)
-        if want_loss:
-            ent_each = (0.5 + LOG_SQRT_2PI + ls).sum(-1, keepdim=True).expand(-1, B)
+    g_out, g_log_std, ent_each = pgm.policy_head_grads(aux, actions, g_logp, ent_coef, ls, onehot, want_loss)
+    if g_log_std is not None:
+        log_std[1].copy_(g_log_std)
     stacked_backward(actor, a_in, g_out)
     err = v - returns
-    stacked_backward(critic, c_in, (err * (2.0 * vf_coef / B)).unsqueeze(2))
+    stacked_backward(critic, c_in, (err * (2.0 * vf_coef / obs.shape[1])).unsqueeze(2))
     if not want_loss:
         return logp
     pg_loss = policy_loss()
