@@ -169,5 +169,6 @@ def test_policy_head_grads_gaussian_by_hand_and_with_a_seed_axis():
     assert g_out.item() == pytest.approx(0.25) and g_ls.item() == pytest.approx(-0.75 - 0.1)
     assert ent.item() == pytest.approx(0.5 * (1 + np.log(2 * np.pi)) + np.log(2.0), rel=1e-6)
     # a leading seed axis: each seed's numbers are its own
-    logp2, aux2 = pgm.policy_log_prob(torch.zeros(2, 1, 1), torch.ones(2, 1, 1), torch.stack([log_std, log_std * 0]))
-    assert logp2[0].item() == pytest.approx(logp.item()) and logp2[1].item() == pytest.approx(-0.5 - 0.5 * np.log(2 * np.pi))
+    logp2, _ = pgm.policy_log_prob(torch.zeros(2, 1, 1), torch.ones(2, 1, 1), torch.stack([log_std, log_std * 0]))
+    assert logp2[0].item() == pytest.approx(logp.item())
+    assert logp2[1].item() == pytest.approx(-0.5 - 0.5 * np.log(2 * np.pi))
