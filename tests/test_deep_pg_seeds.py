@@ -111,6 +111,23 @@ def test_stacked_a2c_gradients_are_autograds_per_seed(discrete, ent_coef):
             np.testing.assert_allclose(p.grad.numpy(), q.grad.numpy(), rtol=1e-4, atol=1e-6, err_msg=f"{k} {name}")
 
 
+@pytest.mark.parametrize("act_name", ["tanh", "relu"])
+def test_compiled_acting_forward_is_each_seeds_network(act_name):
+    from bellmanrl.deep.stacked import stacked_acting_forward
+
+    torch.manual_seed(5)
+    models = [ActorCritic(4, True, 3, hidden=(16, 8), act=act_name) for _ in range(3)]
+    params = StackedParams(models)
+    fwd = stacked_acting_forward(stacked_mlp(params, plain_mlp(models[0].actor)))
+    x = np.random.default_rng(0).normal(size=(3, 5, 4)).astype(np.float32)
+    out = fwd(x).copy()
+    for k, m in enumerate(models):
+        with torch.no_grad():
+            np.testing.assert_allclose(out[k], m.actor(torch.from_numpy(x[k])).numpy(), rtol=1e-5, atol=1e-6)
+    params.data.add_(0.1)  # the weights are read when the forward is made (once per rollout)
+    np.testing.assert_array_equal(fwd(x), out)
+
+
 def test_stacked_adam_rows_are_flat_adams_and_inactive_rows_stay():
     torch.manual_seed(1)
     models = [ActorCritic(4, True, 2, hidden=(8,)) for _ in range(3)]

@@ -189,7 +189,7 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, critic:
     values. The critic values are computed afterwards, as in :func:`collect_rollout`, in one
     stacked pass of the K critics (``critic``).
     """
-    from bellmanrl.deep.stacked import stacked_forward
+    from bellmanrl.deep.stacked import stacked_acting_forward, stacked_forward
 
     T, KN = buf.rewards.shape
     K = envs.K
@@ -198,7 +198,6 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, critic:
     live = [int(k) for k in np.flatnonzero(active)]
     live_cols = np.repeat(np.asarray(active, dtype=bool), N)  # the columns of the seeds stepped
     finals: list[list[tuple[int, np.ndarray, np.ndarray]]] = [[] for _ in range(K)]
-    x = torch.from_numpy(obs)
     b_obs = buf.obs.numpy().reshape(T, K, N, -1)
     b_act = buf.actions.numpy().reshape((T, K, N) + (() if discrete else (-1,)))
     b_logp = buf.log_probs.numpy().reshape(T, K, N)
@@ -206,6 +205,7 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, critic:
     if not discrete:
         ls = log_std.detach().numpy()
         std, logp_const = np.exp(ls)[:, None, :], -(ls + LOG_SQRT_2PI).sum(-1)[:, None]
+    policy = stacked_acting_forward(actor)  # the K policies of this rollout, compiled
     if discrete:  # a whole rollout's uniforms per seed in one draw: the same numbers as T draws of (N, A)
         A = int(models[0].act_dim)
         uniforms = np.full((T, K, N, A), 0.5, dtype=np.float32)
@@ -213,7 +213,7 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, critic:
             uniforms[:, k] = torch.rand((T, N, A), generator=generators[k]).numpy()
     with torch.no_grad():
         for t in range(T):
-            out = stacked_forward(actor, x)[0].numpy()
+            out = policy(obs)
             if discrete:
                 noise = uniforms[t]
             else:  # normals are drawn step by step: torch's batched normal sampler orders its draws differently

@@ -102,6 +102,50 @@ def stacked_forward(layers: tuple[list, str], x: torch.Tensor) -> tuple[torch.Te
     return h, inputs
 
 
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _linear_rows(x, wt, b, out):  # pragma: no cover - compiled
+    """``out[k, r] = x[k, r] @ wt[k] + b[k]`` row by row (``wt`` is ``W^T``: the inner loop is a
+    contiguous axpy, which vectorizes)."""
+    for k in range(x.shape[0]):
+        for r in range(x.shape[1]):
+            for j in range(wt.shape[2]):
+                out[k, r, j] = b[k, j]
+            for i in range(x.shape[2]):
+                xi = x[k, r, i]
+                for j in range(wt.shape[2]):
+                    out[k, r, j] += xi * wt[k, i, j]
+
+
+def stacked_acting_forward(layers: tuple[list, str]):
+    """``obs [K, N, in] (float32 NumPy) -> outputs [K, N, out]`` of K stacked MLPs, for acting.
+
+    A rollout step needs the outputs of a few rows a seed; there ``torch.bmm`` costs tens of
+    microseconds a layer in per-matrix calls, while one compiled pass over the K x N rows costs
+    a few (the activation stays torch's own kernel, one call for all rows). The weights are read
+    (transposed) when this is called, so call it once per rollout, after the last update; the
+    returned arrays are reused by the next call.
+    """
+    lins, kind = layers
+    wts = [w.detach().transpose(1, 2).contiguous().numpy() for (w, _, _, _) in lins]
+    bs = [b.detach().numpy() for (_, _, b, _) in lins]
+    act = torch.relu_ if kind == "relu" else torch.tanh_
+    bufs: dict[tuple, list[np.ndarray]] = {}
+
+    def forward(x: np.ndarray) -> np.ndarray:
+        out = bufs.get(x.shape)
+        if out is None:
+            out = bufs[x.shape] = [np.empty(x.shape[:2] + (wt.shape[2],), dtype=np.float32) for wt in wts]
+        h = x
+        for j, (wt, b) in enumerate(zip(wts, bs)):
+            _linear_rows(h, wt, b, out[j])
+            if j < len(wts) - 1:
+                act(torch.from_numpy(out[j]))
+            h = out[j]
+        return h
+
+    return forward
+
+
 def stacked_backward(layers: tuple[list, str], inputs: list[torch.Tensor], g: torch.Tensor) -> None:
     """Write the weight and bias gradients of K stacked MLPs from ``g = dL/d(output)``, ``[K, B, out]``.
 
