@@ -127,7 +127,7 @@ def stacked_acting_forward(layers: tuple[list, str]):
     """
     lins, kind = layers
     wts = [w.detach().transpose(1, 2).contiguous().numpy() for (w, _, _, _) in lins]
-    bs = [b.detach().numpy() for (_, _, b, _) in lins]
+    bs = [b.detach().numpy().copy() for (_, _, b, _) in lins]
     act = torch.relu_ if kind == "relu" else torch.tanh_
     bufs: dict[tuple, list[np.ndarray]] = {}
 
