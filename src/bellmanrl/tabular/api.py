@@ -478,92 +478,45 @@ def _run_fast(spec, mdp, config, seed_list, gamma, max_steps, track_every, polic
     rng = kernels.seed_states(seed_list)
     returns = np.zeros((K, E))
     lengths = np.zeros((K, E), dtype=np.int64)
-    alpha_params = config.alpha_rate().params()
-    model_args = (arr.indptr, arr.indices, arr.cumprob, arr.reward, arr.terminal, arr.initial_cumprob, int(A))
-
     if threads is not None and int(threads) < 1:
         raise ConfigError(f"threads must be at least 1, got {threads}")
+    common = dict(alpha_params=config.alpha_rate().params(), n=config.n_step, lam=config.lambda_,
+                  replacing=config.trace == "replacing", planning_steps=config.planning_steps, kappa=config.kappa,
+                  theta=config.theta, epsilon=config.epsilon, ordinary=config.importance_sampling == "ordinary")
     if spec.kind == "control":
         expl = config.exploration_strategy()
-        expl_params = expl.schedule.params()
-        Q = np.full((K, S, A), float(config.q_init))
+        common.update(kind=expl.kind, expl=expl.schedule.params())
+        T = np.full((K, S, A), float(config.q_init))
         if initial is not None:
-            Q[:] = initial
-        # Double Q's second table (unused by the others, same shape so one compiled kernel fits all)
-        Q2 = Q.copy() if spec.tables == 2 else np.zeros((K, S, A))
-        snaps = np.zeros((K, n_snap, S, A))
+            T[:] = initial
+        # Double Q's second table (the others get a table of the same shape, unused)
+        T2 = T.copy() if spec.tables == 2 else np.zeros((K, S, A))
+    else:
+        pol = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
+        b = np.full((S, A), 1.0 / A) if behaviour is None else policy_matrix(behaviour, S, A)
+        common.update(policy_cum=np.cumsum(pol, axis=1), target=pol, behaviour=b)
+        T = np.full((K, S), float(config.q_init))
+        if initial is not None:
+            T[:] = initial
+        T2 = T
+    snaps = np.zeros((K, n_snap) + T.shape[1:])
 
-        def call(episodes, Qa, Q2a, ret, lens, sn, st):
-            if spec.code == kernels.CODE_PRIORITIZED_SWEEPING:
-                kernels.run_prioritized_sweeping(*model_args, float(gamma), int(episodes), int(max_steps),
-                                                 int(config.planning_steps), float(config.theta), int(expl.kind),
-                                                 expl_params, alpha_params, st, int(track_every), Qa, ret, lens, sn,
-                                                 threads=threads)
-                return
-            if spec.code in (kernels.CODE_DYNA_Q, kernels.CODE_DYNA_Q_PLUS):
-                kernels.run_dyna(*model_args, float(gamma), int(episodes), int(max_steps), int(config.planning_steps),
-                                 spec.code == kernels.CODE_DYNA_Q_PLUS, float(config.kappa), int(expl.kind),
-                                 expl_params, alpha_params, st, int(track_every), Qa, ret, lens, sn, threads=threads)
-                return
-            if spec.code == kernels.CODE_OFF_POLICY_MC:
-                kernels.run_off_policy_control(*model_args, float(gamma), int(episodes), int(max_steps),
-                                               float(config.epsilon), config.importance_sampling == "ordinary", st,
-                                               int(track_every), Qa, ret, lens, sn, threads=threads)
-                return
-            if spec.code == kernels.CODE_SARSA_LAMBDA:
-                kernels.run_sarsa_lambda(*model_args, float(gamma), int(episodes), int(max_steps),
-                                         float(config.lambda_), config.trace == "replacing", int(expl.kind),
-                                         expl_params, alpha_params, st, int(track_every), Qa, ret, lens, sn,
-                                         threads=threads)
-                return
-            if spec.code == kernels.CODE_N_STEP_SARSA:
-                kernels.run_n_step(*model_args, float(gamma), int(episodes), int(max_steps), int(config.n_step),
-                                   int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, ret, lens,
-                                   sn, threads=threads)
-                return
-            kernels.run_control(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
-                                int(expl.kind), expl_params, alpha_params, st, int(track_every), Qa, Q2a, ret, lens, sn, threads=threads)
+    def call(episodes, Ta, T2a, ret, lens, sn, st):
+        params = kernels.kernel_params(gamma, episodes, max_steps, track_every, **common)
+        kernels.run_seeds(spec.code, arr, params, st, Ta, T2a, ret, lens, sn, threads=threads)
 
-        t0 = time.perf_counter()
-        call(0, Q[:1].copy(), Q2[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(), rng[:1].copy())
-        compile_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        call(E, Q, Q2, returns, lengths, snaps, rng)
-        wall = time.perf_counter() - t0
-        if spec.tables == 2:
-            Q = (Q + Q2) / 2.0
-        return {"Q_seeds": Q, "V_seeds": None, "returns": returns, "lengths": lengths, "snaps": snaps,
-                "wall": wall, "compile_s": compile_s, "states": list(range(S))}
-    pol = np.full((S, A), 1.0 / A) if policy is None else policy_matrix(policy, S, A)
-    policy_cum = np.cumsum(pol, axis=1)
-    V = np.full((K, S), float(config.q_init))
-    if initial is not None:
-        V[:] = initial
-    snaps = np.zeros((K, n_snap, S))
-
-    def callp(episodes, Va, ret, lens, sn, st):
-        if spec.code == kernels.CODE_OFF_POLICY_MC_PREDICTION:
-            b = np.full((S, A), 1.0 / A) if behaviour is None else policy_matrix(behaviour, S, A)
-            kernels.run_off_policy_prediction(*model_args, float(gamma), int(episodes), int(max_steps), pol, b,
-                                              config.importance_sampling == "ordinary", st, int(track_every), Va,
-                                              ret, lens, sn, threads=threads)
-            return
-        if spec.code in (kernels.CODE_N_STEP_TD, kernels.CODE_TD_LAMBDA, kernels.CODE_TD_LAMBDA_ONLINE):
-            kernels.run_td_family(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
-                                  int(config.n_step), float(config.lambda_), config.trace == "replacing", policy_cum,
-                                  alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
-            return
-        kernels.run_prediction(int(spec.code), *model_args, float(gamma), int(episodes), int(max_steps),
-                               policy_cum, alpha_params, st, int(track_every), Va, ret, lens, sn, threads=threads)
-
-    t0 = time.perf_counter()
-    callp(0, V[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(), rng[:1].copy())
+    t0 = time.perf_counter()  # compiles (or loads from Numba's cache) on one seed and no episode
+    call(0, T[:1].copy(), T2[:1].copy(), returns[:1, :0].copy(), lengths[:1, :0].copy(), snaps[:1].copy(),
+         rng[:1].copy())
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    callp(E, V, returns, lengths, snaps, rng)
+    call(E, T, T2, returns, lengths, snaps, rng)
     wall = time.perf_counter() - t0
-    return {"Q_seeds": None, "V_seeds": V, "returns": returns, "lengths": lengths, "snaps": snaps,
-            "wall": wall, "compile_s": compile_s, "states": list(range(S))}
+    control = spec.kind == "control"
+    if spec.tables == 2:
+        T = (T + T2) / 2.0
+    return {"Q_seeds": T if control else None, "V_seeds": None if control else T, "returns": returns,
+            "lengths": lengths, "snaps": snaps, "wall": wall, "compile_s": compile_s, "states": list(range(S))}
 
 
 def _run_generic(spec, factory, config, seed_list, gamma, track_every, policy, close=True, behaviour=None,

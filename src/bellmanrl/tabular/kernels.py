@@ -12,13 +12,19 @@ Randomness: each seed owns a xoroshiro128+ generator (Blackman & Vigna 2018) who
 seed gives the same table whatever the number of threads.
 
 Each algorithm's episode below mirrors its generic twin in ``q_learning.py``, ``sarsa.py``,
-... line by line; read those first. Every algorithm has its own compiled loop, so a run
-compiles (once per machine: ``cache=True``) only what it uses.
+... line by line; read those first. One template (:func:`_seed_loop`) makes each algorithm's
+loop over a seed's episodes, and one function (:func:`run_seeds`) runs any algorithm's seeds;
+a run compiles (once per machine: ``cache=True``) only the algorithm it uses.
+
+Adding an algorithm with a compiled kernel: its episode function here (a twin of the generic
+one in its own file), a code, and one branch in :func:`_seed_loop` (plus, if it needs working
+arrays of its own, their sizes in :func:`_workspace`).
 """
 
 from __future__ import annotations
 
 import os
+from typing import NamedTuple
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -173,6 +179,39 @@ def rate(alpha_params, ep, counts, s, a) -> float:
     return schedule_value(alpha_params, float(ep), float(counts[s, a]))
 
 
+
+@_jit
+def model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng):
+    """One step of the model from ``(s, a)``, counted in ``gstep``: ``(s', r, terminated)``."""
+    s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+    gstep[0] += 1
+    return s2, r, terminal[s2]
+
+
+@_jit
+def record(buf_s, buf_a, buf_r, t, s, a, r) -> int:
+    """Store step ``t`` of an episode in its buffers; returns the steps stored."""
+    buf_s[t] = s
+    buf_a[t] = a
+    buf_r[t] = r
+    return t + 1
+
+
+@_jit
+def first_visits(buf_s, buf_a, A, steps, stamp, ep):
+    """Which steps of an episode are first visits of their pair ``s * A + a`` (of their state when ``A == 0``).
+
+    ``stamp[x]`` holds the episode in which ``x`` was last seen: first visits are those not yet
+    stamped with ``ep``.
+    """
+    first = np.empty(steps, dtype=np.bool_)
+    for t in range(steps):
+        x = buf_s[t] * A + buf_a[t] if A > 0 else buf_s[t]
+        first[t] = stamp[x] != ep
+        stamp[x] = ep
+    return first
+
+
 # ---------------------------------------------------------------------- control episodes
 # One function per algorithm, each the compiled twin of the ``episode`` function of its own
 # file (q_learning.py, sarsa.py, ...). Shared arguments: the model's flat arrays and ``A``;
@@ -191,11 +230,9 @@ def q_learning_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
     steps = 0
     while True:
         a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
         steps += 1
-        gstep[0] += 1
         total += r
-        terminated = terminal[s2]
         discount = 0.0 if terminated else gamma
         Q[s, a] = q_learning_update(Q[s, a], r, discount, Q[s2], rate(alpha_params, ep, N, s, a))
         if terminated or steps >= max_steps:
@@ -212,11 +249,9 @@ def sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma
     total = 0.0
     steps = 0
     while True:
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
         steps += 1
-        gstep[0] += 1
         total += r
-        terminated = terminal[s2]
         if terminated:
             a2 = 0
             q_next = 0.0
@@ -240,11 +275,9 @@ def expected_sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum,
     steps = 0
     while True:
         a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
         steps += 1
-        gstep[0] += 1
         total += r
-        terminated = terminal[s2]
         if terminated:
             for b in range(A):
                 probs[b] = 0.0
@@ -268,11 +301,9 @@ def double_q_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, ga
         for b in range(A):
             scratch[b] = Q[s, b] + Q2[s, b]
         a = choose(kind, expl, ep, gstep[0], scratch, N[s], probs, rng)
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
         steps += 1
-        gstep[0] += 1
         total += r
-        terminated = terminal[s2]
         discount = 0.0 if terminated else gamma
         alpha = rate(alpha_params, ep, N, s, a)
         if next_uniform(rng) < 0.5:
@@ -294,14 +325,10 @@ def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
     total = 0.0
     while True:
         a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
-        gstep[0] += 1
-        buf_s[steps] = s
-        buf_a[steps] = a
-        buf_r[steps] = r
-        steps += 1
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
+        steps = record(buf_s, buf_a, buf_r, steps, s, a, r)
         total += r
-        if terminal[s2] or steps >= max_steps:
+        if terminated or steps >= max_steps:
             break
         s = s2
     tail = 0.0
@@ -316,15 +343,10 @@ def mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, 
 def first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp) -> None:
     """Monte Carlo's end of episode: move each pair's first visit toward the return that followed it.
 
-    ``stamp[s * A + a]`` holds the episode in which the pair was last seen (first visits are those
-    not yet stamped with ``ep``); ``tail`` is the value the return bootstraps from (0 after a
-    terminal state).
+    ``stamp`` as in :func:`first_visits`; ``tail`` is the value the return bootstraps from (0 after
+    a terminal state).
     """
-    first = np.empty(steps, dtype=np.bool_)
-    for t in range(steps):
-        x = buf_s[t] * A + buf_a[t]
-        first[t] = stamp[x] != ep
-        stamp[x] = ep
+    first = first_visits(buf_s, buf_a, A, steps, stamp, ep)
     g = tail
     for t in range(steps - 1, -1, -1):
         g = buf_r[t] + gamma * g
@@ -349,168 +371,16 @@ def mc_exploring_starts_episode(indptr, indices, cumprob, reward, terminal, init
     steps = 0
     total = 0.0
     while True:
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
-        gstep[0] += 1
-        buf_s[steps] = s
-        buf_a[steps] = a
-        buf_r[steps] = r
-        steps += 1
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
+        steps = record(buf_s, buf_a, buf_r, steps, s, a, r)
         total += r
-        if terminal[s2] or steps >= max_steps:
+        if terminated or steps >= max_steps:
             break
         s = s2
         a = greedy_action(Q[s], next_uniform(rng))
     tail = 0.0 if terminal[s2] else row_max(Q[s2])  # truncated: the greedy policy's value of the last state
     first_visit_q_backup(buf_s, buf_a, buf_r, steps, tail, gamma, A, alpha_params, ep, Q, N, stamp)
     return total, steps
-
-
-# One compiled loop over episodes per algorithm (explicit, so each compiles only on first use
-# and caches to disk; a loop taking the episode function as an argument would not cache).
-@_jit
-def _workspace(Q, A, max_steps, mc):
-    """Per-seed arrays: visit counts, scratch rows, MC episode buffers, first-visit stamps, step counter."""
-    S = Q.shape[0]
-    cap = max_steps if mc else 1
-    return (np.zeros((S, A), dtype=np.int64), np.empty(A), np.empty(A), np.empty(cap, dtype=np.int64),
-            np.empty(cap, dtype=np.int64), np.empty(cap), np.full(S * A if mc else 1, -1, dtype=np.int64),
-            np.zeros(1, dtype=np.int64))
-
-
-@_jit
-def _snapshot(snaps, ep, snap_every, Q, Q2, double):
-    """Copy the table into ``snaps`` after every ``snap_every``-th episode (Double Q: the mean table)."""
-    if snap_every > 0 and (ep + 1) % snap_every == 0:
-        k = (ep + 1) // snap_every - 1
-        if double:
-            snaps[k] = 0.5 * (Q + Q2)
-        else:
-            snaps[k] = Q
-
-
-@_jit
-def _snap_table(snaps, ep, snap_every, table):
-    """Copy ``table`` into ``snaps`` after every ``snap_every``-th episode (one table)."""
-    if snap_every > 0 and (ep + 1) % snap_every == 0:
-        snaps[(ep + 1) // snap_every - 1] = table
-
-
-@_jit
-def _q_learning_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                     kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
-    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = q_learning_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
-            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
-        _snapshot(snaps, ep, snap_every, Q, Q2, False)
-
-
-@_jit
-def _sarsa_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
-    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = sarsa_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
-            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
-        _snapshot(snaps, ep, snap_every, Q, Q2, False)
-
-
-@_jit
-def _expected_sarsa_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                         kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
-    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = expected_sarsa_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
-            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
-        _snapshot(snaps, ep, snap_every, Q, Q2, False)
-
-
-@_jit
-def _double_q_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                   kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
-    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, False)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = double_q_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
-            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
-        _snapshot(snaps, ep, snap_every, Q, Q2, True)
-
-
-@_jit
-def _mc_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                     kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
-    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, True)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = mc_control_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
-            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
-        _snapshot(snaps, ep, snap_every, Q, Q2, False)
-
-
-@_jit
-def _mc_exploring_starts_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                              kind, expl, alpha_params, rng, snap_every, Q, Q2, returns, lengths, snaps):
-    N, scratch, probs, buf_s, buf_a, buf_r, stamp, gstep = _workspace(Q, A, max_steps, True)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = mc_exploring_starts_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind, expl, alpha_params,
-            ep, gstep, Q, Q2, N, scratch, probs, buf_s, buf_a, buf_r, stamp, rng)
-        _snapshot(snaps, ep, snap_every, Q, Q2, False)
-
-
-def run_control(
-    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-    kind, expl, alpha_params, rng_states, snap_every, Q, Q2, returns, lengths, snaps, threads=None,
-):
-    """Run ``K = len(rng_states)`` independent seeds of a control algorithm, in parallel threads.
-
-    ``Q, Q2``: ``(K, S, A)`` tables, initialized by the caller (updated in place; ``Q2`` is used by
-    Double Q only); ``returns, lengths``: ``(K, episodes)``; ``snaps``: ``(K, n_snap, S, A)``
-    copies of Q every ``snap_every`` episodes. The compiled per-seed loop releases the GIL, so
-    seeds run on all cores at once; each seed's result is independent of the thread count.
-    """
-    seed_loop = _CONTROL_SEEDS[algo]
-
-    def one(k: int) -> None:
-        seed_loop(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-            kind, expl, alpha_params, rng_states[k], snap_every, Q[k], Q2[k], returns[k], lengths[k], snaps[k],
-        )
-
-    _map_seeds(one, rng_states.shape[0], threads)
-
-
-_CONTROL_SEEDS = {
-    CODE_Q_LEARNING: _q_learning_seed,
-    CODE_SARSA: _sarsa_seed,
-    CODE_EXPECTED_SARSA: _expected_sarsa_seed,
-    CODE_DOUBLE_Q: _double_q_seed,
-    CODE_MC_CONTROL: _mc_control_seed,
-    CODE_MC_EXPLORING_STARTS: _mc_exploring_starts_seed,
-}
-
-
-def default_threads() -> int:
-    """Cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
-def _map_seeds(one, K: int, threads: int | None) -> None:
-    n = min(K, threads or default_threads())
-    if n <= 1:
-        for k in range(K):
-            one(k)
-        return
-    with ThreadPoolExecutor(max_workers=n) as pool:
-        for _ in pool.map(one, range(K)):
-            pass
-
 
 # ---------------------------------------------------------------------- n-step SARSA (own kernel)
 @_jit
@@ -558,43 +428,6 @@ def n_step_sarsa_episode(
         t += 1
 
 
-@_jit
-def _n_step_seed(
-    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n,
-    kind, expl, alpha_params, rng, snap_every, Q, returns, lengths, snaps,
-):
-    S = Q.shape[0]
-    N = np.zeros((S, A), dtype=np.int64)
-    scratch = np.empty(A)
-    buf_s = np.empty(max_steps + 1, dtype=np.int64)
-    buf_a = np.empty(max_steps + 1, dtype=np.int64)
-    buf_r = np.empty(max_steps + 1)
-    gstep = np.zeros(1, dtype=np.int64)
-    for ep in range(episodes):
-        g, m = n_step_sarsa_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
-            kind, expl, alpha_params, ep, gstep, Q, N, scratch, buf_s, buf_a, buf_r, rng,
-        )
-        returns[ep] = g
-        lengths[ep] = m
-        _snap_table(snaps, ep, snap_every, Q)
-
-
-def run_n_step(
-    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n,
-    kind, expl, alpha_params, rng_states, snap_every, Q, returns, lengths, snaps, threads=None,
-):
-    """Run ``K`` seeds of n-step SARSA in parallel threads (arrays as in :func:`run_control`)."""
-
-    def one(k: int) -> None:
-        _n_step_seed(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n,
-            kind, expl, alpha_params, rng_states[k], snap_every, Q[k], returns[k], lengths[k], snaps[k],
-        )
-
-    _map_seeds(one, rng_states.shape[0], threads)
-
-
 # ---------------------------------------------------------------------- SARSA(lambda) (own kernel)
 @_jit
 def sarsa_lambda_episode(
@@ -614,11 +447,9 @@ def sarsa_lambda_episode(
     steps = 0
     decay = gamma * lam
     while True:
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
         steps += 1
-        gstep[0] += 1
         total += r
-        terminated = terminal[s2]
         truncated = (not terminated) and steps >= max_steps
         if terminated:
             a2 = 0
@@ -659,42 +490,6 @@ def sarsa_lambda_episode(
     return total, steps
 
 
-@_jit
-def _sarsa_lambda_seed(
-    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, lam, replacing,
-    kind, expl, alpha_params, rng, snap_every, Q, returns, lengths, snaps,
-):
-    S = Q.shape[0]
-    N = np.zeros((S, A), dtype=np.int64)
-    E = np.zeros((S, A))
-    active = np.empty(S * A, dtype=np.int64)
-    scratch = np.empty(A)
-    gstep = np.zeros(1, dtype=np.int64)
-    for ep in range(episodes):
-        g, m = sarsa_lambda_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, lam, replacing,
-            kind, expl, alpha_params, ep, gstep, Q, N, E, active, scratch, rng,
-        )
-        returns[ep] = g
-        lengths[ep] = m
-        _snap_table(snaps, ep, snap_every, Q)
-
-
-def run_sarsa_lambda(
-    indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, lam, replacing,
-    kind, expl, alpha_params, rng_states, snap_every, Q, returns, lengths, snaps, threads=None,
-):
-    """Run ``K`` seeds of SARSA(lambda) in parallel threads (arrays as in :func:`run_control`)."""
-
-    def one(k: int) -> None:
-        _sarsa_lambda_seed(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, lam, replacing,
-            kind, expl, alpha_params, rng_states[k], snap_every, Q[k], returns[k], lengths[k], snaps[k],
-        )
-
-    _map_seeds(one, rng_states.shape[0], threads)
-
-
 # ---------------------------------------------------------------------- prediction episodes
 @_jit
 def prediction_episode(
@@ -707,20 +502,14 @@ def prediction_episode(
     total = 0.0
     steps = 0
     while True:
-        u = next_uniform(rng)
-        a = 0
-        while a < A - 1 and u >= policy_cum[s, a]:
-            a += 1
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        s2, r = _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng)
         steps += 1
         total += r
         terminated = terminal[s2]
         truncated = (not terminated) and steps >= max_steps
         if algo == CODE_TD0:
             discount = 0.0 if terminated else gamma
-            NV[s] += 1
-            alpha = alpha_params[1] if alpha_params[0] == 0.0 else schedule_value(alpha_params, float(ep), float(NV[s]))
-            V[s] = td0_update(V[s], r, discount, V[s2], alpha)
+            V[s] = td0_update(V[s], r, discount, V[s2], _v_rate(alpha_params, ep, NV, s))
         else:
             buf_s[steps - 1] = s
             buf_r[steps - 1] = r
@@ -730,58 +519,13 @@ def prediction_episode(
     if algo != CODE_TD0:
         g = 0.0 if terminal[s2] else V[s2]
         first_only = algo == CODE_MC_FIRST_VISIT
-        first = np.empty(steps, dtype=np.bool_)
-        for t in range(steps):
-            x = buf_s[t]
-            if stamp[x] != ep:
-                stamp[x] = ep
-                first[t] = True
-            else:
-                first[t] = False
+        first = first_visits(buf_s, buf_s, 0, steps, stamp, ep)
         for t in range(steps - 1, -1, -1):
             g = buf_r[t] + gamma * g
             if first[t] or not first_only:
                 st = buf_s[t]
-                NV[st] += 1
-                alpha = alpha_params[1] if alpha_params[0] == 0.0 else schedule_value(alpha_params, float(ep), float(NV[st]))
-                V[st] = mc_update(V[st], g, alpha)
+                V[st] = mc_update(V[st], g, _v_rate(alpha_params, ep, NV, st))
     return total, steps
-
-
-@_jit
-def _prediction_seed(
-    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-    policy_cum, alpha_params, rng, snap_every, V, returns, lengths, snaps,
-):
-    S = V.shape[0]
-    NV = np.zeros(S, dtype=np.int64)
-    cap = max_steps if algo != CODE_TD0 else 1
-    buf_s = np.empty(cap, dtype=np.int64)
-    buf_r = np.empty(cap)
-    stamp = np.full(S, -1, dtype=np.int64)
-    for ep in range(episodes):
-        g, n = prediction_episode(
-            algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
-            policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, stamp, rng,
-        )
-        returns[ep] = g
-        lengths[ep] = n
-        _snap_table(snaps, ep, snap_every, V)
-
-
-def run_prediction(
-    algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-    policy_cum, alpha_params, rng_states, snap_every, V, returns, lengths, snaps, threads=None,
-):
-    """Run ``K`` seeds of a prediction algorithm; ``V`` is ``(K, S)``, ``snaps`` ``(K, n_snap, S)``."""
-
-    def one(k: int) -> None:
-        _prediction_seed(
-            algo, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-            policy_cum, alpha_params, rng_states[k], snap_every, V[k], returns[k], lengths[k], snaps[k],
-        )
-
-    _map_seeds(one, rng_states.shape[0], threads)
 
 
 # ---------------------------------------------------------------------- off-policy Monte Carlo (own kernels)
@@ -807,19 +551,12 @@ def off_policy_prediction_episode(indptr, indices, cumprob, reward, terminal, in
     while True:
         a = _draw(behaviour_cum[s], A, rng)
         s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
-        buf_s[steps] = s
-        buf_a[steps] = a
-        buf_r[steps] = r
-        steps += 1
+        steps = record(buf_s, buf_a, buf_r, steps, s, a, r)
         total += r
         if terminal[s2] or steps >= max_steps:
             break
         s = s2
-    first = np.empty(steps, dtype=np.bool_)
-    for t in range(steps):
-        x = buf_s[t]
-        first[t] = stamp[x] != ep
-        stamp[x] = ep
+    first = first_visits(buf_s, buf_s, 0, steps, stamp, ep)
     g = 0.0 if terminal[s2] else V[s2]
     w = 1.0
     for t in range(steps - 1, -1, -1):
@@ -837,37 +574,6 @@ def off_policy_prediction_episode(indptr, indices, cumprob, reward, terminal, in
 
 
 @_jit
-def _off_policy_prediction_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                                target, behaviour_cum, behaviour, ordinary, rng, snap_every, V, returns, lengths, snaps):
-    S = V.shape[0]
-    C = np.zeros(S)
-    N = np.zeros(S, dtype=np.int64)
-    buf_s = np.empty(max_steps, dtype=np.int64)
-    buf_a = np.empty(max_steps, dtype=np.int64)
-    buf_r = np.empty(max_steps)
-    stamp = np.full(S, -1, dtype=np.int64)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = off_policy_prediction_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, target, behaviour_cum,
-            behaviour, ordinary, ep, V, C, N, buf_s, buf_a, buf_r, stamp, rng)
-        _snap_table(snaps, ep, snap_every, V)
-
-
-def run_off_policy_prediction(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                              target, behaviour, ordinary, rng_states, snap_every, V, returns, lengths, snaps,
-                              threads=None):
-    """Run ``K`` seeds of off-policy MC prediction; ``target`` and ``behaviour`` are ``(S, A)`` probabilities."""
-    behaviour_cum = np.cumsum(behaviour, axis=1)
-
-    def one(k: int) -> None:
-        _off_policy_prediction_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes,
-                                    max_steps, target, behaviour_cum, behaviour, bool(ordinary), rng_states[k],
-                                    snap_every, V[k], returns[k], lengths[k], snaps[k])
-
-    _map_seeds(one, rng_states.shape[0], threads)
-
-
-@_jit
 def off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, epsilon,
                                ordinary, Q, C, N, probs, buf_s, buf_a, buf_r, buf_b, rng):
     """Off-policy every-visit MC control (mirrors ``off_policy_mc.control_episode``): behave epsilon-greedy on
@@ -881,10 +587,7 @@ def off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_
         epsilon_greedy_probs(Q[s], epsilon, probs)
         buf_b[steps] = probs[a]  # b(a|s) of the policy that acted
         s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
-        buf_s[steps] = s
-        buf_a[steps] = a
-        buf_r[steps] = r
-        steps += 1
+        steps = record(buf_s, buf_a, buf_r, steps, s, a, r)
         total += r
         if terminal[s2] or steps >= max_steps:
             break
@@ -909,48 +612,16 @@ def off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_
     return total, steps
 
 
-@_jit
-def _off_policy_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                             epsilon, ordinary, rng, snap_every, Q, returns, lengths, snaps):
-    S = Q.shape[0]
-    C = np.zeros((S, A))
-    N = np.zeros((S, A), dtype=np.int64)
-    probs = np.empty(A)
-    buf_s = np.empty(max_steps, dtype=np.int64)
-    buf_a = np.empty(max_steps, dtype=np.int64)
-    buf_r = np.empty(max_steps)
-    buf_b = np.empty(max_steps)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = off_policy_control_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, epsilon, ordinary,
-            Q, C, N, probs, buf_s, buf_a, buf_r, buf_b, rng)
-        _snap_table(snaps, ep, snap_every, Q)
-
-
-def run_off_policy_control(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                           epsilon, ordinary, rng_states, snap_every, Q, returns, lengths, snaps, threads=None):
-    """Run ``K`` seeds of off-policy MC control (arrays as in :func:`run_control`)."""
-
-    def one(k: int) -> None:
-        _off_policy_control_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                                 float(epsilon), bool(ordinary), rng_states[k], snap_every, Q[k], returns[k],
-                                 lengths[k], snaps[k])
-
-    _map_seeds(one, rng_states.shape[0], threads)
-
-
 # ---------------------------------------------------------------------- n-step TD and TD(lambda) prediction
 @_jit
 def _policy_step(indptr, indices, cumprob, reward, policy_cum, A, s, rng):
-    u = next_uniform(rng)
-    a = 0
-    while a < A - 1 and u >= policy_cum[s, a]:
-        a += 1
-    return sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+    """``(s', r)`` after the action the fixed policy draws in ``s``."""
+    return sample_next(indptr, indices, cumprob, reward, s * A + _draw(policy_cum[s], A, rng), rng)
 
 
 @_jit
 def _v_rate(alpha_params, ep, NV, s) -> float:
+    """Learning rate of this update of state ``s`` (:func:`rate` for a state-value table)."""
     NV[s] += 1
     if alpha_params[0] == 0.0:
         return alpha_params[1]
@@ -1062,43 +733,6 @@ def td_lambda_online_episode(indptr, indices, cumprob, reward, terminal, init_cu
     return total, steps
 
 
-@_jit
-def _td_family_seed(code, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n, lam,
-                    replacing, policy_cum, alpha_params, rng, snap_every, V, returns, lengths, snaps):
-    S = V.shape[0]
-    NV = np.zeros(S, dtype=np.int64)
-    buf_s = np.empty(max_steps + 1, dtype=np.int64)
-    buf_r = np.empty(max_steps + 1)
-    E = np.zeros(S)
-    active = np.empty(S, dtype=np.int64)
-    for ep in range(episodes):
-        if code == CODE_N_STEP_TD:
-            g, m = n_step_td_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, n,
-                                     policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, rng)
-        elif code == CODE_TD_LAMBDA:
-            g, m = td_lambda_offline_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
-                                             max_steps, lam, policy_cum, alpha_params, ep, V, NV, buf_s, buf_r, rng)
-        else:
-            g, m = td_lambda_online_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
-                                            lam, replacing, policy_cum, alpha_params, ep, V, NV, E, active, rng)
-        returns[ep] = g
-        lengths[ep] = m
-        _snap_table(snaps, ep, snap_every, V)
-
-
-def run_td_family(code, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, n, lam,
-                  replacing, policy_cum, alpha_params, rng_states, snap_every, V, returns, lengths, snaps, threads=None):
-    """Run ``K`` seeds of n-step TD, the offline lambda-return algorithm or online TD(lambda) (arrays as in
-    :func:`run_prediction`)."""
-
-    def one(k: int) -> None:
-        _td_family_seed(int(code), indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                        int(n), float(lam), bool(replacing), policy_cum, alpha_params, rng_states[k], snap_every,
-                        V[k], returns[k], lengths[k], snaps[k])
-
-    _map_seeds(one, rng_states.shape[0], threads)
-
-
 # ---------------------------------------------------------------------- Dyna-Q and Dyna-Q+ (own kernel)
 @_jit
 def dyna_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, plus,
@@ -1122,11 +756,9 @@ def dyna_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
                     n_pairs[0] += 1
                     last_tried[x] = 0
         a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
         steps += 1
-        gstep[0] += 1
         total += r
-        terminated = terminal[s2]
         Q[s, a] = q_learning_update(Q[s, a], r, 0.0 if terminated else gamma, Q[s2], rate(alpha_params, ep, N, s, a))
         x = s * A + a
         if model_s2[x] < 0:
@@ -1146,40 +778,6 @@ def dyna_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
         if terminated or steps >= max_steps:
             return total, steps
         s = s2
-
-
-@_jit
-def _dyna_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, planning_steps,
-               plus, kappa, kind, expl, alpha_params, rng, snap_every, Q, returns, lengths, snaps):
-    S = Q.shape[0]
-    N = np.zeros((S, A), dtype=np.int64)
-    scratch = np.empty(A)
-    gstep = np.zeros(1, dtype=np.int64)
-    model_s2 = np.full(S * A, -1, dtype=np.int64)
-    model_r = np.zeros(S * A)
-    model_term = np.zeros(S * A, dtype=np.bool_)
-    pairs = np.empty(S * A, dtype=np.int64)
-    n_pairs = np.zeros(1, dtype=np.int64)
-    last_tried = np.zeros(S * A, dtype=np.int64)
-    seen = np.zeros(S, dtype=np.bool_)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = dyna_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, plus, kappa,
-            kind, expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pairs, n_pairs,
-            last_tried, seen, rng)
-        _snap_table(snaps, ep, snap_every, Q)
-
-
-def run_dyna(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps, planning_steps, plus,
-             kappa, kind, expl, alpha_params, rng_states, snap_every, Q, returns, lengths, snaps, threads=None):
-    """Run ``K`` seeds of Dyna-Q (``plus=False``) or Dyna-Q+ (arrays as in :func:`run_control`)."""
-
-    def one(k: int) -> None:
-        _dyna_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                   int(planning_steps), bool(plus), float(kappa), kind, expl, alpha_params, rng_states[k], snap_every,
-                   Q[k], returns[k], lengths[k], snaps[k])
-
-    _map_seeds(one, rng_states.shape[0], threads)
 
 
 # ---------------------------------------------------------------------- prioritized sweeping (own kernel)
@@ -1248,11 +846,9 @@ def prioritized_sweeping_episode(indptr, indices, cumprob, reward, terminal, ini
     steps = 0
     while True:
         a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
-        s2, r = sample_next(indptr, indices, cumprob, reward, s * A + a, rng)
+        s2, r, terminated = model_step(indptr, indices, cumprob, reward, terminal, A, s, a, gstep, rng)
         steps += 1
-        gstep[0] += 1
         total += r
-        terminated = terminal[s2]
         x = s * A + a
         model_s2[x] = s2
         model_r[x] = r
@@ -1295,42 +891,231 @@ def prioritized_sweeping_episode(indptr, indices, cumprob, reward, terminal, ini
         s = s2
 
 
+# ---------------------------------------------------------------------- the seed loop (one template)
+class KernelParams(NamedTuple):
+    """What a run's seed loops read besides the model, the tables and the generators.
+
+    Every algorithm gets the same record; the fields it does not use hold any value (build it
+    with :func:`kernel_params`, which fixes their types so that one compiled loop serves every run).
+    """
+
+    #: Discount, episodes per seed, time limit (truncation) and tracking period (0: none).
+    gamma: float
+    episodes: int
+    max_steps: int
+    snap_every: int
+    #: Exploration kind and its schedule (control); the learning-rate schedule.
+    kind: int
+    expl: np.ndarray
+    alpha_params: np.ndarray
+    #: n-step length; lambda and replacing traces; planning steps, Dyna-Q+'s kappa, sweeping's theta.
+    n: int
+    lam: float
+    replacing: bool
+    planning_steps: int
+    kappa: float
+    theta: float
+    #: Off-policy Monte Carlo: behaviour epsilon (control), ordinary importance sampling or weighted.
+    epsilon: float
+    ordinary: bool
+    #: Prediction: the evaluated policy's cumulative rows; off-policy: target and behaviour
+    #: probabilities and the behaviour's cumulative rows (all ``(S, A)``).
+    policy_cum: np.ndarray
+    target: np.ndarray
+    behaviour: np.ndarray
+    behaviour_cum: np.ndarray
+
+
+def kernel_params(gamma, episodes, max_steps, snap_every, *, kind=0, expl=None, alpha_params=None, n=1, lam=0.0,
+                  replacing=False, planning_steps=0, kappa=0.0, theta=0.0, epsilon=0.0, ordinary=False,
+                  policy_cum=None, target=None, behaviour=None) -> KernelParams:
+    """A :class:`KernelParams` with every field at its compiled type (unused arrays: ``(1, 1)`` zeros)."""
+
+    def arr(x, ndim):
+        return np.zeros((1,) * ndim) if x is None else np.ascontiguousarray(x, dtype=np.float64)
+
+    behaviour = arr(behaviour, 2)
+    return KernelParams(float(gamma), int(episodes), int(max_steps), int(snap_every), int(kind), arr(expl, 1),
+                        arr(alpha_params, 1), int(n), float(lam), bool(replacing), int(planning_steps), float(kappa),
+                        float(theta), float(epsilon), bool(ordinary), arr(policy_cum, 2), arr(target, 2), behaviour,
+                        np.cumsum(behaviour, axis=1))
+
+
 @_jit
-def _prioritized_sweeping_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                               planning_steps, theta, kind, expl, alpha_params, rng, snap_every, Q, returns, lengths,
-                               snaps):
-    S = Q.shape[0]
-    N = np.zeros((S, A), dtype=np.int64)
-    scratch = np.empty(A)
-    gstep = np.zeros(1, dtype=np.int64)
-    model_s2 = np.full(S * A, -1, dtype=np.int64)
-    model_r = np.zeros(S * A)
-    model_term = np.zeros(S * A, dtype=np.bool_)
-    cap = indices.shape[0]  # (s, a) -> s' links: at most the model's transitions
-    pred_head = np.full(S, -1, dtype=np.int64)
-    pred_next = np.empty(cap, dtype=np.int64)
-    pred_item = np.empty(cap, dtype=np.int64)
-    n_pred = np.zeros(1, dtype=np.int64)
-    heap_p = np.empty(4 * S * A + 16)
-    heap_x = np.empty(4 * S * A + 16, dtype=np.int64)
-    heap_n = np.zeros(1, dtype=np.int64)
-    best = np.full(S * A, -1.0)
-    for ep in range(episodes):
-        returns[ep], lengths[ep] = prioritized_sweeping_episode(
-            indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, planning_steps, theta, kind,
-            expl, alpha_params, ep, gstep, Q, N, scratch, model_s2, model_r, model_term, pred_head, pred_next,
-            pred_item, n_pred, heap_p, heap_x, heap_n, best, rng)
-        _snap_table(snaps, ep, snap_every, Q)
+def _snapshot(snaps, ep, snap_every, T, T2, double):
+    """Copy the table into ``snaps`` after every ``snap_every``-th episode (Double Q: the mean table)."""
+    if snap_every > 0 and (ep + 1) % snap_every == 0:
+        k = (ep + 1) // snap_every - 1
+        if double:
+            snaps[k] = 0.5 * (T + T2)
+        else:
+            snaps[k] = T
 
 
-def run_prioritized_sweeping(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes, max_steps,
-                             planning_steps, theta, kind, expl, alpha_params, rng_states, snap_every, Q, returns,
-                             lengths, snaps, threads=None):
-    """Run ``K`` seeds of prioritized sweeping (arrays as in :func:`run_control`)."""
+@_jit
+def _workspace(code, T, A, max_steps, n_links):
+    """One seed's working arrays: what algorithm ``code`` uses at its size, the rest at size 1."""
+    S = T.shape[0]
+    episodic = code in (CODE_MC_CONTROL, CODE_MC_EXPLORING_STARTS, CODE_MC_FIRST_VISIT, CODE_MC_EVERY_VISIT,
+                        CODE_OFF_POLICY_MC_PREDICTION, CODE_OFF_POLICY_MC, CODE_N_STEP_SARSA, CODE_N_STEP_TD,
+                        CODE_TD_LAMBDA)
+    planning = code in (CODE_DYNA_Q, CODE_DYNA_Q_PLUS, CODE_PRIORITIZED_SWEEPING)
+    traces = code in (CODE_SARSA_LAMBDA, CODE_TD_LAMBDA_ONLINE)
+    cap = max_steps + 1 if episodic else 1  # episode buffers
+    n_pairs_max = S * A if planning else 1  # Dyna and prioritized sweeping: the learned model, flat over (s, a)
+    n_links = n_links if planning else 1  # (s, a) -> s' predecessor links: at most the model's transitions
+    # importance-sampling weights and eligibility traces: the table's shape where used, one row otherwise
+    off_policy = code in (CODE_OFF_POLICY_MC, CODE_OFF_POLICY_MC_PREDICTION)
+    return (np.zeros(T.shape, dtype=np.int64),  # N: visit counts of the table's entries
+            np.zeros(T.shape) if off_policy else np.zeros_like(T[:1]),  # C
+            np.zeros(T.shape) if traces else np.zeros_like(T[:1]),  # E
+            np.empty(T.size if traces else 1, dtype=np.int64),  # active: entries with a non-zero trace
+            np.empty(A), np.empty(A),  # scratch, probs
+            np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64), np.empty(cap), np.empty(cap),  # s, a, r, b
+            np.full(T.size if episodic else 1, -1, dtype=np.int64),  # stamp: episode of the last visit
+            np.zeros(1, dtype=np.int64),  # gstep
+            np.full(n_pairs_max, -1, dtype=np.int64), np.zeros(n_pairs_max),  # model_s2, model_r
+            np.zeros(n_pairs_max, dtype=np.bool_),  # model_term
+            np.empty(n_pairs_max, dtype=np.int64), np.zeros(1, dtype=np.int64),  # pairs, n_pairs
+            np.zeros(n_pairs_max, dtype=np.int64), np.zeros(S if planning else 1, dtype=np.bool_),  # last_tried, seen
+            np.full(S if planning else 1, -1, dtype=np.int64),  # pred_head
+            np.empty(n_links, dtype=np.int64), np.empty(n_links, dtype=np.int64),  # pred_next, pred_item
+            np.zeros(1, dtype=np.int64),  # n_pred
+            np.empty(4 * n_pairs_max + 16), np.empty(4 * n_pairs_max + 16, dtype=np.int64),  # heap_p, heap_x
+            np.zeros(1, dtype=np.int64), np.full(n_pairs_max, -1.0))  # heap_n, best
+
+
+def _seed_loop(code: int):
+    """The compiled loop over one seed's episodes for algorithm ``code``.
+
+    Numba reads ``code`` as a constant and drops the branches of the other algorithms before
+    typing, so each algorithm compiles (and caches to disk: its ``code`` is part of the cache
+    key) only its own episode; a loop taking the episode function as an argument would not cache.
+    ``T`` is the ``(S, A)`` action-value table (control) or the ``(S,)`` state values
+    (prediction); ``T2`` is Double Q's second table (any table of ``T``'s shape otherwise).
+    """
+
+    @_jit
+    def seed_loop(model, p, rng, T, T2, returns, lengths, snaps):
+        indptr, indices, cumprob, reward, terminal, init_cum, A = model
+        S = T.shape[0]
+        gamma, max_steps, kind, expl, alpha_params = p.gamma, p.max_steps, p.kind, p.expl, p.alpha_params
+        n, lam, replacing, planning_steps, kappa, theta = p.n, p.lam, p.replacing, p.planning_steps, p.kappa, p.theta
+        epsilon, ordinary, policy_cum, target, behaviour = p.epsilon, p.ordinary, p.policy_cum, p.target, p.behaviour
+        behaviour_cum, snap_every = p.behaviour_cum, p.snap_every
+        (N, C, E, active, scratch, probs, buf_s, buf_a, buf_r, buf_b, stamp, gstep, model_s2, model_r, model_term,
+         pairs, n_pairs, last_tried, seen, pred_head, pred_next, pred_item, n_pred, heap_p, heap_x, heap_n,
+         best) = _workspace(code, T, A, max_steps, indices.shape[0])
+        for ep in range(p.episodes):
+            if code == CODE_Q_LEARNING:
+                g, m = q_learning_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                          kind, expl, alpha_params, ep, gstep, T, T2, N, scratch, probs, buf_s, buf_a,
+                                          buf_r, stamp, rng)
+            elif code == CODE_SARSA:
+                g, m = sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps, kind,
+                                     expl, alpha_params, ep, gstep, T, T2, N, scratch, probs, buf_s, buf_a, buf_r,
+                                     stamp, rng)
+            elif code == CODE_EXPECTED_SARSA:
+                g, m = expected_sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                              max_steps, kind, expl, alpha_params, ep, gstep, T, T2, N, scratch,
+                                              probs, buf_s, buf_a, buf_r, stamp, rng)
+            elif code == CODE_DOUBLE_Q:
+                g, m = double_q_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                        kind, expl, alpha_params, ep, gstep, T, T2, N, scratch, probs, buf_s, buf_a,
+                                        buf_r, stamp, rng)
+            elif code == CODE_MC_CONTROL:
+                g, m = mc_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                          kind, expl, alpha_params, ep, gstep, T, T2, N, scratch, probs, buf_s, buf_a,
+                                          buf_r, stamp, rng)
+            elif code == CODE_MC_EXPLORING_STARTS:
+                g, m = mc_exploring_starts_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                                   max_steps, kind, expl, alpha_params, ep, gstep, T, T2, N, scratch,
+                                                   probs, buf_s, buf_a, buf_r, stamp, rng)
+            elif code == CODE_N_STEP_SARSA:
+                g, m = n_step_sarsa_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                            n, kind, expl, alpha_params, ep, gstep, T, N, scratch, buf_s, buf_a,
+                                            buf_r, rng)
+            elif code == CODE_SARSA_LAMBDA:
+                g, m = sarsa_lambda_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                            lam, replacing, kind, expl, alpha_params, ep, gstep, T, N,
+                                            E, active, scratch, rng)
+            elif code == CODE_DYNA_Q or code == CODE_DYNA_Q_PLUS:
+                g, m = dyna_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                    planning_steps, code == CODE_DYNA_Q_PLUS, kappa, kind, expl, alpha_params, ep,
+                                    gstep, T, N, scratch, model_s2, model_r, model_term, pairs, n_pairs, last_tried,
+                                    seen, rng)
+            elif code == CODE_PRIORITIZED_SWEEPING:
+                g, m = prioritized_sweeping_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                                    max_steps, planning_steps, theta, kind, expl, alpha_params,
+                                                    ep, gstep, T, N, scratch, model_s2, model_r, model_term,
+                                                    pred_head, pred_next, pred_item, n_pred, heap_p, heap_x, heap_n,
+                                                    best, rng)
+            elif code == CODE_OFF_POLICY_MC:
+                g, m = off_policy_control_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                                  max_steps, epsilon, ordinary, T, C, N, probs,
+                                                  buf_s, buf_a, buf_r, buf_b, rng)
+            elif code == CODE_OFF_POLICY_MC_PREDICTION:
+                g, m = off_policy_prediction_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                                     max_steps, target, behaviour_cum, behaviour, ordinary,
+                                                     ep, T, C, N, buf_s, buf_a, buf_r, stamp, rng)
+            elif code == CODE_N_STEP_TD:
+                g, m = n_step_td_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, max_steps,
+                                         n, policy_cum, alpha_params, ep, T, N, buf_s, buf_r, rng)
+            elif code == CODE_TD_LAMBDA:
+                g, m = td_lambda_offline_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                                 max_steps, lam, policy_cum, alpha_params, ep, T, N, buf_s, buf_r,
+                                                 rng)
+            elif code == CODE_TD_LAMBDA_ONLINE:
+                g, m = td_lambda_online_episode(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                                max_steps, lam, replacing, policy_cum, alpha_params, ep, T, N,
+                                                E, active, rng)
+            else:  # TD(0), first- and every-visit MC prediction
+                g, m = prediction_episode(code, indptr, indices, cumprob, reward, terminal, init_cum, A, gamma,
+                                          max_steps, policy_cum, alpha_params, ep, T, N, buf_s, buf_r, stamp, rng)
+            returns[ep] = g
+            lengths[ep] = m
+            _snapshot(snaps, ep, snap_every, T, T2, code == CODE_DOUBLE_Q)
+
+    return seed_loop
+
+
+_SEED_LOOPS = {code: _seed_loop(code) for code in range(CODE_PRIORITIZED_SWEEPING + 1)}
+
+
+def default_threads() -> int:
+    """Cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _map_seeds(one, K: int, threads: int | None) -> None:
+    n = min(K, threads or default_threads())
+    if n <= 1:
+        for k in range(K):
+            one(k)
+        return
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        for _ in pool.map(one, range(K)):
+            pass
+
+
+def run_seeds(code, arrays, params: KernelParams, rng_states, T, T2, returns, lengths, snaps, threads=None) -> None:
+    """Run ``K = len(rng_states)`` independent seeds of algorithm ``code``, in parallel threads.
+
+    ``arrays``: the model's :class:`~bellmanrl.mdp.model.SamplingArrays`. ``T, T2``: ``(K, S, A)``
+    action values (control; ``T2`` is Double Q's second table, any same-shaped array otherwise)
+    or ``(K, S)`` state values (prediction), initialized by the caller and updated in place;
+    ``returns, lengths``: ``(K, episodes)``; ``snaps``: ``(K, n_snap) + T.shape[1:]`` copies of
+    the table every ``params.snap_every`` episodes. The compiled per-seed loop releases the GIL,
+    so seeds run on all cores at once; each seed's result is independent of the thread count.
+    """
+    seed_loop = _SEED_LOOPS[int(code)]
+    model = (arrays.indptr, arrays.indices, arrays.cumprob, arrays.reward, arrays.terminal, arrays.initial_cumprob,
+             int(arrays.n_actions))
 
     def one(k: int) -> None:
-        _prioritized_sweeping_seed(indptr, indices, cumprob, reward, terminal, init_cum, A, gamma, episodes,
-                                   max_steps, int(planning_steps), float(theta), kind, expl, alpha_params,
-                                   rng_states[k], snap_every, Q[k], returns[k], lengths[k], snaps[k])
+        seed_loop(model, params, rng_states[k], T[k], T2[k], returns[k], lengths[k], snaps[k])
 
     _map_seeds(one, rng_states.shape[0], threads)
