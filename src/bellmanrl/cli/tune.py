@@ -107,7 +107,7 @@ def register(sub) -> None:
 def _run(args) -> int:
     from bellmanrl.cli.common import print_json
     from bellmanrl.errors import ConfigError
-    from bellmanrl.experiments.objectives import algorithm_family, config_fields
+    from bellmanrl.experiments.algorithms import algorithm_family, config_fields
     from bellmanrl.experiments.spaces import default_space, load_space
     from bellmanrl.experiments.tune import tune
 

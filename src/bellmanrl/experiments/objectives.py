@@ -14,31 +14,31 @@ The trial's value is the mean over seeds. Everything here is a plain function of
 data (:class:`ObjectiveSpec`, a params dict, a seed), so the same code runs in this process,
 in a pool of worker processes and as a Ray task on another machine.
 
-Algorithms are found by name: a tabular learner (``bellmanrl.tabular.ALGORITHMS``), a deep one
-(``bellmanrl.deep.registry``), or any importable ``module:function`` with the signature
-``f(params: dict, seed: int, spec: ObjectiveSpec) -> float | (float, curve)``, so users can tune
-their own code with the same commands.
+Algorithms are found by name (:mod:`bellmanrl.experiments.algorithms`): a tabular learner
+(``bellmanrl.tabular.ALGORITHMS``), a deep one (``bellmanrl.deep.registry``), or any importable
+``module:function`` with the signature ``f(params: dict, seed: int, spec: ObjectiveSpec) ->
+float | (float, curve)``, so users can tune their own code with the same commands. Environments
+are made and their models read once per process by :mod:`bellmanrl.experiments.environments`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import math
 import os
 import socket
-import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from bellmanrl.envs.resolve import EnvModel
+from bellmanrl.errors import ConfigError, ImproperPolicyError
+from bellmanrl.experiments.algorithms import algorithm_family, config_fields, known_algorithms, load_custom
+from bellmanrl.experiments.environments import check_env, env_instance, env_model
 from bellmanrl.stats import final_return
-from bellmanrl.errors import ConfigError, ImproperPolicyError, UnknownAlgorithmError
 
 MEASURES = ("auto", "exact", "return")
 
@@ -113,135 +113,6 @@ class SeedOutcome:
     """Environment steps taken in training."""
     seconds: float = 0.0
     """Wall time of this seed."""
-
-
-# --------------------------------------------------------------------------- algorithms
-
-
-def algorithm_family(algo: str | Callable[..., Any]) -> str:
-    """``"custom"``, ``"tabular"`` or ``"deep"``; raises :class:`UnknownAlgorithmError` otherwise."""
-    if callable(algo) or (isinstance(algo, str) and ":" in algo):
-        return "custom"
-    names = known_algorithms()
-    key = str(algo).strip().lower().replace("_", "-")
-    if key in names["tabular"]:
-        return "tabular"
-    if key in names["deep"]:
-        return "deep"
-    every = names["tabular"] + names["deep"]
-    raise UnknownAlgorithmError(
-        f"unknown algorithm {algo!r}; known: {', '.join(every) or 'none yet'} (or module:function for your own objective)"
-    )
-
-
-def known_algorithms() -> dict[str, list[str]]:
-    """Algorithm names by family (deep RL only where its optional extra, PyTorch, is installed)."""
-    from bellmanrl.tabular import ALGORITHMS as tab
-
-    out: dict[str, list[str]] = {"tabular": list(tab), "deep": []}
-    try:
-        from bellmanrl.deep.registry import ALGORITHMS as deep
-
-        out["deep"] = list(deep)
-    except ImportError:
-        pass
-    return out
-
-
-def config_fields(algo: str | Callable[..., Any]) -> list[str]:
-    """Names of the hyperparameters an algorithm's config accepts (for default spaces)."""
-    family = algorithm_family(algo)
-    if family == "tabular":
-        from bellmanrl.tabular import TabularConfig
-
-        return [f.name for f in dataclasses.fields(TabularConfig)]
-    if family == "deep":
-        from bellmanrl.deep.registry import get_algorithm
-
-        return [f.name for f in dataclasses.fields(get_algorithm(str(algo)).Config)]
-    return []
-
-
-def load_custom(algo: str | Callable[..., Any]) -> Callable[..., Any]:
-    """The callable behind ``"module:function"`` (or ``algo`` itself when it is callable)."""
-    if callable(algo):
-        return algo
-    module_name, _, attr = str(algo).partition(":")
-    try:
-        obj: Any = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise UnknownAlgorithmError(f"cannot import {module_name!r} for objective {algo!r}: {exc}") from None
-    for part in attr.split("."):
-        obj = getattr(obj, part, None)
-        if obj is None:
-            raise UnknownAlgorithmError(f"{module_name!r} has no {attr!r} (objective {algo!r})")
-    if not callable(obj):
-        raise UnknownAlgorithmError(f"objective {algo!r} is not callable")
-    return obj
-
-
-# --------------------------------------------------------------------------- environments
-
-
-def check_env(env_id: str, gym_packages=()) -> None:
-    """Raise :class:`UnknownEnvironmentError` (with close matches) unless ``env_id`` resolves
-    through the one door (:func:`bellmanrl.envs.resolve_id`)."""
-    from bellmanrl.envs import resolve_id
-
-    resolve_id(env_id, gym_packages)
-
-
-@lru_cache(maxsize=16)
-def _env_model_cached(env_id: str, kwargs_items: tuple, packages: tuple) -> EnvModel:
-    from bellmanrl.envs import make, model_of
-
-    env = make(env_id, gym_packages=packages, **dict(kwargs_items))
-    try:
-        found = model_of(env)
-        if found is not None:
-            return found
-        spec = getattr(env, "spec", None)
-        horizon = getattr(spec, "max_episode_steps", None) if spec is not None else None
-        return EnvModel(None, horizon, False)
-    finally:
-        env.close()
-
-
-def env_model(env_id: str, env_kwargs: Mapping[str, Any] | None = None, gym_packages=()) -> EnvModel:
-    """The exact model (``mdp`` is ``None`` without one) and time limit of an environment,
-    read by :func:`bellmanrl.envs.model_of` and cached per process."""
-    items = tuple(sorted((k, _hashable(v)) for k, v in dict(env_kwargs or {}).items()))
-    return _env_model_cached(env_id, items, tuple(gym_packages or ()))
-
-
-_ENVS = threading.local()
-
-
-def env_instance(env_id: str, env_kwargs: Mapping[str, Any] | None = None, gym_packages=()):
-    """One environment instance per thread and arguments, reused across seeds and trials.
-
-    Every run resets it with its own seed, so reuse changes no number; it saves rebuilding
-    environments whose construction is expensive. Per thread, because an environment is
-    stateful and Optuna's ``n_jobs`` runs trials in threads.
-    """
-    from bellmanrl.envs import make
-
-    items = tuple(sorted((k, _hashable(v)) for k, v in dict(env_kwargs or {}).items()))
-    cache = getattr(_ENVS, "cache", None)
-    if cache is None:
-        cache = _ENVS.cache = {}
-    key = (env_id, items, tuple(gym_packages or ()))
-    if key not in cache:
-        cache[key] = make(env_id, gym_packages=gym_packages, **dict(items))
-    return cache[key]
-
-
-def _hashable(v: Any) -> Any:
-    if isinstance(v, list):
-        return tuple(_hashable(x) for x in v)
-    if isinstance(v, dict):
-        return tuple(sorted((k, _hashable(x)) for k, x in v.items()))
-    return v
 
 
 # --------------------------------------------------------------------------- exact scores
@@ -448,3 +319,25 @@ def run_trial(
             report(k, float(np.mean(values)))
     worker = f"{socket.gethostname()}:{os.getpid()}"
     return TrialOutcome(float(np.mean(values)), spec.seed_list(), values, measure, steps, time.perf_counter() - t0, worker)
+
+
+# Algorithms and environments by name live in their own modules; their names stay importable here.
+__all__ = [
+    "MEASURES",
+    "ObjectiveSpec",
+    "Pruned",
+    "SeedOutcome",
+    "TrialOutcome",
+    "algorithm_family",
+    "check_env",
+    "config_fields",
+    "env_instance",
+    "env_model",
+    "greedy_value",
+    "known_algorithms",
+    "known_optimum",
+    "load_custom",
+    "policy_value",
+    "run_seed",
+    "run_trial",
+]

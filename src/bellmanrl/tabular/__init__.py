@@ -7,9 +7,10 @@ on the compiled fast path (when an exact model exists) or the generic Python loo
 - ``updates``: the update rules as pure functions (``td0_update``, ``sarsa_update``, ...);
 - ``exploration`` and ``schedules``: epsilon-greedy, Boltzmann, UCB; decays and learning rates;
 - one file per algorithm (``q_learning.py``, ``sarsa.py``, ``mc_exploring_starts.py``,
-  ``off_policy_mc.py``, ``td_prediction.py``, ...), each the readable generic loop, with its
-  compiled twin in ``kernels.py``; ``dyna.py`` and ``prioritized_sweeping.py`` plan with a
-  learned model;
+  ``off_policy_mc.py``, ``td_prediction.py``, ...), each the readable generic loop and its
+  ``SPECS`` (name, kind, needs), with its compiled twin in ``kernels.py``; ``dyna.py`` and
+  ``prioritized_sweeping.py`` plan with a learned model; ``registry`` gathers the ``SPECS``;
+- ``api`` (``learn``), ``fast_path`` and ``generic`` (the two execution paths), ``result``;
 - ``bandits``: the k-armed testbed and the bandit algorithms of chapter 2, compiled;
 - ``offline``: prediction from recorded episodes (incremental or true batch updating);
   ``exact``: V* and v_pi to compare against.

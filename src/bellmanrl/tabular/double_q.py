@@ -11,24 +11,19 @@ Compiled twin: ``double_q_episode`` in :mod:`bellmanrl.tabular.kernels`.
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import double_q_update
-
-NAME = "double-q"
-KIND = "control"
-TABLES = 2
 
 
 def episode(run: GenericRun) -> tuple[float, int]:
     """One episode of Double Q-learning; returns (undiscounted return, steps)."""
     Q1, Q2, gamma = run.Q, run.Q2, run.gamma
     s, mask = run.reset()
-    total, steps = 0.0, 0
     while True:
         a = run.act(s, mask)
         s2, r, terminated, truncated, mask2 = run.step(a)
-        total += r
-        steps += 1
         discount = 0.0 if terminated else gamma
         alpha = run.rate(s, a)
         if run.uniform() < 0.5:
@@ -39,5 +34,13 @@ def episode(run: GenericRun) -> tuple[float, int]:
             first[s][a], r, discount, run.target_row(s2, mask2, first), run.target_row(s2, mask2, second), alpha
         )
         if terminated or truncated:
-            return total, steps
+            return run.outcome()
         s, mask = s2, mask2
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("double-q", "control", episode, kernels.CODE_DOUBLE_Q, tables=2,
+                  summary="Double Q-learning (two tables, no maximization bias)",
+                  aliases=("doubleq", "double-q-learning")),
+)

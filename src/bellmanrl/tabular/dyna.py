@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import math
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import q_learning_update
-
-NAMES = ("dyna-q", "dyna-q-plus")
 
 
 def q_planning_update(Q, model: dict, s: int, a: int, gamma: float, alpha: float, bonus: float = 0.0) -> None:
@@ -47,7 +47,6 @@ def _episode(run: GenericRun, plus: bool) -> tuple[float, int]:
     seen_states: set = mem.setdefault("states", set())
     A = run.n_actions
     s, mask = run.reset()
-    total, steps = 0.0, 0
     while True:
         if plus and s not in seen_states:  # untried actions of a new state: "back to s with reward 0"
             seen_states.add(s)
@@ -58,8 +57,6 @@ def _episode(run: GenericRun, plus: bool) -> tuple[float, int]:
                     last_tried[(s, b)] = 0
         a = run.act(s, mask)
         s2, r, terminated, truncated, mask2 = run.step(a)
-        total += r
-        steps += 1
         Q[s][a] = q_learning_update(Q[s][a], r, 0.0 if terminated else gamma, run.target_row(s2, mask2),
                                     run.rate(s, a))
         if (s, a) not in model:
@@ -71,7 +68,7 @@ def _episode(run: GenericRun, plus: bool) -> tuple[float, int]:
             bonus = dyna_q_plus_bonus(kappa, run.global_step - last_tried[(ps, pa)]) if plus else 0.0
             q_planning_update(Q, model, ps, pa, gamma, run.rate(ps, pa), bonus)
         if terminated or truncated:
-            return total, steps
+            return run.outcome()
         s, mask = s2, mask2
 
 
@@ -83,3 +80,13 @@ def episode(run: GenericRun) -> tuple[float, int]:
 def plus_episode(run: GenericRun) -> tuple[float, int]:
     """One episode of Dyna-Q+; returns (undiscounted return, steps)."""
     return _episode(run, True)
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("dyna-q", "control", episode, kernels.CODE_DYNA_Q, needs=("deterministic",),
+                  summary="Q-learning plus planning_steps updates from a learned model per step", aliases=("dynaq",)),
+    AlgorithmSpec("dyna-q-plus", "control", plus_episode, kernels.CODE_DYNA_Q_PLUS, needs=("deterministic",),
+                  summary="Dyna-Q with the exploration bonus kappa sqrt(tau) (changing environments)",
+                  aliases=("dyna-q+",)),
+)

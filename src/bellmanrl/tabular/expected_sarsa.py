@@ -12,27 +12,29 @@ greedy distribution). Compiled twin: ``expected_sarsa_episode`` in
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import expected_sarsa_update
-
-NAME = "expected-sarsa"
-KIND = "control"
-TABLES = 1
 
 
 def episode(run: GenericRun) -> tuple[float, int]:
     """One episode of Expected SARSA; returns (undiscounted return, steps)."""
     Q, gamma = run.Q, run.gamma
     s, mask = run.reset()
-    total, steps = 0.0, 0
     while True:
         a = run.act(s, mask)
         s2, r, terminated, truncated, mask2 = run.step(a)
-        total += r
-        steps += 1
         discount = 0.0 if terminated else gamma
         probs = run.behaviour_probs(s2, mask2) if not terminated else [0.0] * run.n_actions
         Q[s][a] = expected_sarsa_update(Q[s][a], r, discount, Q[s2], probs, run.rate(s, a))
         if terminated or truncated:
-            return total, steps
+            return run.outcome()
         s, mask = s2, mask2
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("expected-sarsa", "control", episode, kernels.CODE_EXPECTED_SARSA,
+                  summary="TD control with the expected next value", aliases=("expectedsarsa",)),
+)

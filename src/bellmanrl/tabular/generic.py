@@ -17,6 +17,7 @@ limit), ``act`` (the exploration rule of :mod:`bellmanrl.tabular.exploration`), 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, Callable
 
 import numpy as np
@@ -140,6 +141,7 @@ class GenericRun:
         self.episode = 0
         self.global_step = 0
         self.steps_this_episode = 0
+        self.return_this_episode = 0.0
         self.max_steps = config.max_steps
         self.explorer = config.exploration_strategy()
         self._expl_kind = self.explorer.kind
@@ -219,6 +221,7 @@ class GenericRun:
         else:
             obs, info = self.env.reset(options=options)
         self.steps_this_episode = 0
+        self.return_this_episode = 0.0
         self.last_obs = obs
         return self.row(obs), self._mask(info)
 
@@ -230,11 +233,16 @@ class GenericRun:
         """
         obs, r, terminated, truncated, info = self.env.step(a)
         self.steps_this_episode += 1
+        self.return_this_episode += float(r)
         self.global_step += 1
         if self.max_steps is not None and self.steps_this_episode >= self.max_steps and not terminated:
             truncated = True
         self.last_obs = obs
         return self.row(obs), float(r), bool(terminated), bool(truncated) and not terminated, self._mask(info)
+
+    def outcome(self) -> tuple[float, int]:
+        """``(undiscounted return, steps)`` of the episode so far (what an episode function returns)."""
+        return self.return_this_episode, self.steps_this_episode
 
     def start_states(self) -> list[Any]:
         """The observations an episode may start in (``env.start_states()``), for exploring starts.
@@ -503,4 +511,59 @@ def run_generic(
         "returns": returns,
         "lengths": lengths,
         "snapshots": snaps,
+    }
+
+
+def run_generic_seeds(spec, factory, config, seed_list, gamma, track_every, policy, close=True, behaviour=None,
+                      initial=None):
+    """Run ``seed_list`` one after another; tables aligned on the states any seed saw, first seen first."""
+    t0 = time.perf_counter()
+    runs = [
+        run_generic(spec.episode, factory, config, seed, gamma, tables=spec.tables, policy=policy,
+                    snapshot_every=track_every, prediction=spec.kind == "prediction", close=close,
+                    behaviour=behaviour, initial=initial)
+        for seed in seed_list
+    ]
+    wall = time.perf_counter() - t0
+    first = runs[0]["run"]
+    if first.n_known is not None:
+        states: list[Any] = list(range(first.n_known))
+        pos = None
+    else:
+        states, seen = [], {}
+        for r in runs:
+            for k in r["run"].states:
+                if k not in seen:
+                    seen[k] = len(states)
+                    states.append(k)
+        pos = seen
+    n, A = len(states), first.n_actions
+
+    def aligned(run, table: np.ndarray, fill: float) -> np.ndarray:
+        if pos is None:
+            return table
+        out = np.full((n,) + table.shape[1:], fill)
+        for i, k in enumerate(run.states):
+            out[pos[k]] = table[i]
+        return out
+
+    init = float(config.q_init)
+    if spec.kind == "control":
+        Q = np.stack([aligned(r["run"], r["run"].q_array().reshape(-1, A), init) for r in runs])
+        V = None
+    else:
+        Q = None
+        V = np.stack([aligned(r["run"], r["run"].v_array(), init) for r in runs])
+    snaps = None
+    if track_every:
+        snaps = np.stack([np.stack(r["snapshots"]) if r["snapshots"] else np.zeros((0,) + (Q.shape[1:] if Q is not None else V.shape[1:])) for r in runs])
+    return {
+        "Q_seeds": Q,
+        "V_seeds": V,
+        "returns": np.stack([r["returns"] for r in runs]),
+        "lengths": np.stack([r["lengths"] for r in runs]),
+        "snaps": snaps,
+        "wall": wall,
+        "compile_s": 0.0,
+        "states": states,
     }

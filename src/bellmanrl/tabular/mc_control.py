@@ -13,12 +13,10 @@ in :mod:`bellmanrl.tabular.kernels`.
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import discounted_returns, expected_value, first_visit_flags, mc_update
-
-NAME = "mc-control"
-KIND = "control"
-TABLES = 1
 
 
 def episode(run: GenericRun) -> tuple[float, int]:
@@ -36,9 +34,27 @@ def episode(run: GenericRun) -> tuple[float, int]:
             break
         s, mask = s2, mask2
     tail = 0.0 if terminated else expected_value(Q[s2], run.behaviour_probs(s2, mask2))
+    first_visit_q_backup(run, states, actions, rewards, tail)
+    return float(sum(rewards)), len(rewards)
+
+
+def first_visit_q_backup(run: GenericRun, states: list, actions: list, rewards: list, tail: float) -> None:
+    """Monte Carlo's end of episode: move each pair's first visit toward the return that followed it.
+
+    ``tail`` is the value the return bootstraps from (0 after a terminal state); the compiled
+    twin is ``first_visit_q_backup`` in :mod:`bellmanrl.tabular.kernels`.
+    """
+    Q = run.Q
     returns = discounted_returns(rewards, run.gamma, tail)
     pairs = list(zip(states, actions))
     for (st, at), g, first in zip(pairs, returns, first_visit_flags(pairs)):
         if first:
             Q[st][at] = mc_update(Q[st][at], g, run.rate(st, at))
-    return float(sum(rewards)), len(rewards)
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("mc-control", "control", episode, kernels.CODE_MC_CONTROL,
+                  summary="on-policy first-visit Monte Carlo control, epsilon-soft", needs=("episodic",),
+                  aliases=("mc",)),
+)

@@ -16,13 +16,12 @@ state. Compiled twin: ``mc_exploring_starts_episode`` in :mod:`bellmanrl.tabular
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.exploration import greedy_action
 from bellmanrl.tabular.generic import GenericRun, play_episode
-from bellmanrl.tabular.updates import discounted_returns, first_visit_flags, mc_update, row_max
-
-NAME = "mc-exploring-starts"
-KIND = "control"
-TABLES = 1
+from bellmanrl.tabular.mc_control import first_visit_q_backup
+from bellmanrl.tabular.spec import AlgorithmSpec
+from bellmanrl.tabular.updates import row_max
 
 
 def episode(run: GenericRun) -> tuple[float, int]:
@@ -33,9 +32,13 @@ def episode(run: GenericRun) -> tuple[float, int]:
     a0 = min(int(run.uniform() * A), A - 1)
     states, actions, rewards, terminated, last = play_episode(
         run, lambda s, _: greedy_action(Q[s], run.uniform()), first_action=a0, options={"state": start})
-    returns = discounted_returns(rewards, run.gamma, 0.0 if terminated else row_max(Q[last]))
-    pairs = list(zip(states, actions))
-    for (st, at), g, first in zip(pairs, returns, first_visit_flags(pairs)):
-        if first:
-            Q[st][at] = mc_update(Q[st][at], g, run.rate(st, at))
+    first_visit_q_backup(run, states, actions, rewards, 0.0 if terminated else row_max(Q[last]))
     return float(sum(rewards)), len(rewards)
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("mc-exploring-starts", "control", episode, kernels.CODE_MC_EXPLORING_STARTS,
+                  summary="Monte Carlo control with exploring starts, greedy policy (Fig. 5.2)",
+                  needs=("episodic", "start-state"), aliases=("mc-es",)),
+)

@@ -13,12 +13,10 @@ the tail from ``V`` of the last state. Compiled twin: ``mc_prediction_episode`` 
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import discounted_returns, first_visit_flags, mc_update
-
-NAMES = ("mc-first-visit", "mc-every-visit")
-KIND = "prediction"
-TABLES = 1
 
 
 def episode(run: GenericRun, first_visit: bool = True) -> tuple[float, int]:
@@ -50,3 +48,12 @@ def first_visit_episode(run: GenericRun) -> tuple[float, int]:
 def every_visit_episode(run: GenericRun) -> tuple[float, int]:
     """Every-visit MC prediction episode."""
     return episode(run, False)
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("mc-first-visit", "prediction", first_visit_episode, kernels.CODE_MC_FIRST_VISIT,
+                  summary="first-visit Monte Carlo prediction of v_pi", needs=("episodic",)),
+    AlgorithmSpec("mc-every-visit", "prediction", every_visit_episode, kernels.CODE_MC_EVERY_VISIT,
+                  summary="every-visit Monte Carlo prediction of v_pi", needs=("episodic",)),
+)

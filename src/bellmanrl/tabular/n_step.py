@@ -13,12 +13,10 @@ in :mod:`bellmanrl.tabular.kernels`.
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import move_toward, n_step_return
-
-NAME = "n-step-sarsa"
-KIND = "control"
-TABLES = 1
 
 
 def episode(run: GenericRun) -> tuple[float, int]:
@@ -52,3 +50,10 @@ def episode(run: GenericRun) -> tuple[float, int]:
         if T is not None and tau == T - 1:
             return float(sum(rewards)), len(rewards)
         t += 1
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("n-step-sarsa", "control", episode, kernels.CODE_N_STEP_SARSA,
+                  summary="n-step SARSA (config.n_step; n = 1 is SARSA)", aliases=("nstep-sarsa", "n-step")),
+)

@@ -20,11 +20,11 @@ twins: ``off_policy_prediction_episode`` and ``off_policy_control_episode`` in
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.exploration import epsilon_greedy_action, epsilon_greedy_probs
 from bellmanrl.tabular.generic import GenericRun, play_episode
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import first_visit_flags, ordinary_is_update, row_argmax, row_max, weighted_is_update
-
-NAMES = ("off-policy-mc-prediction", "off-policy-mc")
 
 
 def prediction_episode(run: GenericRun) -> tuple[float, int]:
@@ -81,3 +81,14 @@ def control_episode(run: GenericRun) -> tuple[float, int]:
             w = 0.0
         w /= b_probs[t]
     return float(sum(rewards)), len(rewards)
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("off-policy-mc-prediction", "prediction", prediction_episode, kernels.CODE_OFF_POLICY_MC_PREDICTION,
+                  summary="off-policy MC prediction of v_pi from a behaviour policy (config.importance_sampling)",
+                  needs=("episodic",)),
+    AlgorithmSpec("off-policy-mc", "control", control_episode, kernels.CODE_OFF_POLICY_MC,
+                  summary="off-policy MC control: epsilon-greedy behaviour, greedy target, importance sampling",
+                  needs=("episodic",)),
+)

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import heapq
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import move_toward, row_max
-
-NAME = "prioritized-sweeping"
 
 
 def priority(q_sa: float, r: float, discount: float, q_next_row) -> float:
@@ -53,12 +53,9 @@ def episode(run: GenericRun) -> tuple[float, int]:
     best: dict = mem.setdefault("best", {})
     counter: list = mem.setdefault("counter", [0])
     s, mask = run.reset()
-    total, steps = 0.0, 0
     while True:
         a = run.act(s, mask)
         s2, r, terminated, truncated, mask2 = run.step(a)
-        total += r
-        steps += 1
         model[(s, a)] = (r, s2, terminated)
         predecessors.setdefault(s2, set()).add((s, a))
         p = priority(Q[s][a], r, 0.0 if terminated else gamma, Q[s2])
@@ -78,5 +75,13 @@ def episode(run: GenericRun) -> tuple[float, int]:
                 if bp > theta:
                     _push(queue, best, (bs, ba), bp, counter)
         if terminated or truncated:
-            return total, steps
+            return run.outcome()
         s, mask = s2, mask2
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("prioritized-sweeping", "control", episode, kernels.CODE_PRIORITIZED_SWEEPING,
+                  needs=("deterministic",),
+                  summary="planning by a priority queue of large updates (config.planning_steps, theta)"),
+)

@@ -12,12 +12,10 @@ a terminal step the target is ``r``; after a time-limit truncation ``a'`` is sti
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import sarsa_update
-
-NAME = "sarsa"
-KIND = "control"
-TABLES = 1
 
 
 def episode(run: GenericRun) -> tuple[float, int]:
@@ -25,14 +23,17 @@ def episode(run: GenericRun) -> tuple[float, int]:
     Q, gamma = run.Q, run.gamma
     s, mask = run.reset()
     a = run.act(s, mask)
-    total, steps = 0.0, 0
     while True:
         s2, r, terminated, truncated, mask2 = run.step(a)
-        total += r
-        steps += 1
         a2, q_next = run.next_action(s2, mask2, terminated)
         discount = 0.0 if terminated else gamma
         Q[s][a] = sarsa_update(Q[s][a], r, discount, q_next, run.rate(s, a))
         if terminated or truncated:
-            return total, steps
+            return run.outcome()
         s, a, mask = s2, a2, mask2
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("sarsa", "control", episode, kernels.CODE_SARSA, summary="on-policy TD control"),
+)

@@ -14,11 +14,9 @@ does not. Compiled twin: ``sarsa_lambda_episode`` in :mod:`bellmanrl.tabular.ker
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun
-
-NAME = "sarsa-lambda"
-KIND = "control"
-TABLES = 1
+from bellmanrl.tabular.spec import AlgorithmSpec
 
 
 def episode(run: GenericRun) -> tuple[float, int]:
@@ -28,11 +26,8 @@ def episode(run: GenericRun) -> tuple[float, int]:
     traces: dict[tuple[int, int], float] = {}
     s, mask = run.reset()
     a = run.act(s, mask)
-    total, steps = 0.0, 0
     while True:
         s2, r, terminated, truncated, mask2 = run.step(a)
-        total += r
-        steps += 1
         a2, q_next = run.next_action(s2, mask2, terminated)
         discount = 0.0 if terminated else gamma
         delta = r + discount * q_next - Q[s][a]
@@ -47,5 +42,13 @@ def episode(run: GenericRun) -> tuple[float, int]:
             else:
                 traces[(si, ai)] = e
         if terminated or truncated:
-            return total, steps
+            return run.outcome()
         s, a, mask = s2, a2, mask2
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("sarsa-lambda", "control", episode, kernels.CODE_SARSA_LAMBDA,
+                  summary="SARSA(lambda) with eligibility traces (config.lambda_, config.trace)",
+                  aliases=("sarsa(lambda)", "sarsa-λ")),
+)

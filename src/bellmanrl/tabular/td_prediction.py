@@ -16,10 +16,10 @@ in. Compiled twins: ``n_step_td_episode``, ``td_lambda_offline_episode`` and
 
 from __future__ import annotations
 
+from bellmanrl.tabular import kernels
 from bellmanrl.tabular.generic import GenericRun, play_episode
+from bellmanrl.tabular.spec import AlgorithmSpec
 from bellmanrl.tabular.updates import lambda_returns, move_toward, n_step_return, trace_bump
-
-NAMES = ("n-step-td", "td-lambda", "td-lambda-online")
 
 
 def _play(run: GenericRun) -> tuple[list[int], list[float], bool]:
@@ -88,3 +88,15 @@ def td_lambda_online_episode(run: GenericRun) -> tuple[float, int]:
         if terminated or truncated:
             return total, steps
         s = s2
+
+
+#: What ``learn`` offers of this file (gathered by :mod:`bellmanrl.tabular.registry`).
+SPECS = (
+    AlgorithmSpec("n-step-td", "prediction", n_step_episode, kernels.CODE_N_STEP_TD,
+                  summary="n-step TD prediction (config.n_step; n = 1 is TD(0))", aliases=("nstep-td",)),
+    AlgorithmSpec("td-lambda", "prediction", lambda_return_episode, kernels.CODE_TD_LAMBDA,
+                  summary="offline lambda-return algorithm (config.lambda_)", needs=("episodic",),
+                  aliases=("td(lambda)", "td-λ")),
+    AlgorithmSpec("td-lambda-online", "prediction", td_lambda_online_episode, kernels.CODE_TD_LAMBDA_ONLINE,
+                  summary="TD(lambda) with eligibility traces (config.lambda_, config.trace)"),
+)

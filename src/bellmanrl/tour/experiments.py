@@ -8,7 +8,8 @@ from bellmanrl.tour import TourContext, TourSection
 def section(ctx: TourContext) -> TourSection:
     """Tune Q-learning on FrozenLake for a few trials, then compare it with SARSA over seeds."""
     from bellmanrl.experiments.compare import Entry, compare
-    from bellmanrl.experiments.objectives import ObjectiveSpec, config_fields
+    from bellmanrl.experiments.algorithms import config_fields
+    from bellmanrl.experiments.objectives import ObjectiveSpec
     from bellmanrl.experiments.spaces import default_space
     from bellmanrl.experiments.tune import tune
 
