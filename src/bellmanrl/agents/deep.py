@@ -31,6 +31,7 @@ from typing import Any, Callable, ClassVar
 
 import numpy as np
 
+from bellmanrl.agents.naming import agent_class
 from bellmanrl.errors import ConfigError, SpaceError, unknown_fields_error
 
 
@@ -321,51 +322,21 @@ def _agent_class(name: str) -> type:
     return {cls.algo: cls for cls in (DQN, C51, QRDQN, Rainbow, PPO, A2C, REINFORCE, ActorCritic)}[name]
 
 
-class DQN(DeepAgent):
-    """Deep Q-network (Mnih et al. 2015), with double, dueling, n-step and prioritized options
-    (:mod:`bellmanrl.deep.dqn`; hyperparameters named as SB3's ``DQN``)."""
-
-    algo = "dqn"
-
-
-class C51(DeepAgent):
-    """Categorical distributional DQN (Bellemare et al. 2017) (:mod:`bellmanrl.deep.c51`)."""
-
-    algo = "c51"
-
-
-class QRDQN(DeepAgent):
-    """Quantile-regression DQN (Dabney et al. 2018), as sb3-contrib's ``QRDQN`` (:mod:`bellmanrl.deep.qrdqn`)."""
-
-    algo = "qrdqn"
-
-
-class Rainbow(DeepAgent):
-    """Rainbow (Hessel et al. 2018): C51 with double, dueling, n-step, PER and noisy nets, each switchable
-    (:mod:`bellmanrl.deep.rainbow`)."""
-
-    algo = "rainbow"
-
-
-class PPO(DeepAgent):
-    """Proximal policy optimization with the clipped surrogate (:mod:`bellmanrl.deep.ppo`)."""
-
-    algo = "ppo"
-
-
-class A2C(DeepAgent):
-    """Advantage actor-critic, synchronous n-step (:mod:`bellmanrl.deep.a2c`)."""
-
-    algo = "a2c"
-
-
-class REINFORCE(DeepAgent):
-    """Monte Carlo policy gradient with an optional baseline (:mod:`bellmanrl.deep.reinforce`)."""
-
-    algo = "reinforce"
-
-
-class ActorCritic(DeepAgent):
-    """One-step actor-critic, TD(0) critic (:mod:`bellmanrl.deep.actor_critic`)."""
-
-    algo = "actor-critic"
+# One class per algorithm, so that ``DQN("CartPole-v1")`` reads as in Stable-Baselines3; only the
+# algorithm and the docstring differ.
+DQN = agent_class(DeepAgent, "DQN", "dqn",
+                  "Deep Q-network (Mnih et al. 2015), with double, dueling, n-step and prioritized options "
+                  "(:mod:`bellmanrl.deep.dqn`; hyperparameters named as SB3's ``DQN``).")
+C51 = agent_class(DeepAgent, "C51", "c51",
+                  "Categorical distributional DQN (Bellemare et al. 2017) (:mod:`bellmanrl.deep.c51`).")
+QRDQN = agent_class(DeepAgent, "QRDQN", "qrdqn", "Quantile-regression DQN (Dabney et al. 2018), as sb3-contrib's "
+                    "``QRDQN`` (:mod:`bellmanrl.deep.qrdqn`).")
+Rainbow = agent_class(DeepAgent, "Rainbow", "rainbow", "Rainbow (Hessel et al. 2018): C51 with double, dueling, n-step, "
+                      "PER and noisy nets, each switchable (:mod:`bellmanrl.deep.rainbow`).")
+PPO = agent_class(DeepAgent, "PPO", "ppo",
+                  "Proximal policy optimization with the clipped surrogate (:mod:`bellmanrl.deep.ppo`).")
+A2C = agent_class(DeepAgent, "A2C", "a2c", "Advantage actor-critic, synchronous n-step (:mod:`bellmanrl.deep.a2c`).")
+REINFORCE = agent_class(DeepAgent, "REINFORCE", "reinforce",
+                        "Monte Carlo policy gradient with an optional baseline (:mod:`bellmanrl.deep.reinforce`).")
+ActorCritic = agent_class(DeepAgent, "ActorCritic", "actor-critic",
+                          "One-step actor-critic, TD(0) critic (:mod:`bellmanrl.deep.actor_critic`).")

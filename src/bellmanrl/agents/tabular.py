@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from bellmanrl.agents.naming import agent_class
 from bellmanrl.errors import CheckpointError, ConfigError, SpaceError, unknown_fields_error
 
 AGENT_FORMAT = "bellmanrl-tabular-agent"
@@ -315,33 +316,15 @@ class TabularAgent:
         return agent
 
 
-class QLearning(TabularAgent):
-    """Q-learning, off-policy TD control (:mod:`bellmanrl.tabular.q_learning`)."""
-
-    algo = "q-learning"
-
-
-class SARSA(TabularAgent):
-    """SARSA, on-policy TD control (:mod:`bellmanrl.tabular.sarsa`)."""
-
-    algo = "sarsa"
-
-
-class ExpectedSARSA(TabularAgent):
-    """Expected SARSA: TD control on the expected next value (:mod:`bellmanrl.tabular.expected_sarsa`)."""
-
-    algo = "expected-sarsa"
-
-
-class DoubleQLearning(TabularAgent):
-    """Double Q-learning: two tables, no maximization bias (:mod:`bellmanrl.tabular.double_q`).
-
-    A continued :meth:`learn` starts both tables from the saved mean table."""
-
-    algo = "double-q"
-
-
-class MonteCarloControl(TabularAgent):
-    """On-policy first-visit Monte Carlo control, epsilon-soft (:mod:`bellmanrl.tabular.mc_control`)."""
-
-    algo = "mc-control"
+# One class per algorithm, so that ``QLearning("bellmanrl/FrozenLake-v0")`` reads as in Stable-Baselines3;
+# only the algorithm and the docstring differ.
+QLearning = agent_class(TabularAgent, "QLearning", "q-learning",
+                        "Q-learning, off-policy TD control (:mod:`bellmanrl.tabular.q_learning`).")
+SARSA = agent_class(TabularAgent, "SARSA", "sarsa", "SARSA, on-policy TD control (:mod:`bellmanrl.tabular.sarsa`).")
+ExpectedSARSA = agent_class(TabularAgent, "ExpectedSARSA", "expected-sarsa", "Expected SARSA: TD control on the "
+                            "expected next value (:mod:`bellmanrl.tabular.expected_sarsa`).")
+DoubleQLearning = agent_class(TabularAgent, "DoubleQLearning", "double-q",
+                              "Double Q-learning: two tables, no maximization bias (:mod:`bellmanrl.tabular.double_q`). "
+                              "A continued :meth:`learn` starts both tables from the saved mean table.")
+MonteCarloControl = agent_class(TabularAgent, "MonteCarloControl", "mc-control", "On-policy first-visit Monte Carlo "
+                                "control, epsilon-soft (:mod:`bellmanrl.tabular.mc_control`).")

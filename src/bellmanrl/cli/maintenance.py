@@ -48,7 +48,7 @@ def _load(args, multi: bool = False):
 
 def _compare(args) -> int:
     from bellmanrl.cli.common import print_json
-    from bellmanrl.maintenance.compare import CompareSettings, compare
+    from bellmanrl.maintenance.compare import CompareSettings, compare_policies
     from bellmanrl.maintenance.report import format_table, plot_rows
     from bellmanrl.progress import Progress
 
@@ -66,7 +66,7 @@ def _compare(args) -> int:
             prog.note(line)
             prog.update(prog.n + 1)
 
-        result = compare(cfg, settings, echo=None if prog.quiet else echo)
+        result = compare_policies(cfg, settings, echo=None if prog.quiet else echo)
     if args.plot is not None:
         plot_rows(result, args.plot)
         result["plot"] = str(args.plot)

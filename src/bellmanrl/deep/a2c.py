@@ -16,8 +16,8 @@ in the paper and SB3, or Adam.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from dataclasses import dataclass
+from typing import Callable, ClassVar
 
 import numpy as np
 import torch
@@ -26,29 +26,20 @@ from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.networks import ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import check_common
+from bellmanrl.deep.pg_config import PGConfig
 from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import Run, set_torch_threads
-from bellmanrl.errors import ConfigError
 
 NAME = "a2c"
 
 
 @dataclass(frozen=True)
-class Config:
+class Config(PGConfig):
     """Hyperparameters of A2C; the defaults are Stable-Baselines3's with zoo's CartPole-v1 n_envs.
 
     Attributes
     ----------
-    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
-    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
-    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
-    total_timesteps : Environment steps over all envs.
-    seed : The one seed: network init, action sampling, env resets.
-    device : Only "cpu" is supported by this family.
-    n_envs : Number of vectorized environments.
     n_steps : Steps per environment per update.
-    gamma : Discount factor.
     returns : Critic target: "gae" (GAE(lambda) + V) or "nstep" (n-step returns).
     gae_lambda : GAE parameter (with returns = "gae"; 1.0 = Monte-Carlo within the rollout).
     n_step : n of the n-step returns (with returns = "nstep").
@@ -56,26 +47,14 @@ class Config:
     lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
     optimizer : "rmsprop" (alpha 0.99, as SB3) or "adam".
     optimizer_eps : Epsilon of the optimizer.
-    ent_coef : Weight of the entropy bonus.
     vf_coef : Weight of the value loss.
     max_grad_norm : Global gradient-norm clip.
     normalize_advantage : Normalize advantages over each rollout.
-    hidden : Hidden layer sizes of the actor and of the critic.
-    activation : Activation of the hidden layers.
-    ortho_init : Orthogonal initialization (SB3 default).
-    log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
-    torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
-    env_id: str = "CartPole-v1"
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    gym_packages: tuple[str, ...] = ()
-    total_timesteps: int = 100_000
-    seed: int = 0
-    device: str = "cpu"
-    n_envs: int = 8
+    ALGO: ClassVar[str] = NAME
+
     n_steps: int = 5
-    gamma: float = 0.99
     returns: str = "gae"
     gae_lambda: float = 1.0
     n_step: int = 5
@@ -83,35 +62,24 @@ class Config:
     lr_schedule: str = "constant"
     optimizer: str = "rmsprop"
     optimizer_eps: float = 1e-5
-    ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     normalize_advantage: bool = False
-    hidden: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    ortho_init: bool = True
-    log_std_init: float = 0.0
-    torch_threads: int | None = 1
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"nstep": "n_step"}
 
     def __post_init__(self):
-        check_common(self)
-        if self.n_steps < 1:
-            raise ConfigError(f"n_steps must be >= 1, got {self.n_steps}")
-        if self.returns not in ("gae", "nstep"):
-            raise ConfigError(f"returns must be 'gae' or 'nstep', got {self.returns!r}")
-        if not 0.0 <= self.gae_lambda <= 1.0:
-            raise ConfigError(f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
-        if self.n_step < 1:
-            raise ConfigError(f"n_step must be >= 1, got {self.n_step}")
-        if self.lr_schedule not in ("constant", "linear"):
-            raise ConfigError(f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
-        if self.optimizer not in ("rmsprop", "adam"):
-            raise ConfigError(f"optimizer must be 'rmsprop' or 'adam', got {self.optimizer!r}")
-        if self.max_grad_norm <= 0:
-            raise ConfigError(f"max_grad_norm must be positive, got {self.max_grad_norm}")
+        super().__post_init__()
+        need = self.need
+        need(self.n_steps >= 1, f"n_steps must be >= 1, got {self.n_steps}")
+        need(self.returns in ("gae", "nstep"), f"returns must be 'gae' or 'nstep', got {self.returns!r}")
+        need(0.0 <= self.gae_lambda <= 1.0, f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
+        need(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
+        need(self.lr_schedule in ("constant", "linear"),
+             f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
+        need(self.optimizer in ("rmsprop", "adam"), f"optimizer must be 'rmsprop' or 'adam', got {self.optimizer!r}")
+        need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")
 
 
 def build_model(config, info: tuple) -> ActorCritic:

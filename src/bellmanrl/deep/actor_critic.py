@@ -16,8 +16,8 @@ only down-weights late steps); an entropy bonus is available.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from dataclasses import dataclass
+from typing import Callable, ClassVar
 
 import numpy as np
 import torch
@@ -25,69 +25,41 @@ import torch
 from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.networks import ActorCritic, env_actions
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import check_common
+from bellmanrl.deep.pg_config import PGConfig
 from bellmanrl.deep.run import Run, set_torch_threads
-from bellmanrl.errors import ConfigError
 
 NAME = "actor-critic"
 
 
 @dataclass(frozen=True)
-class Config:
+class Config(PGConfig):
     """Hyperparameters of the one-step actor-critic (no rl-baselines3-zoo entry; these are ours).
 
     Attributes
     ----------
-    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
-    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
-    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
-    total_timesteps : Environment steps over all envs.
-    seed : The one seed: network init, action sampling, env resets.
-    device : Only "cpu" is supported by this family.
-    n_envs : Number of vectorized environments (1 = the textbook algorithm).
-    gamma : Discount factor.
     learning_rate : Adam learning rate of the actor.
     value_learning_rate : Adam learning rate of the critic.
-    ent_coef : Weight of the entropy bonus.
     max_grad_norm : Global gradient-norm clip (None: no clipping).
-    hidden : Hidden layer sizes of the actor and of the critic.
-    activation : Activation of the hidden layers.
-    ortho_init : Orthogonal initialization.
-    log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
     log_interval : Vector steps between two rows of training statistics.
-    torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
-    env_id: str = "CartPole-v1"
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    gym_packages: tuple[str, ...] = ()
-    total_timesteps: int = 100_000
-    seed: int = 0
-    device: str = "cpu"
-    n_envs: int = 8
-    gamma: float = 0.99
+    ALGO: ClassVar[str] = NAME
+
     learning_rate: float = 5e-4
     value_learning_rate: float = 1e-3
-    ent_coef: float = 0.0
     max_grad_norm: float | None = 1.0
-    hidden: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    ortho_init: bool = True
-    log_std_init: float = 0.0
     log_interval: int = 100
-    torch_threads: int | None = 1
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"critic_learning_rate": "value_learning_rate", "log_every": "log_interval"}
 
     def __post_init__(self):
-        check_common(self)
-        if self.value_learning_rate <= 0:
-            raise ConfigError(f"value_learning_rate must be positive, got {self.value_learning_rate}")
-        if self.max_grad_norm is not None and self.max_grad_norm <= 0:
-            raise ConfigError(f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
-        if self.log_interval < 1:
-            raise ConfigError(f"log_interval must be >= 1, got {self.log_interval}")
+        super().__post_init__()
+        need = self.need
+        need(self.value_learning_rate > 0, f"value_learning_rate must be positive, got {self.value_learning_rate}")
+        need(self.max_grad_norm is None or self.max_grad_norm > 0,
+             f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
+        need(self.log_interval >= 1, f"log_interval must be >= 1, got {self.log_interval}")
 
 
 def build_model(config, info: tuple) -> ActorCritic:

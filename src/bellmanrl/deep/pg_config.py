@@ -1,26 +1,53 @@
-"""Validation of the fields every policy-gradient Config shares (REINFORCE, actor-critic, A2C, PPO)."""
+"""The config fields every policy-gradient algorithm shares (REINFORCE, actor-critic, A2C, PPO).
+
+Declared, documented and validated once, here, with Stable-Baselines3's names; each
+algorithm's ``Config`` subclasses :class:`PGConfig`, adds its own fields and restates only the
+defaults it changes (PPO's zoo ``gamma``, each algorithm's ``learning_rate``).
+"""
 
 from __future__ import annotations
 
-from bellmanrl.errors import ConfigError
+from dataclasses import dataclass
+from typing import ClassVar
+
+from bellmanrl.deep.base_config import DeepConfig
 
 
-def check_common(cfg) -> None:
-    """Validate the fields every policy-gradient Config shares; raise ConfigError naming the field."""
-    if cfg.total_timesteps < 1:
-        raise ConfigError(f"total_timesteps must be >= 1, got {cfg.total_timesteps}")
-    if cfg.n_envs < 1:
-        raise ConfigError(f"n_envs must be >= 1, got {cfg.n_envs}")
-    if not 0.0 <= cfg.gamma <= 1.0:
-        raise ConfigError(f"gamma must lie in [0, 1], got {cfg.gamma}")
-    if cfg.learning_rate <= 0:
-        raise ConfigError(f"learning_rate must be positive, got {cfg.learning_rate}")
-    if not cfg.hidden or any(int(h) < 1 for h in cfg.hidden):
-        raise ConfigError(f"hidden must be a non-empty list of positive sizes, got {cfg.hidden}")
-    if cfg.device not in ("cpu", "cuda"):
-        raise ConfigError(f"device must be 'cpu' or 'cuda', got {cfg.device!r}")
-    if cfg.device == "cuda":
-        raise ConfigError("the policy-gradient algorithms run on the CPU only (their small MLPs and "
-                          "per-step acting are faster there); use --device cpu")
-    if cfg.torch_threads is not None and cfg.torch_threads < 1:
-        raise ConfigError(f"torch_threads must be >= 1, got {cfg.torch_threads}")
+@dataclass(frozen=True)
+class PGConfig(DeepConfig):
+    """Fields every policy-gradient Config shares."""
+
+    ALGO: ClassVar[str] = "policy-gradient"
+
+    device: str = "cpu"
+    """Only "cpu" is supported by this family."""
+    n_envs: int = 8
+    """Number of vectorized environments."""
+    gamma: float = 0.99
+    """Discount factor."""
+    learning_rate: float = 1e-3
+    """Adam (A2C: RMSprop) learning rate of the policy."""
+    ent_coef: float = 0.0
+    """Weight of the entropy bonus."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer sizes of the actor and of the critic."""
+    activation: str = "tanh"
+    """Activation of the hidden layers."""
+    ortho_init: bool = True
+    """Orthogonal initialization."""
+    log_std_init: float = 0.0
+    """Initial log standard deviation of the Gaussian policy (continuous actions)."""
+    torch_threads: int | None = 1
+    """torch intra-op threads (None: leave torch's choice)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        need = self.need
+        need(0.0 <= self.gamma <= 1.0, f"gamma must lie in [0, 1], got {self.gamma}")
+        need(self.learning_rate > 0, f"learning_rate must be positive, got {self.learning_rate}")
+        need(bool(self.hidden) and all(int(h) >= 1 for h in self.hidden),
+             f"hidden must be a non-empty list of positive sizes, got {self.hidden}")
+        need(not self.device.startswith("cuda"), "the policy-gradient algorithms run on the CPU only (their small "
+                                                  "MLPs and per-step acting are faster there); use --device cpu")
+        need(self.torch_threads is None or self.torch_threads >= 1,
+             f"torch_threads must be >= 1, got {self.torch_threads}")

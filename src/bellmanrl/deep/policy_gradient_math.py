@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from bellmanrl.deep import value_targets
 from bellmanrl.errors import ConfigError, ShapeError
 
 __all__ = [
@@ -126,7 +127,9 @@ def n_step_returns(rewards, terminated, truncated, next_values, gamma: float, n:
 
     Sutton & Barto (2018), eq. (7.1). The sum stops early where the episode ends: at a
     termination nothing is added, at a truncation it bootstraps from ``V`` of the last real
-    observation, and at the rollout end from ``next_values[T-1]``.
+    observation, and at the rollout end from ``next_values[T-1]``. The rollout's layout of
+    :func:`bellmanrl.deep.value_targets.n_step_returns` (which leaves the bootstrap to replay);
+    the scalar form is :func:`bellmanrl.tabular.updates.n_step_return`.
 
     Parameters
     ----------
@@ -266,10 +269,11 @@ def gaussian_entropy(log_std) -> torch.Tensor:
 def linear_schedule(start: float, end: float, progress: float) -> float:
     """Linear annealing: ``start`` at ``progress = 0``, ``end`` at ``progress >= 1``.
 
-    Used for PPO's learning rate and clip range (zoo's ``lin_1e-3``: ``end = 0``).
+    :func:`bellmanrl.deep.value_targets.linear_schedule` over the whole of training
+    (``fraction = 1``): one schedule, written once. Used for PPO's and A2C's learning rate and
+    PPO's clip range (zoo's ``lin_1e-3``: ``end = 0``).
     """
-    p = min(max(float(progress), 0.0), 1.0)
-    return start + (end - start) * p
+    return value_targets.linear_schedule(start, end, 1.0, max(float(progress), 0.0))
 
 
 def explained_variance(values, returns) -> float:

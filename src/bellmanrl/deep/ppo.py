@@ -20,8 +20,8 @@ parameter is a view of one flat buffer, so gradient clipping and Adam are one co
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from dataclasses import dataclass
+from typing import Callable, ClassVar
 
 import numpy as np
 import torch
@@ -32,102 +32,71 @@ from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.mlp_backprop import _set_grad, mlp_backward, mlp_forward, plain_mlp
 from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import check_common
+from bellmanrl.deep.pg_config import PGConfig
 from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import Run, set_torch_threads
-from bellmanrl.errors import ConfigError
 
 NAME = "ppo"
 
 
 @dataclass(frozen=True)
-class Config:
+class Config(PGConfig):
     """Hyperparameters of PPO; the defaults are rl-baselines3-zoo's CartPole-v1 values.
 
     Attributes
     ----------
-    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
-    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
-    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
-    total_timesteps : Environment steps over all envs (the loop stops at the first rollout end past it).
-    seed : The one seed: network init, action sampling, minibatch order, env resets.
-    device : Only "cpu" is supported by this family.
-    n_envs : Number of vectorized environments.
     n_steps : Steps per environment per rollout (rollout size = n_envs * n_steps).
     batch_size : Minibatch size of the gradient steps.
     n_epochs : Passes over each rollout.
-    gamma : Discount factor.
     gae_lambda : GAE parameter lambda.
+    gamma : Discount factor (rl-baselines3-zoo's 0.98).
     learning_rate : Initial Adam learning rate.
     lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
     clip_range : Initial clip epsilon of the surrogate.
     clip_schedule : "constant" or "linear" (anneal to 0).
     clip_range_vf : Clip of the value update around the old values (None: no clipping).
-    ent_coef : Weight of the entropy bonus.
     vf_coef : Weight of the value loss.
     max_grad_norm : Global gradient-norm clip.
     normalize_advantage : Normalize advantages per minibatch.
     target_kl : Stop the epochs of an update early when the approximate KL exceeds 1.5x this (None: never).
-    hidden : Hidden layer sizes of the actor and of the critic.
-    activation : Activation of the hidden layers.
-    ortho_init : Orthogonal initialization (SB3/baselines default).
-    log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
     optimizer_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
     hand_gradients : Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd.
-    torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
-    env_id: str = "CartPole-v1"
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    gym_packages: tuple[str, ...] = ()
-    total_timesteps: int = 100_000
-    seed: int = 0
-    device: str = "cpu"
-    n_envs: int = 8
+    ALGO: ClassVar[str] = NAME
+
     n_steps: int = 32
     batch_size: int = 256
     n_epochs: int = 20
     gamma: float = 0.98
     gae_lambda: float = 0.8
-    learning_rate: float = 1e-3
     lr_schedule: str = "linear"
     clip_range: float = 0.2
     clip_schedule: str = "linear"
     clip_range_vf: float | None = None
-    ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     normalize_advantage: bool = True
     target_kl: float | None = None
-    hidden: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    ortho_init: bool = True
-    log_std_init: float = 0.0
     optimizer_eps: float = 1e-5
     hand_gradients: bool = True
-    torch_threads: int | None = 1
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
 
     def __post_init__(self):
-        check_common(self)
-        if self.n_steps < 1:
-            raise ConfigError(f"n_steps must be >= 1, got {self.n_steps}")
-        if not 1 <= self.batch_size <= self.n_steps * self.n_envs:
-            raise ConfigError(f"batch_size must lie in [1, n_envs * n_steps = {self.n_steps * self.n_envs}], "
-                              f"got {self.batch_size}")
-        if self.n_epochs < 1:
-            raise ConfigError(f"n_epochs must be >= 1, got {self.n_epochs}")
-        if not 0.0 <= self.gae_lambda <= 1.0:
-            raise ConfigError(f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
-        if self.clip_range <= 0:
-            raise ConfigError(f"clip_range must be positive, got {self.clip_range}")
+        super().__post_init__()
+        need = self.need
+        need(self.n_steps >= 1, f"n_steps must be >= 1, got {self.n_steps}")
+        need(1 <= self.batch_size <= self.n_steps * self.n_envs,
+             f"batch_size must lie in [1, n_envs * n_steps = {self.n_steps * self.n_envs}], got {self.batch_size}")
+        need(self.n_epochs >= 1, f"n_epochs must be >= 1, got {self.n_epochs}")
+        need(0.0 <= self.gae_lambda <= 1.0, f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
+        need(self.clip_range > 0, f"clip_range must be positive, got {self.clip_range}")
         for name in ("lr_schedule", "clip_schedule"):
-            if getattr(self, name) not in ("constant", "linear"):
-                raise ConfigError(f"{name} must be 'constant' or 'linear', got {getattr(self, name)!r}")
-        if self.max_grad_norm <= 0:
-            raise ConfigError(f"max_grad_norm must be positive, got {self.max_grad_norm}")
+            need(getattr(self, name) in ("constant", "linear"),
+                 f"{name} must be 'constant' or 'linear', got {getattr(self, name)!r}")
+        need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")
 
 
 def build_model(config, envs_or_info) -> ActorCritic:

@@ -8,38 +8,24 @@ rl-baselines3-zoo table means the same to every Q learner. Each algorithm's Conf
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from dataclasses import dataclass
+from typing import ClassVar
 
+from bellmanrl.deep.base_config import DeepConfig
 from bellmanrl.deep.networks import ACTIVATIONS
 from bellmanrl.deep.value_targets import exponential_schedule, linear_schedule
-from bellmanrl.errors import ConfigError
 
 #: The exploration schedules (``exploration_schedule``).
 EXPLORATION_SCHEDULES = ("linear", "exponential")
 
 
 @dataclass(frozen=True)
-class QConfig:
+class QConfig(DeepConfig):
     """Fields DQN and its relatives share; names and meanings follow Stable-Baselines3's ``DQN``."""
 
     ALGO: ClassVar[str] = "q-learning"
     """The algorithm's name, which starts every validation message."""
 
-    env_id: str = "CartPole-v1"
-    """Gymnasium environment id (discrete actions)."""
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments of the environment (``--env-kwarg k=v``)."""
-    gym_packages: tuple[str, ...] = ()
-    """Modules imported before the environment is made: they register it (``--gym-packages``)."""
-    total_timesteps: int = 100_000
-    """Environment steps to train for, summed over all environments."""
-    seed: int = 0
-    """The one seed: environments, exploration, replay, network init and noise derive from it."""
-    device: str = "cpu"
-    """Torch device, ``cpu`` or ``cuda``."""
-    n_envs: int = 1
-    """Environments stepped together (a vector step adds ``n_envs`` transitions)."""
     learning_rate: float = 1e-4
     """Adam step size."""
     buffer_size: int = 100_000
@@ -95,17 +81,9 @@ class QConfig:
     log_interval: int = 1_000
     """Environment steps between rows of training statistics."""
 
-    def need(self, cond: bool, msg: str) -> None:
-        """Raise :class:`ConfigError` with ``msg`` (prefixed by the algorithm) unless ``cond``."""
-        if not cond:
-            raise ConfigError(f"{self.ALGO} config: {msg}")
-
     def __post_init__(self):
+        super().__post_init__()
         need = self.need
-        need(isinstance(self.env_id, str) and self.env_id != "", "env_id must be a non-empty string")
-        need(self.total_timesteps >= 1, f"total_timesteps must be >= 1, got {self.total_timesteps}")
-        need(self.device in ("cpu", "cuda") or self.device.startswith("cuda:"), f"device must be cpu or cuda, got {self.device!r}")
-        need(self.n_envs >= 1, f"n_envs must be >= 1, got {self.n_envs}")
         need(self.learning_rate > 0, f"learning_rate must be > 0, got {self.learning_rate}")
         need(self.buffer_size >= self.batch_size >= 1, f"need buffer_size >= batch_size >= 1, got {self.buffer_size}, {self.batch_size}")
         need(self.learning_starts >= 0, f"learning_starts must be >= 0, got {self.learning_starts}")

@@ -18,24 +18,18 @@ from typing import Callable, ClassVar
 import numpy as np
 
 from bellmanrl.deep import c51, distributional
-from bellmanrl.deep.distributional import DistributionalConfig
 from bellmanrl.deep.run import Run, TrainResult
 
 NAME = "rainbow"
 
 
 @dataclass(frozen=True)
-class Config(DistributionalConfig):
-    """Hyperparameters of Rainbow: C51's, with every component on by default (Hessel et al. 2018, Table 1)."""
+class Config(c51.Config):
+    """Hyperparameters of Rainbow: C51's (its support included), with every component on by default
+    (Hessel et al. 2018, Table 1)."""
 
     ALGO: ClassVar[str] = NAME
 
-    n_atoms: int = 51
-    """Atoms of the categorical distribution."""
-    v_min: float = -10.0
-    """Lowest atom: returns below it are clipped to it."""
-    v_max: float = 10.0
-    """Highest atom: returns above it are clipped to it."""
     double: bool = True
     """Double target: the online net picks the next action."""
     dueling: bool = True
@@ -50,10 +44,6 @@ class Config(DistributionalConfig):
     """Priority exponent (the paper's omega)."""
     optimizer_eps: float = 1.5e-4
     """Adam's epsilon (the paper's)."""
-
-    def __post_init__(self):
-        super().__post_init__()
-        c51.check_support(self)
 
 
 def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,

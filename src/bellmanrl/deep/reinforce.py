@@ -24,8 +24,8 @@ episodes never bootstrap.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from dataclasses import dataclass
+from typing import Callable, ClassVar
 
 import numpy as np
 import torch
@@ -34,83 +34,54 @@ from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.envs import make_envs, space_info
 from bellmanrl.deep.networks import ActorCritic, env_actions
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import check_common
+from bellmanrl.deep.pg_config import PGConfig
 from bellmanrl.deep.run import Run, set_torch_threads
-from bellmanrl.errors import ConfigError
 
 NAME = "reinforce"
 
 
 @dataclass(frozen=True)
-class Config:
+class Config(PGConfig):
     """Hyperparameters of REINFORCE (no rl-baselines3-zoo entry exists; these are ours).
 
     Attributes
     ----------
-    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
-    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
-    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
-    total_timesteps : Environment steps over all envs (each batch of episodes is finished).
-    seed : The one seed: network init, action sampling, env resets.
-    device : Only "cpu" is supported by this family.
-    n_envs : Number of vectorized environments the episodes of a batch are spread over.
     batch_episodes : Complete episodes per gradient step.
-    gamma : Discount factor.
     returns : Weight of log pi: "reward_to_go" or "total" (the whole-trajectory return).
     baseline : "none", "mean" (running mean of past returns) or "value" (learned V(s)).
     baseline_decay : Decay of the running-mean baseline (b <- decay b + (1 - decay) mean G).
     normalize_advantage : Normalize the weights G - b over each batch.
     learning_rate : Adam learning rate of the policy.
     value_learning_rate : Adam learning rate of the value baseline.
-    ent_coef : Weight of an entropy bonus (0 = plain REINFORCE).
     max_grad_norm : Global gradient-norm clip (None: no clipping).
-    hidden : Hidden layer sizes of the policy (and the value network).
-    activation : Activation of the hidden layers.
-    ortho_init : Orthogonal initialization.
-    log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
-    torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
-    env_id: str = "CartPole-v1"
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    gym_packages: tuple[str, ...] = ()
-    total_timesteps: int = 100_000
-    seed: int = 0
-    device: str = "cpu"
-    n_envs: int = 8
+    ALGO: ClassVar[str] = NAME
+
     batch_episodes: int = 8
-    gamma: float = 0.99
     returns: str = "reward_to_go"
     baseline: str = "value"
     baseline_decay: float = 0.9
     normalize_advantage: bool = True
     learning_rate: float = 3e-3
     value_learning_rate: float = 1e-2
-    ent_coef: float = 0.0
     max_grad_norm: float | None = None
-    hidden: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    ortho_init: bool = True
-    log_std_init: float = 0.0
-    torch_threads: int | None = 1
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"normalize": "normalize_advantage"}
 
     def __post_init__(self):
-        check_common(self)
-        if self.batch_episodes < 1:
-            raise ConfigError(f"batch_episodes must be >= 1, got {self.batch_episodes}")
-        if self.returns not in ("reward_to_go", "total"):
-            raise ConfigError(f"returns must be 'reward_to_go' or 'total', got {self.returns!r}")
-        if self.baseline not in ("none", "mean", "value"):
-            raise ConfigError(f"baseline must be 'none', 'mean' or 'value', got {self.baseline!r}")
-        if not 0.0 <= self.baseline_decay < 1.0:
-            raise ConfigError(f"baseline_decay must lie in [0, 1), got {self.baseline_decay}")
-        if self.value_learning_rate <= 0:
-            raise ConfigError(f"value_learning_rate must be positive, got {self.value_learning_rate}")
-        if self.max_grad_norm is not None and self.max_grad_norm <= 0:
-            raise ConfigError(f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
+        super().__post_init__()
+        need = self.need
+        need(self.batch_episodes >= 1, f"batch_episodes must be >= 1, got {self.batch_episodes}")
+        need(self.returns in ("reward_to_go", "total"),
+             f"returns must be 'reward_to_go' or 'total', got {self.returns!r}")
+        need(self.baseline in ("none", "mean", "value"),
+             f"baseline must be 'none', 'mean' or 'value', got {self.baseline!r}")
+        need(0.0 <= self.baseline_decay < 1.0, f"baseline_decay must lie in [0, 1), got {self.baseline_decay}")
+        need(self.value_learning_rate > 0, f"value_learning_rate must be positive, got {self.value_learning_rate}")
+        need(self.max_grad_norm is None or self.max_grad_norm > 0,
+             f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
 
 
 def build_model(config, info: tuple) -> ActorCritic:

@@ -15,6 +15,10 @@ from typing import Sequence
 
 import numpy as np
 
+# The one-step TD target and the n-step sum are the tabular learners' (only arithmetic: arrays and tensors pass).
+from bellmanrl.tabular.updates import n_step_return as tabular_n_step_return
+from bellmanrl.tabular.updates import td_target
+
 
 def _take_along_last(values, index):
     """``values[..., index]`` for NumPy arrays and torch tensors alike."""
@@ -40,11 +44,6 @@ def discount(terminated, gamma: float):
     return gamma * (1.0 - terminated * 1.0)
 
 
-def td_target(r_t, discount_t, v_t):
-    """One-step TD target ``r_t + discount_t * v(s_{t+1})`` (Sutton & Barto eq. 6.2)."""
-    return r_t + discount_t * v_t
-
-
 def q_learning_target(r_t, discount_t, q_t):
     """Q-learning / DQN target ``r_t + discount_t * max_a q(s_{t+1}, a)`` (Mnih et al. 2015)."""
     return td_target(r_t, discount_t, _max_last(q_t))
@@ -64,16 +63,20 @@ def n_step_return(rewards: Sequence[float], gamma: float, terminated: bool) -> t
     ``G = sum_j gamma^j r_j`` and ``discount = gamma^k``, or 0 when the window ended because the
     episode terminated (no bootstrap). A window cut by truncation keeps ``gamma^k`` and
     bootstraps from the final observation. The n-step target is then ``G + discount * v``.
+    ``G`` is :func:`bellmanrl.tabular.updates.n_step_return` of the window with no bootstrap
+    (Sutton & Barto eq. 7.1), the one implementation of the sum.
     """
-    g = 0.0
-    for r in reversed(list(rewards)):
-        g = float(r) + gamma * g
-    return g, 0.0 if terminated else float(gamma) ** len(rewards)
+    window = [float(r) for r in rewards]
+    return tabular_n_step_return(window, 0, len(window), gamma, 0.0), 0.0 if terminated else float(gamma) ** len(window)
 
 
 def n_step_returns(rewards: np.ndarray, terminated: np.ndarray, truncated: np.ndarray, gamma: float,
                    n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """n-step returns of every start index of one environment's trajectory.
+    """n-step returns of every start index of one environment's trajectory (replay's layout).
+
+    The same return as :func:`n_step_return` (and as the policy gradients'
+    :func:`bellmanrl.deep.policy_gradient_math.n_step_returns`, which adds the bootstrap value
+    itself): here the bootstrap is left to the caller as ``(discount, boot index)``.
 
     Parameters
     ----------

@@ -283,11 +283,7 @@ def _finish(entries, spec: ObjectiveSpec, outcomes, errors, ci: str, run_dir: Pa
     for r in rows:
         for err in r.get("errors", []):
             lines.append(f"{r['algo']}: a seed failed: {err}")
-    lines.append(f"run folder: {run_dir.resolve()}")
-    summary_path = run_dir / "summary.txt"
-    files.append(summary_path)
-    lines += [f"  {p.name}" for p in files]
-    text = res.write_summary(summary_path, lines)
+    text = res.write_run_summary(run_dir, lines, files)
     result = CompareResult(rows, ci_name, spec.env, run_dir, wall, files, text)
     res.write_json(run_dir / "result.json", result.to_json())
     return result

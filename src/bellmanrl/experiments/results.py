@@ -208,3 +208,13 @@ def write_summary(path: Path, lines: Iterable[str]) -> str:
     text = "\n".join(lines).rstrip() + "\n"
     path.write_text(text, encoding="utf-8")
     return text
+
+
+def write_run_summary(run_dir: Path, lines: list[str], files: list[Path]) -> str:
+    """End ``lines`` with the run folder and the files it holds, write them to its ``summary.txt``
+    (added to ``files``) and return the text: the last lines of every study's summary."""
+    lines.append(f"run folder: {run_dir.resolve()}")
+    summary_path = run_dir / "summary.txt"
+    files.append(summary_path)
+    lines += [f"  {p.name}" for p in files]
+    return write_summary(summary_path, lines)

@@ -642,11 +642,7 @@ def _finish(study, spec, space, url, run_dir: Path, n_before: int, wall: float, 
     failed = [r for r in new_rows if r["state"] == "FAIL" and r.get("error")]
     for r in failed[:3]:
         lines.append(f"failed trial {r['number']}: {r['error']}")
-    lines.append(f"run folder: {run_dir.resolve()}")
-    summary_path = run_dir / "summary.txt"
-    files.append(summary_path)
-    lines += [f"  {p.name}" for p in files]
-    text = res.write_summary(summary_path, lines)
+    text = res.write_run_summary(run_dir, lines, files)
     result = TuneResult(
         study_name=study.study_name,
         storage=_safe(url),

@@ -47,11 +47,11 @@ from bellmanrl.maintenance.policies import (
     tabulate,
 )
 from bellmanrl.maintenance.report import format_table, plot_rows
-from bellmanrl.maintenance.simulation import EpisodeStats, simulate
+from bellmanrl.maintenance.simulation import SimulationStats, simulate
 from bellmanrl.maintenance.thresholds import search_thresholds, search_thresholds_by_simulation
 from bellmanrl.stats import t_half_width
 
-__all__ = ["CompareSettings", "PolicyRow", "compare", "format_table", "plot_rows"]
+__all__ = ["CompareSettings", "PolicyRow", "compare", "compare_policies", "format_table", "plot_rows"]
 
 
 @dataclass(frozen=True)
@@ -109,7 +109,7 @@ def _ci95(x: np.ndarray) -> float:
     return float(t_half_width(x)) if x.size > 1 else float("nan")
 
 
-def _row(name: str, parts: Sequence[EpisodeStats], exact: float | None = None, note: str = "") -> PolicyRow:
+def _row(name: str, parts: Sequence[SimulationStats], exact: float | None = None, note: str = "") -> PolicyRow:
     cat = lambda key: np.concatenate([getattr(p, key) for p in parts])  # noqa: E731
     reward, disc = cat("reward"), cat("discounted")
     etas = [x for p in parts for x in p.one_minus_eta]
@@ -129,8 +129,9 @@ def _row(name: str, parts: Sequence[EpisodeStats], exact: float | None = None, n
     )
 
 
-def compare(config: MaintenanceConfig, settings: CompareSettings | None = None, echo=None) -> dict[str, Any]:
-    """Run the comparison; return ``{"rows": [...], "env", "gamma", "horizon", "episodes", "seeds", ...}``.
+def compare_policies(config: MaintenanceConfig, settings: CompareSettings | None = None,
+                     echo=None) -> dict[str, Any]:
+    """Compare maintenance policies on one configuration; return ``{"rows": [...], "env", "gamma", "horizon", "episodes", "seeds", ...}``.
 
     One-machine results also carry ``optimal_value`` (the exact ``v*(s0)``) and ``n_states``.
 
@@ -236,3 +237,6 @@ def _fmt_th(th) -> str:
     return "(" + ", ".join("never" if x >= 1e8 else f"{x:g}" for x in th) + ")"
 
 
+#: The former name of :func:`compare_policies` (``compare`` alone now means
+#: :func:`bellmanrl.experiments.compare.compare`, the algorithms-by-seeds study); kept for one release.
+compare = compare_policies

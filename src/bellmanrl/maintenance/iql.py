@@ -16,16 +16,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bellmanrl.errors import ConfigError
 from bellmanrl.maintenance.config import MaintenanceConfig
 from bellmanrl.maintenance.dynamics import MaintenanceSystem
 from bellmanrl.tabular.updates import q_learning_update
+from bellmanrl.validation import Validated
 
 __all__ = ["IQLConfig", "greedy_controller", "train_iql"]
 
 
 @dataclass(frozen=True)
-class IQLConfig:
+class IQLConfig(Validated):
     """Hyperparameters of independent Q-learning."""
 
     #: Training episodes (of the config's horizon).
@@ -42,16 +42,14 @@ class IQLConfig:
     gamma: float | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
-            raise ConfigError(f"episodes must be a whole number >= 1, got {self.episodes!r}")
-        if not 0.0 < self.alpha <= 1.0:
-            raise ConfigError(f"alpha must lie in (0, 1], got {self.alpha}")
-        if not 0.0 <= self.epsilon_min <= self.epsilon <= 1.0:
-            raise ConfigError(f"need 0 <= epsilon_min <= epsilon <= 1, got {self.epsilon_min} and {self.epsilon}")
-        if not 0.0 < self.decay_fraction <= 1.0:
-            raise ConfigError(f"decay_fraction must lie in (0, 1], got {self.decay_fraction}")
-        if self.gamma is not None and not 0.0 <= self.gamma < 1.0:
-            raise ConfigError(f"gamma must lie in [0, 1), got {self.gamma}")
+        need = self.need
+        need(not isinstance(self.episodes, bool) and isinstance(self.episodes, int) and self.episodes >= 1,
+             f"episodes must be a whole number >= 1, got {self.episodes!r}")
+        need(0.0 < self.alpha <= 1.0, f"alpha must lie in (0, 1], got {self.alpha}")
+        need(0.0 <= self.epsilon_min <= self.epsilon <= 1.0,
+             f"need 0 <= epsilon_min <= epsilon <= 1, got {self.epsilon_min} and {self.epsilon}")
+        need(0.0 < self.decay_fraction <= 1.0, f"decay_fraction must lie in (0, 1], got {self.decay_fraction}")
+        need(self.gamma is None or 0.0 <= self.gamma < 1.0, f"gamma must lie in [0, 1), got {self.gamma}")
 
 
 def train_iql(config: MaintenanceConfig, iql: IQLConfig | None = None, seed: int = 0) -> list[dict]:

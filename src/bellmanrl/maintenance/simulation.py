@@ -20,12 +20,16 @@ from bellmanrl.maintenance.config import MaintenanceConfig
 from bellmanrl.maintenance.dynamics import MaintenanceSystem
 from bellmanrl.maintenance.policies import Controller
 
-__all__ = ["EpisodeStats", "simulate"]
+__all__ = ["EpisodeStats", "SimulationStats", "simulate"]
 
 
 @dataclass
-class EpisodeStats:
-    """Per-episode statistics of one policy, ``(n_episodes,)`` arrays plus the realized ``1 - eta`` values."""
+class SimulationStats:
+    """Per-episode statistics of one policy, ``(n_episodes,)`` arrays plus the realized ``1 - eta`` values.
+
+    (Called ``EpisodeStats`` before; that name now means only the deep learners' running episode
+    tracker, :class:`bellmanrl.deep.envs.EpisodeStats`. The old name stays an alias for one release.)
+    """
 
     reward: np.ndarray
     discounted: np.ndarray
@@ -36,9 +40,13 @@ class EpisodeStats:
     invalid: np.ndarray | None = None
 
 
+#: The former name of :class:`SimulationStats` (kept for one release).
+EpisodeStats = SimulationStats
+
+
 def simulate(
     config: MaintenanceConfig, controller: Controller, episodes: int, seed: int = 0, seed_index: int = 0
-) -> EpisodeStats:
+) -> SimulationStats:
     """Play ``episodes`` episodes of ``controller``; episode ``i`` uses ``default_rng([seed, seed_index, i])``."""
     system = MaintenanceSystem(config)
     H, M, g = config.horizon, config.n_machines, config.gamma
@@ -67,4 +75,4 @@ def simulate(
             w *= g
         out["reward"][i], out["discounted"][i], out["working"][i] = total, disc, work / (H * M)
         out["breakdowns"][i], out["maintenances"][i], out["invalid"][i] = brk, maint, bad
-    return EpisodeStats(out["reward"], out["discounted"], out["working"], out["breakdowns"], out["maintenances"], etas, out["invalid"])
+    return SimulationStats(out["reward"], out["discounted"], out["working"], out["breakdowns"], out["maintenances"], etas, out["invalid"])

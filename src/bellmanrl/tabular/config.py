@@ -23,6 +23,7 @@ from bellmanrl.tabular.schedules import (
     PolynomialCount,
     Schedule,
 )
+from bellmanrl.validation import Validated
 
 ALPHA_SCHEDULES = ("constant", "1/n", "polynomial", "exponential", "linear")
 DECAY_KINDS = ("constant", "linear", "exponential")
@@ -32,7 +33,7 @@ DEFAULT_MAX_STEPS = 1000
 
 
 @dataclass(frozen=True)
-class TabularConfig:
+class TabularConfig(Validated):
     """Hyperparameters of a tabular learning run (prediction or control)."""
 
     #: Number of episodes per seed.
@@ -114,67 +115,55 @@ class TabularConfig:
             object.__setattr__(self, name, float(value))
             return float(value)
 
-        if num("episodes", self.episodes, integer=True) < 1:
-            raise ConfigError(f"episodes must be at least 1, got {self.episodes}")
+        need = self.need
+        need(num("episodes", self.episodes, integer=True) >= 1, f"episodes must be at least 1, got {self.episodes}")
         a = num("alpha", self.alpha)
-        if not (0.0 < a <= 1.0):
-            raise ConfigError(f"alpha must lie in (0, 1], got {a}")
-        if self.alpha_schedule not in ALPHA_SCHEDULES:
-            raise ConfigError(f"alpha_schedule must be one of {', '.join(ALPHA_SCHEDULES)}, got {self.alpha_schedule!r}")
-        if not (0.0 < num("alpha_power", self.alpha_power) <= 1.0):
-            raise ConfigError(f"alpha_power must lie in (0, 1], got {self.alpha_power}")
-        if not (0.0 < num("alpha_decay", self.alpha_decay) <= 1.0):
-            raise ConfigError(f"alpha_decay must lie in (0, 1], got {self.alpha_decay}")
-        if not (0.0 <= num("alpha_min", self.alpha_min) <= 1.0):
-            raise ConfigError(f"alpha_min must lie in [0, 1], got {self.alpha_min}")
+        need(0.0 < a <= 1.0, f"alpha must lie in (0, 1], got {a}")
+        need(self.alpha_schedule in ALPHA_SCHEDULES,
+             f"alpha_schedule must be one of {', '.join(ALPHA_SCHEDULES)}, got {self.alpha_schedule!r}")
+        need(0.0 < num("alpha_power", self.alpha_power) <= 1.0,
+             f"alpha_power must lie in (0, 1], got {self.alpha_power}")
+        need(0.0 < num("alpha_decay", self.alpha_decay) <= 1.0,
+             f"alpha_decay must lie in (0, 1], got {self.alpha_decay}")
+        need(0.0 <= num("alpha_min", self.alpha_min) <= 1.0, f"alpha_min must lie in [0, 1], got {self.alpha_min}")
         if self.gamma is not None:
             g = num("gamma", self.gamma)
-            if not (0.0 <= g <= 1.0):
-                raise ConfigError(f"gamma must lie in [0, 1], got {g}")
+            need(0.0 <= g <= 1.0, f"gamma must lie in [0, 1], got {g}")
         e = num("epsilon", self.epsilon)
-        if e < 0.0:
-            raise ConfigError(f"epsilon must be non-negative, got {e}")
-        if e > 1.0:
-            raise ConfigError(f"epsilon is a probability and must be at most 1, got {e}")
-        if not (0.0 < num("epsilon_decay", self.epsilon_decay) <= 1.0):
-            raise ConfigError(f"epsilon_decay must lie in (0, 1], got {self.epsilon_decay}")
-        if not (0.0 <= num("epsilon_min", self.epsilon_min) <= 1.0):
-            raise ConfigError(f"epsilon_min must lie in [0, 1], got {self.epsilon_min}")
-        if num("epsilon_decay_span", self.epsilon_decay_span, integer=True) < 0:
-            raise ConfigError(f"epsilon_decay_span must be non-negative, got {self.epsilon_decay_span}")
-        if self.epsilon_schedule is not None and self.epsilon_schedule not in DECAY_KINDS:
-            raise ConfigError(f"epsilon_schedule must be one of {', '.join(DECAY_KINDS)}, got {self.epsilon_schedule!r}")
-        if self.decay_unit not in ("episode", "step"):
-            raise ConfigError(f"decay_unit must be 'episode' or 'step', got {self.decay_unit!r}")
-        if self.exploration not in EXPLORATIONS:
-            raise ConfigError(f"exploration must be one of {', '.join(EXPLORATIONS)}, got {self.exploration!r}")
-        if num("temperature", self.temperature) <= 0.0:
-            raise ConfigError(f"temperature must be positive, got {self.temperature}")
-        if not (0.0 < num("temperature_decay", self.temperature_decay) <= 1.0):
-            raise ConfigError(f"temperature_decay must lie in (0, 1], got {self.temperature_decay}")
-        if num("temperature_min", self.temperature_min) <= 0.0:
-            raise ConfigError(f"temperature_min must be positive, got {self.temperature_min}")
-        if num("ucb_c", self.ucb_c) < 0.0:
-            raise ConfigError(f"ucb_c must be non-negative, got {self.ucb_c}")
+        need(e >= 0.0, f"epsilon must be non-negative, got {e}")
+        need(e <= 1.0, f"epsilon is a probability and must be at most 1, got {e}")
+        need(0.0 < num("epsilon_decay", self.epsilon_decay) <= 1.0,
+             f"epsilon_decay must lie in (0, 1], got {self.epsilon_decay}")
+        need(0.0 <= num("epsilon_min", self.epsilon_min) <= 1.0,
+             f"epsilon_min must lie in [0, 1], got {self.epsilon_min}")
+        need(num("epsilon_decay_span", self.epsilon_decay_span, integer=True) >= 0,
+             f"epsilon_decay_span must be non-negative, got {self.epsilon_decay_span}")
+        need(self.epsilon_schedule is None or self.epsilon_schedule in DECAY_KINDS,
+             f"epsilon_schedule must be one of {', '.join(DECAY_KINDS)}, got {self.epsilon_schedule!r}")
+        need(self.decay_unit in ("episode", "step"), f"decay_unit must be 'episode' or 'step', got {self.decay_unit!r}")
+        need(self.exploration in EXPLORATIONS,
+             f"exploration must be one of {', '.join(EXPLORATIONS)}, got {self.exploration!r}")
+        need(num("temperature", self.temperature) > 0.0, f"temperature must be positive, got {self.temperature}")
+        need(0.0 < num("temperature_decay", self.temperature_decay) <= 1.0,
+             f"temperature_decay must lie in (0, 1], got {self.temperature_decay}")
+        need(num("temperature_min", self.temperature_min) > 0.0,
+             f"temperature_min must be positive, got {self.temperature_min}")
+        need(num("ucb_c", self.ucb_c) >= 0.0, f"ucb_c must be non-negative, got {self.ucb_c}")
         num("q_init", self.q_init)
-        if self.max_steps is not None and num("max_steps", self.max_steps, integer=True) < 1:
-            raise ConfigError(f"max_steps must be at least 1, got {self.max_steps}")
-        if num("n_step", self.n_step, integer=True) < 1:
-            raise ConfigError(f"n_step must be at least 1, got {self.n_step}")
-        if not (0.0 <= num("lambda_", self.lambda_) <= 1.0):
-            raise ConfigError(f"lambda_ must lie in [0, 1], got {self.lambda_}")
-        if self.trace not in ("accumulating", "replacing"):
-            raise ConfigError(f"trace must be 'accumulating' or 'replacing', got {self.trace!r}")
-        if self.importance_sampling not in ("weighted", "ordinary"):
-            raise ConfigError(f"importance_sampling must be 'weighted' or 'ordinary', got {self.importance_sampling!r}")
-        if num("planning_steps", self.planning_steps, integer=True) < 0:
-            raise ConfigError(f"planning_steps must be non-negative, got {self.planning_steps}")
-        if num("kappa", self.kappa) < 0.0:
-            raise ConfigError(f"kappa must be non-negative, got {self.kappa}")
-        if num("theta", self.theta) < 0.0:
-            raise ConfigError(f"theta must be non-negative, got {self.theta}")
-        if not isinstance(self.use_action_mask, bool):
-            raise ConfigError(f"use_action_mask must be true or false, got {self.use_action_mask!r}")
+        need(self.max_steps is None or num("max_steps", self.max_steps, integer=True) >= 1,
+             f"max_steps must be at least 1, got {self.max_steps}")
+        need(num("n_step", self.n_step, integer=True) >= 1, f"n_step must be at least 1, got {self.n_step}")
+        need(0.0 <= num("lambda_", self.lambda_) <= 1.0, f"lambda_ must lie in [0, 1], got {self.lambda_}")
+        need(self.trace in ("accumulating", "replacing"),
+             f"trace must be 'accumulating' or 'replacing', got {self.trace!r}")
+        need(self.importance_sampling in ("weighted", "ordinary"),
+             f"importance_sampling must be 'weighted' or 'ordinary', got {self.importance_sampling!r}")
+        need(num("planning_steps", self.planning_steps, integer=True) >= 0,
+             f"planning_steps must be non-negative, got {self.planning_steps}")
+        need(num("kappa", self.kappa) >= 0.0, f"kappa must be non-negative, got {self.kappa}")
+        need(num("theta", self.theta) >= 0.0, f"theta must be non-negative, got {self.theta}")
+        need(isinstance(self.use_action_mask, bool),
+             f"use_action_mask must be true or false, got {self.use_action_mask!r}")
         num("seed", self.seed, integer=True)
 
     # ------------------------------------------------------------------ construction

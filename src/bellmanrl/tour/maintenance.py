@@ -7,7 +7,7 @@ from bellmanrl.tour import TourContext, TourSection
 
 def section(ctx: TourContext) -> TourSection:
     """Compare corrective, preventive, random, optimal and learned maintenance (about 10 s; 3 s quick)."""
-    from bellmanrl.maintenance.compare import CompareSettings, compare
+    from bellmanrl.maintenance.compare import CompareSettings, compare_policies
     from bellmanrl.maintenance.report import format_table, plot_rows
     from bellmanrl.maintenance.config import load_config
 
@@ -16,7 +16,7 @@ def section(ctx: TourContext) -> TourSection:
         settings = CompareSettings(episodes=10, seeds=1, train_episodes=300, seed=ctx.seed)
     else:
         settings = CompareSettings(episodes=40, seeds=2, train_episodes=2000, seed=ctx.seed)
-    result = compare(cfg, settings)
+    result = compare_policies(cfg, settings)
     fig = ctx.run_dir / "maintenance_compare.png"
     plot_rows(result, fig)
     best = {r["policy"]: r for r in result["rows"]}

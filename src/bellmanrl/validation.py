@@ -1,0 +1,24 @@
+"""The one way a config checks itself: ``self.need(condition, message)`` in ``__post_init__``.
+
+Every algorithm config (tabular, DQN family, policy gradients) validates on construction and
+raises :class:`~bellmanrl.errors.ConfigError` whose message starts with the algorithm, so the
+command line's one error line says which config and which field was wrong.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from bellmanrl.errors import ConfigError
+
+
+class Validated:
+    """Mixin of the configs: :meth:`need` raises a :class:`ConfigError` prefixed by ``ALGO``."""
+
+    ALGO: ClassVar[str] = ""
+    """The algorithm's name, which starts every validation message."""
+
+    def need(self, cond: bool, msg: str) -> None:
+        """Raise :class:`ConfigError` with ``msg`` (prefixed by the algorithm) unless ``cond``."""
+        if not cond:
+            raise ConfigError(f"{self.ALGO} config: {msg}" if self.ALGO else msg)
