@@ -20,8 +20,8 @@ parameter is a view of one flat buffer, so gradient clipping and Adam are one co
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from dataclasses import dataclass
+from typing import Callable, ClassVar
 
 import numpy as np
 import torch
@@ -32,102 +32,74 @@ from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.mlp_backprop import _set_grad, mlp_backward, mlp_forward, plain_mlp
 from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import check_common
-from bellmanrl.deep.rollout import Rollout, collect_rollout
+from bellmanrl.deep.pg_config import PGConfig, check_seed_configs
+from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
+from bellmanrl.deep.seed_batch import SeedBatch, probe_info
+from bellmanrl.deep.stacked import StackedAdam, stacked_mlp
+from bellmanrl.deep.stacked_pg import stacked_actor_critic_grads
 from bellmanrl.deep.run import Run, set_torch_threads
-from bellmanrl.errors import ConfigError
 
 NAME = "ppo"
 
 
 @dataclass(frozen=True)
-class Config:
+class Config(PGConfig):
     """Hyperparameters of PPO; the defaults are rl-baselines3-zoo's CartPole-v1 values.
 
     Attributes
     ----------
-    env_id : Gymnasium environment id (any id the one door resolves, ``module:Env-vN`` too).
-    env_kwargs : Keyword arguments of the environment (``--env-kwarg k=v``).
-    gym_packages : Modules imported before the environment is made; they register it (``--gym-packages``).
-    total_timesteps : Environment steps over all envs (the loop stops at the first rollout end past it).
-    seed : The one seed: network init, action sampling, minibatch order, env resets.
-    device : Only "cpu" is supported by this family.
-    n_envs : Number of vectorized environments.
     n_steps : Steps per environment per rollout (rollout size = n_envs * n_steps).
     batch_size : Minibatch size of the gradient steps.
     n_epochs : Passes over each rollout.
-    gamma : Discount factor.
     gae_lambda : GAE parameter lambda.
+    gamma : Discount factor (rl-baselines3-zoo's 0.98).
     learning_rate : Initial Adam learning rate.
     lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
     clip_range : Initial clip epsilon of the surrogate.
     clip_schedule : "constant" or "linear" (anneal to 0).
     clip_range_vf : Clip of the value update around the old values (None: no clipping).
-    ent_coef : Weight of the entropy bonus.
     vf_coef : Weight of the value loss.
     max_grad_norm : Global gradient-norm clip.
     normalize_advantage : Normalize advantages per minibatch.
     target_kl : Stop the epochs of an update early when the approximate KL exceeds 1.5x this (None: never).
-    hidden : Hidden layer sizes of the actor and of the critic.
-    activation : Activation of the hidden layers.
-    ortho_init : Orthogonal initialization (SB3/baselines default).
-    log_std_init : Initial log standard deviation of the Gaussian policy (continuous actions).
     optimizer_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
     hand_gradients : Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd.
-    torch_threads : torch intra-op threads (None: leave torch's choice).
     """
 
-    env_id: str = "CartPole-v1"
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    gym_packages: tuple[str, ...] = ()
-    total_timesteps: int = 100_000
-    seed: int = 0
-    device: str = "cpu"
-    n_envs: int = 8
+    ALGO: ClassVar[str] = NAME
+
     n_steps: int = 32
     batch_size: int = 256
     n_epochs: int = 20
     gamma: float = 0.98
     gae_lambda: float = 0.8
-    learning_rate: float = 1e-3
     lr_schedule: str = "linear"
     clip_range: float = 0.2
     clip_schedule: str = "linear"
     clip_range_vf: float | None = None
-    ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     normalize_advantage: bool = True
     target_kl: float | None = None
-    hidden: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    ortho_init: bool = True
-    log_std_init: float = 0.0
     optimizer_eps: float = 1e-5
     hand_gradients: bool = True
-    torch_threads: int | None = 1
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
 
     def __post_init__(self):
-        check_common(self)
-        if self.n_steps < 1:
-            raise ConfigError(f"n_steps must be >= 1, got {self.n_steps}")
-        if not 1 <= self.batch_size <= self.n_steps * self.n_envs:
-            raise ConfigError(f"batch_size must lie in [1, n_envs * n_steps = {self.n_steps * self.n_envs}], "
-                              f"got {self.batch_size}")
-        if self.n_epochs < 1:
-            raise ConfigError(f"n_epochs must be >= 1, got {self.n_epochs}")
-        if not 0.0 <= self.gae_lambda <= 1.0:
-            raise ConfigError(f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
-        if self.clip_range <= 0:
-            raise ConfigError(f"clip_range must be positive, got {self.clip_range}")
+        super().__post_init__()
+        need = self.need
+        need(self.n_steps >= 1, f"n_steps must be >= 1, got {self.n_steps}")
+        need(1 <= self.batch_size <= self.n_steps * self.n_envs,
+             f"batch_size must lie in [1, n_envs * n_steps = {self.n_steps * self.n_envs}], got {self.batch_size}")
+        need(self.n_epochs >= 1, f"n_epochs must be >= 1, got {self.n_epochs}")
+        need(0.0 <= self.gae_lambda <= 1.0, f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
+        need(self.clip_range > 0, f"clip_range must be positive, got {self.clip_range}")
         for name in ("lr_schedule", "clip_schedule"):
-            if getattr(self, name) not in ("constant", "linear"):
-                raise ConfigError(f"{name} must be 'constant' or 'linear', got {getattr(self, name)!r}")
-        if self.max_grad_norm <= 0:
-            raise ConfigError(f"max_grad_norm must be positive, got {self.max_grad_norm}")
+            need(getattr(self, name) in ("constant", "linear"),
+                 f"{name} must be 'constant' or 'linear', got {getattr(self, name)!r}")
+        need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")
 
 
 def build_model(config, envs_or_info) -> ActorCritic:
@@ -160,8 +132,7 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
 
     * surrogate: ``dL/dlog pi = -A rho [rho A <= clip(rho) A] / B`` (the ``min`` passes the
       gradient only where the unclipped term is the smaller one);
-    * softmax: ``dlog pi(a)/dlogits = onehot(a) - pi``; entropy ``dH/dlogits = -pi (log pi + H)``;
-    * Gaussian: ``dlog pi/dmu = z / sigma``, ``dlog pi/dlog sigma = z^2 - 1`` with ``z = (a - mu)/sigma``;
+    * the policy head and its entropy: :func:`~bellmanrl.deep.policy_gradient_math.policy_head_grads`;
     * value: ``dL/dV = 2 vf_coef (V - R) / B``; then plain backprop through each MLP.
 
     With ``want_loss`` it returns ``(log_prob, loss, policy_loss, value_loss, entropy)`` too.
@@ -171,32 +142,15 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
     out, a_in = mlp_forward(actor, obs)
     v, c_in = mlp_forward(critic, obs)
     v = v.squeeze(-1)
-    if model.discrete:
-        logp_all = torch.log_softmax(out, dim=-1)
-        logp = logp_all.gather(1, actions.unsqueeze(1)).squeeze(1)
-    else:
-        inv_std = torch.exp(-model.log_std)
-        z = (actions - out) * inv_std
-        logp = (-0.5 * z * z - model.log_std - LOG_SQRT_2PI).sum(-1)
+    log_std = None if model.discrete else model.log_std
+    logp, aux = pgm.policy_log_prob(out, actions, log_std)
     ratio = torch.exp(logp - old_log_prob)
     surr1 = ratio * advantages
     surr2 = torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * advantages
     g_logp = (surr1 * (surr1 <= surr2)).mul_(-1.0 / B)
-    if model.discrete:
-        p = torch.exp(logp_all)
-        if onehot is None:
-            onehot = torch.zeros_like(p).scatter_(1, actions.unsqueeze(1), 1.0)
-        g_out = (onehot - p).mul_(g_logp.unsqueeze(1))
-        if ent_coef or want_loss:
-            ent_each = -(p * logp_all).sum(-1)
-        if ent_coef:
-            g_out.add_(p * (logp_all + ent_each.unsqueeze(1)), alpha=ent_coef / B)
-    else:
-        gl = g_logp.unsqueeze(1)
-        g_out = gl * z * inv_std
-        _set_grad(model.log_std, (gl * (z * z - 1.0)).sum(0) - ent_coef)
-        if want_loss:
-            ent_each = (0.5 + LOG_SQRT_2PI + model.log_std).sum(-1).expand(B)
+    g_out, g_log_std, ent_each = pgm.policy_head_grads(aux, actions, g_logp, ent_coef, log_std, onehot, want_loss)
+    if g_log_std is not None:
+        _set_grad(model.log_std, g_log_std)
     mlp_backward(actor, a_in, g_out)
     err = v - returns
     mlp_backward(critic, c_in, (err * (2.0 * vf_coef / B)).unsqueeze(1))
@@ -329,3 +283,144 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 def make_policy(checkpoint_state: dict, config: Config):
     """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record."""
     return policy_from_checkpoint(build_model, checkpoint_state, config)
+
+
+# --------------------------------------------------------------------------- K seeds at once
+
+
+def stacked_loss_and_grads(discrete: bool, actor: tuple, critic: tuple, log_std, obs, actions, old_log_prob,
+                           advantages, returns, clip, vf_coef: float, ent_coef: float, onehot=None,
+                           want_loss: bool = False):
+    """:func:`loss_and_grads` for K seeds at once: every tensor has a leading seed axis.
+
+    The clipped surrogate's ``dL/dlog pi = -A rho [rho A <= clip(rho) A] / B`` per seed, with
+    ``clip`` a float64 array ``[K]`` (each seed's clip range) and ``old_log_prob``,
+    ``advantages`` ``[K, B]``; the rest is
+    :func:`~bellmanrl.deep.stacked_pg.stacked_actor_critic_grads` (arguments and returns there).
+    """
+    B = obs.shape[1]
+    lo = torch.from_numpy((1.0 - clip).astype(np.float32)).unsqueeze(1)  # rounded as a float clip is
+    hi = torch.from_numpy((1.0 + clip).astype(np.float32)).unsqueeze(1)
+
+    def surrogate(logp):
+        ratio = torch.exp(logp - old_log_prob)
+        surr1 = ratio * advantages
+        surr2 = torch.clamp(ratio, lo, hi) * advantages
+        return (surr1 * (surr1 <= surr2)).mul_(-1.0 / B), lambda: -torch.min(surr1, surr2).mean(1)
+
+    return stacked_actor_critic_grads(discrete, actor, critic, log_std, obs, actions, returns, vf_coef, ent_coef,
+                                      surrogate, onehot, want_loss)
+
+
+def batchable(config: Config, model: ActorCritic) -> bool:
+    """Whether :func:`train_seeds` batches ``config``'s seeds: plain MLPs (vector observations), the
+    written-out gradient (``hand_gradients``, no value clipping) and no ``target_kl`` early stop.
+    Anything else (a CNN, autograd, per-seed early stopping) runs the seeds one after the other."""
+    return config.hand_gradients and config.target_kl is None and hand_gradient_layers(model, config) is not None
+
+
+def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[dict | None] | None = None,
+                progress: bool = False, env_fn: Callable | None = None) -> list:
+    """Train one PPO agent per config (identical but for ``seed``) together; one TrainResult a seed.
+
+    Each seed is the run :func:`train` makes for its config: its own environments, network,
+    Adam state (a row of one :class:`~bellmanrl.deep.stacked.StackedAdam`, clipped to its own
+    gradient norm), generator (actions and minibatch order), advantage normalization and run
+    folder (``runs[k]``: logs and checkpoints as a single run writes them, loadable by
+    :func:`make_policy`, resumable here with ``resume_states[k]`` or by :func:`train`). Only the
+    arithmetic is shared: the K networks act and learn in stacked batched products
+    (:mod:`bellmanrl.deep.stacked`). A seed whose loss goes non-finite stops alone.
+
+    The same random streams are drawn as by :func:`train`; the numbers differ from it by
+    float32 rounding only (the stacked products and torch's tanh against the single path's
+    GEMMs and compiled acting), so a seed's run is a statistically equivalent run, not the
+    identical one (``tests/test_deep_pg_seeds.py``). Configurations the stacked path does not
+    cover (:func:`batchable`) fall back to calling :func:`train` seed after seed.
+    """
+    resume_states = check_seed_configs(configs, runs, resume_states)
+    c0 = configs[0]
+    probe = build_model(c0, probe_info(c0, env_fn))
+    if not batchable(c0, probe):
+        return [train(c, r, resume_state=s, progress=progress, env_fn=env_fn)
+                for c, r, s in zip(configs, runs, resume_states)]
+    sb = SeedBatch(configs, runs, resume_states, build_model, env_fn)
+    K, N, T = sb.K, sb.N, c0.n_steps
+    obs_dim, discrete, act_dim, low, high = sb.info[:5]
+    opt = StackedAdam(sb.params, c0.learning_rate, eps=c0.optimizer_eps)
+    sb.restore([opt.row(k) for k in range(K)])
+    actor = stacked_mlp(sb.params, plain_mlp(sb.models[0].actor))
+    critic = stacked_mlp(sb.params, plain_mlp(sb.models[0].critic))
+    log_std = None if discrete else sb.params.stacked(sb.models[0].log_std)
+    n_batch = T * N
+    whole = c0.batch_size >= n_batch
+    seed_rows = torch.arange(K).unsqueeze(1)
+    sb.start(progress)
+    while sb.active.any():
+        collect_seed_rollouts(sb.seed_envs, sb.models, actor, critic, None if discrete else log_std[0], sb.buf, sb.obs,
+                              sb.gens, sb.tracker, sb.runs, sb.steps, sb.active, low, high)
+        live = sb.live()
+        done = sb.steps / c0.total_timesteps  # SB3's 1 - progress_remaining, per seed
+        lr = np.array([pgm.linear_schedule(c0.learning_rate, 0.0, d) for d in done]) if c0.lr_schedule == "linear" \
+            else np.full(K, c0.learning_rate)
+        clip = np.array([pgm.linear_schedule(c0.clip_range, 0.0, d) for d in done]) if c0.clip_schedule == "linear" \
+            else np.full(K, c0.clip_range)
+        opt.lr[:] = lr
+        clip_eff = np.maximum(clip, 1e-8)  # a clip annealed to exactly 0 still defines the loss
+        clip_t = torch.from_numpy(clip_eff.astype(np.float32)).unsqueeze(1)
+
+        buf = sb.buf
+        adv, ret = pgm.gae(buf.rewards, buf.values.numpy(), buf.next_values(), buf.terminated, buf.truncated,
+                           c0.gamma, c0.gae_lambda)  # column by column: each seed's own envs
+        b_obs = sb.seed_major(buf.obs)
+        b_act = sb.seed_major(buf.actions)
+        b_logp = sb.seed_major(buf.log_probs)
+        b_val = sb.seed_major(buf.values)
+        b_adv = torch.from_numpy(sb.seed_major(adv).astype(np.float32))
+        b_ret = torch.from_numpy(sb.seed_major(ret).astype(np.float32))
+        if c0.normalize_advantage and whole:
+            for k in live:
+                b_adv[k] = pgm.normalize(b_adv[k])
+        b_onehot = torch.zeros(K, n_batch, act_dim).scatter_(2, b_act.unsqueeze(2), 1.0) if discrete else None
+        stats = torch.zeros(K, 5)
+        n_mb = 0
+        kls = []
+        for epoch in range(c0.n_epochs):
+            last_epoch = epoch == c0.n_epochs - 1
+            if not whole:
+                perm = torch.stack([torch.randperm(n_batch, generator=sb.gens[k]) if sb.active[k]
+                                    else torch.arange(n_batch) for k in range(K)])
+            for start in range(0, n_batch, c0.batch_size):
+                if whole:
+                    mb = (b_obs, b_act, b_logp, b_adv, b_ret, b_onehot)
+                else:
+                    idx = perm[:, start:start + c0.batch_size]
+                    mb = tuple(None if x is None else x[seed_rows, idx]
+                               for x in (b_obs, b_act, b_logp, b_adv, b_ret, b_onehot))
+                    if c0.normalize_advantage and idx.shape[1] > 1:
+                        for k in live:
+                            mb[3][k] = pgm.normalize(mb[3][k])
+                mb_obs, mb_act, mb_logp, mb_adv, mb_ret, mb_onehot = mb
+                res = stacked_loss_and_grads(discrete, actor, critic, log_std, mb_obs, mb_act, mb_logp, mb_adv,
+                                             mb_ret, clip_eff, c0.vf_coef, c0.ent_coef, mb_onehot,
+                                             want_loss=last_epoch)
+                opt.step(c0.max_grad_norm, sb.active)
+                if last_epoch:
+                    logp, loss, pg_loss, v_loss, ent = res
+                    log_ratio = logp - mb_logp
+                    kls.append(((log_ratio.exp() - 1) - log_ratio).mean(1))
+                    frac = ((log_ratio.exp() - 1.0).abs() > clip_t).float().mean(1)
+                    stats += torch.stack([loss, pg_loss, v_loss, ent, frac], 1)
+                    n_mb += 1
+        s = (stats / n_mb).tolist()
+        approx_kl = torch.stack(kls).mean(0).tolist()
+        for k in live:
+            sk = s[k]
+            sb.runs[k].log_scalars(int(sb.steps[k]), {
+                "loss": sk[0], "policy_gradient_loss": sk[1], "value_loss": sk[2], "entropy_loss": -sk[3],
+                "clip_fraction": sk[4], "approx_kl": approx_kl[k],
+                "explained_variance": pgm.explained_variance(b_val[k], b_ret[k]),
+                "learning_rate": float(lr[k]), "clip_range": float(clip[k]), "n_updates": int(opt.t[k]),
+                **({} if discrete else {"std": float(log_std[0][k].exp().mean())})})
+            sb.after_update(k, sk[0])
+    return sb.results
+
