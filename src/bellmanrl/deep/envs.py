@@ -85,13 +85,19 @@ def _leaves(space):
 def make_env(env_id: str, render_mode: str | None = None, env_kwargs: dict[str, Any] | None = None,
              wrappers: list[Callable] | None = None, gym_packages=()):
     """One environment for a deep agent, through :func:`bellmanrl.envs.make` (the one door),
-    with its observations prepared (:func:`prepare_observations`)."""
+    with its observations prepared (:func:`prepare_observations`). An ``ALE/`` id gets the
+    standard Atari pipeline instead (:func:`bellmanrl.envs.atari.make_atari`): 84x84 grayscale
+    frames, frame skip 4, no-op starts, FIRE where needed, 4 frames stacked, true rewards."""
     from bellmanrl.envs import make
+    from bellmanrl.envs.atari import is_atari_id, make_atari
 
     kwargs = dict(env_kwargs or {})
     if render_mode is not None:
         kwargs["render_mode"] = render_mode
-    env = prepare_observations(make(env_id, gym_packages=gym_packages, **kwargs))
+    if is_atari_id(env_id):  # an ALE id: the standard Atari pipeline, chosen by the id
+        env = make_atari(env_id, gym_packages=gym_packages, **kwargs)
+    else:
+        env = prepare_observations(make(env_id, gym_packages=gym_packages, **kwargs))
     for w in wrappers or []:
         env = w(env)
     return env
@@ -158,6 +164,11 @@ class SameStepVectorEnv:
         self.render_mode = getattr(first, "render_mode", None)
         self.copy = True
         self._obs = np.zeros(self.observation_space.shape, dtype=self.observation_space.dtype)
+        from bellmanrl.envs.atari import has_lives
+
+        #: Per env, whether its last step lost a life (Atari games; None for other environments):
+        #: the learners count it as a termination (:func:`bellmanrl.envs.atari.learning_signal`).
+        self.life_lost = np.zeros(self.num_envs, dtype=bool) if has_lives(first) else None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         for i, env in enumerate(self.envs):
@@ -170,8 +181,11 @@ class SameStepVectorEnv:
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         info: dict[str, Any] = {}
+        lives = self.life_lost
         for i, env in enumerate(self.envs):
-            o, r, te, tr, _ = env.step(actions[i])
+            o, r, te, tr, inf = env.step(actions[i])
+            if lives is not None:
+                lives[i] = inf.get("life_lost", False)
             if te or tr:
                 if not info:
                     info = {"final_obs": np.full(n, None, dtype=object), "_final_obs": np.zeros(n, dtype=bool)}

@@ -8,6 +8,12 @@ is the *real* last observation (``final_obs`` for a finished episode), never the
 
 Storage is preallocated NumPy; sampling draws indices from an explicit
 ``np.random.Generator`` and hands NumPy views that ``torch.from_numpy`` wraps without copying.
+
+Stacked frames (Atari's ``(4, 84, 84)`` uint8 observations) are stored once each in a
+:class:`FrameStore`: consecutive observations share three of their four frames, so storing
+``obs`` and ``next_obs`` whole keeps every frame eight times (56 GB for a million transitions);
+the store keeps each frame once (about 7.9 GB for a million, with its slack) and a transition
+keeps the frames' positions, from which :meth:`ReplayBuffer.take` rebuilds both stacks.
 """
 
 from __future__ import annotations
@@ -20,20 +26,41 @@ from bellmanrl.errors import CheckpointError, ConfigError
 
 
 class ReplayBuffer:
-    """Uniform replay over the last ``capacity`` transitions (Lin 1992; Mnih et al. 2015)."""
+    """Uniform replay over the last ``capacity`` transitions (Lin 1992; Mnih et al. 2015).
+
+    With ``frame_envs`` (the number of environments feeding it) observations are stacks of
+    frames, ``obs_shape = (stack, *frame_shape)``, kept in a :class:`FrameStore`: ``obs`` and
+    ``next_obs`` then hold pointers, :func:`step_into_replay` feeds the store and :meth:`take`
+    rebuilds the stacks. A transition whose frames the ring has overwritten (rare: see
+    :func:`frame_store_size`) is never sampled.
+    """
 
     def __init__(self, capacity: int, obs_shape: tuple[int, ...], rng: np.random.Generator,
-                 obs_dtype=np.float32, action_shape: tuple[int, ...] = (), action_dtype=np.int64):
+                 obs_dtype=np.float32, action_shape: tuple[int, ...] = (), action_dtype=np.int64,
+                 frame_envs: int | None = None):
         if capacity < 1:
             raise ConfigError(f"buffer_size must be >= 1, got {capacity}")
-        from bellmanrl.resources import check_memory
+        from bellmanrl.resources import check_memory, format_bytes
 
-        per = 2 * np.dtype(obs_dtype).itemsize * int(np.prod(obs_shape)) + np.dtype(action_dtype).itemsize * int(np.prod(action_shape)) + 8
-        check_memory(float(capacity) * per, f"a replay buffer of buffer_size={capacity}")
+        obs_bytes = np.dtype(obs_dtype).itemsize * int(np.prod(obs_shape))
+        act_bytes = np.dtype(action_dtype).itemsize * int(np.prod(action_shape))
+        if frame_envs is None:
+            need = float(capacity) * (2 * obs_bytes + act_bytes + 8)
+            what = f"a replay buffer of buffer_size={capacity}"
+        else:
+            stack = int(obs_shape[0])
+            n_frames = frame_store_size(capacity, frame_envs, stack)
+            need = float(n_frames) * obs_bytes / stack + float(capacity) * (2 * 8 * stack + act_bytes + 8)
+            what = (f"a replay buffer of buffer_size={capacity} ({format_bytes(obs_bytes / stack)} frames, "
+                    f"each stored once; lower buffer_size)")
+        check_memory(need, what)
         self.capacity = int(capacity)
         self.rng = rng
-        self.obs = np.zeros((capacity, *obs_shape), dtype=obs_dtype)
-        self.next_obs = np.zeros((capacity, *obs_shape), dtype=obs_dtype)
+        self.frames = None if frame_envs is None else FrameStore(n_frames, tuple(obs_shape[1:]), frame_envs, stack,
+                                                                 obs_dtype)
+        stored_shape, stored_dtype = (obs_shape, obs_dtype) if self.frames is None else ((stack,), np.int64)
+        self.obs = np.zeros((capacity, *stored_shape), dtype=stored_dtype)
+        self.next_obs = np.zeros((capacity, *stored_shape), dtype=stored_dtype)
         self.actions = np.zeros((capacity, *action_shape), dtype=action_dtype)
         self.rewards = np.zeros(capacity, dtype=np.float32)
         self.discounts = np.zeros(capacity, dtype=np.float32)
@@ -66,10 +93,29 @@ class ReplayBuffer:
     def sample_indices(self, batch_size: int, n_batches: int | None = None) -> np.ndarray:
         """Uniform indices, shape ``(batch_size,)`` or ``(n_batches, batch_size)``."""
         shape = batch_size if n_batches is None else (n_batches, batch_size)
-        return self.rng.integers(0, self.size, size=shape)
+        idx = self.rng.integers(0, self.size, size=shape)
+        if self.frames is not None:  # redraw the (rare) transitions whose frames were overwritten
+            for _ in range(1000):
+                dead = self.dead(idx)
+                if not dead.any():
+                    return idx
+                idx[dead] = self.rng.integers(0, self.size, size=int(dead.sum()))
+            raise ConfigError("the replay buffer's frame store holds too few live transitions: "
+                              "its observations are not stacks of consecutive frames")
+        return idx
+
+    def dead(self, idx: np.ndarray) -> np.ndarray:
+        """Whether each transition at ``idx`` lost a frame to the store's ring (always False without one)."""
+        if self.frames is None:
+            return np.zeros(np.shape(idx), dtype=bool)
+        return self.obs[idx].min(axis=-1) < self.frames.floor
 
     def take(self, idx: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(obs, actions, rewards, discounts, next_obs)`` at ``idx`` (any index shape)."""
+        if self.frames is not None:
+            gather = self.frames.gather
+            return (gather(self.obs[idx]), self.actions[idx], self.rewards[idx], self.discounts[idx],
+                    gather(self.next_obs[idx]))
         return self.obs[idx], self.actions[idx], self.rewards[idx], self.discounts[idx], self.next_obs[idx]
 
     # ------------------------------------------------------------------ checkpoints
@@ -79,20 +125,116 @@ class ReplayBuffer:
         import torch
 
         n = self.size
-        return {
+        state = {
             "obs": torch.from_numpy(self.obs[:n].copy()), "next_obs": torch.from_numpy(self.next_obs[:n].copy()),
             "actions": torch.from_numpy(self.actions[:n].copy()), "rewards": torch.from_numpy(self.rewards[:n].copy()),
             "discounts": torch.from_numpy(self.discounts[:n].copy()), "pos": int(self.pos), "size": int(n),
         }
+        if self.frames is not None:
+            state["frames"] = self.frames.state_dict()
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         """Restore contents saved by :meth:`state_dict`."""
         n = int(state["size"])
         if n > self.capacity or tuple(state["obs"].shape[1:]) != self.obs.shape[1:]:
             raise CheckpointError("replay buffer in the checkpoint does not fit this config")
+        if (self.frames is None) != ("frames" not in state):
+            raise CheckpointError("replay buffer in the checkpoint does not fit this config (frames stored once or not)")
         for name in ("obs", "next_obs", "actions", "rewards", "discounts"):
             getattr(self, name)[:n] = state[name].numpy()
         self.pos, self.size = int(state["pos"]), n
+        if self.frames is not None:
+            self.frames.load_state_dict(state["frames"])
+
+
+class FrameStore:
+    """Frames of stacked observations, each kept once in a ring; a stack is a row of pointers.
+
+    Each environment's current observation is a row of ``stack`` pointers (:attr:`cur`);
+    pointers count frames ever pushed, and frame ``p`` lives at ``p % n_frames`` until it is
+    overwritten, ``n_frames`` pushes later. A step's next observation is the current one
+    shifted by one frame (``FrameStackObservation``), so :meth:`advance` pushes only its newest
+    frame -- after checking that the other frames are the ones the shifted pointers hold, so a
+    stack that is not a shift (any other environment) is pushed whole and stays exact. A new
+    episode's first observation is pushed by :meth:`start`: one frame when the stack repeats
+    the reset frame (Gymnasium's padding), else every frame. Episode boundaries are therefore
+    right by construction: a stack is rebuilt from the pointers it was stored with, never by
+    looking back along the ring.
+    """
+
+    def __init__(self, n_frames: int, frame_shape: tuple[int, ...], n_envs: int, stack: int, dtype=np.uint8):
+        self.n_frames = int(n_frames)
+        self.stack = int(stack)
+        self.frames = np.zeros((self.n_frames, *frame_shape), dtype=dtype)
+        self.pushed = 0
+        self.cur = np.zeros((n_envs, self.stack), dtype=np.int64)
+        self.synced = False  # False until :meth:`start` has seen the environments' observations
+
+    @property
+    def floor(self) -> int:
+        """The oldest pointer whose frame is still stored."""
+        return self.pushed - self.n_frames
+
+    def _push(self, frames: np.ndarray) -> np.ndarray:
+        n = len(frames)
+        ptrs = self.pushed + np.arange(n, dtype=np.int64)
+        self.frames[ptrs % self.n_frames] = frames
+        self.pushed += n
+        return ptrs
+
+    def start(self, rows: np.ndarray, obs: np.ndarray) -> None:
+        """Make ``obs`` (stacks, one per row in ``rows``) the current observations of those envs."""
+        for i, o in zip(np.flatnonzero(rows) if rows.dtype == bool else rows, obs):
+            if (o == o[-1]).all():  # padded with the reset frame: one frame is enough
+                self.cur[i] = self._push(o[-1:])[0]
+            else:
+                self.cur[i] = self._push(o)
+        self.synced = True
+
+    def advance(self, next_obs: np.ndarray) -> np.ndarray:
+        """Pointers of every env's next observation (which becomes current); returns a copy."""
+        k = self.stack
+        if k > 1:
+            shifted = self.frames[self.cur[:, 1:] % self.n_frames]
+            same = (shifted == next_obs[:, :-1]).reshape(len(next_obs), -1).all(axis=1)
+        else:
+            same = np.ones(len(next_obs), dtype=bool)
+        if same.all():
+            new = self._push(next_obs[:, -1])
+            self.cur[:, :-1] = self.cur[:, 1:]
+            self.cur[:, -1] = new
+        else:
+            for i in range(len(next_obs)):
+                if same[i]:
+                    self.cur[i, :-1] = self.cur[i, 1:].copy()
+                    self.cur[i, -1] = self._push(next_obs[i, -1:])[0]
+                else:
+                    self.cur[i] = self._push(next_obs[i])
+        return self.cur.copy()
+
+    def gather(self, ptrs: np.ndarray) -> np.ndarray:
+        """The stacks of pointer rows ``ptrs`` (any leading shape): ``(..., stack, *frame_shape)``."""
+        return self.frames[ptrs % self.n_frames]
+
+    def state_dict(self) -> dict:
+        import torch
+
+        return {"frames": torch.from_numpy(self.frames.copy()), "pushed": int(self.pushed)}
+
+    def load_state_dict(self, state: dict) -> None:
+        if tuple(state["frames"].shape) != self.frames.shape:
+            raise CheckpointError("the frame store in the checkpoint does not fit this config")
+        self.frames[:] = state["frames"].numpy()
+        self.pushed = int(state["pushed"])
+        self.synced = False  # the environments restart: their first observations are pushed again
+
+
+def frame_store_size(capacity: int, n_envs: int, stack: int) -> int:
+    """Frames a store for ``capacity`` transitions holds: one a transition, plus 1/8 slack for
+    the extra frames of episode starts (a lost life is no episode start; a game of Pong or
+    Breakout lasts hundreds of steps), plus a few stacks per environment."""
+    return int(capacity) + int(capacity) // 8 + 4 * stack * int(n_envs) + 64
 
 
 class PrioritizedReplayBuffer(ReplayBuffer):
@@ -143,6 +285,12 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             bounds = np.where(go_right, bounds - self.tree[left], bounds)
             nodes = left + go_right
         idx = np.minimum(nodes - self.leaf0, self.size - 1)
+        dead = self.dead(idx)
+        if dead.any():  # frames overwritten: never replay them again, draw the batch anew
+            self._set(np.unique(idx[dead]), np.zeros(len(np.unique(idx[dead]))))
+            if self.tree[1] <= 0:
+                raise ConfigError("the replay buffer's frame store holds no live transitions")
+            return self.sample(batch_size, beta)
         p = self.tree[idx + self.leaf0] / total
         w = (self.size * np.maximum(p, 1e-12)) ** (-beta)
         return idx, (w / w.max()).astype(np.float32)
@@ -171,11 +319,16 @@ class PrioritizedReplayBuffer(ReplayBuffer):
 
 def make_replay(config, obs_shape: tuple[int, ...], rng: np.random.Generator, obs_dtype=np.float32) -> ReplayBuffer:
     """The replay buffer a Q learner's ``config`` asks for (its ``buffer_size``, ``prioritized``,
-    ``per_alpha`` and ``per_eps`` fields): uniform or proportional prioritized."""
+    ``per_alpha`` and ``per_eps`` fields): uniform or proportional prioritized. An Atari game
+    (an ``ALE/`` id: stacked uint8 frames) stores each frame once (:class:`FrameStore`)."""
+    from bellmanrl.envs.atari import is_atari_id
+
+    frames = is_atari_id(config.env_id) and len(obs_shape) == 3 and np.dtype(obs_dtype) == np.uint8
+    kwargs = {"obs_dtype": obs_dtype, "frame_envs": config.n_envs if frames else None}
     if config.prioritized:
         return PrioritizedReplayBuffer(config.buffer_size, obs_shape, rng, alpha=config.per_alpha,
-                                       eps=config.per_eps, obs_dtype=obs_dtype)
-    return ReplayBuffer(config.buffer_size, obs_shape, rng, obs_dtype=obs_dtype)
+                                       eps=config.per_eps, **kwargs)
+    return ReplayBuffer(config.buffer_size, obs_shape, rng, **kwargs)
 
 
 def step_into_replay(envs, obs: np.ndarray, actions: np.ndarray, buffer: ReplayBuffer, windows: "NStepWindows | None",
@@ -187,17 +340,29 @@ def step_into_replay(envs, obs: np.ndarray, actions: np.ndarray, buffer: ReplayB
     truncation bootstraps), or the closed n-step windows when ``windows`` is given.
     """
     from bellmanrl.deep.envs import real_next_obs
+    from bellmanrl.envs.atari import learning_signal
 
     next_obs, rewards, terminated, truncated, info = envs.step(actions)
     next_obs = next_obs.astype(obs_dtype, copy=False)
     real_next = real_next_obs(next_obs, terminated, truncated, info)
+    done = terminated | truncated
+    # What is learned from: an Atari game's rewards clipped and its lost lives terminal; the
+    # caller gets the true rewards and episode ends (for the log).
+    r_learn, term_learn = learning_signal(rewards, terminated, getattr(envs, "life_lost", None))
+    store = buffer.frames
+    if store is not None:  # frames stored once: the transitions hold pointers
+        if not store.synced:
+            store.start(np.arange(len(obs)), obs)
+        obs, real_next = store.cur.copy(), store.advance(real_next)
+        if done.any():
+            store.start(done, next_obs[done])
     if windows is None:
-        buffer.add(obs, actions, rewards, np.float32(gamma) * (1.0 - terminated), real_next)
+        buffer.add(obs, actions, r_learn, np.float32(gamma) * (1.0 - term_learn), real_next)
     else:
-        ready = windows.push(obs, actions, rewards, terminated, truncated, real_next)
+        ready = windows.push(obs, actions, r_learn, term_learn, truncated, real_next)
         if ready is not None:
             buffer.add(*ready)
-    return next_obs, rewards, terminated | truncated
+    return next_obs, rewards, done
 
 
 class NStepWindows:

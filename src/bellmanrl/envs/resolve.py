@@ -6,6 +6,8 @@
   (``"Taxi-v4"``, ``"CartPole-v1"``);
 - a ``"module:Env-vN"`` id, Gymnasium's own convention: ``module`` is imported first (it
   registers ``Env-vN``), as ``gymnasium.make`` does;
+- an ale-py game (``"ALE/Pong-v5"``), registered when first asked for
+  (:mod:`bellmanrl.envs.atari`; ``bellmanrl[atari]`` installs ale-py);
 - any id registered by the modules named in ``gym_packages`` (rl-baselines3-zoo's
   ``--gym-packages``), imported before the id is looked up;
 - a ``gymnasium.Env`` instance (returned as it is) or a zero-argument callable returning one.
@@ -136,6 +138,10 @@ def resolve_id(env_id: str, gym_packages: Iterable[str] | None = None) -> str:
         module, _, name = env_id.partition(":")
         import_gym_packages([module])
         env_id = name
+    if env_id.startswith("ALE/"):  # ale-py's games register on first use (or say how to install it)
+        from bellmanrl.envs.atari import register_ale
+
+        register_ale()
     registry = gymnasium.envs.registration.registry
     if env_id not in registry and env_id in ALIASES and ALIASES[env_id] in registry:
         new = ALIASES[env_id]
