@@ -61,11 +61,14 @@ Presets
 ``bellmanrl/deep/presets/<NAME>.toml`` holds tables ``[zoo."CartPole-v1"]`` (rl-baselines3-zoo's
 hyperparameters, translated to our Config field names) and ``[tuned."CartPole-v1"]`` (ours).
 With no ``--preset`` the tuned table is used when there is one for that environment.
+``presets/atari.toml`` holds one table per algorithm and kind for every ``ALE/`` game
+(rl-baselines3-zoo's ``atari`` entry), listed as the environment ``atari``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import sys
 import tomllib
@@ -135,12 +138,35 @@ def load_presets(algo: str) -> dict[str, dict[str, dict[str, Any]]]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"preset file {fname} is not valid TOML: {exc}") from exc
-    return {kind: dict(data.get(kind, {})) for kind in PRESET_KINDS}
+    out = {kind: dict(data.get(kind, {})) for kind in PRESET_KINDS}
+    atari = _atari_presets().get(algo.replace("-", "_"), {})
+    for kind in PRESET_KINDS:
+        if kind in atari:
+            out[kind].setdefault(ATARI_PRESET, dict(atari[kind]))
+    return out
+
+
+#: The preset table used for every ``ALE/`` game (rl-baselines3-zoo's ``atari`` entry).
+ATARI_PRESET = "atari"
+
+
+@functools.lru_cache(maxsize=1)
+def _atari_presets() -> dict[str, Any]:
+    """``presets/atari.toml``: ``{algo: {kind: {...}}}``, the tables of every Atari game."""
+    text = resources.files("bellmanrl.deep").joinpath("presets", "atari.toml").read_text(encoding="utf-8")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"preset file atari.toml is not valid TOML: {exc}") from exc
 
 
 def preset_values(algo: str, env_id: str, preset: str | None) -> dict[str, Any]:
     """Hyperparameters of ``preset`` ("zoo", "tuned" or None = tuned if it exists) for ``env_id``."""
+    from bellmanrl.envs.atari import is_atari_id
+
     presets = load_presets(algo)
+    if is_atari_id(env_id):  # one table for every game, unless a game has its own
+        env_id = env_id if env_id in presets.get(preset or "tuned", {}) else ATARI_PRESET
     if preset is None:
         return dict(presets.get("tuned", {}).get(env_id, {}))
     if preset not in PRESET_KINDS:

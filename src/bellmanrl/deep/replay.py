@@ -11,8 +11,8 @@ Storage is preallocated NumPy; sampling draws indices from an explicit
 
 Stacked frames (Atari's ``(4, 84, 84)`` uint8 observations) are stored once each in a
 :class:`FrameStore`: consecutive observations share three of their four frames, so storing
-``obs`` and ``next_obs`` whole keeps every frame eight times (56 GB for a million transitions);
-the store keeps each frame once (about 7.9 GB for a million, with its slack) and a transition
+``obs`` and ``next_obs`` whole keeps every frame eight times (53 GiB for a million transitions);
+the store keeps each frame once (7.5 GiB for a million, with its slack) and a transition
 keeps the frames' positions, from which :meth:`ReplayBuffer.take` rebuilds both stacks.
 """
 
@@ -40,25 +40,21 @@ class ReplayBuffer:
                  frame_envs: int | None = None):
         if capacity < 1:
             raise ConfigError(f"buffer_size must be >= 1, got {capacity}")
-        from bellmanrl.resources import check_memory, format_bytes
+        from bellmanrl.resources import check_memory
 
-        obs_bytes = np.dtype(obs_dtype).itemsize * int(np.prod(obs_shape))
-        act_bytes = np.dtype(action_dtype).itemsize * int(np.prod(action_shape))
-        if frame_envs is None:
-            need = float(capacity) * (2 * obs_bytes + act_bytes + 8)
-            what = f"a replay buffer of buffer_size={capacity}"
-        else:
-            stack = int(obs_shape[0])
-            n_frames = frame_store_size(capacity, frame_envs, stack)
-            need = float(n_frames) * obs_bytes / stack + float(capacity) * (2 * 8 * stack + act_bytes + 8)
-            what = (f"a replay buffer of buffer_size={capacity} ({format_bytes(obs_bytes / stack)} frames, "
-                    f"each stored once; lower buffer_size)")
-        check_memory(need, what)
+        what = f"a replay buffer of buffer_size={capacity}"
+        if frame_envs is not None:
+            what += " (each frame stored once; lower buffer_size)"
+        check_memory(replay_bytes(capacity, obs_shape, obs_dtype, action_shape, action_dtype, frame_envs), what)
         self.capacity = int(capacity)
         self.rng = rng
-        self.frames = None if frame_envs is None else FrameStore(n_frames, tuple(obs_shape[1:]), frame_envs, stack,
-                                                                 obs_dtype)
-        stored_shape, stored_dtype = (obs_shape, obs_dtype) if self.frames is None else ((stack,), np.int64)
+        self.frames = None
+        stored_shape, stored_dtype = obs_shape, obs_dtype
+        if frame_envs is not None:
+            stack = int(obs_shape[0])
+            self.frames = FrameStore(frame_store_size(capacity, frame_envs, stack), tuple(obs_shape[1:]), frame_envs,
+                                     stack, obs_dtype)
+            stored_shape, stored_dtype = (stack,), np.int64
         self.obs = np.zeros((capacity, *stored_shape), dtype=stored_dtype)
         self.next_obs = np.zeros((capacity, *stored_shape), dtype=stored_dtype)
         self.actions = np.zeros((capacity, *action_shape), dtype=action_dtype)
@@ -228,6 +224,23 @@ class FrameStore:
         self.frames[:] = state["frames"].numpy()
         self.pushed = int(state["pushed"])
         self.synced = False  # the environments restart: their first observations are pushed again
+
+
+def replay_bytes(capacity: int, obs_shape, obs_dtype=np.float32, action_shape=(), action_dtype=np.int64,
+                 frame_envs: int | None = None) -> float:
+    """Bytes a :class:`ReplayBuffer` of ``capacity`` transitions takes (what :func:`check_memory` is asked for).
+
+    Observations stored whole take ``2 * capacity`` of them (``obs`` and ``next_obs``); frames
+    stored once take :func:`frame_store_size` frames plus two rows of ``stack`` pointers a
+    transition: for a million Atari transitions 7.5 GiB instead of 53 GiB.
+    """
+    obs_bytes = np.dtype(obs_dtype).itemsize * int(np.prod(obs_shape))
+    per = np.dtype(action_dtype).itemsize * int(np.prod(action_shape)) + 8  # action, reward, discount
+    if frame_envs is None:
+        return float(capacity) * (2 * obs_bytes + per)
+    stack = int(obs_shape[0])
+    return (float(frame_store_size(capacity, frame_envs, stack)) * obs_bytes / stack
+            + float(capacity) * (2 * 8 * stack + per))
 
 
 def frame_store_size(capacity: int, n_envs: int, stack: int) -> int:

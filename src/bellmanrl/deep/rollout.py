@@ -5,6 +5,8 @@ apart and the value of the real last observation of each truncated episode (``in
 of SAME_STEP autoreset) stored for the bootstrap; :func:`collect_rollout` fills it under the
 current policy (a plain MLP actor acts through compiled code, drawing from the same torch
 generator), logging finished episodes through :class:`~bellmanrl.deep.envs.EpisodeStats`.
+An Atari game's rewards are stored clipped and its lost lives as terminations
+(:func:`bellmanrl.envs.atari.learning_signal`); the log gets the true game scores.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from numba import njit
 from bellmanrl.deep.envs import EpisodeStats, final_obs
 from bellmanrl.deep.mlp_backprop import compiled_mlp
 from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic, env_actions
+from bellmanrl.envs.atari import learning_signal
 
 
 @dataclass
@@ -101,6 +104,7 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
     """
     T, N = buf.rewards.shape
     discrete = model.discrete
+    lives = getattr(envs, "life_lost", None)
     finals: list[tuple[int, np.ndarray, np.ndarray]] = []  # (t, env indices, final observations)
     # A plain MLP actor acts through compiled code on NumPy views of its weights (built here,
     # per rollout, so the views always point at the current parameter storage); the random
@@ -135,8 +139,8 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
                 env_a = env_actions(a, discrete, low, high)
             obs, r, term, trunc, info = envs.step(env_a)
             step += N
-            buf.rewards[t] = r
-            buf.terminated[t] = term
+            # an Atari game: clipped rewards and lost lives terminal for learning, true ones logged
+            buf.rewards[t], buf.terminated[t] = learning_signal(r, term, lives)
             buf.truncated[t] = trunc
             done = term | trunc
             if done.any():

@@ -1,0 +1,331 @@
+"""Atari: the learning signal, frames stored once in replay, the pipeline's wrappers, presets, a smoke run.
+
+The frame store and the learning signal are checked on hand-made environments (fast, no ale-py);
+the wrapper order, shapes, dtypes and life handling on real ALE games (skipped where ale-py is
+not installed); one slow end-to-end run trains DQN on Pong through the CLI and records it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from bellmanrl.deep.envs import EpisodeStats, SameStepVectorEnv, make_env
+from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer, replay_bytes, step_into_replay
+from bellmanrl.envs.atari import AtariLives, learning_signal
+from bellmanrl.errors import ResourceLimitError
+
+
+# --------------------------------------------------------------------------- the learning signal
+
+
+def test_learning_signal_clips_rewards_and_ends_the_bootstrap_at_a_lost_life():
+    r = np.array([7.0, -3.0, 0.0, 1.0])
+    term = np.array([False, False, True, False])
+    lost = np.array([True, False, False, False])
+    r_learn, term_learn = learning_signal(r, term, lost)
+    np.testing.assert_array_equal(r_learn, [1.0, -1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(term_learn, [True, False, True, False])
+    same_r, same_t = learning_signal(r, term, None)  # not an Atari pipeline: unchanged
+    assert same_r is r and same_t is term
+
+
+class FakeGame(gym.Env):
+    """An ALE-like game: frames count the steps, rewards of 7, a life lost every 3rd step, FIRE logged.
+
+    ``frame_t`` is a 6x6 uint8 image filled with a number unique to the step (over all
+    instances, through ``base``), so a stack rebuilt from the wrong frames is seen at once.
+    Episodes end (terminated) after ``lengths[k]`` steps, or are truncated where ``truncate``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, lengths=(9,), truncate=(), base=0):
+        self.observation_space = gym.spaces.Box(0, 255, (6, 6), np.uint8)
+        self.action_space = gym.spaces.Discrete(2)
+        self.lengths, self.truncate, self.counter = list(lengths), set(truncate), base
+        self.episode, self.t, self.actions = -1, 0, []
+
+    def get_action_meanings(self):
+        return ["NOOP", "FIRE"]
+
+    def _frame(self):
+        self.counter = (self.counter + 1) % 251
+        return np.full((6, 6), self.counter, dtype=np.uint8)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.episode += 1
+        self.t, self.lives = 0, 3
+        return self._frame(), {"lives": self.lives}
+
+    def step(self, action):
+        self.actions.append(int(action))
+        self.t += 1
+        if self.t % 3 == 0 and self.lives > 1:
+            self.lives -= 1
+        n = self.lengths[self.episode % len(self.lengths)]
+        end = self.t >= n
+        cut = end and self.episode in self.truncate
+        return self._frame(), 7.0, end and not cut, cut, {"lives": self.lives}
+
+
+def fake_vec(n_envs=2, lengths=(9,), truncate=(), lives=True, stack=4):
+    def make(i):
+        env = FakeGame(lengths, truncate, base=100 * i)
+        env = AtariLives(env) if lives else env
+        return gym.wrappers.FrameStackObservation(env, stack)
+
+    envs = SameStepVectorEnv([lambda i=i: make(i) for i in range(n_envs)])
+    obs, _ = envs.reset(seed=0)
+    return envs, obs
+
+
+def test_atari_lives_marks_lost_lives_and_presses_fire_after_reset_and_each_lost_life():
+    envs, _ = fake_vec(n_envs=1, lengths=(9,))
+    game = envs.envs[0].unwrapped
+    assert game.actions == [1]  # FIRE on reset
+    flags = []
+    for _ in range(3):
+        envs.step(np.array([0]))
+        flags.append(bool(envs.life_lost[0]))
+    # the 2nd agent step is the game's 3rd (FIRE was the 1st): a life is lost, then FIRE pressed
+    assert flags == [False, True, False]
+    assert game.actions == [1, 0, 0, 1, 0]
+
+
+def test_rewards_are_clipped_and_lost_lives_terminal_for_learning_but_not_in_the_log():
+    envs, obs = fake_vec(n_envs=1, lengths=(30,))
+    buf = ReplayBuffer(100, (4, 6, 6), np.random.default_rng(0), obs_dtype=np.uint8, frame_envs=1)
+    stats = EpisodeStats(1)
+    returned, ends, lost = [], [], []
+    for _ in range(12):
+        obs, r, done = step_into_replay(envs, obs, np.array([0]), buf, None, 0.9, np.uint8)
+        returned.append(float(r[0]))
+        ends.append(bool(done[0]))
+        lost.append(bool(envs.life_lost[0]))
+        stats.update(r, done)
+    _, _, r_stored, d_stored, _ = buf.take(np.arange(len(buf)))
+    assert all(x > 7.0 - 1e-9 for x in returned)  # the log sees the game's rewards (7, or 14 with a FIRE)
+    np.testing.assert_array_equal(r_stored, 1.0)  # the learner sees their sign
+    assert any(lost) and not any(ends)  # a lost life does not end the game ...
+    np.testing.assert_allclose(d_stored, np.where(lost, 0.0, 0.9))  # ... but ends the bootstrap
+    assert stats.returns[0] == pytest.approx(sum(returned))
+
+
+def test_a_lost_life_closes_the_n_step_windows():
+    envs, obs = fake_vec(n_envs=1, lengths=(40,))
+    buf = ReplayBuffer(100, (4, 6, 6), np.random.default_rng(0), obs_dtype=np.uint8, frame_envs=1)
+    windows = NStepWindows(1, 3, 0.5)
+    lost = []
+    for _ in range(5):
+        obs, _, _ = step_into_replay(envs, obs, np.array([0]), buf, windows, 0.5, np.uint8)
+        lost.append(bool(envs.life_lost[0]))
+    assert lost == [False, True, False, True, False]
+    _, _, g, d, _ = buf.take(np.arange(len(buf)))
+    # the life lost at step 2 closes steps 1-2 with discount 0: G = 1 + 0.5 * 1 and G = 1
+    np.testing.assert_allclose(g[:2], [1.5, 1.0])
+    np.testing.assert_allclose(d[:2], [0.0, 0.0])
+
+
+# --------------------------------------------------------------------------- frames stored once
+
+
+def _fill(frame_envs, n_steps, n_envs=2, lengths=(5, 1, 7, 2), truncate=(1, 2), capacity=1000, n_step=1,
+          prioritized=False):
+    """The same game stream into a buffer storing frames once (``frame_envs``) or whole stacks (``None``)."""
+    envs, obs = fake_vec(n_envs, lengths, truncate, lives=False)
+    kw = dict(obs_dtype=np.uint8, frame_envs=frame_envs)
+    buf = (PrioritizedReplayBuffer(capacity, (4, 6, 6), np.random.default_rng(0), **kw) if prioritized
+           else ReplayBuffer(capacity, (4, 6, 6), np.random.default_rng(0), **kw))
+    windows = NStepWindows(n_envs, n_step, 0.9) if n_step > 1 else None
+    rng = np.random.default_rng(1)
+    for _ in range(n_steps):
+        obs, _, _ = step_into_replay(envs, obs, rng.integers(0, 2, n_envs), buf, windows, 0.9, np.uint8)
+    return buf
+
+
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_stacks_rebuilt_from_frames_stored_once_equal_the_stacks_stored_whole(n_step):
+    # episodes of 5, 1, 7 and 2 steps, the 2nd and 3rd truncated: every kind of boundary, two envs
+    whole = _fill(None, 120, n_step=n_step)
+    once = _fill(2, 120, n_step=n_step)
+    assert len(whole) == len(once) > 200
+    idx = np.arange(len(whole))
+    for a, b in zip(whole.take(idx), once.take(idx)):
+        np.testing.assert_array_equal(a, b)
+    assert once.frames.pushed < 1.6 * len(once)  # about one frame a transition, not eight
+
+
+def test_a_hand_made_episode_boundary_is_rebuilt_exactly():
+    # one env, episodes of 2 steps (the first truncated): frames count 1, 2, 3 | 4, 5, 6 | ...
+    envs, obs = fake_vec(n_envs=1, lengths=(2,), truncate=(0,), lives=False, stack=3)
+    buf = ReplayBuffer(10, (3, 6, 6), np.random.default_rng(0), obs_dtype=np.uint8, frame_envs=1)
+    for _ in range(4):
+        obs, _, _ = step_into_replay(envs, obs, np.array([0]), buf, None, 0.9, np.uint8)
+    o, _, _, d, o2 = buf.take(np.arange(4))
+    firsts = lambda stacks: stacks[:, :, 0, 0].tolist()  # noqa: E731 - the number of each frame
+    # the first obs of an episode is padded with its reset frame; a truncation's next obs is the
+    # real last one (3), not the next episode's reset frame (4)
+    assert firsts(o) == [[1, 1, 1], [1, 1, 2], [4, 4, 4], [4, 4, 5]]
+    assert firsts(o2) == [[1, 1, 2], [1, 2, 3], [4, 4, 5], [4, 5, 6]]
+    np.testing.assert_allclose(d, [0.9, 0.9, 0.9, 0.0])  # truncated bootstraps, terminated does not
+
+
+def test_transitions_whose_frames_were_overwritten_are_never_sampled():
+    # episodes of 1 step push two frames a transition: the ring (capacity + 1/8 + slack) wraps first
+    buf = _fill(1, 400, n_envs=1, lengths=(1,), truncate=(), capacity=100)
+    dead = buf.dead(np.arange(len(buf)))
+    assert dead.any() and not dead.all()
+    idx = buf.sample_indices(64, 20)
+    assert not buf.dead(idx).any()
+    o, _, _, _, o2 = buf.take(idx)
+    assert (o[:, :, 0] == o[:, :, -1]).all()  # a one-step episode's obs: the reset frame four times
+    assert (o2[:, :, -1, 0, 0] == (o[:, :, -1, 0, 0].astype(int) + 1) % 251).all()
+    per = _fill(1, 400, n_envs=1, lengths=(1,), truncate=(), capacity=100, prioritized=True)
+    idx, w = per.sample(256, 0.4)
+    assert not per.dead(idx).any() and np.isfinite(w).all()
+
+
+def test_a_million_atari_transitions_fit_when_frames_are_stored_once(monkeypatch):
+    once = replay_bytes(1_000_000, (4, 84, 84), np.uint8, frame_envs=1)
+    whole = replay_bytes(1_000_000, (4, 84, 84), np.uint8)
+    assert 7.0 * 2**30 < once < 8.0 * 2**30 and whole > 52 * 2**30
+    monkeypatch.setenv("BELLMANRL_MEMORY_LIMIT", "1G")
+    with pytest.raises(ResourceLimitError, match=r"buffer_size=1000000 \(each frame stored once"):
+        ReplayBuffer(1_000_000, (4, 84, 84), np.random.default_rng(0), obs_dtype=np.uint8, frame_envs=1)
+
+
+def test_frames_survive_a_checkpoint_of_the_replay():
+    buf = _fill(2, 60)
+    again = ReplayBuffer(1000, (4, 6, 6), np.random.default_rng(0), obs_dtype=np.uint8, frame_envs=2)
+    again.load_state_dict(buf.state_dict())
+    idx = np.arange(len(buf))
+    for a, b in zip(buf.take(idx), again.take(idx)):
+        np.testing.assert_array_equal(a, b)
+
+
+# --------------------------------------------------------------------------- the ALE pipeline
+
+
+needs_ale = pytest.mark.skipif(importlib.util.find_spec("ale_py") is None,
+                               reason="ale-py is not installed (pip install bellmanrl[atari])")
+
+
+def _chain(env):
+    out = []
+    while env is not None:
+        out.append(env)
+        env = getattr(env, "env", None)
+    return out
+
+
+@needs_ale
+def test_the_pipeline_is_gymnasiums_wrappers_in_sb3s_order_with_uint8_stacks():
+    env = make_env("ALE/Pong-v5")
+    chain = _chain(env)
+    names = [type(e).__name__ for e in chain]
+    assert names[:3] == ["FrameStackObservation", "AtariLives", "AtariPreprocessing"]
+    assert type(chain[-1]).__name__ == "AtariEnv" and chain[-1]._frameskip == 1
+    pre = chain[2]
+    assert (pre.noop_max, pre.frame_skip, pre.screen_size, pre.terminal_on_life_loss) == (30, 4, (84, 84), False)
+    assert env.observation_space.shape == (4, 84, 84) and env.observation_space.dtype == np.uint8
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4, 84, 84) and obs.dtype == np.uint8
+    assert (obs == obs[-1]).all()  # the first stack repeats the reset frame
+    obs2, *_ = env.step(0)
+    np.testing.assert_array_equal(obs2[:-1], obs[1:])  # a shift by one frame
+    env.close()
+
+
+@needs_ale
+def test_breakout_fires_and_goes_on_across_lost_lives_in_evaluation():
+    env = make_env("ALE/Breakout-v5")
+    assert env.get_wrapper_attr("fire") == 1  # Breakout needs FIRE; Pong does not care
+    env.reset(seed=0)
+    lost = False
+    for _ in range(2000):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        if info["life_lost"]:
+            lost = True
+            assert not terminated and info["lives"] >= 1  # the game goes on: no end at a lost life
+            break
+    assert lost
+    env.close()
+
+
+def test_zoo_presets_exist_for_every_atari_learner():
+    from bellmanrl.deep.registry import resolve_config
+
+    _, dqn_cfg = resolve_config("dqn", "ALE/Breakout-v5", preset="zoo")
+    assert (dqn_cfg.buffer_size, dqn_cfg.learning_rate, dqn_cfg.learning_starts, dqn_cfg.target_update_interval,
+            dqn_cfg.exploration_final_eps) == (100_000, 1e-4, 100_000, 1_000, 0.01)
+    _, ppo_cfg = resolve_config("ppo", "ALE/Pong-v5", preset="zoo")
+    assert (ppo_cfg.n_envs, ppo_cfg.n_steps, ppo_cfg.batch_size, ppo_cfg.clip_range, ppo_cfg.ent_coef) == (8, 128, 256, 0.1, 0.01)
+    _, a2c_cfg = resolve_config("a2c", "ALE/Pong-v5", preset="zoo")
+    assert (a2c_cfg.n_envs, a2c_cfg.vf_coef, a2c_cfg.optimizer) == (16, 0.25, "rmsprop")
+    _, rb = resolve_config("rainbow", "ALE/Pong-v5", preset="zoo")
+    assert rb.noisy and rb.prioritized and rb.n_step == 3 and rb.learning_rate == 6.25e-5
+    for algo in ("c51", "qrdqn"):
+        resolve_config(algo, "ALE/Pong-v5", preset="zoo")
+
+
+def test_a_missing_ale_py_is_one_line_naming_the_extra(monkeypatch):
+    from bellmanrl.envs import atari
+
+    monkeypatch.setattr(atari, "PREFIX", "ALEX/")  # as if nothing were registered yet
+    monkeypatch.setitem(sys.modules, "ale_py", None)  # and the import failed
+    with pytest.raises(Exception, match=r"install bellmanrl\[atari\]"):
+        atari.register_ale()
+
+
+@needs_ale
+def test_dqn_trains_a_few_hundred_steps_on_pong_from_frames_stored_once():
+    from bellmanrl.deep import dqn
+
+    cfg = dqn.Config(env_id="ALE/Pong-v5", total_timesteps=160, learning_starts=100, buffer_size=1000,
+                     log_interval=100)
+    res = dqn.train(cfg)
+    assert res.steps == 160 and res.stop_reason == "done"
+    assert res.state["obs_shape"] == [4, 84, 84]
+
+
+@needs_ale
+@pytest.mark.slow
+def test_cli_trains_dqn_on_pong_with_the_zoo_preset_evaluates_and_records(tmp_path):
+    run = tmp_path / "pong"
+    cmd = [sys.executable, "-m", "bellmanrl"]
+    p = subprocess.run(cmd + ["train", "dqn", "--env", "ALE/Pong-v5", "--preset", "zoo", "--timesteps", "400",
+                              "--set", "learning_starts=200", "--set", "buffer_size=2000", "--run-dir", str(run),
+                              "--quiet", "--no-tensorboard"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    p = subprocess.run(cmd + ["evaluate", str(run), "--episodes", "1", "--json"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    import json
+
+    score = json.loads(p.stdout)["returns"][0]
+    assert -21 <= score <= 21 and score == int(score)  # a whole game's true score
+    out = tmp_path / "pong.mp4"
+    p = subprocess.run(cmd + ["record", str(run), "--out", str(out), "--max-steps", "60"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(out, memtest=False)
+    assert len(frames) == 61 and frames[0].shape[:2] == (210, 160)
+
+
+@needs_ale
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_dqn_and_c51_train_on_pong_on_cuda():
+    from bellmanrl.deep import c51, dqn
+
+    for module in (dqn, c51):
+        cfg = module.Config(env_id="ALE/Pong-v5", total_timesteps=200, learning_starts=100, buffer_size=1000,
+                            device="cuda")
+        assert module.train(cfg).steps == 200
