@@ -127,8 +127,13 @@ class SmallCNN(nn.Module):
         if x.dim() == 2:
             x = x.reshape(x.shape[0], *self.in_shape)
         if self.channels_last:
-            x = x.permute(0, 3, 1, 2)
-        return self.fc(self.conv(x.float() / 255.0))
+            x = x.permute(0, 3, 1, 2)  # a channels-last view: already laid out as oneDNN likes
+        x = x.float() / 255.0  # out of place: a float input is the caller's tensor
+        if x.device.type == "cpu":
+            # oneDNN's convolutions run about 20% faster, forward and backward, on channels-last
+            # input (measured: Nature CNN, batch 32 of 4x84x84, one thread), to float rounding
+            x = x.contiguous(memory_format=torch.channels_last)
+        return self.fc(self.conv(x))
 
 
 class DuelingHead(nn.Module):
