@@ -272,7 +272,11 @@ def test_zoo_presets_exist_for_every_atari_learner():
     assert (a2c_cfg.n_envs, a2c_cfg.vf_coef, a2c_cfg.optimizer) == (16, 0.25, "rmsprop")
     _, rb = resolve_config("rainbow", "ALE/Pong-v5", preset="zoo")
     assert rb.noisy and rb.prioritized and rb.n_step == 3 and rb.learning_rate == 6.25e-5
-    for algo in ("c51", "qrdqn"):
+    from bellmanrl.deep.registry import algorithm_names, atari_presets
+
+    have = {algo for algo in algorithm_names() if atari_presets(algo)}
+    assert have == {"dqn", "c51", "qrdqn", "rainbow", "ppo", "a2c"}
+    for algo in have:  # every field name and type checked by the Config
         resolve_config(algo, "ALE/Pong-v5", preset="zoo")
 
 

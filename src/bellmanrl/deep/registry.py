@@ -62,7 +62,7 @@ Presets
 hyperparameters, translated to our Config field names) and ``[tuned."CartPole-v1"]`` (ours).
 With no ``--preset`` the tuned table is used when there is one for that environment.
 ``presets/atari.toml`` holds one table per algorithm and kind for every ``ALE/`` game
-(rl-baselines3-zoo's ``atari`` entry), listed as the environment ``atari``.
+(rl-baselines3-zoo's ``atari`` entry; :func:`atari_presets`).
 """
 
 from __future__ import annotations
@@ -138,21 +138,11 @@ def load_presets(algo: str) -> dict[str, dict[str, dict[str, Any]]]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"preset file {fname} is not valid TOML: {exc}") from exc
-    out = {kind: dict(data.get(kind, {})) for kind in PRESET_KINDS}
-    atari = _atari_presets().get(algo.replace("-", "_"), {})
-    for kind in PRESET_KINDS:
-        if kind in atari:
-            out[kind].setdefault(ATARI_PRESET, dict(atari[kind]))
-    return out
-
-
-#: The preset table used for every ``ALE/`` game (rl-baselines3-zoo's ``atari`` entry).
-ATARI_PRESET = "atari"
+    return {kind: dict(data.get(kind, {})) for kind in PRESET_KINDS}
 
 
 @functools.lru_cache(maxsize=1)
-def _atari_presets() -> dict[str, Any]:
-    """``presets/atari.toml``: ``{algo: {kind: {...}}}``, the tables of every Atari game."""
+def _atari_tables() -> dict[str, Any]:
     text = resources.files("bellmanrl.deep").joinpath("presets", "atari.toml").read_text(encoding="utf-8")
     try:
         return tomllib.loads(text)
@@ -160,20 +150,30 @@ def _atari_presets() -> dict[str, Any]:
         raise ConfigError(f"preset file atari.toml is not valid TOML: {exc}") from exc
 
 
+def atari_presets(algo: str) -> dict[str, dict[str, Any]]:
+    """``algo``'s tables in ``presets/atari.toml`` as ``{"zoo": {...}}``: one table per kind,
+    used for every ``ALE/`` game (rl-baselines3-zoo's ``atari`` entry)."""
+    return {kind: dict(table) for kind, table in _atari_tables().get(algo.replace("-", "_"), {}).items()}
+
+
 def preset_values(algo: str, env_id: str, preset: str | None) -> dict[str, Any]:
     """Hyperparameters of ``preset`` ("zoo", "tuned" or None = tuned if it exists) for ``env_id``."""
     from bellmanrl.envs.atari import is_atari_id
 
     presets = load_presets(algo)
-    if is_atari_id(env_id):  # one table for every game, unless a game has its own
-        env_id = env_id if env_id in presets.get(preset or "tuned", {}) else ATARI_PRESET
+    atari = atari_presets(algo)
+    if is_atari_id(env_id) and env_id not in presets.get(preset or "tuned", {}):  # one table for every game
+        if preset is None:
+            return dict(atari.get("tuned", {}))
+        if preset in atari:
+            return dict(atari[preset])
     if preset is None:
         return dict(presets.get("tuned", {}).get(env_id, {}))
     if preset not in PRESET_KINDS:
         raise ConfigError(f"--preset must be one of {', '.join(PRESET_KINDS)}, got {preset!r}")
     table = presets.get(preset, {})
     if env_id not in table:
-        have = ", ".join(sorted(table)) or "none"
+        have = ", ".join(sorted(table) + (["every ALE/ game"] if preset in atari else [])) or "none"
         raise ConfigError(f"no {preset} preset of {algo} for {env_id!r} (presets exist for: {have})")
     return dict(table[env_id])
 
