@@ -18,7 +18,10 @@ Usage::
     python benchmarks/bench_atari.py --steps 20000          # shorter, for a loaded machine
     python benchmarks/bench_atari.py --quick                # 2k steps (learning from 1k): checks that it runs
 
-The goal is at least 2x SB3's steps per second; the summary prints the ratio and whether it
+The goal is at least 2x SB3's steps per second. Each run reports agent steps per second of
+wall-clock time and per second of the process's CPU time: on a shared machine the wall clock
+measures the neighbours' load as much as the code, so the goal is judged on CPU time (one torch
+thread each, so CPU time is the work done). Each line prints both ratios and whether the goal
 was met. ``--json PATH`` writes the rows with date, machine and load (``_record.py``).
 """
 
@@ -43,17 +46,17 @@ def zoo(steps: int, learning_starts: int) -> dict:
     return z
 
 
-def run_ours(env_id: str, z: dict, seed: int) -> tuple[float, int]:
+def run_ours(env_id: str, z: dict, seed: int) -> tuple[float, float, int]:
     from bellmanrl.deep import dqn
     from bellmanrl.deep.registry import resolve_config
 
     _, cfg = resolve_config("dqn", env_id, preset="zoo", overrides={**z, "seed": seed, "torch_threads": 1})
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = dqn.train(cfg)
-    return time.perf_counter() - t0, len(res.episode_returns)
+    return time.perf_counter() - t0, time.process_time() - c0, len(res.episode_returns)
 
 
-def run_sb3(env_id: str, z: dict, seed: int) -> tuple[float, int]:
+def run_sb3(env_id: str, z: dict, seed: int) -> tuple[float, float, int]:
     import torch
     from stable_baselines3 import DQN
     from stable_baselines3.common.env_util import make_atari_env
@@ -67,12 +70,12 @@ def run_sb3(env_id: str, z: dict, seed: int) -> tuple[float, int]:
                 gradient_steps=z["gradient_steps"], exploration_fraction=z["exploration_fraction"],
                 exploration_final_eps=z["exploration_final_eps"], max_grad_norm=z["max_grad_norm"],
                 seed=seed, verbose=0, device="cpu")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(z["total_timesteps"])
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     episodes = len(model.ep_info_buffer)  # Monitor's games (up to its window of 100)
     env.close()
-    return seconds, episodes
+    return seconds, cpu, episodes
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,16 +97,18 @@ def main(argv: list[str] | None = None) -> int:
           f"(learning from {starts}), load average at start {os.getloadavg()[0]:.2f}", flush=True)
     ratios = []
     for env_id in args.games.split(","):
-        ours_s, ours_eps = run_ours(env_id, z, args.seed)
-        sb3_s, sb3_eps = run_sb3(env_id, z, args.seed)
-        ratio = sb3_s / ours_s
-        ratios.append(ratio)
-        row = record.add(game=env_id, steps=steps, learning_starts=starts, bellmanrl_steps_per_s=round(steps / ours_s, 1),
-                         sb3_steps_per_s=round(steps / sb3_s, 1), ratio=round(ratio, 2), bellmanrl_s=round(ours_s, 1),
-                         sb3_s=round(sb3_s, 1), goal_met="yes" if ratio >= GOAL else "no")
-        print(f"{env_id:18s} bellmanrl {row['bellmanrl_steps_per_s']:7.1f} steps/s ({ours_s:6.1f} s, {ours_eps} games) | "
-              f"SB3 {row['sb3_steps_per_s']:7.1f} steps/s ({sb3_s:6.1f} s) | ratio {ratio:.2f}x "
-              f"(goal {GOAL:.0f}x: {'met' if ratio >= GOAL else 'not met'})", flush=True)
+        ours_s, ours_cpu, ours_eps = run_ours(env_id, z, args.seed)
+        sb3_s, sb3_cpu, sb3_eps = run_sb3(env_id, z, args.seed)
+        ratio, cpu_ratio = sb3_s / ours_s, sb3_cpu / ours_cpu
+        ratios.append(cpu_ratio)
+        row = record.add(game=env_id, steps=steps, learning_starts=starts,
+                         bellmanrl_steps_per_s=round(steps / ours_s, 1), sb3_steps_per_s=round(steps / sb3_s, 1),
+                         ratio=round(ratio, 2), bellmanrl_steps_per_cpu_s=round(steps / ours_cpu, 1),
+                         sb3_steps_per_cpu_s=round(steps / sb3_cpu, 1), cpu_ratio=round(cpu_ratio, 2),
+                         goal_met="yes" if cpu_ratio >= GOAL else "no")
+        print(f"{env_id:16s} bellmanrl {steps / ours_s:6.1f} steps/s, {steps / ours_cpu:6.1f} per CPU s ({ours_eps} games) | "
+              f"SB3 {steps / sb3_s:6.1f} steps/s, {steps / sb3_cpu:6.1f} per CPU s | ratio {ratio:.2f}x wall, "
+              f"{cpu_ratio:.2f}x CPU (goal {GOAL:.0f}x: {'met' if cpu_ratio >= GOAL else 'not met'})", flush=True)
     print(f"load average at end {os.getloadavg()[0]:.2f}")
     if args.json:
         print(f"wrote {record.write(args.json)}")
