@@ -124,6 +124,7 @@ nav:
           - decisions/hand-written-gradients.md
           - decisions/policy-gradient-details.md
           - decisions/zoo-translation.md
+          - decisions/atari-pipeline.md
       - Experiments:
           - decisions/what-a-seed-scores.md
           - decisions/tuning-execution.md
