@@ -19,7 +19,7 @@ import torch
 from bellmanrl.deep.envs import EpisodeStats, SameStepVectorEnv, make_env
 from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer, replay_bytes, step_into_replay
 from bellmanrl.envs.atari import AtariLives, learning_signal
-from bellmanrl.errors import ResourceLimitError
+from bellmanrl.errors import ResourceLimitError, UnknownEnvironmentError
 
 
 # --------------------------------------------------------------------------- the learning signal
@@ -285,7 +285,7 @@ def test_a_missing_ale_py_is_one_line_naming_the_extra(monkeypatch):
 
     monkeypatch.setattr(atari, "PREFIX", "ALEX/")  # as if nothing were registered yet
     monkeypatch.setitem(sys.modules, "ale_py", None)  # and the import failed
-    with pytest.raises(Exception, match=r"install bellmanrl\[atari\]"):
+    with pytest.raises(UnknownEnvironmentError, match=r"install bellmanrl\[atari\]"):
         atari.register_ale()
 
 

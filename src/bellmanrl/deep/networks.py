@@ -128,12 +128,12 @@ class SmallCNN(nn.Module):
             x = x.reshape(x.shape[0], *self.in_shape)
         if self.channels_last:
             x = x.permute(0, 3, 1, 2)  # a channels-last view: already laid out as oneDNN likes
-        x = x.float() / 255.0  # out of place: a float input is the caller's tensor
         if x.device.type == "cpu":
             # oneDNN's convolutions run about 20% faster, forward and backward, on channels-last
-            # input (measured: Nature CNN, batch 32 of 4x84x84, one thread), to float rounding
+            # input (measured: Nature CNN, batch 32 of 4x84x84, one thread), to float rounding;
+            # laid out before the conversion (uint8 moves a quarter of the bytes), which keeps it
             x = x.contiguous(memory_format=torch.channels_last)
-        return self.fc(self.conv(x))
+        return self.fc(self.conv(x.float() / 255.0))  # out of place: a float input is the caller's tensor
 
 
 class DuelingHead(nn.Module):
