@@ -301,6 +301,19 @@ def test_dqn_trains_a_few_hundred_steps_on_pong_from_frames_stored_once():
 
 
 @needs_ale
+def test_a_python_agent_acts_on_the_preprocessed_stacks():
+    import bellmanrl
+
+    agent = bellmanrl.DQN("ALE/Pong-v5", seed=0, learning_starts=50, buffer_size=500)
+    agent.learn(80)
+    env = make_env("ALE/Pong-v5")
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.predict(obs)
+    assert env.action_space.contains(action)
+    env.close()
+
+
+@needs_ale
 @pytest.mark.slow
 def test_cli_trains_dqn_on_pong_with_the_zoo_preset_evaluates_and_records(tmp_path):
     run = tmp_path / "pong"

@@ -197,9 +197,16 @@ class DeepAgent:
             from bellmanrl.deep.envs import prepare_observations
             from bellmanrl.envs import make
 
+            from bellmanrl.deep.envs import make_env
+            from bellmanrl.envs.atari import is_atari_id
+
             c = self.config
-            raw = make(self._env_fn) if self._env_fn is not None \
-                else make(c.env_id, gym_packages=c.gym_packages, **c.env_kwargs)
+            if self._env_fn is not None:
+                raw = make(self._env_fn)
+            elif is_atari_id(c.env_id):  # an Atari agent sees the preprocessed (4, 84, 84) stacks
+                raw = make_env(c.env_id, env_kwargs=c.env_kwargs, gym_packages=c.gym_packages)
+            else:
+                raw = make(c.env_id, gym_packages=c.gym_packages, **c.env_kwargs)
             prepared = prepare_observations(raw)
             self._obs = (raw.observation_space, (lambda o: o) if prepared is raw else prepared.observation)
             if self._env_fn is None:
