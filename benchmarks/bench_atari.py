@@ -62,6 +62,9 @@ def run_sb3(env_id: str, z: dict, seed: int) -> tuple[float, float, int]:
     from stable_baselines3.common.env_util import make_atari_env
     from stable_baselines3.common.vec_env import VecFrameStack
 
+    from bellmanrl.envs.atari import register_ale
+
+    register_ale()  # gym.register_envs(ale_py), which SB3 leaves to its user
     torch.set_num_threads(1)
     env = VecFrameStack(make_atari_env(env_id, n_envs=1, seed=seed, env_kwargs={"frameskip": 1}), n_stack=4)
     model = DQN("CnnPolicy", env, learning_rate=z["learning_rate"], buffer_size=z["buffer_size"],
