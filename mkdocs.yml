@@ -123,6 +123,7 @@ nav:
           - decisions/threads-and-denormals.md
           - decisions/hand-written-gradients.md
           - decisions/policy-gradient-details.md
+          - decisions/batched-seeds-pg.md
           - decisions/zoo-translation.md
           - decisions/atari-pipeline.md
       - Experiments:
