@@ -22,11 +22,11 @@ from typing import Callable, ClassVar
 import numpy as np
 import torch
 
-from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.envs import EpisodeStats, space_info, start_training
 from bellmanrl.deep.networks import ActorCritic, env_actions
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
 from bellmanrl.deep.pg_config import PGConfig
-from bellmanrl.deep.run import Run, set_torch_threads
+from bellmanrl.deep.run import Run
 
 NAME = "actor-critic"
 
@@ -78,13 +78,7 @@ def td_errors(r_t, discount_t, v_tm1, v_t):
 def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
           env_fn: Callable | None = None):
     """Train the one-step actor-critic; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
-    run = run if run is not None else Run(None, algo=NAME, config=config)
-    set_torch_threads(config.torch_threads)
-    torch.manual_seed(config.seed)
-    step = int(resume_state["step"]) if resume_state else 0
-    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
-                          gym_packages=config.gym_packages, env_fn=env_fn)
-    info = space_info(envs)
+    run, step, envs, obs, info = start_training(config, run, resume_state, env_fn, NAME)
     obs_dim, discrete, _, low, high = info[:5]
     model = build_model(config, info)
     actor_params = list(model.actor.parameters()) + ([model.log_std] if not discrete else [])

@@ -292,3 +292,23 @@ def spaces_of(config) -> SpaceInfo:
         return space_info(SameStepVectorEnv([lambda: env]))
     finally:
         env.close()
+
+
+def start_training(config, run, resume_state: dict | None, env_fn, algo: str):
+    """The first lines of a single-seed ``train``: ``(run, step, envs, obs, info)``.
+
+    An in-memory :class:`~bellmanrl.deep.run.Run` when ``run`` is None, torch's threads and
+    seed set from ``config``, the step to resume from (0 for a new run), and ``config.n_envs``
+    environments reset from that step (:func:`make_envs`) with their :func:`space_info`.
+    """
+    import torch
+
+    from bellmanrl.deep.run import Run, set_torch_threads
+
+    run = run if run is not None else Run(None, algo=algo, config=config)
+    set_torch_threads(config.torch_threads)
+    torch.manual_seed(config.seed)
+    step = int(resume_state["step"]) if resume_state else 0
+    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
+                          gym_packages=config.gym_packages, env_fn=env_fn)
+    return run, step, envs, obs, space_info(envs)

@@ -31,11 +31,11 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.envs import make_envs, space_info
+from bellmanrl.deep.envs import space_info, start_training
 from bellmanrl.deep.networks import ActorCritic, env_actions
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
 from bellmanrl.deep.pg_config import PGConfig
-from bellmanrl.deep.run import Run, set_torch_threads
+from bellmanrl.deep.run import Run
 
 NAME = "reinforce"
 
@@ -152,13 +152,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     """Train REINFORCE; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
     from bellmanrl.deep import envs as _envs
 
-    run = run if run is not None else Run(None, algo=NAME, config=config)
-    set_torch_threads(config.torch_threads)
-    torch.manual_seed(config.seed)
-    step = int(resume_state["step"]) if resume_state else 0
-    envs, _ = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
-                          gym_packages=config.gym_packages, env_fn=env_fn)
-    info = space_info(envs)
+    run, step, envs, _, info = start_training(config, run, resume_state, env_fn, NAME)
     _, discrete, _, low, high = info[:5]
     model = build_model(config, info)
     groups = [{"params": list(model.actor.parameters()) + ([model.log_std] if not discrete else []),
