@@ -7,6 +7,8 @@ command line's one error line says which config and which field was wrong.
 
 from __future__ import annotations
 
+import math
+from numbers import Integral, Real
 from typing import ClassVar
 
 from bellmanrl.errors import ConfigError
@@ -22,3 +24,13 @@ class Validated:
         """Raise :class:`ConfigError` with ``msg`` (prefixed by the algorithm) unless ``cond``."""
         if not cond:
             raise ConfigError(f"{self.ALGO} config: {msg}" if self.ALGO else msg)
+
+
+def positive_number(x) -> bool:
+    """Whether ``x`` is a finite real number above 0 (a bool is not a number here)."""
+    return isinstance(x, Real) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+
+
+def whole_number(x) -> bool:
+    """Whether ``x`` is an integer (Python's or NumPy's; a bool is not one here)."""
+    return isinstance(x, Integral) and not isinstance(x, bool)

@@ -32,7 +32,6 @@ that the returned policy's stationary distribution weights them to 0, i.e. the p
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -46,9 +45,10 @@ from bellmanrl.mdp.model import CSRArrays, TabularMDP, policy_matrix
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.result import SolverResult
+from bellmanrl.validation import Validated, positive_number
 
 @dataclass(frozen=True)
-class AverageRewardConfig:
+class AverageRewardConfig(Validated):
     """Settings of :func:`relative_value_iteration` and :func:`average_policy_iteration`."""
 
     epsilon: float = 1e-8
@@ -61,14 +61,11 @@ class AverageRewardConfig:
     """Reference state whose relative value is pinned to 0 during the iterations."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.epsilon, (int, float)) and self.epsilon > 0 and math.isfinite(self.epsilon)):
-            raise ConfigError(f"epsilon must be a positive number, got {self.epsilon!r}")
-        if int(self.max_iter) < 1:
-            raise ConfigError(f"max_iter must be at least 1, got {self.max_iter}")
-        if not (0.0 < float(self.tau) <= 1.0):
-            raise ConfigError(f"tau must lie in (0, 1], got {self.tau}")
-        if int(self.ref) < 0:
-            raise ConfigError(f"ref must be a state index, got {self.ref}")
+        need = self.need
+        need(positive_number(self.epsilon), f"epsilon must be a positive number, got {self.epsilon!r}")
+        need(int(self.max_iter) >= 1, f"max_iter must be at least 1, got {self.max_iter}")
+        need(0.0 < float(self.tau) <= 1.0, f"tau must lie in (0, 1], got {self.tau}")
+        need(int(self.ref) >= 0, f"ref must be a state index, got {self.ref}")
 
 
 # ---------------------------------------------------------------------- the undiscounted model

@@ -30,18 +30,20 @@ from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.result import SolverResult, utility_view
+from bellmanrl.validation import Validated, whole_number
 
 
 @dataclass(frozen=True)
-class FiniteHorizonConfig:
+class FiniteHorizonConfig(Validated):
     """Settings of :func:`finite_horizon`, validated on construction."""
 
     horizon: int
     """Number of decision stages N (at least 1)."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.horizon, bool) or not isinstance(self.horizon, (int, np.integer)) or self.horizon < 1:
-            raise ConfigError(f"the horizon must be an integer >= 1, got {self.horizon!r}")
+        need = self.need
+        need(whole_number(self.horizon) and self.horizon >= 1,
+             f"the horizon must be an integer >= 1, got {self.horizon!r}")
 
 
 def final_values(mdp: TabularMDP, h: Any) -> np.ndarray:

@@ -25,7 +25,6 @@ same certificate as the other solvers, ``||T V - V||_inf``, and its error bound.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -38,13 +37,14 @@ from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.result import SolverResult, optimality_residual, utility_view, value_error_bound
+from bellmanrl.validation import Validated, positive_number
 
 #: HiGHS methods :func:`linear_programming` accepts.
 LP_METHODS = ("highs-ds", "highs-ipm", "highs")
 
 
 @dataclass(frozen=True)
-class LinearProgrammingConfig:
+class LinearProgrammingConfig(Validated):
     """Settings of :func:`linear_programming`, validated on construction."""
 
     epsilon: float = 1e-6
@@ -53,10 +53,9 @@ class LinearProgrammingConfig:
     """HiGHS algorithm: dual simplex (vertex, most accurate), interior point, or HiGHS's choice."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.epsilon, (int, float)) and self.epsilon > 0 and math.isfinite(self.epsilon)):
-            raise ConfigError(f"epsilon must be a positive number, got {self.epsilon!r}")
-        if self.method not in LP_METHODS:
-            raise ConfigError(f"LP method must be one of {', '.join(LP_METHODS)}; got {self.method!r}")
+        need = self.need
+        need(positive_number(self.epsilon), f"epsilon must be a positive number, got {self.epsilon!r}")
+        need(self.method in LP_METHODS, f"LP method must be one of {', '.join(LP_METHODS)}; got {self.method!r}")
 
 
 def lp_weights(mdp: TabularMDP) -> tuple[np.ndarray, str]:

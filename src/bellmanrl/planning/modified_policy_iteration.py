@@ -9,24 +9,23 @@ rule, so the same epsilon-optimality guarantee holds); else sets ``v_{n+1} = T_p
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from bellmanrl.errors import ConfigError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.evaluation import start_values
 from bellmanrl.planning.result import vi_threshold
 from bellmanrl.planning.value_iteration import EPISODIC_MAX_SWEEPS, optimality_result, sweeps_needed
+from bellmanrl.validation import Validated, positive_number, whole_number
 
 
 @dataclass(frozen=True)
-class ModifiedPolicyIterationConfig:
+class ModifiedPolicyIterationConfig(Validated):
     """Settings of :func:`modified_policy_iteration`, validated on construction."""
 
     m: int = 10
@@ -37,12 +36,11 @@ class ModifiedPolicyIterationConfig:
     """Outer-iteration budget; default: value iteration's a-priori bound (an upper bound for MPI too)."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.m, bool) or not isinstance(self.m, (int, np.integer)) or self.m < 0:
-            raise ConfigError(f"m (partial evaluation sweeps) must be an integer >= 0, got {self.m!r}")
-        if not (isinstance(self.epsilon, (int, float)) and self.epsilon > 0 and math.isfinite(self.epsilon)):
-            raise ConfigError(f"epsilon must be a positive number, got {self.epsilon!r}")
-        if self.max_iter is not None and int(self.max_iter) < 1:
-            raise ConfigError(f"max_iter must be at least 1, got {self.max_iter}")
+        need = self.need
+        need(whole_number(self.m) and self.m >= 0,
+             f"m (partial evaluation sweeps) must be an integer >= 0, got {self.m!r}")
+        need(positive_number(self.epsilon), f"epsilon must be a positive number, got {self.epsilon!r}")
+        need(self.max_iter is None or int(self.max_iter) >= 1, f"max_iter must be at least 1, got {self.max_iter}")
 
 
 def modified_policy_iteration(

@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
-from bellmanrl.errors import ConfigError, ConvergenceError, ImproperPolicyError, PolicyError
+from bellmanrl.errors import ConvergenceError, ImproperPolicyError, PolicyError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
@@ -43,6 +43,7 @@ from bellmanrl.planning.result import (
     value_error_bound,
     vi_threshold,
 )
+from bellmanrl.validation import Validated, positive_number
 
 EVALUATIONS = ("auto", "direct", "krylov")
 #: While the policy changes, a Krylov solve stops at this fraction of the last Bellman residual.
@@ -50,7 +51,7 @@ INEXACT_FACTOR = 1e-2
 
 
 @dataclass(frozen=True)
-class PolicyIterationConfig:
+class PolicyIterationConfig(Validated):
     """Settings of :func:`policy_iteration`, validated on construction."""
 
     epsilon: float = 1e-6
@@ -61,12 +62,11 @@ class PolicyIterationConfig:
     """"direct" (sparse LU), "krylov" (GMRES) or "auto" (LU up to 2,000 states)."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.epsilon, (int, float)) and self.epsilon > 0 and math.isfinite(self.epsilon)):
-            raise ConfigError(f"epsilon must be a positive number, got {self.epsilon!r}")
-        if int(self.max_iter) < 1:
-            raise ConfigError(f"max_iter must be at least 1, got {self.max_iter}")
-        if self.evaluation not in EVALUATIONS:
-            raise ConfigError(f"evaluation must be one of {', '.join(EVALUATIONS)}; got {self.evaluation!r}")
+        need = self.need
+        need(positive_number(self.epsilon), f"epsilon must be a positive number, got {self.epsilon!r}")
+        need(int(self.max_iter) >= 1, f"max_iter must be at least 1, got {self.max_iter}")
+        need(self.evaluation in EVALUATIONS,
+             f"evaluation must be one of {', '.join(EVALUATIONS)}; got {self.evaluation!r}")
 
 
 def proper_start_policy(mdp: TabularMDP) -> np.ndarray:

@@ -31,7 +31,7 @@ from typing import Callable
 
 import numpy as np
 
-from bellmanrl.errors import ConfigError, ImproperPolicyError
+from bellmanrl.errors import ImproperPolicyError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
@@ -49,6 +49,7 @@ from bellmanrl.planning.result import (
     value_error_bound,
     vi_threshold,
 )
+from bellmanrl.validation import Validated, positive_number
 
 VI_METHODS = ("jacobi", "gauss-seidel")
 #: Sweep budget under gamma = 1 when none is given.
@@ -58,7 +59,7 @@ DIVERGENCE_CHECK_EVERY = 500
 
 
 @dataclass(frozen=True)
-class ValueIterationConfig:
+class ValueIterationConfig(Validated):
     """Settings of :func:`value_iteration`, validated on construction."""
 
     epsilon: float = 1e-6
@@ -69,12 +70,11 @@ class ValueIterationConfig:
     """"jacobi" (two arrays) or "gauss-seidel" (in place)."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.epsilon, (int, float)) and self.epsilon > 0 and math.isfinite(self.epsilon)):
-            raise ConfigError(f"epsilon must be a positive number, got {self.epsilon!r}")
-        if self.max_iter is not None and int(self.max_iter) < 1:
-            raise ConfigError(f"max_iter must be at least 1, got {self.max_iter}")
-        if self.method not in VI_METHODS:
-            raise ConfigError(f"value iteration method must be one of {', '.join(VI_METHODS)}; got {self.method!r}")
+        need = self.need
+        need(positive_number(self.epsilon), f"epsilon must be a positive number, got {self.epsilon!r}")
+        need(self.max_iter is None or int(self.max_iter) >= 1, f"max_iter must be at least 1, got {self.max_iter}")
+        need(self.method in VI_METHODS,
+             f"value iteration method must be one of {', '.join(VI_METHODS)}; got {self.method!r}")
 
 
 def sweeps_needed(first_residual: float, threshold: float, gamma: float) -> int:
