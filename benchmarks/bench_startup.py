@@ -25,7 +25,8 @@ from _record import BenchmarkRecord
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Modules whose import a command should pay only when it needs them.
-HEAVY = ("torch", "scipy", "numba", "gymnasium", "matplotlib", "tensorboard", "optuna", "ray")
+HEAVY = ("torch", "numba", "gymnasium", "scipy.sparse", "scipy.sparse.linalg", "scipy.special", "scipy.optimize",
+         "matplotlib", "tensorboard", "optuna", "ray", "bellmanrl.tabular")
 
 #: name, bellmanrl arguments (None: only ``import bellmanrl``)
 COMMANDS = [

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: Modules no start-up imports: each one is imported where it is used.
 NEVER_AT_START = ("torch", "numba", "matplotlib", "scipy.sparse.linalg", "scipy.sparse.csgraph", "scipy.special",
-                  "scipy.stats", "tensorboard", "optuna", "ray", "bellmanrl.tabular", "bellmanrl.planning",
+                  "scipy.stats", "scipy.optimize", "tensorboard", "optuna", "ray", "bellmanrl.tabular", "bellmanrl.planning",
                   "bellmanrl.deep.dqn", "bellmanrl.deep.ppo", "bellmanrl.experiments.tune")
 
 
@@ -47,3 +47,9 @@ def test_deep_exact_report_needs_the_tabular_family_only_for_a_model():
             "assert exact_report(None, SimpleNamespace(env_id='CartPole-v1')) is None")
     mods = _imported(code)
     assert "bellmanrl.tabular" not in mods and "scipy.special" not in mods
+
+
+def test_planning_imports_the_lp_solver_only_for_linear_programming():
+    # `bellmanrl solve` imports the planning family; scipy.optimize (HiGHS) is for its LP solver only
+    mods = _imported("import bellmanrl.planning")
+    assert "numba" in mods and not {"scipy.optimize", "torch", "matplotlib"} & mods

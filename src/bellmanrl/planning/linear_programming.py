@@ -31,7 +31,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import linprog
 
 from bellmanrl.errors import ConfigError, ConvergenceError
 from bellmanrl.mdp.model import TabularMDP
@@ -99,6 +98,8 @@ def linear_programming(mdp: TabularMDP, epsilon: float = 1e-6, method: str = "hi
     b_ub = -mdp.r_sa.ravel()[open_rows]
     alpha, weights = lp_weights(mdp)
     bounds = [(0.0, 0.0) if t else (None, None) for t in mdp.terminal]
+    from scipy.optimize import linprog  # here: scipy.optimize costs ~0.4 s to import, and only this solver needs it
+
     out = linprog(alpha, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method=cfg.method)
     if out.status != 0 or out.x is None:
         raise ConvergenceError(f"HiGHS did not solve the LP (status {out.status}): {out.message}")
