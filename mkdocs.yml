@@ -88,6 +88,7 @@ nav:
       - Environments: benchmarks/envs.md
       - Planning: benchmarks/planning.md
       - Tabular learning: benchmarks/tabular.md
+      - Start-up: benchmarks/startup.md
       - Predictive maintenance: benchmarks/maintenance.md
       - Deep RL: benchmarks/deep.md
       - Experiments: benchmarks/experiments.md
