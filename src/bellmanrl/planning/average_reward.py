@@ -44,7 +44,7 @@ from bellmanrl.mdp.chain import GTH_MAX_STATES, closed_classes, gth_stationary, 
 from bellmanrl.mdp.model import CSRArrays, TabularMDP, policy_matrix
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
-from bellmanrl.planning.result import SolverResult
+from bellmanrl.planning.result import SolverResult, solver_result
 from bellmanrl.validation import Validated, positive_number
 
 @dataclass(frozen=True)
@@ -158,24 +158,10 @@ def _finish(mdp: TabularMDP, arr: CSRArrays, h: np.ndarray, *, t0: float, algo: 
     gain_pi = float(pi @ r_pi)  # the exact gain of the returned policy
     bias = h - float(pi @ h)
     extra.update(gain_lower=lo, gain_upper=hi, gain_of_policy=gain_pi)
-    return SolverResult(
-        V=bias,
-        Q=Q - float(pi @ h) - 0.5 * (lo + hi),
-        policy=policy,
-        iterations=iterations,
-        residuals=np.asarray(residuals),
-        converged=converged,
-        stop_reason=reason,
-        wall_time=time.perf_counter() - t0,
-        algo=algo,
-        gamma=1.0,
-        epsilon=cfg.epsilon,
-        threshold=cfg.epsilon,
-        residual=hi - lo,
-        error_bound=hi - lo,
-        extra=extra,
-        gain=0.5 * (lo + hi),
-        bias=bias,
+    return solver_result(
+        bias, Q - float(pi @ h) - 0.5 * (lo + hi), policy, iterations, residuals, converged, reason, t0,
+        algo=algo, gamma=1.0, epsilon=cfg.epsilon, threshold=cfg.epsilon, residual=hi - lo,
+        error_bound=hi - lo, extra=extra, gain=0.5 * (lo + hi), bias=bias,
     )
 
 

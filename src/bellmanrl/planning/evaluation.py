@@ -33,7 +33,7 @@ from bellmanrl.errors import ConfigError, ConvergenceError, ImproperPolicyError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels, krylov
-from bellmanrl.planning.result import SolverResult, utility_view, value_error_bound
+from bellmanrl.planning.result import SolverResult, solver_result, utility_view, value_error_bound
 
 #: Models with at most this many states are evaluated exactly by sparse LU, larger ones by GMRES.
 DIRECT_MAX_STATES = 2000
@@ -211,22 +211,10 @@ def evaluate_policy(
     pi = np.asarray(policy)
     greedy_pi = pi.astype(np.int64) if pi.ndim == 1 else greedy(Q)
     V, Q = utility_view(mdp, V, Q)
-    return SolverResult(
-        V=V,
-        Q=Q,
-        policy=greedy_pi,
-        iterations=k,
-        residuals=np.asarray(residuals),
-        converged=converged,
-        stop_reason=reason,
-        wall_time=time.perf_counter() - t0,
-        history=history,
-        algo=f"policy evaluation ({method})",
-        gamma=gamma,
-        epsilon=theta,
-        threshold=theta,
-        residual=certificate,
-        error_bound=value_error_bound(certificate, gamma),
+    return solver_result(
+        V, Q, greedy_pi, k, residuals, converged, reason, t0, history=history,
+        algo=f"policy evaluation ({method})", gamma=gamma, epsilon=theta, threshold=theta,
+        residual=certificate, error_bound=value_error_bound(certificate, gamma),
         evaluated_policy=policy_matrix(pi, mdp.n_states, mdp.n_actions),
     )
 

@@ -39,6 +39,7 @@ from bellmanrl.planning.evaluation import policy_arrays, solve_policy_system
 from bellmanrl.planning.result import (
     SolverResult,
     optimality_residual,
+    solver_result,
     utility_view,
     value_error_bound,
     vi_threshold,
@@ -223,21 +224,9 @@ def policy_iteration(
         Q = kernels.q_values(arr, V, gamma)
     certificate = optimality_residual(Q, V)
     V, Q = utility_view(mdp, V, Q)
-    return SolverResult(
-        V=V,
-        Q=Q,
-        policy=evaluated,
-        iterations=k,
-        residuals=np.asarray(residuals),
-        converged=converged,
-        stop_reason=reason,
-        wall_time=time.perf_counter() - t0,
-        history=history,
-        algo="policy iteration",
-        gamma=gamma,
-        epsilon=cfg.epsilon,
-        threshold=thr,
-        residual=certificate,
+    return solver_result(
+        V, Q, evaluated, k, residuals, converged, reason, t0, history=history, algo="policy iteration",
+        gamma=gamma, epsilon=cfg.epsilon, threshold=thr, residual=certificate,
         error_bound=value_error_bound(certificate, gamma),
         extra={"evaluation": cfg.evaluation, "krylov_iterations": krylov_iters, "changes": changes},
     )

@@ -7,6 +7,7 @@ certified, and ``stop_reason`` says in words why the solver stopped.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -181,3 +182,15 @@ class SolverResult:
         if self.gain is not None:
             out.update(gain=float(self.gain), bias=self.bias)
         return out
+
+
+def solver_result(V: np.ndarray, Q: np.ndarray, policy: np.ndarray, iterations: int, residuals: Any,
+                  converged: bool, stop_reason: str, t0: float, **fields: Any) -> SolverResult:
+    """A :class:`SolverResult` for a solver that started at ``time.perf_counter()`` ``t0``.
+
+    The one place the solvers' common fields are filled: ``residuals`` becomes an array and the
+    wall time is measured now; ``fields`` are the remaining :class:`SolverResult` attributes.
+    """
+    return SolverResult(V=V, Q=Q, policy=policy, iterations=iterations, residuals=np.asarray(residuals),
+                        converged=converged, stop_reason=stop_reason, wall_time=time.perf_counter() - t0,
+                        **fields)

@@ -45,6 +45,7 @@ from bellmanrl.planning.evaluation import (
 from bellmanrl.planning.result import (
     SolverResult,
     optimality_residual,
+    solver_result,
     utility_view,
     value_error_bound,
     vi_threshold,
@@ -194,23 +195,10 @@ def optimality_result(mdp: TabularMDP, arr: kernels.CSRArrays, V: np.ndarray, *,
     if gamma >= 1.0 and converged:
         converged, reason = _check_episodic(mdp, policy, V, converged, reason, extra)
     V, Q = utility_view(mdp, V, Q)
-    return SolverResult(
-        V=V,
-        Q=Q,
-        policy=policy,
-        iterations=iterations,
-        residuals=np.asarray(residuals),
-        converged=converged,
-        stop_reason=reason,
-        wall_time=time.perf_counter() - t0,
-        history=history,
-        algo=algo,
-        gamma=gamma,
-        epsilon=epsilon,
-        threshold=threshold,
-        residual=certificate,
-        error_bound=value_error_bound(certificate, gamma),
-        extra=extra,
+    return solver_result(
+        V, Q, policy, iterations, residuals, converged, reason, t0, history=history, algo=algo,
+        gamma=gamma, epsilon=epsilon, threshold=threshold, residual=certificate,
+        error_bound=value_error_bound(certificate, gamma), extra=extra,
     )
 
 
