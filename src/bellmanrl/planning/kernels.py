@@ -90,33 +90,30 @@ def _state_max(indptr, indices, data, reward, V, gamma, A, s):
     return best
 
 
-@numba.njit(parallel=True, cache=True)
-def _optimality_sweep(indptr, indices, data, reward, V, gamma, A, V_out, chunk_max, chunk):
-    S = V.shape[0]
-    n_chunks = chunk_max.shape[0]
-    for c in numba.prange(n_chunks):
-        lo = c * chunk
-        hi = min(S, lo + chunk)
-        m = 0.0
-        for s in range(lo, hi):
-            best = _state_max(indptr, indices, data, reward, V, gamma, A, s)
-            V_out[s] = best
-            d = abs(best - V[s])
-            if d > m:
-                m = d
-        chunk_max[c] = m
-
-
 @numba.njit(cache=True)
-def _optimality_sweep_serial(indptr, indices, data, reward, V, gamma, A, V_out):
+def _optimality_rows(indptr, indices, data, reward, V, gamma, A, V_out, lo, hi):
+    # V_out[s] = max_a Q(s, a) for s in [lo, hi); returns the largest change
     m = 0.0
-    for s in range(V.shape[0]):
+    for s in range(lo, hi):
         best = _state_max(indptr, indices, data, reward, V, gamma, A, s)
         V_out[s] = best
         d = abs(best - V[s])
         if d > m:
             m = d
     return m
+
+
+@numba.njit(parallel=True, cache=True)
+def _optimality_sweep(indptr, indices, data, reward, V, gamma, A, V_out, chunk_max, chunk):
+    S = V.shape[0]
+    for c in numba.prange(chunk_max.shape[0]):
+        lo = c * chunk
+        chunk_max[c] = _optimality_rows(indptr, indices, data, reward, V, gamma, A, V_out, lo, min(S, lo + chunk))
+
+
+@numba.njit(cache=True)
+def _optimality_sweep_serial(indptr, indices, data, reward, V, gamma, A, V_out):
+    return _optimality_rows(indptr, indices, data, reward, V, gamma, A, V_out, 0, V.shape[0])
 
 
 def optimality_sweep(arr: CSRArrays, V: np.ndarray, gamma: float, V_out: np.ndarray) -> float:
@@ -175,29 +172,28 @@ def gauss_seidel_optimality(arr: CSRArrays, V: np.ndarray, gamma: float) -> floa
 
 
 # ---------------------------------------------------------------------- policy (A = 1) kernels
+@numba.njit(cache=True)
+def _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s):
+    # copy row (s, pi[s]) of the model into row s of the policy's arrays
+    row = s * A + pi[s]
+    lo = indptr[row]
+    dst = out_indptr[s]
+    for k in range(lo, indptr[row + 1]):
+        out_indices[dst + k - lo] = indices[k]
+        out_data[dst + k - lo] = data[k]
+    out_reward[s] = reward[row]
+
+
 @numba.njit(parallel=True, cache=True)
 def _policy_rows(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward):
-    S = pi.shape[0]
-    for s in numba.prange(S):
-        row = s * A + pi[s]
-        lo = indptr[row]
-        dst = out_indptr[s]
-        for k in range(lo, indptr[row + 1]):
-            out_indices[dst + k - lo] = indices[k]
-            out_data[dst + k - lo] = data[k]
-        out_reward[s] = reward[row]
+    for s in numba.prange(pi.shape[0]):
+        _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s)
 
 
 @numba.njit(cache=True)
 def _policy_rows_serial(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward):
     for s in range(pi.shape[0]):
-        row = s * A + pi[s]
-        lo = indptr[row]
-        dst = out_indptr[s]
-        for k in range(lo, indptr[row + 1]):
-            out_indices[dst + k - lo] = indices[k]
-            out_data[dst + k - lo] = data[k]
-        out_reward[s] = reward[row]
+        _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s)
 
 
 def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray) -> CSRArrays:
@@ -232,33 +228,30 @@ def policy_arrays_from_csr(P_pi: sp.csr_matrix, r_pi: np.ndarray) -> CSRArrays:
     )
 
 
-@numba.njit(parallel=True, cache=True)
-def _expectation_sweep(indptr, indices, data, reward, V, gamma, V_out, chunk_max, chunk):
-    S = V.shape[0]
-    n_chunks = chunk_max.shape[0]
-    for c in numba.prange(n_chunks):
-        lo = c * chunk
-        hi = min(S, lo + chunk)
-        m = 0.0
-        for s in range(lo, hi):
-            v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
-            V_out[s] = v
-            d = abs(v - V[s])
-            if d > m:
-                m = d
-        chunk_max[c] = m
-
-
 @numba.njit(cache=True)
-def _expectation_sweep_serial(indptr, indices, data, reward, V, gamma, V_out):
+def _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, lo, hi):
+    # V_out[s] = r(s) + gamma P(s) V for s in [lo, hi); returns the largest change
     m = 0.0
-    for s in range(V.shape[0]):
+    for s in range(lo, hi):
         v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
         V_out[s] = v
         d = abs(v - V[s])
         if d > m:
             m = d
     return m
+
+
+@numba.njit(parallel=True, cache=True)
+def _expectation_sweep(indptr, indices, data, reward, V, gamma, V_out, chunk_max, chunk):
+    S = V.shape[0]
+    for c in numba.prange(chunk_max.shape[0]):
+        lo = c * chunk
+        chunk_max[c] = _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, lo, min(S, lo + chunk))
+
+
+@numba.njit(cache=True)
+def _expectation_sweep_serial(indptr, indices, data, reward, V, gamma, V_out):
+    return _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, 0, V.shape[0])
 
 
 def expectation_sweep(pol: CSRArrays, V: np.ndarray, gamma: float, V_out: np.ndarray) -> float:
@@ -341,38 +334,35 @@ def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_
     return abs(best - V[s]), choice != cur
 
 
+@numba.njit(cache=True)
+def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, lo, hi):
+    # improve states [lo, hi); returns (largest residual, number of changed actions)
+    m = 0.0
+    n = 0
+    for s in range(lo, hi):
+        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s)
+        if d > m:
+            m = d
+        if ch:
+            n += 1
+    return m, n
+
+
 @numba.njit(parallel=True, cache=True)
 def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, chunk_res, chunk_changed,
              chunk):
     S = V.shape[0]
     for c in numba.prange(chunk_res.shape[0]):
         lo = c * chunk
-        hi = min(S, lo + chunk)
-        m = 0.0
-        n = 0
-        for s in range(lo, hi):
-            d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s)
-            if d > m:
-                m = d
-            if ch:
-                n += 1
-        chunk_res[c] = m
-        chunk_changed[c] = n
+        chunk_res[c], chunk_changed[c] = _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol,
+                                                       pi_new, r0, Q_out, lo, min(S, lo + chunk))
 
 
 @numba.njit(cache=True)
 def _improve_serial(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, chunk_res,
                     chunk_changed, chunk):
-    m = 0.0
-    n = 0
-    for s in range(V.shape[0]):
-        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s)
-        if d > m:
-            m = d
-        if ch:
-            n += 1
-    chunk_res[0] = m
-    chunk_changed[0] = n
+    chunk_res[0], chunk_changed[0] = _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new,
+                                                   r0, Q_out, 0, V.shape[0])
 
 
 def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float
@@ -411,33 +401,13 @@ def _subtract_combination(B, k, h, w):
         w[t] -= acc
 
 
-@numba.njit(parallel=True, cache=True)
-def _norms(x, chunk_sq, chunk_max, chunk_sum, chunk):
-    n = x.shape[0]
-    for c in numba.prange(chunk_sq.shape[0]):
-        lo = c * chunk
-        hi = min(n, lo + chunk)
-        sq = 0.0
-        mx = 0.0
-        sm = 0.0
-        for i in range(lo, hi):
-            v = x[i]
-            sq += v * v
-            sm += v
-            a = abs(v)
-            if a > mx:
-                mx = a
-        chunk_sq[c] = sq
-        chunk_max[c] = mx
-        chunk_sum[c] = sm
-
-
 @numba.njit(cache=True)
-def _norms_serial(x):
+def _norms_range(x, lo, hi):
+    # (sum of squares, largest magnitude, sum) of x[lo:hi]
     sq = 0.0
     mx = 0.0
     sm = 0.0
-    for i in range(x.shape[0]):
+    for i in range(lo, hi):
         v = x[i]
         sq += v * v
         sm += v
@@ -445,6 +415,19 @@ def _norms_serial(x):
         if a > mx:
             mx = a
     return sq, mx, sm
+
+
+@numba.njit(parallel=True, cache=True)
+def _norms(x, chunk_sq, chunk_max, chunk_sum, chunk):
+    n = x.shape[0]
+    for c in numba.prange(chunk_sq.shape[0]):
+        lo = c * chunk
+        chunk_sq[c], chunk_max[c], chunk_sum[c] = _norms_range(x, lo, min(n, lo + chunk))
+
+
+@numba.njit(cache=True)
+def _norms_serial(x):
+    return _norms_range(x, 0, x.shape[0])
 
 
 def norms(x: np.ndarray) -> tuple[float, float, float]:
