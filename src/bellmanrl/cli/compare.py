@@ -6,18 +6,26 @@ import sys
 from pathlib import Path
 
 from bellmanrl.errors import ConfigError
-from bellmanrl.cli.tune import add_backend_arguments, add_objective_arguments, backend_of, objective_spec, progress_reporter
+from bellmanrl.cli.tune import (
+    add_backend_arguments,
+    add_study_parser,
+    backend_of,
+    objective_spec,
+    print_result,
+    progress_reporter,
+)
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = add_study_parser(
+        sub,
         "compare",
         help="compare algorithms over seeds: 95%% intervals and learning curves (local or Ray)",
         description="Run every algorithm of ALGOS for K seeds on ENV and report the mean with a 95%% interval "
         "(t-based by default, --ci bootstrap for the percentile bootstrap) and overlaid learning curves.",
+        target=("algos", "ALGO[,ALGO...]", "comma-separated algorithms or labels of --params tables"),
+        default_seeds=5,
     )
-    p.add_argument("algos", metavar="ALGO[,ALGO...]", help="comma-separated algorithms or labels of --params tables")
-    add_objective_arguments(p, default_seeds=5)
     p.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
                    help="parameters per label: [label] tables, with algo = NAME to reuse an algorithm")
     p.add_argument("--ci", choices=["t", "bootstrap"], default="t", help="interval over seeds (default t-based)")
@@ -26,7 +34,6 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
-    from bellmanrl.cli.common import print_json
     from bellmanrl.experiments.compare import compare, read_entries
 
     labels = [a.strip() for a in args.algos.split(",") if a.strip()]
@@ -43,10 +50,7 @@ def _run(args) -> int:
             command=["bellmanrl", *sys.argv[1:]],
             progress=prog,
         )
-    if args.json:
-        print_json(result.to_json())
-    else:
-        print(result.summary, end="")
+    print_result(args, result)
     if result.rows and all(row["seeds"] == 0 for row in result.rows):
         first = next((row["errors"][0] for row in result.rows if row.get("errors")), "no message")
         raise ConfigError(f"every seed of every algorithm failed (first: {first})")

@@ -24,6 +24,29 @@ def positive_int(text: str) -> int:
     return value
 
 
+def add_study_parser(sub, name: str, help: str, description: str, target: tuple[str, str, str], default_seeds: int):
+    """The parser of ``tune`` or ``compare``: the command, its ``target`` positional and the objective arguments.
+
+    ``target`` is ``(dest, metavar, help)`` of the positional before ENV. The caller adds its own
+    options, then :func:`add_backend_arguments` and its ``func``.
+    """
+    p = sub.add_parser(name, help=help, description=description)
+    dest, metavar, target_help = target
+    p.add_argument(dest, metavar=metavar, help=target_help)
+    add_objective_arguments(p, default_seeds=default_seeds)
+    return p
+
+
+def print_result(args, result) -> None:
+    """A study's or comparison's result on stdout: one JSON object with ``--json``, else its summary."""
+    from bellmanrl.cli.common import print_json
+
+    if args.json:
+        print_json(result.to_json())
+    else:
+        print(result.summary, end="")
+
+
 def add_objective_arguments(p, default_seeds: int) -> None:
     """Environment, seeds, budget and fixed parameters (shared with ``compare``)."""
     p.add_argument("env", metavar="ENV", help="environment id, e.g. bellmanrl/Maintenance-v0, FrozenLake-v1, module:Env-vN")
@@ -86,14 +109,15 @@ def progress_reporter(args, desc: str, total: int, unit: str):
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = add_study_parser(
+        sub,
         "tune",
         help="tune an algorithm's hyperparameters with Optuna (TPE, pruning, SQLite/PostgreSQL, local or Ray)",
         description="Run an Optuna study of ALGO's hyperparameters on ENV. The study lives in --storage "
         "(default: study.db in the run folder); calling again with the same storage and --study continues it.",
+        target=("algo", "ALGO", "algorithm (e.g. q-learning, sarsa, dqn) or module:function"),
+        default_seeds=3,
     )
-    p.add_argument("algo", metavar="ALGO", help="algorithm (e.g. q-learning, sarsa, dqn) or module:function")
-    add_objective_arguments(p, default_seeds=3)
     p.add_argument("--trials", type=int, required=True, metavar="N", help="trials to add in this call")
     p.add_argument("--space", type=Path, default=None, metavar="FILE.toml", help="search space (default: per algorithm)")
     p.add_argument("--storage", default=None, metavar="URL",
@@ -105,7 +129,6 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
-    from bellmanrl.cli.common import print_json
     from bellmanrl.errors import ConfigError
     from bellmanrl.experiments.algorithms import algorithm_family, config_fields
     from bellmanrl.experiments.spaces import default_space, load_space
@@ -136,10 +159,7 @@ def _run(args) -> int:
             command=["bellmanrl", *sys.argv[1:]],
             progress=prog,
         )
-    if args.json:
-        print_json(result.to_json())
-    else:
-        print(result.summary, end="")
+    print_result(args, result)
     if result.new_trials and result.new_failed == result.new_trials:
         raise ConfigError(f"all {result.new_trials} trials of this call failed (first: {result.first_error or 'no message'})")
     return 0
