@@ -44,25 +44,28 @@ def check_text_head(head: bytes, path: str | Path, error: type[BellmanRLError] =
         raise error(f"{path}: a binary file, not UTF-8 text")
 
 
+def _parse(loads, syntax_error: type[ValueError], where, fmt: str, text: str, path: str | Path,
+           error: type[BellmanRLError]) -> Any:
+    """``loads(text)`` with every parser failure (syntax, nesting depth, huge integers) as ``error``.
+
+    ``where(exc)`` words a syntax error of the ``fmt`` format (its position and message).
+    """
+    try:
+        return loads(text)
+    except syntax_error as exc:
+        raise error(f"{path}: not valid {fmt}: {where(exc)}") from None
+    except RecursionError:
+        raise error(f"{path}: {fmt} nested too deeply to read") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise error(f"{path}: not valid {fmt}: {str(exc).split(';')[0]}") from None
+
+
 def parse_json(text: str, path: str | Path, error: type[BellmanRLError] = ModelFileError) -> Any:
     """``json.loads`` with every parser failure (syntax, nesting depth, huge integers) as ``error``."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise error(f"{path}: not valid JSON: line {exc.lineno} column {exc.colno}: {exc.msg}") from None
-    except RecursionError:
-        raise error(f"{path}: JSON nested too deeply to read") from None
-    except ValueError as exc:  # e.g. an integer of more than 4300 digits
-        raise error(f"{path}: not valid JSON: {str(exc).split(';')[0]}") from None
+    return _parse(json.loads, json.JSONDecodeError, lambda exc: f"line {exc.lineno} column {exc.colno}: {exc.msg}",
+                  "JSON", text, path, error)
 
 
 def parse_toml(text: str, path: str | Path, error: type[BellmanRLError] = ModelFileError) -> dict[str, Any]:
     """``tomllib.loads`` with every parser failure (syntax, nesting depth, huge integers) as ``error``."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"{path}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise error(f"{path}: TOML nested too deeply to read") from None
-    except ValueError as exc:
-        raise error(f"{path}: not valid TOML: {str(exc).split(';')[0]}") from None
+    return _parse(tomllib.loads, tomllib.TOMLDecodeError, str, "TOML", text, path, error)
