@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba.extending import register_jitable
 
-from bellmanrl.errors import ConfigError
+from bellmanrl.validation import Validated
 
 UNITS = ("episode", "step")
 
@@ -51,17 +51,20 @@ def schedule_value(params: np.ndarray, t: float, n: float) -> float:
 
 
 @dataclass(frozen=True)
-class Schedule:
+class Schedule(Validated):
     """Base of every schedule: call it with ``t`` (and ``n`` for count-based rates)."""
 
     unit: str = "episode"
 
     def __post_init__(self) -> None:
-        if self.unit not in UNITS:
-            raise ConfigError(f"schedule unit must be one of {UNITS}, got {self.unit!r}")
+        self.need(self.unit in UNITS, f"schedule unit must be one of {UNITS}, got {self.unit!r}")
 
     def params(self) -> np.ndarray:  # pragma: no cover - every subclass overrides
         raise NotImplementedError
+
+    def _encode(self, kind: int, start: float, p1: float = 0.0, p2: float = 0.0) -> np.ndarray:
+        """The five numbers ``[kind, start, p1, p2, unit]`` that :func:`schedule_value` reads."""
+        return np.array([kind, start, p1, p2, UNITS.index(self.unit)], dtype=np.float64)
 
     def __call__(self, t: float = 0.0, n: float = 1.0) -> float:
         return float(schedule_value(self.params(), float(t), float(n)))
@@ -98,7 +101,7 @@ class Constant(Schedule):
     value: float = 0.1
 
     def params(self) -> np.ndarray:
-        return np.array([KIND_CONSTANT, self.value, 0.0, 0.0, UNITS.index(self.unit)], dtype=np.float64)
+        return self._encode(KIND_CONSTANT, self.value)
 
     def __str__(self) -> str:
         return f"constant {self.value:g}"
@@ -114,11 +117,10 @@ class LinearDecay(Schedule):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not self.span > 0:
-            raise ConfigError(f"linear decay span must be positive, got {self.span}")
+        self.need(self.span > 0, f"linear decay span must be positive, got {self.span}")
 
     def params(self) -> np.ndarray:
-        return np.array([KIND_LINEAR, self.start, self.end, self.span, UNITS.index(self.unit)], dtype=np.float64)
+        return self._encode(KIND_LINEAR, self.start, self.end, self.span)
 
     def __str__(self) -> str:
         return f"linear {self.start:g} -> {self.end:g} over {self.span:g} {self.unit}s"
@@ -134,13 +136,10 @@ class ExponentialDecay(Schedule):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not (0.0 < self.factor <= 1.0):
-            raise ConfigError(f"exponential decay factor must lie in (0, 1], got {self.factor}")
+        self.need(0.0 < self.factor <= 1.0, f"exponential decay factor must lie in (0, 1], got {self.factor}")
 
     def params(self) -> np.ndarray:
-        return np.array(
-            [KIND_EXPONENTIAL, self.start, self.floor, self.factor, UNITS.index(self.unit)], dtype=np.float64
-        )
+        return self._encode(KIND_EXPONENTIAL, self.start, self.floor, self.factor)
 
     def __str__(self) -> str:
         return f"{self.start:g} * {self.factor:g}^{self.unit}, floor {self.floor:g}"
@@ -151,7 +150,7 @@ class InverseCount(Schedule):
     """Learning rate ``1 / N(s, a)``: the running sample average (Sutton & Barto eq. 2.3)."""
 
     def params(self) -> np.ndarray:
-        return np.array([KIND_INVERSE_COUNT, 1.0, 0.0, 0.0, UNITS.index(self.unit)], dtype=np.float64)
+        return self._encode(KIND_INVERSE_COUNT, 1.0)
 
     @property
     def count_based(self) -> bool:
@@ -169,7 +168,7 @@ class PolynomialCount(Schedule):
     power: float = 0.8
 
     def params(self) -> np.ndarray:
-        return np.array([KIND_POLYNOMIAL, self.start, self.power, 0.0, UNITS.index(self.unit)], dtype=np.float64)
+        return self._encode(KIND_POLYNOMIAL, self.start, self.power)
 
     @property
     def count_based(self) -> bool:
