@@ -69,3 +69,12 @@ class BenchmarkRecord:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps({"meta": meta, "rows": self.rows}, indent=1) + "\n")
         return path
+
+
+def parse_recorded(ap, benchmark: str):
+    """``ap.parse_args()`` after adding the ``--json PATH`` option; returns ``(args, BenchmarkRecord(benchmark))``.
+
+    Every benchmark script offers ``--json`` the same way, and starts its record (and its clock) here.
+    """
+    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
+    return ap.parse_args(), BenchmarkRecord(benchmark)

@@ -25,7 +25,7 @@ from bellmanrl.envs import make, make_mdp
 from bellmanrl.envs.frozen_lake import random_map
 from bellmanrl.mdp import TabularMDP
 
-from _record import BenchmarkRecord
+from _record import parse_recorded
 
 
 def steps_per_second(env, n: int, seed: int = 0) -> float:
@@ -53,9 +53,7 @@ def _timed(fn) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=200_000)
-    parser.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
-    args = parser.parse_args()
-    record = BenchmarkRecord("bench_envs")
+    args, record = parse_recorded(parser, "bench_envs")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {os.cpu_count()} CPUs, load average (1 min) {load:.1f}; gymnasium {gymnasium.__version__}")
 

@@ -34,7 +34,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _record import BenchmarkRecord
+from _record import parse_recorded
 
 ENV = "bellmanrl/Maintenance-v0"
 FALLBACK_ENV = "FrozenLake-v1"
@@ -92,9 +92,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=1,
                     help="repeat every configuration, alternating the order; the minimum counts (for loaded machines)")
     ap.add_argument("--skip-ray", action="store_true")
-    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
-    args = ap.parse_args()
-    record = BenchmarkRecord("bench_experiments")
+    args, record = parse_recorded(ap, "bench_experiments")
 
     import optuna
 

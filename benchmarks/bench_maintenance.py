@@ -27,7 +27,7 @@ import time
 import gymnasium
 import numpy as np
 
-from _record import BenchmarkRecord
+from _record import parse_recorded
 
 import bellmanrl.envs  # noqa: F401  (registers the environments)
 from bellmanrl.envs.registry import make_parallel
@@ -72,9 +72,7 @@ def plain_parallel_loop(env, steps: int, seed: int = 0) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller budgets")
-    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
-    args = ap.parse_args()
-    record = BenchmarkRecord("bench_maintenance")
+    args, record = parse_recorded(ap, "bench_maintenance")
     k = 0.2 if args.quick else 1.0
     steps = int(100_000 * k)
     cfg = load_config()

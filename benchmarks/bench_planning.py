@@ -30,7 +30,7 @@ import warnings
 
 import numpy as np
 
-from _record import BenchmarkRecord
+from _record import BenchmarkRecord, parse_recorded
 
 
 def rss_gib() -> float:
@@ -242,9 +242,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-peer", action="store_true", help="skip part 1")
     ap.add_argument("--skip-large", action="store_true", help="skip part 2")
-    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
-    args = ap.parse_args()
-    record = BenchmarkRecord("bench_planning")
+    args, record = parse_recorded(ap, "bench_planning")
     small, large, sweeps = (1_000, 50_000, 3) if args.quick else (args.states, args.large, 5)
     print(f"bench_planning: {load()}")
     # The large model first, so its peak memory is not pymdptoolbox's densified input check.

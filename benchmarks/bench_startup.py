@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _record import BenchmarkRecord
+from _record import parse_recorded
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Modules whose import a command should pay only when it needs them.
@@ -78,9 +78,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", metavar="SRC", help="another source tree to time in the same run (its src folder)")
     ap.add_argument("--repeats", type=int, default=5, help="runs of each command; the fastest counts")
-    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
-    args = ap.parse_args()
-    record = BenchmarkRecord("bench_startup")
+    args, record = parse_recorded(ap, "bench_startup")
     trees = [("now", ROOT / "src")] + ([("baseline", Path(args.baseline).resolve())] if args.baseline else [])
     one, five, _ = os.getloadavg()
     print(f"bench_startup: load average {one:.1f} (1 min), {five:.1f} (5 min) on {os.cpu_count()} cores; "

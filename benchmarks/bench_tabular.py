@@ -26,7 +26,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from _record import BenchmarkRecord
+from _record import parse_recorded
 
 from bellmanrl.tabular import TabularConfig, learn
 from bellmanrl.tabular.kernels import default_threads
@@ -69,9 +69,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     ap.add_argument("--repeats", type=int, default=3, help="repetitions of each measurement; the fastest counts")
-    ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON (benchmarks/_record.py)")
-    args = ap.parse_args()
-    record = BenchmarkRecord("bench_tabular")
+    args, record = parse_recorded(ap, "bench_tabular")
     loop_eps = 300 if args.quick else 3000
     fast_eps = 20_000 if args.quick else 400_000
     cfg = dict(alpha=ALPHA, gamma=GAMMA, epsilon=EPSILON)
