@@ -70,6 +70,7 @@ from bellmanrl.tabular.updates import (  # noqa: E402
     double_q_update,
     expected_sarsa_update,
     expected_value,
+    importance_sampling_backup,
     lambda_returns_into,
     mc_update,
     move_toward,
@@ -575,11 +576,7 @@ def off_policy_prediction_episode(indptr, indices, cumprob, reward, terminal, in
         g = buf_r[t] + gamma * g
         w *= target[st, at] / behaviour[st, at]
         if first[t]:
-            if ordinary:
-                N[st] += 1
-                V[st] = ordinary_is_update(V[st], N[st], g, w)
-            else:
-                V[st], C[st] = weighted_is_update(V[st], C[st], g, w)
+            importance_sampling_backup(V, C, N, st, g, w, ordinary)
     return total, steps
 
 

@@ -24,7 +24,14 @@ from bellmanrl.tabular import kernels
 from bellmanrl.tabular.exploration import epsilon_greedy_action, epsilon_greedy_probs
 from bellmanrl.tabular.generic import GenericRun, play_episode
 from bellmanrl.tabular.spec import AlgorithmSpec
-from bellmanrl.tabular.updates import first_visit_flags, ordinary_is_update, row_argmax, row_max, weighted_is_update
+from bellmanrl.tabular.updates import (
+    first_visit_flags,
+    importance_sampling_backup,
+    ordinary_is_update,
+    row_argmax,
+    row_max,
+    weighted_is_update,
+)
 
 
 def prediction_episode(run: GenericRun) -> tuple[float, int]:
@@ -41,11 +48,7 @@ def prediction_episode(run: GenericRun) -> tuple[float, int]:
         g = rewards[t] + run.gamma * g
         w *= target[st][at] / behaviour[st][at]
         if flags[t]:
-            if ordinary:
-                N[st] += 1
-                V[st] = ordinary_is_update(V[st], N[st], g, w)
-            else:
-                V[st], C[st] = weighted_is_update(V[st], C[st], g, w)
+            importance_sampling_backup(V, C, N, st, g, w, ordinary)
     return float(sum(rewards)), len(rewards)
 
 

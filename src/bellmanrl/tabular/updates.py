@@ -175,6 +175,20 @@ def weighted_is_update(v: float, c: float, g: float, w: float) -> tuple[float, f
     return v + (w / c) * (g - v), c
 
 
+@register_jitable
+def importance_sampling_backup(V, C, N, s: int, g: float, w: float, ordinary: bool) -> None:
+    """Back ``V[s]`` up toward the return ``g`` of ratio ``w``, in place: ordinary or weighted IS.
+
+    Counts the return in ``N[s]`` (ordinary) or its weight in ``C[s]`` (weighted), so the compiled
+    kernel and the Python path of off-policy MC prediction run the same backup.
+    """
+    if ordinary:
+        N[s] += 1
+        V[s] = ordinary_is_update(V[s], N[s], g, w)
+    else:
+        V[s], C[s] = weighted_is_update(V[s], C[s], g, w)
+
+
 # ---------------------------------------------------------------------- lambda-returns and traces (S&B ch. 12)
 @register_jitable
 def lambda_returns_into(rewards, next_values, T: int, gamma: float, lam: float, bootstrap: float, out) -> None:
