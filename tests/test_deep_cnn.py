@@ -39,12 +39,18 @@ def test_small_cnn_shapes_and_scaling():
     torch.testing.assert_close(q(torch.full((1, 1, 36, 36), 255, dtype=torch.uint8)), q(torch.full((1, 1, 36, 36), 255.0)))
 
 
-def test_dqn_with_the_cnn_learns_the_image_corridor():
-    cfg = dqn.Config(env_id="image-corridor", total_timesteps=1500, seed=0, gamma=0.9, learning_rate=1e-3,
+def assert_dqn_learns_image_corridor(env_id: str, env_fn, obs_shape: list[int]) -> None:
+    """DQN with the CNN, 1,500 steps on an image corridor: the observation shape it records and
+    three greedy episodes that each take the shortest path (return -4)."""
+    cfg = dqn.Config(env_id=env_id, total_timesteps=1500, seed=0, gamma=0.9, learning_rate=1e-3,
                      batch_size=32, buffer_size=2000, learning_starts=300, train_freq=4, gradient_steps=1,
                      target_update_interval=100, exploration_fraction=0.5, exploration_final_eps=0.05,
                      log_interval=5000)
-    res = dqn.train(cfg, env_fn=ImageCorridor)
-    assert res.state["obs_shape"] == [1, 36, 36]
-    rets, _ = run_episodes(dqn.make_policy(res.state, cfg), "image-corridor", 3, 0, env_fn=ImageCorridor)
+    res = dqn.train(cfg, env_fn=env_fn)
+    assert res.state["obs_shape"] == obs_shape
+    rets, _ = run_episodes(dqn.make_policy(res.state, cfg), env_id, 3, 0, env_fn=env_fn)
     assert rets == [-4.0, -4.0, -4.0]
+
+
+def test_dqn_with_the_cnn_learns_the_image_corridor():
+    assert_dqn_learns_image_corridor("image-corridor", ImageCorridor, [1, 36, 36])

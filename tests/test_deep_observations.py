@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
+from test_deep_cnn import assert_dqn_learns_image_corridor
 from test_deep_dqn_learning import Corridor
 
 from bellmanrl.deep import a2c, dqn, ppo, reinforce
@@ -63,14 +64,7 @@ def test_image_layout_follows_the_smallest_axis():
 
 
 def test_dqn_learns_a_channels_last_image_env():
-    cfg = dqn.Config(env_id="hwc-corridor", total_timesteps=1500, seed=0, gamma=0.9, learning_rate=1e-3,
-                     batch_size=32, buffer_size=2000, learning_starts=300, train_freq=4, gradient_steps=1,
-                     target_update_interval=100, exploration_fraction=0.5, exploration_final_eps=0.05,
-                     log_interval=5000)
-    res = dqn.train(cfg, env_fn=HWCCorridor)
-    assert res.state["obs_shape"] == [36, 36, 3]
-    rets, _ = run_episodes(dqn.make_policy(res.state, cfg), "hwc-corridor", 3, 0, env_fn=HWCCorridor)
-    assert rets == [-4.0, -4.0, -4.0]
+    assert_dqn_learns_image_corridor("hwc-corridor", HWCCorridor, [36, 36, 3])
 
 
 def test_ppo_learns_a_channels_last_image_env_with_the_cnn():
