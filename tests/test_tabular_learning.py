@@ -251,13 +251,20 @@ def test_every_algorithm_runs_on_both_paths():
             assert np.max(np.abs(res.Q[:4, 1] - chain_q_star()[:4, 1])) < 0.05
 
 
-@pytest.mark.parametrize("path", ["fast", "generic"])
-def test_n_step_sarsa_with_n_1_is_sarsa_and_n_3_learns_the_chain(path):
+def _sarsa_special_case(algo, path, **special):
+    """Assert that ``algo`` with the ``special`` settings learns SARSA's Q to the bit (same draws,
+    same updates) on FrozenLake; returns ``(mdp, cfg, sarsa_result)`` for further checks."""
     mdp = frozen_lake_mdp()
     cfg = TabularConfig(episodes=300, alpha=0.2, epsilon=0.2, max_steps=100)
-    one = learn("n-step-sarsa", mdp, cfg.replace(n_step=1), seeds=[5], path=path)
+    same = learn(algo, mdp, cfg.replace(**special), seeds=[5], path=path)
     sarsa = learn("sarsa", mdp, cfg, seeds=[5], path=path)
-    assert np.array_equal(one.Q, sarsa.Q)  # same draws, same updates
+    assert np.array_equal(same.Q, sarsa.Q)
+    return mdp, cfg, sarsa
+
+
+@pytest.mark.parametrize("path", ["fast", "generic"])
+def test_n_step_sarsa_with_n_1_is_sarsa_and_n_3_learns_the_chain(path):
+    mdp, cfg, sarsa = _sarsa_special_case("n-step-sarsa", path, n_step=1)
     three = learn("n-step-sarsa", mdp, cfg.replace(n_step=3), seeds=[5], path=path)
     assert not np.array_equal(three.Q, sarsa.Q)
     res = learn("n-step-sarsa", chain(), TabularConfig(episodes=400, alpha=0.5, epsilon=0.0, max_steps=50, n_step=3),
@@ -268,11 +275,7 @@ def test_n_step_sarsa_with_n_1_is_sarsa_and_n_3_learns_the_chain(path):
 
 @pytest.mark.parametrize("path", ["fast", "generic"])
 def test_sarsa_lambda_with_lambda_0_is_sarsa_and_learns_the_chain(path):
-    mdp = frozen_lake_mdp()
-    cfg = TabularConfig(episodes=300, alpha=0.2, epsilon=0.2, max_steps=100)
-    zero = learn("sarsa-lambda", mdp, cfg.replace(lambda_=0.0), seeds=[5], path=path)
-    sarsa = learn("sarsa", mdp, cfg, seeds=[5], path=path)
-    assert np.array_equal(zero.Q, sarsa.Q)
+    mdp, cfg, sarsa = _sarsa_special_case("sarsa-lambda", path, lambda_=0.0)
     traced = learn("sarsa-lambda", mdp, cfg.replace(lambda_=0.9), seeds=[5], path=path)
     assert not np.allclose(traced.Q, sarsa.Q)
     for trace in ("accumulating", "replacing"):
