@@ -72,12 +72,27 @@ def run_sb3_dqn(env_id: str, steps: int, seed: int, episodes: int, flush_denorma
 
     torch.set_flush_denormal(flush_denormals)  # SB3's default (off) unless asked; ours turns it on itself
     z = preset_values("dqn", env_id, "zoo")
-    model = DQN("MlpPolicy", gym.make(env_id), learning_rate=z["learning_rate"], batch_size=z["batch_size"],
-                buffer_size=z["buffer_size"], learning_starts=z["learning_starts"], gamma=z["gamma"],
-                target_update_interval=z["target_update_interval"], train_freq=z["train_freq"],
-                gradient_steps=z["gradient_steps"], exploration_fraction=z["exploration_fraction"],
-                exploration_final_eps=z["exploration_final_eps"], policy_kwargs={"net_arch": list(z["hidden"])},
+    model = DQN("MlpPolicy", gym.make(env_id), **sb3_q_kwargs(z), policy_kwargs={"net_arch": list(z["hidden"])},
                 seed=seed, verbose=0, device="cpu")
+    return learn_and_evaluate_sb3(model, env_id, steps, episodes)
+
+
+def sb3_q_kwargs(z: dict) -> dict:
+    """The keyword arguments of SB3's DQN (and sb3-contrib's QRDQN) from one of our zoo tables.
+
+    Our field names are SB3's, so most pass through; ``max_grad_norm`` is passed only where the
+    table sets it (<= 0 is our "no clipping", SB3's None).
+    """
+    names = ("learning_rate", "batch_size", "buffer_size", "learning_starts", "gamma", "target_update_interval",
+             "train_freq", "gradient_steps", "exploration_fraction", "exploration_final_eps")
+    kwargs = {k: z[k] for k in names}
+    if "max_grad_norm" in z:
+        kwargs["max_grad_norm"] = z["max_grad_norm"] if z["max_grad_norm"] > 0 else None
+    return kwargs
+
+
+def learn_and_evaluate_sb3(model, env_id: str, steps: int, episodes: int) -> tuple[float, float]:
+    """Train an SB3 model for ``steps`` (timed) and evaluate it greedily on the shared episode seeds."""
     t0 = time.perf_counter()
     model.learn(steps)
     seconds = time.perf_counter() - t0

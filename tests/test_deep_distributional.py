@@ -224,7 +224,7 @@ def test_configs_validate_their_fields():
         qrdqn.Config(exploration_schedule="cosine")
 
 
-def test_cli_trains_evaluates_and_resumes_c51_qrdqn_and_rainbow(tmp_path, capsys):
+def test_cli_trains_evaluates_resumes_records_and_plots_c51_qrdqn_and_rainbow(tmp_path, capsys):
     from bellmanrl.cli.main import main
 
     for algo, switch in (("c51", "double=true"), ("qrdqn", "n_step=2"), ("rainbow", "noisy=false")):
@@ -238,8 +238,12 @@ def test_cli_trains_evaluates_and_resumes_c51_qrdqn_and_rainbow(tmp_path, capsys
         assert json.loads(capsys.readouterr().out)["steps"] == 800
         assert main(["evaluate", str(run_dir), "--episodes", "2", "--json"]) == 0
         assert len(json.loads(capsys.readouterr().out)["returns"]) == 2
-    info = record(tmp_path / "rainbow", tmp_path / "episode.gif", max_steps=10, fps=20)
-    assert (tmp_path / "episode.gif").stat().st_size > 1000 and info["frames"] >= 2
+        info = record(run_dir, tmp_path / f"{algo}.gif", max_steps=10, fps=20)
+        assert (tmp_path / f"{algo}.gif").stat().st_size > 1000 and info["frames"] >= 2
+    figure = tmp_path / "curves.png"
+    runs = [str(tmp_path / algo) for algo in ("c51", "qrdqn", "rainbow")]
+    assert main(["plot", *runs, "--out", str(figure)]) == 0
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and figure.stat().st_size > 5000
     assert main(["train", "rainbow", "--set", "n_atoms=1", "--run-dir", str(tmp_path / "bad")]) == 2
     assert "rainbow config: n_atoms must be >= 2" in capsys.readouterr().err
 
