@@ -21,9 +21,11 @@ REQUIRED = {"CartPole-v1", "Acrobot-v1", "LunarLander-v3", "Pendulum-v1"}
 #: rl-baselines3-zoo tunes Stable-Baselines3's algorithms only; REINFORCE and the one-step
 #: actor-critic are not among them, so they ship tuned tables only (``--preset zoo`` says so).
 HAS_ZOO = {"dqn", "qrdqn", "a2c", "ppo"}
-#: The distributional Q learners ship tuned tables where they were measured: CartPole-v1 so far
-#: (the zoo has QR-DQN for all three discrete environments, and neither C51 nor Rainbow).
-TUNED_ONLY_FOR = {"c51": {"CartPole-v1"}, "qrdqn": {"CartPole-v1"}, "rainbow": {"CartPole-v1"}}
+#: The distributional Q learners ship tuned tables where they were measured: CartPole-v1 and
+#: Acrobot-v1 so far, LunarLander-v3 not yet (the zoo has QR-DQN for all three discrete
+#: environments, and neither C51 nor Rainbow).
+MEASURED = {"CartPole-v1", "Acrobot-v1"}
+TUNED_ONLY_FOR = {"c51": MEASURED, "qrdqn": MEASURED, "rainbow": MEASURED}
 DISCRETE_ONLY = {"dqn", "c51", "qrdqn", "rainbow"}
 
 
@@ -72,3 +74,26 @@ def test_preset_trains_and_its_policy_acts(algo, kind, env_id):
     rets, lengths = run_episodes(module.make_policy(res.state, small), env_id, 1, 0, deterministic=True,
                                  max_steps=200)
     assert np.isfinite(rets).all() and lengths[0] >= 1
+
+
+def test_qrdqn_zoo_tables_clip_no_gradient_as_sb3_contrib_does():
+    # sb3-contrib's QRDQN defaults to max_grad_norm=None and the zoo sets none; SB3's DQN clips at 10.
+    for env_id in load_presets("qrdqn")["zoo"]:
+        assert resolve_config("qrdqn", env_id, preset="zoo")[1].max_grad_norm == 0, env_id
+    for env_id in load_presets("dqn")["zoo"]:
+        assert resolve_config("dqn", env_id, preset="zoo")[1].max_grad_norm == 10, env_id
+
+
+#: Per-step reward range of the environments with categorical presets.
+REWARD_RANGE = {"CartPole-v1": (0.0, 1.0), "Acrobot-v1": (-1.0, 0.0)}
+
+
+@pytest.mark.parametrize("algo", ["c51", "rainbow"])
+def test_categorical_presets_support_every_discounted_return(algo):
+    # With rewards in [r_lo, r_hi] every discounted return lies in [r_lo, r_hi] / (1 - gamma):
+    # a support inside that range would clip returns the environment can give.
+    for env_id in load_presets(algo)["tuned"]:
+        config = resolve_config(algo, env_id)[1]
+        r_lo, r_hi = REWARD_RANGE[env_id]
+        horizon = 1.0 / (1.0 - config.gamma)
+        assert config.v_min <= r_lo * horizon + 1e-9 and config.v_max >= r_hi * horizon - 1e-9, env_id
