@@ -48,15 +48,21 @@ def _mem_runs(module, configs):
     return [Run(None, algo=module.NAME, config=c) for c in configs]
 
 
+def _twins(n: int, seed: int, *args, **kwargs):
+    """``n`` networks and ``n`` independent copies of them (references for the stacked ones)."""
+    torch.manual_seed(seed)
+    models = [ActorCritic(*args, **kwargs) for _ in range(n)]
+    refs = [ActorCritic(*args, **kwargs) for _ in range(n)]
+    for m, r in zip(models, refs):
+        r.load_state_dict(m.state_dict())
+    return models, refs
+
+
 @pytest.mark.parametrize("discrete, act_name, ent_coef", [(True, "tanh", 0.0), (True, "relu", 0.01),
                                                           (False, "tanh", 0.02)])
 def test_stacked_ppo_gradients_are_each_seeds_own(discrete, act_name, ent_coef):
     K, B, obs_dim, act_dim = 3, 48, 5, 3
-    torch.manual_seed(0)
-    models = [ActorCritic(obs_dim, discrete, act_dim, hidden=(16, 8), act=act_name) for _ in range(K)]
-    refs = [ActorCritic(obs_dim, discrete, act_dim, hidden=(16, 8), act=act_name) for _ in range(K)]
-    for m, r in zip(models, refs):
-        r.load_state_dict(m.state_dict())
+    models, refs = _twins(K, 0, obs_dim, discrete, act_dim, hidden=(16, 8), act=act_name)
     params = StackedParams(models)
     obs = torch.randn(K, B, obs_dim)
     with torch.no_grad():
@@ -85,11 +91,7 @@ def test_stacked_a2c_gradients_are_autograds_per_seed(discrete, ent_coef):
     from bellmanrl.deep.stacked_pg import stacked_actor_critic_grads
 
     K, B = 2, 40
-    torch.manual_seed(4)
-    models = [ActorCritic(3, discrete, 2, hidden=(16, 16)) for _ in range(K)]
-    refs = [ActorCritic(3, discrete, 2, hidden=(16, 16)) for _ in range(K)]
-    for m, r in zip(models, refs):
-        r.load_state_dict(m.state_dict())
+    models, refs = _twins(K, 4, 3, discrete, 2, hidden=(16, 16))
     params = StackedParams(models)
     obs, adv, ret = torch.randn(K, B, 3), torch.randn(K, B), torch.randn(K, B)
     act = torch.randint(0, 2, (K, B)) if discrete else torch.randn(K, B, 2)
@@ -129,11 +131,7 @@ def test_compiled_acting_forward_is_each_seeds_network(act_name):
 
 
 def test_stacked_adam_rows_are_flat_adams_and_inactive_rows_stay():
-    torch.manual_seed(1)
-    models = [ActorCritic(4, True, 2, hidden=(8,)) for _ in range(3)]
-    refs = [ActorCritic(4, True, 2, hidden=(8,)) for _ in range(3)]
-    for m, r in zip(models, refs):
-        r.load_state_dict(m.state_dict())
+    models, refs = _twins(3, 1, 4, True, 2, hidden=(8,))
     params = StackedParams(models)
     opt = StackedAdam(params, 1e-2, eps=1e-5)
     opt.lr[:] = [1e-2, 3e-3, 1e-2]
@@ -156,11 +154,7 @@ def test_stacked_adam_rows_are_flat_adams_and_inactive_rows_stay():
 
 
 def test_stacked_rmsprop_rows_are_torch_rmsprops_and_checkpoint_as_them():
-    torch.manual_seed(2)
-    models = [ActorCritic(4, True, 2, hidden=(8,)) for _ in range(2)]
-    refs = [ActorCritic(4, True, 2, hidden=(8,)) for _ in range(2)]
-    for m, r in zip(models, refs):
-        r.load_state_dict(m.state_dict())
+    models, refs = _twins(2, 2, 4, True, 2, hidden=(8,))
     params = StackedParams(models)
     opt = StackedRMSprop(params, 7e-3, alpha=0.99, eps=1e-5)
     ref_opts = [torch.optim.RMSprop(r.parameters(), lr=7e-3, alpha=0.99, eps=1e-5, foreach=True) for r in refs]

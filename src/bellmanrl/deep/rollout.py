@@ -88,6 +88,16 @@ def _gumbel_max(logits, u):  # pragma: no cover - compiled
     return actions, logp
 
 
+def _draw(out: np.ndarray, noise: np.ndarray, discrete: bool, std=None, logp_const=None):
+    """Actions and their log-probabilities from the actor's outputs and the drawn noise (rows on
+    the last-but-one axis): Gumbel-max on uniforms (:func:`_gumbel_max`), or ``mu + sigma eps``
+    with ``log pi = -eps^2 / 2 + logp_const`` on standard normals."""
+    if discrete:
+        a, logp = _gumbel_max(out.reshape(-1, out.shape[-1]), noise.reshape(-1, out.shape[-1]))
+        return a.reshape(out.shape[:-1]), logp.reshape(out.shape[:-1])
+    return out + std * noise, -0.5 * (noise * noise).sum(-1) + logp_const
+
+
 def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, generator: torch.Generator,
                     tracker: EpisodeStats, run, step: int, low=None, high=None) -> tuple[np.ndarray, int]:
     """Fill ``buf`` with ``T`` steps of ``envs`` under ``model``; return ``(next_obs, step)``.
@@ -115,13 +125,8 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
             obs_np = np.asarray(obs, dtype=np.float32).reshape(N, -1)
             if fwd is not None:
                 out = fwd(obs_np)
-                if discrete:
-                    u = torch.rand(out.shape, generator=generator).numpy()
-                    a_np, logp_np = _gumbel_max(out, u)
-                else:
-                    eps = torch.randn(out.shape, generator=generator).numpy()
-                    a_np = out + std * eps
-                    logp_np = -0.5 * (eps * eps).sum(-1) + logp_const
+                noise = (torch.rand if discrete else torch.randn)(out.shape, generator=generator).numpy()
+                a_np, logp_np = _draw(out, noise, discrete, None if discrete else std, None if discrete else logp_const)
                 b_obs[t] = obs_np
                 b_act[t] = a_np
                 b_logp[t] = logp_np
@@ -220,12 +225,7 @@ def collect_seed_rollouts(envs, models: list[ActorCritic], actor: tuple, critic:
                 noise = np.zeros(out.shape, dtype=np.float32)
                 for k in live:
                     noise[k] = torch.randn(out.shape[1:], generator=generators[k]).numpy()
-            if discrete:
-                a_np, logp_np = _gumbel_max(out.reshape(KN, -1), noise.reshape(KN, -1))
-                a_np, logp_np = a_np.reshape(K, N), logp_np.reshape(K, N)
-            else:
-                a_np = out + std * noise
-                logp_np = -0.5 * (noise * noise).sum(-1) + logp_const
+            a_np, logp_np = _draw(out, noise, discrete, None if discrete else std, None if discrete else logp_const)
             b_obs[t] = obs
             b_act[t] = a_np
             b_logp[t] = logp_np
