@@ -354,3 +354,16 @@ def test_configurations_the_stack_does_not_cover_run_seed_after_seed():
     results = ppo.train_seeds(cfgs, _mem_runs(ppo, cfgs))
     for c, r in zip(cfgs, results):
         np.testing.assert_array_equal(r.episode_returns, ppo.train(c).episode_returns)
+
+
+def test_seeds_at_different_steps_each_run_to_their_end(tmp_path):
+    kw = dict(PPO_SMALL, lr_schedule="constant", clip_schedule="constant")
+    half = ppo.Config(seed=0, total_timesteps=1_024, **kw)
+    ppo.train(half, Run(tmp_path / "seed-0", algo="ppo", config=half, checkpoint_every=0, tensorboard=False))
+    run0, state0, _, _ = Run.resume(tmp_path / "seed-0", tensorboard=False)
+    full = _configs(ppo, (0, 1), total_timesteps=2_048, **kw)
+    resumed, fresh = ppo.train_seeds(full, [run0, Run(None, algo="ppo", config=full[1])],
+                                     resume_states=[state0, None])
+    assert resumed.steps == fresh.steps == 2_048  # 8 rollouts for the fresh seed, 4 more for the resumed one
+    assert load_checkpoint(tmp_path / "seed-0")["step"] == 2_048
+    assert read_episodes(tmp_path / "seed-0")["step"][-1] <= 2_048
