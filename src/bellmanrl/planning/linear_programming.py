@@ -25,26 +25,25 @@ same certificate as the other solvers, ``||T V - V||_inf``, and its error bound.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import linprog
 
 from bellmanrl.errors import ConfigError, ConvergenceError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.result import SolverResult, optimality_residual, utility_view, value_error_bound
+from bellmanrl.validation import Validated, positive_number
 
 #: HiGHS methods :func:`linear_programming` accepts.
 LP_METHODS = ("highs-ds", "highs-ipm", "highs")
 
 
 @dataclass(frozen=True)
-class LinearProgrammingConfig:
+class LinearProgrammingConfig(Validated):
     """Settings of :func:`linear_programming`, validated on construction."""
 
     epsilon: float = 1e-6
@@ -53,10 +52,9 @@ class LinearProgrammingConfig:
     """HiGHS algorithm: dual simplex (vertex, most accurate), interior point, or HiGHS's choice."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.epsilon, (int, float)) and self.epsilon > 0 and math.isfinite(self.epsilon)):
-            raise ConfigError(f"epsilon must be a positive number, got {self.epsilon!r}")
-        if self.method not in LP_METHODS:
-            raise ConfigError(f"LP method must be one of {', '.join(LP_METHODS)}; got {self.method!r}")
+        need = self.need
+        need(positive_number(self.epsilon), f"epsilon must be a positive number, got {self.epsilon!r}")
+        need(self.method in LP_METHODS, f"LP method must be one of {', '.join(LP_METHODS)}; got {self.method!r}")
 
 
 def lp_weights(mdp: TabularMDP) -> tuple[np.ndarray, str]:
@@ -99,6 +97,8 @@ def linear_programming(mdp: TabularMDP, epsilon: float = 1e-6, method: str = "hi
     b_ub = -mdp.r_sa.ravel()[open_rows]
     alpha, weights = lp_weights(mdp)
     bounds = [(0.0, 0.0) if t else (None, None) for t in mdp.terminal]
+    from scipy.optimize import linprog  # here: scipy.optimize costs ~0.4 s to import, and only this solver needs it
+
     out = linprog(alpha, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method=cfg.method)
     if out.status != 0 or out.x is None:
         raise ConvergenceError(f"HiGHS did not solve the LP (status {out.status}): {out.message}")
