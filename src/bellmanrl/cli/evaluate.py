@@ -8,7 +8,9 @@ from bellmanrl.cli.common import add_env_options, parse_env_kwargs, print_json
 def register(subparsers) -> None:
     p = subparsers.add_parser("evaluate", help="evaluate a trained run's policy",
                               description="Run the policy of RUN_DIR's checkpoint for N episodes (seeds "
-                                          "config.seed+10000 onward unless --seed) and report the return.")
+                                          "config.seed+10000 onward unless --seed) and report the return. "
+                                          "On a folder of seeds (train --seeds) every seed is evaluated and the "
+                                          "mean over seeds is reported with a 95%% t interval.")
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--episodes", type=int, default=20, metavar="N", help="episodes (default 20)")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the deterministic (greedy) ones")
@@ -25,6 +27,23 @@ def run(args) -> int:
 
     from bellmanrl.agents.tabular import AGENT_NAME, TabularAgent
 
+    from bellmanrl.deep.seeds import evaluate_seeds, is_parent
+
+    if is_parent(args.run_dir):  # a folder of seeds written by `train --seeds`
+        out = evaluate_seeds(args.run_dir, episodes=args.episodes, deterministic=not args.stochastic, seed=args.seed,
+                             env_kwargs=parse_env_kwargs(args.env_kwarg), gym_packages=args.gym_packages)
+        if args.json:
+            print_json(out)
+            return 0
+        mode = "deterministic" if out["deterministic"] else "stochastic"
+        print(f"{out['algo']} on {out['env_id']}, {len(out['seeds'])} seeds, {out['episodes']} {mode} episodes each:")
+        for o in out["per_seed"]:
+            lo, hi = o["ci95"]
+            print(f"  seed {o['seed']}: mean return {o['mean']:.2f}  std {o['std']:.2f}  [{lo:.2f}, {hi:.2f}]  "
+                  f"(checkpoint at step {o['step']})")
+        lo, hi = out["ci95"]
+        print(f"  mean over seeds {out['mean']:.2f}  {out['interval']} interval [{lo:.2f}, {hi:.2f}]")
+        return 0
     if (Path(args.run_dir) / AGENT_NAME).is_file():  # a tabular agent saved by `learn --save` or agent.save
         agent = TabularAgent.load(args.run_dir)
         out = agent.evaluate(episodes=args.episodes, deterministic=not args.stochastic, seed=args.seed)

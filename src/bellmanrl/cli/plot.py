@@ -33,6 +33,14 @@ def run(args) -> int:
         raise ConfigError(f"--window must be >= 1, got {args.window}")
     from bellmanrl.paths import IMAGE_SUFFIXES, check_output_file
 
+    from bellmanrl.deep.seeds import is_parent, seed_dirs
+
+    if any(is_parent(d) for d in args.run_dirs):  # a folder of seeds: its seed-S/ runs, averaged with a band
+        if args.label:
+            raise ConfigError("--label applies to single runs; a folder of seeds is labelled by its algorithm")
+        default_out = Path(args.run_dirs[0]) / "learning_curve.png"
+        args.run_dirs = [str(s) for d in args.run_dirs for s in (seed_dirs(d) if is_parent(d) else [d])]
+        args.out = args.out or str(default_out)
     check_output_file(args.out or Path(args.run_dirs[0]) / "learning_curve.png", "--out", IMAGE_SUFFIXES)
     curves, infos, seen = [], [], {}
     by_label: dict[str, dict[int, str]] = {}

@@ -13,6 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from bellmanrl.cli.common import add_env_options, parse_kwargs, print_json, typed_env_kwargs
+from bellmanrl.deep.seeds import is_parent
 from bellmanrl.errors import ConfigError
 from bellmanrl.runs import new_run_dir
 
@@ -27,6 +28,7 @@ def register(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  bellmanrl train dqn --env CartPole-v1 --preset zoo --seed 1\n"
                "  bellmanrl train dqn --env LunarLander-v3 --timesteps 200000 --set double=true\n"
+               "  bellmanrl train dqn --env CartPole-v1 --preset zoo --seeds 10\n"
                "  bellmanrl train --resume runs/dqn-CartPole-v1-s0-20261213-140000")
     p.add_argument("algo", nargs="?", metavar="ALGO", help=f"algorithm: {', '.join(ALGORITHMS)}")
     p.add_argument("--env", dest="env_id", metavar="ENV_ID",
@@ -36,7 +38,12 @@ def register(subparsers) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="TOML file of config fields (a [config] table or top level)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a config field (repeatable)")
     p.add_argument("--preset", choices=["zoo", "tuned"], help="shipped hyperparameters (default: tuned if there is one)")
-    p.add_argument("--seed", type=int, help="the run's seed")
+    p.add_argument("--seed", type=int, help="the run's seed (with --seeds K: the first of K)")
+    p.add_argument("--seeds", metavar="K|LIST",
+                   help="train K seeds together (seeds SEED..SEED+K-1) or a list like 0,3,7; writes RUN_DIR/seed-S/ "
+                        "per seed (batched where the algorithm has train_seeds)")
+    p.add_argument("--workers", default="auto", metavar="auto|N",
+                   help="worker processes for --seeds (auto: 2 for K >= 2 on a machine with 2+ cores)")
     p.add_argument("--run-dir", metavar="DIR", help="run folder (default runs/ALGO-ENV-sSEED-TIME)")
     p.add_argument("--device", choices=["cpu", "cuda"], help="torch device")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint")
@@ -52,21 +59,16 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from bellmanrl.deep.envs import check_env_id
-    from bellmanrl.deep.registry import resolve_config
-    from bellmanrl.envs.resolve import canonical_id
     from bellmanrl.deep.run import Run
 
     run_kwargs = dict(checkpoint_every=args.checkpoint_every, tensorboard=not args.no_tensorboard,
                       save_replay=args.save_replay)
     if args.checkpoint_every < 0:
         raise ConfigError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
+    if args.resume and is_parent(args.resume) or args.seeds is not None:
+        return run_seeds(args, run_kwargs)
     if args.resume:
-        given = [flag for flag, v in (("ALGO", args.algo), ("--env", args.env_id), ("--config", args.config),
-                                       ("--set", args.set), ("--preset", args.preset), ("--seed", args.seed),
-                                       ("--run-dir", args.run_dir), ("--device", args.device),
-                                       ("--env-kwarg", args.env_kwarg), ("--gym-packages", args.gym_packages),
-                                       ("--overwrite", args.overwrite)) if v]
+        given = resume_flags_given(args)
         if given:
             raise ConfigError(f"--resume continues a run with its own config; drop {', '.join(given)} "
                               f"(only --timesteps may change)")
@@ -80,23 +82,7 @@ def run(args) -> int:
                               f"pass --timesteps N with a larger N to train further")
         result = module.train(config, the_run, resume_state=state, progress=not args.quiet)
     else:
-        if not args.algo:
-            raise ConfigError("train needs ALGO (e.g. 'bellmanrl train dqn --env CartPole-v1') or --resume RUN_DIR")
-        overrides = parse_kwargs(args.set, flag="--set")
-        for key, value in (("total_timesteps", args.timesteps), ("seed", args.seed), ("device", args.device)):
-            if value is not None:
-                overrides[key] = value
-        if args.gym_packages:
-            overrides["gym_packages"] = list(args.gym_packages)
-        packages = overrides.get("gym_packages") or ()
-        env_id = canonical_id(args.env_id, packages) if args.env_id else None
-        if args.env_kwarg:
-            if env_id is None:
-                raise ConfigError("--env-kwarg needs --env ENV_ID")
-            overrides["env_kwargs"] = typed_env_kwargs(env_id, args.env_kwarg, packages)
-        module, config = resolve_config(args.algo, env_id, preset=args.preset,
-                                        config_file=args.config, overrides=overrides)
-        check_env_id(config.env_id, config.gym_packages)
+        module, config = resolve_from_args(args)
         run_dir = Path(args.run_dir) if args.run_dir else new_run_dir(module.NAME, config.env_id, f"s{config.seed}", create=False)
         the_run = Run(run_dir, algo=module.NAME, config=config, overwrite=args.overwrite, **run_kwargs)
         result = module.train(config, the_run, progress=not args.quiet)
@@ -124,6 +110,90 @@ def run(args) -> int:
         print(f"run folder: {result.run_dir}")
         print(f"next: bellmanrl evaluate {result.run_dir}   |   bellmanrl plot {result.run_dir}")
     return 0 if result.stop_reason == "done" else 1
+
+
+def resume_flags_given(args) -> list[str]:
+    """The flags a resume may not change (it continues with the run's own config)."""
+    return [flag for flag, v in (("ALGO", args.algo), ("--env", args.env_id), ("--config", args.config),
+                                 ("--set", args.set), ("--preset", args.preset), ("--seed", args.seed),
+                                 ("--seeds", args.seeds), ("--run-dir", args.run_dir), ("--device", args.device),
+                                 ("--env-kwarg", args.env_kwarg), ("--gym-packages", args.gym_packages),
+                                 ("--overwrite", args.overwrite)) if v]
+
+
+def resolve_from_args(args):
+    """``(module, config)`` from ALGO and the config flags (defaults < preset < file < --set < flags)."""
+    from bellmanrl.deep.envs import check_env_id
+    from bellmanrl.deep.registry import resolve_config
+    from bellmanrl.envs.resolve import canonical_id
+
+    if not args.algo:
+        raise ConfigError("train needs ALGO (e.g. 'bellmanrl train dqn --env CartPole-v1') or --resume RUN_DIR")
+    overrides = parse_kwargs(args.set, flag="--set")
+    for key, value in (("total_timesteps", args.timesteps), ("seed", args.seed), ("device", args.device)):
+        if value is not None:
+            overrides[key] = value
+    if args.gym_packages:
+        overrides["gym_packages"] = list(args.gym_packages)
+    packages = overrides.get("gym_packages") or ()
+    env_id = canonical_id(args.env_id, packages) if args.env_id else None
+    if args.env_kwarg:
+        if env_id is None:
+            raise ConfigError("--env-kwarg needs --env ENV_ID")
+        overrides["env_kwargs"] = typed_env_kwargs(env_id, args.env_kwarg, packages)
+    module, config = resolve_config(args.algo, env_id, preset=args.preset,
+                                    config_file=args.config, overrides=overrides)
+    check_env_id(config.env_id, config.gym_packages)
+    return module, config
+
+
+def run_seeds(args, run_kwargs: dict) -> int:
+    """``train --seeds K`` and ``train --resume PARENT``: every seed in its own ``seed-S/`` folder."""
+    from bellmanrl.deep import seeds as seeds_mod
+
+    done: list[int] = []
+    if args.resume:
+        given = resume_flags_given(args)
+        if given:
+            raise ConfigError(f"--resume continues the seeds with their own config; drop {', '.join(given)} "
+                              f"(only --timesteps and --workers may change)")
+        parent = Path(args.resume)
+        module, configs, runs, states, done = seeds_mod.resume_runs(parent, args.timesteps, **run_kwargs)
+        if not configs:
+            raise ConfigError(f"every seed of {parent} is already at its total; pass --timesteps N with a larger N "
+                              f"to train further")
+    else:
+        seeds = seeds_mod.parse_seeds(args.seeds, args.seed if args.seed is not None else 0)
+        module, config = resolve_from_args(args)
+        configs = seeds_mod.seed_configs(config, seeds)
+        tag = f"s{seeds[0]}-{len(seeds)}seeds" if len(seeds) > 1 else f"s{seeds[0]}"
+        parent = Path(args.run_dir) if args.run_dir else new_run_dir(module.NAME, config.env_id, tag, create=False)
+        runs = seeds_mod.prepare_runs(parent, module.NAME, configs, overwrite=args.overwrite, **run_kwargs)
+        states = None
+    workers = seeds_mod.resolve_workers(args.workers, len(configs))
+    results = seeds_mod.train_many(module, configs, runs, resume_states=states, progress=not args.quiet,
+                                   workers=workers)
+    per_seed = [{"seed": c.seed, "steps": r.steps, "episodes": int(r.episode_returns.size),
+                 "mean_return_last_20": r.mean_return(20), "seconds": round(r.seconds, 2),
+                 "stop_reason": r.stop_reason, "run_dir": str(r.run_dir)} for c, r in zip(configs, results)]
+    summary = {"algo": module.NAME, "env_id": configs[0].env_id, "seeds": [c.seed for c in configs],
+               "already_done": done, "workers": workers, "batched": hasattr(module, "train_seeds"),
+               "run_dir": str(parent), "per_seed": per_seed}
+    if args.json:
+        print_json(summary)
+    else:
+        how = "batched" if summary["batched"] else "one after another"
+        print(f"trained {module.NAME} on {configs[0].env_id}: {len(configs)} seeds ({how}, {workers} "
+              f"worker{'s' if workers > 1 else ''})")
+        for row in per_seed:
+            stop = "" if row["stop_reason"] == "done" else f"  stopped early: {row['stop_reason']}"
+            print(f"  seed {row['seed']}: {row['steps']} steps, {row['episodes']} episodes, mean return of the "
+                  f"last 20 {row['mean_return_last_20']:.1f}, {row['seconds']:.1f} s{stop}")
+        if done:
+            print(f"  already at their total: seeds {', '.join(map(str, done))}")
+        print(f"run folder: {parent} (one seed-S/ folder per seed)")
+        print(f"next: bellmanrl evaluate {parent}   |   bellmanrl plot {parent}")
+    return 0 if all(r.stop_reason == "done" for r in results) else 1
 
 
 def exact_line(exact: dict) -> str:

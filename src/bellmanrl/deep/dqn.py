@@ -314,6 +314,18 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     return run.finish(step, state_fn)
 
 
+def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[dict | None] | None = None,
+                progress: bool = False, env_fn: Callable | None = None) -> list[TrainResult]:
+    """Train one DQN per config (one a seed) together, with K stacked Q networks and batched arithmetic.
+
+    Written over a seed axis in :mod:`bellmanrl.deep.dqn_seeds` (what is batched, what falls back to
+    :func:`train` seed after seed); each seed logs into its own ``runs[i]`` as a single run would.
+    """
+    from bellmanrl.deep.dqn_seeds import train_seeds as batched
+
+    return batched(configs, runs, resume_states=resume_states, progress=progress, env_fn=env_fn)
+
+
 # --------------------------------------------------------------------------- acting from a checkpoint
 
 

@@ -1,0 +1,317 @@
+"""DQN for K seeds at once: K stacked Q networks, one batched gradient step for all of them.
+
+The same algorithm as :func:`bellmanrl.deep.dqn.train`, written over a seed axis. Every seed
+keeps what a single run keeps -- its network, target network and Adam moments (row ``k`` of
+the stacked tensors of :mod:`bellmanrl.deep.stacked`), its replay buffer and its two NumPy
+generators (exploration, replay sampling, derived from its seed exactly as a single run derives
+them), its epsilon schedule (which counts its own episodes), its environments (reset with its
+own seeds) and its own :class:`~bellmanrl.deep.run.Run` folder. Shared: only the arithmetic of
+a training phase, where the forward and backward passes of all K networks are batched matrix
+products (``baddbmm`` / ``bmm`` over the seed axis) and the clip plus Adam of all K rows is one
+compiled call (each seed clipped by its own gradient norm).
+
+Seeds run in lock step: they share ``n_envs``, ``train_freq`` and ``gradient_steps``, so every
+seed trains, updates its target and checkpoints at the same environment step as its single run
+would. A seed whose TD errors go non-finite stops alone: its ``run.check_finite`` ends its run
+with its last good checkpoint, its environments stop, its optimizer row is frozen, and the
+others go on.
+
+Supported: what the single run's written-out gradient step supports (plain relu/tanh MLP Q
+network on flat observations, Huber or squared loss, CPU), with or without Double DQN, n-step
+returns, target network or none, linear or exponential exploration. Anything else (dueling
+heads, CNNs, prioritized replay, ``hand_gradients = false``, CUDA) is trained by
+:func:`bellmanrl.deep.dqn.train` seed after seed: :func:`supports` says which.
+
+K = 1 runs the same algorithm as ``train`` on the same random streams; the episodes before
+``learning_starts`` are identical, later ones differ only by float rounding (batched products
+sum in another order), which a chaotic learner amplifies -- ``tests/test_deep_seeds.py``
+checks identity before learning and equality in distribution after it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+
+from bellmanrl.deep import envs as envs_mod
+from bellmanrl.deep import q_step
+from bellmanrl.deep.mlp_backprop import _mlp_rows
+from bellmanrl.deep.q_config import epsilon
+from bellmanrl.deep.q_step import td_loss
+from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
+from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.deep.stacked import StackedAdam, StackedMLP
+from bellmanrl.deep.value_targets import double_q_target, q_learning_target
+from bellmanrl.errors import CheckpointError, ConfigError
+
+
+def supports(config) -> str | None:
+    """None when the batched path trains ``config``; else why not (then seeds run one after another)."""
+    c = config
+    if c.device != "cpu":
+        return "the batched path runs on CPU only"
+    if c.dueling:
+        return "dueling heads are not batched"
+    if c.prioritized:
+        return "prioritized replay is not batched"
+    if not c.hand_gradients or not q_step.has_written_out_gradient(c.loss):
+        return "only the written-out Huber/squared TD gradient is batched"
+    return None
+
+
+def check_same(configs) -> None:
+    """Seeds of one batch must differ in their seed only."""
+    import dataclasses
+
+    base = dataclasses.replace(configs[0], seed=0)
+    for c in configs[1:]:
+        if dataclasses.replace(c, seed=0) != base:
+            raise ConfigError("configs of one batch of seeds must be identical except for 'seed'")
+    seeds = [c.seed for c in configs]
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"seeds of one batch must differ, got {seeds}")
+
+
+class _Seed:
+    """What one seed owns: its generators, environments, replay, counters and run."""
+
+    def __init__(self, config, run: Run, env_fn, obs_dtype=np.float32):
+        self.c, self.run = config, run
+        streams = np.random.SeedSequence(config.seed).spawn(2)
+        self.rng_explore = np.random.default_rng(streams[0])
+        self.rng_replay = np.random.default_rng(streams[1])
+        self.envs = envs_mod.make_vec_env(config.env_id, config.n_envs, env_kwargs=config.env_kwargs, env_fn=env_fn,
+                                          gym_packages=config.gym_packages)
+        self.obs_dtype = obs_dtype
+        self.episodes = 0
+        self.active = True
+        self.result: TrainResult | None = None
+        self.stats = envs_mod.EpisodeStats(config.n_envs)
+
+
+def train_seeds(configs: list, runs: list[Run], *, resume_states: list[dict | None] | None = None,
+                progress: bool = False, env_fn: Callable | None = None) -> list[TrainResult]:
+    """Train DQN for every config of ``configs`` (one a seed) together; ``runs[i]`` logs seed i.
+
+    ``resume_states[i]`` is seed i's checkpoint or None; resumed seeds must all be at one step.
+    Configs the batched path does not support (:func:`supports`) are trained one after another
+    by :func:`bellmanrl.deep.dqn.train`. Returns one :class:`TrainResult` per seed, in order.
+    """
+    from bellmanrl.deep import dqn
+
+    if not configs or len(configs) != len(runs):
+        raise ConfigError(f"train_seeds needs one run per config, got {len(configs)} configs and {len(runs)} runs")
+    resume_states = list(resume_states) if resume_states is not None else [None] * len(configs)
+    check_same(configs)
+    steps = {int(s["step"]) if s is not None else 0 for s in resume_states}
+    if supports(configs[0]) is not None or len(steps) > 1:
+        return [dqn.train(c, r, resume_state=s, progress=progress, env_fn=env_fn)
+                for c, r, s in zip(configs, runs, resume_states)]
+
+    c = configs[0]
+    K = len(configs)
+    set_torch_threads(c.torch_threads)
+    for run, cfg in zip(runs, configs):
+        if not run.algo:
+            run.algo, run.config = dqn.NAME, cfg
+    seeds = [_Seed(cfg, run, env_fn) for cfg, run in zip(configs, runs)]
+    obs_shape, n_actions = dqn.discrete_spaces(seeds[0].envs)
+    if len(obs_shape) != 1:
+        for s in seeds:
+            s.envs.close()
+        return [dqn.train(cfg, r, resume_state=st, progress=progress, env_fn=env_fn)
+                for cfg, r, st in zip(configs, runs, resume_states)]
+
+    # each seed's network initialised from torch's RNG seeded by its seed, as a single run does
+    qs, torch_states = [], []
+    for cfg in configs:
+        torch.manual_seed(cfg.seed)
+        qs.append(dqn.build_q(cfg, obs_shape, n_actions))
+        dqn.build_q(cfg, obs_shape, n_actions)  # the single run's target network draws here too
+        torch_states.append(torch.get_rng_state())
+    if any(q_step.mlp_layers(q) is None for q in qs):
+        raise ConfigError("the batched DQN path needs plain MLP Q networks")
+    net = StackedMLP([q.body for q in qs])
+    has_target = c.target_update_interval > 0
+    target = StackedMLP([q.body for q in qs], grad=False) if has_target else net
+    opt = StackedAdam(net, c.learning_rate, eps=c.optimizer_eps)
+    for s in seeds:
+        s.buffer = make_replay(s.c, obs_shape, s.rng_replay)
+        s.windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None
+
+    step, vec_calls, n_updates = 0, 0, 0
+    for k, (s, state) in enumerate(zip(seeds, resume_states)):
+        if state is None:
+            continue
+        try:
+            net.load_row(k, state["model"], qs[k])
+            if has_target:
+                target.load_row(k, state["target"], qs[k])
+            opt.load_row(k, state["optimizer"])
+            restore_rng(state["rng"], {"explore": s.rng_explore, "replay": s.rng_replay})
+            torch_states[k] = torch.get_rng_state()
+            step, vec_calls, n_updates = int(state["step"]), int(state["vec_calls"]), int(state["n_updates"])
+            s.episodes = int(state.get("episodes", 0))
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise CheckpointError(f"checkpoint of seed {s.c.seed} does not fit this DQN config: {exc}") from exc
+        if "replay" in state:
+            s.buffer.load_state_dict(state["replay"])
+
+    # acting: each seed's compiled forward pass over NumPy views of its own row (the single run's kernel)
+    relu = net.kind == "relu"
+    acts = []
+    for k in range(K):
+        w_k = tuple(w[k].numpy() for w in net.weights)
+        b_k = tuple(b[k].numpy() for b in net.biases)
+        acts.append(lambda obs, w_k=w_k, b_k=b_k: _mlp_rows(np.ascontiguousarray(obs, dtype=np.float32), w_k, b_k, relu))
+
+    gradient_steps = c.gradient_steps if c.gradient_steps > 0 else c.train_freq * c.n_envs
+    target_every = max(c.target_update_interval // c.n_envs, 1)
+    huber = c.loss == "huber"
+    gamma = np.float32(c.gamma)
+    total = c.total_timesteps
+    B, G = c.batch_size, gradient_steps
+    next_log = (step // c.log_interval + 1) * c.log_interval
+    phases: list[tuple] = []
+    last_obs = None
+    gout = torch.zeros(K, B, n_actions)
+    inv_b = 1.0 / B
+    for s in seeds:
+        s.obs = envs_mod.reset(s.envs, envs_mod.episode_seed(s.c.seed, step)).astype(np.float32, copy=False)
+
+    def state_fn(k: int) -> Callable[[], dict]:
+        s = seeds[k]
+
+        def fn() -> dict:
+            rng = capture_rng({"explore": s.rng_explore, "replay": s.rng_replay}, torch_global=False)
+            rng["torch"] = torch_states[k]
+            state = {"model": net.row_state_dict(k, qs[k]), "optimizer": opt.row_state_dict(k),
+                     "step": step, "vec_calls": vec_calls, "n_updates": n_updates, "episodes": s.episodes,
+                     "rng": rng, "obs_shape": list(obs_shape), "n_actions": n_actions}
+            if has_target:
+                state["target"] = target.row_state_dict(k, qs[k])
+            if s.run.save_replay:
+                state["replay"] = s.buffer.state_dict()
+            return state
+
+        return fn
+
+    def online(x: torch.Tensor) -> torch.Tensor:
+        return net.forward(x)[0]
+
+    def target_in_chunks(x: torch.Tensor, chunk: int = 1024) -> torch.Tensor:
+        """Target Q values of ``(K, rows, obs)``, ``chunk`` rows at a time (activations stay in cache)."""
+        out = torch.empty(K, x.shape[1], n_actions)
+        for i in range(0, x.shape[1], chunk):
+            out[:, i:i + chunk] = target.forward(x[:, i:i + chunk])[0]
+        return out
+
+    def train_phase() -> np.ndarray:
+        """``G`` batched Adam steps of every seed; returns each seed's sum of TD errors (finite iff all its losses are)."""
+        nonlocal n_updates, last_obs
+        drawn = [s.buffer.take(s.buffer.sample_indices(B, G)) for s in seeds]
+        o_all, a_all, r_all, d_all, o2_all = (torch.from_numpy(np.stack(x)) for x in zip(*drawn))
+        a_idx = a_all.unsqueeze(-1)  # (K, G, B, 1)
+        tds = torch.empty(K, G, B)
+        targets = torch.empty(K, G, B)
+        if has_target:
+            q_next_all = target_in_chunks(o2_all.reshape(K, G * B, -1)).reshape(K, G, B, n_actions)
+            if not c.double:
+                targets.copy_(q_learning_target(r_all, d_all, q_next_all))
+        for g in range(G):
+            o = o_all[:, g]
+            if not has_target:
+                targets[:, g] = q_learning_target(r_all[:, g], d_all[:, g], online(o2_all[:, g]))
+            elif c.double:
+                targets[:, g] = double_q_target(r_all[:, g], d_all[:, g], q_next_all[:, g], online(o2_all[:, g]))
+            q, inputs = net.forward(o)
+            td = q.gather(2, a_idx[:, g]).squeeze(2) - targets[:, g]
+            tds[:, g] = td
+            d = td.clamp(-1.0, 1.0).mul_(inv_b) if huber else td.mul(2.0 * inv_b)
+            gout.zero_()
+            gout.scatter_(2, a_idx[:, g], d.unsqueeze(2))
+            net.backward(inputs, gout)
+            opt.step(c.max_grad_norm)
+        n_updates += G
+        last_obs = o
+        phases.append((tds, targets))
+        return tds.sum(dim=(1, 2)).numpy()
+
+    for k, s in enumerate(seeds):
+        s.run.start(total, progress=progress and k == 0, start_step=step)
+    try:
+        while step < total and any(s.active for s in seeds):
+            for _ in range(c.train_freq):
+                step += c.n_envs
+                vec_calls += 1
+                for s, act in zip(seeds, acts):
+                    if not s.active:
+                        continue
+                    if step - c.n_envs < c.learning_starts:
+                        actions = s.rng_explore.integers(0, n_actions, size=c.n_envs)
+                    else:
+                        eps = epsilon(s.c, step - c.n_envs, s.episodes)
+                        actions = dqn.epsilon_greedy_actions(act, s.obs, eps, n_actions, s.rng_explore)
+                    next_obs, rewards, done = step_into_replay(s.envs, s.obs, actions, s.buffer, s.windows, gamma)
+                    for ret, length in s.stats.update(rewards, done):
+                        s.run.log_episode(step, ret, length)
+                        s.episodes += 1
+                    s.obs = next_obs
+                if has_target and vec_calls % target_every == 0:
+                    if c.tau >= 1.0:
+                        target.data.copy_(net.data)
+                    else:
+                        target.data.lerp_(net.data, c.tau)
+                if step >= total:
+                    break
+            if step > c.learning_starts and len(seeds[0].buffer) >= B:
+                with torch.no_grad():
+                    sums = train_phase()
+                for k, s in enumerate(seeds):
+                    if s.active and not s.run.check_finite(step, float(sums[k])):
+                        stop(k, step, state_fn(k), seeds, opt)
+            if step >= next_log:
+                log_rows(seeds, phases, next_log, step, n_updates, huber, online, last_obs)
+                phases.clear()
+                next_log = (step // c.log_interval + 1) * c.log_interval
+            for k, s in enumerate(seeds):
+                if s.active:
+                    s.run.maybe_checkpoint(step, state_fn(k))
+                    if s.run.should_stop:  # stopped from outside (a signal handler)
+                        stop(k, step, state_fn(k), seeds, opt)
+    finally:
+        for s in seeds:
+            s.envs.close()
+    for k, s in enumerate(seeds):
+        if s.active:
+            s.result = s.run.finish(step, state_fn(k))
+    return [s.result for s in seeds]
+
+
+def stop(k: int, step: int, state_fn, seeds: list[_Seed], opt: StackedAdam) -> None:
+    """Seed ``k`` stops alone: its run finishes (keeping its last good checkpoint), its optimizer row freezes."""
+    s = seeds[k]
+    s.active = False
+    opt.active[k] = False
+    s.envs.close()
+    s.result = s.run.finish(step, state_fn)
+
+
+def log_rows(seeds, phases, log_step, step, n_updates, huber, online, last_obs) -> None:
+    """One statistics row per active seed, with the single run's keys and meanings."""
+    if phases:
+        tds_all = torch.cat([t for t, _ in phases], dim=1)
+        q_all = tds_all + torch.cat([y for _, y in phases], dim=1)
+        losses = td_loss(tds_all.reshape(len(seeds), -1), huber).numpy()
+        q_means = q_all.mean(dim=(1, 2)).numpy()
+        q_max = online(last_obs).max(dim=-1).values.mean(dim=1).numpy()
+    for k, s in enumerate(seeds):
+        if not s.active:
+            continue
+        row = {"exploration_rate": epsilon(s.c, step, s.episodes), "n_updates": n_updates,
+               "learning_rate": s.c.learning_rate}
+        if phases:
+            row.update(loss=float(losses[k]), q_mean=float(q_means[k]), q_max=float(q_max[k]))
+        s.run.log_scalars(log_step, row)
