@@ -2,7 +2,7 @@
 
 The same algorithm as :func:`bellmanrl.deep.dqn.train`, written over a seed axis. Every seed
 keeps what a single run keeps -- its network, target network and Adam moments (row ``k`` of
-the stacked tensors of :mod:`bellmanrl.deep.stacked`), its replay buffer and its two NumPy
+the stacked tensors of :mod:`bellmanrl.deep.stacked_mlp`), its replay buffer and its two NumPy
 generators (exploration, replay sampling, derived from its seed exactly as a single run derives
 them), its epsilon schedule (which counts its own episodes), its environments (reset with its
 own seeds) and its own :class:`~bellmanrl.deep.run.Run` folder. Shared: only the arithmetic of
@@ -42,7 +42,7 @@ from bellmanrl.deep.q_config import epsilon
 from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
-from bellmanrl.deep.stacked import StackedAdam, StackedMLP
+from bellmanrl.deep.stacked_mlp import StackedAdam, StackedMLP
 from bellmanrl.deep.value_targets import double_q_target, q_learning_target
 from bellmanrl.errors import CheckpointError, ConfigError
 
@@ -111,8 +111,61 @@ def train_seeds(configs: list, runs: list[Run], *, resume_states: list[dict | No
                 for c, r, s in zip(configs, runs, resume_states)]
 
     c = configs[0]
-    K = len(configs)
     set_torch_threads(c.torch_threads)
+    group = seeds_per_group(c, env_fn, len(configs))
+    if group < len(configs):  # K seeds' training state would not fit in cache: batch as many as fit
+        out: list[TrainResult] = []
+        for i in range(0, len(configs), group):
+            sl = slice(i, i + group)
+            if group == 1:
+                out.append(dqn.train(configs[i], runs[i], resume_state=resume_states[i], progress=progress and i == 0,
+                                     env_fn=env_fn))
+            else:
+                out.extend(_train_batched(configs[sl], runs[sl], resume_states[sl], progress and i == 0, env_fn))
+        return out
+    return _train_batched(configs, runs, resume_states, progress, env_fn)
+
+
+def cache_bytes() -> int:
+    """Bytes of one core's level-2 cache (Linux sysfs), or 1 MiB where it cannot be read."""
+    try:
+        with open("/sys/devices/system/cpu/cpu0/cache/index2/size", encoding="ascii") as fh:
+            text = fh.read().strip().upper()
+        scale = {"K": 1024, "M": 1024 ** 2}.get(text[-1:], 1)
+        return int(text.rstrip("KM")) * scale
+    except (OSError, ValueError):
+        return 1024 ** 2
+
+
+def seeds_per_group(config, env_fn, k: int) -> int:
+    """How many seeds to batch together: as many as keep their training state in one core's L2 cache.
+
+    Why: a seed's state -- parameters, gradients, two Adam moments and the target network, 20 bytes
+    a parameter -- is read and written on every gradient step. One seed of the zoo's 256x256 Q
+    network holds 1.35 MB, which stays in a 2 MB L2 cache through its own run; five seeds
+    interleaved step by step (6.8 MB) are served from L3, and on this machine that made five
+    batched seeds about 1.4x slower than five runs one after another, although the batched path
+    makes a fifth of the calls. Small networks (64x64: 90 kB a seed) batch by the dozen.
+    """
+    from bellmanrl.deep import dqn
+
+    probe = envs_mod.make_vec_env(config.env_id, 1, env_kwargs=config.env_kwargs, env_fn=env_fn,
+                                  gym_packages=config.gym_packages)
+    try:
+        obs_shape, n_actions = dqn.discrete_spaces(probe)
+    finally:
+        probe.close()
+    sizes = [int(np.prod(obs_shape)), *config.hidden, n_actions]
+    n_params = sum(a * b + b for a, b in zip(sizes[:-1], sizes[1:]))
+    return int(max(1, min(k, cache_bytes() // (20 * n_params))))
+
+
+def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[TrainResult]:
+    """The batched loop: all of ``configs`` in lock step, one stacked gradient step for all."""
+    from bellmanrl.deep import dqn
+
+    c = configs[0]
+    K = len(configs)
     for run, cfg in zip(runs, configs):
         if not run.algo:
             run.algo, run.config = dqn.NAME, cfg

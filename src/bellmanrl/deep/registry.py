@@ -52,6 +52,24 @@ Rules for ``train`` (see :mod:`bellmanrl.deep.run` for the helpers):
   value of its real last observation (``info["final_obs"]`` with
   :func:`bellmanrl.deep.envs.make_vec_env`, which uses gymnasium's SAME_STEP autoreset).
 
+Many seeds at once (optional)
+----------------------------
+An algorithm module MAY also expose::
+
+    def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[dict | None] | None = None,
+                    progress: bool = False, env_fn: Callable | None = None) -> list[TrainResult]: ...
+
+``configs[i]`` is the full config of seed i (identical except ``seed``), ``runs[i]`` its own
+:class:`~bellmanrl.deep.run.Run` (its own run folder ``RUN_DIR/seed-S/``, logs and checkpoints
+exactly as a single run writes them), ``resume_states[i]`` its checkpoint to continue from or
+None. Each seed keeps its own networks, optimizer state, replay or rollout, exploration
+schedule, random streams and environments; only arithmetic is batched (stacked parameters
+``[K, ...]``, ``torch.bmm`` / ``baddbmm``). A seed whose loss goes non-finite stops alone (its
+``run.check_finite`` -> its run finishes keeping its last good checkpoint) and the others go on.
+Modules without ``train_seeds`` are trained by a loop over ``train``;
+:func:`bellmanrl.deep.seeds.train_many` picks one or the other and spreads seeds over worker
+processes.
+
 ``make_policy`` rebuilds the acting network from ``checkpoint_state`` and returns
 ``act(obs_batch, deterministic) -> actions`` (NumPy in, NumPy out), used by ``bellmanrl
 evaluate``, ``bellmanrl record`` and the Python agents (:mod:`bellmanrl.agents`).
