@@ -277,3 +277,39 @@ def test_two_workers_write_the_same_folders(tmp_path):
     alone = dqn.train(cs[1], Run(None))
     np.testing.assert_array_equal(out[1].episode_returns, alone.episode_returns)
     assert load_checkpoint(tmp_path / "w2" / "seed-1")["step"] == 400
+
+
+# --------------------------------------------------------------------------- compare and tune
+
+
+def test_run_seeds_scores_batched_deep_seeds_as_run_seed_does():
+    """A deep algorithm's seeds trained together score what each scores alone (same episodes here:
+    the tiny network batches, and the budget ends before rounding can part them)."""
+    from bellmanrl.experiments.objectives import ObjectiveSpec, run_seed, run_seeds, run_trial
+
+    fixed = {"total_timesteps": 400, "hidden": [32, 32], "learning_starts": 300, "train_freq": 50,
+             "gradient_steps": 5, "batch_size": 16}
+    spec = ObjectiveSpec("dqn", "CartPole-v1", seeds=3, fixed=fixed)
+    together = run_seeds(spec, {}, [0, 1, 2])
+    for seed, out in zip([0, 1, 2], together):
+        alone = run_seed(spec, {}, seed)
+        assert out.measure == "return" and out.env_steps == alone.env_steps == 400
+        np.testing.assert_array_equal(out.curve[:5], alone.curve[:5])
+    reports = []
+    trial = run_trial(spec, {}, report=lambda k, v: reports.append(k))
+    assert trial.seed_values == pytest.approx([o.value for o in together])
+    assert reports == [1, 2]  # the first seed alone (a pruner may stop after it), then the others together
+
+
+def test_compare_groups_deep_seeds_and_keeps_one_row_per_seed(tmp_path):
+    from bellmanrl.experiments.compare import Entry, compare
+    from bellmanrl.experiments.objectives import ObjectiveSpec
+
+    fixed = {"total_timesteps": 300, "hidden": [16, 16], "learning_starts": 200, "train_freq": 50,
+             "gradient_steps": 2, "batch_size": 16}
+    spec = ObjectiveSpec("dqn", "CartPole-v1", seeds=3, fixed=fixed)
+    lines = []
+    res = compare([Entry("dqn", "dqn", {})], spec, run_dir=tmp_path / "cmp", echo=lines.append)
+    row = res.rows[0]
+    assert row["seeds"] == 3 and len(row["values"]) == 3
+    assert sorted(ln.split(":")[0] for ln in lines) == ["dqn seed 0", "dqn seed 1", "dqn seed 2"]

@@ -33,7 +33,7 @@ import numpy as np
 from bellmanrl.errors import ConfigError
 from bellmanrl.experiments import results as res
 from bellmanrl.experiments.backends import Backend, map_unordered
-from bellmanrl.experiments.objectives import ObjectiveSpec, SeedOutcome, algorithm_family, known_optimum, run_seed
+from bellmanrl.experiments.objectives import ObjectiveSpec, SeedOutcome, algorithm_family, known_optimum, run_seeds
 from bellmanrl.paths import check_output_dir
 from bellmanrl.textfiles import parse_toml, read_text
 from bellmanrl.progress import Progress
@@ -107,9 +107,27 @@ def read_entries(labels: list[str], params_file: str | Path | None = None) -> li
     return entries
 
 
-def _run_item(spec: ObjectiveSpec, params: dict[str, Any], seed: int):
-    """A work item: one (algorithm, seed)."""
-    return run_seed(spec, params, seed)
+def _run_item(spec: ObjectiveSpec, params: dict[str, Any], seeds: tuple[int, ...]):
+    """A work item: one algorithm and some of its seeds (a deep algorithm trains them together)."""
+    return run_seeds(spec, params, list(seeds))
+
+
+def _work_items(entries, specs, spec: ObjectiveSpec, outcomes, jobs: int) -> list[tuple]:
+    """``(label, (spec, params, seeds))`` per item: one seed each, except a deep algorithm's unfinished seeds,
+    split into at most ``jobs`` groups trained together (:func:`~bellmanrl.experiments.objectives.run_seeds`)."""
+    items = []
+    for e in entries:
+        todo = [s for s in spec.seed_list() if (e.label, s) not in outcomes]
+        if not todo:
+            continue
+        if algorithm_family(e.algo) == "deep":
+            n = min(max(int(jobs), 1), len(todo))
+            bounds = [round(i * len(todo) / n) for i in range(n + 1)]
+            groups = [tuple(todo[bounds[i]:bounds[i + 1]]) for i in range(n)]
+        else:
+            groups = [(s,) for s in todo]
+        items += [(e.label, (specs[e.label], dict(e.params), g)) for g in groups]
+    return items
 
 
 def compare(
@@ -153,23 +171,26 @@ def compare(
     )
     signatures = {e.label: _signature(e, spec) for e in entries}
     outcomes: dict[tuple[str, int], Any] = read_finished_seeds(run_dir / PARTIAL_NAME, signatures)
-    items = [(specs[e.label], dict(e.params), seed) for e in entries for seed in spec.seed_list()
-             if (e.label, seed) not in outcomes]
-    keys = [(e.label, seed) for e in entries for seed in spec.seed_list() if (e.label, seed) not in outcomes]
+    labelled = _work_items(entries, specs, spec, outcomes, backend.jobs)
+    items = [item for _, item in labelled]
+    n_todo = sum(len(item[2]) for item in items)
     if outcomes and echo:
-        echo(f"resuming: {len(outcomes)} of {len(outcomes) + len(keys)} seeds already finished in {run_dir / PARTIAL_NAME}")
+        echo(f"resuming: {len(outcomes)} of {len(outcomes) + n_todo} seeds already finished in {run_dir / PARTIAL_NAME}")
     errors: dict[tuple[str, int], str] = {}
-    for i, out, exc in map_unordered(_run_item, items, backend):
-        key = keys[i]
-        if exc is not None:
-            errors[key] = f"{type(exc).__name__}: {exc}"
-            if echo:
-                echo(f"{key[0]} seed {key[1]}: failed ({errors[key]})")
-        else:
-            outcomes[key] = out
-            append_finished_seed(run_dir / PARTIAL_NAME, key, signatures[key[0]], out)
-            if echo:
-                echo(f"{key[0]} seed {key[1]}: {out.value:.6g} ({out.seconds:.1f} s)")
+    for i, outs, exc in map_unordered(_run_item, items, backend):
+        label, seeds = labelled[i][0], items[i][2]
+        for k, seed in enumerate(seeds):
+            key = (label, seed)
+            if exc is not None:
+                errors[key] = f"{type(exc).__name__}: {exc}"
+                if echo:
+                    echo(f"{key[0]} seed {key[1]}: failed ({errors[key]})")
+            else:
+                out = outs[k]
+                outcomes[key] = out
+                append_finished_seed(run_dir / PARTIAL_NAME, key, signatures[key[0]], out)
+                if echo:
+                    echo(f"{key[0]} seed {key[1]}: {out.value:.6g} ({out.seconds:.1f} s)")
         if progress is not None:
             progress.update(len(outcomes) + len(errors), **({"failed": len(errors)} if errors else {}))
     wall = time.perf_counter() - t0

@@ -315,6 +315,35 @@ def run_seed(spec: ObjectiveSpec, params: Mapping[str, Any], seed: int) -> SeedO
     return out
 
 
+def run_seeds(spec: ObjectiveSpec, params: Mapping[str, Any], seeds: list[int]) -> list[SeedOutcome]:
+    """:func:`run_seed` for each of ``seeds``, in order: a deep algorithm trains them together.
+
+    Deep seeds go through :func:`bellmanrl.deep.seeds.train_many` in this process (batched where
+    the algorithm has ``train_seeds``; the backend's workers are the parallelism), each scored as
+    :func:`run_seed` scores it; the seconds of the batch are shared out equally. Other families
+    run their seeds one after another.
+    """
+    seeds = [int(s) for s in seeds]
+    if algorithm_family(spec.algo) != "deep" or len(seeds) == 1:
+        return [run_seed(spec, params, s) for s in seeds]
+    from bellmanrl.deep.run import Run
+    from bellmanrl.deep.seeds import seed_configs, train_many
+
+    t0 = time.perf_counter()
+    module, config = _deep_config(spec, {**dict(params), **dict(spec.fixed)}, seeds[0])
+    configs = seed_configs(config, seeds)
+    results = train_many(module, configs, [Run(None) for _ in configs], workers=1)
+    seconds = (time.perf_counter() - t0) / len(seeds)
+    out = []
+    for seed, result in zip(seeds, results):
+        o = _deep_outcome(result)
+        if not math.isfinite(o.value):
+            raise ConfigError(f"seed {seed} scored {o.value}: the objective must be finite")
+        o.seconds = seconds
+        out.append(o)
+    return out
+
+
 def _run_custom(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
     func = load_custom(spec.algo)
     got = func(params, seed, spec)
@@ -366,7 +395,8 @@ def _run_tabular(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
     return SeedOutcome(float(value), measure, curve, int(result.env_steps))
 
 
-def _run_deep(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
+def _deep_config(spec: ObjectiveSpec, params: dict, seed: int):
+    """``(module, config)`` of a deep algorithm for one seed of the objective."""
     from bellmanrl.deep.registry import get_algorithm, resolve_config
 
     if spec.episodes is not None:
@@ -376,11 +406,18 @@ def _run_deep(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
     if "torch_threads" in {f.name for f in dataclasses.fields(get_algorithm(str(spec.algo)).Config)}:
         # One thread per run unless asked: parallelism comes from the backend's workers.
         overrides.setdefault("torch_threads", 1)
-    module, config = resolve_config(str(spec.algo), spec.env, overrides=overrides)
-    result = module.train(config)
+    return resolve_config(str(spec.algo), spec.env, overrides=overrides)
+
+
+def _deep_outcome(result) -> SeedOutcome:
+    """A deep run scored by its final return (the mean of its last 10% of episodes)."""
     curve = np.asarray(result.episode_returns, dtype=float)
-    value = final_return(curve)
-    return SeedOutcome(value, "return", curve, int(result.steps))
+    return SeedOutcome(final_return(curve), "return", curve, int(result.steps))
+
+
+def _run_deep(spec: ObjectiveSpec, params: dict, seed: int) -> SeedOutcome:
+    module, config = _deep_config(spec, params, seed)
+    return _deep_outcome(module.train(config))
 
 
 def _measure(spec: ObjectiveSpec, model: EnvModel) -> str:
@@ -430,7 +467,7 @@ def run_trial(
     params: Mapping[str, Any],
     report: Callable[[int, float], None] | None = None,
 ) -> TrialOutcome:
-    """Run every seed of one parameter set in turn.
+    """Run every seed of one parameter set (a deep algorithm's seeds together, :func:`run_seeds`).
 
     After seed ``k`` (1-based) ``report(k, mean of the first k seeds)`` is called: these are
     the intermediate values a pruner compares between trials, so a parameter set that is
@@ -439,8 +476,14 @@ def run_trial(
     t0 = time.perf_counter()
     values: list[float] = []
     steps, measure = 0, "custom"
-    for k, seed in enumerate(spec.seed_list(), start=1):
-        out = run_seed(spec, params, seed)
+    seeds = spec.seed_list()
+    if algorithm_family(spec.algo) == "deep" and len(seeds) > 1:
+        # deep seeds train together (run_seeds); the first alone when a pruner may stop the trial after it
+        groups = [seeds[:1], seeds[1:]] if report is not None else [seeds]
+    else:
+        groups = [[s] for s in seeds]
+    outcomes = (out for group in groups for out in run_seeds(spec, params, group))
+    for k, out in enumerate(outcomes, start=1):
         values.append(out.value)
         steps += out.env_steps
         measure = out.measure
