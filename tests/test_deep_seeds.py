@@ -313,3 +313,28 @@ def test_compare_groups_deep_seeds_and_keeps_one_row_per_seed(tmp_path):
     row = res.rows[0]
     assert row["seeds"] == 3 and len(row["values"]) == 3
     assert sorted(ln.split(":")[0] for ln in lines) == ["dqn seed 0", "dqn seed 1", "dqn seed 2"]
+
+
+# --------------------------------------------------------------------------- Python agents
+
+
+def test_agent_with_seeds_learns_evaluates_saves_and_loads(tmp_path):
+    import bellmanrl
+
+    tiny = dict(hidden=[32, 32], learning_starts=200, train_freq=50, gradient_steps=5)
+    agent = bellmanrl.DQN("CartPole-v1", seeds=[3, 8], workers=1, **tiny).learn(300)
+    assert agent.seeds == [3, 8] and [a.num_timesteps for a in agent.agents] == [300, 300]
+    alone = bellmanrl.DQN("CartPole-v1", seed=8, **tiny).learn(300)
+    assert agent.seed_agent(8).episode_returns == alone.episode_returns  # the seed is the single run
+    out = agent.evaluate(episodes=2, seed=10_000)
+    assert [o["seed"] for o in out["per_seed"]] == [3, 8]
+    assert out["mean"] == pytest.approx(np.mean([o["mean"] for o in out["per_seed"]]))
+    with pytest.raises(ConfigError, match="pick the one that acts"):
+        agent.predict(np.zeros(4))
+    assert isinstance(agent.seed_agent(3).predict(np.zeros(4))[0], int)
+    agent.save(tmp_path / "two")
+    assert seeds.read_manifest(tmp_path / "two")["seeds"] == [3, 8]
+    back = bellmanrl.DQN.load(tmp_path / "two")
+    assert back.seeds == [3, 8] and back.seed_agent(8).episode_returns == alone.episode_returns
+    agent.learn(100)  # continues every seed
+    assert [a.num_timesteps for a in agent.agents] == [400, 400]

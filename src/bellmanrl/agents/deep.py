@@ -12,7 +12,10 @@ An agent is a thin handle on what the CLI already does, so both read and write t
   ``episodes.csv``, ``scalars.jsonl``, ``checkpoint.pt``), so ``bellmanrl evaluate PATH`` reads
   it; :meth:`DeepAgent.load` opens one, weights-only (:func:`bellmanrl.deep.run.load_run`);
 - :meth:`DeepAgent.evaluate` returns the record ``bellmanrl evaluate --json`` prints, its
-  ``exact`` entry included where the environment carries a model.
+  ``exact`` entry included where the environment carries a model;
+- ``seeds=K`` (or a list) trains K seeds together as ``bellmanrl train --seeds`` does: the agent
+  holds one single-seed agent per seed (``agent.agents``, ``agent.seed_agent(s)``), evaluates to
+  per-seed records plus the mean over seeds with its interval, and saves a parent folder.
 
 The environment is an id (through :func:`bellmanrl.envs.make`, the one door), a
 ``gymnasium.Env`` instance or a zero-argument callable returning one. An instance or a
@@ -100,6 +103,16 @@ class DeepAgent:
     run_dir : path, optional
         Write the run folder there while learning (logs, TensorBoard, checkpoints), as
         ``bellmanrl train --run-dir`` does; None keeps everything in memory until :meth:`save`.
+    seeds : int or list of int, optional
+        Train several seeds together, as ``bellmanrl train --seeds`` does: ``K`` (seeds
+        ``seed .. seed+K-1``) or a list. The agent then holds one single-seed agent per seed in
+        :attr:`agents` (:meth:`seed_agent` picks one); :meth:`learn` trains them all through
+        :func:`bellmanrl.deep.seeds.train_many` (batched where the algorithm has ``train_seeds``),
+        :meth:`evaluate` reports every seed and the mean over seeds with a t 95% interval,
+        :meth:`save` writes a parent folder of ``seed-S/`` runs, and :meth:`predict` asks which
+        seed should act (a mean of K policies is no policy any seed learned).
+    workers : "auto" or int
+        Worker processes for several seeds (:func:`bellmanrl.deep.seeds.resolve_workers`).
     **hyperparameters
         Fields of the algorithm's Config (``learning_rate=3e-4``, ``n_envs=4``,
         ``env_kwargs={...}``, ``gym_packages=[...]``).
@@ -109,7 +122,7 @@ class DeepAgent:
     algo: ClassVar[str] = ""
 
     def __init__(self, env: Any, preset: str | None = None, seed: int = 0, run_dir: str | Path | None = None,
-                 **hyperparameters: Any):
+                 seeds: int | list[int] | None = None, workers: int | str = "auto", **hyperparameters: Any):
         from bellmanrl.deep.registry import get_algorithm, resolve_config
 
         module = get_algorithm(self.algo)
@@ -138,9 +151,36 @@ class DeepAgent:
         self.scalars: list[dict] = []
         self._act: Callable | None = None
         self._obs: tuple | None = None
+        self.seeds: list[int] = [int(self.config.seed)]
+        self.agents: list[DeepAgent] = []
+        self.workers = workers
+        if seeds is not None:
+            from bellmanrl.deep.seeds import parse_seeds, seed_dir
+
+            self.seeds = parse_seeds(",".join(map(str, seeds)) if isinstance(seeds, (list, tuple)) else seeds, seed)
+            for s in self.seeds:
+                agent = type(self).__new__(type(self))
+                agent.__dict__.update(self.__dict__)
+                agent.config = dataclasses.replace(self.config, seed=s)
+                agent.seeds, agent.agents = [s], []
+                agent.run_dir = seed_dir(self.run_dir, s) if self.run_dir is not None else None
+                agent.episode_returns, agent.episode_lengths, agent.episode_steps, agent.scalars = [], [], [], []
+                self.agents.append(agent)
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.config.env_id!r}, num_timesteps={self.num_timesteps})"
+        more = f", seeds={self.seeds}" if self.agents else ""
+        return f"{type(self).__name__}({self.config.env_id!r}, num_timesteps={self.num_timesteps}{more})"
+
+    def seed_agent(self, seed: int) -> "DeepAgent":
+        """The single-seed agent of ``seed`` (an agent of one seed is its own)."""
+        if not self.agents:
+            if int(seed) != self.config.seed:
+                raise ConfigError(f"this agent has seed {self.config.seed} only, not {seed}")
+            return self
+        for a in self.agents:
+            if a.config.seed == int(seed):
+                return a
+        raise ConfigError(f"this agent has seeds {self.seeds}, not {seed}")
 
     # ------------------------------------------------------------------ learning
 
@@ -151,10 +191,19 @@ class DeepAgent:
         DQN's replay buffer), like SB3's ``learn(n, reset_num_timesteps=False)``: the step
         count adds up, and annealed schedules run over the new total.
         """
-        from bellmanrl.deep.run import CHECKPOINT_NAME, Run, load_checkpoint
-
         if int(total_timesteps) < 1:
             raise ConfigError(f"total_timesteps must be >= 1, got {total_timesteps}")
+        if self.agents:
+            return self._learn_seeds(int(total_timesteps), progress_bar)
+        config, run, resume = self._prepare(int(total_timesteps))
+        result = self.module.train(config, run, resume_state=resume, progress=progress_bar, env_fn=self._env_fn)
+        self._absorb(config, result)
+        return self
+
+    def _prepare(self, total_timesteps: int) -> tuple[Any, Any, dict | None]:
+        """``(config, run, resume_state)`` of the next :meth:`learn` of this one seed."""
+        from bellmanrl.deep.run import CHECKPOINT_NAME, Run, load_checkpoint
+
         config = dataclasses.replace(self.config, total_timesteps=self.num_timesteps + int(total_timesteps))
         resume = self.state
         if self.run_dir is None:
@@ -165,8 +214,16 @@ class DeepAgent:
         else:
             resume = load_checkpoint(self.run_dir / CHECKPOINT_NAME)
             run = Run(self.run_dir, algo=self.module.NAME, config=config, _resume_from=resume)
-        result = self.module.train(config, run, resume_state=resume, progress=progress_bar, env_fn=self._env_fn)
-        if result.state is None:  # stopped on a non-finite loss
+        return config, run, resume
+
+    def _absorb(self, config, result) -> None:
+        """Take a finished :meth:`learn` of this seed: its episodes, statistics and final state."""
+        from bellmanrl.deep.run import CHECKPOINT_NAME, load_checkpoint
+
+        state = result.state
+        if state is None and result.stop_reason == "done" and self.run_dir is not None:
+            state = load_checkpoint(self.run_dir / CHECKPOINT_NAME)  # trained in a worker process
+        if state is None:  # stopped on a non-finite loss
             raise ConfigError(f"training stopped: {result.stop_reason}; the agent keeps its state from before "
                               f"this learn() call (step {self.num_timesteps})")
         self.config = config
@@ -176,9 +233,33 @@ class DeepAgent:
         self.episode_lengths += result.episode_lengths.tolist()
         self.episode_steps += result.episode_steps.tolist()
         self.scalars += list(result.scalars)
-        self.state = {**result.state, "step": int(result.steps)}
+        self.state = {**state, "step": int(result.steps)}
         self.num_timesteps = int(result.steps)
         self._act = None
+
+    def _learn_seeds(self, total_timesteps: int, progress_bar: bool) -> "DeepAgent":
+        """:meth:`learn` of every seed together; a seed that stopped on a non-finite loss keeps its old state."""
+        from bellmanrl.deep.seeds import train_many, write_manifest
+
+        prepared = [a._prepare(total_timesteps) for a in self.agents]
+        if self.run_dir is not None:
+            write_manifest(self.run_dir, self.module.NAME, self.seeds, prepared[0][0])
+        results = train_many(self.module, [p[0] for p in prepared], [p[1] for p in prepared],
+                             resume_states=[p[2] for p in prepared], progress=progress_bar,
+                             env_fn=self._env_fn, workers=self.workers)
+        stopped = []
+        for agent, (config, _, _), result in zip(self.agents, prepared, results):
+            try:
+                agent._absorb(config, result)
+            except ConfigError:
+                stopped.append(f"seed {agent.config.seed} ({result.stop_reason})")
+        first = self.agents[0]
+        self.config = dataclasses.replace(first.config, seed=self.seeds[0])
+        self.num_timesteps = max(a.num_timesteps for a in self.agents)
+        self.state = first.state
+        if stopped:
+            raise ConfigError(f"training stopped for {'; '.join(stopped)}; those seeds keep their state from before "
+                              f"this learn() call, the others learned")
         return self
 
     # ------------------------------------------------------------------ acting
@@ -215,6 +296,9 @@ class DeepAgent:
         one-hot encoded, ``Dict``/``Tuple`` flattened). ``state`` and ``episode_start`` are
         accepted for SB3's signature (no recurrent policies here); the second item is None.
         """
+        if len(self.agents) > 1:
+            raise ConfigError(f"this agent holds {len(self.agents)} seeds; pick the one that acts: "
+                              f"agent.seed_agent({self.seeds[0]}).predict(obs)")
         act = self._policy()
         raw_space, prepare = self._observations()
         single = _is_single(observation, raw_space)
@@ -230,10 +314,20 @@ class DeepAgent:
         """The record ``bellmanrl evaluate --json`` prints: mean, std, ci95, returns, lengths,
         and ``exact`` (the greedy policy's exact value vs the optimum) where there is a model.
 
-        Episodes are seeded ``config.seed + 10_000`` onward, as the CLI's are.
+        Episodes are seeded ``config.seed + 10_000`` onward, as the CLI's are. With several seeds:
+        ``per_seed`` (each seed's record, with its ``seed``), ``seeds``, and ``mean`` / ``ci95`` the
+        mean over the seeds' means with a t 95% interval, as ``bellmanrl evaluate PARENT`` reports.
         """
         from bellmanrl.deep.evaluation import evaluate_state
 
+        if self.agents:
+            from bellmanrl.stats import t_interval
+
+            per_seed = [{**a.evaluate(episodes, deterministic, seed), "seed": a.config.seed} for a in self.agents]
+            iv = t_interval([o["mean"] for o in per_seed])
+            return {"algo": self.module.NAME, "env_id": self.config.env_id, "seeds": list(self.seeds),
+                    "episodes": episodes, "deterministic": deterministic, "mean": iv.mean, "ci95": [iv.low, iv.high],
+                    "interval": iv.describe(), "per_seed": per_seed}
         self._policy()
         return evaluate_state(self.module, self.config, self.state, episodes, deterministic, seed,
                               env_fn=self._env_fn)
@@ -251,6 +345,17 @@ class DeepAgent:
         if self.state is None:
             raise ConfigError(f"this {type(self).__name__} has not learned yet: nothing to save")
         path = Path(path)
+        if self.agents:  # a parent folder: the manifest and one seed-S/ run per seed
+            from bellmanrl.deep.seeds import is_parent, seed_dir, write_manifest
+
+            if path.exists() and any(path.iterdir()) and not is_parent(path):
+                raise ConfigError(f"{path} holds files that are not a bellmanrl folder of seeds; save into a new folder")
+            if self.run_dir is not None and path.resolve() == self.run_dir.resolve():
+                return path
+            for a in self.agents:
+                a.save(seed_dir(path, a.config.seed))
+            write_manifest(path, self.module.NAME, self.seeds, self.agents[0].config)
+            return path
         if self.run_dir is not None and path.resolve() == self.run_dir.resolve():
             return path  # learn() keeps that folder up to date
         if path.exists():
@@ -283,6 +388,16 @@ class DeepAgent:
         from bellmanrl.deep.registry import get_algorithm
         from bellmanrl.deep.run import SCALARS_NAME, load_run, read_episodes
 
+        from bellmanrl.deep.seeds import is_parent, read_manifest, seed_dir
+
+        if is_parent(path):  # a folder of seeds: one agent holding a single-seed agent per seed
+            seeds = read_manifest(path)["seeds"]
+            agents = [cls.load(seed_dir(path, s), env=env) for s in seeds]
+            agent = cls.__new__(type(agents[0]))
+            agent.__dict__.update(agents[0].__dict__)
+            agent.seeds, agent.agents, agent.workers = list(seeds), agents, "auto"
+            agent.num_timesteps = max(a.num_timesteps for a in agents)
+            return agent
         module, config, state = load_run(path)
         if cls.algo and module.NAME != get_algorithm(cls.algo).NAME:
             raise ConfigError(f"{path} holds a {module.NAME} run; load it with the agent of that algorithm")
@@ -307,6 +422,7 @@ class DeepAgent:
                          if line.strip()] if scalars_file.is_file() else []
         agent._act = None
         agent._obs = None
+        agent.seeds, agent.agents, agent.workers = [int(config.seed)], [], "auto"
         return agent
 
 
