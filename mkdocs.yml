@@ -63,6 +63,7 @@ nav:
       - Bandits: tutorials/bandits.md
       - Deep RL: tutorials/deep.md
       - The DQN family: tutorials/dqn-family.md
+      - Many seeds at once: tutorials/many-seeds.md
       - Agents in Python: tutorials/agents.md
       - Watching long work: tutorials/watching.md
       - Predictive maintenance: tutorials/maintenance.md
@@ -90,6 +91,7 @@ nav:
       - Tabular learning: benchmarks/tabular.md
       - Predictive maintenance: benchmarks/maintenance.md
       - Deep RL: benchmarks/deep.md
+      - Many seeds at once: benchmarks/seeds.md
       - Experiments: benchmarks/experiments.md
   - Design decisions:
       - decisions/index.md

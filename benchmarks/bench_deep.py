@@ -63,21 +63,27 @@ def run_ours_dqn(env_id: str, steps: int, seed: int, episodes: int) -> tuple[flo
     return seconds, _evaluate(dqn.make_policy(res.state, cfg), env_id, episodes)
 
 
-def run_sb3_dqn(env_id: str, steps: int, seed: int, episodes: int, flush_denormals: bool = False) -> tuple[float, float]:
+def sb3_dqn(env_id: str, seed: int):
+    """Stable-Baselines3's DQN with rl-baselines3-zoo's hyperparameters for ``env_id`` (our ``zoo`` preset)."""
     import gymnasium as gym
-    import torch
     from stable_baselines3 import DQN
 
     from bellmanrl.deep.registry import preset_values
 
-    torch.set_flush_denormal(flush_denormals)  # SB3's default (off) unless asked; ours turns it on itself
     z = preset_values("dqn", env_id, "zoo")
-    model = DQN("MlpPolicy", gym.make(env_id), learning_rate=z["learning_rate"], batch_size=z["batch_size"],
-                buffer_size=z["buffer_size"], learning_starts=z["learning_starts"], gamma=z["gamma"],
-                target_update_interval=z["target_update_interval"], train_freq=z["train_freq"],
-                gradient_steps=z["gradient_steps"], exploration_fraction=z["exploration_fraction"],
-                exploration_final_eps=z["exploration_final_eps"], policy_kwargs={"net_arch": list(z["hidden"])},
-                seed=seed, verbose=0, device="cpu")
+    return DQN("MlpPolicy", gym.make(env_id), learning_rate=z["learning_rate"], batch_size=z["batch_size"],
+               buffer_size=z["buffer_size"], learning_starts=z["learning_starts"], gamma=z["gamma"],
+               target_update_interval=z["target_update_interval"], train_freq=z["train_freq"],
+               gradient_steps=z["gradient_steps"], exploration_fraction=z["exploration_fraction"],
+               exploration_final_eps=z["exploration_final_eps"], policy_kwargs={"net_arch": list(z["hidden"])},
+               seed=seed, verbose=0, device="cpu")
+
+
+def run_sb3_dqn(env_id: str, steps: int, seed: int, episodes: int, flush_denormals: bool = False) -> tuple[float, float]:
+    import torch
+
+    torch.set_flush_denormal(flush_denormals)  # SB3's default (off) unless asked; ours turns it on itself
+    model = sb3_dqn(env_id, seed)
     t0 = time.perf_counter()
     model.learn(steps)
     seconds = time.perf_counter() - t0

@@ -55,6 +55,22 @@ def run_ours(seed: int, steps: int, episodes: int) -> tuple[float, float, float]
     return (seconds, *_evaluate(ppo.make_policy(res.state, cfg), episodes))
 
 
+def sb3_ppo(seed: int, env_id: str = ENV_ID):
+    """Stable-Baselines3's PPO with rl-baselines3-zoo's hyperparameters (our ``zoo`` preset), zoo's linear schedules."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from bellmanrl.deep.registry import preset_values
+
+    z = preset_values("ppo", env_id, "zoo")
+    lr0, clip0 = z["learning_rate"], z["clip_range"]
+    env = make_vec_env(env_id, n_envs=z["n_envs"], seed=seed)
+    return PPO("MlpPolicy", env, n_steps=z["n_steps"], batch_size=z["batch_size"], gae_lambda=z["gae_lambda"],
+               gamma=z["gamma"], n_epochs=z["n_epochs"], ent_coef=z["ent_coef"],
+               learning_rate=lambda p: p * lr0, clip_range=lambda p: p * clip0,  # zoo's lin_ schedules
+               seed=seed, verbose=0, device="cpu")
+
+
 def run_sb3(seed: int, steps: int, episodes: int, flush_denormals: bool = False) -> tuple[float, float, float]:
     """Train Stable-Baselines3 PPO with the same zoo hyperparameters; ``(seconds, eval mean, eval std)``.
 
@@ -65,18 +81,7 @@ def run_sb3(seed: int, steps: int, episodes: int, flush_denormals: bool = False)
     import torch
 
     torch.set_flush_denormal(flush_denormals)
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.env_util import make_vec_env
-
-    from bellmanrl.deep.registry import preset_values
-
-    z = preset_values("ppo", ENV_ID, "zoo")
-    lr0, clip0 = z["learning_rate"], z["clip_range"]
-    env = make_vec_env(ENV_ID, n_envs=z["n_envs"], seed=seed)
-    model = PPO("MlpPolicy", env, n_steps=z["n_steps"], batch_size=z["batch_size"], gae_lambda=z["gae_lambda"],
-                gamma=z["gamma"], n_epochs=z["n_epochs"], ent_coef=z["ent_coef"],
-                learning_rate=lambda p: p * lr0, clip_range=lambda p: p * clip0,  # zoo's lin_ schedules
-                seed=seed, verbose=0, device="cpu")
+    model = sb3_ppo(seed)
     t0 = time.perf_counter()
     model.learn(steps)
     seconds = time.perf_counter() - t0

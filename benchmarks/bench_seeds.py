@@ -50,29 +50,17 @@ EVAL_SEED, EVAL_EPISODES = 10_000, 20
 CASES = ("dqn-cartpole-10", "ppo-cartpole-10", "dqn-lunar-5", "single", "scaling")
 
 SB3_SCRIPT = r"""
-import sys, time
+import sys
 import torch
 torch.set_num_threads(1)
-import gymnasium as gym
-from bellmanrl.deep.registry import preset_values
+sys.path.insert(0, sys.argv[6])
 algo, env_id, steps, seed, out = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
-z = preset_values(algo, env_id, "zoo")
 if algo == "dqn":
-    from stable_baselines3 import DQN
-    model = DQN("MlpPolicy", gym.make(env_id), learning_rate=z["learning_rate"], batch_size=z["batch_size"],
-                buffer_size=z["buffer_size"], learning_starts=z["learning_starts"], gamma=z["gamma"],
-                target_update_interval=z["target_update_interval"], train_freq=z["train_freq"],
-                gradient_steps=z["gradient_steps"], exploration_fraction=z["exploration_fraction"],
-                exploration_final_eps=z["exploration_final_eps"], policy_kwargs={"net_arch": list(z["hidden"])},
-                seed=seed, verbose=0, device="cpu")
+    from bench_deep import sb3_dqn
+    model = sb3_dqn(env_id, seed)
 else:
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.env_util import make_vec_env
-    lr0, clip0 = z["learning_rate"], z["clip_range"]
-    model = PPO("MlpPolicy", make_vec_env(env_id, n_envs=z["n_envs"], seed=seed), n_steps=z["n_steps"],
-                batch_size=z["batch_size"], gae_lambda=z["gae_lambda"], gamma=z["gamma"], n_epochs=z["n_epochs"],
-                ent_coef=z["ent_coef"], learning_rate=lambda p: p * lr0, clip_range=lambda p: p * clip0,
-                seed=seed, verbose=0, device="cpu")
+    from bench_deep_ppo import sb3_ppo
+    model = sb3_ppo(seed, env_id)
 model.learn(steps)
 model.save(out)
 """
@@ -105,7 +93,8 @@ def ours(algo: str, env_id: str, steps: int, seeds: int, run_dir: Path, workers:
 
 def sb3(algo: str, env_id: str, steps: int, seed: int, out: Path) -> float:
     """One SB3 seed as one process (import, train, save); its wall seconds."""
-    return _timed([sys.executable, "-c", SB3_SCRIPT, algo, env_id, str(steps), str(seed), str(out)])
+    return _timed([sys.executable, "-c", SB3_SCRIPT, algo, env_id, str(steps), str(seed), str(out),
+                   str(ROOT / "benchmarks")])
 
 
 def eval_ours(run_dir: Path) -> list[float]:
