@@ -47,7 +47,7 @@ from _record import BenchmarkRecord, _load, _now
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))  # this checkout's bellmanrl, in the subprocesses too (_env)
 EVAL_SEED, EVAL_EPISODES = 10_000, 20
-CASES = ("dqn-cartpole-10", "ppo-cartpole-10", "dqn-lunar-5", "single", "scaling")
+CASES = ("dqn-cartpole-10", "ppo-cartpole-10", "single", "scaling", "dqn-lunar-5")
 
 SB3_SCRIPT = r"""
 import sys
@@ -162,6 +162,19 @@ def main(argv: list[str] | None = None) -> int:
     cart_dqn, cart_ppo, lunar = (2_000, 4_096, 2_000) if q else (50_000, 100_000, 100_000)
     k10, k5 = (2, 2) if q else (10, 5)
     rec = BenchmarkRecord("seeds")
+    kept = []
+    if args.json and args.only and Path(args.json).exists():
+        kept = [r for r in json.loads(Path(args.json).read_text())["rows"]
+                if not any(r["case"] == c or r["case"].startswith(c + "-") for c in cases)]
+
+    def save() -> None:
+        """Write what is measured so far (a long run interrupted keeps its finished cases)."""
+        if args.json:
+            mine = rec.rows
+            rec.rows = sorted(kept + mine, key=lambda r: next(i for i, c in enumerate(CASES) if r["case"].startswith(c)))
+            rec.write(args.json)
+            rec.rows = mine
+
     print(f"bench_seeds: {os.cpu_count()} CPUs, load average {_load()}, {'quick' if q else 'full'} budgets", flush=True)
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -179,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
             rec.add(**row("dqn-cartpole-10", f"DQN CartPole {cart_dqn // 1000}k: {k10} seeds <= 1 SB3 seed", s, "SB3 1 seed",
                           sb3_time["dqn"], 1.0, ours_eval=m, ours_ci95=ci, sb3_eval=ms, sb3_ci95=cis,
                           sb3_eval_seeds=len(sb), eval_goal="met" if m >= ms else "not met"))
+            save()
         if "ppo-cartpole-10" in cases:
             s = ours("ppo", "CartPole-v1", cart_ppo, k10, tmp / "ppo10")
             ev = eval_ours(tmp / "ppo10")
@@ -188,6 +202,19 @@ def main(argv: list[str] | None = None) -> int:
                           sb3_time["ppo"], 1.0, ours_eval=m, ours_ci95=ci, ours_min_eval=round(min(ev), 1),
                           sb3_eval=round(sb, 1), sb3_eval_seeds=1,
                           eval_goal="met" if min(ev) >= 475 or m >= sb else "not met"))
+            save()
+        if "single" in cases:
+            for algo, steps in (("dqn", cart_dqn), ("ppo", cart_ppo)):
+                s = ours(algo, "CartPole-v1", steps, 1, tmp / f"single-{algo}")
+                ev = eval_ours(tmp / f"single-{algo}")[0]
+                rec.add(**row(f"single-{algo}", f"{algo.upper()} CartPole {steps // 1000}k, 1 seed, whole process >= 3x SB3", s,
+                              "SB3 1 seed", sb3_time[algo], 3.0, ours_eval=round(ev, 1)))
+                save()
+        if "scaling" in cases:
+            one = ours("dqn", "CartPole-v1", cart_dqn, 2, tmp / "w1", workers="1")
+            two = ours("dqn", "CartPole-v1", cart_dqn, 2, tmp / "w2", workers="2")
+            rec.add(**row("scaling", f"DQN CartPole {cart_dqn // 1000}k, 2 seeds: 2 workers vs 1", two, "1 worker", one, 1.0))
+            save()
         if "dqn-lunar-5" in cases:
             s = ours("dqn", "LunarLander-v3", lunar, k5, tmp / "lunar5")
             ev = eval_ours(tmp / "lunar5")
@@ -198,25 +225,11 @@ def main(argv: list[str] | None = None) -> int:
             rec.add(**row("dqn-lunar-5", f"DQN LunarLander {lunar // 1000}k: {k5} seeds <= 2 SB3 seeds", s,
                           "SB3 2 seeds in turn", sum(p), 1.0, ours_eval=m, ours_ci95=ci, sb3_eval=ms, sb3_ci95=cis,
                           sb3_eval_seeds=2))
-        if "single" in cases:
-            for algo, steps in (("dqn", cart_dqn), ("ppo", cart_ppo)):
-                s = ours(algo, "CartPole-v1", steps, 1, tmp / f"single-{algo}")
-                ev = eval_ours(tmp / f"single-{algo}")[0]
-                rec.add(**row(f"single-{algo}", f"{algo.upper()} CartPole {steps // 1000}k, 1 seed, whole process >= 3x SB3", s,
-                              "SB3 1 seed", sb3_time[algo], 3.0, ours_eval=round(ev, 1)))
-        if "scaling" in cases:
-            one = ours("dqn", "CartPole-v1", cart_dqn, 2, tmp / "w1", workers="1")
-            two = ours("dqn", "CartPole-v1", cart_dqn, 2, tmp / "w2", workers="2")
-            rec.add(**row("scaling", f"DQN CartPole {cart_dqn // 1000}k, 2 seeds: 2 workers vs 1", two, "1 worker", one, 1.0))
+            save()
     print(f"load average at the end {_load()}")
+    save()
     if args.json:
-        path = Path(args.json)
-        if path.exists() and args.only:
-            kept = [r for r in json.loads(path.read_text())["rows"]
-                    if not any(r["case"] == c or r["case"].startswith(c + "-") for c in cases)]
-            rec.rows = kept + rec.rows
-        rec.rows.sort(key=lambda r: next(i for i, c in enumerate(CASES) if r["case"].startswith(c)))
-        print(f"wrote {rec.write(path)}")
+        print(f"wrote {args.json}")
     return 0
 
 
