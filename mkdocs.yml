@@ -121,6 +121,7 @@ nav:
           - decisions/resume.md
           - decisions/deep-evaluation.md
           - decisions/threads-and-denormals.md
+          - decisions/many-seeds.md
           - decisions/hand-written-gradients.md
           - decisions/policy-gradient-details.md
           - decisions/zoo-translation.md

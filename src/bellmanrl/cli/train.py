@@ -182,9 +182,9 @@ def run_seeds(args, run_kwargs: dict) -> int:
     if args.json:
         print_json(summary)
     else:
-        how = "batched" if summary["batched"] else "one after another"
-        print(f"trained {module.NAME} on {configs[0].env_id}: {len(configs)} seeds ({how}, {workers} "
-              f"worker{'s' if workers > 1 else ''})")
+        how = f"{module.NAME}.train_seeds" if summary["batched"] else "seed after seed"
+        print(f"trained {module.NAME} on {configs[0].env_id}: {len(configs)} seeds ({workers} "
+              f"worker{'s' if workers > 1 else ''}, {how})")
         for row in per_seed:
             stop = "" if row["stop_reason"] == "done" else f"  stopped early: {row['stop_reason']}"
             print(f"  seed {row['seed']}: {row['steps']} steps, {row['episodes']} episodes, mean return of the "
