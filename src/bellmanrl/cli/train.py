@@ -177,12 +177,12 @@ def run_seeds(args, run_kwargs: dict) -> int:
                  "mean_return_last_20": r.mean_return(20), "seconds": round(r.seconds, 2),
                  "stop_reason": r.stop_reason, "run_dir": str(r.run_dir)} for c, r in zip(configs, results)]
     summary = {"algo": module.NAME, "env_id": configs[0].env_id, "seeds": [c.seed for c in configs],
-               "already_done": done, "workers": workers, "batched": hasattr(module, "train_seeds"),
+               "already_done": done, "workers": workers, "train_seeds": hasattr(module, "train_seeds"),
                "run_dir": str(parent), "per_seed": per_seed}
     if args.json:
         print_json(summary)
     else:
-        how = f"{module.NAME}.train_seeds" if summary["batched"] else "seed after seed"
+        how = f"{module.NAME}.train_seeds" if summary["train_seeds"] else "seed after seed"
         print(f"trained {module.NAME} on {configs[0].env_id}: {len(configs)} seeds ({workers} "
               f"worker{'s' if workers > 1 else ''}, {how})")
         for row in per_seed:
