@@ -338,3 +338,8 @@ def test_agent_with_seeds_learns_evaluates_saves_and_loads(tmp_path):
     assert back.seeds == [3, 8] and back.seed_agent(8).episode_returns == alone.episode_returns
     agent.learn(100)  # continues every seed
     assert [a.num_timesteps for a in agent.agents] == [400, 400]
+
+
+def test_record_on_a_parent_names_a_seed_folder(parent, tmp_path, capsys):
+    assert main(["record", str(parent), "--out", str(tmp_path / "x.gif")]) == 2
+    assert "record one of them" in capsys.readouterr().err

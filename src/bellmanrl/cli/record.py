@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from bellmanrl.cli.common import add_env_options, parse_env_kwargs
+from bellmanrl.errors import ConfigError
 
 
 def register(subparsers) -> None:
@@ -20,6 +21,10 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from bellmanrl.deep.evaluation import record
+    from bellmanrl.deep.seeds import is_parent, seed_dirs
+
+    if is_parent(args.run_dir):
+        raise ConfigError(f"{args.run_dir} is a folder of seeds; record one of them, e.g. {seed_dirs(args.run_dir)[0]}")
 
     out = record(args.run_dir, args.out, deterministic=not args.stochastic, seed=args.seed,
                  max_steps=args.max_steps, fps=args.fps, env_kwargs=parse_env_kwargs(args.env_kwarg),
