@@ -72,14 +72,29 @@ def _env() -> dict:
     return env
 
 
+#: CPU seconds (user + system) of every timed process, summed over its workers, by command: on a
+#: loaded machine wall time says how long a user waits, CPU time how much work each side did.
+CPU: dict[str, float] = {}
+
+
 def _timed(cmd: list[str]) -> float:
     """Wall seconds of a whole process (start to exit); a failure stops the benchmark with its output."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=_env(), cwd=ROOT, capture_output=True, text=True)
     seconds = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU[" ".join(cmd)] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode not in (0, 1):  # 1: a seed stopped early (reported by its evaluation)
         sys.exit(f"failed ({proc.returncode}): {' '.join(cmd)}\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
     return seconds
+
+
+def last_cpu() -> float:
+    """CPU seconds of the process timed last."""
+    return round(list(CPU.values())[-1], 1)
 
 
 def ours(algo: str, env_id: str, steps: int, seeds: int, run_dir: Path, workers: str = "auto") -> float:
@@ -179,51 +194,65 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         sb3_time: dict[str, float] = {}
+        sb3_cpu: dict[str, float] = {}
         if "dqn-cartpole-10" in cases or "single" in cases:
             sb3_time["dqn"] = sb3("dqn", "CartPole-v1", cart_dqn, 0, tmp / "sb3-dqn-CartPole-v1-0.zip")
+            sb3_cpu["dqn"] = last_cpu()
         if "ppo-cartpole-10" in cases or "single" in cases:
             sb3_time["ppo"] = sb3("ppo", "CartPole-v1", cart_ppo, 0, tmp / "sb3-ppo-CartPole-v1-0.zip")
+            sb3_cpu["ppo"] = last_cpu()
         if "dqn-cartpole-10" in cases:
             s = ours("dqn", "CartPole-v1", cart_dqn, k10, tmp / "dqn10")
+            s_cpu = last_cpu()
             ev = eval_ours(tmp / "dqn10")
             sb = sb3_seeds("dqn", "CartPole-v1", cart_dqn, list(range(min(args.sb3_seeds, k10) if q else args.sb3_seeds)), tmp)
             m, ci = _interval(ev)
             ms, cis = _interval(sb)
             rec.add(**row("dqn-cartpole-10", f"DQN CartPole {cart_dqn // 1000}k: {k10} seeds <= 1 SB3 seed", s, "SB3 1 seed",
-                          sb3_time["dqn"], 1.0, ours_eval=m, ours_ci95=ci, sb3_eval=ms, sb3_ci95=cis,
+                          sb3_time["dqn"], 1.0, ours_cpu_s=s_cpu, peer_cpu_s=sb3_cpu["dqn"], ours_eval=m, ours_ci95=ci, sb3_eval=ms, sb3_ci95=cis,
                           sb3_eval_seeds=len(sb), eval_goal="met" if m >= ms else "not met"))
             save()
         if "ppo-cartpole-10" in cases:
             s = ours("ppo", "CartPole-v1", cart_ppo, k10, tmp / "ppo10")
+            s_cpu = last_cpu()
             ev = eval_ours(tmp / "ppo10")
             m, ci = _interval(ev)
             sb = eval_sb3("ppo", "CartPole-v1", tmp / "sb3-ppo-CartPole-v1-0.zip")
             rec.add(**row("ppo-cartpole-10", f"PPO CartPole {cart_ppo // 1000}k: {k10} seeds <= 1 SB3 seed", s, "SB3 1 seed",
-                          sb3_time["ppo"], 1.0, ours_eval=m, ours_ci95=ci, ours_min_eval=round(min(ev), 1),
+                          sb3_time["ppo"], 1.0, ours_cpu_s=s_cpu, peer_cpu_s=sb3_cpu["ppo"], ours_eval=m, ours_ci95=ci, ours_min_eval=round(min(ev), 1),
                           sb3_eval=round(sb, 1), sb3_eval_seeds=1,
                           eval_goal="met" if min(ev) >= 475 or m >= sb else "not met"))
             save()
         if "single" in cases:
             for algo, steps in (("dqn", cart_dqn), ("ppo", cart_ppo)):
                 s = ours(algo, "CartPole-v1", steps, 1, tmp / f"single-{algo}")
+                s_cpu = last_cpu()
                 ev = eval_ours(tmp / f"single-{algo}")[0]
                 rec.add(**row(f"single-{algo}", f"{algo.upper()} CartPole {steps // 1000}k, 1 seed, whole process >= 3x SB3", s,
-                              "SB3 1 seed", sb3_time[algo], 3.0, ours_eval=round(ev, 1)))
+                              "SB3 1 seed", sb3_time[algo], 3.0, ours_cpu_s=s_cpu, peer_cpu_s=sb3_cpu[algo],
+                              ours_eval=round(ev, 1)))
                 save()
         if "scaling" in cases:
             one = ours("dqn", "CartPole-v1", cart_dqn, 2, tmp / "w1", workers="1")
+            one_cpu = last_cpu()
             two = ours("dqn", "CartPole-v1", cart_dqn, 2, tmp / "w2", workers="2")
-            rec.add(**row("scaling", f"DQN CartPole {cart_dqn // 1000}k, 2 seeds: 2 workers vs 1", two, "1 worker", one, 1.0))
+            two_cpu = last_cpu()
+            rec.add(**row("scaling", f"DQN CartPole {cart_dqn // 1000}k, 2 seeds: 2 workers vs 1", two, "1 worker", one, 1.0,
+                          ours_cpu_s=two_cpu, peer_cpu_s=one_cpu))
             save()
         if "dqn-lunar-5" in cases:
             s = ours("dqn", "LunarLander-v3", lunar, k5, tmp / "lunar5")
+            s_cpu = last_cpu()
             ev = eval_ours(tmp / "lunar5")
-            p = [sb3("dqn", "LunarLander-v3", lunar, i, tmp / f"sb3-dqn-LunarLander-v3-{i}.zip") for i in range(2)]
+            p, p_cpu = [], 0.0
+            for i in range(2):
+                p.append(sb3("dqn", "LunarLander-v3", lunar, i, tmp / f"sb3-dqn-LunarLander-v3-{i}.zip"))
+                p_cpu += last_cpu()
             sb = [eval_sb3("dqn", "LunarLander-v3", tmp / f"sb3-dqn-LunarLander-v3-{i}.zip") for i in range(2)]
             m, ci = _interval(ev)
             ms, cis = _interval(sb)
             rec.add(**row("dqn-lunar-5", f"DQN LunarLander {lunar // 1000}k: {k5} seeds <= 2 SB3 seeds", s,
-                          "SB3 2 seeds in turn", sum(p), 1.0, ours_eval=m, ours_ci95=ci, sb3_eval=ms, sb3_ci95=cis,
+                          "SB3 2 seeds in turn", sum(p), 1.0, ours_cpu_s=s_cpu, peer_cpu_s=round(p_cpu, 1), ours_eval=m, ours_ci95=ci, sb3_eval=ms, sb3_ci95=cis,
                           sb3_eval_seeds=2))
             save()
     print(f"load average at the end {_load()}")
