@@ -124,6 +124,7 @@ nav:
           - decisions/many-seeds.md
           - decisions/hand-written-gradients.md
           - decisions/policy-gradient-details.md
+          - decisions/batched-seeds-pg.md
           - decisions/zoo-translation.md
       - Experiments:
           - decisions/what-a-seed-scores.md
