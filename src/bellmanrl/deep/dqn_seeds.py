@@ -2,7 +2,7 @@
 
 The same algorithm as :func:`bellmanrl.deep.dqn.train`, written over a seed axis. Every seed
 keeps what a single run keeps -- its network, target network and Adam moments (row ``k`` of
-the stacked tensors of :mod:`bellmanrl.deep.stacked_mlp`), its replay buffer and its two NumPy
+the stacked tensors of :mod:`bellmanrl.deep.stacked`), its replay buffer and its two NumPy
 generators (exploration, replay sampling, derived from its seed exactly as a single run derives
 them), its epsilon schedule (which counts its own episodes), its environments (reset with its
 own seeds) and its own :class:`~bellmanrl.deep.run.Run` folder. Shared: only the arithmetic of
@@ -37,12 +37,12 @@ import torch
 
 from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
-from bellmanrl.deep.mlp_backprop import _mlp_rows
+from bellmanrl.deep.mlp_backprop import compiled_mlp, plain_mlp
 from bellmanrl.deep.q_config import epsilon
 from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
-from bellmanrl.deep.stacked_mlp import StackedAdam, StackedMLP
+from bellmanrl.deep.stacked import StackedAdam, StackedParams, stacked_backward, stacked_forward, stacked_mlp
 from bellmanrl.deep.value_targets import double_q_target, q_learning_target
 from bellmanrl.errors import CheckpointError, ConfigError
 
@@ -177,19 +177,28 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
         return [dqn.train(cfg, r, resume_state=st, progress=progress, env_fn=env_fn)
                 for cfg, r, st in zip(configs, runs, resume_states)]
 
-    # each seed's network initialised from torch's RNG seeded by its seed, as a single run does
-    qs, torch_states = [], []
+    # each seed's network initialised from torch's RNG seeded by its seed, as a single run does;
+    # the target network built next draws from it too (its weights are then the online ones)
+    has_target = c.target_update_interval > 0
+    qs, targets, torch_states = [], [], []
     for cfg in configs:
         torch.manual_seed(cfg.seed)
         qs.append(dqn.build_q(cfg, obs_shape, n_actions))
-        dqn.build_q(cfg, obs_shape, n_actions)  # the single run's target network draws here too
+        targets.append(dqn.build_q(cfg, obs_shape, n_actions))
+        targets[-1].load_state_dict(qs[-1].state_dict())
         torch_states.append(torch.get_rng_state())
     if any(q_step.mlp_layers(q) is None for q in qs):
         raise ConfigError("the batched DQN path needs plain MLP Q networks")
-    net = StackedMLP([q.body for q in qs])
-    has_target = c.target_update_interval > 0
-    target = StackedMLP([q.body for q in qs], grad=False) if has_target else net
+    # the networks' parameters become views into row k of one [K, P] tensor: their state_dicts are the seeds'
+    net = StackedParams([q.body for q in qs])
+    layers = stacked_mlp(net, plain_mlp(qs[0].body))
+    if has_target:
+        target = StackedParams([t.body for t in targets])
+        target_layers = stacked_mlp(target, plain_mlp(targets[0].body))
+    else:
+        target, targets, target_layers = net, qs, layers
     opt = StackedAdam(net, c.learning_rate, eps=c.optimizer_eps)
+    active = np.ones(K, dtype=np.bool_)
     for s in seeds:
         s.buffer = make_replay(s.c, obs_shape, s.rng_replay)
         s.windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None
@@ -199,10 +208,10 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
         if state is None:
             continue
         try:
-            net.load_row(k, state["model"], qs[k])
+            qs[k].load_state_dict(state["model"])
             if has_target:
-                target.load_row(k, state["target"], qs[k])
-            opt.load_row(k, state["optimizer"])
+                targets[k].load_state_dict(state["target"])
+            opt.row(k).load_state_dict(state["optimizer"])
             restore_rng(state["rng"], {"explore": s.rng_explore, "replay": s.rng_replay})
             torch_states[k] = torch.get_rng_state()
             step, vec_calls, n_updates = int(state["step"]), int(state["vec_calls"]), int(state["n_updates"])
@@ -213,12 +222,7 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
             s.buffer.load_state_dict(state["replay"])
 
     # acting: each seed's compiled forward pass over NumPy views of its own row (the single run's kernel)
-    relu = net.kind == "relu"
-    acts = []
-    for k in range(K):
-        w_k = tuple(w[k].numpy() for w in net.weights)
-        b_k = tuple(b[k].numpy() for b in net.biases)
-        acts.append(lambda obs, w_k=w_k, b_k=b_k: _mlp_rows(np.ascontiguousarray(obs, dtype=np.float32), w_k, b_k, relu))
+    acts = [compiled_mlp(q_step.mlp_layers(q)) for q in qs]
 
     gradient_steps = c.gradient_steps if c.gradient_steps > 0 else c.train_freq * c.n_envs
     target_every = max(c.target_update_interval // c.n_envs, 1)
@@ -240,11 +244,11 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
         def fn() -> dict:
             rng = capture_rng({"explore": s.rng_explore, "replay": s.rng_replay}, torch_global=False)
             rng["torch"] = torch_states[k]
-            state = {"model": net.row_state_dict(k, qs[k]), "optimizer": opt.row_state_dict(k),
+            state = {"model": qs[k].state_dict(), "optimizer": opt.row(k).state_dict(),
                      "step": step, "vec_calls": vec_calls, "n_updates": n_updates, "episodes": s.episodes,
                      "rng": rng, "obs_shape": list(obs_shape), "n_actions": n_actions}
             if has_target:
-                state["target"] = target.row_state_dict(k, qs[k])
+                state["target"] = targets[k].state_dict()
             if s.run.save_replay:
                 state["replay"] = s.buffer.state_dict()
             return state
@@ -252,13 +256,13 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
         return fn
 
     def online(x: torch.Tensor) -> torch.Tensor:
-        return net.forward(x)[0]
+        return stacked_forward(layers, x)[0]
 
     def target_in_chunks(x: torch.Tensor, chunk: int = 1024) -> torch.Tensor:
         """Target Q values of ``(K, rows, obs)``, ``chunk`` rows at a time (activations stay in cache)."""
         out = torch.empty(K, x.shape[1], n_actions)
         for i in range(0, x.shape[1], chunk):
-            out[:, i:i + chunk] = target.forward(x[:, i:i + chunk])[0]
+            out[:, i:i + chunk] = stacked_forward(target_layers, x[:, i:i + chunk])[0]
         return out
 
     def train_phase() -> np.ndarray:
@@ -279,14 +283,14 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
                 targets[:, g] = q_learning_target(r_all[:, g], d_all[:, g], online(o2_all[:, g]))
             elif c.double:
                 targets[:, g] = double_q_target(r_all[:, g], d_all[:, g], q_next_all[:, g], online(o2_all[:, g]))
-            q, inputs = net.forward(o)
+            q, inputs = stacked_forward(layers, o)
             td = q.gather(2, a_idx[:, g]).squeeze(2) - targets[:, g]
             tds[:, g] = td
             d = td.clamp(-1.0, 1.0).mul_(inv_b) if huber else td.mul(2.0 * inv_b)
             gout.zero_()
             gout.scatter_(2, a_idx[:, g], d.unsqueeze(2))
-            net.backward(inputs, gout)
-            opt.step(c.max_grad_norm)
+            stacked_backward(layers, inputs, gout)
+            opt.step(c.max_grad_norm, active)
         n_updates += G
         last_obs = o
         phases.append((tds, targets))
@@ -324,7 +328,7 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
                     sums = train_phase()
                 for k, s in enumerate(seeds):
                     if s.active and not s.run.check_finite(step, float(sums[k])):
-                        stop(k, step, state_fn(k), seeds, opt)
+                        stop(k, step, state_fn(k), seeds, active)
             if step >= next_log:
                 log_rows(seeds, phases, next_log, step, n_updates, huber, online, last_obs)
                 phases.clear()
@@ -333,7 +337,7 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
                 if s.active:
                     s.run.maybe_checkpoint(step, state_fn(k))
                     if s.run.should_stop:  # stopped from outside (a signal handler)
-                        stop(k, step, state_fn(k), seeds, opt)
+                        stop(k, step, state_fn(k), seeds, active)
     finally:
         for s in seeds:
             s.envs.close()
@@ -343,11 +347,11 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
     return [s.result for s in seeds]
 
 
-def stop(k: int, step: int, state_fn, seeds: list[_Seed], opt: StackedAdam) -> None:
+def stop(k: int, step: int, state_fn, seeds: list[_Seed], active: np.ndarray) -> None:
     """Seed ``k`` stops alone: its run finishes (keeping its last good checkpoint), its optimizer row freezes."""
     s = seeds[k]
     s.active = False
-    opt.active[k] = False
+    active[k] = False
     s.envs.close()
     s.result = s.run.finish(step, state_fn)
 
