@@ -116,9 +116,9 @@ def test_checkpoint_of_a_batched_seed_resumes_as_a_single_run():
 
 
 def test_configs_of_a_batch_must_differ_only_by_seed():
-    with pytest.raises(ConfigError, match="identical except"):
+    with pytest.raises(ConfigError, match="identical except for seed"):
         dqn.train_seeds([SMALL, dataclasses.replace(SMALL, seed=1, learning_rate=0.5)], [Run(None), Run(None)])
-    with pytest.raises(ConfigError, match="must differ"):
+    with pytest.raises(ConfigError, match="must be distinct"):
         dqn.train_seeds([SMALL, SMALL], [Run(None), Run(None)])
 
 

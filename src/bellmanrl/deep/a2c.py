@@ -27,7 +27,8 @@ from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.networks import ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
 from bellmanrl.deep.mlp_backprop import plain_mlp
-from bellmanrl.deep.pg_config import PGConfig, check_seed_configs
+from bellmanrl.deep.pg_config import PGConfig
+from bellmanrl.deep.seeds import check_seed_configs
 from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
 from bellmanrl.deep.seed_batch import SeedBatch, plain_mlp_batchable, probe_info
 from bellmanrl.deep.stacked import StackedRMSprop, stacked_mlp

@@ -42,6 +42,7 @@ from bellmanrl.deep.q_config import epsilon
 from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.deep.seeds import check_seed_configs
 from bellmanrl.deep.stacked import StackedAdam, StackedParams, stacked_backward, stacked_forward, stacked_mlp
 from bellmanrl.deep.value_targets import double_q_target, q_learning_target
 from bellmanrl.errors import CheckpointError, ConfigError
@@ -59,19 +60,6 @@ def supports(config) -> str | None:
     if not c.hand_gradients or not q_step.has_written_out_gradient(c.loss):
         return "only the written-out Huber/squared TD gradient is batched"
     return None
-
-
-def check_same(configs) -> None:
-    """Seeds of one batch must differ in their seed only."""
-    import dataclasses
-
-    base = dataclasses.replace(configs[0], seed=0)
-    for c in configs[1:]:
-        if dataclasses.replace(c, seed=0) != base:
-            raise ConfigError("configs of one batch of seeds must be identical except for 'seed'")
-    seeds = [c.seed for c in configs]
-    if len(set(seeds)) != len(seeds):
-        raise ConfigError(f"seeds of one batch must differ, got {seeds}")
 
 
 class _Seed:
@@ -101,10 +89,7 @@ def train_seeds(configs: list, runs: list[Run], *, resume_states: list[dict | No
     """
     from bellmanrl.deep import dqn
 
-    if not configs or len(configs) != len(runs):
-        raise ConfigError(f"train_seeds needs one run per config, got {len(configs)} configs and {len(runs)} runs")
-    resume_states = list(resume_states) if resume_states is not None else [None] * len(configs)
-    check_same(configs)
+    resume_states = check_seed_configs(configs, runs, resume_states)
     steps = {int(s["step"]) if s is not None else 0 for s in resume_states}
     if supports(configs[0]) is not None or len(steps) > 1:
         return [dqn.train(c, r, resume_state=s, progress=progress, env_fn=env_fn)

@@ -52,25 +52,3 @@ class PGConfig(DeepConfig):
                                                   "MLPs and per-step acting are faster there); use --device cpu")
         need(self.torch_threads is None or self.torch_threads >= 1,
              f"torch_threads must be >= 1, got {self.torch_threads}")
-
-
-def check_seed_configs(configs: list, runs: list, resume_states: list | None) -> list:
-    """Check the inputs of a ``train_seeds``: one config a seed, identical but for ``seed``, seeds
-    distinct, one run (and one resume state or None) a config; return the resume states as a list."""
-    import dataclasses
-
-    if not configs:
-        raise ConfigError("train_seeds needs at least one config")
-    if len(runs) != len(configs):
-        raise ConfigError(f"train_seeds got {len(configs)} configs but {len(runs)} runs")
-    resume_states = list(resume_states) if resume_states is not None else [None] * len(configs)
-    if len(resume_states) != len(configs):
-        raise ConfigError(f"train_seeds got {len(configs)} configs but {len(resume_states)} resume states")
-    base = dataclasses.replace(configs[0], seed=0)
-    for c in configs[1:]:
-        if type(c) is not type(configs[0]) or dataclasses.replace(c, seed=0) != base:
-            raise ConfigError("the configs of seeds trained together must be identical except for seed")
-    seeds = [c.seed for c in configs]
-    if len(set(seeds)) != len(seeds):
-        raise ConfigError(f"the seeds trained together must be distinct, got {seeds}")
-    return resume_states

@@ -32,7 +32,8 @@ from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.mlp_backprop import _set_grad, mlp_backward, mlp_forward, plain_mlp
 from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
 from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import PGConfig, check_seed_configs
+from bellmanrl.deep.pg_config import PGConfig
+from bellmanrl.deep.seeds import check_seed_configs
 from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
 from bellmanrl.deep.seed_batch import SeedBatch, probe_info
 from bellmanrl.deep.stacked import StackedAdam, stacked_mlp

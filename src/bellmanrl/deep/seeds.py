@@ -81,6 +81,26 @@ def seed_configs(config, seeds: list[int]) -> list:
     return [dataclasses.replace(config, seed=int(s)) for s in seeds]
 
 
+def check_seed_configs(configs: list, runs: list, resume_states: list | None) -> list:
+    """Check the inputs of a ``train_seeds``: one config a seed, identical but for ``seed``, seeds
+    distinct, one run (and one resume state or None) a config; return the resume states as a list."""
+    if not configs:
+        raise ConfigError("train_seeds needs at least one config")
+    if len(runs) != len(configs):
+        raise ConfigError(f"train_seeds got {len(configs)} configs but {len(runs)} runs")
+    resume_states = list(resume_states) if resume_states is not None else [None] * len(configs)
+    if len(resume_states) != len(configs):
+        raise ConfigError(f"train_seeds got {len(configs)} configs but {len(resume_states)} resume states")
+    base = dataclasses.replace(configs[0], seed=0)
+    for c in configs[1:]:
+        if type(c) is not type(configs[0]) or dataclasses.replace(c, seed=0) != base:
+            raise ConfigError("the configs of seeds trained together must be identical except for seed")
+    seeds = [c.seed for c in configs]
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"the seeds trained together must be distinct, got {seeds}")
+    return resume_states
+
+
 def resolve_workers(workers: int | str, n_seeds: int) -> int:
     """``"auto"``: 2 workers for two or more seeds on a machine with at least 2 cores, else 1; an int as given."""
     if workers == "auto" or workers is None:
