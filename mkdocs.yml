@@ -64,6 +64,7 @@ nav:
       - Deep RL: tutorials/deep.md
       - The DQN family: tutorials/dqn-family.md
       - Many seeds at once: tutorials/many-seeds.md
+      - DQN on Atari pixels: tutorials/atari.md
       - Agents in Python: tutorials/agents.md
       - Watching long work: tutorials/watching.md
       - Predictive maintenance: tutorials/maintenance.md
@@ -89,9 +90,11 @@ nav:
       - Environments: benchmarks/envs.md
       - Planning: benchmarks/planning.md
       - Tabular learning: benchmarks/tabular.md
+      - Start-up: benchmarks/startup.md
       - Predictive maintenance: benchmarks/maintenance.md
       - Deep RL: benchmarks/deep.md
       - Many seeds at once: benchmarks/seeds.md
+      - Atari: benchmarks/atari.md
       - Experiments: benchmarks/experiments.md
   - Design decisions:
       - decisions/index.md
@@ -126,6 +129,7 @@ nav:
           - decisions/policy-gradient-details.md
           - decisions/batched-seeds-pg.md
           - decisions/zoo-translation.md
+          - decisions/atari-pipeline.md
       - Experiments:
           - decisions/what-a-seed-scores.md
           - decisions/tuning-execution.md

@@ -1,4 +1,5 @@
-"""The config fields every policy-gradient algorithm shares (REINFORCE, actor-critic, A2C, PPO).
+"""The config fields every policy-gradient algorithm shares (REINFORCE, actor-critic, A2C, PPO),
+and the check of the configs of seeds trained together.
 
 Declared, documented and validated once, here, with Stable-Baselines3's names; each
 algorithm's ``Config`` subclasses :class:`PGConfig`, adds its own fields and restates only the
