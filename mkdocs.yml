@@ -63,6 +63,7 @@ nav:
       - Bandits: tutorials/bandits.md
       - Deep RL: tutorials/deep.md
       - The DQN family: tutorials/dqn-family.md
+      - Many seeds at once: tutorials/many-seeds.md
       - DQN on Atari pixels: tutorials/atari.md
       - Agents in Python: tutorials/agents.md
       - Watching long work: tutorials/watching.md
@@ -92,6 +93,7 @@ nav:
       - Start-up: benchmarks/startup.md
       - Predictive maintenance: benchmarks/maintenance.md
       - Deep RL: benchmarks/deep.md
+      - Many seeds at once: benchmarks/seeds.md
       - Atari: benchmarks/atari.md
       - Experiments: benchmarks/experiments.md
   - Design decisions:
@@ -122,6 +124,7 @@ nav:
           - decisions/resume.md
           - decisions/deep-evaluation.md
           - decisions/threads-and-denormals.md
+          - decisions/many-seeds.md
           - decisions/hand-written-gradients.md
           - decisions/policy-gradient-details.md
           - decisions/batched-seeds-pg.md

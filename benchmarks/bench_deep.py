@@ -63,18 +63,16 @@ def run_ours_dqn(env_id: str, steps: int, seed: int, episodes: int) -> tuple[flo
     return seconds, _evaluate(dqn.make_policy(res.state, cfg), env_id, episodes)
 
 
-def run_sb3_dqn(env_id: str, steps: int, seed: int, episodes: int, flush_denormals: bool = False) -> tuple[float, float]:
+def sb3_dqn(env_id: str, seed: int):
+    """Stable-Baselines3's DQN with rl-baselines3-zoo's hyperparameters for ``env_id`` (our ``zoo`` preset)."""
     import gymnasium as gym
-    import torch
     from stable_baselines3 import DQN
 
     from bellmanrl.deep.registry import preset_values
 
-    torch.set_flush_denormal(flush_denormals)  # SB3's default (off) unless asked; ours turns it on itself
     z = preset_values("dqn", env_id, "zoo")
-    model = DQN("MlpPolicy", gym.make(env_id), **sb3_q_kwargs(z), policy_kwargs={"net_arch": list(z["hidden"])},
-                seed=seed, verbose=0, device="cpu")
-    return learn_and_evaluate_sb3(model, env_id, steps, episodes)
+    return DQN("MlpPolicy", gym.make(env_id), **sb3_q_kwargs(z), policy_kwargs={"net_arch": list(z["hidden"])},
+               seed=seed, verbose=0, device="cpu")
 
 
 def sb3_q_kwargs(z: dict) -> dict:
@@ -101,6 +99,13 @@ def learn_and_evaluate_sb3(model, env_id: str, steps: int, episodes: int) -> tup
         return model.predict(obs, deterministic=deterministic)[0]
 
     return seconds, _evaluate(act, env_id, episodes)
+
+
+def run_sb3_dqn(env_id: str, steps: int, seed: int, episodes: int, flush_denormals: bool = False) -> tuple[float, float]:
+    import torch
+
+    torch.set_flush_denormal(flush_denormals)  # SB3's default (off) unless asked; ours turns it on itself
+    return learn_and_evaluate_sb3(sb3_dqn(env_id, seed), env_id, steps, episodes)
 
 
 def warm_up() -> None:
