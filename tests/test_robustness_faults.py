@@ -206,7 +206,7 @@ def test_compare_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
 
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     base = [sys.executable, "-m", "bellmanrl", "compare", "q-learning,sarsa", "FrozenLake-v1", "--seeds", "3",
-            "--episodes", "3000", "--json", "--quiet"]
+            "--episodes", "200000", "--json", "--quiet"]  # about a second a seed with the compiled kernels
     clean = subprocess.run([*base, "--run-dir", str(tmp_path / "clean")], env=env, capture_output=True, text=True,
                            timeout=300)
     assert clean.returncode == 0, clean.stderr
@@ -214,9 +214,9 @@ def test_compare_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
     proc = subprocess.Popen([*base, "--run-dir", str(d)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None:
-        if (d / PARTIAL_NAME).is_file() and len((d / PARTIAL_NAME).read_text().splitlines()) >= 2:
+        if (d / PARTIAL_NAME).is_file() and (d / PARTIAL_NAME).read_text().count("\n") >= 1:
             break
-        time.sleep(0.05)
+        time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done_before = len((d / PARTIAL_NAME).read_text().splitlines())
