@@ -52,15 +52,15 @@ def _evaluate(act, env_id: str, episodes: int) -> float:
     return float(np.mean(rets))
 
 
-def run_ours_dqn(env_id: str, steps: int, seed: int, episodes: int) -> tuple[float, float]:
-    from bellmanrl.deep import dqn
+def run_ours(algo: str, env_id: str, steps: int, seed: int, episodes: int) -> tuple[float, float]:
+    """Train our ``algo`` with its zoo preset for ``steps`` (timed) and evaluate it greedily on the shared episode seeds."""
     from bellmanrl.deep.registry import resolve_config
 
-    _, cfg = resolve_config("dqn", env_id, preset="zoo", overrides={"seed": seed, "total_timesteps": steps})
+    module, cfg = resolve_config(algo, env_id, preset="zoo", overrides={"seed": seed, "total_timesteps": steps})
     t0 = time.perf_counter()
-    res = dqn.train(cfg)
+    res = module.train(cfg)
     seconds = time.perf_counter() - t0
-    return seconds, _evaluate(dqn.make_policy(res.state, cfg), env_id, episodes)
+    return seconds, _evaluate(module.make_policy(res.state, cfg), env_id, episodes)
 
 
 def sb3_dqn(env_id: str, seed: int):
@@ -137,6 +137,17 @@ def _print_row(row: dict) -> None:
           flush=True)
 
 
+def add_peer_options(ap: argparse.ArgumentParser, seeds: str, peer: str = "SB3") -> None:
+    """The options every bellmanrl-against-``peer`` benchmark takes, with the same meanings."""
+    ap.add_argument("--seeds", default=seeds, help="comma-separated seeds")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads for both libraries")
+    ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
+    ap.add_argument("--quick", action="store_true", help="tiny budgets (a smoke run, figures meaningless)")
+    ap.add_argument("--sb3-flush-denormals", action="store_true",
+                    help=f"run {peer} with flush-to-zero on too (bellmanrl turns it on; {peer}'s default is off)")
+    ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON (benchmarks/_record.py)")
+
+
 def summarize(rows: list[dict]) -> None:
     """Per case: mean time of each library, ratio of the means, mean evaluations."""
     print("\nsummary (means over seeds)")
@@ -151,13 +162,7 @@ def summarize(rows: list[dict]) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--only", default="dqn-cartpole,ppo-cartpole,dqn-lunar", help="comma-separated cases")
-    ap.add_argument("--seeds", default="0,1,2")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads for both libraries")
-    ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
-    ap.add_argument("--quick", action="store_true", help="tiny budgets (a smoke run, figures meaningless)")
-    ap.add_argument("--sb3-flush-denormals", action="store_true",
-                    help="run SB3 with flush-to-zero on too (bellmanrl turns it on; SB3's default is off)")
-    ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON (benchmarks/_record.py)")
+    add_peer_options(ap, seeds="0,1,2")
     args = ap.parse_args(argv)
     record = BenchmarkRecord("bench_deep")
     import torch
@@ -189,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.quick:
             steps = 2_000
         for seed in seeds:
-            ours_s, ours_eval = run_ours_dqn(env_id, steps, seed, episodes)
+            ours_s, ours_eval = run_ours("dqn", env_id, steps, seed, episodes)
             sb3_s, sb3_eval = run_sb3_dqn(env_id, steps, seed, episodes, args.sb3_flush_denormals)
             row = {"case": case, "env_id": env_id, "steps": steps, "seed": seed, "ours_s": ours_s, "sb3_s": sb3_s,
                    "ours_eval": ours_eval, "sb3_eval": sb3_eval, "threads": args.threads,

@@ -25,25 +25,13 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 
 import numpy as np
 
 from _record import BenchmarkRecord
-from bench_deep import _evaluate, learn_and_evaluate_sb3, sb3_q_kwargs
+from bench_deep import add_peer_options, learn_and_evaluate_sb3, run_ours, sb3_q_kwargs
 
 ENV_ID = "CartPole-v1"
-
-
-def run_ours(env_id: str, steps: int, seed: int, episodes: int) -> tuple[float, float]:
-    from bellmanrl.deep import qrdqn
-    from bellmanrl.deep.registry import resolve_config
-
-    _, cfg = resolve_config("qrdqn", env_id, preset="zoo", overrides={"seed": seed, "total_timesteps": steps})
-    t0 = time.perf_counter()
-    res = qrdqn.train(cfg)
-    seconds = time.perf_counter() - t0
-    return seconds, _evaluate(qrdqn.make_policy(res.state, cfg), env_id, episodes)
 
 
 def run_sb3(env_id: str, steps: int, seed: int, episodes: int, flush_denormals: bool = False) -> tuple[float, float]:
@@ -87,13 +75,7 @@ def summary_rows(rows: list[dict]) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="0,1,2,3,4")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads for both libraries")
-    ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
-    ap.add_argument("--quick", action="store_true", help="tiny budget (a smoke run, figures meaningless)")
-    ap.add_argument("--sb3-flush-denormals", action="store_true",
-                    help="run sb3-contrib with flush-to-zero on too (bellmanrl turns it on; its default is off)")
-    ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON")
+    add_peer_options(ap, seeds="0,1,2,3,4", peer="sb3-contrib")
     args = ap.parse_args(argv)
     record = BenchmarkRecord("bench_qrdqn")
     import sb3_contrib
@@ -108,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     warm_up()
     rows: list[dict] = []
     for seed in seeds:
-        ours_s, ours_eval = run_ours(ENV_ID, steps, seed, episodes)
+        ours_s, ours_eval = run_ours("qrdqn", ENV_ID, steps, seed, episodes)
         sb3_s, sb3_eval = run_sb3(ENV_ID, steps, seed, episodes, args.sb3_flush_denormals)
         row = {"case": "qrdqn-cartpole", "env_id": ENV_ID, "steps": steps, "seed": seed, "ours_s": round(ours_s, 2),
                "sb3_s": round(sb3_s, 2), "ours_eval": round(ours_eval, 1), "sb3_eval": round(sb3_eval, 1),

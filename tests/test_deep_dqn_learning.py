@@ -31,9 +31,7 @@ class TwoStateLoop(gym.Env):
         self.s = 0
 
     def _obs(self):
-        o = np.zeros(2, np.float32)
-        o[self.s] = 1.0
-        return o
+        return np.eye(2, dtype=np.float32)[self.s]  # one-hot
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -54,9 +52,7 @@ class Corridor(gym.Env):
         self.action_space = gym.spaces.Discrete(2)
 
     def _obs(self):
-        o = np.zeros(5, np.float32)
-        o[self.pos] = 1.0
-        return o
+        return np.eye(5, dtype=np.float32)[self.pos]  # one-hot
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)

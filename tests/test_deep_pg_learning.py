@@ -30,9 +30,7 @@ class Identity(gym.Env):
         self.action_space = gym.spaces.Discrete(n)
 
     def _obs(self):
-        o = np.zeros(self.n, np.float32)
-        o[self.state] = 1.0
-        return o
+        return np.eye(self.n, dtype=np.float32)[self.state]  # one-hot
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)

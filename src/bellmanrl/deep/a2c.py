@@ -23,53 +23,37 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.networks import ActorCritic
-from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint
 from bellmanrl.deep.mlp_backprop import plain_mlp
-from bellmanrl.deep.pg_config import PGConfig
+from bellmanrl.deep.pg_config import RolloutConfig
+from bellmanrl.deep.pg_loop import RolloutLoop
 from bellmanrl.deep.seeds import check_seed_configs
-from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
+from bellmanrl.deep.rollout import Rollout, collect_seed_rollouts
 from bellmanrl.deep.seed_batch import SeedBatch, plain_mlp_batchable, probe_info
 from bellmanrl.deep.stacked import StackedRMSprop, stacked_mlp
 from bellmanrl.deep.stacked_pg import stacked_actor_critic_grads
-from bellmanrl.deep.run import Run, set_torch_threads
+from bellmanrl.deep.run import Run
 
 NAME = "a2c"
 
 
 @dataclass(frozen=True)
-class Config(PGConfig):
-    """Hyperparameters of A2C; the defaults are Stable-Baselines3's with zoo's CartPole-v1 n_envs.
-
-    Attributes
-    ----------
-    n_steps : Steps per environment per update.
-    returns : Critic target: "gae" (GAE(lambda) + V) or "nstep" (n-step returns).
-    gae_lambda : GAE parameter (with returns = "gae"; 1.0 = Monte-Carlo within the rollout).
-    n_step : n of the n-step returns (with returns = "nstep").
-    learning_rate : Initial learning rate.
-    lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
-    optimizer : "rmsprop" (alpha 0.99, as SB3) or "adam".
-    optimizer_eps : Epsilon of the optimizer.
-    vf_coef : Weight of the value loss.
-    max_grad_norm : Global gradient-norm clip.
-    normalize_advantage : Normalize advantages over each rollout.
-    """
+class Config(RolloutConfig):
+    """Hyperparameters of A2C; the defaults are Stable-Baselines3's with zoo's CartPole-v1 n_envs
+    (the rollout fields, ``n_steps`` to ``optimizer_eps``, are declared in
+    :class:`~bellmanrl.deep.pg_config.RolloutConfig`)."""
 
     ALGO: ClassVar[str] = NAME
 
-    n_steps: int = 5
     returns: str = "gae"
-    gae_lambda: float = 1.0
+    """Critic target: "gae" (GAE(lambda) + V) or "nstep" (n-step returns)."""
     n_step: int = 5
+    """n of the n-step returns (with returns = "nstep")."""
     learning_rate: float = 7e-4
-    lr_schedule: str = "constant"
+    """Initial learning rate."""
     optimizer: str = "rmsprop"
-    optimizer_eps: float = 1e-5
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    normalize_advantage: bool = False
+    """"rmsprop" (alpha 0.99, as SB3) or "adam"."""
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"nstep": "n_step"}
@@ -77,14 +61,9 @@ class Config(PGConfig):
     def __post_init__(self):
         super().__post_init__()
         need = self.need
-        need(self.n_steps >= 1, f"n_steps must be >= 1, got {self.n_steps}")
         need(self.returns in ("gae", "nstep"), f"returns must be 'gae' or 'nstep', got {self.returns!r}")
-        need(0.0 <= self.gae_lambda <= 1.0, f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
         need(self.n_step >= 1, f"n_step must be >= 1, got {self.n_step}")
-        need(self.lr_schedule in ("constant", "linear"),
-             f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
         need(self.optimizer in ("rmsprop", "adam"), f"optimizer must be 'rmsprop' or 'adam', got {self.optimizer!r}")
-        need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")
 
 
 def build_model(config, info: tuple) -> ActorCritic:
@@ -102,51 +81,38 @@ def _optimizer(config, params) -> torch.optim.Optimizer:
     return torch.optim.Adam(params, lr=config.learning_rate, eps=config.optimizer_eps, foreach=True)
 
 
+def critic_targets(buf: Rollout, config: Config) -> tuple[np.ndarray, np.ndarray]:
+    """``(advantages, critic targets)`` of a rollout, each env's column on its own: with
+    ``returns = "gae"`` GAE(lambda) and ``GAE + V``; with ``"nstep"`` the ``n``-step returns ``R``
+    and ``R - V``."""
+    values = buf.values.numpy()
+    if config.returns == "gae":
+        return pgm.gae(buf.rewards, values, buf.next_values(), buf.terminated, buf.truncated,
+                       config.gamma, config.gae_lambda)
+    ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(), config.gamma, config.n_step)
+    return ret - values, ret
+
+
 def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
           env_fn: Callable | None = None):
     """Train A2C; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
-    run = run if run is not None else Run(None, algo=NAME, config=config)
-    set_torch_threads(config.torch_threads)
-    torch.manual_seed(config.seed)
-    step = int(resume_state["step"]) if resume_state else 0
-    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
-                          gym_packages=config.gym_packages, env_fn=env_fn)
-    envs.copy = False  # no deep copy of each step's observations: collect_rollout copies them into its buffer
-    info = space_info(envs)
-    obs_dim, discrete, act_dim, low, high = info[:5]
-    model = build_model(config, info)
+    loop = RolloutLoop(config, run, resume_state, env_fn, NAME)
+    model = build_model(config, loop.info)
     opt = _optimizer(config, model.parameters())
-    gen = torch.Generator().manual_seed(config.seed)
-    if resume_state:
-        restore_training(resume_state, model, opt, gen)
-
-    def state_fn() -> dict:
-        return training_state(model, opt, gen, step, info)
-
-    T, N = config.n_steps, config.n_envs
-    buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
-    tracker = EpisodeStats(N)
-    n_batch = T * N
+    loop.begin(model, opt, progress)
+    run = loop.run
+    n_batch = config.n_steps * config.n_envs
     params = list(model.parameters())
-    run.start(config.total_timesteps, progress=progress, start_step=step)
     n_updates = 0
-    while step < config.total_timesteps and not run.should_stop:
-        obs, step = collect_rollout(envs, model, buf, obs, gen, tracker, run, step, low, high)
+    while loop.running():
+        buf = loop.collect()
+        step = loop.step
         if config.lr_schedule == "linear":
             for g in opt.param_groups:
                 g["lr"] = pgm.linear_schedule(config.learning_rate, 0.0, step / config.total_timesteps)
         values = buf.values.numpy()
-        if config.returns == "gae":
-            adv, ret = pgm.gae(buf.rewards, values, buf.next_values(), buf.terminated, buf.truncated,
-                               config.gamma, config.gae_lambda)
-        else:
-            ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(),
-                                     config.gamma, config.n_step)
-            adv = ret - values
-        b_obs = buf.obs.reshape(n_batch, obs_dim)
-        b_act = buf.actions.reshape((n_batch,) if discrete else (n_batch, act_dim))
-        b_adv = torch.from_numpy(adv.reshape(n_batch).astype(np.float32))
-        b_ret = torch.from_numpy(ret.reshape(n_batch).astype(np.float32))
+        adv, ret = critic_targets(buf, config)
+        b_obs, b_act, _, _, b_adv, b_ret = buf.batch(adv, ret)
         if config.normalize_advantage:
             b_adv = pgm.normalize(b_adv)
 
@@ -167,11 +133,9 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                                    "entropy_loss": -float(ent.detach()), "explained_variance": pgm.explained_variance(values, ret),
                                    "learning_rate": opt.param_groups[0]["lr"], "n_updates": step // n_batch,
                                    **({} if model.discrete else {"std": float(model.log_std.detach().exp().mean())})})
-        if not run.check_finite(step, loss_value):
+        if not loop.end_update(loss_value):
             break
-        run.maybe_checkpoint(step, state_fn)
-    envs.close()
-    return run.finish(step, state_fn)
+    return loop.finish()
 
 
 def make_policy(checkpoint_state: dict, config: Config):
@@ -226,16 +190,8 @@ def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[d
             opt.lr[:] = [pgm.linear_schedule(c0.learning_rate, 0.0, s / c0.total_timesteps) for s in sb.steps]
         buf = sb.buf
         values = buf.values.numpy()
-        if c0.returns == "gae":  # column by column: each seed's own envs
-            adv, ret = pgm.gae(buf.rewards, values, buf.next_values(), buf.terminated, buf.truncated,
-                               c0.gamma, c0.gae_lambda)
-        else:
-            ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(),
-                                     c0.gamma, c0.n_step)
-            adv = ret - values
-        b_obs, b_act = sb.seed_major(buf.obs), sb.seed_major(buf.actions)
-        b_adv = torch.from_numpy(sb.seed_major(adv).astype(np.float32))
-        b_ret = torch.from_numpy(sb.seed_major(ret).astype(np.float32))
+        adv, ret = critic_targets(buf, c0)  # column by column: each seed's own envs
+        b_obs, b_act, _, _, b_adv, b_ret = buf.batch(adv, ret, seeds=K)
         if c0.normalize_advantage:
             for k in live:
                 b_adv[k] = pgm.normalize(b_adv[k])

@@ -22,9 +22,9 @@ from typing import Callable, ClassVar
 import numpy as np
 import torch
 
-from bellmanrl.deep.envs import EpisodeStats, space_info, start_training
+from bellmanrl.deep.envs import EpisodeStats, start_training
 from bellmanrl.deep.networks import ActorCritic, env_actions
-from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, start_sampler, training_state
 from bellmanrl.deep.pg_config import PGConfig
 from bellmanrl.deep.run import Run
 
@@ -85,9 +85,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     opt = torch.optim.Adam([{"params": actor_params, "lr": config.learning_rate},
                             {"params": list(model.critic.parameters()), "lr": config.value_learning_rate}],
                            foreach=True)
-    gen = torch.Generator().manual_seed(config.seed)
-    if resume_state:
-        restore_training(resume_state, model, opt, gen)
+    gen = start_sampler(config.seed, resume_state, model, opt)
 
     def state_fn() -> dict:
         return training_state(model, opt, gen, step, info)

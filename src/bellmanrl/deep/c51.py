@@ -15,14 +15,12 @@ Rainbow (:mod:`bellmanrl.deep.distributional`), itself DQN's.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, ClassVar
+from typing import ClassVar
 
-import numpy as np
 import torch
 
 from bellmanrl.deep import distributional
 from bellmanrl.deep.distributional import DistributionalConfig, Head
-from bellmanrl.deep.run import Run, TrainResult
 from bellmanrl.deep.value_targets import categorical_cross_entropy, categorical_projection
 
 NAME = "c51"
@@ -73,13 +71,5 @@ def head(config) -> Head:
     return Head(loss="categorical", n_outputs=config.n_atoms, expected_q=expected_q, target=target, loss_fn=loss_fn)
 
 
-def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
-          env_fn: Callable | None = None) -> TrainResult:
-    """Train C51 as ``config`` says (see :func:`bellmanrl.deep.distributional.train`)."""
-    return distributional.train(config, head(config), NAME, run, resume_state=resume_state, progress=progress,
-                                env_fn=env_fn)
-
-
-def make_policy(checkpoint_state: dict, config: Config) -> Callable[[np.ndarray, bool], np.ndarray]:
-    """``act(obs_batch, deterministic)``: greedy by the expected return."""
-    return distributional.make_policy(checkpoint_state, config, head(config))
+# The shared loop with this head: ``train(config, run, ...)`` and ``make_policy(checkpoint_state, config)``.
+train, make_policy = distributional.learner(NAME, head)

@@ -6,7 +6,8 @@ the distribution's mean, and the loss compares the predicted distribution of the
 with a target distribution built from the next state. What differs between them is a
 :class:`Head`: how K numbers become a mean, how the target is built, which loss compares them.
 Each algorithm file (:mod:`~bellmanrl.deep.c51`, :mod:`~bellmanrl.deep.qrdqn`,
-:mod:`~bellmanrl.deep.rainbow`) declares its Config and its Head and calls :func:`train`.
+:mod:`~bellmanrl.deep.rainbow`) declares its Config and its Head; :func:`learner` binds the
+head to :func:`train` and :func:`make_policy`.
 
 The loop is DQN's (:mod:`bellmanrl.deep.dqn`), with the same field names and meanings
 (Stable-Baselines3's): uniform or prioritized replay over ``(s, a, G, discount, s')``
@@ -26,14 +27,13 @@ from typing import Callable, ClassVar
 import numpy as np
 import torch
 
-from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
-from bellmanrl.deep.dqn import check_device, discrete_spaces, epsilon_greedy_actions
+from bellmanrl.deep.dqn import epsilon_greedy_actions, q_policy
 from bellmanrl.deep.flat import FlatAdam, online_and_target, update_target
 from bellmanrl.deep.networks import DistributionalQNetwork, reset_noise
 from bellmanrl.deep.q_config import QConfig, epsilon
-from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
-from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.deep.q_loop import ReplayLoop
+from bellmanrl.deep.run import Run, TrainResult, set_torch_threads
 from bellmanrl.deep.value_targets import linear_schedule
 from bellmanrl.errors import CheckpointError, ConfigError
 
@@ -97,61 +97,26 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
     ``name`` is the algorithm's registered name (for the run folder); ``env_fn`` (a
     zero-argument env factory) replaces making ``config.env_id``, for test environments.
     """
-    run = run if run is not None else Run(None, algo=name, config=config)
-    if not run.algo:
-        run.algo, run.config = name, config
     c = config
-    set_torch_threads(c.torch_threads)
-    device = check_device(c.device)
-    torch.manual_seed(c.seed)
-    seeds = np.random.SeedSequence(c.seed).spawn(2)
-    rng_explore = np.random.default_rng(seeds[0])
-    rng_replay = np.random.default_rng(seeds[1])
+    loop = ReplayLoop(c, run, name, env_fn)
+    run, device, buffer = loop.run, loop.device, loop.buffer
+    obs_shape, n_actions = loop.obs_shape, loop.n_actions
     noise_gen = _noise_generator(c.seed)
-
-    envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_kwargs=c.env_kwargs, env_fn=env_fn, gym_packages=c.gym_packages)
-    obs_shape, n_actions = discrete_spaces(envs)
     net = build_network(c, head, obs_shape, n_actions, noise_gen).to(device)
     has_target = c.target_update_interval > 0  # else the online network is its own target
     flat, target_net, flat_target = online_and_target(
         net, lambda: build_network(c, head, obs_shape, n_actions, noise_gen).to(device), has_target)
     opt = FlatAdam(flat, c.learning_rate, eps=c.optimizer_eps)
-    obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
-    buffer = make_replay(c, obs_shape, rng_replay, obs_dtype)
-    windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None
 
-    step, vec_calls, n_updates, episodes = 0, 0, 0, 0
-    if resume_state is not None:
-        try:
-            net.load_state_dict(resume_state["model"])
-            if has_target:
-                target_net.load_state_dict(resume_state["target"])
-            opt.load_state_dict(resume_state["optimizer"])
-            restore_rng(resume_state["rng"], {"explore": rng_explore, "replay": rng_replay})
-            noise_gen.set_state(resume_state["noise_rng"])
-            step, vec_calls, n_updates = int(resume_state["step"]), int(resume_state["vec_calls"]), int(resume_state["n_updates"])
-            episodes = int(resume_state["episodes"])
-        except (KeyError, RuntimeError, ValueError, TypeError) as exc:
-            raise CheckpointError(f"checkpoint does not fit this {name} config: {exc}") from exc
-        if "replay" in resume_state:
-            buffer.load_state_dict(resume_state["replay"])
+    loop.begin(resume_state, net, target_net if has_target else None, opt,
+               load_more=lambda state: noise_gen.set_state(state["noise_rng"]))
 
     def q_values(obs_np: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
             return head.expected_q(net(torch.from_numpy(obs_np).to(device))).cpu().numpy()
 
     def state_fn() -> dict:
-        state = {
-            "model": net.state_dict(), "optimizer": opt.state_dict(),
-            "step": step, "vec_calls": vec_calls, "n_updates": n_updates, "episodes": episodes,
-            "rng": capture_rng({"explore": rng_explore, "replay": rng_replay}), "noise_rng": noise_gen.get_state(),
-            "obs_shape": list(obs_shape), "n_actions": n_actions,
-        }
-        if has_target:
-            state["target"] = target_net.state_dict()
-        if run.save_replay:
-            state["replay"] = buffer.state_dict()
-        return state
+        return loop.state(net, target_net if has_target else None, opt, noise_rng=noise_gen.get_state())
 
     rows = torch.arange(c.batch_size, device=device)
 
@@ -177,17 +142,11 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
             return per.detach(), q[rows, a].mean(), q.max(dim=-1).values.mean()
 
     gradient_steps = c.gradient_steps if c.gradient_steps > 0 else c.train_freq * c.n_envs
-    target_every = max(c.target_update_interval // c.n_envs, 1)
-    stats = envs_mod.EpisodeStats(c.n_envs)
-    obs = envs_mod.reset(envs, envs_mod.episode_seed(c.seed, step)).astype(obs_dtype, copy=False)
-    gamma = np.float32(c.gamma)
     total = c.total_timesteps
-    next_log = (step // c.log_interval + 1) * c.log_interval
     logged: list[tuple] = []  # (loss, mean Q of the taken actions, mean max Q) per update since the last log row
 
     def train_phase() -> float:
-        nonlocal n_updates
-        beta = linear_schedule(c.per_beta0, 1.0, 1.0, step / total)
+        beta = linear_schedule(c.per_beta0, 1.0, 1.0, loop.step / total)
         idx_all = None if c.prioritized else buffer.sample_indices(c.batch_size, gradient_steps)
         loss_sum = 0.0
         for g in range(gradient_steps):
@@ -203,48 +162,39 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
             loss = per.mean() if w is None else (w * per).mean()
             logged.append((loss, q_a, q_max))
             loss_sum += float(loss)
-        n_updates += gradient_steps
+        loop.n_updates += gradient_steps
         return loss_sum
 
-    def explore_rate() -> float:
+    def explore_rate(step: int, episodes: int) -> float:
         return 0.0 if c.noisy else epsilon(c, step, episodes)
 
-    run.start(total, progress=progress, start_step=step)
+    def act(obs: np.ndarray, step: int, episodes: int) -> np.ndarray:
+        return epsilon_greedy_actions(q_values, obs, explore_rate(step, episodes), n_actions, loop.rng_explore)
+
+    def sync_target() -> None:
+        update_target(flat_target, flat, c.tau)
+
+    run.start(total, progress=progress, start_step=loop.step)
     try:
-        while step < total and not run.should_stop:
-            for _ in range(c.train_freq):
-                if step < c.learning_starts:
-                    actions = rng_explore.integers(0, n_actions, size=c.n_envs)
-                else:
-                    actions = epsilon_greedy_actions(q_values, obs, explore_rate(), n_actions, rng_explore)
-                next_obs, rewards, done = step_into_replay(envs, obs, actions, buffer, windows, gamma, obs_dtype)
-                step += c.n_envs
-                vec_calls += 1
-                for ret, length in stats.update(rewards, done):
-                    run.log_episode(step, ret, length)
-                    episodes += 1
-                if has_target and vec_calls % target_every == 0:
-                    update_target(flat_target, flat, c.tau)
-                obs = next_obs
-                if step >= total:
+        while loop.step < total and not run.should_stop:
+            loop.collect(act, sync_target if has_target else None)
+            if loop.ready_to_train():
+                if not run.check_finite(loop.step, train_phase()):
                     break
-            if step > c.learning_starts and len(buffer) >= c.batch_size:
-                if not run.check_finite(step, train_phase()):
-                    break
-            if step >= next_log:
+            if loop.log_due():
                 # Stable-Baselines3's names (rollout/exploration_rate, train/n_updates in TensorBoard)
-                row = {"exploration_rate": explore_rate(), "n_updates": n_updates, "learning_rate": c.learning_rate}
+                row = {"exploration_rate": explore_rate(loop.step, loop.episodes), "n_updates": loop.n_updates,
+                       "learning_rate": c.learning_rate}
                 if logged:
                     stacked = torch.stack([torch.stack(t) for t in logged])
                     row.update(loss=float(stacked[:, 0].mean()), q_mean=float(stacked[:, 1].mean()),
                                q_max=float(stacked[-1, 2]))
-                run.log_scalars(next_log, row)
+                loop.log(row)
                 logged.clear()
-                next_log = (step // c.log_interval + 1) * c.log_interval
-            run.maybe_checkpoint(step, state_fn)
+            run.maybe_checkpoint(loop.step, state_fn)
     finally:
-        envs.close()
-    return run.finish(step, state_fn)
+        loop.envs.close()
+    return run.finish(loop.step, state_fn)
 
 
 def make_policy(checkpoint_state: dict, config: DistributionalConfig, head: Head
@@ -260,17 +210,25 @@ def make_policy(checkpoint_state: dict, config: DistributionalConfig, head: Head
     except (KeyError, RuntimeError, TypeError) as exc:
         raise CheckpointError(f"checkpoint does not hold a {config.ALGO} network that fits its config: {exc}") from exc
     net.eval()  # NoisyLinear acts with its mean weights: evaluation is deterministic
-    rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7919]))
-    dtype = np.uint8 if len(obs_shape) == 3 else np.float32
 
     def q_values(obs: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
             return head.expected_q(net(torch.from_numpy(obs))).numpy()
 
-    def act(obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        obs = np.asarray(obs, dtype=dtype)
-        if deterministic:
-            return q_values(obs).argmax(axis=-1)
-        return epsilon_greedy_actions(q_values, obs, config.exploration_final_eps, n_actions, rng)
+    return q_policy(q_values, obs_shape, n_actions, config)
 
-    return act
+
+def learner(name: str, head_of: Callable[[DistributionalConfig], Head]) -> tuple[Callable, Callable]:
+    """The registry's ``train`` and ``make_policy`` of the distributional learner ``name``: the loop
+    above with the head ``head_of(config)`` (what each algorithm file declares)."""
+
+    def train_learner(config: DistributionalConfig, run: Run | None = None, *, resume_state: dict | None = None,
+                      progress: bool = False, env_fn: Callable | None = None) -> TrainResult:
+        return train(config, head_of(config), name, run, resume_state=resume_state, progress=progress, env_fn=env_fn)
+
+    def policy_of_learner(checkpoint_state: dict, config: DistributionalConfig) -> Callable[[np.ndarray, bool], np.ndarray]:
+        return make_policy(checkpoint_state, config, head_of(config))
+
+    train_learner.__doc__ = f"Train {name} as ``config`` says (see :func:`bellmanrl.deep.distributional.train`)."
+    policy_of_learner.__doc__ = "``act(obs_batch, deterministic)``: greedy by the expected return."
+    return train_learner, policy_of_learner

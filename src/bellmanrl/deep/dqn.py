@@ -40,17 +40,16 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
 from bellmanrl.deep.flat import FlatAdam, online_and_target, update_target
 from bellmanrl.deep.networks import QNetwork
 from bellmanrl.deep.mlp_backprop import compiled_mlp
 from bellmanrl.deep.q_config import QConfig, epsilon
+from bellmanrl.deep.q_loop import ReplayLoop
 from bellmanrl.deep.q_step import td_loss
-from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
-from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
+from bellmanrl.deep.run import Run, TrainResult, set_torch_threads
 from bellmanrl.deep.value_targets import double_q_target, linear_schedule, q_learning_target
-from bellmanrl.errors import CheckpointError, ConfigError
+from bellmanrl.errors import CheckpointError
 
 NAME = "dqn"
 
@@ -100,28 +99,27 @@ def epsilon_greedy_actions(q_values_fn, obs: np.ndarray, eps: float, n_actions: 
     return actions
 
 
+def q_policy(q_values_fn, obs_shape, n_actions: int, config) -> Callable[[np.ndarray, bool], np.ndarray]:
+    """``act(obs_batch, deterministic)`` of a trained Q learner: argmax of ``q_values_fn``, or
+    epsilon-greedy with the final epsilon (a stream of its own, seeded by ``config.seed``)."""
+    rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7919]))
+    dtype = np.uint8 if len(obs_shape) == 3 else np.float32
+
+    def act(obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        obs = np.asarray(obs, dtype=dtype)
+        if deterministic:
+            return q_values_fn(obs).argmax(axis=-1)
+        return epsilon_greedy_actions(q_values_fn, obs, config.exploration_final_eps, n_actions, rng)
+
+    return act
+
+
 # --------------------------------------------------------------------------- building blocks
-
-
-def discrete_spaces(envs) -> tuple[tuple[int, ...], int]:
-    import gymnasium as gym
-
-    act_space = envs.single_action_space
-    if not isinstance(act_space, gym.spaces.Discrete):
-        raise ConfigError(f"DQN needs discrete actions; this environment's action space is {act_space} "
-                          f"(use ppo, a2c or reinforce for continuous actions)")
-    return tuple(envs.single_observation_space.shape), int(act_space.n)
 
 
 def build_q(config: Config, obs_shape, n_actions: int) -> QNetwork:
     """The Q network of ``config`` (its initialization draws from torch's seeded RNG)."""
     return QNetwork(obs_shape, n_actions, config.hidden, config.activation, config.dueling)
-
-
-def check_device(device: str) -> torch.device:
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError("device 'cuda' asked for but torch sees no CUDA device (this build is CPU-only?)")
-    return torch.device(device)
 
 
 # --------------------------------------------------------------------------- training
@@ -132,43 +130,19 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     """Train DQN as ``config`` says; log into ``run``; return the whole run's episodes.
 
     ``env_fn`` (a zero-argument env factory) replaces ``gym.make(config.env_id)``; tests use it
-    for environments built to check one property.
+    for environments built to check one property. Environments, replay, counters and the acting
+    phase are :class:`~bellmanrl.deep.q_loop.ReplayLoop`'s, shared with the distributional learners.
     """
-    run = run if run is not None else Run(None, algo=NAME, config=config)
-    if not run.algo:
-        run.algo, run.config = NAME, config
     c = config
-    set_torch_threads(c.torch_threads)
-    device = check_device(c.device)
-    torch.manual_seed(c.seed)
-    seeds = np.random.SeedSequence(c.seed).spawn(2)
-    rng_explore = np.random.default_rng(seeds[0])
-    rng_replay = np.random.default_rng(seeds[1])
-
-    envs = envs_mod.make_vec_env(c.env_id, c.n_envs, env_kwargs=c.env_kwargs, env_fn=env_fn, gym_packages=c.gym_packages)
-    obs_shape, n_actions = discrete_spaces(envs)
+    loop = ReplayLoop(c, run, NAME, env_fn)
+    run, device, buffer = loop.run, loop.device, loop.buffer
+    obs_shape, n_actions = loop.obs_shape, loop.n_actions
     q = build_q(c, obs_shape, n_actions).to(device)
     has_target = c.target_update_interval > 0  # else the online network is its own target
     flat, q_target, flat_target = online_and_target(q, lambda: build_q(c, obs_shape, n_actions).to(device), has_target)
     opt = FlatAdam(flat, c.learning_rate, eps=c.optimizer_eps)
-    obs_dtype = np.uint8 if len(obs_shape) == 3 else np.float32
-    buffer = make_replay(c, obs_shape, rng_replay, obs_dtype)
-    windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None
 
-    step, vec_calls, n_updates, episodes = 0, 0, 0, 0
-    if resume_state is not None:
-        try:
-            q.load_state_dict(resume_state["model"])
-            if has_target:
-                q_target.load_state_dict(resume_state["target"])
-            opt.load_state_dict(resume_state["optimizer"])
-            restore_rng(resume_state["rng"], {"explore": rng_explore, "replay": rng_replay})
-            step, vec_calls, n_updates = int(resume_state["step"]), int(resume_state["vec_calls"]), int(resume_state["n_updates"])
-            episodes = int(resume_state.get("episodes", 0))
-        except (KeyError, RuntimeError, ValueError) as exc:
-            raise CheckpointError(f"checkpoint does not fit this DQN config: {exc}") from exc
-        if "replay" in resume_state:
-            buffer.load_state_dict(resume_state["replay"])
+    loop.begin(resume_state, q, q_target if has_target else None, opt)
 
     # The written-out gradient step: chosen by the loss (one whose gradient q_step implements),
     # then only where its kernel applies (a plain MLP on CPU); otherwise autograd on the same flat buffers.
@@ -182,28 +156,19 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         return q_target(o2) if target_layers is None else q_step.q_values_in_chunks(target_layers, o2)
 
     gradient_steps = c.gradient_steps if c.gradient_steps > 0 else c.train_freq * c.n_envs
-    target_every = max(c.target_update_interval // c.n_envs, 1)
     huber = c.loss == "huber"
-    stats = envs_mod.EpisodeStats(c.n_envs)
-    obs = envs_mod.reset(envs, envs_mod.episode_seed(c.seed, step)).astype(obs_dtype, copy=False)
-    gamma = np.float32(c.gamma)
     total = c.total_timesteps
-    next_log = (step // c.log_interval + 1) * c.log_interval
     phases: list[tuple] = []  # (td errors, targets, weights) of each phase since the last log row
     last_obs = None  # observations of the last minibatch: the states of the q_max statistic
 
     def state_fn() -> dict:
-        state = {
-            "model": q.state_dict(), "optimizer": opt.state_dict(),
-            "step": step, "vec_calls": vec_calls, "n_updates": n_updates, "episodes": episodes,
-            "rng": capture_rng({"explore": rng_explore, "replay": rng_replay}),
-            "obs_shape": list(obs_shape), "n_actions": n_actions,
-        }
-        if has_target:
-            state["target"] = q_target.state_dict()
-        if run.save_replay:
-            state["replay"] = buffer.state_dict()
-        return state
+        return loop.state(q, q_target if has_target else None, opt)
+
+    def act(obs: np.ndarray, step: int, episodes: int) -> np.ndarray:
+        return epsilon_greedy_actions(act_np, obs, epsilon(c, step, episodes), n_actions, loop.rng_explore)
+
+    def sync_target() -> None:
+        update_target(flat_target, flat, c.tau)
 
     def autograd_step(o, a, target, td_out, weights=None) -> None:
         """One step by autograd (dueling heads, CNNs, ``hand_gradients = false``)."""
@@ -222,7 +187,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
     def train_phase() -> float:
         """``gradient_steps`` Adam steps; keeps the TD errors for the next log row; returns their sum."""
-        nonlocal n_updates, last_obs
+        nonlocal last_obs
         G, B = gradient_steps, c.batch_size
         tds = torch.empty(G, B, device=device)
         targets = torch.empty(G, B, device=device)
@@ -231,7 +196,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
             tds_np, targets_np = tds.numpy(), targets.numpy()
             weights_np = weights.numpy() if weights is not None else None
         if c.prioritized:
-            beta = linear_schedule(c.per_beta0, 1.0, 1.0, step / total)
+            beta = linear_schedule(c.per_beta0, 1.0, 1.0, loop.step / total)
         else:
             # One draw and one gather for the whole phase; a target net does not move within a
             # phase (it is updated on environment steps), so one forward pass gives all its values.
@@ -264,39 +229,23 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 autograd_step(o, a, targets[g], tds[g], weights[g] if c.prioritized else None)
             if c.prioritized:
                 buffer.update_priorities(idx_g, tds[g].cpu().numpy())
-        n_updates += G
+        loop.n_updates += G
         last_obs = o
         phases.append((tds, targets, weights))
         return float(tds.sum())  # finite exactly when every loss of the phase is
 
-    run.start(total, progress=progress, start_step=step)
+    run.start(total, progress=progress, start_step=loop.step)
     try:
-        while step < total and not run.should_stop:
-            for _ in range(c.train_freq):
-                if step < c.learning_starts:
-                    actions = rng_explore.integers(0, n_actions, size=c.n_envs)
-                else:
-                    eps = epsilon(c, step, episodes)
-                    actions = epsilon_greedy_actions(act_np, obs, eps, n_actions, rng_explore)
-                next_obs, rewards, done = step_into_replay(envs, obs, actions, buffer, windows, gamma, obs_dtype)
-                step += c.n_envs
-                vec_calls += 1
-                for ret, length in stats.update(rewards, done):
-                    run.log_episode(step, ret, length)
-                    episodes += 1
-                if has_target and vec_calls % target_every == 0:
-                    update_target(flat_target, flat, c.tau)
-                obs = next_obs
-                if step >= total:
-                    break
-            if step > c.learning_starts and len(buffer) >= c.batch_size:
+        while loop.step < total and not run.should_stop:
+            loop.collect(act, sync_target if has_target else None)
+            if loop.ready_to_train():
                 with torch.no_grad():
                     td_sum = train_phase()
-                if not run.check_finite(step, td_sum):
+                if not run.check_finite(loop.step, td_sum):
                     break
-            if step >= next_log:
+            if loop.log_due():
                 # Stable-Baselines3's names: epsilon is rollout/exploration_rate in TensorBoard
-                row = {"exploration_rate": epsilon(c, step, episodes), "n_updates": n_updates,
+                row = {"exploration_rate": epsilon(c, loop.step, loop.episodes), "n_updates": loop.n_updates,
                        "learning_rate": c.learning_rate}
                 if phases:  # losses computed here, once a row, not after every phase
                     tds_all = torch.cat([t for t, _, _ in phases])
@@ -305,13 +254,12 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                     row.update(loss=float(td_loss(tds_all, huber, w_all).mean()), q_mean=float(q_all.mean()))
                     with torch.no_grad():  # mean over the last minibatch of max_a Q(s, a): diverges without a target net
                         row["q_max"] = float(online_q(last_obs).max(dim=-1).values.mean())
-                run.log_scalars(next_log, row)
+                loop.log(row)
                 phases.clear()
-                next_log = (step // c.log_interval + 1) * c.log_interval
-            run.maybe_checkpoint(step, state_fn)
+            run.maybe_checkpoint(loop.step, state_fn)
     finally:
-        envs.close()
-    return run.finish(step, state_fn)
+        loop.envs.close()
+    return run.finish(loop.step, state_fn)
 
 
 def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[dict | None] | None = None,
@@ -340,14 +288,4 @@ def make_policy(checkpoint_state: dict, config: Config) -> Callable[[np.ndarray,
     except (KeyError, RuntimeError, TypeError) as exc:
         raise CheckpointError(f"checkpoint does not hold a DQN network that fits its config: {exc}") from exc
     q.eval()
-    fwd = q_values_fn(q, torch.device("cpu"))
-    rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7919]))
-    dtype = np.uint8 if len(obs_shape) == 3 else np.float32
-
-    def act(obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        obs = np.asarray(obs, dtype=dtype)
-        if deterministic:
-            return fwd(obs).argmax(axis=-1)
-        return epsilon_greedy_actions(fwd, obs, config.exploration_final_eps, n_actions, rng)
-
-    return act
+    return q_policy(q_values_fn(q, torch.device("cpu")), obs_shape, n_actions, config)

@@ -39,6 +39,7 @@ from bellmanrl.deep import envs as envs_mod
 from bellmanrl.deep import q_step
 from bellmanrl.deep.mlp_backprop import compiled_mlp, plain_mlp
 from bellmanrl.deep.q_config import epsilon
+from bellmanrl.deep.q_loop import discrete_spaces
 from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
 from bellmanrl.deep.run import Run, TrainResult, capture_rng, restore_rng, set_torch_threads
@@ -132,12 +133,10 @@ def seeds_per_group(config, env_fn, k: int) -> int:
     batched seeds about 1.4x slower than five runs one after another, although the batched path
     makes a fifth of the calls. Small networks (64x64: 90 kB a seed) batch by the dozen.
     """
-    from bellmanrl.deep import dqn
-
     probe = envs_mod.make_vec_env(config.env_id, 1, env_kwargs=config.env_kwargs, env_fn=env_fn,
                                   gym_packages=config.gym_packages)
     try:
-        obs_shape, n_actions = dqn.discrete_spaces(probe)
+        obs_shape, n_actions = discrete_spaces(probe)
     finally:
         probe.close()
     sizes = [int(np.prod(obs_shape)), *config.hidden, n_actions]
@@ -155,7 +154,7 @@ def _train_batched(configs, runs, resume_states, progress, env_fn) -> list[Train
         if not run.algo:
             run.algo, run.config = dqn.NAME, cfg
     seeds = [_Seed(cfg, run, env_fn) for cfg, run in zip(configs, runs)]
-    obs_shape, n_actions = dqn.discrete_spaces(seeds[0].envs)
+    obs_shape, n_actions = discrete_spaces(seeds[0].envs)
     if len(obs_shape) != 1:
         for s in seeds:
             s.envs.close()

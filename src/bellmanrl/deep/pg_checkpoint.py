@@ -54,6 +54,16 @@ def restore_training(resume_state: dict, model: "ActorCritic", opt: torch.optim.
     restore_rng(resume_state["rng"], {})
 
 
+def start_sampler(seed: int, resume_state: dict | None, model: "ActorCritic", opt: torch.optim.Optimizer
+                  ) -> torch.Generator:
+    """The generator the policy samples from, seeded by ``seed`` for a new run; when resuming,
+    it, ``model``, ``opt`` and the global random states are restored (:func:`restore_training`)."""
+    gen = torch.Generator().manual_seed(int(seed))
+    if resume_state:
+        restore_training(resume_state, model, opt, gen)
+    return gen
+
+
 def policy_from_checkpoint(build_model, checkpoint_state: dict, config) -> Callable:
     """``act(obs_batch, deterministic) -> actions`` from a checkpoint, for evaluate and record.
 

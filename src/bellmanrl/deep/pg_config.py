@@ -1,9 +1,10 @@
 """The config fields every policy-gradient algorithm shares (REINFORCE, actor-critic, A2C, PPO),
-and the check of the configs of seeds trained together.
+and those of the two that learn from rollouts of ``n_steps`` (A2C, PPO).
 
 Declared, documented and validated once, here, with Stable-Baselines3's names; each
-algorithm's ``Config`` subclasses :class:`PGConfig`, adds its own fields and restates only the
-defaults it changes (PPO's zoo ``gamma``, each algorithm's ``learning_rate``).
+algorithm's ``Config`` subclasses :class:`PGConfig` (A2C and PPO: :class:`RolloutConfig`, as
+SB3's ``OnPolicyAlgorithm``), adds its own fields and restates only the defaults it changes
+(PPO's zoo ``gamma``, each algorithm's ``learning_rate``).
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from bellmanrl.deep.base_config import DeepConfig
-from bellmanrl.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -53,3 +53,35 @@ class PGConfig(DeepConfig):
                                                   "MLPs and per-step acting are faster there); use --device cpu")
         need(self.torch_threads is None or self.torch_threads >= 1,
              f"torch_threads must be >= 1, got {self.torch_threads}")
+
+
+@dataclass(frozen=True)
+class RolloutConfig(PGConfig):
+    """Fields A2C and PPO share: they learn from rollouts of ``n_steps`` per environment with a
+    critic (Stable-Baselines3's ``OnPolicyAlgorithm``)."""
+
+    ALGO: ClassVar[str] = "rollout actor-critic"
+
+    n_steps: int = 5
+    """Steps per environment per rollout (rollout size = n_envs * n_steps)."""
+    gae_lambda: float = 1.0
+    """GAE parameter lambda (1.0 = Monte-Carlo within the rollout)."""
+    lr_schedule: str = "constant"
+    """"constant" or "linear" (anneal to 0 over total_timesteps)."""
+    vf_coef: float = 0.5
+    """Weight of the value loss."""
+    max_grad_norm: float = 0.5
+    """Global gradient-norm clip."""
+    normalize_advantage: bool = False
+    """Normalize the advantages of each update's batch."""
+    optimizer_eps: float = 1e-5
+    """Epsilon of the optimizer."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        need = self.need
+        need(self.n_steps >= 1, f"n_steps must be >= 1, got {self.n_steps}")
+        need(0.0 <= self.gae_lambda <= 1.0, f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
+        need(self.lr_schedule in ("constant", "linear"),
+             f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
+        need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")

@@ -28,62 +28,54 @@ import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
 from bellmanrl.deep.flat import FlatAdam, FlatParams
-from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
+from bellmanrl.deep.envs import space_info
 from bellmanrl.deep.mlp_backprop import _set_grad, mlp_backward, mlp_forward, plain_mlp
-from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic
-from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
-from bellmanrl.deep.pg_config import PGConfig
+from bellmanrl.deep.networks import ActorCritic
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint
+from bellmanrl.deep.pg_config import RolloutConfig
+from bellmanrl.deep.pg_loop import RolloutLoop
 from bellmanrl.deep.seeds import check_seed_configs
-from bellmanrl.deep.rollout import Rollout, collect_rollout, collect_seed_rollouts
+from bellmanrl.deep.rollout import collect_seed_rollouts
 from bellmanrl.deep.seed_batch import SeedBatch, probe_info
 from bellmanrl.deep.stacked import StackedAdam, stacked_mlp
 from bellmanrl.deep.stacked_pg import stacked_actor_critic_grads
-from bellmanrl.deep.run import Run, set_torch_threads
+from bellmanrl.deep.run import Run
 
 NAME = "ppo"
 
 
 @dataclass(frozen=True)
-class Config(PGConfig):
-    """Hyperparameters of PPO; the defaults are rl-baselines3-zoo's CartPole-v1 values.
-
-    Attributes
-    ----------
-    n_steps : Steps per environment per rollout (rollout size = n_envs * n_steps).
-    batch_size : Minibatch size of the gradient steps.
-    n_epochs : Passes over each rollout.
-    gae_lambda : GAE parameter lambda.
-    gamma : Discount factor (rl-baselines3-zoo's 0.98).
-    learning_rate : Initial Adam learning rate.
-    lr_schedule : "constant" or "linear" (anneal to 0 over total_timesteps).
-    clip_range : Initial clip epsilon of the surrogate.
-    clip_schedule : "constant" or "linear" (anneal to 0).
-    clip_range_vf : Clip of the value update around the old values (None: no clipping).
-    vf_coef : Weight of the value loss.
-    max_grad_norm : Global gradient-norm clip.
-    normalize_advantage : Normalize advantages per minibatch.
-    target_kl : Stop the epochs of an update early when the approximate KL exceeds 1.5x this (None: never).
-    optimizer_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
-    hand_gradients : Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd.
-    """
+class Config(RolloutConfig):
+    """Hyperparameters of PPO; the defaults are rl-baselines3-zoo's CartPole-v1 values (the
+    rollout fields are declared in :class:`~bellmanrl.deep.pg_config.RolloutConfig`; this
+    restates the defaults it changes)."""
 
     ALGO: ClassVar[str] = NAME
 
     n_steps: int = 32
+    """Steps per environment per rollout (rollout size = n_envs * n_steps)."""
     batch_size: int = 256
+    """Minibatch size of the gradient steps."""
     n_epochs: int = 20
+    """Passes over each rollout."""
     gamma: float = 0.98
+    """Discount factor (rl-baselines3-zoo's 0.98)."""
     gae_lambda: float = 0.8
+    """GAE parameter lambda."""
     lr_schedule: str = "linear"
+    """Learning rate: "constant" or "linear" (anneal to 0 over total_timesteps)."""
     clip_range: float = 0.2
+    """Initial clip epsilon of the surrogate."""
     clip_schedule: str = "linear"
+    """"constant" or "linear" (anneal to 0)."""
     clip_range_vf: float | None = None
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
+    """Clip of the value update around the old values (None: no clipping)."""
     normalize_advantage: bool = True
+    """Normalize advantages per minibatch."""
     target_kl: float | None = None
-    optimizer_eps: float = 1e-5
+    """Stop the epochs of an update early when the approximate KL exceeds 1.5x this (None: never)."""
     hand_gradients: bool = True
+    """Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd."""
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
@@ -91,16 +83,12 @@ class Config(PGConfig):
     def __post_init__(self):
         super().__post_init__()
         need = self.need
-        need(self.n_steps >= 1, f"n_steps must be >= 1, got {self.n_steps}")
         need(1 <= self.batch_size <= self.n_steps * self.n_envs,
              f"batch_size must lie in [1, n_envs * n_steps = {self.n_steps * self.n_envs}], got {self.batch_size}")
         need(self.n_epochs >= 1, f"n_epochs must be >= 1, got {self.n_epochs}")
-        need(0.0 <= self.gae_lambda <= 1.0, f"gae_lambda must lie in [0, 1], got {self.gae_lambda}")
         need(self.clip_range > 0, f"clip_range must be positive, got {self.clip_range}")
-        for name in ("lr_schedule", "clip_schedule"):
-            need(getattr(self, name) in ("constant", "linear"),
-                 f"{name} must be 'constant' or 'linear', got {getattr(self, name)!r}")
-        need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")
+        need(self.clip_schedule in ("constant", "linear"),
+             f"clip_schedule must be 'constant' or 'linear', got {self.clip_schedule!r}")
 
 
 def build_model(config, envs_or_info) -> ActorCritic:
@@ -166,33 +154,18 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
 def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
           env_fn: Callable | None = None):
     """Train PPO; return the run's :class:`~bellmanrl.deep.run.TrainResult`."""
-    run = run if run is not None else Run(None, algo=NAME, config=config)
-    set_torch_threads(config.torch_threads)
-    torch.manual_seed(config.seed)
-    step = int(resume_state["step"]) if resume_state else 0
-    envs, obs = make_envs(config.env_id, config.n_envs, config.seed, step, env_kwargs=config.env_kwargs,
-                          gym_packages=config.gym_packages, env_fn=env_fn)
-    envs.copy = False  # no deep copy of each step's observations: collect_rollout copies them into its buffer
-    info = space_info(envs)
-    obs_dim, discrete, act_dim, low, high = info[:5]
-    model = build_model(config, info)
+    loop = RolloutLoop(config, run, resume_state, env_fn, NAME)
+    obs_dim, discrete, act_dim = loop.info[:3]
+    model = build_model(config, loop.info)
     flat = FlatParams(model)  # every parameter a view of one buffer: clip + Adam are one compiled call
     opt = FlatAdam(flat, config.learning_rate, eps=config.optimizer_eps)
-    gen = torch.Generator().manual_seed(config.seed)
-    if resume_state:
-        restore_training(resume_state, model, opt, gen)
-
-    def state_fn() -> dict:
-        return training_state(model, opt, gen, step, info)
-
-    T, N = config.n_steps, config.n_envs
-    buf = Rollout.empty(T, N, obs_dim, discrete, act_dim)
-    tracker = EpisodeStats(N)
-    n_batch = T * N
-    run.start(config.total_timesteps, progress=progress, start_step=step)
+    gen = loop.begin(model, opt, progress)
+    run = loop.run
+    n_batch = config.n_steps * config.n_envs
     hand = hand_gradient_layers(model, config) if config.hand_gradients else None
-    while step < config.total_timesteps and not run.should_stop:
-        obs, step = collect_rollout(envs, model, buf, obs, gen, tracker, run, step, low, high)
+    while loop.running():
+        buf = loop.collect()
+        step = loop.step
         progress_done = step / config.total_timesteps  # SB3's 1 - progress_remaining
         lr = pgm.linear_schedule(config.learning_rate, 0.0, progress_done) if config.lr_schedule == "linear" \
             else config.learning_rate
@@ -202,12 +175,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
 
         adv, ret = pgm.gae(buf.rewards, buf.values.numpy(), buf.next_values(), buf.terminated, buf.truncated,
                            config.gamma, config.gae_lambda)
-        b_obs = buf.obs.reshape(n_batch, obs_dim)
-        b_act = buf.actions.reshape((n_batch,) if discrete else (n_batch, act_dim))
-        b_logp = buf.log_probs.reshape(n_batch)
-        b_val = buf.values.reshape(n_batch)
-        b_adv = torch.from_numpy(adv.reshape(n_batch).astype(np.float32))
-        b_ret = torch.from_numpy(ret.reshape(n_batch).astype(np.float32))
+        b_obs, b_act, b_logp, b_val, b_adv, b_ret = buf.batch(adv, ret)
 
         whole = config.batch_size >= n_batch  # one minibatch = the rollout: no shuffling or indexing needed
         if config.normalize_advantage and whole:
@@ -274,11 +242,9 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                                "explained_variance": pgm.explained_variance(b_val, b_ret),
                                "learning_rate": lr, "clip_range": clip, "n_updates": opt.t,
                                **({} if model.discrete else {"std": float(model.log_std.detach().exp().mean())})})
-        if not run.check_finite(step, s[0] if n_mb else approx_kl):
+        if not loop.end_update(s[0] if n_mb else approx_kl):
             break
-        run.maybe_checkpoint(step, state_fn)
-    envs.close()
-    return run.finish(step, state_fn)
+    return loop.finish()
 
 
 def make_policy(checkpoint_state: dict, config: Config):
@@ -372,12 +338,7 @@ def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[d
         buf = sb.buf
         adv, ret = pgm.gae(buf.rewards, buf.values.numpy(), buf.next_values(), buf.terminated, buf.truncated,
                            c0.gamma, c0.gae_lambda)  # column by column: each seed's own envs
-        b_obs = sb.seed_major(buf.obs)
-        b_act = sb.seed_major(buf.actions)
-        b_logp = sb.seed_major(buf.log_probs)
-        b_val = sb.seed_major(buf.values)
-        b_adv = torch.from_numpy(sb.seed_major(adv).astype(np.float32))
-        b_ret = torch.from_numpy(sb.seed_major(ret).astype(np.float32))
+        b_obs, b_act, b_logp, b_val, b_adv, b_ret = buf.batch(adv, ret, seeds=K)
         if c0.normalize_advantage and whole:
             for k in live:
                 b_adv[k] = pgm.normalize(b_adv[k])

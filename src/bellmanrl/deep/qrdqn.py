@@ -14,14 +14,12 @@ the one shared with C51 and Rainbow (:mod:`bellmanrl.deep.distributional`).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, ClassVar
+from typing import ClassVar
 
-import numpy as np
 import torch
 
 from bellmanrl.deep import distributional
 from bellmanrl.deep.distributional import DistributionalConfig, Head
-from bellmanrl.deep.run import Run, TrainResult
 from bellmanrl.deep.value_targets import quantile_huber_loss
 
 NAME = "qrdqn"
@@ -60,13 +58,5 @@ def head(config: Config) -> Head:
                 loss_fn=loss_fn)
 
 
-def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
-          env_fn: Callable | None = None) -> TrainResult:
-    """Train QR-DQN as ``config`` says (see :func:`bellmanrl.deep.distributional.train`)."""
-    return distributional.train(config, head(config), NAME, run, resume_state=resume_state, progress=progress,
-                                env_fn=env_fn)
-
-
-def make_policy(checkpoint_state: dict, config: Config) -> Callable[[np.ndarray, bool], np.ndarray]:
-    """``act(obs_batch, deterministic)``: greedy by the mean of the quantiles."""
-    return distributional.make_policy(checkpoint_state, config, head(config))
+# The shared loop with this head: ``train(config, run, ...)`` and ``make_policy(checkpoint_state, config)``.
+train, make_policy = distributional.learner(NAME, head)

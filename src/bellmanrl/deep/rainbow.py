@@ -13,12 +13,10 @@ off (all off is C51).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, ClassVar
+from typing import ClassVar
 
-import numpy as np
 
 from bellmanrl.deep import c51, distributional
-from bellmanrl.deep.run import Run, TrainResult
 
 NAME = "rainbow"
 
@@ -46,13 +44,5 @@ class Config(c51.Config):
     """Adam's epsilon (the paper's)."""
 
 
-def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
-          env_fn: Callable | None = None) -> TrainResult:
-    """Train Rainbow as ``config`` says (see :func:`bellmanrl.deep.distributional.train`)."""
-    return distributional.train(config, c51.head(config), NAME, run, resume_state=resume_state,
-                                progress=progress, env_fn=env_fn)
-
-
-def make_policy(checkpoint_state: dict, config: Config) -> Callable[[np.ndarray, bool], np.ndarray]:
-    """``act(obs_batch, deterministic)``: greedy by the expected return, noisy layers at their mean."""
-    return distributional.make_policy(checkpoint_state, config, c51.head(config))
+# The shared loop with this head: ``train(config, run, ...)`` and ``make_policy(checkpoint_state, config)``.
+train, make_policy = distributional.learner(NAME, c51.head)

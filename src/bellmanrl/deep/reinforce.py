@@ -31,9 +31,9 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import policy_gradient_math as pgm
-from bellmanrl.deep.envs import space_info, start_training
+from bellmanrl.deep.envs import start_training
 from bellmanrl.deep.networks import ActorCritic, env_actions
-from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, restore_training, training_state
+from bellmanrl.deep.pg_checkpoint import policy_from_checkpoint, start_sampler, training_state
 from bellmanrl.deep.pg_config import PGConfig
 from bellmanrl.deep.run import Run
 
@@ -160,10 +160,9 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     if model.critic is not None:
         groups.append({"params": list(model.critic.parameters()), "lr": config.value_learning_rate})
     opt = torch.optim.Adam(groups, foreach=True)
-    gen = torch.Generator().manual_seed(config.seed)
+    gen = start_sampler(config.seed, resume_state, model, opt)
     mean_baseline = [0.0, 0]  # running mean of returns, and how many batches it has seen
     if resume_state:
-        restore_training(resume_state, model, opt, gen)
         mean_baseline = [float(resume_state["mean_baseline"]), int(resume_state["baseline_batches"])]
 
     def state_fn() -> dict:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -22,6 +23,17 @@ from bellmanrl.deep.envs import EpisodeStats, final_obs
 from bellmanrl.deep.mlp_backprop import compiled_mlp
 from bellmanrl.deep.networks import LOG_SQRT_2PI, ActorCritic, env_actions
 from bellmanrl.envs.atari import learning_signal
+
+
+class RolloutBatch(NamedTuple):
+    """A rollout flattened for the gradient steps: one row per (step, env), tensors throughout."""
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    log_probs: torch.Tensor
+    values: torch.Tensor
+    advantages: torch.Tensor
+    returns: torch.Tensor
 
 
 @dataclass
@@ -65,6 +77,24 @@ class Rollout:
         nxt[:-1] = v[1:]
         nxt[-1] = self.last_values
         return np.where(self.truncated > 0, self.final_values, nxt)
+
+    def batch(self, advantages: np.ndarray, returns: np.ndarray, seeds: int | None = None) -> RolloutBatch:
+        """The rollout and its ``[T, N]`` advantages and returns as one batch of ``T*N`` rows (row
+        ``t*N + i`` is env ``i`` at step ``t``), advantages and returns as float32 tensors. With
+        ``seeds = K`` (``N`` holding K seeds' envs) every field is ``[K, T*N, ...]``, one seed a row
+        (:func:`seed_major`)."""
+        if seeds is None:
+            rows = self.rewards.size
+
+            def flat(x):
+                return x.reshape(rows, *x.shape[2:])
+        else:
+            def flat(x):
+                return seed_major(x, seeds)
+
+        return RolloutBatch(flat(self.obs), flat(self.actions), flat(self.log_probs), flat(self.values),
+                            torch.from_numpy(flat(advantages).astype(np.float32)),
+                            torch.from_numpy(flat(returns).astype(np.float32)))
 
 
 @njit(cache=True, error_model="numpy")
