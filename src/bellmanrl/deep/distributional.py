@@ -108,15 +108,11 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
         net, lambda: build_network(c, head, obs_shape, n_actions, noise_gen).to(device), has_target)
     opt = FlatAdam(flat, c.learning_rate, eps=c.optimizer_eps)
 
-    loop.begin(resume_state, net, target_net if has_target else None, opt,
-               load_more=lambda state: noise_gen.set_state(state["noise_rng"]))
+    loop.begin(resume_state, net, target_net if has_target else None, opt, generators={"noise_rng": noise_gen})
 
     def q_values(obs_np: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
             return head.expected_q(net(torch.from_numpy(obs_np).to(device))).cpu().numpy()
-
-    def state_fn() -> dict:
-        return loop.state(net, target_net if has_target else None, opt, noise_rng=noise_gen.get_state())
 
     rows = torch.arange(c.batch_size, device=device)
 
@@ -191,10 +187,10 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
                                q_max=float(stacked[-1, 2]))
                 loop.log(row)
                 logged.clear()
-            run.maybe_checkpoint(loop.step, state_fn)
+            run.maybe_checkpoint(loop.step, loop.state)
     finally:
         loop.envs.close()
-    return run.finish(loop.step, state_fn)
+    return run.finish(loop.step, loop.state)
 
 
 def make_policy(checkpoint_state: dict, config: DistributionalConfig, head: Head

@@ -99,8 +99,8 @@ def epsilon_greedy_actions(q_values_fn, obs: np.ndarray, eps: float, n_actions: 
     return actions
 
 
-def q_policy(q_values_fn, obs_shape, n_actions: int, config) -> Callable[[np.ndarray, bool], np.ndarray]:
-    """``act(obs_batch, deterministic)`` of a trained Q learner: argmax of ``q_values_fn``, or
+def q_policy(q_values, obs_shape, n_actions: int, config) -> Callable[[np.ndarray, bool], np.ndarray]:
+    """``act(obs_batch, deterministic)`` of a trained Q learner: argmax of ``q_values``, or
     epsilon-greedy with the final epsilon (a stream of its own, seeded by ``config.seed``)."""
     rng = np.random.default_rng(np.random.SeedSequence([config.seed, 7919]))
     dtype = np.uint8 if len(obs_shape) == 3 else np.float32
@@ -108,8 +108,8 @@ def q_policy(q_values_fn, obs_shape, n_actions: int, config) -> Callable[[np.nda
     def act(obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         obs = np.asarray(obs, dtype=dtype)
         if deterministic:
-            return q_values_fn(obs).argmax(axis=-1)
-        return epsilon_greedy_actions(q_values_fn, obs, config.exploration_final_eps, n_actions, rng)
+            return q_values(obs).argmax(axis=-1)
+        return epsilon_greedy_actions(q_values, obs, config.exploration_final_eps, n_actions, rng)
 
     return act
 
@@ -160,9 +160,6 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     total = c.total_timesteps
     phases: list[tuple] = []  # (td errors, targets, weights) of each phase since the last log row
     last_obs = None  # observations of the last minibatch: the states of the q_max statistic
-
-    def state_fn() -> dict:
-        return loop.state(q, q_target if has_target else None, opt)
 
     def act(obs: np.ndarray, step: int, episodes: int) -> np.ndarray:
         return epsilon_greedy_actions(act_np, obs, epsilon(c, step, episodes), n_actions, loop.rng_explore)
@@ -256,10 +253,10 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                         row["q_max"] = float(online_q(last_obs).max(dim=-1).values.mean())
                 loop.log(row)
                 phases.clear()
-            run.maybe_checkpoint(loop.step, state_fn)
+            run.maybe_checkpoint(loop.step, loop.state)
     finally:
         loop.envs.close()
-    return run.finish(loop.step, state_fn)
+    return run.finish(loop.step, loop.state)
 
 
 def train_seeds(configs: list[Config], runs: list[Run], *, resume_states: list[dict | None] | None = None,

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -206,12 +207,9 @@ def record(run_dir: str | Path, out: str | Path, deterministic: bool = True, see
         raise ConfigError(f"--fps must be a number in (0, 1000], got {fps}")
     if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
         raise ConfigError(f"--max-steps must be an integer >= 1, got {max_steps}")
-    if suffix == ".mp4":
-        try:
-            import imageio_ffmpeg  # noqa: F401
-        except ImportError:
-            raise ConfigError("writing MP4 needs the imageio-ffmpeg package (pip install imageio-ffmpeg); "
-                              "write a .gif instead") from None
+    if suffix == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:  # checked before any episode runs
+        raise ConfigError("writing MP4 needs the imageio-ffmpeg package (pip install imageio-ffmpeg); "
+                          "write a .gif instead")
     module, config, state = load_run(run_dir)
     config = with_env_overrides(config, env_kwargs, gym_packages)
     act = module.make_policy(state, config)

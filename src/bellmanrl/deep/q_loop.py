@@ -33,6 +33,7 @@ def discrete_spaces(envs) -> tuple[tuple[int, ...], int]:
 
 
 def check_device(device: str) -> torch.device:
+    """``device`` as a torch device; :class:`ConfigError` for CUDA where torch sees none."""
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError("device 'cuda' asked for but torch sees no CUDA device (this build is CPU-only?)")
     return torch.device(device)
@@ -45,7 +46,7 @@ class ReplayLoop:
     None), sets torch's threads and seed, splits the seed into the exploration and replay
     streams, makes ``config.n_envs`` environments and the replay that fits them. Then the
     algorithm builds its networks (``obs_shape``, ``n_actions``), calls :meth:`begin`, and
-    loops on :meth:`collect` and its own training phase.
+    loops on :meth:`collect` and its own training phase; :meth:`state` is its checkpoint.
     """
 
     def __init__(self, config, run: Run | None, name: str, env_fn: Callable | None = None):
@@ -73,18 +74,20 @@ class ReplayLoop:
         self.next_log = 0
 
     def begin(self, resume_state: dict | None, net: torch.nn.Module, target: torch.nn.Module | None, optimizer,
-              load_more: Callable[[dict], None] | None = None) -> None:
-        """Restore a checkpoint of :meth:`state` into ``net``, ``target`` (None: no target network),
-        ``optimizer``, the streams and counters (``load_more`` reads what else the algorithm saved),
-        then reset the environments with the seed of the step reached."""
+              generators: dict[str, torch.Generator] | None = None) -> None:
+        """Take the algorithm's ``net``, ``target`` (None: no target network), ``optimizer`` and
+        other torch ``generators`` (saved under their names) for :meth:`state`; restore them, the
+        streams, counters and replay from ``resume_state`` when resuming; reset the environments
+        with the seed of the step reached."""
+        self.net, self.target, self.optimizer, self.generators = net, target, optimizer, dict(generators or {})
         if resume_state is not None:
             try:
                 net.load_state_dict(resume_state["model"])
                 if target is not None:
                     target.load_state_dict(resume_state["target"])
                 optimizer.load_state_dict(resume_state["optimizer"])
-                if load_more is not None:
-                    load_more(resume_state)
+                for key, gen in self.generators.items():
+                    gen.set_state(resume_state[key])
                 restore_rng(resume_state["rng"], {"explore": self.rng_explore, "replay": self.rng_replay})
                 self.step = int(resume_state["step"])
                 self.vec_calls, self.n_updates = int(resume_state["vec_calls"]), int(resume_state["n_updates"])
@@ -97,17 +100,18 @@ class ReplayLoop:
         self.obs = envs_mod.reset(self.envs, envs_mod.episode_seed(c.seed, self.step)).astype(self.obs_dtype, copy=False)
         self.next_log = (self.step // c.log_interval + 1) * c.log_interval
 
-    def state(self, net: torch.nn.Module, target: torch.nn.Module | None, optimizer, **more) -> dict:
-        """A checkpoint: the networks' and optimizer's states, ``more`` (what else the algorithm
-        saves), counters, random streams, spaces, and the replay when the run saves it."""
+    def state(self) -> dict:
+        """The checkpoint: network, target, optimizer and generator states, counters, random
+        streams, spaces, and the replay when the run saves it."""
         state = {
-            "model": net.state_dict(), "optimizer": optimizer.state_dict(), **more,
+            "model": self.net.state_dict(), "optimizer": self.optimizer.state_dict(),
+            **{key: gen.get_state() for key, gen in self.generators.items()},
             "step": self.step, "vec_calls": self.vec_calls, "n_updates": self.n_updates, "episodes": self.episodes,
             "rng": capture_rng({"explore": self.rng_explore, "replay": self.rng_replay}),
             "obs_shape": list(self.obs_shape), "n_actions": self.n_actions,
         }
-        if target is not None:
-            state["target"] = target.state_dict()
+        if self.target is not None:
+            state["target"] = self.target.state_dict()
         if self.run.save_replay:
             state["replay"] = self.buffer.state_dict()
         return state

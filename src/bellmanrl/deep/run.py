@@ -26,11 +26,9 @@ import csv
 import io
 import json
 import math
-import os
 import shutil
 import sys
 import time
-import tomllib
 import warnings
 import zipfile
 from collections import deque
