@@ -171,7 +171,7 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
         update_target(flat_target, flat, c.tau)
 
     run.start(total, progress=progress, start_step=loop.step)
-    try:
+    with loop:  # closes the environments, also on an exception
         while loop.step < total and not run.should_stop:
             loop.collect(act, sync_target if has_target else None)
             if loop.ready_to_train():
@@ -188,8 +188,6 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
                 loop.log(row)
                 logged.clear()
             run.maybe_checkpoint(loop.step, loop.state)
-    finally:
-        loop.envs.close()
     return run.finish(loop.step, loop.state)
 
 

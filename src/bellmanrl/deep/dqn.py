@@ -232,7 +232,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         return float(tds.sum())  # finite exactly when every loss of the phase is
 
     run.start(total, progress=progress, start_step=loop.step)
-    try:
+    with loop:  # closes the environments, also on an exception
         while loop.step < total and not run.should_stop:
             loop.collect(act, sync_target if has_target else None)
             if loop.ready_to_train():
@@ -254,8 +254,6 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                 loop.log(row)
                 phases.clear()
             run.maybe_checkpoint(loop.step, loop.state)
-    finally:
-        loop.envs.close()
     return run.finish(loop.step, loop.state)
 
 

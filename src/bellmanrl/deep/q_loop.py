@@ -46,7 +46,8 @@ class ReplayLoop:
     None), sets torch's threads and seed, splits the seed into the exploration and replay
     streams, makes ``config.n_envs`` environments and the replay that fits them. Then the
     algorithm builds its networks (``obs_shape``, ``n_actions``), calls :meth:`begin`, and
-    loops on :meth:`collect` and its own training phase; :meth:`state` is its checkpoint.
+    loops on :meth:`collect` and its own training phase inside ``with loop:`` (which closes the
+    environments, also on an exception); :meth:`state` is its checkpoint.
     """
 
     def __init__(self, config, run: Run | None, name: str, env_fn: Callable | None = None):
@@ -72,6 +73,12 @@ class ReplayLoop:
         self.step, self.vec_calls, self.n_updates, self.episodes = 0, 0, 0, 0
         self.obs: np.ndarray | None = None
         self.next_log = 0
+
+    def __enter__(self) -> "ReplayLoop":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.envs.close()
 
     def begin(self, resume_state: dict | None, net: torch.nn.Module, target: torch.nn.Module | None, optimizer,
               generators: dict[str, torch.Generator] | None = None) -> None:
