@@ -104,11 +104,11 @@ def main(argv: list[str] | None = None) -> int:
         sb3_s, sb3_cpu, sb3_eps = run_sb3(env_id, z, args.seed)
         ratio, cpu_ratio = sb3_s / ours_s, sb3_cpu / ours_cpu
         ratios.append(cpu_ratio)
-        row = record.add(game=env_id, steps=steps, learning_starts=starts,
-                         bellmanrl_steps_per_s=round(steps / ours_s, 1), sb3_steps_per_s=round(steps / sb3_s, 1),
-                         ratio=round(ratio, 2), bellmanrl_steps_per_cpu_s=round(steps / ours_cpu, 1),
-                         sb3_steps_per_cpu_s=round(steps / sb3_cpu, 1), cpu_ratio=round(cpu_ratio, 2),
-                         goal_met="yes" if cpu_ratio >= GOAL else "no")
+        record.add(game=env_id, steps=steps, learning_starts=starts,
+                   bellmanrl_steps_per_s=round(steps / ours_s, 1), sb3_steps_per_s=round(steps / sb3_s, 1),
+                   ratio=round(ratio, 2), bellmanrl_steps_per_cpu_s=round(steps / ours_cpu, 1),
+                   sb3_steps_per_cpu_s=round(steps / sb3_cpu, 1), cpu_ratio=round(cpu_ratio, 2),
+                   goal_met="yes" if cpu_ratio >= GOAL else "no")
         print(f"{env_id:16s} bellmanrl {steps / ours_s:6.1f} steps/s, {steps / ours_cpu:6.1f} per CPU s ({ours_eps} games) | "
               f"SB3 {steps / sb3_s:6.1f} steps/s, {steps / sb3_cpu:6.1f} per CPU s | ratio {ratio:.2f}x wall, "
               f"{cpu_ratio:.2f}x CPU (goal {GOAL:.0f}x: {'met' if cpu_ratio >= GOAL else 'not met'})", flush=True)

@@ -21,6 +21,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -136,9 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON (benchmarks/_record.py)")
     args = ap.parse_args(argv)
     record = BenchmarkRecord("bench_deep_ppo")
-    try:
-        import stable_baselines3  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("stable_baselines3") is None:
         print("bench_deep_ppo: stable-baselines3 is not installed (pip install -e '.[bench]')", file=sys.stderr)
         return 1
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]

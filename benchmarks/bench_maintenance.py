@@ -29,7 +29,6 @@ import numpy as np
 
 from _record import parse_recorded
 
-import bellmanrl.envs  # noqa: F401  (registers the environments)
 from bellmanrl.envs.registry import make_parallel
 from bellmanrl.maintenance.config import load_config
 from bellmanrl.maintenance.iql import IQLConfig, train_iql

@@ -70,8 +70,8 @@ def main(argv=None) -> int:
     cfg = TabularConfig(episodes=episodes_fast, alpha_schedule="1/n")
     fast = learn("mc-exploring-starts", blackjack_mdp(), cfg, exact=False)
     t0 = time.perf_counter()
-    gen = learn("mc-exploring-starts", BlackjackExploringStarts(gymnasium.make("Blackjack-v1")),
-                cfg.replace(episodes=episodes_gen))
+    learn("mc-exploring-starts", BlackjackExploringStarts(gymnasium.make("Blackjack-v1")),
+          cfg.replace(episodes=episodes_gen))
     t_gen = time.perf_counter() - t0
     print("Monte Carlo ES on Blackjack:")
     print(f"  compiled, exact model       {episodes_fast / fast.wall_seconds:12,.0f} episodes/s")

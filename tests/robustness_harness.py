@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import sys
 import tracemalloc
 from dataclasses import dataclass, field
 from pathlib import Path

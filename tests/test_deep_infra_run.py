@@ -70,7 +70,7 @@ def test_corrupt_foreign_and_unsafe_checkpoints_are_refused(tmp_path):
 def test_resumed_run_equals_uninterrupted_run_in_logged_steps(tmp_path):
     cfg = dqn.Config(**SMALL)
     kw = dict(algo="dqn", config=cfg, checkpoint_every=1000, tensorboard=False)
-    full = dqn.train(cfg, Run(tmp_path / "full", **kw))
+    dqn.train(cfg, Run(tmp_path / "full", **kw))
 
     # The same run killed at step ~1700: its checkpoint is at 1000, its logs already run past it.
     train_until_killed(dqn, cfg, Run(tmp_path / "crash", **kw), after_step=1700)

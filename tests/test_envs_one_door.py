@@ -7,14 +7,12 @@ import json
 import os
 import subprocess
 import sys
-import textwrap
 import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-import bellmanrl  # noqa: F401  (registers every bellmanrl environment)
 from bellmanrl.envs import CliValue, make, make_mdp, model_of, resolve_id
 from bellmanrl.envs.resolve import EnvNote, canonical_id
 from bellmanrl.errors import ConfigError, UnknownEnvironmentError

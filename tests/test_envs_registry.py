@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import bellmanrl.envs  # noqa: F401  (registers everything, maintenance included)
 from bellmanrl.envs import (
     ENV_SPECS,
     PARALLEL_ENVS,

@@ -12,12 +12,10 @@ from bellmanrl.experiments.spaces import space_from_dict
 from bellmanrl.stats import t_interval
 from bellmanrl.experiments.tune import tune
 
-import ray  # installed by `make test` (the [all] extra includes [distributed])
-
 
 @pytest.fixture(scope="module")
 def local_ray():
-    import ray.cloudpickle
+    import ray.cloudpickle  # installed by `make test` (the [all] extra includes [distributed])
 
     # The objectives below live in this test module, which Ray's workers cannot import:
     # send them by value instead of by reference.

@@ -10,7 +10,6 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-import bellmanrl.envs  # noqa: F401  (registers the environments)
 from bellmanrl.envs.registry import PARALLEL_ENVS, make_parallel
 from bellmanrl.maintenance.multi import CentralizedMaintenanceEnv
 

@@ -6,7 +6,6 @@ Failure steps are hidden draws; the tests set them (``system.fail``) so each cas
 import gymnasium
 import pytest
 
-import bellmanrl.envs  # noqa: F401  (registers the environments)
 from bellmanrl.errors import ConfigError
 from bellmanrl.maintenance.config import load_config
 from bellmanrl.maintenance.env import MaintenanceEnv

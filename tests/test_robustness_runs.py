@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from robustness_harness import Case, check_case, run_cli, tree_state
+from robustness_harness import run_cli, tree_state
 
 torch = pytest.importorskip("torch")
 

@@ -10,7 +10,9 @@ from bellmanrl.errors import ModelFileError
 from bellmanrl.mdp.chain import MarkovChain
 from bellmanrl.mdp.io import load_chain
 from robustness_harness import problems, run_cli
-from test_deep_record import run_dir  # noqa: F401 - the same small trained run
+import test_deep_record
+
+run_dir = test_deep_record.run_dir  # the same small trained run (a module-scoped fixture)
 
 
 def _ring(path, S: int):

@@ -119,7 +119,6 @@ def test_example_7_1_n_step_minimum_at_intermediate_n():
 
 
 def test_generic_path_agrees_with_the_fast_path():
-    m = random_walk_mdp(5)
     true = random_walk_values(5)
     for algo, extra in (("n-step-td", {"n_step": 2}), ("td-lambda", {"lambda_": 0.6}),
                         ("td-lambda-online", {"lambda_": 0.6, "trace": "replacing"})):

@@ -20,9 +20,13 @@ ensure_writable_cache()  # before anything imports Numba
 __version__ = "0.1.0"
 
 # Importing bellmanrl registers every bellmanrl environment with Gymnasium, so that
-# ``gymnasium.make("bellmanrl/FrozenLake-v0")`` works after ``import bellmanrl``.
-import bellmanrl.envs  # noqa: E402,F401
-import bellmanrl.maintenance.registration  # noqa: E402,F401
+# ``gymnasium.make("bellmanrl/FrozenLake-v0")`` works after ``import bellmanrl``. These
+# modules are imported for what they register, not for a name they define.
+import importlib  # noqa: E402
+
+for _registering in ("bellmanrl.envs", "bellmanrl.maintenance.registration"):
+    importlib.import_module(_registering)
+del _registering
 
 #: The agents at the top level (``bellmanrl.PPO``), imported on first use so that
 #: ``import bellmanrl`` stays light (no torch until a deep agent is asked for).

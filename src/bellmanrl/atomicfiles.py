@@ -36,6 +36,8 @@ def clean_stale_temporaries(folder: Path) -> list[Path]:
                 tmp.unlink()
                 removed.append(tmp)
             except OSError:
+                # Best effort: another start may have removed it first, or the folder is
+                # read-only; a leftover temporary file harms nothing, so startup goes on.
                 pass
     return removed
 

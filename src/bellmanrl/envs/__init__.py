@@ -17,12 +17,8 @@ register their environments with :mod:`bellmanrl.envs.registry` themselves.
 from __future__ import annotations
 
 import functools
-from pathlib import Path
-from typing import Any
 
-import gymnasium
-
-import bellmanrl.envs.chains  # noqa: F401  (registers the chain presets)
+from bellmanrl.envs.chains import weather, weather_windy
 from bellmanrl.envs.frozen_lake import FrozenLakeEnv, frozen_lake_mdp, frozen_lake_steps
 from bellmanrl.envs.gridworld import (
     GridWorldEnv,
@@ -40,8 +36,8 @@ from bellmanrl.envs.registry import (
     CHAIN_PRESETS,
     ENV_SPECS,
     PARALLEL_ENVS,
-    check_kwargs,
     list_envs,
+    register_chain,
     make_parallel,
     register_env,
     register_parallel,
@@ -64,11 +60,16 @@ __all__ = [
     "CHAIN_PRESETS",
     "ENV_SPECS",
     "PARALLEL_ENVS",
+    "BlackjackEnv",
+    "ChangingMazeEnv",
+    "DynaMazeEnv",
     "FiveRoomsEnv",
     "FrozenLakeEnv",
     "GridWorldEnv",
     "RobotGrid3x3Env",
     "RussellNorvig4x3Env",
+    "OneStateEnv",
+    "RandomWalkEnv",
     "SuttonGrid4x4Env",
     "TabularEnv",
     "CliValue",
@@ -87,6 +88,8 @@ __all__ = [
 ]
 
 # ---------------------------------------------------------------------- registrations
+register_chain("Weather", weather, "Markov chain: sunny, rainy, cloudy (the lecture's weather example)")
+register_chain("WeatherWindy", weather_windy, "Markov chain: cloudy, rainy, windy (the lecture's second weather example)")
 register_env(
     "bellmanrl/FrozenLake-v0",
     "bellmanrl.envs.frozen_lake:FrozenLakeEnv",
@@ -155,5 +158,6 @@ def make_chain(name: str):
     raise unknown(name, list(CHAIN_PRESETS), what="Markov chain")
 
 
-import bellmanrl.envs.blackjack  # noqa: E402,F401  (registers bellmanrl/Blackjack-v0)
-import bellmanrl.envs.sutton_barto  # noqa: E402,F401  (registers RandomWalk, OneState, DynaMaze)
+# Importing these modules registers their environments (Blackjack; RandomWalk, OneState, the Dyna mazes).
+from bellmanrl.envs.blackjack import BlackjackEnv  # noqa: E402
+from bellmanrl.envs.sutton_barto import ChangingMazeEnv, DynaMazeEnv, OneStateEnv, RandomWalkEnv  # noqa: E402

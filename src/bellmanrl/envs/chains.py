@@ -1,12 +1,11 @@
 """Markov-chain presets, by name: the lecture's weather chains.
 
-``make_chain("Weather")`` returns a :class:`~bellmanrl.mdp.chain.MarkovChain`; ``bellmanrl chain
+:mod:`bellmanrl.envs` registers them; ``make_chain("Weather")`` returns a :class:`~bellmanrl.mdp.chain.MarkovChain`; ``bellmanrl chain
 Weather --steps 2`` prints its distributions.
 """
 
 from __future__ import annotations
 
-from bellmanrl.envs.registry import register_chain
 from bellmanrl.mdp.chain import MarkovChain
 
 __all__ = ["weather", "weather_windy"]
@@ -39,6 +38,3 @@ def weather_windy() -> MarkovChain:
     ]
     return MarkovChain(P, state_labels=["cloudy", "rainy", "windy"], name="WeatherWindy")
 
-
-register_chain("Weather", weather, "Markov chain: sunny, rainy, cloudy (the lecture's weather example)")
-register_chain("WeatherWindy", weather_windy, "Markov chain: cloudy, rainy, windy (the lecture's second weather example)")

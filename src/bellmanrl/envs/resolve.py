@@ -28,7 +28,6 @@ simulator does); a Gymnasium toy-text ``P`` table is converted by
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import importlib
 import inspect
 import json

@@ -22,7 +22,6 @@ algorithm can be compared against itself (defaults against tuned values)::
 from __future__ import annotations
 
 import time
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path

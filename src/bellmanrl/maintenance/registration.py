@@ -4,7 +4,7 @@
 :class:`~bellmanrl.maintenance.env.MaintenanceEnv`); ``bellmanrl/MultiMaintenance-v0`` into
 bellmanrl's table of parallel environments, built by
 ``bellmanrl.envs.make_parallel("bellmanrl/MultiMaintenance-v0", **kwargs)``.
-:mod:`bellmanrl.envs` imports this module at its end.
+``import bellmanrl`` imports this module (after :mod:`bellmanrl.envs`, which must not import it).
 """
 
 from __future__ import annotations

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from array import array
 from collections.abc import Sequence
 from pathlib import Path

@@ -19,7 +19,7 @@ from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels
 from bellmanrl.planning.evaluation import start_values
-from bellmanrl.planning.result import vi_threshold
+from bellmanrl.planning.result import SolverResult, vi_threshold
 from bellmanrl.planning.value_iteration import EPISODIC_MAX_SWEEPS, optimality_result, sweeps_needed
 from bellmanrl.validation import Validated, positive_number, whole_number
 

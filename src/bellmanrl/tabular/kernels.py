@@ -450,7 +450,6 @@ def sarsa_lambda_episode(
     ``E`` is the ``(S, A)`` trace table (all zero between episodes); ``active`` lists the flat
     indices ``s * A + a`` with a non-zero trace, so a step costs O(active pairs), not O(S A).
     """
-    S = Q.shape[0]
     n_active = 0
     s = sample_start(init_cum, rng)
     a = choose(kind, expl, ep, gstep[0], Q[s], N[s], scratch, rng)
@@ -1005,7 +1004,6 @@ def _seed_loop(code: int):
     @_jit
     def seed_loop(model, p, rng, T, T2, returns, lengths, snaps):
         indptr, indices, cumprob, reward, terminal, init_cum, A = model
-        S = T.shape[0]
         gamma, max_steps, kind, expl, alpha_params = p.gamma, p.max_steps, p.kind, p.expl, p.alpha_params
         n, lam, replacing, planning_steps, kappa, theta = p.n, p.lam, p.replacing, p.planning_steps, p.kappa, p.theta
         epsilon, ordinary, policy_cum, target, behaviour = p.epsilon, p.ordinary, p.policy_cum, p.target, p.behaviour
@@ -1104,7 +1102,7 @@ def _map_seeds(one, K: int, threads: int | None) -> None:
             one(k)
         return
     with ThreadPoolExecutor(max_workers=n) as pool:
-        for _ in pool.map(one, range(K)):
+        for _ in pool.map(one, range(K)):  # drained, so that a seed's exception is raised here
             pass
 
 

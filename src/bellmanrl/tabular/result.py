@@ -84,7 +84,7 @@ class LearnResult:
             f"{self.algo} on the {self.path} path: {len(self.seeds)} seed(s) x {self.config.episodes} episodes, "
             f"{self.env_steps:,} env steps in {self.wall_seconds:.3f} s ({self.steps_per_second:,.0f} steps/s; "
             f"compile {self.compile_seconds:.2f} s)",
-            f"final return (mean of last 10% of episodes) per seed: "
+            "final return (mean of last 10% of episodes) per seed: "
             + ", ".join(f"{x:.3f}" for x in self.final_returns),
         ]
         if self.final_greedy_value is not None and self.optimal_start_value is not None:
