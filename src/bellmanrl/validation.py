@@ -1,8 +1,11 @@
-"""The one way a config checks itself: ``self.need(condition, message)`` in ``__post_init__``.
+"""The one way input checks itself: ``need(condition, message)``.
 
-Every algorithm config (tabular, DQN family, policy gradients) validates on construction and
-raises :class:`~bellmanrl.errors.ConfigError` whose message starts with the algorithm, so the
-command line's one error line says which config and which field was wrong.
+Every algorithm config (tabular, DQN family, policy gradients) validates on construction with
+``self.need(...)`` in ``__post_init__`` and raises :class:`~bellmanrl.errors.ConfigError` whose
+message starts with the algorithm, so the command line's one error line says which config and
+which field was wrong. Configs without an algorithm (maintenance problems, search spaces,
+backends) and the parsers that build them call the module-level :func:`need`, which raises the
+same way with the message as given (or the named error passed as ``error``).
 """
 
 from __future__ import annotations
@@ -11,7 +14,13 @@ import math
 from numbers import Integral, Real
 from typing import ClassVar
 
-from bellmanrl.errors import ConfigError
+from bellmanrl.errors import BellmanRLError, ConfigError
+
+
+def need(cond: bool, msg: str, error: type[BellmanRLError] = ConfigError) -> None:
+    """Raise ``error(msg)`` unless ``cond``."""
+    if not cond:
+        raise error(msg)
 
 
 class Validated:
@@ -22,8 +31,7 @@ class Validated:
 
     def need(self, cond: bool, msg: str) -> None:
         """Raise :class:`ConfigError` with ``msg`` (prefixed by the algorithm) unless ``cond``."""
-        if not cond:
-            raise ConfigError(f"{self.ALGO} config: {msg}" if self.ALGO else msg)
+        need(cond, f"{self.ALGO} config: {msg}" if self.ALGO else msg)
 
 
 def positive_number(x) -> bool:

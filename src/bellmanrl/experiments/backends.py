@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from bellmanrl.errors import ConfigError
+from bellmanrl.validation import need
 
 BACKENDS = ("local", "ray")
 
@@ -44,12 +45,10 @@ class Backend:
     """Ray cluster to join (``"auto"``, ``"HOST:PORT"``, ``"ray://HOST:10001"``); ``None`` starts a local one."""
 
     def __post_init__(self) -> None:
-        if self.kind not in BACKENDS:
-            raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {self.kind!r}")
-        if not isinstance(self.jobs, int) or isinstance(self.jobs, bool) or self.jobs < 1:
-            raise ConfigError(f"jobs must be a positive integer, got {self.jobs!r}")
-        if self.ray_address is not None and self.kind != "ray":
-            raise ConfigError("--ray-address needs --backend ray")
+        need(self.kind in BACKENDS, f"backend must be one of {', '.join(BACKENDS)}, got {self.kind!r}")
+        need(isinstance(self.jobs, int) and not isinstance(self.jobs, bool) and self.jobs >= 1,
+             f"jobs must be a positive integer, got {self.jobs!r}")
+        need(self.ray_address is None or self.kind == "ray", "--ray-address needs --backend ray")
 
     def describe(self) -> str:
         """One phrase for summaries: ``"local, 2 processes"``, ``"ray (local instance), 2 tasks"``."""

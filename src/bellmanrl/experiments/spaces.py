@@ -29,13 +29,13 @@ suggested in file order, so a ``when`` condition may only refer to a parameter a
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from bellmanrl.errors import ConfigError
+from bellmanrl.validation import need
 
 KINDS = ("float", "int", "categorical", "fixed")
 
@@ -65,21 +65,16 @@ class Param:
 
     def __post_init__(self) -> None:
         where = f"search-space parameter {self.name!r}"
-        if self.kind not in KINDS:
-            raise ConfigError(f"{where}: type must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        need(self.kind in KINDS, f"{where}: type must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if self.kind in ("float", "int"):
-            if self.low is None or self.high is None:
-                raise ConfigError(f"{where}: a range needs low and high")
-            if not (math.isfinite(self.low) and math.isfinite(self.high)) or self.low > self.high:
-                raise ConfigError(f"{where}: need finite low <= high, got [{self.low}, {self.high}]")
-            if self.log and self.low <= 0:
-                raise ConfigError(f"{where}: log = true needs low > 0, got {self.low}")
-            if self.log and self.step is not None:
-                raise ConfigError(f"{where}: log and step cannot be combined")
-            if self.step is not None and self.step <= 0:
-                raise ConfigError(f"{where}: step must be positive, got {self.step}")
-        if self.kind == "categorical" and len(self.choices) == 0:
-            raise ConfigError(f"{where}: choices must not be empty")
+            need(self.low is not None and self.high is not None, f"{where}: a range needs low and high")
+            need(math.isfinite(self.low) and math.isfinite(self.high) and self.low <= self.high,
+                 f"{where}: need finite low <= high, got [{self.low}, {self.high}]")
+            need(not self.log or self.low > 0, f"{where}: log = true needs low > 0, got {self.low}")
+            need(not (self.log and self.step is not None), f"{where}: log and step cannot be combined")
+            need(self.step is None or self.step > 0, f"{where}: step must be positive, got {self.step}")
+        if self.kind == "categorical":
+            need(len(self.choices) > 0, f"{where}: choices must not be empty")
 
     def active(self, chosen: Mapping[str, Any]) -> bool:
         """Whether every ``when`` condition holds for the values chosen so far."""
@@ -123,13 +118,10 @@ class SearchSpace:
     def __post_init__(self) -> None:
         seen: set[str] = set()
         for p in self.params:
-            if p.name in seen:
-                raise ConfigError(f"search space {self.source}: parameter {p.name!r} appears twice")
+            need(p.name not in seen, f"search space {self.source}: parameter {p.name!r} appears twice")
             for other, _ in p.when:
-                if other not in seen:
-                    raise ConfigError(
-                        f"search space {self.source}: {p.name!r} depends on {other!r}, which must be defined above it"
-                    )
+                need(other in seen,
+                     f"search space {self.source}: {p.name!r} depends on {other!r}, which must be defined above it")
             seen.add(p.name)
 
     @property
@@ -164,50 +156,41 @@ def _param_from(name: str, spec: Any, source: str) -> Param:
     if isinstance(spec, Mapping):
         spec = dict(spec)
         when_raw = spec.pop("when", {})
-        if not isinstance(when_raw, Mapping):
-            raise ConfigError(f"{where}: when must be a table like {{ exploration = \"boltzmann\" }}")
+        need(isinstance(when_raw, Mapping), f"{where}: when must be a table like {{ exploration = \"boltzmann\" }}")
         when = tuple((str(k), tuple(v) if isinstance(v, list) else (v,)) for k, v in when_raw.items())
         if "value" in spec:
             extra = set(spec) - {"value", "type"}
-            if extra:
-                raise ConfigError(f"{where}: a fixed value takes no {', '.join(sorted(extra))}")
+            need(not extra, f"{where}: a fixed value takes no {', '.join(sorted(extra))}")
             return Param(name, "fixed", value=spec["value"], when=when)
         if "choices" in spec:
             choices = spec.pop("choices")
             spec.pop("type", None)
-            if spec:
-                raise ConfigError(f"{where}: a choice takes no {', '.join(sorted(spec))}")
-            if not isinstance(choices, list):
-                raise ConfigError(f"{where}: choices must be a list")
+            need(not spec, f"{where}: a choice takes no {', '.join(sorted(spec))}")
+            need(isinstance(choices, list), f"{where}: choices must be a list")
             return Param(name, "categorical", choices=tuple(choices), when=when)
         allowed = {"type", "low", "high", "log", "step"}
         unknown = set(spec) - allowed
-        if unknown:
-            raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(unknown))} (allowed: {', '.join(sorted(allowed))}, choices, value, when)")
-        if "low" not in spec or "high" not in spec:
-            raise ConfigError(f"{where}: give low and high, choices, or value")
+        need(not unknown, f"{where}: unknown key(s) {', '.join(sorted(unknown))} "
+                          f"(allowed: {', '.join(sorted(allowed))}, choices, value, when)")
+        need("low" in spec and "high" in spec, f"{where}: give low and high, choices, or value")
         low, high = spec["low"], spec["high"]
         for label, v in (("low", low), ("high", high)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(f"{where}: {label} must be a number, got {v!r}")
+            need(not isinstance(v, bool) and isinstance(v, (int, float)), f"{where}: {label} must be a number, got {v!r}")
         kind = spec.get("type") or ("int" if isinstance(low, int) and isinstance(high, int) else "float")
-        if kind not in ("float", "int"):
-            raise ConfigError(f"{where}: a range has type float or int, got {kind!r}")
+        need(kind in ("float", "int"), f"{where}: a range has type float or int, got {kind!r}")
         return Param(name, kind, low=low, high=high, log=bool(spec.get("log", False)), step=spec.get("step"), when=when)
     if isinstance(spec, list):
         if len(spec) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec):
             kind = "int" if all(isinstance(v, int) for v in spec) else "float"
             return Param(name, kind, low=spec[0], high=spec[1])
-        if len(spec) == 0:
-            raise ConfigError(f"{where}: an empty list is neither a range nor a choice")
+        need(len(spec) > 0, f"{where}: an empty list is neither a range nor a choice")
         return Param(name, "categorical", choices=tuple(spec))
     return Param(name, "fixed", value=spec)
 
 
 def space_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> SearchSpace:
     """Build a space from a mapping in the TOML file's shape (see the module docstring)."""
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"search space {source}: expected a table of parameters")
+    need(isinstance(data, Mapping), f"search space {source}: expected a table of parameters")
     params = []
     for k, v in data.items():
         try:
@@ -271,6 +254,5 @@ def default_space(algo: str, config_fields: Iterable[str], family: str = "tabula
         if when:
             spec["when"] = when
         kept[name] = spec
-    if not kept:
-        raise ConfigError(f"no default search space for {algo!r}; pass --space FILE.toml")
+    need(bool(kept), f"no default search space for {algo!r}; pass --space FILE.toml")
     return space_from_dict(kept, f"defaults for {algo}")

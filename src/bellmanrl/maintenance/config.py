@@ -10,7 +10,6 @@ named preset (``"single"``, ``"multi"``) shipped in ``presets/``.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
@@ -18,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from bellmanrl.errors import ConfigError
+from bellmanrl.validation import need
 
 __all__ = ["Component", "MaintenanceConfig", "load_config", "preset_names"]
 
@@ -36,10 +36,10 @@ class Component:
     def __post_init__(self) -> None:
         for key in ("shape", "scale"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f"component {self.name or '?'}: Weibull {key} must be a number, got {value!r}")
-            if not math.isfinite(value) or value <= 0:
-                raise ConfigError(f"component {self.name or '?'}: Weibull {key} must be positive and finite, got {value}")
+            need(not isinstance(value, bool) and isinstance(value, (int, float)),
+                 f"component {self.name or '?'}: Weibull {key} must be a number, got {value!r}")
+            need(math.isfinite(value) and value > 0,
+                 f"component {self.name or '?'}: Weibull {key} must be positive and finite, got {value}")
             object.__setattr__(self, key, float(value))
 
 
@@ -81,21 +81,17 @@ class MaintenanceConfig:
             comps = tuple(c if isinstance(c, Component) else Component(**dict(c)) for c in comps)
         except TypeError as exc:
             raise ConfigError(f"components must be a list of {{shape, scale, name}} tables: {exc}") from None
-        if not comps:
-            raise ConfigError("a machine needs at least one component")
+        need(len(comps) > 0, "a machine needs at least one component")
         comps = tuple(c if c.name else replace(c, name=f"c{i + 1}") for i, c in enumerate(comps))
-        if len({c.name for c in comps}) != len(comps):
-            raise ConfigError(f"component names must be unique, got {[c.name for c in comps]}")
+        need(len({c.name for c in comps}) == len(comps), f"component names must be unique, got {[c.name for c in comps]}")
         object.__setattr__(self, "components", comps)
         C = len(comps)
         object.__setattr__(self, "repair_times", _time_table(self.repair_times, "repair_times", C))
         T = len(self.repair_times)
         if self.corrective_times is not None:
             table = _time_table(self.corrective_times, "corrective_times", C)
-            if len(table) != T:
-                raise ConfigError(
-                    f"corrective_times has {len(table)} rows but repair_times has {T} (one row per technician)"
-                )
+            need(len(table) == T,
+                 f"corrective_times has {len(table)} rows but repair_times has {T} (one row per technician)")
             object.__setattr__(self, "corrective_times", table)
         _check_number(self.corrective_factor, "corrective_factor", low=1.0, low_open=False)
         _check_int(self.n_machines, "n_machines", 1)
@@ -168,32 +164,30 @@ class MaintenanceConfig:
         names = {f.name for f in fields(cls)}
         shapes, scales, cnames = data.pop("shapes", None), data.pop("scales", None), data.pop("names", None)
         unknown = sorted(set(data) - names)
-        if unknown:
-            raise ConfigError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; known: {', '.join(sorted(names | {'shapes', 'scales', 'names'}))}")
+        need(not unknown, f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; "
+                          f"known: {', '.join(sorted(names | {'shapes', 'scales', 'names'}))}")
         if shapes is not None or scales is not None or cnames is not None:
             given = {k: v for k, v in (("shape", shapes), ("scale", scales), ("name", cnames)) if v is not None}
             for key, values in given.items():
-                if not isinstance(values, Sequence) or isinstance(values, str):
-                    raise ConfigError(f"{where}: {key}s must be a list with one entry per component, got {values!r}")
+                need(isinstance(values, Sequence) and not isinstance(values, str),
+                     f"{where}: {key}s must be a list with one entry per component, got {values!r}")
             sizes = {len(v) for v in given.values()}
-            if len(sizes) != 1:
-                raise ConfigError(f"{where}: {', '.join(k + 's' for k in given)} must have the same length, got "
+            need(len(sizes) == 1, f"{where}: {', '.join(k + 's' for k in given)} must have the same length, got "
                                   f"{', '.join(str(len(v)) for v in given.values())}")
             n = sizes.pop()
             base = data.get("components") or _default_components()
             base = [dict(c) if isinstance(c, Mapping) else {"shape": c.shape, "scale": c.scale, "name": c.name} for c in base]
             if len(base) != n:  # a new number of components: nothing to inherit from the old ones
                 missing = [k for k in ("shape", "scale") if k not in given]
-                if missing:
-                    raise ConfigError(f"{where}: {n} components need both shapes and scales (missing {missing[0]}s)")
+                need(not missing, f"{where}: {n} components need both shapes and scales (missing {missing[0] if missing else ''}s)")
                 base = [{"name": ""} for _ in range(n)]
             for key, values in given.items():
                 base = [dict(b, **{key: v}) for b, v in zip(base, values)]
             data["components"] = base
         if "components" in data:
             comps = data["components"]
-            if not isinstance(comps, Sequence) or isinstance(comps, (str, Mapping)):
-                raise ConfigError(f"{where}: components must be a list of tables, got {comps!r}")
+            need(isinstance(comps, Sequence) and not isinstance(comps, (str, Mapping)),
+                 f"{where}: components must be a list of tables, got {comps!r}")
             data["components"] = tuple(comps)
         for key in ("repair_times", "corrective_times"):
             if data.get(key) is not None:
@@ -237,8 +231,7 @@ def load_config(source: str | Path | Mapping[str, Any] | MaintenanceConfig | Non
         text, where = (folder / f"{text_source}.toml").read_text(encoding="utf-8"), f"preset {text_source!r}"
     else:
         path = Path(text_source)
-        if not path.exists():
-            raise ConfigError(f"no maintenance preset or TOML file {text_source!r} (presets: {', '.join(preset_names())})")
+        need(path.exists(), f"no maintenance preset or TOML file {text_source!r} (presets: {', '.join(preset_names())})")
         from bellmanrl.textfiles import read_text
 
         text, where = read_text(path, ConfigError), str(path)
@@ -252,36 +245,33 @@ def load_config(source: str | Path | Mapping[str, Any] | MaintenanceConfig | Non
 
 # ---------------------------------------------------------------------- validation helpers
 def _as_table(value: Any, key: str) -> tuple[tuple[Any, ...], ...]:
-    if not isinstance(value, Sequence) or isinstance(value, str):
-        raise ConfigError(f"{key} must be a list of rows (one per technician), got {value!r}")
+    need(isinstance(value, Sequence) and not isinstance(value, str),
+         f"{key} must be a list of rows (one per technician), got {value!r}")
     rows = []
     for row in value:
-        if not isinstance(row, Sequence) or isinstance(row, str):
-            raise ConfigError(f"{key} must be a list of rows (one per technician, one entry per component), got {value!r}")
+        need(isinstance(row, Sequence) and not isinstance(row, str),
+             f"{key} must be a list of rows (one per technician, one entry per component), got {value!r}")
         rows.append(tuple(row))
     return tuple(rows)
 
 
 def _time_table(table: Any, key: str, n_components: int) -> tuple[tuple[int, ...], ...]:
     table = _as_table(table, key)
-    if not table:
-        raise ConfigError(f"{key} needs at least one technician (one row)")
+    need(len(table) > 0, f"{key} needs at least one technician (one row)")
     out = []
     for t, row in enumerate(table):
-        if len(row) != n_components:
-            raise ConfigError(
-                f"{key} row {t} (technician {t}) has {len(row)} entries, expected {n_components} (one per component)"
-            )
+        need(len(row) == n_components,
+             f"{key} row {t} (technician {t}) has {len(row)} entries, expected {n_components} (one per component)")
         for c, d in enumerate(row):
-            if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d != int(d) or d < 1:
-                raise ConfigError(f"{key}[{t}][{c}] must be a whole number of steps >= 1, got {d!r}")
+            need(not isinstance(d, bool) and isinstance(d, (int, float)) and math.isfinite(d) and d == int(d) and d >= 1,
+                 f"{key}[{t}][{c}] must be a whole number of steps >= 1, got {d!r}")
         out.append(tuple(int(d) for d in row))
     return tuple(out)
 
 
 def _check_int(value: Any, key: str, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(f"{key} must be a whole number >= {low}, got {value!r}")
+    need(not isinstance(value, bool) and isinstance(value, int) and value >= low,
+         f"{key} must be a whole number >= {low}, got {value!r}")
 
 
 def _check_number(
@@ -292,9 +282,9 @@ def _check_number(
     low_open: bool = False,
     high_open: bool = False,
 ) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{key} must be a finite number, got {value!r}")
-    if low is not None and (value < low or (low_open and value == low)):
-        raise ConfigError(f"{key} must be {'>' if low_open else '>='} {low}, got {value}")
-    if high is not None and (value > high or (high_open and value == high)):
-        raise ConfigError(f"{key} must be {'<' if high_open else '<='} {high}, got {value}")
+    need(not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value),
+         f"{key} must be a finite number, got {value!r}")
+    need(low is None or not (value < low or (low_open and value == low)),
+         f"{key} must be {'>' if low_open else '>='} {low}, got {value}")
+    need(high is None or not (value > high or (high_open and value == high)),
+         f"{key} must be {'<' if high_open else '<='} {high}, got {value}")

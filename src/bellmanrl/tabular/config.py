@@ -99,23 +99,22 @@ class TabularConfig(Validated):
     seed: int = 0
 
     def __post_init__(self) -> None:
+        need = self.need
+
         def num(name: str, value: Any, *, integer: bool = False) -> float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 try:
                     value = float(value)
                 except (TypeError, ValueError):
                     raise ConfigError(f"{name} must be a number, got {value!r}") from None
-            if not math.isfinite(value):
-                raise ConfigError(f"{name} must be finite, got {value}")
+            need(math.isfinite(value), f"{name} must be finite, got {value}")
             if integer:
-                if value != int(value):
-                    raise ConfigError(f"{name} must be an integer, got {value}")
+                need(value == int(value), f"{name} must be an integer, got {value}")
                 object.__setattr__(self, name, int(value))
                 return int(value)
             object.__setattr__(self, name, float(value))
             return float(value)
 
-        need = self.need
         need(num("episodes", self.episodes, integer=True) >= 1, f"episodes must be at least 1, got {self.episodes}")
         a = num("alpha", self.alpha)
         need(0.0 < a <= 1.0, f"alpha must lie in (0, 1], got {a}")
