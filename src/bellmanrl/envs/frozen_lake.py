@@ -15,8 +15,9 @@ import scipy.sparse as sp
 
 from bellmanrl.envs.tabular_env import TabularEnv
 from bellmanrl.errors import ConfigError
-from bellmanrl.mdp.layout import GridLayout
+from bellmanrl.mdp.layout import GridLayout, map_rows
 from bellmanrl.mdp.model import AUTO_SPARSE_ENTRIES, TabularMDP
+from bellmanrl.validation import need
 
 __all__ = ["ACTIONS", "MAPS", "FrozenLakeEnv", "frozen_lake_mdp", "frozen_lake_steps", "parse_desc", "random_map"]
 
@@ -103,18 +104,9 @@ def _row_text(row) -> str:
 
 def parse_desc(desc: str | Sequence[str]) -> tuple[str, ...]:
     """A map as rows of ``S F H G``: a sequence of strings, or one string split on ``, / ;`` or newlines."""
-    if isinstance(desc, str):
-        for sep in ",/;":
-            desc = desc.replace(sep, "\n")
-        rows = tuple(r.strip() for r in desc.splitlines() if r.strip())
-    else:
-        if not isinstance(desc, Sequence) and not hasattr(desc, "__array__"):
-            raise ConfigError(f"FrozenLake map must be rows of S F H G (a string or a list of strings), got {desc!r}")
-        rows = tuple(_row_text(r) for r in desc)
-    if not rows:
-        raise ConfigError("FrozenLake map is empty")
-    if len({len(r) for r in rows}) != 1:
-        raise ConfigError(f"FrozenLake map rows must have equal lengths, got {[len(r) for r in rows]}")
+    need(isinstance(desc, (str, Sequence)) or hasattr(desc, "__array__"),
+         f"FrozenLake map must be rows of S F H G (a string or a list of strings), got {desc!r}")
+    rows = map_rows(desc, "FrozenLake", row_text=_row_text)
     for i, row in enumerate(rows):
         bad = set(row) - set("SFHG")
         if bad:

@@ -23,7 +23,7 @@ import numpy as np
 from bellmanrl.envs.frozen_lake import ACTIONS, MOVES
 from bellmanrl.envs.tabular_env import TabularEnv
 from bellmanrl.errors import ConfigError
-from bellmanrl.mdp.layout import GridLayout
+from bellmanrl.mdp.layout import GridLayout, map_rows
 from bellmanrl.mdp.model import TabularMDP
 
 __all__ = [
@@ -49,17 +49,7 @@ Cell = tuple[int, int]
 
 def parse_grid(grid: str | Sequence[str]) -> tuple[str, ...]:
     """Rows of a grid map: a sequence of strings, or one string split on ``/``, ``,``, ``;`` or newlines."""
-    if isinstance(grid, str):
-        for sep in "/,;":
-            grid = grid.replace(sep, "\n")
-        rows = tuple(r.strip() for r in grid.splitlines() if r.strip())
-    else:
-        rows = tuple(str(r) for r in grid)
-    if not rows:
-        raise ConfigError("grid map is empty")
-    if len({len(r) for r in rows}) != 1:
-        raise ConfigError(f"grid map rows must have equal lengths, got {[len(r) for r in rows]}")
-    return rows
+    return map_rows(grid, "grid")
 
 
 def _wall_set(walls: Iterable[Any], n_rows: int, n_cols: int) -> set[frozenset[Cell]]:

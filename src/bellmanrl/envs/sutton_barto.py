@@ -143,38 +143,15 @@ class DynaMazeEnv(TabularEnv):
         super().__init__(dyna_maze_mdp(gamma), render_mode=render_mode)
 
 
+def _changing_maze(wall: str) -> tuple[str, ...]:
+    """The 6 x 9 map of Figs. 8.4 and 8.5 with ``wall`` as its fourth row (the two mazes differ only there)."""
+    return ("........G", ".........", ".........", wall, ".........", "...S.....")
+
+
 #: Fig. 8.4's blocking maze and Fig. 8.5's shortcut maze: (map before, map after the change).
 CHANGING_MAZES = {
-    "blocking": ((
-        "........G",
-        ".........",
-        ".........",
-        "########.",
-        ".........",
-        "...S.....",
-    ), (
-        "........G",
-        ".........",
-        ".........",
-        ".########",
-        ".........",
-        "...S.....",
-    )),
-    "shortcut": ((
-        "........G",
-        ".........",
-        ".........",
-        ".########",
-        ".........",
-        "...S.....",
-    ), (
-        "........G",
-        ".........",
-        ".........",
-        ".#######.",
-        ".........",
-        "...S.....",
-    )),
+    "blocking": (_changing_maze("########."), _changing_maze(".########")),
+    "shortcut": (_changing_maze(".########"), _changing_maze(".#######.")),
 }
 
 

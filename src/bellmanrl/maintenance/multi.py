@@ -24,8 +24,17 @@ from pettingzoo import ParallelEnv
 from bellmanrl.errors import ConfigError
 from bellmanrl.maintenance.config import MaintenanceConfig, load_config
 from bellmanrl.maintenance.dynamics import MaintenanceSystem
+from bellmanrl.validation import need
 
 __all__ = ["CentralizedMaintenanceEnv", "MultiMaintenanceEnv"]
+
+
+def _multi_config(config: str | Path | dict | MaintenanceConfig | None, overrides: dict[str, Any], obs_mode: str,
+                  obs_modes: tuple[str, str]) -> MaintenanceConfig:
+    """The config of a multi-machine environment (``None``: the ``"multi"`` preset); checks ``obs_mode``."""
+    cfg = load_config(config if config is not None else "multi", **overrides)
+    need(obs_mode in obs_modes, f"obs_mode must be {obs_modes[0]!r} or {obs_modes[1]!r}, got {obs_mode!r}")
+    return cfg
 
 
 class MultiMaintenanceEnv(ParallelEnv):
@@ -59,11 +68,8 @@ class MultiMaintenanceEnv(ParallelEnv):
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
-        cfg = load_config(config if config is not None else "multi", **overrides)
-        if obs_mode not in ("multidiscrete", "vector"):
-            raise ConfigError(f"obs_mode must be 'multidiscrete' or 'vector', got {obs_mode!r}")
-        if render_mode is not None and render_mode != "ansi":
-            raise ConfigError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        cfg = _multi_config(config, overrides, obs_mode, ("multidiscrete", "vector"))
+        need(render_mode is None or render_mode == "ansi", f"render_mode must be None or 'ansi', got {render_mode!r}")
         self.config, self.obs_mode, self.render_mode = cfg, obs_mode, render_mode
         self.system = MaintenanceSystem(cfg)
         self.possible_agents = [f"machine_{m}" for m in range(cfg.n_machines)]
@@ -164,16 +170,14 @@ class CentralizedMaintenanceEnv(gymnasium.Env):
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
-        cfg = load_config(config if config is not None else "multi", **overrides)
-        if obs_mode not in ("tuple", "vector"):
-            raise ConfigError(f"obs_mode must be 'tuple' or 'vector', got {obs_mode!r}")
+        cfg = _multi_config(config, overrides, obs_mode, ("tuple", "vector"))
         self.config, self.obs_mode, self.render_mode = cfg, obs_mode, render_mode
         self.system = MaintenanceSystem(cfg)
         M, A = cfg.n_machines, cfg.n_actions
         self._A, self._M = A, M
         self.action_space = spaces.Discrete(A**M)
         high = self.system.observation_high()
-        T, C = cfg.n_technicians, cfg.n_components
+        T = cfg.n_technicians
         local = high[M + T :]  # w.., l.., e, k of one machine
         self._high = np.concatenate([high[: M + T]] + [local] * M)
         if obs_mode == "tuple":

@@ -39,7 +39,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from bellmanrl.errors import ConvergenceError, ModelError, ProbabilityError, ShapeError, StochasticError
-from bellmanrl.mdp.model import DEFAULT_ATOL, validate_atol, validate_gamma, validate_labels, validate_sparse_structure
+from bellmanrl.mdp.model import (
+    DEFAULT_ATOL,
+    validate_atol,
+    validate_distribution,
+    validate_gamma,
+    validate_labels,
+    validate_sparse_structure,
+)
 from bellmanrl.resources import check_memory
 
 __all__ = [
@@ -321,18 +328,8 @@ class MarkovChain:
             d = np.zeros(S)
             d[self.index(initial)] = 1.0
             return d
-        try:
-            d = np.asarray(initial, dtype=np.float64).ravel()
-        except (TypeError, ValueError, OverflowError):
-            raise ShapeError(f"initial distribution must be {S} numbers, got {str(initial)[:80]}") from None
-        if d.shape != (S,):
-            raise ShapeError(f"initial distribution has {d.size} entries, the chain has {S} states")
-        if not np.all(np.isfinite(d)) or (d < 0).any():
-            i = int(np.flatnonzero(~np.isfinite(d) | (d < 0))[0])
-            raise ProbabilityError(f"initial probability of state {i} ({self.state_labels[i]}) is {d[i]}")
-        if abs(d.sum() - 1.0) > 1e-8:
-            raise StochasticError(f"initial distribution sums to {d.sum():.12g}, not 1")
-        return d
+        return validate_distribution(initial, S, size_note=f"the chain has {S} states", atol=1e-8,
+                                     state_name=lambda i: f"state {i} ({self.state_labels[i]})")
 
     def distribution(self, initial: Any = None, steps: int = 1,
                      callback: Callable[[int], None] | None = None) -> np.ndarray:

@@ -2,13 +2,36 @@
 
 A :class:`GridLayout` is optional metadata of a :class:`~bellmanrl.mdp.TabularMDP`
 (``mdp.layout``): the model's math never reads it, pictures and printouts do.
+:func:`map_rows` reads the text maps (``"SFFF/FHFH/..."``) grid environments are built from.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from bellmanrl.validation import need
+
+
+def map_rows(grid: str | Sequence[Any], what: str = "grid", row_text: Callable[[Any], str] = str) -> tuple[str, ...]:
+    """Rows of a text map: a sequence of rows, or one string split on ``/``, ``,``, ``;`` or newlines.
+
+    ``row_text`` turns one given row into its string (Gymnasium's maps are byte arrays). The rows
+    must be there and of equal length; errors name the map as ``what``
+    (:class:`~bellmanrl.errors.ConfigError`: a map is configuration).
+    """
+    if isinstance(grid, str):
+        for sep in "/,;":
+            grid = grid.replace(sep, "\n")
+        rows = tuple(r.strip() for r in grid.splitlines() if r.strip())
+    else:
+        rows = tuple(row_text(r) for r in grid)
+    need(len(rows) > 0, f"{what} map is empty")
+    need(len({len(r) for r in rows}) == 1, f"{what} map rows must have equal lengths, got {[len(r) for r in rows]}")
+    return rows
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ terminal states, as Russell & Norvig's ``U_1 = R`` does, so its ``v_k`` are the 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,6 +52,7 @@ from bellmanrl.errors import (
     StochasticError,
     TerminalRewardError,
 )
+from bellmanrl.validation import need
 
 #: Rows whose probabilities differ from 1 by more than this are rejected.
 DEFAULT_ATOL = 1e-8
@@ -61,6 +62,28 @@ AUTO_SPARSE_ENTRIES = 2_000_000
 
 #: The largest ``atol`` accepted: a looser tolerance would let rows summing to 0.5 through.
 MAX_ATOL = 1e-3
+
+
+def validate_distribution(initial: Any, n_states: int, *, size_note: str, state_name: Callable[[int], str],
+                          atol: float = DEFAULT_ATOL) -> np.ndarray:
+    """``initial`` as a probability vector over ``n_states`` states (a model's or a chain's start).
+
+    Raises :class:`ShapeError` (not numbers, wrong length: the message ends with ``size_note``),
+    :class:`ProbabilityError` (a negative or non-finite entry, its state named by ``state_name``)
+    or :class:`StochasticError` (a sum off 1 by more than ``atol``).
+    """
+    S = n_states
+    try:
+        d = np.asarray(initial, dtype=np.float64).ravel()
+    except (TypeError, ValueError, OverflowError):
+        raise ShapeError(f"initial distribution must be {S} numbers, got {str(initial)[:80]}") from None
+    need(d.shape == (S,), f"initial distribution has {d.size} entries, {size_note}", ShapeError)
+    bad = ~np.isfinite(d) | (d < 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ProbabilityError(f"initial probability of {state_name(i)} is {d[i]}")
+    need(abs(d.sum() - 1.0) <= atol, f"initial distribution sums to {d.sum():.12g}, not 1", StochasticError)
+    return d
 
 
 def validate_gamma(gamma: float) -> float:
@@ -717,18 +740,8 @@ class TabularMDP:
         if initial is None:
             mask = ~self.terminal if (~self.terminal).any() else np.ones(S, dtype=bool)
             return mask / mask.sum()
-        try:
-            d = np.asarray(initial, dtype=np.float64).ravel()
-        except (TypeError, ValueError, OverflowError):
-            raise ShapeError(f"initial distribution must be {S} numbers, got {str(initial)[:80]}") from None
-        if d.shape != (S,):
-            raise ShapeError(f"initial distribution has {d.size} entries, expected {S} (one per state)")
-        if not np.all(np.isfinite(d)) or (d < 0).any():
-            s = int(np.flatnonzero(~np.isfinite(d) | (d < 0))[0])
-            raise ProbabilityError(f"initial probability of {self._where(s)} is {d[s]}")
-        if abs(d.sum() - 1.0) > max(self.atol, 1e-8):
-            raise StochasticError(f"initial distribution sums to {d.sum():.12g}, not 1")
-        return d
+        return validate_distribution(initial, S, size_note=f"expected {S} (one per state)", state_name=self._where,
+                                     atol=max(self.atol, 1e-8))
 
     def __repr__(self) -> str:
         kind = "sparse" if self.is_sparse else "dense"

@@ -154,9 +154,15 @@ class Exploration:
         ax = self.schedule.plot(length, ax=ax, label=str(self))
         return ax
 
+    #: The pure rule ``fill(q_row, parameter, out)`` writing the action probabilities into ``out``
+    #: (a strategy whose choice also reads the visit counts, UCB, overrides :meth:`probabilities`).
+    _fill_probs = None
+
     def probabilities(self, q_row, episode: int = 0, step: int = 0, counts_row=None) -> np.ndarray:
         """The action distribution this strategy would use in a state with values ``q_row``."""
-        raise NotImplementedError
+        out = np.empty(len(q_row))
+        self._fill_probs(np.asarray(q_row, dtype=float), self.parameter(episode, step), out)
+        return out
 
 
 @dataclass(frozen=True)
@@ -165,11 +171,7 @@ class EpsilonGreedy(Exploration):
 
     kind: int = KIND_EPSILON_GREEDY
     name: str = "epsilon-greedy"
-
-    def probabilities(self, q_row, episode: int = 0, step: int = 0, counts_row=None) -> np.ndarray:
-        out = np.empty(len(q_row))
-        epsilon_greedy_probs(np.asarray(q_row, dtype=float), self.parameter(episode, step), out)
-        return out
+    _fill_probs = staticmethod(epsilon_greedy_probs)
 
     def __str__(self) -> str:
         return f"epsilon-greedy, epsilon: {self.schedule}"
@@ -181,11 +183,7 @@ class Boltzmann(Exploration):
 
     kind: int = KIND_BOLTZMANN
     name: str = "boltzmann"
-
-    def probabilities(self, q_row, episode: int = 0, step: int = 0, counts_row=None) -> np.ndarray:
-        out = np.empty(len(q_row))
-        boltzmann_probs(np.asarray(q_row, dtype=float), self.parameter(episode, step), out)
-        return out
+    _fill_probs = staticmethod(boltzmann_probs)
 
     def __str__(self) -> str:
         return f"boltzmann, temperature: {self.schedule}"
