@@ -31,7 +31,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("."), help="folder for target_network.png")
     args = parser.parse_args()
     seeds, steps = (2, 2000) if args.quick else (args.seeds, args.steps)
-    result = target_network_study.compare(range(seeds), steps, eval_episodes=3 if args.quick else 5)
+    result = target_network_study.compare_target_networks(range(seeds), steps, eval_episodes=3 if args.quick else 5)
     for line in target_network_study.summary(result):
         print(line)
     print(f"figure: {target_network_study.plot(result, args.out / 'target_network.png')}")

@@ -9,7 +9,7 @@ import pytest
 from bellmanrl.errors import ConfigError, UnknownAlgorithmError
 from bellmanrl.tabular.bandits import (
     BanditTestbed,
-    compare,
+    compare_bandits,
     gaussian_posterior,
     gradient_bandit_update,
     parse_agent,
@@ -73,7 +73,7 @@ def test_same_seed_same_curves():
 def test_fig_2_2_ordering_and_percent_optimal():
     """Sutton & Barto Fig. 2.2, 2000 runs x 1000 steps: epsilon 0.1 leads early, greedy trails throughout,
     and % optimal at the end is near the book's (about 80% for 0.1, 55% for 0.01, 35% for greedy)."""
-    greedy, e01, e1 = compare(["greedy", "epsilon-greedy:epsilon=0.01", "epsilon-greedy:epsilon=0.1"],
+    greedy, e01, e1 = compare_bandits(["greedy", "epsilon-greedy:epsilon=0.01", "epsilon-greedy:epsilon=0.1"],
                               runs=2000, steps=1000, seed=0)
     window = slice(900, 1000)
     opt = [100 * r.optimal_fraction[window].mean() for r in (greedy, e01, e1)]
@@ -92,7 +92,7 @@ def test_fig_2_2_ordering_and_percent_optimal():
 
 
 def test_fig_2_4_ucb_beats_epsilon_greedy():
-    ucb, eps = compare(["ucb", "epsilon-greedy:epsilon=0.1"], runs=1000, steps=1000, seed=1)
+    ucb, eps = compare_bandits(["ucb", "epsilon-greedy:epsilon=0.1"], runs=1000, steps=1000, seed=1)
     assert ucb.average_reward[200:].mean() > eps.average_reward[200:].mean() + 0.05
     # the spike of Fig. 2.4: step 11 (after every arm was tried once) is far above its neighbours
     assert ucb.average_reward[10] > ucb.average_reward[8] + 0.5
@@ -142,7 +142,7 @@ def test_threads_do_not_change_the_curves():
 
 
 def test_fig_2_3_optimistic_greedy_overtakes_realistic_epsilon_greedy():
-    opt, real = compare(["optimistic", "epsilon-greedy:alpha=0.1"], runs=1000, steps=1000, seed=6)
+    opt, real = compare_bandits(["optimistic", "epsilon-greedy:alpha=0.1"], runs=1000, steps=1000, seed=6)
     # early, optimism explores (worse); after a few hundred steps it picks the best arm more often
     assert opt.optimal_fraction[:5].mean() < real.optimal_fraction[:5].mean()
     assert opt.optimal_fraction[300:].mean() > real.optimal_fraction[300:].mean() + 0.05

@@ -7,7 +7,7 @@ from gymnasium import spaces
 
 from bellmanrl.errors import ConfigError, SpaceError, UnknownAlgorithmError, UnknownEnvironmentError
 from bellmanrl.mdp import TabularMDP, epsilon_greedy
-from bellmanrl.tabular import ALGORITHMS, TabularConfig, learn
+from bellmanrl.tabular import ALGORITHM_SPECS, TabularConfig, learn
 from bellmanrl.tabular.exact import evaluate_policy_exact, optimal_values
 
 
@@ -239,8 +239,8 @@ def test_bad_input_raises_named_errors():
 
 def test_every_algorithm_runs_on_both_paths():
     mdp = chain()
-    for name in ALGORITHMS:
-        for path in ("fast", "generic") if ALGORITHMS[name].fast else ("generic",):
+    for name in ALGORITHM_SPECS:
+        for path in ("fast", "generic") if ALGORITHM_SPECS[name].fast else ("generic",):
             res = learn(name, mdp, TabularConfig(episodes=20, max_steps=30), seeds=2, path=path)
             assert res.returns.shape == (2, 20) and res.env_steps == int(res.lengths.sum()) > 0
     for expl in ("boltzmann", "ucb"):

@@ -8,14 +8,14 @@ import pytest
 
 from bellmanrl.envs import make
 from bellmanrl.errors import ConfigError
-from bellmanrl.tabular import ALGORITHMS
+from bellmanrl.tabular import ALGORITHM_SPECS
 
 
 def test_algorithm_needs():
-    assert ALGORITHMS["mc-exploring-starts"].needs == ("episodic", "start-state")
-    assert ALGORITHMS["q-learning"].needs == ()
-    assert "episodic" in ALGORITHMS["off-policy-mc"].needs and "episodic" in ALGORITHMS["td-lambda"].needs
-    assert all(spec.fast for spec in ALGORITHMS.values())  # every algorithm has its compiled twin
+    assert ALGORITHM_SPECS["mc-exploring-starts"].needs == ("episodic", "start-state")
+    assert ALGORITHM_SPECS["q-learning"].needs == ()
+    assert "episodic" in ALGORITHM_SPECS["off-policy-mc"].needs and "episodic" in ALGORITHM_SPECS["td-lambda"].needs
+    assert all(spec.fast for spec in ALGORITHM_SPECS.values())  # every algorithm has its compiled twin
 
 
 def test_tabular_env_resets_to_a_state():
@@ -57,7 +57,7 @@ def test_one_seed_one_result_whatever_the_threads(algo):
     from bellmanrl.tabular import TabularConfig, learn
 
     cfg = TabularConfig(episodes=30, seed=3, max_steps=200, planning_steps=3)
-    paths = ("fast", "generic") if ALGORITHMS[algo].fast else ("generic",)
+    paths = ("fast", "generic") if ALGORITHM_SPECS[algo].fast else ("generic",)
     for path in paths:
         a = learn(algo, "bellmanrl/DynaMaze-v0", cfg, seeds=3, path=path, threads=1, exact=False)
         b = learn(algo, "bellmanrl/DynaMaze-v0", cfg, seeds=3, path=path, threads=2, exact=False)

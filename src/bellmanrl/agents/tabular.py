@@ -96,14 +96,14 @@ class TabularAgent:
         ``epsilon_decay`` ...); ``episodes`` is :meth:`learn`'s argument.
     """
 
-    #: The name of the algorithm in :data:`bellmanrl.tabular.ALGORITHMS`.
+    #: The name of the algorithm in :data:`bellmanrl.tabular.ALGORITHM_SPECS`.
     algo: ClassVar[str] = ""
 
     def __init__(self, env: Any, seed: int = 0, env_kwargs: dict | None = None, gym_packages=(),
                  **hyperparameters: Any):
-        from bellmanrl.tabular import TabularConfig, get_algorithm
+        from bellmanrl.tabular import TabularConfig, algorithm_spec
 
-        get_algorithm(self.algo)
+        algorithm_spec(self.algo)
         known = {f.name for f in dataclasses.fields(TabularConfig)} - {"episodes", "seed"}
         if set(hyperparameters) - known:
             raise unknown_fields_error(set(hyperparameters) - known, known, self.algo)

@@ -31,12 +31,12 @@ def register(sub) -> None:
 
 def _run(args) -> int:
     from bellmanrl.cli.common import print_json
-    from bellmanrl.tabular.bandits import BanditTestbed, compare, parse_agent
+    from bellmanrl.tabular.bandits import BanditTestbed, compare_bandits, parse_agent
 
     agents = [parse_agent(a) for a in args.algos.split(",") if a.strip()]
     testbed = BanditTestbed(arms=args.arms, rewards=args.rewards, mean=args.mean, nonstationary=args.nonstationary,
                       walk_std=args.walk_std)
-    results = compare(agents, testbed, runs=args.runs, steps=args.steps, seed=args.seed)
+    results = compare_bandits(agents, testbed, runs=args.runs, steps=args.steps, seed=args.seed)
     if args.plot is not None:
         _plot(results, args.plot)
     if args.json:

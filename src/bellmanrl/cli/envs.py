@@ -60,12 +60,12 @@ def offers(env_id: str) -> list[str] | None:
 def run(args: argparse.Namespace) -> int:
     """Print the list."""
     from bellmanrl.envs import list_envs
-    from bellmanrl.tabular import ALGORITHMS
+    from bellmanrl.tabular import ALGORITHM_SPECS
 
     rows = list_envs()
     tags = {i: offers(i) for i, _ in rows}
     algos = [{"name": s.name, "kind": s.kind, "needs": list(s.needs), "compiled": s.fast, "summary": s.summary}
-             for s in ALGORITHMS.values()]
+             for s in ALGORITHM_SPECS.values()]
     if args.json:
         print_json({"envs": [{"id": i, "description": d, "offers": tags[i]} for i, d in rows],
                     "algorithms": algos})

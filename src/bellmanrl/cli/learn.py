@@ -122,19 +122,19 @@ def _resolve_env(name: str, kwargs: dict, gym_packages=()):
 def _run(args) -> int:
     from bellmanrl.cli.common import parse_env_kwargs, print_json
     from bellmanrl.envs import model_of
-    from bellmanrl.tabular import TabularConfig, get_algorithm
+    from bellmanrl.tabular import TabularConfig, algorithm_spec
 
     if args.plot is not None:  # before learning: an unwritable figure is refused at once
         from bellmanrl.paths import IMAGE_SUFFIXES, check_output_file
 
         check_output_file(args.plot, "--plot", IMAGE_SUFFIXES)
-    spec = get_algorithm(args.algo)
+    spec = algorithm_spec(args.algo)
     if args.online:
         if spec.name not in ("td-lambda", "td-lambda-online"):
             from bellmanrl.errors import ConfigError
 
             raise ConfigError("--online is an option of td-lambda")
-        spec = get_algorithm("td-lambda-online")
+        spec = algorithm_spec("td-lambda-online")
     params = {field: getattr(args, attr) for attr, field in _FIELDS.items() if getattr(args, attr) is not None}
     config = TabularConfig.from_dict(params)
     env = _resolve_env(args.env, parse_env_kwargs(args.env_kwarg), args.gym_packages)

@@ -3,7 +3,7 @@
 Without a target network the bootstrap target ``r + gamma max_a Q(s', a)`` is computed by the
 network being updated, so every update also moves its own target; on CartPole the mean max-Q
 then climbs past what any return can justify (``1 / (1 - gamma)`` with reward 1 per step) and
-learning suffers. :func:`compare` trains both on the same seeds (same environments,
+learning suffers. :func:`compare_target_networks` trains both on the same seeds (same environments,
 exploration draws and initial weights) and :func:`plot` draws mean max-Q with its spread over
 seeds against steps, beside the returns. Used by ``examples/target_network.py`` and the deep
 section of ``bellmanrl tour``.
@@ -19,6 +19,7 @@ import numpy as np
 
 from bellmanrl.deep import dqn
 from bellmanrl.deep.run import Run
+from bellmanrl.deprecation import renamed
 
 #: DQN on CartPole-v1 with rl-baselines3-zoo's schedule on a 64-64 network; only the target differs.
 BASE = dict(env_id="CartPole-v1", learning_rate=2.3e-3, batch_size=64, learning_starts=1000, gamma=0.99,
@@ -39,7 +40,7 @@ class StudyResult:
     gamma: float
 
 
-def compare(seeds: Sequence[int], total_timesteps: int, eval_episodes: int = 5) -> StudyResult:
+def compare_target_networks(seeds: Sequence[int], total_timesteps: int, eval_episodes: int = 5) -> StudyResult:
     """Train DQN with and without a target network on each seed; collect max-Q and returns."""
     from bellmanrl.deep.evaluation import run_episodes
 
@@ -99,4 +100,7 @@ def plot(result: StudyResult, path: str | Path):
     return Path(path)
 
 
-__all__ = ["BASE", "VARIANTS", "StudyResult", "compare", "plot", "summary"]
+#: The former name of :func:`compare_target_networks`; kept for one release.
+compare = renamed(compare_target_networks, "bellmanrl.deep.target_network_study.compare")
+
+__all__ = ["BASE", "VARIANTS", "StudyResult", "compare", "compare_target_networks", "plot", "summary"]

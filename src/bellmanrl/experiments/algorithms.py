@@ -27,17 +27,15 @@ def algorithm_family(algo: str | Callable[..., Any]) -> str:
 
 
 def known_algorithms() -> dict[str, list[str]]:
-    """Algorithm names by family (deep RL only where its optional extra, PyTorch, is installed)."""
-    from bellmanrl.tabular import ALGORITHMS as tab
+    """Algorithm names by family.
 
-    out: dict[str, list[str]] = {"tabular": list(tab), "deep": []}
-    try:
-        from bellmanrl.deep.registry import ALGORITHMS as deep
+    The deep names are listed whether or not PyTorch is installed: the registry does not import
+    torch, only running an algorithm does.
+    """
+    from bellmanrl.deep.registry import ALGORITHMS as deep
+    from bellmanrl.tabular import ALGORITHM_SPECS as tab
 
-        out["deep"] = list(deep)
-    except ImportError:
-        pass
-    return out
+    return {"tabular": list(tab), "deep": list(deep)}
 
 
 def config_fields(algo: str | Callable[..., Any]) -> list[str]:

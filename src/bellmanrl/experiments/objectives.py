@@ -15,7 +15,7 @@ data (:class:`ObjectiveSpec`, a params dict, a seed), so the same code runs in t
 in a pool of worker processes and as a Ray task on another machine.
 
 Algorithms are found by name (:mod:`bellmanrl.experiments.algorithms`): a tabular learner
-(``bellmanrl.tabular.ALGORITHMS``), a deep one (``bellmanrl.deep.registry``), or any importable
+(``bellmanrl.tabular.ALGORITHM_SPECS``), a deep one (``bellmanrl.deep.registry``), or any importable
 ``module:function`` with the signature ``f(params: dict, seed: int, spec: ObjectiveSpec) ->
 float | (float, curve)``, so users can tune their own code with the same commands. Environments
 are made and their models read once per process by :mod:`bellmanrl.experiments.environments`.

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from bellmanrl.deprecation import renamed
 from bellmanrl.errors import ConfigError
 from bellmanrl.maintenance import learners
 from bellmanrl.maintenance.config import MaintenanceConfig, load_config
@@ -239,4 +240,4 @@ def _fmt_th(th) -> str:
 
 #: The former name of :func:`compare_policies` (``compare`` alone now means
 #: :func:`bellmanrl.experiments.compare.compare`, the algorithms-by-seeds study); kept for one release.
-compare = compare_policies
+compare = renamed(compare_policies, "bellmanrl.maintenance.compare.compare")

@@ -1,6 +1,6 @@
 """Model-free tabular learning: Monte Carlo, TD(0), SARSA, Q-learning and relatives.
 
-One entry point, :func:`learn`, runs any algorithm of :data:`ALGORITHMS` on a registered
+One entry point, :func:`learn`, runs any algorithm of :data:`ALGORITHM_SPECS` on a registered
 environment id, a Gymnasium environment, a factory, or a :class:`~bellmanrl.mdp.TabularMDP`,
 on the compiled fast path (when an exact model exists) or the generic Python loop.
 
@@ -16,7 +16,8 @@ on the compiled fast path (when an exact model exists) or the generic Python loo
   ``exact``: V* and v_pi to compare against.
 """
 
-from bellmanrl.tabular.api import ALGORITHMS, LearnResult, get_algorithm, learn
+from bellmanrl.deprecation import renamed_attributes
+from bellmanrl.tabular.api import ALGORITHM_SPECS, LearnResult, algorithm_spec, learn
 from bellmanrl.tabular.config import TabularConfig
 from bellmanrl.tabular.exploration import UCB, Boltzmann, EpsilonGreedy
 from bellmanrl.tabular.offline import load_episodes, predict_offline
@@ -38,7 +39,7 @@ from bellmanrl.tabular.updates import (
 )
 
 __all__ = [
-    "ALGORITHMS",
+    "ALGORITHM_SPECS",
     "UCB",
     "Boltzmann",
     "Constant",
@@ -59,7 +60,7 @@ __all__ = [
     "double_q_update",
     "expected_sarsa_update",
     "first_visit_flags",
-    "get_algorithm",
+    "algorithm_spec",
     "learn",
     "mc_update",
     "q_learning_update",
@@ -67,3 +68,6 @@ __all__ = [
     "td0_update",
     "td_target",
 ]
+
+#: The former names (``ALGORITHMS``, ``get_algorithm``), for one release.
+__getattr__ = renamed_attributes({"ALGORITHMS": "ALGORITHM_SPECS", "get_algorithm": "algorithm_spec"}, globals(), __name__)

@@ -23,13 +23,14 @@ from typing import Any, Callable
 
 import numpy as np
 
+from bellmanrl.deprecation import renamed_attributes
 from bellmanrl.errors import ConfigError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
 from bellmanrl.tabular import kernels
 from bellmanrl.tabular.config import DEFAULT_MAX_STEPS, TabularConfig
 from bellmanrl.tabular.fast_path import run_fast
 from bellmanrl.tabular.generic import check_action_space, observation_key_fn, run_generic_seeds
-from bellmanrl.tabular.registry import ALGORITHMS, get_algorithm
+from bellmanrl.tabular.registry import ALGORITHM_SPECS, algorithm_spec
 from bellmanrl.tabular.result import LearnResult, finish
 from bellmanrl.tabular.spec import AlgorithmSpec
 
@@ -93,7 +94,7 @@ def learn(
     Parameters
     ----------
     algo : str
-        One of :data:`ALGORITHMS` (``"q-learning"``, ``"sarsa"``, ``"td0"``, ...).
+        One of :data:`ALGORITHM_SPECS` (``"q-learning"``, ``"sarsa"``, ``"td0"``, ...).
     env : str, gymnasium.Env, callable or TabularMDP
         The problem. A callable is called once per seed on the generic path.
     config : TabularConfig or dict, optional
@@ -133,7 +134,7 @@ def learn(
     ------
     UnknownAlgorithmError, UnknownEnvironmentError, ConfigError, SpaceError, PolicyError
     """
-    spec = get_algorithm(algo)
+    spec = algorithm_spec(algo)
     if config is None:
         config = TabularConfig()
     elif isinstance(config, dict):
@@ -260,4 +261,7 @@ def _check_coverage(policy, behaviour, mdp) -> None:
                           f"{mdp.state_labels[s]}, which the target policy takes (importance sampling needs coverage)")
 
 
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnResult", "PATHS", "get_algorithm", "learn"]
+#: The former names (``ALGORITHMS``, ``get_algorithm``), for one release.
+__getattr__ = renamed_attributes({"ALGORITHMS": "ALGORITHM_SPECS", "get_algorithm": "algorithm_spec"}, globals(), __name__)
+
+__all__ = ["ALGORITHM_SPECS", "AlgorithmSpec", "LearnResult", "PATHS", "algorithm_spec", "learn"]

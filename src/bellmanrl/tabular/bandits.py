@@ -17,7 +17,7 @@ Agents (:class:`BanditAgent`, one frozen config each):
 
 The update rules are small pure functions below; :func:`run_bandit` runs ``runs`` independent
 runs of one agent in one compiled Numba loop (2000 runs x 1000 steps in well under a second),
-and :func:`compare` runs several agents on the *same* testbeds (common random numbers: run
+and :func:`compare_bandits` runs several agents on the *same* testbeds (common random numbers: run
 ``i`` of every agent sees the same ``q*`` and the same reward noise stream).
 """
 
@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
+from bellmanrl.deprecation import renamed
 from bellmanrl.errors import ConfigError, UnknownAlgorithmError
 from bellmanrl.tabular.exploration import greedy_action
 from bellmanrl.tabular.kernels import _map_seeds, next_uniform
@@ -426,8 +427,8 @@ def run_bandit(agent: BanditAgent | str, testbed: BanditTestbed | None = None, r
                         optimal.sum(axis=0) / runs, wall)
 
 
-def compare(agents: list[BanditAgent | str], testbed: BanditTestbed | None = None, runs: int = 2000, steps: int = 1000,
-            seed: int = 0, threads: int | None = None) -> list[BanditResult]:
+def compare_bandits(agents: list[BanditAgent | str], testbed: BanditTestbed | None = None, runs: int = 2000,
+                    steps: int = 1000, seed: int = 0, threads: int | None = None) -> list[BanditResult]:
     """:func:`run_bandit` for each agent on the same testbeds (Fig. 2.2: ``["greedy", "epsilon-greedy:epsilon=0.01",
     "epsilon-greedy:epsilon=0.1"]``)."""
     if not agents:
@@ -435,5 +436,10 @@ def compare(agents: list[BanditAgent | str], testbed: BanditTestbed | None = Non
     return [run_bandit(a, testbed, runs, steps, seed, threads) for a in agents]
 
 
-__all__ = ["AGENTS", "BanditAgent", "BanditResult", "BanditTestbed", "compare", "gaussian_posterior", "gradient_bandit_update",
+#: The former name of :func:`compare_bandits` (``compare`` alone means
+#: :func:`bellmanrl.experiments.compare.compare`, algorithms over seeds); kept for one release.
+compare = renamed(compare_bandits, "bellmanrl.tabular.bandits.compare")
+
+
+__all__ = ["AGENTS", "BanditAgent", "BanditResult", "BanditTestbed", "compare", "compare_bandits", "gaussian_posterior", "gradient_bandit_update",
            "make_agent", "parse_agent", "run_bandit", "sample_average_update", "softmax_probs", "ucb_score"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 
+from bellmanrl.deprecation import renamed_attributes
 from bellmanrl.errors import UnknownAlgorithmError
 from bellmanrl.tabular import (
     double_q,
@@ -33,20 +34,25 @@ from bellmanrl.tabular.spec import AlgorithmSpec
 MODULES = (mc_prediction, td0, mc_control, sarsa, q_learning, expected_sarsa, double_q, n_step, sarsa_lambda,
            mc_exploring_starts, off_policy_mc, td_prediction, dyna, prioritized_sweeping)
 
-ALGORITHMS: dict[str, AlgorithmSpec] = {spec.name: spec for module in MODULES for spec in module.SPECS}
+#: Every tabular algorithm's :class:`AlgorithmSpec` by name (the deep registry's
+#: ``ALGORITHMS`` maps names to modules: hence the different name).
+ALGORITHM_SPECS: dict[str, AlgorithmSpec] = {spec.name: spec for module in MODULES for spec in module.SPECS}
 
-_ALIASES = {alias: spec.name for spec in ALGORITHMS.values() for alias in spec.aliases}
+_ALIASES = {alias: spec.name for spec in ALGORITHM_SPECS.values() for alias in spec.aliases}
 
 
-def get_algorithm(name: str) -> AlgorithmSpec:
+def algorithm_spec(name: str) -> AlgorithmSpec:
     """The spec of an algorithm by name (case-insensitive, ``_`` or ``-``), else UnknownAlgorithmError."""
     key = str(name).strip().lower().replace("_", "-")
     key = _ALIASES.get(key, key)
-    if key in ALGORITHMS:
-        return ALGORITHMS[key]
-    close = difflib.get_close_matches(key, list(ALGORITHMS), n=3)
+    if key in ALGORITHM_SPECS:
+        return ALGORITHM_SPECS[key]
+    close = difflib.get_close_matches(key, list(ALGORITHM_SPECS), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
-    raise UnknownAlgorithmError(f"unknown tabular algorithm {name!r}{hint} (known: {', '.join(ALGORITHMS)})")
+    raise UnknownAlgorithmError(f"unknown tabular algorithm {name!r}{hint} (known: {', '.join(ALGORITHM_SPECS)})")
 
 
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "MODULES", "get_algorithm"]
+#: The former names (``ALGORITHMS``, ``get_algorithm``), for one release.
+__getattr__ = renamed_attributes({"ALGORITHMS": "ALGORITHM_SPECS", "get_algorithm": "algorithm_spec"}, globals(), __name__)
+
+__all__ = ["ALGORITHM_SPECS", "AlgorithmSpec", "MODULES", "algorithm_spec"]

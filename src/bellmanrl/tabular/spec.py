@@ -1,7 +1,7 @@
 """What :func:`bellmanrl.tabular.learn` needs to know of an algorithm; each algorithm's file declares its own.
 
 An algorithm file ends with ``SPECS``, a tuple of :class:`AlgorithmSpec` (one per name it
-offers); :mod:`bellmanrl.tabular.registry` gathers them into ``ALGORITHMS``.
+offers); :mod:`bellmanrl.tabular.registry` gathers them into ``ALGORITHM_SPECS``.
 """
 
 from __future__ import annotations
@@ -34,5 +34,5 @@ class AlgorithmSpec:
     needs: tuple[str, ...] = ()
     #: Whether a compiled kernel exists (else every run takes the generic path).
     fast: bool = True
-    #: Other spellings ``get_algorithm`` accepts (already lower case, ``-`` for ``_``).
+    #: Other spellings ``algorithm_spec`` accepts (already lower case, ``-`` for ``_``).
     aliases: tuple[str, ...] = ()

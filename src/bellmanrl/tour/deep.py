@@ -57,7 +57,7 @@ def section(ctx: TourContext) -> TourSection:
     from bellmanrl.deep import target_network_study
 
     t0 = time.perf_counter()
-    study = target_network_study.compare(range(2 if ctx.quick else 3), 1_500 if ctx.quick else 5_000, eval_episodes=3)
+    study = target_network_study.compare_target_networks(range(2 if ctx.quick else 3), 1_500 if ctx.quick else 5_000, eval_episodes=3)
     lines.append(f"Why DQN has a target network ({time.perf_counter() - t0:.1f} s; the same seeds, "
                  f"target_update_interval 10 against 0):")
     lines += ["  " + line for line in target_network_study.summary(study)]
