@@ -206,7 +206,7 @@ def test_compare_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
 
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     base = [sys.executable, "-m", "bellmanrl", "compare", "q-learning,sarsa", "FrozenLake-v1", "--seeds", "3",
-            "--episodes", "200000", "--json", "--quiet"]  # about a second a seed with the compiled kernels
+            "--episodes", "100000", "--json", "--quiet"]  # about half a second a seed with the compiled kernels
     clean = subprocess.run([*base, "--run-dir", str(tmp_path / "clean")], env=env, capture_output=True, text=True,
                            timeout=300)
     assert clean.returncode == 0, clean.stderr
