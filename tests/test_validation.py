@@ -39,5 +39,14 @@ def test_tabular_and_maintenance_configs_use_the_same_check():
     assert issubclass(TabularConfig, Validated) and issubclass(IQLConfig, Validated)
     with pytest.raises(ConfigError, match=r"^alpha must lie in \(0, 1\], got 2.0$"):
         TabularConfig(alpha=2.0)
-    with pytest.raises(ConfigError, match=r"^decay_fraction must lie in \(0, 1\], got 0.0$"):
-        IQLConfig(decay_fraction=0.0)
+    with pytest.raises(ConfigError, match=r"^exploration_fraction must lie in \(0, 1\], got 0.0$"):
+        IQLConfig(exploration_fraction=0.0)
+
+
+def test_iql_reads_its_former_field_name_with_a_warning():
+    from bellmanrl.maintenance.iql import IQLConfig
+
+    with pytest.warns(DeprecationWarning, match="'decay_fraction' is now called 'exploration_fraction'"):
+        assert IQLConfig(decay_fraction=0.5) == IQLConfig(exploration_fraction=0.5)
+    with pytest.raises(ConfigError, match="give only 'exploration_fraction'"):
+        IQLConfig(decay_fraction=0.5, exploration_fraction=0.6)

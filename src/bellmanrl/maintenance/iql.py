@@ -12,7 +12,9 @@ from experience; nothing coordinates them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import warnings
+from dataclasses import InitVar, dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -36,19 +38,32 @@ class IQLConfig(Validated):
     epsilon: float = 1.0
     #: Floor of epsilon.
     epsilon_min: float = 0.05
-    #: Share of the episodes over which epsilon decays exponentially to its floor.
-    decay_fraction: float = 0.8
+    #: Share of the episodes over which epsilon decays exponentially to its floor (the deep
+    #: learners' and SB3's name for the same hyperparameter).
+    exploration_fraction: float = 0.8
     #: Discount; None takes the maintenance config's gamma.
     gamma: float | None = None
+    #: The former name of ``exploration_fraction``: read with a DeprecationWarning for one release.
+    decay_fraction: InitVar[float | None] = None
 
-    def __post_init__(self) -> None:
+    RENAMED_FIELDS: ClassVar[dict[str, str]] = {"decay_fraction": "exploration_fraction"}
+
+    def __post_init__(self, decay_fraction: float | None) -> None:
         need = self.need
+        if decay_fraction is not None:
+            default = next(f.default for f in fields(self) if f.name == "exploration_fraction")
+            need(self.exploration_fraction == default,
+                 "config field 'decay_fraction' is the old name of 'exploration_fraction'; give only 'exploration_fraction'")
+            warnings.warn("IQLConfig field 'decay_fraction' is now called 'exploration_fraction'; the old name "
+                          "will stop working in the next release", DeprecationWarning, stacklevel=3)
+            object.__setattr__(self, "exploration_fraction", decay_fraction)
         need(not isinstance(self.episodes, bool) and isinstance(self.episodes, int) and self.episodes >= 1,
              f"episodes must be a whole number >= 1, got {self.episodes!r}")
         need(0.0 < self.alpha <= 1.0, f"alpha must lie in (0, 1], got {self.alpha}")
         need(0.0 <= self.epsilon_min <= self.epsilon <= 1.0,
              f"need 0 <= epsilon_min <= epsilon <= 1, got {self.epsilon_min} and {self.epsilon}")
-        need(0.0 < self.decay_fraction <= 1.0, f"decay_fraction must lie in (0, 1], got {self.decay_fraction}")
+        need(0.0 < self.exploration_fraction <= 1.0,
+             f"exploration_fraction must lie in (0, 1], got {self.exploration_fraction}")
         need(self.gamma is None or 0.0 <= self.gamma < 1.0, f"gamma must lie in [0, 1), got {self.gamma}")
 
 
@@ -59,7 +74,7 @@ def train_iql(config: MaintenanceConfig, iql: IQLConfig | None = None, seed: int
     system = MaintenanceSystem(config)
     M, A, H = config.n_machines, config.n_actions, config.horizon
     gamma = config.gamma if iql.gamma is None else iql.gamma
-    span = max(1, int(iql.decay_fraction * iql.episodes))
+    span = max(1, int(iql.exploration_fraction * iql.episodes))
     decay = (iql.epsilon_min / iql.epsilon) ** (1.0 / span) if iql.epsilon > 0 and iql.epsilon_min > 0 else 0.0
     tables: list[dict] = [dict() for _ in range(M)]
 
