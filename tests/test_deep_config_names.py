@@ -39,3 +39,20 @@ def test_one_name_per_concept_across_algorithms():
 def test_deep_search_space_names_only_fields_some_config_has():
     names = {f.name for m in MODULES for f in dataclasses.fields(m.Config)}
     assert set(DEEP_DEFAULTS) <= names, set(DEEP_DEFAULTS) - names
+
+
+def test_a2c_and_ppo_declare_and_validate_their_rollout_fields_once():
+    from bellmanrl.deep.pg_config import PGConfig, RolloutConfig
+
+    rollout = {f.name for f in dataclasses.fields(RolloutConfig)} - {f.name for f in dataclasses.fields(PGConfig)}
+    assert rollout == {"n_steps", "gae_lambda", "lr_schedule", "vf_coef", "max_grad_norm", "normalize_advantage",
+                       "optimizer_eps"}
+    for module in (a2c, ppo):
+        assert issubclass(module.Config, RolloutConfig)
+        with pytest.raises(ConfigError, match=rf"^{module.NAME} config: gae_lambda must lie in \[0, 1\], got 1.5$"):
+            module.Config(gae_lambda=1.5)
+        with pytest.raises(ConfigError, match=rf"^{module.NAME} config: lr_schedule must be 'constant' or 'linear'"):
+            module.Config(lr_schedule="cosine")
+    # a restated default stays the algorithm's: SB3's A2C rollouts of 5 steps, the zoo's PPO ones of 32
+    assert (a2c.Config().n_steps, ppo.Config().n_steps) == (5, 32)
+    assert (a2c.Config().normalize_advantage, ppo.Config().normalize_advantage) == (False, True)

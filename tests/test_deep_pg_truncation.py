@@ -112,3 +112,25 @@ def test_critic_bootstraps_at_truncation_not_at_termination(name):
     # values seen are 9.0 to 10.4); treating the cut as an end would give at most 3.44
     assert v_trunc == pytest.approx(V_INFINITE, rel=0.25)
     assert v_term == pytest.approx(V_FOUR, rel=0.1)  # bootstrapping at the end would give about 10
+
+
+def test_rollout_batch_rows_are_step_major_and_seed_rows_match_seed_major():
+    from bellmanrl.deep.rollout import seed_major
+
+    T, N = 3, 4
+    buf = Rollout.empty(T, N, 2, True, 3)
+    buf.obs[:] = torch.arange(T * N * 2, dtype=torch.float32).reshape(T, N, 2)
+    buf.actions[:] = torch.arange(T * N).reshape(T, N)
+    adv = np.arange(T * N, dtype=np.float64).reshape(T, N) / 8
+    ret = -adv
+    b = buf.batch(adv, ret)
+    assert b.obs.shape == (T * N, 2) and b.actions.shape == (T * N,)
+    # row t*N + i is env i at step t
+    assert b.actions[1 * N + 2] == buf.actions[1, 2] and torch.equal(b.obs[2 * N + 3], buf.obs[2, 3])
+    assert b.advantages.dtype == torch.float32 and b.advantages[1 * N + 2] == pytest.approx(adv[1, 2])
+    assert b.returns[1 * N + 2] == pytest.approx(ret[1, 2])
+    per_seed = buf.batch(adv, ret, seeds=2)  # two seeds of two envs each
+    assert per_seed.obs.shape == (2, T * 2, 2)
+    assert torch.equal(per_seed.actions, seed_major(buf.actions, 2))
+    assert torch.equal(per_seed.advantages, torch.from_numpy(seed_major(adv, 2).astype(np.float32)))
+    assert per_seed.actions[1, 0] == buf.actions[0, 2]  # seed 1's first env is column 2
