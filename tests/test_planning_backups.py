@@ -126,15 +126,125 @@ def test_gram_schmidt_projection_pass(n):
     h = np.array([0.5, -2.0, 1.0])
     # coefficients only: w untouched
     w0 = w.copy()
-    coef, norm = kernels.project(B, 3, w0)
+    coef, norm, total = kernels.project(B, 3, w0)
     assert np.array_equal(w0, w)
     np.testing.assert_allclose(coef, B[:3] @ w, rtol=1e-12, atol=1e-9)
     assert norm == pytest.approx(np.linalg.norm(w), rel=1e-12)
+    assert total == pytest.approx(w.sum(), rel=1e-9, abs=1e-9)
     # subtract h @ B[:3] in place, then the coefficients and norm of the result
     ref = w - h @ B[:3]
-    coef, norm = kernels.project(B, 3, w0, h)
+    coef, norm, total = kernels.project(B, 3, w0, h)
     np.testing.assert_allclose(w0, ref, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(coef, B[:3] @ ref, rtol=1e-12, atol=1e-9)
     assert norm == pytest.approx(np.linalg.norm(ref), rel=1e-12)
-    _, norm2 = kernels.project(B, 3, w0, np.zeros(3), dots=False)
+    _, norm2, total2 = kernels.project(B, 3, w0, np.zeros(3), dots=False)
     assert norm2 == pytest.approx(norm, rel=1e-14)
+    assert total2 == pytest.approx(ref.sum(), rel=1e-9, abs=1e-9)
+    # subtract and scale in one pass: the norm and sum are those of the scaled vector
+    ref2 = (ref - h @ B[:3]) * 0.25
+    _, norm3, total3 = kernels.project(B, 3, w0, h, dots=False, scale=0.25)
+    np.testing.assert_allclose(w0, ref2, rtol=1e-12, atol=1e-12)
+    assert norm3 == pytest.approx(np.linalg.norm(ref2), rel=1e-12)
+    assert total3 == pytest.approx(ref2.sum(), rel=1e-9, abs=1e-9)
+
+
+def test_shifted_policy_operator_by_hand():
+    # P_pi of two states, the second leaking 0.5 to termination; gamma 0.5, shift 2:
+    # (I - gamma P)(V + 2) with V = (1, 3): V + 2 = (3, 5), P (V + 2) = (0.25*3 + 0.75*5, 0.5*3) = (4.5, 1.5),
+    # so the product is (3 - 2.25, 5 - 0.75) = (0.75, 4.25).
+    from bellmanrl.mdp.model import CSRArrays
+    from bellmanrl.planning import kernels
+
+    pol = CSRArrays(np.array([0, 2, 3]), np.array([0, 1, 0], dtype=np.int32), np.array([0.25, 0.75, 0.5]),
+                    np.zeros(2), 2, 1)
+    out = np.full(2, np.nan)
+    got = kernels.apply_I_minus_gamma_P(pol, np.array([1.0, 3.0]), 0.5, 2.0, out)
+    assert got is out
+    np.testing.assert_allclose(got, [0.75, 4.25], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(kernels.apply_I_minus_gamma_P(pol, np.array([1.0, 3.0]), 0.5), [-0.25, 2.75])  # (1 - 0.5 * 2.5, 3 - 0.5 * 0.5)
+
+
+@pytest.mark.parametrize("S", [50, 60_000])  # the serial kernels and the parallel ones (rows >= PARALLEL_MIN_ROWS)
+def test_reused_buffers_give_the_fresh_results(S):
+    from bellmanrl.planning import kernels
+    from bellmanrl.planning.random_models import random_sparse_mdp
+
+    mdp = random_sparse_mdp(S, seed=3)
+    arr = kernels.effective_arrays(mdp)
+    rng = np.random.default_rng(4)
+    V = rng.random(S) * 10
+    pi1, pi2 = rng.integers(0, 4, size=S), rng.integers(0, 4, size=S)
+    fresh = kernels.deterministic_policy_arrays(arr, pi2)
+    reused = kernels.deterministic_policy_arrays(arr, pi2, out=kernels.deterministic_policy_arrays(arr, pi1))
+    for name in ("indptr", "indices", "data", "reward"):
+        assert np.array_equal(getattr(reused, name), getattr(fresh, name)), name
+    P_pi = mdp.P_csr[np.arange(S) * 4 + pi2]  # the policy's rows by SciPy's own indexing
+    np.testing.assert_allclose(kernels.apply_I_minus_gamma_P(reused, V, mdp.gamma), V - mdp.gamma * (P_pi @ V),
+                               atol=1e-12)
+    bufs = (np.full(S, -1, dtype=np.int64), np.full(S, np.nan), np.full(S * 4, np.nan))
+    got = kernels.improve(arr, V, mdp.gamma, pi1, 1e-9, out=bufs)
+    ref = kernels.improve(arr, V, mdp.gamma, pi1, 1e-9)
+    assert got[0] is bufs[0] and np.array_equal(got[0], ref[0]) and got[1] == ref[1] and got[2] == ref[2]
+    assert np.array_equal(got[3], ref[3]) and np.array_equal(got[4], ref[4])
+
+
+@pytest.mark.parametrize("gamma", [0.9, 0.999])
+def test_deflated_gmres_with_reused_buffers_solves_the_policy_system(gamma):
+    # GMRES with the constant deflation applied inside the products, two solves on one workspace,
+    # against SciPy's sparse LU of (I - gamma P_pi) v = r_pi.
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from bellmanrl.planning import kernels, krylov
+    from bellmanrl.planning.random_models import random_sparse_mdp
+
+    S = 3000
+    mdp = random_sparse_mdp(S, seed=5, gamma=gamma)
+    arr = kernels.effective_arrays(mdp)
+    work = krylov.GmresWork(S, restart=10)
+    c = krylov.constant_deflation_coefficient(gamma)
+    for seed in (6, 7):
+        pi = np.random.default_rng(seed).integers(0, 4, size=S)
+        pol = kernels.deterministic_policy_arrays(arr, pi)
+        exact = spla.spsolve((sp.identity(S, format="csc") - gamma * mdp.P_csr[np.arange(S) * 4 + pi]).tocsc(),
+                             pol.reward)
+        x, res, used = krylov.gmres(lambda v, shift, out: kernels.apply_I_minus_gamma_P(pol, v, gamma, shift, out),
+                                    pol.reward, np.zeros(S), 1e-10, deflation=c, work=work)
+        assert res <= 1e-10
+        assert np.max(np.abs(x - exact)) <= 1e-10 / (1 - gamma) * 1.01
+        assert used < 60  # deflated: the constant direction does not cost 1 / (1 - gamma) products
+
+
+@pytest.mark.parametrize("S", [30, 60_000])  # the serial kernel and the parallel one
+def test_improvement_fills_the_new_policys_rows(S):
+    # Rows of different lengths (1 to 5 successors): the slot of each state has room for its
+    # longest action row; the improved policy's rows must act as deterministic_policy_arrays' do.
+    import scipy.sparse as sp
+
+    from bellmanrl.planning import kernels
+
+    rng = np.random.default_rng(8)
+    A = 3
+    lens = rng.integers(1, 6, size=S * A)
+    indptr = np.concatenate([[0], np.cumsum(lens)])
+    cols = rng.integers(0, S, size=indptr[-1])
+    p = rng.random(indptr[-1]) + 0.1
+    p /= np.repeat(np.add.reduceat(p, indptr[:-1]), lens)
+    P = sp.csr_matrix((p, cols, indptr), shape=(S * A, S))
+    P.sum_duplicates()
+    mdp = TabularMDP(P, rng.random((S, A)), 0.9)
+    arr = kernels.effective_arrays(mdp)
+    V = rng.random(S) * 5
+    old = rng.integers(0, A, size=S)
+    rows = kernels.policy_slots(arr)
+    assert rows.indices.size >= arr.indices.size // A
+    new, n, res, r0, Q = kernels.improve(arr, V, mdp.gamma, old, 1e-9, rows=rows)
+    assert n > 0
+    ref = kernels.deterministic_policy_arrays(arr, new)
+    np.testing.assert_array_equal(rows.reward, ref.reward)
+    for x in (V, rng.standard_normal(S)):
+        np.testing.assert_allclose(kernels.apply_I_minus_gamma_P(rows, x, 0.9, 0.5),
+                                   kernels.apply_I_minus_gamma_P(ref, x, 0.9, 0.5), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(np.add.reduceat(rows.data, rows.indptr[:-1]), np.add.reduceat(ref.data, ref.indptr[:-1]))
+    padded = np.repeat(np.arange(S), np.diff(rows.indptr))[rows.data == 0.0]
+    assert np.array_equal(rows.indices[rows.data == 0.0], padded)  # padding points to its own state

@@ -341,12 +341,14 @@ def solve_policy_system(
     gamma: float | None = None,
     r0: np.ndarray | None = None,
     improper: str = "raise",
+    work: krylov.GmresWork | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Solve ``(I - gamma P_pi) v = r_pi`` for prepared policy arrays; return ``(v, info)``.
 
     ``info`` holds ``method``, ``krylov_iterations`` and the checked sup-norm ``residual``
     ``||r_pi + gamma P_pi v - v||_inf`` (of the solution before any NaN is set). ``r0``, the
     residual of ``V0`` if known, saves GMRES a product. ``improper`` as in :func:`evaluate_exact`.
+    ``work``: GMRES's buffers, for a caller that solves many systems of this size.
     """
     gamma = mdp.gamma if gamma is None else float(gamma)
     if method not in ("auto", "direct", "krylov"):
@@ -376,7 +378,7 @@ def solve_policy_system(
             x0[loop] = 0.0
             if r0 is not None and loop.any():
                 r0 = None
-            V, residual, iters = _krylov(pol, gamma, tol, x0, loop, r0)
+            V, residual, iters = _krylov(pol, gamma, tol, x0, loop, r0, work)
             info["krylov_iterations"] = iters
     if method == "direct" or not keep.size or loop.any():  # (pinning loop states changes residuals)
         residual = kernels.expectation_sweep(pol, V, gamma, np.empty(S))
@@ -391,13 +393,16 @@ def solve_policy_system(
 
 
 def _krylov(pol: kernels.CSRArrays, gamma: float, tol: float, x0: np.ndarray, loop: np.ndarray,
-            r0: np.ndarray | None = None) -> tuple[np.ndarray, float, int]:
+            r0: np.ndarray | None = None, work: krylov.GmresWork | None = None) -> tuple[np.ndarray, float, int]:
     """GMRES (:mod:`bellmanrl.planning.krylov`) on ``(I - gamma P_pi) v = r_pi``, sup-norm checked."""
-    b = pol.reward.copy()
-    b[loop] = 0.0
-    precond = krylov.constant_deflation(gamma) if gamma < 1.0 and not loop.any() else None
-    x, res, used = krylov.gmres(lambda v: kernels.apply_I_minus_gamma_P(pol, v, gamma), b, x0, tol, r0=r0,
-                                precond=precond)
+    if loop.any():
+        b = pol.reward.copy()
+        b[loop] = 0.0
+    else:
+        b = pol.reward
+    deflation = krylov.constant_deflation_coefficient(gamma) if not loop.any() else 0.0
+    x, res, used = krylov.gmres(lambda v, shift, out: kernels.apply_I_minus_gamma_P(pol, v, gamma, shift, out),
+                                b, x0, tol, r0=r0, deflation=deflation, work=work)
     if loop.any():  # states of zero-reward loops are pinned at 0 (their rows are r = 0, v = P v)
         x[loop] = 0.0
     return x, res, used

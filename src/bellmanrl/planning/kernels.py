@@ -196,22 +196,39 @@ def _policy_rows_serial(indptr, indices, data, reward, pi, A, out_indptr, out_in
         _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s)
 
 
-def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray) -> CSRArrays:
-    """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``."""
+@numba.njit(cache=True)
+def _policy_indptr(indptr, pi, A, out_indptr):
+    # row pointers of the policy's rows (a running sum of their lengths); returns their total
+    out_indptr[0] = 0
+    for s in range(pi.shape[0]):
+        row = s * A + pi[s]
+        out_indptr[s + 1] = out_indptr[s] + indptr[row + 1] - indptr[row]
+    return out_indptr[pi.shape[0]]
+
+
+def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArrays | None = None) -> CSRArrays:
+    """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``.
+
+    ``out``, the arrays of an earlier policy of the same model that nothing reads any more, is
+    overwritten and returned when its rows have room (policy iteration extracts a policy per
+    step: reusing the buffers saves the page faults of 56 MB fresh memory per million states).
+    """
     pi = np.ascontiguousarray(policy, dtype=np.int64)
-    rows = np.arange(arr.n_states, dtype=np.int64) * arr.n_actions + pi
-    counts = arr.indptr[rows + 1] - arr.indptr[rows]
-    out_indptr = np.zeros(arr.n_states + 1, dtype=np.int64)
-    np.cumsum(counts, out=out_indptr[1:])
-    nnz = int(out_indptr[-1])
-    out_indices = np.empty(nnz, dtype=np.int32)
-    out_data = np.empty(nnz)
-    out_reward = np.empty(arr.n_states)
-    kernel = _policy_rows_serial if arr.n_states < PARALLEL_MIN_ROWS else _policy_rows
+    S = arr.n_states
+    reuse = out is not None and out.n_states == S and out.n_actions == 1
+    out_indptr = out.indptr if reuse else np.empty(S + 1, dtype=np.int64)
+    nnz = int(_policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr))
+    if reuse and out.indices.shape[0] == nnz:
+        out_indices, out_data, out_reward = out.indices, out.data, out.reward
+    else:
+        out_indices, out_data, out_reward = np.empty(nnz, dtype=np.int32), np.empty(nnz), np.empty(S)
+    kernel = _policy_rows_serial if S < PARALLEL_MIN_ROWS else _policy_rows
     with _scheduled(per_row=True):
         kernel(arr.indptr, arr.indices, arr.data, arr.reward, pi, arr.n_actions, out_indptr, out_indices, out_data,
                out_reward)
-    return CSRArrays(out_indptr, out_indices, out_data, out_reward, arr.n_states, 1)
+    if reuse and out_indices is out.indices:
+        return out
+    return CSRArrays(out_indptr, out_indices, out_data, out_reward, S, 1)
 
 
 def policy_arrays_from_csr(P_pi: sp.csr_matrix, r_pi: np.ndarray) -> CSRArrays:
@@ -282,39 +299,56 @@ def gauss_seidel_expectation(pol: CSRArrays, V: np.ndarray, gamma: float) -> flo
     return float(_gauss_seidel_expectation(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma)))
 
 
+@numba.njit(cache=True, inline="always")
+def _operator_row(indptr, indices, data, V, gamma, shift, s):
+    # row s of (I - gamma P) (V + shift 1): the shifted values are never materialized, the
+    # row's probability mass (which is below 1 where the chain can terminate) is summed on the way
+    acc = 0.0
+    mass = 0.0
+    for k in range(indptr[s], indptr[s + 1]):
+        acc += data[k] * V[indices[k]]
+        mass += data[k]
+    return V[s] + shift - gamma * (acc + shift * mass)
+
+
 @numba.njit(parallel=True, cache=True)
-def _residual_operator(indptr, indices, data, V, gamma, out):
-    # out = V - gamma * P V   (the matrix I - gamma P_pi applied to V)
-    S = V.shape[0]
-    for s in numba.prange(S):
-        out[s] = V[s] - gamma * _row_dot(indptr, indices, data, V, s)
+def _residual_operator(indptr, indices, data, V, gamma, shift, out):
+    for s in numba.prange(V.shape[0]):
+        out[s] = _operator_row(indptr, indices, data, V, gamma, shift, s)
 
 
 @numba.njit(cache=True)
-def _residual_operator_serial(indptr, indices, data, V, gamma, out):
+def _residual_operator_serial(indptr, indices, data, V, gamma, shift, out):
     for s in range(V.shape[0]):
-        out[s] = V[s] - gamma * _row_dot(indptr, indices, data, V, s)
+        out[s] = _operator_row(indptr, indices, data, V, gamma, shift, s)
 
 
-def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float) -> np.ndarray:
-    """``(I - gamma P_pi) V``, the operator of the policy's linear system."""
-    out = np.empty(pol.n_states)
+def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float, shift: float = 0.0,
+                          out: np.ndarray | None = None) -> np.ndarray:
+    """``(I - gamma P_pi) (V + shift 1)``, the operator of the policy's linear system.
+
+    ``shift`` is GMRES's constant deflation (:func:`krylov.gmres`) applied inside the product,
+    so the shifted vector costs no pass of its own; ``out`` (``(S,)`` float64, not ``V``) is
+    written and returned when given, so a solver's loop allocates nothing.
+    """
+    if out is None:
+        out = np.empty(pol.n_states)
+    V = np.ascontiguousarray(V, dtype=np.float64)
     if pol.n_states < PARALLEL_MIN_ROWS:
-        _residual_operator_serial(pol.indptr, pol.indices, pol.data, np.ascontiguousarray(V, dtype=np.float64),
-                                  float(gamma), out)
+        _residual_operator_serial(pol.indptr, pol.indices, pol.data, V, float(gamma), float(shift), out)
     else:
         with _scheduled(per_row=True):
-            _residual_operator(pol.indptr, pol.indices, pol.data, np.ascontiguousarray(V, dtype=np.float64),
-                               float(gamma), out)
+            _residual_operator(pol.indptr, pol.indices, pol.data, V, float(gamma), float(shift), out)
     return out
 
 
 # ---------------------------------------------------------------------- fused policy improvement
 @numba.njit(cache=True, inline="always")
-def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s):
+def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, s):
     # One pass computes the row of Q (written to Q_out) and its maximum; the choice then reads
     # Q_out: keep the current action if within atol of the maximum, else the lowest index
-    # within atol (the package's tie rule).
+    # within atol (the package's tie rule). With `rows` (slot layout, see policy_slots), the
+    # chosen (s, a) row, still in cache from the lookahead, is copied into slot s.
     best = -np.inf
     for a in range(A):
         row = s * A + a
@@ -331,16 +365,28 @@ def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_
                 break
     pi_new[s] = choice
     r0[s] = Q_out[s * A + choice] - V[s]
+    if rows[0].shape[0] > s:
+        out_indptr, out_indices, out_data, out_reward = rows
+        row = s * A + choice
+        lo = indptr[row]
+        dst = out_indptr[s]
+        for k in range(lo, indptr[row + 1]):
+            out_indices[dst + k - lo] = indices[k]
+            out_data[dst + k - lo] = data[k]
+        for k in range(dst + indptr[row + 1] - lo, out_indptr[s + 1]):  # unused room: a zero self-entry
+            out_indices[k] = s
+            out_data[k] = 0.0
+        out_reward[s] = reward[row]
     return abs(best - V[s]), choice != cur
 
 
 @numba.njit(cache=True)
-def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, lo, hi):
+def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, lo, hi):
     # improve states [lo, hi); returns (largest residual, number of changed actions)
     m = 0.0
     n = 0
     for s in range(lo, hi):
-        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s)
+        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, s)
         if d > m:
             m = d
         if ch:
@@ -349,36 +395,62 @@ def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_n
 
 
 @numba.njit(parallel=True, cache=True)
-def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, chunk_res, chunk_changed,
-             chunk):
+def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, chunk_res,
+             chunk_changed, chunk):
     S = V.shape[0]
     for c in numba.prange(chunk_res.shape[0]):
         lo = c * chunk
         chunk_res[c], chunk_changed[c] = _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol,
-                                                       pi_new, r0, Q_out, lo, min(S, lo + chunk))
+                                                       pi_new, r0, Q_out, rows, lo, min(S, lo + chunk))
 
 
 @numba.njit(cache=True)
-def _improve_serial(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, chunk_res,
+def _improve_serial(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, chunk_res,
                     chunk_changed, chunk):
     chunk_res[0], chunk_changed[0] = _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new,
-                                                   r0, Q_out, 0, V.shape[0])
+                                                   r0, Q_out, rows, 0, V.shape[0])
 
 
-def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float
+def policy_slots(arr: CSRArrays) -> CSRArrays:
+    """Empty policy arrays with room in row ``s`` for the longest of state ``s``'s action rows.
+
+    :func:`improve` fills them with the improved policy's rows in its own pass (``rows=``), so
+    policy iteration never extracts a policy in a pass of its own. A row shorter than its room
+    is padded with zero-probability entries to its own state, which change no product, row sum
+    or reachability (a self-loop).
+    """
+    S, A = arr.n_states, arr.n_actions
+    room = np.diff(arr.indptr).reshape(S, A).max(axis=1) if S else np.zeros(0, dtype=np.int64)
+    indptr = np.zeros(S + 1, dtype=np.int64)
+    np.cumsum(room, out=indptr[1:])
+    nnz = int(indptr[-1])
+    return CSRArrays(indptr, np.empty(nnz, dtype=np.int32), np.empty(nnz), np.empty(S), S, 1)
+
+
+_NO_ROWS = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32), np.zeros(0), np.zeros(0))
+
+
+def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float,
+            out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, rows: CSRArrays | None = None
             ) -> tuple[np.ndarray, int, float, np.ndarray, np.ndarray]:
     """Fused lookahead and greedy improvement of a deterministic policy: one pass over the model.
 
     Returns ``(new_policy, n_changed, ||T V - V||_inf, r0, Q)`` where ``Q`` is the ``(S, A)``
     lookahead of ``V`` and ``r0 = Q(s, new(s)) - V(s)`` the residual of ``V`` in the new
     policy's linear system (GMRES's warm start). A state keeps its action unless another beats
-    it by more than ``atol``; ties go to the lowest index.
+    it by more than ``atol``; ties go to the lowest index. ``out``: buffers ``(new_policy, r0,
+    Q)`` (int64 ``(S,)``, float64 ``(S,)`` and ``(S * A,)``, none of them ``policy``) to write
+    instead of fresh arrays, so a solver's loop does not fault in 48 MB per million states a step.
+    ``rows``: arrays from :func:`policy_slots`, filled with the new policy's ``P_pi`` and
+    ``r_pi`` on the way (the rows are in cache from the lookahead).
     """
     S = arr.n_states
     pi_old = np.ascontiguousarray(policy, dtype=np.int64)
-    pi_new = np.empty(S, dtype=np.int64)
-    r0 = np.empty(S)
-    Q = np.empty(S * arr.n_actions)
+    if out is None:
+        pi_new, r0, Q = np.empty(S, dtype=np.int64), np.empty(S), np.empty(S * arr.n_actions)
+    else:
+        pi_new, r0, Q = out
+    row_arrays = _NO_ROWS if rows is None else (rows.indptr, rows.indices, rows.data, rows.reward)
     chunk = CHUNK if S * arr.n_actions >= PARALLEL_MIN_ROWS else max(S, 1)
     n_chunks = max(1, (S + chunk - 1) // chunk)
     chunk_res = np.zeros(n_chunks)
@@ -386,7 +458,7 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
     kernel = _improve if n_chunks > 1 else _improve_serial
     with _scheduled(per_row=False):
         kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma),
-               arr.n_actions, pi_old, float(atol), pi_new, r0, Q, chunk_res, chunk_changed, chunk)
+               arr.n_actions, pi_old, float(atol), pi_new, r0, Q, row_arrays, chunk_res, chunk_changed, chunk)
     return pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0, Q.reshape(S, arr.n_actions)
 
 
@@ -462,9 +534,10 @@ def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) ->
 
 
 @numba.njit(cache=True, inline="always")
-def _project_chunk(B, k, h, w, subtract, dots, part, c, lo, hi):
-    # Entries lo..hi-1: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots) and ||w||^2 into
-    # part[c]. The chunk of B the subtraction reads is still in cache for the dot products.
+def _project_chunk(B, k, h, w, subtract, dots, scale, part, c, lo, hi):
+    # Entries lo..hi-1: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots), then w *= scale,
+    # ||w||^2 and sum(w) into part[c]. The chunk of B the subtraction reads is still in cache for
+    # the dots.
     if subtract:
         for i in range(k):
             hc = h[i]
@@ -477,43 +550,50 @@ def _project_chunk(B, k, h, w, subtract, dots, part, c, lo, hi):
                 acc += B[i, t] * w[t]
             part[c, i] = acc
     sq = 0.0
+    sm = 0.0
     for t in range(lo, hi):
-        sq += w[t] * w[t]
+        v = w[t] * scale
+        w[t] = v
+        sq += v * v
+        sm += v
     part[c, k] = sq
+    part[c, k + 1] = sm
 
 
 @numba.njit(parallel=True, cache=True)
-def _project(B, k, h, w, subtract, dots, part, chunk):
+def _project(B, k, h, w, subtract, dots, scale, part, chunk):
     n = w.shape[0]
     for c in numba.prange(part.shape[0]):
-        _project_chunk(B, k, h, w, subtract, dots, part, c, c * chunk, min(n, (c + 1) * chunk))
+        _project_chunk(B, k, h, w, subtract, dots, scale, part, c, c * chunk, min(n, (c + 1) * chunk))
 
 
 @numba.njit(cache=True)
-def _project_serial(B, k, h, w, subtract, dots, part, chunk):
+def _project_serial(B, k, h, w, subtract, dots, scale, part, chunk):
     n = w.shape[0]
     for c in range(part.shape[0]):
-        _project_chunk(B, k, h, w, subtract, dots, part, c, c * chunk, min(n, (c + 1) * chunk))
+        _project_chunk(B, k, h, w, subtract, dots, scale, part, c, c * chunk, min(n, (c + 1) * chunk))
 
 
-def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, dots: bool = True
-            ) -> tuple[np.ndarray, float]:
+def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, dots: bool = True,
+            scale: float = 1.0) -> tuple[np.ndarray, float, float]:
     """One pass of Gram-Schmidt against the rows ``B[:k]``: ``w -= h @ B[:k]`` in place (when ``h``
-    is given), then the coefficients ``B[:k] @ w`` (when ``dots``) and ``||w||_2``.
+    is given), the coefficients ``B[:k] @ w`` (when ``dots``), then ``w *= scale`` and the new
+    ``w``'s ``||w||_2`` and ``sum(w)`` (GMRES's deflation needs the mean of each basis vector).
 
     Fused so that a GMRES step reads its basis three times (coefficients; subtraction and the
-    re-orthogonalization's coefficients; subtraction and the norm) in three parallel regions,
-    where separate products read it four times in five regions.
+    re-orthogonalization's coefficients; subtraction and normalization) in three parallel
+    regions, where separate products read it four times in five regions and normalize in a
+    pass of their own.
     """
-    part = np.zeros((_n_chunks(w.shape[0]), k + 1))
+    part = np.zeros((_n_chunks(w.shape[0]), k + 2))
     hv = np.zeros(max(k, 1)) if h is None else np.ascontiguousarray(h, dtype=np.float64)
     if w.shape[0] >= PARALLEL_MIN_ROWS:
         with _scheduled(per_row=False):
-            _project(B, k, hv, w, h is not None, dots, part, CHUNK)
+            _project(B, k, hv, w, h is not None, dots, float(scale), part, CHUNK)
     else:
-        _project_serial(B, k, hv, w, h is not None, dots, part, CHUNK)
+        _project_serial(B, k, hv, w, h is not None, dots, float(scale), part, CHUNK)
     sums = part.sum(axis=0)
-    return sums[:k], float(np.sqrt(sums[k]))
+    return sums[:k], float(np.sqrt(sums[k])), float(sums[k + 1])
 
 
 def warm_up() -> None:
@@ -536,5 +616,7 @@ def warm_up() -> None:
     gauss_seidel_expectation(pol, V.copy(), 0.5)
     apply_I_minus_gamma_P(pol, V, 0.5)
     improve(arr, V, 0.5, np.array([0, 1]), 1e-12)
+    improve(arr, V, 0.5, np.array([0, 1]), 1e-12, rows=policy_slots(arr))
     norms(V)
     project(np.ones((2, 2)), 1, V.copy(), np.ones(1))
+    apply_I_minus_gamma_P(pol, V, 0.5, 1.0, out)

@@ -5,7 +5,9 @@ GMRES minimizes the 2-norm; this version stops a cycle on a 2-norm estimate, the
 true sup-norm residual and continues until it is below the asked tolerance. Orthogonalization
 is classical Gram-Schmidt done twice (CGS2, as stable as modified Gram-Schmidt) with the basis
 held as rows of one array, so every step is one sparse product and three fused passes over the
-basis (:func:`kernels.project`; Saad & Schultz 1986; Giraud et al. 2005 for CGS2). The basis
+basis, the last of which also normalizes (:func:`kernels.project`; Saad & Schultz 1986; Giraud
+et al. 2005 for CGS2). The constant deflation is applied inside the products, and the buffers
+can be reused across solves (:class:`GmresWork`), so a step allocates nothing of size n. The basis
 products run in Numba's threads, not BLAS's, so two thread pools never fight over the cores.
 
 The operator ``I - gamma P_pi`` of a random model has one eigenvalue near ``1 - gamma`` (the
@@ -22,34 +24,54 @@ import numpy as np
 from bellmanrl.planning import kernels
 
 
+class GmresWork:
+    """Buffers of :func:`gmres` for systems of ``n`` unknowns and a basis of ``restart`` vectors.
+
+    A solver that runs many solves of one size (policy iteration: one per policy) makes one and
+    passes it to every call: the ``(restart + 1) x n`` basis is then faulted in once, not per
+    solve (at a million states a fresh basis cost as much as two sparse products a solve).
+    """
+
+    def __init__(self, n: int, restart: int = 20):
+        self.restart = max(1, min(int(restart), int(n)))
+        self.basis = np.empty((self.restart + 1, int(n)))
+        self.r = np.empty(int(n))
+        self.dx = np.empty(int(n))
+
+
 def gmres(
-    matvec: Callable[[np.ndarray], np.ndarray],
+    matvec: Callable[[np.ndarray, float, np.ndarray], np.ndarray],
     b: np.ndarray,
     x0: np.ndarray,
     atol_inf: float,
     restart: int = 20,
     max_matvecs: int = 3000,
     r0: np.ndarray | None = None,
-    precond: Callable[[np.ndarray], np.ndarray] | None = None,
+    deflation: float = 0.0,
+    work: GmresWork | None = None,
 ) -> tuple[np.ndarray, float, int]:
     """Solve ``A x = b`` until ``||b - A x||_inf <= atol_inf``.
 
     Parameters
     ----------
     matvec : callable
-        ``x -> A x``.
+        ``(v, shift, out) -> A (v + shift 1)``, written into ``out`` and returned.
     b, x0 : numpy.ndarray
         Right-hand side and start vector (warm start).
     atol_inf : float
         Sup-norm residual to reach.
     restart : int
-        Krylov basis size per cycle.
+        Krylov basis size per cycle (that of ``work`` when it is given).
     max_matvecs : int
         Budget of operator applications.
     r0 : numpy.ndarray, optional
         ``b - A x0`` when the caller already has it (saves one product).
-    precond : callable, optional
-        Right preconditioner ``v -> M^{-1} v``: GMRES runs on ``A M^{-1}`` and maps back.
+    deflation : float
+        ``c`` of the right preconditioner ``M^{-1} v = v + c mean(v) 1`` (0: none; see
+        :func:`constant_deflation_coefficient`). GMRES runs on ``A M^{-1}``, whose products are
+        ``matvec(v, c mean(v))``: the mean of each basis vector comes out of its Gram-Schmidt pass.
+    work : GmresWork, optional
+        Buffers to reuse (their contents are overwritten).
 
     Returns
     -------
@@ -59,42 +81,59 @@ def gmres(
     """
     n = b.shape[0]
     x = np.array(x0, dtype=np.float64, copy=True)
-    m = max(1, min(int(restart), n))
-    basis = np.empty((m + 1, n))
+    if work is None or work.basis.shape[1] != n:
+        work = GmresWork(n, restart)
+    m = work.restart
+    basis, r, dx = work.basis, work.r, work.dx
     H = np.zeros((m + 1, m))
     cs, sn = np.zeros(m), np.zeros(m)
+    means = np.zeros(m + 1)  # mean of each basis vector (for the deflation shift)
+    c = float(deflation)
     used = 0
     # 2-norm target of a cycle: loose at first (sup norm is usually ~sqrt(n) times smaller),
     # tightened whenever the checked sup norm says it was not enough.
     slack = max(1.0, 0.25 * np.sqrt(n))
     if r0 is None:
-        r = b - matvec(x)
+        np.subtract(b, matvec(x, 0.0, r), out=r)
         used += 1
     else:
-        r = np.array(r0, dtype=np.float64, copy=True)
-    res_inf = kernels.norms(r)[1] if n else 0.0
+        r[:] = r0
+    norm2, res_inf, total = kernels.norms(r) if n else (0.0, 0.0, 0.0)
     while res_inf > atol_inf and used < max_matvecs:
-        beta = kernels.norms(r)[0]
+        beta = norm2
         target = max(atol_inf * slack, 1e-300)
-        basis[0] = r / beta
+        np.multiply(r, 1.0 / beta, out=basis[0])
+        means[0] = total / beta / n
         g = np.zeros(m + 1)
         g[0] = beta
         H[:] = 0.0
         j_done = 0
         for j in range(m):
-            w = matvec(basis[j] if precond is None else precond(basis[j]))
+            w = matvec(basis[j], c * means[j], basis[j + 1])  # the next vector is made in place
             used += 1
-            h, _ = kernels.project(basis, j + 1, w)  # CGS2: coefficients,
-            h2, _ = kernels.project(basis, j + 1, w, h)  # subtract them and take them again,
-            _, hn = kernels.project(basis, j + 1, w, h2, dots=False)  # subtract those; the norm
+            h, _, _ = kernels.project(basis, j + 1, w)  # CGS2: coefficients,
+            h2, n1, _ = kernels.project(basis, j + 1, w, h)  # subtract them and take them again,
+            # subtract those and normalize in the same pass: by Pythagoras the norm after the
+            # second subtraction is sqrt(n1^2 - |h2|^2) (h2 holds w's remaining components in
+            # the orthonormal basis); exact unless w lay almost in the basis's span, where the
+            # difference cancels and the norm is measured in a pass of its own.
+            hn2 = n1 * n1 - float(h2 @ h2)
+            if hn2 > 0.25 * n1 * n1:
+                hn = float(np.sqrt(hn2))
+                _, _, mean_sum = kernels.project(basis, j + 1, w, h2, dots=False, scale=1.0 / hn)
+            else:
+                _, hn, w_sum = kernels.project(basis, j + 1, w, h2, dots=False)
+                if hn > 0.0:
+                    w *= 1.0 / hn
+                mean_sum = w_sum / hn if hn > 0.0 else 0.0
             h += h2
             col = np.empty(j + 2)
             col[: j + 1] = h
             col[j + 1] = hn
             for i in range(j):  # previous Givens rotations
-                a, c = col[i], col[i + 1]
-                col[i] = cs[i] * a + sn[i] * c
-                col[i + 1] = -sn[i] * a + cs[i] * c
+                a, cc = col[i], col[i + 1]
+                col[i] = cs[i] * a + sn[i] * cc
+                col[i + 1] = -sn[i] * a + cs[i] * cc
             denom = np.hypot(col[j], col[j + 1])
             cs[j], sn[j] = (1.0, 0.0) if denom == 0.0 else (col[j] / denom, col[j + 1] / denom)
             col[j] = denom
@@ -105,38 +144,34 @@ def gmres(
             j_done = j + 1
             if abs(g[j + 1]) <= target or hn == 0.0 or used >= max_matvecs:
                 break
-            basis[j + 1] = w / hn
+            means[j + 1] = mean_sum / n
         k = j_done
         y = _upper_solve(H[:k, :k], g[:k])
-        if precond is None:
+        if c == 0.0:
             kernels.subtract_combination(basis, k, -y, x)
-        else:
-            dx = np.zeros(n)
+        else:  # x += M^{-1} (basis[:k]^T y), the preconditioner's mean taken from the basis means
+            dx[:] = 0.0
             kernels.subtract_combination(basis, k, -y, dx)
-            x += precond(dx)
-        r = b - matvec(x)
+            x += dx
+            x += c * float(means[:k] @ y)
+        np.subtract(b, matvec(x, 0.0, r), out=r)
         used += 1
-        new_inf = kernels.norms(r)[1]
+        norm2, new_inf, total = kernels.norms(r)
         if new_inf > atol_inf and abs(g[k]) <= target:  # the 2-norm target was too loose
             slack = max(1.0, slack * 0.5 * atol_inf / new_inf)
         res_inf = new_inf
     return x, res_inf, used
 
 
-def constant_deflation(gamma: float) -> Callable[[np.ndarray], np.ndarray]:
-    """Right preconditioner ``M^{-1} v = v + gamma / (1 - gamma) mean(v) 1``.
+def constant_deflation_coefficient(gamma: float) -> float:
+    """``c = gamma / (1 - gamma)`` of the right preconditioner ``M^{-1} v = v + c mean(v) 1``.
 
     For a stochastic ``P``, ``(I - gamma P) M^{-1} = I - gamma (P - 1 u^T)`` with ``u = 1/n``; by
     Brauer's theorem this moves the eigenvalue ``1 - gamma`` of the constant direction to 1 and
     leaves the others, so restarted GMRES does not have to rediscover it every cycle. With
-    terminal states it is merely a (harmless) preconditioner.
+    terminal states it is merely a (harmless) preconditioner. 0 for ``gamma >= 1`` (none).
     """
-    c = gamma / (1.0 - gamma) if gamma < 1.0 else 0.0
-
-    def apply(v: np.ndarray) -> np.ndarray:
-        return v + c * (kernels.norms(v)[2] / max(v.shape[0], 1))
-
-    return apply
+    return gamma / (1.0 - gamma) if gamma < 1.0 else 0.0
 
 
 def _upper_solve(R: np.ndarray, g: np.ndarray) -> np.ndarray:

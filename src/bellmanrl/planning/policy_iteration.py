@@ -34,7 +34,7 @@ import scipy.sparse as sp
 from bellmanrl.errors import ConvergenceError, ImproperPolicyError, PolicyError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
-from bellmanrl.planning import kernels
+from bellmanrl.planning import kernels, krylov
 from bellmanrl.planning.evaluation import policy_arrays, solve_policy_system
 from bellmanrl.planning.result import (
     SolverResult,
@@ -165,13 +165,20 @@ def policy_iteration(
     r0 = None
     Q, Q_of = None, None
     evaluated = policy
+    # Buffers reused by every step (a fresh 1M-state step faulted in ~300 MB): GMRES's basis,
+    # two sets of improvement outputs (the new policy and its r0 are read while the other set
+    # is written), and the policy's rows, which each improvement pass fills for the next
+    # evaluation (nothing reads them during the pass).
+    work = None if cfg.evaluation == "direct" else krylov.GmresWork(S)  # (untouched pages cost nothing)
+    outs = [(np.empty(S, dtype=np.int64), np.empty(S), np.empty(S * mdp.n_actions)) for _ in range(2)]
+    rows = kernels.policy_slots(arr)
+    pol = kernels.deterministic_policy_arrays(arr, policy)
     k = 0
     while True:
         k += 1
         tol_k = final_tol if (tight or cfg.evaluation == "direct") else max(final_tol, INEXACT_FACTOR * prev_res)
         try:
-            V, info = solve_policy_system(mdp, kernels.deterministic_policy_arrays(arr, policy), method=cfg.evaluation,
-                                          tol=tol_k, V0=V, r0=r0)
+            V, info = solve_policy_system(mdp, pol, method=cfg.evaluation, tol=tol_k, V0=V, r0=r0, work=work)
         except ImproperPolicyError as exc:
             if k == 1:
                 raise ImproperPolicyError(f"the start policy cannot be evaluated: {exc}") from None
@@ -192,7 +199,9 @@ def policy_iteration(
             atol = max(atol, min(tol_k, prev_res))  # changes smaller than the solve's error are noise
         # Improvement as one compiled pass (same rule as improve_policy): new policy, how many
         # states changed, the Bellman optimality residual of V, and V's residual for the new system.
-        new_policy, n_changed, res, r0, Q = kernels.improve(arr, V, gamma, policy, atol)
+        out = outs[1] if outs[0][0] is policy else outs[0]  # never the policy being improved
+        new_policy, n_changed, res, r0, Q = kernels.improve(arr, V, gamma, policy, atol, out=out, rows=rows)
+        pol = rows  # P_pi and r_pi of new_policy (equal to the evaluated ones when nothing changed)
         Q_of = V
         residuals.append(res)
         if callback is not None:
@@ -200,10 +209,14 @@ def policy_iteration(
         changes.append(n_changed)
         prev_res = res
         if n_changed == 0:
-            if tol_k > final_tol:  # stable on an inexact solve: solve exactly and look again
+            # A solve asked for a loose tolerance may have reached the tight one: then both of the
+            # certificate's residuals (the solve's, checked; V's optimality residual, just computed)
+            # are already where a tight solve would have to bring them.
+            certified = gamma < 1.0 and res <= thr and info["residual"] <= final_tol
+            if tol_k > final_tol and not certified:  # stable on an inexact solve: solve exactly and look again
                 tight = True
                 continue
-            if gamma >= 1.0 or res <= thr:
+            if certified or gamma >= 1.0:
                 converged = True
                 reason = f"policy stable after {k} evaluations; ||T V - V|| = {res:.3g}" + (
                     f" < {thr:.3g}" if gamma < 1.0 else "")
