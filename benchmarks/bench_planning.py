@@ -17,7 +17,8 @@ Part 2 (S = 1,000,000, 16 million transitions, run first so its peak memory is i
 evaluation, compiled parallel kernels) to epsilon = 1e-6, with memory and effective bandwidth,
 beside plain SciPy value iteration measured for a few sweeps and extrapolated.
 
-Run: ``.venv/bin/python benchmarks/bench_planning.py`` (``--quick`` for a small run).
+Run: ``.venv/bin/python benchmarks/bench_planning.py`` (``--quick`` for a small run;
+``--skip-peer`` for part 2 alone, the S = 1,000,000 goal line, in about a minute).
 """
 
 from __future__ import annotations
@@ -184,7 +185,7 @@ def million(S: int, eps: float, seed: int, scipy_sweeps: int, record: BenchmarkR
             res, dt = res2, dt2
     r = bellman_residual(mdp, res.V)
     matvecs = res.extra["krylov_iterations"]
-    passes = res.iterations + 1  # one improvement pass per evaluation, plus the final Q
+    passes = res.iterations  # one improvement pass per evaluation (the last one gives the final Q)
     nnz, nnz_pi = arr.data.size, S * 4
     bytes_moved = passes * (nnz * (8 + 4 + 8) + S * 4 * 8) + matvecs * (nnz_pi * (8 + 4 + 8) + S * 16)
     print(f"bellmanrl policy iteration (GMRES): {dt:.2f} s  evaluations {res.iterations}  GMRES products {matvecs}  "
@@ -194,16 +195,19 @@ def million(S: int, eps: float, seed: int, scipy_sweeps: int, record: BenchmarkR
     record.add(states=S, solver="bellmanrl policy iteration (GMRES)", seconds=round(dt, 2), iterations=res.iterations,
                residual=float(f"{r:.2e}"), check="PASS" if r <= thr else "FAIL", peak_rss_gib=round(rss_gib(), 2))
 
-    # Where the time goes: the solve's products and sweeps at their own measured cost.
+    # Where the time goes: the solve's products and sweeps at their own measured cost (the
+    # improvement pass also fills the next policy's rows, so only the start policy's rows are
+    # extracted in a pass of their own).
     pol = kernels.deterministic_policy_arrays(arr, pol_choice(res, S))
     Vw = np.asarray(res.V, dtype=np.float64)
-    t_sweep = min(timed(kernels.optimality_sweep, arr, Vw, mdp.gamma, np.empty(S))[1] for _ in range(3))
-    t_prod = min(timed(kernels.apply_I_minus_gamma_P, pol, Vw, mdp.gamma)[1] for _ in range(5))
-    t_rows = min(timed(kernels.deterministic_policy_arrays, arr, pol_choice(res, S))[1] for _ in range(3))
+    out = np.empty(S)
+    t_sweep = min(timed(kernels.optimality_sweep, arr, Vw, mdp.gamma, out)[1] for _ in range(3))
+    t_prod = min(timed(kernels.apply_I_minus_gamma_P, pol, Vw, mdp.gamma, 1.0, out)[1] for _ in range(5))
+    t_rows = min(timed(kernels.deterministic_policy_arrays, arr, pol_choice(res, S), pol)[1] for _ in range(3))
     floor = matvecs * t_prod + passes * t_sweep
     print(f"  where the time goes: a full Bellman sweep {t_sweep * 1e3:.0f} ms x {passes} (improvement passes) + "
-          f"a policy product {t_prod * 1e3:.1f} ms x {matvecs} (GMRES) = {floor:.2f} s; policy rows "
-          f"{t_rows * 1e3:.0f} ms x {res.iterations}; the rest ({max(dt - floor - res.iterations * t_rows, 0):.2f} s) "
+          f"a policy product {t_prod * 1e3:.1f} ms x {matvecs} (GMRES) = {floor:.2f} s; the start policy's rows "
+          f"{t_rows * 1e3:.0f} ms; the rest ({max(dt - floor - t_rows, 0):.2f} s) "
           f"is GMRES's basis passes, vector bookkeeping and waiting for a shared core")
     record.add(states=S, solver="of which: Bellman sweeps + policy products at their measured cost",
                seconds=round(floor, 2), sweep_ms=round(t_sweep * 1e3, 1), product_ms=round(t_prod * 1e3, 1),
@@ -240,7 +244,7 @@ def main() -> None:
     ap.add_argument("--large", type=int, default=1_000_000, help="states of part 2 (default 1,000,000)")
     ap.add_argument("--epsilon", type=float, default=1e-6)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--skip-peer", action="store_true", help="skip part 1")
+    ap.add_argument("--skip-peer", action="store_true", help="skip part 1 (part 2 alone: the S = 1,000,000 goal)")
     ap.add_argument("--skip-large", action="store_true", help="skip part 2")
     args, record = parse_recorded(ap, "bench_planning")
     small, large, sweeps = (1_000, 50_000, 3) if args.quick else (args.states, args.large, 5)

@@ -85,7 +85,7 @@ def _state_max(indptr, indices, data, reward, V, gamma, A, s):
     for a in range(A):
         row = s * A + a
         q = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
-        if q > best:
+        if q > best or a == 0:  # (the first action is taken as is: a one-action row gives its value, NaN too)
             best = q
     return best
 
@@ -245,58 +245,20 @@ def policy_arrays_from_csr(P_pi: sp.csr_matrix, r_pi: np.ndarray) -> CSRArrays:
     )
 
 
-@numba.njit(cache=True)
-def _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, lo, hi):
-    # V_out[s] = r(s) + gamma P(s) V for s in [lo, hi); returns the largest change
-    m = 0.0
-    for s in range(lo, hi):
-        v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
-        V_out[s] = v
-        d = abs(v - V[s])
-        if d > m:
-            m = d
-    return m
-
-
-@numba.njit(parallel=True, cache=True)
-def _expectation_sweep(indptr, indices, data, reward, V, gamma, V_out, chunk_max, chunk):
-    S = V.shape[0]
-    for c in numba.prange(chunk_max.shape[0]):
-        lo = c * chunk
-        chunk_max[c] = _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, lo, min(S, lo + chunk))
-
-
-@numba.njit(cache=True)
-def _expectation_sweep_serial(indptr, indices, data, reward, V, gamma, V_out):
-    return _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, 0, V.shape[0])
-
-
 def expectation_sweep(pol: CSRArrays, V: np.ndarray, gamma: float, V_out: np.ndarray) -> float:
-    """One synchronous backup ``V_out = r_pi + gamma P_pi V``; returns ``||V_out - V||_inf``."""
-    if pol.n_states < PARALLEL_MIN_ROWS:
-        return float(_expectation_sweep_serial(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out))
-    chunk_max = np.zeros(_n_chunks(pol.n_states))
-    with _scheduled(per_row=False):
-        _expectation_sweep(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out, chunk_max, CHUNK)
-    return float(chunk_max.max())
+    """One synchronous backup ``V_out = r_pi + gamma P_pi V``; returns ``||V_out - V||_inf``.
 
-
-@numba.njit(cache=True)
-def _gauss_seidel_expectation(indptr, indices, data, reward, V, gamma):
-    S = V.shape[0]
-    m = 0.0
-    for s in range(S):
-        v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
-        d = abs(v - V[s])
-        if d > m:
-            m = d
-        V[s] = v
-    return m
+    The optimality sweep of a model with one action a state (the policy's rows).
+    """
+    return optimality_sweep(pol, V, gamma, V_out)
 
 
 def gauss_seidel_expectation(pol: CSRArrays, V: np.ndarray, gamma: float) -> float:
-    """One in-place expectation sweep over states in index order; returns the largest change."""
-    return float(_gauss_seidel_expectation(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma)))
+    """One in-place expectation sweep over states in index order; returns the largest change.
+
+    The in-place optimality sweep of a model with one action a state (the policy's rows).
+    """
+    return gauss_seidel_optimality(pol, V, gamma)
 
 
 @numba.njit(cache=True, inline="always")

@@ -3,7 +3,7 @@
 Howard's algorithm (Sutton & Barto, section 4.3). Evaluation solves ``(I - gamma P_pi) v = r_pi``
 by sparse LU on small models and by GMRES warm-started from the previous values on large ones
 (``evaluation="auto"``); each solve is checked in the sup norm. While the policy still changes,
-a GMRES solve stops at 1% of the last Bellman residual (inexact policy iteration: early policies
+a GMRES solve stops at 0.3% of the last Bellman residual (inexact policy iteration: early policies
 need no exact values); once the policy is stable it is solved to the certificate's accuracy.
 Improvement runs as one compiled pass over the model (:func:`kernels.improve`). It keeps an action
 unless another is better by more than a tolerance tied to the evaluation accuracy, so the loop
@@ -48,7 +48,10 @@ from bellmanrl.validation import Validated, positive_number
 
 EVALUATIONS = ("auto", "direct", "krylov")
 #: While the policy changes, a Krylov solve stops at this fraction of the last Bellman residual.
-INEXACT_FACTOR = 1e-2
+#: Counted on random 1,000,000-state models (seeds 0, 1, 2), 0.003 against 0.01: 8, 9, 9
+#: improvement passes against 10 each, GMRES products 91, 99, 92 against 93, 96, 92 (a pass
+#: costs about five products); 0.001 and 0.03 did worse. At 10,000 states 0.01 needs fewer.
+INEXACT_FACTOR = 3e-3
 
 
 @dataclass(frozen=True)
