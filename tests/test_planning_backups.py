@@ -140,12 +140,7 @@ def test_gram_schmidt_projection_pass(n):
     _, norm2, total2 = kernels.project(B, 3, w0, np.zeros(3), dots=False)
     assert norm2 == pytest.approx(norm, rel=1e-14)
     assert total2 == pytest.approx(ref.sum(), rel=1e-9, abs=1e-9)
-    # subtract and scale in one pass: the norm and sum are those of the scaled vector
-    ref2 = (ref - h @ B[:3]) * 0.25
-    _, norm3, total3 = kernels.project(B, 3, w0, h, dots=False, scale=0.25)
-    np.testing.assert_allclose(w0, ref2, rtol=1e-12, atol=1e-12)
-    assert norm3 == pytest.approx(np.linalg.norm(ref2), rel=1e-12)
-    assert total3 == pytest.approx(ref2.sum(), rel=1e-9, abs=1e-9)
+
 
 
 def test_shifted_policy_operator_by_hand():
@@ -186,6 +181,10 @@ def test_reused_buffers_give_the_fresh_results(S):
     ref = kernels.improve(arr, V, mdp.gamma, pi1, 1e-9)
     assert got[0] is bufs[0] and np.array_equal(got[0], ref[0]) and got[1] == ref[1] and got[2] == ref[2]
     assert np.array_equal(got[3], ref[3]) and np.array_equal(got[4], ref[4])
+    # without a Q buffer: the same choice, residual and r0, and no Q
+    no_q = kernels.improve(arr, V, mdp.gamma, pi1, 1e-9, out=(np.empty(S, dtype=np.int64), np.empty(S), None))
+    assert no_q[4] is None and np.array_equal(no_q[0], ref[0]) and no_q[1:3] == ref[1:3]
+    assert np.array_equal(no_q[3], ref[3])
 
 
 @pytest.mark.parametrize("gamma", [0.9, 0.999])
@@ -214,37 +213,3 @@ def test_deflated_gmres_with_reused_buffers_solves_the_policy_system(gamma):
         assert np.max(np.abs(x - exact)) <= 1e-10 / (1 - gamma) * 1.01
         assert used < 60  # deflated: the constant direction does not cost 1 / (1 - gamma) products
 
-
-@pytest.mark.parametrize("S", [30, 60_000])  # the serial kernel and the parallel one
-def test_improvement_fills_the_new_policys_rows(S):
-    # Rows of different lengths (1 to 5 successors): the slot of each state has room for its
-    # longest action row; the improved policy's rows must act as deterministic_policy_arrays' do.
-    import scipy.sparse as sp
-
-    from bellmanrl.planning import kernels
-
-    rng = np.random.default_rng(8)
-    A = 3
-    lens = rng.integers(1, 6, size=S * A)
-    indptr = np.concatenate([[0], np.cumsum(lens)])
-    cols = rng.integers(0, S, size=indptr[-1])
-    p = rng.random(indptr[-1]) + 0.1
-    p /= np.repeat(np.add.reduceat(p, indptr[:-1]), lens)
-    P = sp.csr_matrix((p, cols, indptr), shape=(S * A, S))
-    P.sum_duplicates()
-    mdp = TabularMDP(P, rng.random((S, A)), 0.9)
-    arr = kernels.effective_arrays(mdp)
-    V = rng.random(S) * 5
-    old = rng.integers(0, A, size=S)
-    rows = kernels.policy_slots(arr)
-    assert rows.indices.size >= arr.indices.size // A
-    new, n, res, r0, Q = kernels.improve(arr, V, mdp.gamma, old, 1e-9, rows=rows)
-    assert n > 0
-    ref = kernels.deterministic_policy_arrays(arr, new)
-    np.testing.assert_array_equal(rows.reward, ref.reward)
-    for x in (V, rng.standard_normal(S)):
-        np.testing.assert_allclose(kernels.apply_I_minus_gamma_P(rows, x, 0.9, 0.5),
-                                   kernels.apply_I_minus_gamma_P(ref, x, 0.9, 0.5), rtol=0, atol=1e-13)
-    np.testing.assert_allclose(np.add.reduceat(rows.data, rows.indptr[:-1]), np.add.reduceat(ref.data, ref.indptr[:-1]))
-    padded = np.repeat(np.arange(S), np.diff(rows.indptr))[rows.data == 0.0]
-    assert np.array_equal(rows.indices[rows.data == 0.0], padded)  # padding points to its own state

@@ -306,49 +306,40 @@ def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float, shift: fl
 
 # ---------------------------------------------------------------------- fused policy improvement
 @numba.njit(cache=True, inline="always")
-def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, s):
-    # One pass computes the row of Q (written to Q_out) and its maximum; the choice then reads
-    # Q_out: keep the current action if within atol of the maximum, else the lowest index
-    # within atol (the package's tie rule). With `rows` (slot layout, see policy_slots), the
-    # chosen (s, a) row, still in cache from the lookahead, is copied into slot s.
+def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, q, s):
+    # One pass computes the row of Q into the scratch q (and into Q_out when it is not empty)
+    # and its maximum; the choice then keeps the current action if within atol of the maximum,
+    # else takes the lowest index within atol (the package's tie rule).
     best = -np.inf
     for a in range(A):
         row = s * A + a
-        q = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
-        Q_out[row] = q
-        if q > best:
-            best = q
+        qa = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
+        q[a] = qa
+        if qa > best:
+            best = qa
+    if Q_out.shape[0] > 0:
+        for a in range(A):
+            Q_out[s * A + a] = q[a]
     cur = pi_old[s]
     choice = cur
-    if Q_out[s * A + cur] < best - atol:
+    if q[cur] < best - atol:
         for a in range(A):
-            if Q_out[s * A + a] >= best - atol:
+            if q[a] >= best - atol:
                 choice = a
                 break
     pi_new[s] = choice
-    r0[s] = Q_out[s * A + choice] - V[s]
-    if rows[0].shape[0] > s:
-        out_indptr, out_indices, out_data, out_reward = rows
-        row = s * A + choice
-        lo = indptr[row]
-        dst = out_indptr[s]
-        for k in range(lo, indptr[row + 1]):
-            out_indices[dst + k - lo] = indices[k]
-            out_data[dst + k - lo] = data[k]
-        for k in range(dst + indptr[row + 1] - lo, out_indptr[s + 1]):  # unused room: a zero self-entry
-            out_indices[k] = s
-            out_data[k] = 0.0
-        out_reward[s] = reward[row]
+    r0[s] = q[choice] - V[s]
     return abs(best - V[s]), choice != cur
 
 
 @numba.njit(cache=True)
-def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, lo, hi):
+def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, lo, hi):
     # improve states [lo, hi); returns (largest residual, number of changed actions)
     m = 0.0
     n = 0
+    q = np.empty(A)
     for s in range(lo, hi):
-        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, s)
+        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, q, s)
         if d > m:
             m = d
         if ch:
@@ -357,44 +348,25 @@ def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_n
 
 
 @numba.njit(parallel=True, cache=True)
-def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, chunk_res,
-             chunk_changed, chunk):
+def _improve(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, chunk_res, chunk_changed,
+             chunk):
     S = V.shape[0]
     for c in numba.prange(chunk_res.shape[0]):
         lo = c * chunk
         chunk_res[c], chunk_changed[c] = _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol,
-                                                       pi_new, r0, Q_out, rows, lo, min(S, lo + chunk))
+                                                       pi_new, r0, Q_out, lo, min(S, lo + chunk))
 
 
 @numba.njit(cache=True)
-def _improve_serial(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, rows, chunk_res,
+def _improve_serial(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, chunk_res,
                     chunk_changed, chunk):
     chunk_res[0], chunk_changed[0] = _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new,
-                                                   r0, Q_out, rows, 0, V.shape[0])
-
-
-def policy_slots(arr: CSRArrays) -> CSRArrays:
-    """Empty policy arrays with room in row ``s`` for the longest of state ``s``'s action rows.
-
-    :func:`improve` fills them with the improved policy's rows in its own pass (``rows=``), so
-    policy iteration never extracts a policy in a pass of its own. A row shorter than its room
-    is padded with zero-probability entries to its own state, which change no product, row sum
-    or reachability (a self-loop).
-    """
-    S, A = arr.n_states, arr.n_actions
-    room = np.diff(arr.indptr).reshape(S, A).max(axis=1) if S else np.zeros(0, dtype=np.int64)
-    indptr = np.zeros(S + 1, dtype=np.int64)
-    np.cumsum(room, out=indptr[1:])
-    nnz = int(indptr[-1])
-    return CSRArrays(indptr, np.empty(nnz, dtype=np.int32), np.empty(nnz), np.empty(S), S, 1)
-
-
-_NO_ROWS = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32), np.zeros(0), np.zeros(0))
+                                                   r0, Q_out, 0, V.shape[0])
 
 
 def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float,
-            out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, rows: CSRArrays | None = None
-            ) -> tuple[np.ndarray, int, float, np.ndarray, np.ndarray]:
+            out: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
+            ) -> tuple[np.ndarray, int, float, np.ndarray, np.ndarray | None]:
     """Fused lookahead and greedy improvement of a deterministic policy: one pass over the model.
 
     Returns ``(new_policy, n_changed, ||T V - V||_inf, r0, Q)`` where ``Q`` is the ``(S, A)``
@@ -402,9 +374,8 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
     policy's linear system (GMRES's warm start). A state keeps its action unless another beats
     it by more than ``atol``; ties go to the lowest index. ``out``: buffers ``(new_policy, r0,
     Q)`` (int64 ``(S,)``, float64 ``(S,)`` and ``(S * A,)``, none of them ``policy``) to write
-    instead of fresh arrays, so a solver's loop does not fault in 48 MB per million states a step.
-    ``rows``: arrays from :func:`policy_slots`, filled with the new policy's ``P_pi`` and
-    ``r_pi`` on the way (the rows are in cache from the lookahead).
+    instead of fresh arrays, so a solver's loop does not fault in 48 MB per million states a
+    step; ``Q`` None there skips writing Q (a third of the pass's cost) and returns None for it.
     """
     S = arr.n_states
     pi_old = np.ascontiguousarray(policy, dtype=np.int64)
@@ -412,7 +383,6 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
         pi_new, r0, Q = np.empty(S, dtype=np.int64), np.empty(S), np.empty(S * arr.n_actions)
     else:
         pi_new, r0, Q = out
-    row_arrays = _NO_ROWS if rows is None else (rows.indptr, rows.indices, rows.data, rows.reward)
     chunk = CHUNK if S * arr.n_actions >= PARALLEL_MIN_ROWS else max(S, 1)
     n_chunks = max(1, (S + chunk - 1) // chunk)
     chunk_res = np.zeros(n_chunks)
@@ -420,8 +390,13 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
     kernel = _improve if n_chunks > 1 else _improve_serial
     with _scheduled(per_row=False):
         kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma),
-               arr.n_actions, pi_old, float(atol), pi_new, r0, Q, row_arrays, chunk_res, chunk_changed, chunk)
-    return pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0, Q.reshape(S, arr.n_actions)
+               arr.n_actions, pi_old, float(atol), pi_new, r0, _NO_Q if Q is None else Q, chunk_res, chunk_changed,
+               chunk)
+    return (pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0,
+            None if Q is None else Q.reshape(S, arr.n_actions))
+
+
+_NO_Q = np.zeros(0)
 
 
 # ---------------------------------------------------------------------- Krylov basis products
@@ -496,10 +471,9 @@ def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) ->
 
 
 @numba.njit(cache=True, inline="always")
-def _project_chunk(B, k, h, w, subtract, dots, scale, part, c, lo, hi):
-    # Entries lo..hi-1: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots), then w *= scale,
-    # ||w||^2 and sum(w) into part[c]. The chunk of B the subtraction reads is still in cache for
-    # the dots.
+def _project_chunk(B, k, h, w, subtract, dots, part, c, lo, hi):
+    # Entries lo..hi-1: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots), ||w||^2 and
+    # sum(w) into part[c]. The chunk of B the subtraction reads is still in cache for the dots.
     if subtract:
         for i in range(k):
             hc = h[i]
@@ -514,8 +488,7 @@ def _project_chunk(B, k, h, w, subtract, dots, scale, part, c, lo, hi):
     sq = 0.0
     sm = 0.0
     for t in range(lo, hi):
-        v = w[t] * scale
-        w[t] = v
+        v = w[t]
         sq += v * v
         sm += v
     part[c, k] = sq
@@ -523,37 +496,36 @@ def _project_chunk(B, k, h, w, subtract, dots, scale, part, c, lo, hi):
 
 
 @numba.njit(parallel=True, cache=True)
-def _project(B, k, h, w, subtract, dots, scale, part, chunk):
+def _project(B, k, h, w, subtract, dots, part, chunk):
     n = w.shape[0]
     for c in numba.prange(part.shape[0]):
-        _project_chunk(B, k, h, w, subtract, dots, scale, part, c, c * chunk, min(n, (c + 1) * chunk))
+        _project_chunk(B, k, h, w, subtract, dots, part, c, c * chunk, min(n, (c + 1) * chunk))
 
 
 @numba.njit(cache=True)
-def _project_serial(B, k, h, w, subtract, dots, scale, part, chunk):
+def _project_serial(B, k, h, w, subtract, dots, part, chunk):
     n = w.shape[0]
     for c in range(part.shape[0]):
-        _project_chunk(B, k, h, w, subtract, dots, scale, part, c, c * chunk, min(n, (c + 1) * chunk))
+        _project_chunk(B, k, h, w, subtract, dots, part, c, c * chunk, min(n, (c + 1) * chunk))
 
 
 def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, dots: bool = True,
-            scale: float = 1.0) -> tuple[np.ndarray, float, float]:
+            ) -> tuple[np.ndarray, float, float]:
     """One pass of Gram-Schmidt against the rows ``B[:k]``: ``w -= h @ B[:k]`` in place (when ``h``
-    is given), the coefficients ``B[:k] @ w`` (when ``dots``), then ``w *= scale`` and the new
-    ``w``'s ``||w||_2`` and ``sum(w)`` (GMRES's deflation needs the mean of each basis vector).
+    is given), then the coefficients ``B[:k] @ w`` (when ``dots``), ``||w||_2`` and ``sum(w)``
+    (GMRES's deflation needs the mean of each basis vector).
 
     Fused so that a GMRES step reads its basis three times (coefficients; subtraction and the
-    re-orthogonalization's coefficients; subtraction and normalization) in three parallel
-    regions, where separate products read it four times in five regions and normalize in a
-    pass of their own.
+    re-orthogonalization's coefficients; subtraction and the norm) in three parallel regions,
+    where separate products read it four times in five regions.
     """
     part = np.zeros((_n_chunks(w.shape[0]), k + 2))
     hv = np.zeros(max(k, 1)) if h is None else np.ascontiguousarray(h, dtype=np.float64)
     if w.shape[0] >= PARALLEL_MIN_ROWS:
         with _scheduled(per_row=False):
-            _project(B, k, hv, w, h is not None, dots, float(scale), part, CHUNK)
+            _project(B, k, hv, w, h is not None, dots, part, CHUNK)
     else:
-        _project_serial(B, k, hv, w, h is not None, dots, float(scale), part, CHUNK)
+        _project_serial(B, k, hv, w, h is not None, dots, part, CHUNK)
     sums = part.sum(axis=0)
     return sums[:k], float(np.sqrt(sums[k])), float(sums[k + 1])
 
@@ -578,7 +550,7 @@ def warm_up() -> None:
     gauss_seidel_expectation(pol, V.copy(), 0.5)
     apply_I_minus_gamma_P(pol, V, 0.5)
     improve(arr, V, 0.5, np.array([0, 1]), 1e-12)
-    improve(arr, V, 0.5, np.array([0, 1]), 1e-12, rows=policy_slots(arr))
+    improve(arr, V, 0.5, np.array([0, 1]), 1e-12, out=(np.empty(2, dtype=np.int64), np.empty(2), None))
     norms(V)
     project(np.ones((2, 2)), 1, V.copy(), np.ones(1))
     apply_I_minus_gamma_P(pol, V, 0.5, 1.0, out)

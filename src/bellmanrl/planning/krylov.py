@@ -5,8 +5,7 @@ GMRES minimizes the 2-norm; this version stops a cycle on a 2-norm estimate, the
 true sup-norm residual and continues until it is below the asked tolerance. Orthogonalization
 is classical Gram-Schmidt done twice (CGS2, as stable as modified Gram-Schmidt) with the basis
 held as rows of one array, so every step is one sparse product and three fused passes over the
-basis, the last of which also normalizes (:func:`kernels.project`; Saad & Schultz 1986; Giraud
-et al. 2005 for CGS2). The constant deflation is applied inside the products, and the buffers
+basis (:func:`kernels.project`; Saad & Schultz 1986; Giraud et al. 2005 for CGS2). The constant deflation is applied inside the products, and the buffers
 can be reused across solves (:class:`GmresWork`), so a step allocates nothing of size n. The basis
 products run in Numba's threads, not BLAS's, so two thread pools never fight over the cores.
 
@@ -112,20 +111,8 @@ def gmres(
             w = matvec(basis[j], c * means[j], basis[j + 1])  # the next vector is made in place
             used += 1
             h, _, _ = kernels.project(basis, j + 1, w)  # CGS2: coefficients,
-            h2, n1, _ = kernels.project(basis, j + 1, w, h)  # subtract them and take them again,
-            # subtract those and normalize in the same pass: by Pythagoras the norm after the
-            # second subtraction is sqrt(n1^2 - |h2|^2) (h2 holds w's remaining components in
-            # the orthonormal basis); exact unless w lay almost in the basis's span, where the
-            # difference cancels and the norm is measured in a pass of its own.
-            hn2 = n1 * n1 - float(h2 @ h2)
-            if hn2 > 0.25 * n1 * n1:
-                hn = float(np.sqrt(hn2))
-                _, _, mean_sum = kernels.project(basis, j + 1, w, h2, dots=False, scale=1.0 / hn)
-            else:
-                _, hn, w_sum = kernels.project(basis, j + 1, w, h2, dots=False)
-                if hn > 0.0:
-                    w *= 1.0 / hn
-                mean_sum = w_sum / hn if hn > 0.0 else 0.0
+            h2, _, _ = kernels.project(basis, j + 1, w, h)  # subtract them and take them again,
+            _, hn, w_sum = kernels.project(basis, j + 1, w, h2, dots=False)  # subtract those; norm, sum
             h += h2
             col = np.empty(j + 2)
             col[: j + 1] = h
@@ -144,7 +131,8 @@ def gmres(
             j_done = j + 1
             if abs(g[j + 1]) <= target or hn == 0.0 or used >= max_matvecs:
                 break
-            means[j + 1] = mean_sum / n
+            w *= 1.0 / hn
+            means[j + 1] = w_sum / hn / n
         k = j_done
         y = _upper_solve(H[:k, :k], g[:k])
         if c == 0.0:

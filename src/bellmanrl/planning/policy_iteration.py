@@ -169,17 +169,18 @@ def policy_iteration(
     Q, Q_of = None, None
     evaluated = policy
     # Buffers reused by every step (a fresh 1M-state step faulted in ~300 MB): GMRES's basis,
-    # two sets of improvement outputs (the new policy and its r0 are read while the other set
-    # is written), and the policy's rows, which each improvement pass fills for the next
-    # evaluation (nothing reads them during the pass).
+    # the policy's rows, Q, and two sets of the new policy and its r0 (one is read while the
+    # other is written).
     work = None if cfg.evaluation == "direct" else krylov.GmresWork(S)  # (untouched pages cost nothing)
-    outs = [(np.empty(S, dtype=np.int64), np.empty(S), np.empty(S * mdp.n_actions)) for _ in range(2)]
-    rows = kernels.policy_slots(arr)
-    pol = kernels.deterministic_policy_arrays(arr, policy)
+    outs = [(np.empty(S, dtype=np.int64), np.empty(S)) for _ in range(2)]
+    Q_buf = np.empty(S * mdp.n_actions)
+    pol, pol_of = None, None
     k = 0
     while True:
         k += 1
         tol_k = final_tol if (tight or cfg.evaluation == "direct") else max(final_tol, INEXACT_FACTOR * prev_res)
+        if pol_of is not policy:
+            pol, pol_of = kernels.deterministic_policy_arrays(arr, policy, out=pol), policy
         try:
             V, info = solve_policy_system(mdp, pol, method=cfg.evaluation, tol=tol_k, V0=V, r0=r0, work=work)
         except ImproperPolicyError as exc:
@@ -202,10 +203,13 @@ def policy_iteration(
             atol = max(atol, min(tol_k, prev_res))  # changes smaller than the solve's error are noise
         # Improvement as one compiled pass (same rule as improve_policy): new policy, how many
         # states changed, the Bellman optimality residual of V, and V's residual for the new system.
-        out = outs[1] if outs[0][0] is policy else outs[0]  # never the policy being improved
-        new_policy, n_changed, res, r0, Q = kernels.improve(arr, V, gamma, policy, atol, out=out, rows=rows)
-        pol = rows  # P_pi and r_pi of new_policy (equal to the evaluated ones when nothing changed)
-        Q_of = V
+        # Q is written only by a pass that can be the last (its solve reached the certificate's
+        # accuracy): writing it costs a third of the pass, and the rare miss one Q pass at the end.
+        pi_buf, r0_buf = outs[1] if outs[0][0] is policy else outs[0]  # never the policy being improved
+        maybe_last = min(tol_k, info["residual"]) <= final_tol
+        new_policy, n_changed, res, r0, Q = kernels.improve(arr, V, gamma, policy, atol,
+                                                            out=(pi_buf, r0_buf, Q_buf if maybe_last else None))
+        Q_of = V if Q is not None else None
         residuals.append(res)
         if callback is not None:
             callback(k, res)
