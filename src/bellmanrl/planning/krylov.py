@@ -3,9 +3,10 @@
 Why our own: the certificates of the planning solvers are sup-norm Bellman residuals, while
 GMRES minimizes the 2-norm; this version stops a cycle on a 2-norm estimate, then checks the
 true sup-norm residual and continues until it is below the asked tolerance. Orthogonalization
-is classical Gram-Schmidt done twice (CGS2, as stable as modified Gram-Schmidt) with the basis
-held as rows of one array, so every step is one sparse product and three fused passes over the
-basis (:func:`kernels.project`; Saad & Schultz 1986; Giraud et al. 2005 for CGS2). The constant deflation is applied inside the products, and the buffers
+is classical Gram-Schmidt, done twice (CGS2, as stable as modified Gram-Schmidt) where one pass
+would cancel much, with the basis held as rows of one array, so every step is one sparse
+product and two or three fused passes over the basis (:func:`kernels.project`; Saad & Schultz
+1986; Giraud et al. 2005 for CGS2; Daniel et al. 1976 for the test). The constant deflation is applied inside the products, and the buffers
 can be reused across solves (:class:`GmresWork`), so a step allocates nothing of size n. The basis
 products run in Numba's threads, not BLAS's, so two thread pools never fight over the cores.
 
@@ -21,6 +22,13 @@ from collections.abc import Callable
 import numpy as np
 
 from bellmanrl.planning import kernels
+
+
+#: A Gram-Schmidt step is repeated (CGS2) when subtracting the projection leaves less than this
+#: fraction of the vector's norm. A single pass loses orthogonality in proportion to
+#: ``||w|| / ||w - V h||``, at most 1 / 0.3 a step here; over a cycle of 20 steps on a basis that
+#: is discarded at the restart, and under the checked true residual, that is harmless.
+REORTHOGONALIZE = 0.3
 
 
 class GmresWork:
@@ -110,10 +118,16 @@ def gmres(
         for j in range(m):
             w = matvec(basis[j], c * means[j], basis[j + 1])  # the next vector is made in place
             used += 1
-            h, _, _ = kernels.project(basis, j + 1, w)  # CGS2: coefficients,
-            h2, _, _ = kernels.project(basis, j + 1, w, h)  # subtract them and take them again,
-            _, hn, w_sum = kernels.project(basis, j + 1, w, h2, dots=False)  # subtract those; norm, sum
-            h += h2
+            h, w_norm, _ = kernels.project(basis, j + 1, w)  # coefficients and ||w||
+            # By Pythagoras, subtracting h leaves ||w||^2 - |h|^2. Where that keeps at least
+            # REORTHOGONALIZE of w's norm, the subtraction cancels little and one pass is as
+            # orthogonal as two (Daniel, Gragg, Kaufman & Stewart 1976); else CGS2.
+            if w_norm * w_norm - float(h @ h) >= (REORTHOGONALIZE * w_norm) ** 2:
+                _, hn, w_sum = kernels.project(basis, j + 1, w, h, dots=False)  # subtract; norm, sum
+            else:
+                h2, _, _ = kernels.project(basis, j + 1, w, h)  # subtract and take them again,
+                _, hn, w_sum = kernels.project(basis, j + 1, w, h2, dots=False)  # subtract those; norm, sum
+                h += h2
             col = np.empty(j + 2)
             col[: j + 1] = h
             col[j + 1] = hn
