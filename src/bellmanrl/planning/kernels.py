@@ -485,12 +485,7 @@ def _project_chunk(B, k, h, w, subtract, dots, part, c, lo, hi):
             for t in range(lo, hi):
                 acc += B[i, t] * w[t]
             part[c, i] = acc
-    sq = 0.0
-    sm = 0.0
-    for t in range(lo, hi):
-        v = w[t]
-        sq += v * v
-        sm += v
+    sq, _, sm = _norms_range(w, lo, hi)
     part[c, k] = sq
     part[c, k + 1] = sm
 
