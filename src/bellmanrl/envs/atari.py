@@ -35,7 +35,8 @@ import numpy as np
 
 from bellmanrl.errors import UnknownEnvironmentError
 
-__all__ = ["AtariLives", "is_atari_id", "learning_signal", "make_atari", "register_ale"]
+__all__ = ["AtariLives", "AtariPipeline", "is_atari_id", "learning_signal", "make_atari", "make_atari_wrappers",
+           "register_ale"]
 
 #: The prefix of ale-py's Gymnasium ids.
 PREFIX = "ALE/"
@@ -98,18 +99,140 @@ class AtariLives(gymnasium.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class AtariPipeline(gymnasium.Wrapper):
+    """The whole pipeline of :func:`make_atari_wrappers` in one wrapper that drives the emulator itself.
+
+    Gymnasium's chain (``AtariPreprocessing``, :class:`AtariLives`, ``FrameStackObservation``)
+    goes through ``AtariEnv.step`` once per emulator *frame*, and that call copies the full RGB
+    screen every time although only the grayscale screens of the last two frames of a skip are
+    used: a fifth of a random agent's step went there. This wrapper calls ``ale.act`` four times
+    per agent step, reads the grayscale screen only where ``AtariPreprocessing`` reads it, and
+    keeps the stack itself. It draws the same random numbers (the no-op count from the game's
+    ``np_random``, sticky actions inside the emulator), in the same order, so it returns the
+    same observations, rewards, ends and lives as the wrapper chain, step for step
+    (``tests/test_atari.py`` checks it on fixed seeds and action sequences, through lost lives
+    and game overs). ``ale_py``'s C++ ``AtariVectorEnv`` was measured too and not taken: it
+    does not press FIRE after a lost life, draws its no-ops from another generator, and took
+    more CPU per step here than this wrapper (its worker thread).
+    """
+
+    def __init__(self, env, *, noop_max: int = 30, frame_skip: int = 4, screen_size: int = 84,
+                 frame_stack: int = FRAME_STACK):
+        import cv2  # the atari extra's; AtariPreprocessing resizes with it too
+
+        super().__init__(env)
+        game = env.unwrapped
+        if getattr(game, "_frameskip", None) != 1:
+            raise ValueError("AtariPipeline skips frames itself: make the game with frameskip=1")
+        if noop_max < 0 or frame_skip < 1 or screen_size < 1 or frame_stack < 1:
+            raise ValueError(f"AtariPipeline needs noop_max >= 0 and positive sizes, got noop_max={noop_max}, "
+                             f"frame_skip={frame_skip}, screen_size={screen_size}, frame_stack={frame_stack}")
+        self.ale = game.ale
+        self.action_set = game._action_set
+        meanings = game.get_action_meanings()
+        if noop_max > 0 and meanings[0] != "NOOP":
+            raise ValueError("no-op starts need the game's action 0 to be NOOP")
+        self.fire = meanings.index("FIRE") if "FIRE" in meanings else None
+        self.noop_max, self.frame_skip, self.size = int(noop_max), int(frame_skip), (int(screen_size), int(screen_size))
+        height, width = self.ale.getScreenDims()
+        self.screens = np.zeros((2, height, width), dtype=np.uint8)  # the last two frames of a skip
+        self.stack = np.zeros((frame_stack, screen_size, screen_size), dtype=np.uint8)
+        self.observation_space = gymnasium.spaces.Box(0, 255, self.stack.shape, np.uint8)
+        self.lives = 0
+        self._cv2 = cv2
+
+    def _frame(self) -> np.ndarray:
+        """The max over the last two screens, resized to 84x84 (``AtariPreprocessing._get_obs``)."""
+        if self.frame_skip > 1:
+            np.maximum(self.screens[0], self.screens[1], out=self.screens[0])
+        return self._cv2.resize(self.screens[0], self.size, interpolation=self._cv2.INTER_AREA)
+
+    def _skip(self, action: int) -> tuple[np.ndarray, float, bool, bool]:
+        """One agent step: ``frame_skip`` emulator frames, the last two screens kept (``AtariPreprocessing.step``)."""
+        ale, a, k = self.ale, self.action_set[action], self.frame_skip
+        reward, terminated, truncated = 0.0, False, False
+        for t in range(k):
+            reward += ale.act(a, 1.0)
+            terminated, truncated = ale.game_over(with_truncation=False), ale.game_truncated()
+            if terminated or truncated:
+                break
+            if t == k - 2:
+                ale.getScreenGrayscale(self.screens[1])
+            elif t == k - 1:
+                ale.getScreenGrayscale(self.screens[0])
+        return self._frame(), reward, terminated, truncated
+
+    def _info(self, life_lost: bool) -> dict[str, Any]:
+        ale = self.ale
+        return {"lives": ale.lives(), "episode_frame_number": ale.getEpisodeFrameNumber(),
+                "frame_number": ale.getFrameNumber(), "life_lost": life_lost}
+
+    def _new_game(self, seed, options) -> np.ndarray:
+        """Reset, then 1 to ``noop_max`` no-ops drawn from the game's generator (``AtariPreprocessing.reset``)."""
+        self.env.reset(seed=seed, options=options)
+        game, noop = self.env.unwrapped, self.action_set[0]
+        noops = game.np_random.integers(1, self.noop_max + 1) if self.noop_max > 0 else 0
+        for _ in range(noops):
+            self.ale.act(noop, 1.0)
+            if self.ale.game_over(with_truncation=False) or self.ale.game_truncated():
+                self.env.reset(seed=seed, options=options)
+        self.ale.getScreenGrayscale(self.screens[0])
+        self.screens[1].fill(0)
+        return self._frame()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        frame = self._new_game(seed, options)
+        if self.fire is not None:  # AtariLives.reset: serve the ball
+            frame, _, terminated, truncated = self._skip(self.fire)
+            if terminated or truncated:
+                frame = self._new_game(seed, options)
+        self.lives = self.ale.lives()
+        self.stack[:] = frame  # FrameStackObservation pads with the reset frame
+        return self.stack.copy(), self._info(False)
+
+    def step(self, action):
+        frame, reward, terminated, truncated = self._skip(int(action))
+        lives = self.ale.lives()
+        lost = lives < self.lives
+        self.lives = lives
+        if lost and self.fire is not None and not (terminated or truncated):  # AtariLives.step
+            frame, r2, terminated, truncated = self._skip(self.fire)
+            reward += r2
+            self.lives = self.ale.lives()
+        self.stack[:-1] = self.stack[1:]
+        self.stack[-1] = frame
+        return self.stack.copy(), reward, terminated, truncated, self._info(bool(lost))
+
+
+def _game(env_id: str, gym_packages, render_mode, kwargs):
+    from bellmanrl.envs.resolve import make
+
+    register_ale()
+    kwargs.pop("frameskip", None)
+    return make(env_id, gym_packages=gym_packages, frameskip=1, render_mode=render_mode, **kwargs)
+
+
 def make_atari(env_id: str, *, render_mode: str | None = None, noop_max: int = 30, frame_skip: int = 4,
                screen_size: int = 84, frame_stack: int = FRAME_STACK, gym_packages=(), **kwargs):
     """The preprocessed game ``env_id`` (see the module docstring): ``(4, 84, 84)`` uint8 frames.
 
     ``kwargs`` go to the game (``repeat_action_probability``, ``mode``, ``difficulty``, ...);
-    ``frameskip`` is fixed to 1 here, the skipping being done by ``AtariPreprocessing``.
+    ``frameskip`` is fixed to 1 here, the skipping being done by the pipeline. The pipeline is
+    :class:`AtariPipeline`, the same steps as :func:`make_atari_wrappers` in one wrapper.
     """
-    from bellmanrl.envs.resolve import make
+    env = _game(env_id, gym_packages, render_mode, kwargs)
+    return AtariPipeline(env, noop_max=noop_max, frame_skip=frame_skip, screen_size=screen_size,
+                         frame_stack=frame_stack)
 
-    register_ale()
-    kwargs.pop("frameskip", None)
-    env = make(env_id, gym_packages=gym_packages, frameskip=1, render_mode=render_mode, **kwargs)
+
+def make_atari_wrappers(env_id: str, *, render_mode: str | None = None, noop_max: int = 30, frame_skip: int = 4,
+                        screen_size: int = 84, frame_stack: int = FRAME_STACK, gym_packages=(), **kwargs):
+    """:func:`make_atari` built from Gymnasium's wrappers: the definition :class:`AtariPipeline` is checked against.
+
+    Slower (one ``AtariEnv.step`` per emulator frame); kept as the readable reference of what
+    each step does and for the test that the two agree.
+    """
+    env = _game(env_id, gym_packages, render_mode, kwargs)
     env = gymnasium.wrappers.AtariPreprocessing(env, noop_max=noop_max, frame_skip=frame_skip, screen_size=screen_size,
                                           terminal_on_life_loss=False, grayscale_obs=True, scale_obs=False)
     env = AtariLives(env)
@@ -119,7 +242,7 @@ def make_atari(env_id: str, *, render_mode: str | None = None, noop_max: int = 3
 def has_lives(env) -> bool:
     """Whether ``env`` (or a wrapper inside it) marks lost lives (:func:`make_atari` built it)."""
     while env is not None:
-        if isinstance(env, AtariLives):
+        if isinstance(env, (AtariLives, AtariPipeline)):
             return True
         env = getattr(env, "env", None)
     return False
