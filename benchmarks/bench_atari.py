@@ -1,28 +1,39 @@
 """DQN on Atari pixels, bellmanrl against Stable-Baselines3 in one run: agent steps per second.
 
 Both libraries train DQN with rl-baselines3-zoo's Atari hyperparameters (our ``--preset zoo``:
-buffer 100k, Adam 1e-4, batch 32, train every 4 steps, target every 1000, epsilon to 0.01 over
-10% of training) on the same game, with the same preprocessing (no-op starts, frame skip 4
-with max-pooling, 84x84 grayscale, 4 frames stacked, clipped rewards and lost lives for
-learning; SB3's ``AtariWrapper`` + ``VecFrameStack``, ours ``bellmanrl.envs.atari``), the same
-ALE v5 game (sticky actions 0.25, asked for with ``frameskip=1`` so that the wrappers skip), one
-environment, CPU, 1 torch thread each. The clock covers ``train`` / ``learn`` only.
+buffer 100k, Adam 1e-4, batch 32, learning from step 100k, train every 4 steps, target every
+1000, epsilon to 0.01 over 10% of training) on the same game, with the same preprocessing
+(no-op starts, frame skip 4 with max-pooling, 84x84 grayscale, 4 frames stacked, clipped
+rewards and lost lives for learning; SB3's ``AtariWrapper`` + ``VecFrameStack``, ours
+``bellmanrl.envs.atari``), the same ALE v5 game (sticky actions 0.25, asked for with
+``frameskip=1`` so that the wrappers skip), one environment, CPU, 1 torch thread each.
 
-One change to the zoo on both sides: ``learning_starts`` is 10k instead of 100k, since 50k
-steps with 100k random steps first would measure no learning at all; with 10k, 40k of the 50k
-steps train (10k gradient steps of the Nature CNN on 32 stacks).
+Two cases, both run by default, each game and library in turn:
+
+- **zoo** (``learning_starts`` 100k, the zoo's own): 50k steps are the zoo's random-start
+  phase, so they measure what a run does before its first gradient step -- the environment
+  pipeline, replay writes, random actions, logging;
+- **learning** (``learning_starts`` 10k, a change to the zoo on both sides): 40k of the 50k
+  steps train, one gradient step of the Nature CNN every 4 steps (the same torch convolutions
+  on both sides) and epsilon-greedy acting.
+
+The clock covers what a user's training call does: ours ``dqn.train(config)`` (which builds
+the environment, the networks and the replay, then trains), SB3's ``make_atari_env`` +
+``VecFrameStack`` + ``DQN(...)`` + ``learn``; importing the libraries is outside it.
 
 Usage::
 
-    python benchmarks/bench_atari.py                        # Breakout and Pong, 50k steps each
-    python benchmarks/bench_atari.py --steps 20000          # shorter, for a loaded machine
-    python benchmarks/bench_atari.py --quick                # 2k steps (learning from 1k): checks that it runs
+    python benchmarks/bench_atari.py                          # both cases, Breakout and Pong, 50k steps each
+    python benchmarks/bench_atari.py --learning-starts 10000  # the learning case only
+    python benchmarks/bench_atari.py --learning-steps 5000 --learning-starts 1000  # shorter learning case
+    python benchmarks/bench_atari.py --quick                  # 2k steps (learning from 1k): checks that it runs
 
 The goal is at least 2x SB3's steps per second. Each run reports agent steps per second of
 wall-clock time and per second of the process's CPU time: on a shared machine the wall clock
 measures the neighbours' load as much as the code, so the goal is judged on CPU time (one torch
-thread each, so CPU time is the work done). Each line prints both ratios and whether the goal
-was met. ``--json PATH`` writes the rows with date, machine and load (``_record.py``).
+thread each, so CPU time is the work done). Each line prints both ratios, the load average and
+whether the goal was met. ``--json PATH`` writes the rows with date, machine and load
+(``_record.py``), rewritten after each row so that an interrupted run keeps what it measured.
 """
 
 from __future__ import annotations
@@ -36,6 +47,7 @@ from _record import BenchmarkRecord
 
 GAMES = ("ALE/Breakout-v5", "ALE/Pong-v5")
 GOAL = 2.0
+ZOO_STARTS = 100_000  # rl-baselines3-zoo's learning_starts for Atari DQN
 
 
 def zoo(steps: int, learning_starts: int) -> dict:
@@ -66,6 +78,7 @@ def run_sb3(env_id: str, z: dict, seed: int) -> tuple[float, float, int]:
 
     register_ale()  # gym.register_envs(ale_py), which SB3 leaves to its user
     torch.set_num_threads(1)
+    t0, c0 = time.perf_counter(), time.process_time()
     env = VecFrameStack(make_atari_env(env_id, n_envs=1, seed=seed, env_kwargs={"frameskip": 1}), n_stack=4)
     model = DQN("CnnPolicy", env, learning_rate=z["learning_rate"], buffer_size=z["buffer_size"],
                 learning_starts=z["learning_starts"], batch_size=z["batch_size"], gamma=z["gamma"],
@@ -73,45 +86,70 @@ def run_sb3(env_id: str, z: dict, seed: int) -> tuple[float, float, int]:
                 gradient_steps=z["gradient_steps"], exploration_fraction=z["exploration_fraction"],
                 exploration_final_eps=z["exploration_final_eps"], max_grad_norm=z["max_grad_norm"],
                 seed=seed, verbose=0, device="cpu")
-    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(z["total_timesteps"])
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     episodes = len(model.ep_info_buffer)  # Monitor's games (up to its window of 100)
     env.close()
+    del model, env  # its replay buffer (two whole stacks a transition) before the next run
     return seconds, cpu, episodes
+
+
+def case_name(learning_starts: int) -> str:
+    return "zoo" if learning_starts == ZOO_STARTS else "learning"
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--games", default=",".join(GAMES), help="comma-separated ALE ids")
-    ap.add_argument("--steps", type=int, default=50_000, help="agent steps per run")
-    ap.add_argument("--learning-starts", type=int, default=10_000)
+    ap.add_argument("--steps", type=int, default=50_000, help="agent steps per run of the zoo case")
+    ap.add_argument("--learning-steps", type=int, default=None,
+                    help="agent steps per run of the learning case (default: --steps)")
+    ap.add_argument("--learning-starts", type=int, default=None,
+                    help="run one case only: the zoo case at 100000, else the learning case learning from this step "
+                         "(default: both, the zoo case then the learning case learning from 10000)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="2k steps, learning from 1k (a smoke run, figures meaningless)")
     ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON")
     args = ap.parse_args(argv)
-    steps, starts = (2_000, 1_000) if args.quick else (args.steps, args.learning_starts)
+    learning_steps = args.learning_steps or args.steps
+    if args.quick:
+        cases = [(2_000, 1_000)]
+    elif args.learning_starts is None:
+        cases = [(args.steps, ZOO_STARTS), (learning_steps, 10_000)]
+    elif args.learning_starts == ZOO_STARTS:
+        cases = [(args.steps, ZOO_STARTS)]
+    else:
+        cases = [(learning_steps, args.learning_starts)]
     import torch
 
     torch.set_num_threads(1)
     record = BenchmarkRecord("atari")
-    z = zoo(steps, starts)
-    print(f"bench_atari: torch {torch.__version__}, 1 thread, {os.cpu_count()} CPUs, {steps} steps "
-          f"(learning from {starts}), load average at start {os.getloadavg()[0]:.2f}", flush=True)
+    print(f"bench_atari: torch {torch.__version__}, 1 thread, {os.cpu_count()} CPUs, cases "
+          f"{', '.join(f'{case_name(s)} ({n} steps, learning from {s})' for n, s in cases)}, "
+          f"load average at start {os.getloadavg()[0]:.2f}", flush=True)
     ratios = []
-    for env_id in args.games.split(","):
-        ours_s, ours_cpu, ours_eps = run_ours(env_id, z, args.seed)
-        sb3_s, sb3_cpu, sb3_eps = run_sb3(env_id, z, args.seed)
-        ratio, cpu_ratio = sb3_s / ours_s, sb3_cpu / ours_cpu
-        ratios.append(cpu_ratio)
-        row = record.add(game=env_id, steps=steps, learning_starts=starts,
-                         bellmanrl_steps_per_s=round(steps / ours_s, 1), sb3_steps_per_s=round(steps / sb3_s, 1),
-                         ratio=round(ratio, 2), bellmanrl_steps_per_cpu_s=round(steps / ours_cpu, 1),
-                         sb3_steps_per_cpu_s=round(steps / sb3_cpu, 1), cpu_ratio=round(cpu_ratio, 2),
-                         goal_met="yes" if cpu_ratio >= GOAL else "no")
-        print(f"{env_id:16s} bellmanrl {steps / ours_s:6.1f} steps/s, {steps / ours_cpu:6.1f} per CPU s ({ours_eps} games) | "
-              f"SB3 {steps / sb3_s:6.1f} steps/s, {steps / sb3_cpu:6.1f} per CPU s | ratio {ratio:.2f}x wall, "
-              f"{cpu_ratio:.2f}x CPU (goal {GOAL:.0f}x: {'met' if cpu_ratio >= GOAL else 'not met'})", flush=True)
+    for steps, starts in cases:
+        z = zoo(steps, starts)
+        gradient_steps = max(steps - starts, 0) // z["train_freq"]
+        for env_id in args.games.split(","):
+            load = os.getloadavg()[0]
+            ours_s, ours_cpu, ours_eps = run_ours(env_id, z, args.seed)
+            sb3_s, sb3_cpu, sb3_eps = run_sb3(env_id, z, args.seed)
+            ratio, cpu_ratio = sb3_s / ours_s, sb3_cpu / ours_cpu
+            ratios.append(cpu_ratio)
+            load = round((load + os.getloadavg()[0]) / 2, 1)
+            record.add(case=case_name(starts), game=env_id, steps=steps, learning_starts=starts,
+                       gradient_steps=gradient_steps, load=load,
+                       bellmanrl_steps_per_cpu_s=round(steps / ours_cpu, 1), sb3_steps_per_cpu_s=round(steps / sb3_cpu, 1),
+                       cpu_ratio=round(cpu_ratio, 2), bellmanrl_steps_per_s=round(steps / ours_s, 1),
+                       sb3_steps_per_s=round(steps / sb3_s, 1), ratio=round(ratio, 2),
+                       goal_met="yes" if cpu_ratio >= GOAL else "no")
+            print(f"{case_name(starts):8s} {env_id:16s} bellmanrl {steps / ours_s:6.1f} steps/s, {steps / ours_cpu:6.1f} "
+                  f"per CPU s ({ours_eps} games) | SB3 {steps / sb3_s:6.1f} steps/s, {steps / sb3_cpu:6.1f} per CPU s | "
+                  f"ratio {ratio:.2f}x wall, {cpu_ratio:.2f}x CPU (goal {GOAL:.0f}x: "
+                  f"{'met' if cpu_ratio >= GOAL else 'not met'}) | load {load:.1f}", flush=True)
+            if args.json:
+                record.write(args.json)
     print(f"load average at end {os.getloadavg()[0]:.2f}")
     if args.json:
         print(f"wrote {record.write(args.json)}")

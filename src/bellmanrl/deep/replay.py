@@ -191,6 +191,14 @@ class FrameStore:
     def advance(self, next_obs: np.ndarray) -> np.ndarray:
         """Pointers of every env's next observation (which becomes current); returns a copy."""
         k = self.stack
+        if len(next_obs) == 1:  # one environment, the usual Atari DQN: no gathers, one frame pushed
+            row = self.cur[0]
+            if k == 1 or self._holds(row[1:], next_obs[0, :-1]):
+                row[:-1] = row[1:]
+                row[-1] = self._push_one(next_obs[0, -1])
+            else:
+                row[:] = self._push(next_obs[0])
+            return self.cur.copy()
         if k > 1:
             shifted = self.frames[self.cur[:, 1:] % self.n_frames]
             same = (shifted == next_obs[:, :-1]).reshape(len(next_obs), -1).all(axis=1)
@@ -208,6 +216,23 @@ class FrameStore:
                 else:
                     self.cur[i] = self._push(next_obs[i])
         return self.cur.copy()
+
+    def _push_one(self, frame: np.ndarray) -> int:
+        p = self.pushed
+        self.frames[p % self.n_frames] = frame
+        self.pushed = p + 1
+        return p
+
+    def _holds(self, ptrs: np.ndarray, frames: np.ndarray) -> bool:
+        """Whether the frames at pointers ``ptrs`` equal ``frames``; a slice, not a gather, when
+        they are consecutive in the ring (as the frames of one environment's stack are)."""
+        first, last = int(ptrs[0]), int(ptrs[-1])
+        start = first % self.n_frames
+        if last - first == len(ptrs) - 1 and start + len(ptrs) <= self.n_frames:
+            held = self.frames[start:start + len(ptrs)]
+        else:
+            held = self.frames[ptrs % self.n_frames]
+        return bool((held == frames).all())
 
     def gather(self, ptrs: np.ndarray) -> np.ndarray:
         """The stacks of pointer rows ``ptrs`` (any leading shape): ``(..., stack, *frame_shape)``."""

@@ -153,8 +153,8 @@ class AtariPipeline(gymnasium.Wrapper):
         reward, terminated, truncated = 0.0, False, False
         for t in range(k):
             reward += ale.act(a, 1.0)
-            terminated, truncated = ale.game_over(with_truncation=False), ale.game_truncated()
-            if terminated or truncated:
+            if ale.game_over():  # terminated or truncated: which one, asked only here
+                terminated, truncated = ale.game_over(with_truncation=False), ale.game_truncated()
                 break
             if t == k - 2:
                 ale.getScreenGrayscale(self.screens[1])
