@@ -23,9 +23,10 @@ the environment, the networks and the replay, then trains), SB3's ``make_atari_e
 
 Usage::
 
-    python benchmarks/bench_atari.py                          # both cases, Breakout and Pong, 50k steps each
-    python benchmarks/bench_atari.py --learning-starts 10000  # the learning case only
-    python benchmarks/bench_atari.py --learning-steps 5000 --learning-starts 1000  # shorter learning case
+    python benchmarks/bench_atari.py                        # both cases, Breakout and Pong, 50k steps each
+    python benchmarks/bench_atari.py --cases zoo            # the zoo case only
+    python benchmarks/bench_atari.py --cases learning --learning-starts 10000   # the learning case only
+    python benchmarks/bench_atari.py --learning-steps 5000 --learning-starts 1000  # a shorter learning case
     python benchmarks/bench_atari.py --quick                  # 2k steps (learning from 1k): checks that it runs
 
 The goal is at least 2x SB3's steps per second. Each run reports agent steps per second of
@@ -95,6 +96,7 @@ def run_sb3(env_id: str, z: dict, seed: int) -> tuple[float, float, int]:
 
 
 def case_name(learning_starts: int) -> str:
+    """``zoo`` for the zoo's own learning_starts, else ``learning``."""
     return "zoo" if learning_starts == ZOO_STARTS else "learning"
 
 
@@ -104,22 +106,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=50_000, help="agent steps per run of the zoo case")
     ap.add_argument("--learning-steps", type=int, default=None,
                     help="agent steps per run of the learning case (default: --steps)")
-    ap.add_argument("--learning-starts", type=int, default=None,
-                    help="run one case only: the zoo case at 100000, else the learning case learning from this step "
-                         "(default: both, the zoo case then the learning case learning from 10000)")
+    ap.add_argument("--learning-starts", type=int, default=10_000, help="where the learning case starts learning")
+    ap.add_argument("--cases", default="zoo,learning", help="comma-separated: zoo (learning from 100k), learning")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="2k steps, learning from 1k (a smoke run, figures meaningless)")
     ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON")
     args = ap.parse_args(argv)
+    chosen = args.cases.split(",")
+    if set(chosen) - {"zoo", "learning"}:
+        ap.error(f"--cases takes zoo and learning, got {args.cases!r}")
     learning_steps = args.learning_steps or args.steps
-    if args.quick:
-        cases = [(2_000, 1_000)]
-    elif args.learning_starts is None:
-        cases = [(args.steps, ZOO_STARTS), (learning_steps, 10_000)]
-    elif args.learning_starts == ZOO_STARTS:
-        cases = [(args.steps, ZOO_STARTS)]
-    else:
-        cases = [(learning_steps, args.learning_starts)]
+    cases = {"zoo": (args.steps, ZOO_STARTS), "learning": (learning_steps, args.learning_starts)}
+    cases = [(2_000, 1_000)] if args.quick else [cases[c] for c in chosen]
     import torch
 
     torch.set_num_threads(1)
