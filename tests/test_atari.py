@@ -151,16 +151,61 @@ def _fill(frame_envs, n_steps, n_envs=2, lengths=(5, 1, 7, 2), truncate=(1, 2), 
     return buf
 
 
+@pytest.mark.parametrize("n_envs", [1, 2])
 @pytest.mark.parametrize("n_step", [1, 3])
-def test_stacks_rebuilt_from_frames_stored_once_equal_the_stacks_stored_whole(n_step):
-    # episodes of 5, 1, 7 and 2 steps, the 2nd and 3rd truncated: every kind of boundary, two envs
-    whole = _fill(None, 120, n_step=n_step)
-    once = _fill(2, 120, n_step=n_step)
+def test_stacks_rebuilt_from_frames_stored_once_equal_the_stacks_stored_whole(n_step, n_envs):
+    # episodes of 5, 1, 7 and 2 steps, the 2nd and 3rd truncated: every kind of boundary; one env
+    # (the pointer shift without gathers) and two
+    whole = _fill(None, 120 * (3 - n_envs), n_envs=n_envs, n_step=n_step)
+    once = _fill(n_envs, 120 * (3 - n_envs), n_envs=n_envs, n_step=n_step)
     assert len(whole) == len(once) > 200
     idx = np.arange(len(whole))
     for a, b in zip(whole.take(idx), once.take(idx)):
         np.testing.assert_array_equal(a, b)
     assert once.frames.pushed < 1.6 * len(once)  # about one frame a transition, not eight
+
+
+def test_one_envs_live_stacks_equal_the_stacks_stored_whole_after_the_ring_wrapped():
+    # a ring of 30 + 3 + 16 + 64 frames, 300 steps: it wraps twice, and the shifted pointers of a
+    # stack straddle its end (the gathered, not sliced, comparison)
+    whole = _fill(None, 300, n_envs=1, capacity=30)
+    once = _fill(1, 300, n_envs=1, capacity=30)
+    assert once.frames.pushed > 2 * once.frames.n_frames
+    live = np.flatnonzero(~once.dead(np.arange(len(once))))
+    assert len(live) > 20
+    for a, b in zip(whole.take(live), once.take(live)):
+        np.testing.assert_array_equal(a, b)
+
+
+class NotAShift(gym.Env):
+    """Stacks of 4 random 6x6 frames, no frame shared with the last stack: nothing to store once."""
+
+    observation_space = gym.spaces.Box(0, 255, (4, 6, 6), np.uint8)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.np_random.integers(0, 256, (4, 6, 6), dtype=np.uint8), 0.0, False, False, {}
+
+
+def test_one_envs_stacks_that_are_not_shifts_are_stored_whole_and_rebuilt_exactly():
+    bufs = {}
+    for frame_envs in (None, 1):
+        env = NotAShift()
+        env.observation_space.seed(0)
+        envs = SameStepVectorEnv([lambda: env])
+        obs, _ = envs.reset(seed=0)
+        bufs[frame_envs] = buf = ReplayBuffer(50, (4, 6, 6), np.random.default_rng(0), obs_dtype=np.uint8,
+                                              frame_envs=frame_envs)
+        for _ in range(20):
+            obs, _, _ = step_into_replay(envs, obs, np.array([0]), buf, None, 0.9, np.uint8)
+    assert bufs[1].frames.pushed == 4 * 21  # every frame of every stack pushed
+    idx = np.arange(20)
+    for a, b in zip(bufs[None].take(idx), bufs[1].take(idx)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_a_hand_made_episode_boundary_is_rebuilt_exactly():
@@ -227,14 +272,69 @@ def _chain(env):
 
 
 @needs_ale
-def test_the_pipeline_is_gymnasiums_wrappers_in_sb3s_order_with_uint8_stacks():
-    env = make_env("ALE/Pong-v5")
-    chain = _chain(env)
+def test_the_reference_pipeline_is_gymnasiums_wrappers_in_sb3s_order():
+    from bellmanrl.envs.atari import make_atari_wrappers
+
+    chain = _chain(make_atari_wrappers("ALE/Pong-v5"))
     names = [type(e).__name__ for e in chain]
     assert names[:3] == ["FrameStackObservation", "AtariLives", "AtariPreprocessing"]
     assert type(chain[-1]).__name__ == "AtariEnv" and chain[-1]._frameskip == 1
     pre = chain[2]
     assert (pre.noop_max, pre.frame_skip, pre.screen_size, pre.terminal_on_life_loss) == (30, 4, (84, 84), False)
+    chain[0].close()
+
+
+def _play_both(env_id, n_steps, seed, **game_kwargs):
+    """Step :class:`AtariPipeline` and Gymnasium's wrapper chain with one seed and one action
+    sequence; assert every step equal; return what happened (lives lost, game ends, truncations)."""
+    from bellmanrl.envs.atari import make_atari, make_atari_wrappers
+
+    fast, ref = make_atari(env_id, **game_kwargs), make_atari_wrappers(env_id, **game_kwargs)
+    o_fast, i_fast = fast.reset(seed=seed)
+    o_ref, i_ref = ref.reset(seed=seed)
+    np.testing.assert_array_equal(o_fast, o_ref)
+    assert fast.observation_space == ref.observation_space and i_fast["lives"] == i_ref["lives"]
+    actions = np.random.default_rng(seed).integers(0, fast.action_space.n, n_steps)
+    seen = {"lost": 0, "terminated": 0, "truncated": 0}
+    for t, a in enumerate(actions):
+        o_fast, r_fast, te_fast, tr_fast, i_fast = fast.step(a)
+        o_ref, r_ref, te_ref, tr_ref, i_ref = ref.step(a)
+        assert (o_fast == o_ref).all() and o_fast.dtype == np.uint8, f"observations differ at step {t}"
+        assert (r_fast, te_fast, tr_fast) == (r_ref, te_ref, tr_ref), f"step {t}"
+        assert (i_fast["lives"], i_fast["life_lost"]) == (i_ref["lives"], i_ref["life_lost"]), f"step {t}"
+        seen["lost"] += i_fast["life_lost"]
+        seen["terminated"] += te_fast
+        seen["truncated"] += tr_fast
+        if te_fast or tr_fast:  # a new game: no seed, the games' generators go on in step
+            o_fast, _ = fast.reset()
+            o_ref, _ = ref.reset()
+            np.testing.assert_array_equal(o_fast, o_ref)
+    fast.close()
+    ref.close()
+    return seen
+
+
+@needs_ale
+def test_the_pipeline_equals_gymnasiums_wrapper_chain_through_lost_lives_and_game_overs():
+    # Breakout: FIRE after each lost life, sticky actions, 30 no-ops at random, games lost
+    seen = _play_both("ALE/Breakout-v5", 700, seed=3)
+    assert seen["lost"] >= 5 and seen["terminated"] >= 1
+
+
+@needs_ale
+def test_the_pipeline_equals_gymnasiums_wrapper_chain_through_truncations():
+    # Pong cut at 400 emulator frames (100 agent steps): the frame skip breaks off at a truncation
+    seen = _play_both("ALE/Pong-v5", 330, seed=5, max_num_frames_per_episode=401)
+    assert seen["truncated"] >= 3 and seen["terminated"] == 0
+
+
+@needs_ale
+def test_the_pipeline_drives_the_emulator_with_uint8_stacks():
+    from bellmanrl.envs.atari import AtariPipeline
+
+    env = make_env("ALE/Pong-v5")
+    assert isinstance(env, AtariPipeline) and env.unwrapped._frameskip == 1
+    assert (env.noop_max, env.frame_skip, env.size) == (30, 4, (84, 84))
     assert env.observation_space.shape == (4, 84, 84) and env.observation_space.dtype == np.uint8
     obs, _ = env.reset(seed=0)
     assert obs.shape == (4, 84, 84) and obs.dtype == np.uint8
