@@ -3,7 +3,10 @@
 An ``ALE/<Game>-v5`` id resolves through :func:`bellmanrl.envs.make` once ale-py is installed
 (``pip install bellmanrl[atari]``): :func:`register_ale` registers its games with Gymnasium the
 first time such an id is asked for. :func:`make_atari` builds the pipeline Stable-Baselines3's
-``AtariWrapper`` builds, from Gymnasium's own wrappers where they exist:
+``AtariWrapper`` builds. :func:`make_atari_wrappers` builds it from Gymnasium's own wrappers,
+the readable definition; :func:`make_atari` returns :class:`AtariPipeline`, which does the same
+steps in one wrapper that drives the emulator itself (a quarter less CPU a step) and is tested
+equal to the wrapper chain, step for step:
 
 1. ``gymnasium.make(id, frameskip=1)``: ALE v5 games skip 4 frames inside the emulator, with
    no max-pooling; the emulator is asked for every frame so that
@@ -105,15 +108,17 @@ class AtariPipeline(gymnasium.Wrapper):
     Gymnasium's chain (``AtariPreprocessing``, :class:`AtariLives`, ``FrameStackObservation``)
     goes through ``AtariEnv.step`` once per emulator *frame*, and that call copies the full RGB
     screen every time although only the grayscale screens of the last two frames of a skip are
-    used: a fifth of a random agent's step went there. This wrapper calls ``ale.act`` four times
-    per agent step, reads the grayscale screen only where ``AtariPreprocessing`` reads it, and
-    keeps the stack itself. It draws the same random numbers (the no-op count from the game's
-    ``np_random``, sticky actions inside the emulator), in the same order, so it returns the
-    same observations, rewards, ends and lives as the wrapper chain, step for step
-    (``tests/test_atari.py`` checks it on fixed seeds and action sequences, through lost lives
-    and game overs). ``ale_py``'s C++ ``AtariVectorEnv`` was measured too and not taken: it
-    does not press FIRE after a lost life, draws its no-ops from another generator, and took
-    more CPU per step here than this wrapper (its worker thread).
+    used. This wrapper calls ``ale.act`` four times per agent step, reads the grayscale screen
+    only where ``AtariPreprocessing`` reads it, and keeps the stack itself: 474 against 642 us
+    of CPU a random step of Breakout, 381 against 546 of Pong (16 Dec 2026, loaded machine).
+    It draws the same random numbers (the no-op count from the game's ``np_random``, sticky
+    actions inside the emulator) in the same order, so it returns the same observations,
+    rewards, ends and lives as the wrapper chain, step for step (``tests/test_atari.py``
+    checks it on fixed seeds and action sequences, through lost lives, game overs and
+    truncations). ``ale_py``'s C++ ``AtariVectorEnv`` was measured too and not taken: it
+    presses FIRE only on a reset (with the game going on across lives, not after a lost life),
+    draws its no-ops from its own generator, and took more CPU a step than this wrapper
+    (771 and 467 us, Breakout and Pong, one worker thread).
     """
 
     def __init__(self, env, *, noop_max: int = 30, frame_skip: int = 4, screen_size: int = 84,
