@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import subprocess
 import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -341,6 +342,11 @@ def test_the_pipeline_drives_the_emulator_with_uint8_stacks():
     assert (obs == obs[-1]).all()  # the first stack repeats the reset frame
     obs2, *_ = env.step(0)
     np.testing.assert_array_equal(obs2[:-1], obs[1:])  # a shift by one frame
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "different from the unwrapped version": the pipeline is a wrapper
+        check_env(env, skip_render_check=True)  # spaces, seeding determinism, and remade from its spec
     env.close()
 
 

@@ -102,7 +102,7 @@ class AtariLives(gymnasium.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-class AtariPipeline(gymnasium.Wrapper):
+class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
     """The whole pipeline of :func:`make_atari_wrappers` in one wrapper that drives the emulator itself.
 
     Gymnasium's chain (``AtariPreprocessing``, :class:`AtariLives`, ``FrameStackObservation``)
@@ -125,7 +125,9 @@ class AtariPipeline(gymnasium.Wrapper):
                  frame_stack: int = FRAME_STACK):
         import cv2  # the atari extra's; AtariPreprocessing resizes with it too
 
-        super().__init__(env)
+        gymnasium.utils.RecordConstructorArgs.__init__(self, noop_max=noop_max, frame_skip=frame_skip,
+                                                       screen_size=screen_size, frame_stack=frame_stack)
+        gymnasium.Wrapper.__init__(self, env)
         game = env.unwrapped
         if getattr(game, "_frameskip", None) != 1:
             raise ValueError("AtariPipeline skips frames itself: make the game with frameskip=1")
