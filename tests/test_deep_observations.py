@@ -80,7 +80,8 @@ def test_ppo_learns_a_channels_last_image_env_with_the_cnn():
 def test_every_policy_gradient_algorithm_puts_images_through_the_cnn(module):
     cfg = module.Config(env_id="hwc-corridor", total_timesteps=64, seed=0, n_envs=2)
     res = module.train(cfg, env_fn=HWCCorridor)
-    assert any(k.startswith("actor.0.conv") for k in res.state["model"])  # the CNN body, not an MLP on pixels
+    body = "trunk.conv" if module is a2c else "actor.0.conv"  # A2C's heads share one CNN, REINFORCE has an actor only
+    assert any(k.startswith(body) for k in res.state["model"])  # the CNN body, not an MLP on pixels
     assert res.state["spaces"]["image"] == [36, 36, 3]
 
 

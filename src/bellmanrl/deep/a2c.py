@@ -55,6 +55,7 @@ class Config(PGConfig):
     vf_coef : Weight of the value loss.
     max_grad_norm : Global gradient-norm clip.
     normalize_advantage : Normalize advantages over each rollout.
+    share_features_extractor : Images: one Nature CNN feeds the policy and value heads (SB3's CnnPolicy); false: one CNN each.
     """
 
     ALGO: ClassVar[str] = NAME
@@ -70,9 +71,12 @@ class Config(PGConfig):
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     normalize_advantage: bool = False
+    share_features_extractor: bool = True
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"nstep": "n_step"}
+    #: Fields added later, with the value runs saved before them trained with (one CNN per head).
+    ADDED_FIELDS: ClassVar[dict[str, object]] = {"share_features_extractor": False}
 
     def __post_init__(self):
         super().__post_init__()
@@ -85,6 +89,8 @@ class Config(PGConfig):
              f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
         need(self.optimizer in ("rmsprop", "adam"), f"optimizer must be 'rmsprop' or 'adam', got {self.optimizer!r}")
         need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")
+        need(isinstance(self.share_features_extractor, bool),
+             f"share_features_extractor must be true or false, got {self.share_features_extractor!r}")
 
 
 def build_model(config, info: tuple) -> ActorCritic:
@@ -92,7 +98,7 @@ def build_model(config, info: tuple) -> ActorCritic:
     obs_dim, discrete, act_dim, _, _ = info[:5]
     return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
                        ortho_init=config.ortho_init, log_std_init=config.log_std_init,
-                       image=getattr(info, "image", None))
+                       image=getattr(info, "image", None), share_features_extractor=config.share_features_extractor)
 
 
 def _optimizer(config, params) -> torch.optim.Optimizer:
@@ -100,6 +106,20 @@ def _optimizer(config, params) -> torch.optim.Optimizer:
         return torch.optim.RMSprop(params, lr=config.learning_rate, alpha=0.99, eps=config.optimizer_eps,
                                    foreach=True)
     return torch.optim.Adam(params, lr=config.learning_rate, eps=config.optimizer_eps, foreach=True)
+
+
+def a2c_loss(model: ActorCritic, obs, actions, advantages, returns, vf_coef: float, ent_coef: float):
+    """A2C's loss ``-mean(A log pi(a|s)) + vf_coef * mean((V - R)^2) - ent_coef * mean(entropy)``;
+    return ``(loss, policy_loss, value_loss, entropy)``, with autograd.
+
+    One :meth:`~bellmanrl.deep.networks.ActorCritic.evaluate_actions` gives the log-probabilities
+    and the values, so a CNN shared by the two heads runs once and the value loss trains it too.
+    """
+    logp, entropy, values = model.evaluate_actions(obs, actions)
+    pg_loss = -(advantages * logp).mean()
+    v_loss = pgm.clipped_value_loss(values, returns)
+    ent = entropy.mean()
+    return pg_loss + vf_coef * v_loss - ent_coef * ent, pg_loss, v_loss, ent
 
 
 def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
@@ -150,11 +170,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         if config.normalize_advantage:
             b_adv = pgm.normalize(b_adv)
 
-        logp, entropy = model.log_prob_entropy(b_obs, b_act)
-        pg_loss = -(b_adv * logp).mean()
-        v_loss = pgm.clipped_value_loss(model.value(b_obs), b_ret)
-        ent = entropy.mean()
-        loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * ent
+        loss, pg_loss, v_loss, ent = a2c_loss(model, b_obs, b_act, b_adv, b_ret, config.vf_coef, config.ent_coef)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm, foreach=True)

@@ -1,5 +1,6 @@
 """Networks shared by the deep algorithms: an MLP, a small CNN for images, a dueling Q head,
-and the policy-gradient family's :class:`ActorCritic` (policy and value networks).
+and the policy-gradient family's :class:`ActorCritic` (policy and value networks, on pixels
+optionally one shared CNN).
 
 Kept deliberately plain (``nn.Sequential`` of ``nn.Linear`` and an activation) so that a reader
 sees the architecture at a glance and the forward pass costs as few Python calls as possible.
@@ -287,7 +288,12 @@ LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 class ActorCritic(nn.Module):
-    """Policy ``pi(a|s)`` and, when ``critic`` is true, state value ``V(s)``; separate MLPs.
+    """Policy ``pi(a|s)`` and, when ``critic`` is true, state value ``V(s)``.
+
+    Vector observations: two separate MLPs. Image observations: the Nature CNN
+    (:class:`SmallCNN`) with a linear policy head and a linear value head, either one CNN
+    shared by both heads (``share_features_extractor``, Stable-Baselines3's ``CnnPolicy``
+    default, which rl-baselines3-zoo's Atari presets train) or one CNN per head.
 
     Parameters
     ----------
@@ -307,16 +313,34 @@ class ActorCritic(nn.Module):
         SB3/baselines; else PyTorch's default.
     log_std_init
         Initial ``log sigma`` of the Gaussian policy.
+    image
+        The image shape of the observations (then ``obs_dim`` is its flat size), or None.
+    share_features_extractor
+        With ``image``: one CNN ``trunk`` feeds both heads, so the value loss trains the
+        features the policy reads (SB3's ``share_features_extractor=True``); the heads are
+        then ``actor`` and ``critic``, linear layers on the trunk's 512 features. False: the
+        actor and the critic each own a CNN. Ignored for vector observations.
     """
 
     def __init__(self, obs_dim: int, discrete: bool, act_dim: int, hidden: Sequence[int] = (64, 64),
                  act: str = "tanh", critic: bool = True, ortho_init: bool = True, log_std_init: float = 0.0,
-                 image: Sequence[int] | None = None):
+                 image: Sequence[int] | None = None, share_features_extractor: bool = False):
         super().__init__()
         init = "orthogonal" if ortho_init else "default"
         self.discrete = bool(discrete)
         self.act_dim = int(act_dim)
-        if image is not None:
+        self.trunk: SmallCNN | None = None
+        if image is not None and share_features_extractor:
+            if not critic:
+                raise ConfigError("a shared features extractor needs a critic to share it with")
+            self.trunk = SmallCNN(tuple(int(d) for d in image))
+            if ortho_init:  # SB3 initializes its features extractor orthogonally, gain sqrt 2
+                for m in self.trunk.modules():
+                    if isinstance(m, (nn.Conv2d, nn.Linear)):
+                        init_layer(m, math.sqrt(2.0))
+            self.actor = _linear_head(self.trunk.out_features, act_dim, 0.01 if ortho_init else None)
+            self.critic = _linear_head(self.trunk.out_features, 1, 1.0 if ortho_init else None)
+        elif image is not None:
             # Images: the Nature CNN body (channels first or last, scaled inside) and a linear
             # head, one body for the actor and one for the critic, as SB3's CnnPolicy with
             # share_features_extractor=False; observations arrive flat and are reshaped inside.
@@ -327,18 +351,22 @@ class ActorCritic(nn.Module):
             self.critic = MLP(obs_dim, 1, tuple(hidden), act, init=init, out_gain=1.0) if critic else None
         if not self.discrete:
             self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
-        self._plain_actor = plain_mlp(self.actor)
+        self._plain_actor = plain_mlp(self.actor) if self.trunk is None else None
+
+    def _features(self, obs: torch.Tensor) -> torch.Tensor:
+        """What the heads read: the shared trunk's features, or the observation itself."""
+        return obs if self.trunk is None else self.trunk(obs)
 
     def _actor_out(self, obs: torch.Tensor) -> torch.Tensor:
         """The actor's output; without autograd through :func:`mlp_forward` (fewer Python calls)."""
         if self._plain_actor is not None and not torch.is_grad_enabled():
             return mlp_forward(self._plain_actor, obs)[0]
-        return self.actor(obs)
+        return self.actor(self._features(obs))
 
     # -- values -------------------------------------------------------------------------
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """``V(s)`` of a batch, shape ``(B,)``."""
-        return self.critic(obs).squeeze(-1)
+        return self.critic(self._features(obs)).squeeze(-1)
 
     # -- the policy ----------------------------------------------------------------------
     def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -347,7 +375,16 @@ class ActorCritic(nn.Module):
         Discrete: Gumbel-max, ``argmax(logits + Gumbel noise)``, one uniform draw per logit.
         Continuous: ``mu + sigma * eps``; the unclipped action is returned (the env clips).
         """
-        out = self._actor_out(obs)
+        return self._draw(self._actor_out(obs), generator)
+
+    def sample_value(self, obs: torch.Tensor, generator: torch.Generator | None = None):
+        """``(actions, log_probs, V(s))``: :meth:`sample` (the same draws) and :meth:`value`,
+        the shared trunk run once for both (a rollout's acting step, as SB3's ``forward``)."""
+        h = self._features(obs)
+        a, logp = self._draw(self.actor(h), generator)
+        return a, logp, self.critic(h).squeeze(-1)
+
+    def _draw(self, out: torch.Tensor, generator: torch.Generator | None):
         if self.discrete:
             log_p = torch.log_softmax(out, dim=-1)
             u = torch.rand(out.shape, generator=generator).clamp_(min=1e-20)
@@ -364,7 +401,21 @@ class ActorCritic(nn.Module):
 
         ``entropy=False`` skips the entropy (returned as None) where the loss does not use it.
         """
-        out = self.actor(obs)
+        return self._log_prob_entropy(self.actor(self._features(obs)), actions, entropy)
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor,
+                         entropy: bool = True) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """``(log pi(a|s), entropy, V(s))`` with gradients, for an actor-critic loss.
+
+        The shared trunk runs once and both heads read its features, so the value loss's
+        gradient reaches the trunk with the policy's (SB3's ``evaluate_actions``); separate
+        networks give exactly :meth:`log_prob_entropy` and :meth:`value`.
+        """
+        h = self._features(obs)
+        logp, ent = self._log_prob_entropy(self.actor(h), actions, entropy)
+        return logp, ent, self.critic(h).squeeze(-1)
+
+    def _log_prob_entropy(self, out: torch.Tensor, actions: torch.Tensor, entropy: bool):
         if self.discrete:
             log_p = torch.log_softmax(out, dim=-1)
             logp = log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
@@ -377,16 +428,20 @@ class ActorCritic(nn.Module):
 
     def mode(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic action: argmax of the logits, or the Gaussian mean."""
-        out = self.actor(obs)
+        out = self.actor(self._features(obs))
         return torch.argmax(out, dim=-1) if self.discrete else out
+
+
+def _linear_head(in_features: int, out_dim: int, gain: float | None) -> nn.Linear:
+    head = nn.Linear(in_features, out_dim)
+    if gain is not None:
+        init_layer(head, gain)
+    return head
 
 
 def _cnn_head(image: Sequence[int], out_dim: int, gain: float | None) -> nn.Sequential:
     body = SmallCNN(tuple(int(d) for d in image))
-    head = nn.Linear(body.out_features, out_dim)
-    if gain is not None:
-        init_layer(head, gain)
-    return nn.Sequential(body, head)
+    return nn.Sequential(body, _linear_head(body.out_features, out_dim, gain))
 
 
 def env_actions(actions: torch.Tensor, discrete: bool, low, high) -> np.ndarray:

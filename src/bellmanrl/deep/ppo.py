@@ -65,6 +65,7 @@ class Config(PGConfig):
     target_kl : Stop the epochs of an update early when the approximate KL exceeds 1.5x this (None: never).
     optimizer_eps : Adam epsilon (SB3 uses 1e-5 for PPO).
     hand_gradients : Compute the loss gradient by the written-out chain rule (same numbers, faster) instead of autograd.
+    share_features_extractor : Images: one Nature CNN feeds the policy and value heads (SB3's CnnPolicy); false: one CNN each.
     """
 
     ALGO: ClassVar[str] = NAME
@@ -84,9 +85,12 @@ class Config(PGConfig):
     target_kl: float | None = None
     optimizer_eps: float = 1e-5
     hand_gradients: bool = True
+    share_features_extractor: bool = True
 
     #: Old names of renamed fields, still read from config files and saved runs for one release.
     RENAMED_FIELDS: ClassVar[dict[str, str]] = {"adam_eps": "optimizer_eps"}
+    #: Fields added later, with the value runs saved before them trained with (one CNN per head).
+    ADDED_FIELDS: ClassVar[dict[str, object]] = {"share_features_extractor": False}
 
     def __post_init__(self):
         super().__post_init__()
@@ -101,6 +105,8 @@ class Config(PGConfig):
             need(getattr(self, name) in ("constant", "linear"),
                  f"{name} must be 'constant' or 'linear', got {getattr(self, name)!r}")
         need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")
+        need(isinstance(self.share_features_extractor, bool),
+             f"share_features_extractor must be true or false, got {self.share_features_extractor!r}")
 
 
 def build_model(config, envs_or_info) -> ActorCritic:
@@ -109,13 +115,13 @@ def build_model(config, envs_or_info) -> ActorCritic:
     obs_dim, discrete, act_dim, _, _ = info[:5]
     return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
                        ortho_init=config.ortho_init, log_std_init=config.log_std_init,
-                       image=getattr(info, "image", None))
+                       image=getattr(info, "image", None), share_features_extractor=config.share_features_extractor)
 
 
 def hand_gradient_layers(model: ActorCritic, config) -> tuple | None:
     """The layers for :func:`loss_and_grads` when it applies (plain tanh/relu MLPs, no value
-    clipping); None means: use autograd."""
-    if config.clip_range_vf is not None:
+    clipping, no shared CNN); None means: use autograd."""
+    if config.clip_range_vf is not None or model.trunk is not None:
         return None
     actor, critic = plain_mlp(model.actor), plain_mlp(model.critic)
     return None if actor is None or critic is None else (actor, critic)
@@ -161,6 +167,26 @@ def loss_and_grads(model: ActorCritic, layers: tuple, obs, actions, old_log_prob
     v_loss = (err * err).mean()
     ent = ent_each.mean()
     return logp, pg_loss + vf_coef * v_loss - ent_coef * ent, pg_loss, v_loss, ent
+
+
+def autograd_loss(model: ActorCritic, obs, actions, old_log_prob, old_values, advantages, returns, clip: float,
+                  config: Config, entropy: bool = True):
+    """PPO's loss ``ppo_clip_loss + vf_coef * value_loss - ent_coef * entropy`` with autograd;
+    return ``(log_prob, loss, policy_loss, value_loss, entropy)``.
+
+    One :meth:`~bellmanrl.deep.networks.ActorCritic.evaluate_actions` gives the log-probabilities
+    and the values, so a CNN shared by the two heads runs once and the value loss trains it too
+    (SB3's ``CnnPolicy``). ``entropy=False`` skips the entropy (then None) where ``ent_coef`` is
+    0 and the loss is not logged.
+    """
+    logp, ent_each, values = model.evaluate_actions(obs, actions, entropy=entropy)
+    pg_loss = pgm.ppo_clip_loss(logp, old_log_prob, advantages, clip)
+    v_loss = pgm.clipped_value_loss(values, returns, old_values, config.clip_range_vf)
+    loss = pg_loss + config.vf_coef * v_loss
+    ent = None if ent_each is None else ent_each.mean()
+    if config.ent_coef != 0.0:
+        loss = loss - config.ent_coef * ent
+    return logp, loss, pg_loss, v_loss, ent
 
 
 def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
@@ -243,16 +269,10 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
                     else:
                         logp = res
                 else:
-                    logp, entropy = model.log_prob_entropy(mb_obs, mb_act, entropy=use_ent or last_epoch)
-                    pg_loss = pgm.ppo_clip_loss(logp, mb_logp, mb_adv, clip_eff)
-                    v_loss = pgm.clipped_value_loss(model.value(mb_obs), mb_ret, mb_val, config.clip_range_vf)
-                    loss = pg_loss + config.vf_coef * v_loss
-                    if use_ent:
-                        loss = loss - config.ent_coef * entropy.mean()
+                    logp, loss, pg_loss, v_loss, ent = autograd_loss(model, mb_obs, mb_act, mb_logp, mb_val, mb_adv,
+                                                                     mb_ret, clip_eff, config, use_ent or last_epoch)
                     flat.grad.zero_()
                     loss.backward()
-                    if last_epoch:
-                        ent = entropy.mean()
                 opt.step(config.max_grad_norm)
                 if config.target_kl is not None or last_epoch:
                     with torch.no_grad():

@@ -110,7 +110,8 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
     buffer before the next step, so ``envs`` may run with ``copy = False`` (it then returns
     its own observation array, overwritten by every step). Only the policy runs per step; the
     critic values ``V(s_t)``, ``V(s_T)`` and those of the final observations of truncated
-    episodes are computed afterwards in one batched forward pass.
+    episodes are computed afterwards in one batched forward pass (``V(s_t)`` comes with each
+    action instead where a trunk shared by actor and critic has already computed its features).
     """
     T, N = buf.rewards.shape
     discrete = model.discrete
@@ -120,6 +121,9 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
     # per rollout, so the views always point at the current parameter storage); the random
     # draws still come from ``generator`` in the same shapes, so the streams are unchanged.
     fwd = compiled_mlp(model._plain_actor) if model._plain_actor is not None else None
+    # A shared trunk (a CNN feeding both heads) gives V(s_t) with the action, for free: then
+    # only V(s_T) and the final observations' values are left for the batched pass.
+    shared = model.trunk is not None
     b_obs, b_act, b_logp = buf.obs.numpy(), buf.actions.numpy(), buf.log_probs.numpy()
     if not discrete:
         log_std = model.log_std.detach().numpy()
@@ -137,7 +141,10 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
                 env_a = a_np if discrete else np.clip(a_np, low, high)
             else:
                 obs_t = torch.from_numpy(obs_np)
-                a, logp = model.sample(obs_t, generator)
+                if shared:
+                    a, logp, buf.values[t] = model.sample_value(obs_t, generator)
+                else:
+                    a, logp = model.sample(obs_t, generator)
                 buf.obs[t] = obs_t
                 buf.actions[t] = a
                 buf.log_probs[t] = logp
@@ -155,12 +162,14 @@ def collect_rollout(envs, model: ActorCritic, buf: Rollout, obs: np.ndarray, gen
             for ret, length in tracker.update(r, done):
                 run.log_episode(step, ret, length)
         last = torch.from_numpy(np.asarray(obs, dtype=np.float32).reshape(N, -1))
-        parts = [buf.obs.reshape(T * N, -1), last] + [torch.from_numpy(f[2]) for f in finals]
+        parts = ([] if shared else [buf.obs.reshape(T * N, -1)]) + [last] + [torch.from_numpy(f[2]) for f in finals]
         v = model.value(torch.cat(parts))
-        buf.values.copy_(v[:T * N].reshape(T, N))
-        buf.last_values = v[T * N:T * N + N].numpy()
+        k = 0 if shared else T * N
+        if not shared:
+            buf.values.copy_(v[:k].reshape(T, N))
+        buf.last_values = v[k:k + N].numpy()
         buf.final_values[:] = 0.0
-        k = T * N + N
+        k += N
         for t, idx, fo in finals:
             buf.final_values[t, idx] = v[k:k + len(idx)].numpy()
             k += len(idx)

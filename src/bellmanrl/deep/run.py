@@ -229,7 +229,8 @@ def load_run(run_dir: str | Path):
     state = load_checkpoint(run_dir / CHECKPOINT_NAME)
     module = get_algorithm(str(state["algo"]))
     try:
-        config = config_from_dict(module.Config, dict(state["config"]))
+        # a field the saved config lacks was added after the run: it trained with the field's old meaning
+        config = config_from_dict(module.Config, {**getattr(module.Config, "ADDED_FIELDS", {}), **dict(state["config"])})
     except BellmanRLError as exc:
         raise CheckpointError(f"{run_dir / CHECKPOINT_NAME}: its config is not valid: {exc}") from None
     try:  # the networks must fit the weights: a damaged checkpoint fails here, not mid-run

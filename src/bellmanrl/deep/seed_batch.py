@@ -124,10 +124,10 @@ class SeedBatch:
 
 
 def plain_mlp_batchable(model: ActorCritic) -> bool:
-    """Whether ``model`` can be stacked: plain MLP actor and critic (no image body)."""
+    """Whether ``model`` can be stacked: plain MLP actor and critic (no image body, shared or not)."""
     from bellmanrl.deep.mlp_backprop import plain_mlp
 
-    return model.critic is not None and plain_mlp(model.actor) is not None and plain_mlp(model.critic) is not None
+    return model.critic is not None and model.trunk is None and plain_mlp(model.actor) is not None and plain_mlp(model.critic) is not None
 
 
 def probe_info(config, env_fn: Callable | None = None) -> SpaceInfo:
