@@ -7,6 +7,7 @@ not installed); one slow end-to-end run trains DQN on Pong through the CLI and r
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import subprocess
 import sys
@@ -298,6 +299,36 @@ def test_dqn_trains_a_few_hundred_steps_on_pong_from_frames_stored_once():
     res = dqn.train(cfg)
     assert res.steps == 160 and res.stop_reason == "done"
     assert res.state["obs_shape"] == [4, 84, 84]
+
+
+@needs_ale
+@pytest.mark.slow
+def test_ppo_with_one_shared_cnn_trains_on_pong_saves_resumes_to_the_step_and_evaluates(tmp_path):
+    from bellmanrl.deep import ppo
+    from bellmanrl.deep.evaluation import evaluate
+    from bellmanrl.deep.registry import resolve_config
+    from bellmanrl.deep.run import Run
+
+    _, zoo = resolve_config("ppo", "ALE/Pong-v5", preset="zoo")
+    assert zoo.share_features_extractor  # the zoo's CnnPolicy: one features extractor for both heads
+    cfg = dataclasses.replace(zoo, total_timesteps=128, n_envs=2, n_steps=32, batch_size=32, n_epochs=1)
+    run_dir = tmp_path / "pong"
+    first = ppo.train(cfg, Run(run_dir, algo="ppo", config=cfg, checkpoint_every=64, tensorboard=False))
+    assert first.steps == 128 and first.state["step"] == 128
+    keys = first.state["model"].keys()
+    assert sum(k.endswith("conv.0.weight") for k in keys) == 1 and "trunk.conv.0.weight" in keys
+    assert first.state["model"]["actor.weight"].shape == (6, 512)  # Pong's six actions on the 512 features
+
+    run, state, module, config = Run.resume(run_dir, tensorboard=False)
+    assert module is ppo and config.share_features_extractor and int(state["step"]) == 128
+    config = dataclasses.replace(config, total_timesteps=256)
+    run.config = config
+    again = ppo.train(config, run, resume_state=state)
+    assert again.steps == 256 and again.state["step"] == 256
+    assert first.state["optimizer"]["step"] == 4 and again.state["optimizer"]["step"] == 8  # 4 gradient steps a leg
+    report = evaluate(run_dir, episodes=1)
+    score = report["returns"][0]
+    assert -21 <= score <= 21 and score == int(score)  # a whole game's true score
 
 
 @needs_ale
