@@ -8,6 +8,7 @@ and vector observations left exactly as they were; runs saved before the field e
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -16,9 +17,11 @@ import torch
 from test_deep_observations import HWCCorridor
 
 from bellmanrl.deep import a2c, ppo
+from bellmanrl.deep.envs import EpisodeStats, make_envs, space_info
 from bellmanrl.deep.flat import FlatAdam, FlatParams
 from bellmanrl.deep.networks import ActorCritic, SmallCNN
 from bellmanrl.deep.pg_checkpoint import info_from_checkpoint
+from bellmanrl.deep.rollout import Rollout, collect_rollout
 from bellmanrl.deep.run import CHECKPOINT_NAME, Run, load_checkpoint, load_run, save_checkpoint
 from bellmanrl.errors import ConfigError
 
@@ -86,6 +89,25 @@ def test_acting_draws_as_sample_does_and_returns_the_value_of_the_same_features(
     torch.testing.assert_close(v, v_ref)
 
 
+def test_a_rollout_stores_the_values_of_the_features_it_acted_from():
+    envs, obs = make_envs("hwc-corridor", 2, seed=0, env_fn=HWCCorridor)
+    envs.copy = False
+    info = space_info(envs)
+    torch.manual_seed(0)
+    model = ppo.build_model(ppo.Config(), info)
+    assert model.trunk is not None
+    T, N = 16, 2
+    buf = Rollout.empty(T, N, info.obs_dim, True, info.act_dim)
+    nxt, step = collect_rollout(envs, model, buf, obs, torch.Generator().manual_seed(0), EpisodeStats(N),
+                                Run(None, algo="ppo", config=ppo.Config()), 0)
+    envs.close()
+    assert step == T * N
+    with torch.no_grad():  # the batched pass the separate networks make, to float rounding
+        torch.testing.assert_close(buf.values, model.value(buf.obs.reshape(T * N, -1)).reshape(T, N))
+        last = torch.from_numpy(nxt.reshape(N, -1).astype("float32"))
+        torch.testing.assert_close(torch.from_numpy(buf.last_values), model.value(last))
+
+
 # --------------------------------------------------------------------------- the combined loss
 
 
@@ -133,7 +155,8 @@ def test_a2c_loss_of_the_shared_model_is_policy_plus_vf_coef_value_minus_ent_coe
 
 
 def test_one_update_is_one_adam_step_over_every_parameter_with_one_gradient_norm_clip():
-    model, ref = shared_model(), shared_model()
+    model = shared_model()
+    ref = copy.deepcopy(model)
     obs, act, old_logp, old_v, adv, ret = batch()
     cfg = ppo.Config(ent_coef=0.01)
     flat = FlatParams(model)  # as ppo.train: the trunk's parameters are in the one buffer once
