@@ -243,3 +243,12 @@ def test_a_pixel_run_trains_the_shared_model_and_old_runs_load_with_one_cnn_per_
     assert loaded.share_features_extractor is False
     act = a2c.make_policy(state, loaded)
     assert act(torch.zeros(1, 36 * 36 * 3).numpy()).shape == (1,)
+
+
+def test_a_shared_cnn_ppo_run_repeats_to_the_bit_with_one_seed():
+    cfg = ppo.Config(env_id="hwc-corridor", total_timesteps=128, seed=4, n_envs=2, n_steps=32, batch_size=32,
+                     n_epochs=2, ent_coef=0.01)
+    a, b = (ppo.train(cfg, env_fn=HWCCorridor).state["model"] for _ in range(2))
+    assert "trunk.conv.0.weight" in a
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=k)

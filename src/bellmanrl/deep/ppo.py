@@ -176,10 +176,10 @@ def autograd_loss(model: ActorCritic, obs, actions, old_log_prob, old_values, ad
 
     One :meth:`~bellmanrl.deep.networks.ActorCritic.evaluate_actions` gives the log-probabilities
     and the values, so a CNN shared by the two heads runs once and the value loss trains it too
-    (SB3's ``CnnPolicy``). ``entropy=False`` skips the entropy (then None) where ``ent_coef`` is
-    0 and the loss is not logged.
+    (SB3's ``CnnPolicy``). ``entropy=False`` skips the entropy where ``ent_coef`` is 0 (it is
+    then returned as None): the loss of the epochs that are not logged does not need it.
     """
-    logp, ent_each, values = model.evaluate_actions(obs, actions, entropy=entropy)
+    logp, ent_each, values = model.evaluate_actions(obs, actions, entropy=entropy or config.ent_coef != 0.0)
     pg_loss = pgm.ppo_clip_loss(logp, old_log_prob, advantages, clip)
     v_loss = pgm.clipped_value_loss(values, returns, old_values, config.clip_range_vf)
     loss = pg_loss + config.vf_coef * v_loss
