@@ -3,7 +3,7 @@
 Howard's algorithm (Sutton & Barto, section 4.3). Evaluation solves ``(I - gamma P_pi) v = r_pi``
 by sparse LU on small models and by GMRES warm-started from the previous values on large ones
 (``evaluation="auto"``); each solve is checked in the sup norm. While the policy still changes,
-a GMRES solve stops at 1% of the last Bellman residual (inexact policy iteration: early policies
+a GMRES solve stops at 0.3% of the last Bellman residual (inexact policy iteration: early policies
 need no exact values); once the policy is stable it is solved to the certificate's accuracy.
 Improvement runs as one compiled pass over the model (:func:`kernels.improve`). It keeps an action
 unless another is better by more than a tolerance tied to the evaluation accuracy, so the loop
@@ -34,7 +34,7 @@ import scipy.sparse as sp
 from bellmanrl.errors import ConvergenceError, ImproperPolicyError, PolicyError
 from bellmanrl.mdp.model import TabularMDP
 from bellmanrl.mdp.policy import greedy
-from bellmanrl.planning import kernels
+from bellmanrl.planning import kernels, krylov
 from bellmanrl.planning.evaluation import policy_arrays, solve_policy_system
 from bellmanrl.planning.result import (
     SolverResult,
@@ -48,7 +48,10 @@ from bellmanrl.validation import Validated, positive_number
 
 EVALUATIONS = ("auto", "direct", "krylov")
 #: While the policy changes, a Krylov solve stops at this fraction of the last Bellman residual.
-INEXACT_FACTOR = 1e-2
+#: Counted on random 1,000,000-state models (seeds 0, 1, 2), 0.003 against 0.01: 8, 9, 9
+#: improvement passes against 10 each, GMRES products 91, 99, 92 against 93, 96, 92 (a pass
+#: costs about five products); 0.001 and 0.03 did worse. At 10,000 states 0.01 needs fewer.
+INEXACT_FACTOR = 3e-3
 
 
 @dataclass(frozen=True)
@@ -165,13 +168,21 @@ def policy_iteration(
     r0 = None
     Q, Q_of = None, None
     evaluated = policy
+    # Buffers reused by every step (a fresh 1M-state step faulted in ~300 MB): GMRES's basis,
+    # the policy's rows, Q, and two sets of the new policy and its r0 (one is read while the
+    # other is written).
+    work = None if cfg.evaluation == "direct" else krylov.GmresWork(S)  # (untouched pages cost nothing)
+    outs = [(np.empty(S, dtype=np.int64), np.empty(S)) for _ in range(2)]
+    Q_buf = np.empty(S * mdp.n_actions)
+    pol, pol_of = None, None
     k = 0
     while True:
         k += 1
         tol_k = final_tol if (tight or cfg.evaluation == "direct") else max(final_tol, INEXACT_FACTOR * prev_res)
+        if pol_of is not policy:
+            pol, pol_of = kernels.deterministic_policy_arrays(arr, policy, out=pol), policy
         try:
-            V, info = solve_policy_system(mdp, kernels.deterministic_policy_arrays(arr, policy), method=cfg.evaluation,
-                                          tol=tol_k, V0=V, r0=r0)
+            V, info = solve_policy_system(mdp, pol, method=cfg.evaluation, tol=tol_k, V0=V, r0=r0, work=work)
         except ImproperPolicyError as exc:
             if k == 1:
                 raise ImproperPolicyError(f"the start policy cannot be evaluated: {exc}") from None
@@ -192,18 +203,27 @@ def policy_iteration(
             atol = max(atol, min(tol_k, prev_res))  # changes smaller than the solve's error are noise
         # Improvement as one compiled pass (same rule as improve_policy): new policy, how many
         # states changed, the Bellman optimality residual of V, and V's residual for the new system.
-        new_policy, n_changed, res, r0, Q = kernels.improve(arr, V, gamma, policy, atol)
-        Q_of = V
+        # Q is written only by a pass that can be the last (its solve reached the certificate's
+        # accuracy): writing it costs a third of the pass, and the rare miss one Q pass at the end.
+        pi_buf, r0_buf = outs[1] if outs[0][0] is policy else outs[0]  # never the policy being improved
+        maybe_last = min(tol_k, info["residual"]) <= final_tol
+        new_policy, n_changed, res, r0, Q = kernels.improve(arr, V, gamma, policy, atol,
+                                                            out=(pi_buf, r0_buf, Q_buf if maybe_last else None))
+        Q_of = V if Q is not None else None
         residuals.append(res)
         if callback is not None:
             callback(k, res)
         changes.append(n_changed)
         prev_res = res
         if n_changed == 0:
-            if tol_k > final_tol:  # stable on an inexact solve: solve exactly and look again
+            # A solve asked for a loose tolerance may have reached the tight one: then both of the
+            # certificate's residuals (the solve's, checked; V's optimality residual, just computed)
+            # are already where a tight solve would have to bring them.
+            certified = gamma < 1.0 and res <= thr and info["residual"] <= final_tol
+            if tol_k > final_tol and not certified:  # stable on an inexact solve: solve exactly and look again
                 tight = True
                 continue
-            if gamma >= 1.0 or res <= thr:
+            if certified or gamma >= 1.0:
                 converged = True
                 reason = f"policy stable after {k} evaluations; ||T V - V|| = {res:.3g}" + (
                     f" < {thr:.3g}" if gamma < 1.0 else "")
