@@ -46,7 +46,7 @@ def test_a2c_and_ppo_declare_and_validate_their_rollout_fields_once():
 
     rollout = {f.name for f in dataclasses.fields(RolloutConfig)} - {f.name for f in dataclasses.fields(PGConfig)}
     assert rollout == {"n_steps", "gae_lambda", "lr_schedule", "vf_coef", "max_grad_norm", "normalize_advantage",
-                       "optimizer_eps"}
+                       "optimizer_eps", "share_features_extractor"}
     for module in (a2c, ppo):
         assert issubclass(module.Config, RolloutConfig)
         with pytest.raises(ConfigError, match=rf"^{module.NAME} config: gae_lambda must lie in \[0, 1\], got 1.5$"):

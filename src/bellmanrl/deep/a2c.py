@@ -71,7 +71,7 @@ def build_model(config, info: tuple) -> ActorCritic:
     obs_dim, discrete, act_dim, _, _ = info[:5]
     return ActorCritic(obs_dim, discrete, act_dim, config.hidden, config.activation, critic=True,
                        ortho_init=config.ortho_init, log_std_init=config.log_std_init,
-                       image=getattr(info, "image", None))
+                       image=getattr(info, "image", None), share_features_extractor=config.share_features_extractor)
 
 
 def _optimizer(config, params) -> torch.optim.Optimizer:
@@ -91,6 +91,20 @@ def critic_targets(buf: Rollout, config: Config) -> tuple[np.ndarray, np.ndarray
                        config.gamma, config.gae_lambda)
     ret = pgm.n_step_returns(buf.rewards, buf.terminated, buf.truncated, buf.next_values(), config.gamma, config.n_step)
     return ret - values, ret
+
+
+def a2c_loss(model: ActorCritic, obs, actions, advantages, returns, vf_coef: float, ent_coef: float):
+    """A2C's loss ``-mean(A log pi(a|s)) + vf_coef * mean((V - R)^2) - ent_coef * mean(entropy)``;
+    return ``(loss, policy_loss, value_loss, entropy)``, with autograd.
+
+    One :meth:`~bellmanrl.deep.networks.ActorCritic.evaluate_actions` gives the log-probabilities
+    and the values, so a CNN shared by the two heads runs once and the value loss trains it too.
+    """
+    logp, entropy, values = model.evaluate_actions(obs, actions)
+    pg_loss = -(advantages * logp).mean()
+    v_loss = pgm.clipped_value_loss(values, returns)
+    ent = entropy.mean()
+    return pg_loss + vf_coef * v_loss - ent_coef * ent, pg_loss, v_loss, ent
 
 
 def train(config: Config, run: Run | None = None, *, resume_state: dict | None = None, progress: bool = False,
@@ -116,11 +130,7 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
         if config.normalize_advantage:
             b_adv = pgm.normalize(b_adv)
 
-        logp, entropy = model.log_prob_entropy(b_obs, b_act)
-        pg_loss = -(b_adv * logp).mean()
-        v_loss = pgm.clipped_value_loss(model.value(b_obs), b_ret)
-        ent = entropy.mean()
-        loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * ent
+        loss, pg_loss, v_loss, ent = a2c_loss(model, b_obs, b_act, b_adv, b_ret, config.vf_coef, config.ent_coef)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm, foreach=True)

@@ -76,6 +76,11 @@ class RolloutConfig(PGConfig):
     """Normalize the advantages of each update's batch."""
     optimizer_eps: float = 1e-5
     """Epsilon of the optimizer."""
+    share_features_extractor: bool = True
+    """Images: one Nature CNN feeds the policy and value heads (SB3's CnnPolicy); false: one CNN each."""
+
+    #: Fields added later, with the value runs saved before them trained with (one CNN per head).
+    ADDED_FIELDS: ClassVar[dict[str, object]] = {"share_features_extractor": False}
 
     def __post_init__(self):
         super().__post_init__()
@@ -85,3 +90,5 @@ class RolloutConfig(PGConfig):
         need(self.lr_schedule in ("constant", "linear"),
              f"lr_schedule must be 'constant' or 'linear', got {self.lr_schedule!r}")
         need(self.max_grad_norm > 0, f"max_grad_norm must be positive, got {self.max_grad_norm}")
+        need(isinstance(self.share_features_extractor, bool),
+             f"share_features_extractor must be true or false, got {self.share_features_extractor!r}")
