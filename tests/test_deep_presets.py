@@ -1,7 +1,8 @@
 """Every shipped preset resolves to a valid config and trains on its environment.
 
-The issue asks for zoo and tuned presets on CartPole-v1, Acrobot-v1, LunarLander-v3 and
-Pendulum-v1 (continuous; DQN has none; the zoo has no REINFORCE or one-step actor-critic). Each table is loaded through ``resolve_config`` (so a
+Every algorithm ships tuned presets, and zoo ones where rl-baselines3-zoo has them, for
+CartPole-v1, Acrobot-v1, LunarLander-v3 and Pendulum-v1 (continuous; the DQN family has none;
+the zoo has no REINFORCE, one-step actor-critic, C51 or Rainbow). Each table is loaded through ``resolve_config`` (so a
 misspelt or ill-typed field fails here), then trained for a budget shrunk to seconds: rollout
 lengths and step counts are cut, every other hyperparameter is the preset's own. The trained
 checkpoint then acts on a fresh environment.
@@ -21,11 +22,6 @@ REQUIRED = {"CartPole-v1", "Acrobot-v1", "LunarLander-v3", "Pendulum-v1"}
 #: rl-baselines3-zoo tunes Stable-Baselines3's algorithms only; REINFORCE and the one-step
 #: actor-critic are not among them, so they ship tuned tables only (``--preset zoo`` says so).
 HAS_ZOO = {"dqn", "qrdqn", "a2c", "ppo"}
-#: The distributional Q learners ship tuned tables where they were measured: CartPole-v1 and
-#: Acrobot-v1 so far, LunarLander-v3 not yet (the zoo has QR-DQN for all three discrete
-#: environments, and neither C51 nor Rainbow).
-MEASURED = {"CartPole-v1", "Acrobot-v1"}
-TUNED_ONLY_FOR = {"c51": MEASURED, "qrdqn": MEASURED, "rainbow": MEASURED}
 DISCRETE_ONLY = {"dqn", "c51", "qrdqn", "rainbow"}
 
 
@@ -41,8 +37,7 @@ def test_every_algorithm_has_both_presets_for_the_required_environments():
         presets = load_presets(algo)
         need = REQUIRED - ({"Pendulum-v1"} if algo in DISCRETE_ONLY else set())
         for kind in ("zoo", "tuned") if algo in HAS_ZOO else ("tuned",):
-            want = TUNED_ONLY_FOR.get(algo, need) if kind == "tuned" else need
-            missing = want - set(presets.get(kind, {}))
+            missing = need - set(presets.get(kind, {}))
             assert not missing, f"{algo} has no {kind} preset for {sorted(missing)}"
 
 
@@ -84,7 +79,7 @@ def test_qrdqn_zoo_tables_clip_no_gradient_as_sb3_contrib_does():
         assert resolve_config("dqn", env_id, preset="zoo")[1].max_grad_norm == 10, env_id
 
 
-#: Per-step reward range of the environments with categorical presets.
+#: Per-step reward range of the environments with categorical presets whose rewards are bounded.
 REWARD_RANGE = {"CartPole-v1": (0.0, 1.0), "Acrobot-v1": (-1.0, 0.0)}
 
 
@@ -92,8 +87,49 @@ REWARD_RANGE = {"CartPole-v1": (0.0, 1.0), "Acrobot-v1": (-1.0, 0.0)}
 def test_categorical_presets_support_every_discounted_return(algo):
     # With rewards in [r_lo, r_hi] every discounted return lies in [r_lo, r_hi] / (1 - gamma):
     # a support inside that range would clip returns the environment can give.
-    for env_id in load_presets(algo)["tuned"]:
+    for env_id in sorted(set(load_presets(algo)["tuned"]) & set(REWARD_RANGE)):
         config = resolve_config(algo, env_id)[1]
         r_lo, r_hi = REWARD_RANGE[env_id]
         horizon = 1.0 / (1.0 - config.gamma)
         assert config.v_min <= r_lo * horizon + 1e-9 and config.v_max >= r_hi * horizon - 1e-9, env_id
+
+
+def _lunar_discounted_returns(policy: str, seed: int, gamma: float) -> np.ndarray:
+    """``G_t`` from every state of one LunarLander-v3 episode under a random, an idle (no engine)
+    or Gymnasium's hand-written landing policy (``heuristic``)."""
+    import gymnasium as gym
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+
+    from bellmanrl.deep.policy_gradient_math import reward_to_go
+
+    env = gym.make("LunarLander-v3")
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    rewards = []
+    done = False
+    while not done:
+        if policy == "random":
+            action = int(rng.integers(env.action_space.n))
+        elif policy == "idle":
+            action = 0
+        else:
+            action = heuristic(env.unwrapped, obs)
+        obs, r, terminated, truncated, _ = env.step(action)
+        rewards.append(r)
+        done = terminated or truncated
+    env.close()
+    return reward_to_go(np.array(rewards), gamma)
+
+
+@pytest.mark.parametrize("algo", ["c51", "rainbow"])
+def test_lunar_lander_support_holds_the_returns_of_crashing_and_landing_policies(algo):
+    # LunarLander's per-step reward has no small bound (a crash is -100 at once, the shaping
+    # follows the lander's distance and speed), so the support is checked against the returns
+    # that matter: those of the random policy the run starts with, of a lander that falls
+    # (about -100) and of one that lands (about +60 to +160 from each state). A support of
+    # [-100, 100] would clip the first and the last.
+    config = resolve_config(algo, "LunarLander-v3")[1]
+    returns = np.concatenate([_lunar_discounted_returns(policy, seed, config.gamma)
+                              for policy in ("random", "idle", "heuristic") for seed in (0, 1, 2)])
+    assert config.v_min <= returns.min() and returns.max() <= config.v_max, (returns.min(), returns.max())
+    assert returns.max() > 100 and returns.min() < -100  # the episodes reach both ends
