@@ -85,7 +85,7 @@ def _state_max(indptr, indices, data, reward, V, gamma, A, s):
     for a in range(A):
         row = s * A + a
         q = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
-        if q > best:
+        if q > best or a == 0:  # (the first action is taken as is: a one-action row gives its value, NaN too)
             best = q
     return best
 
@@ -196,22 +196,39 @@ def _policy_rows_serial(indptr, indices, data, reward, pi, A, out_indptr, out_in
         _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s)
 
 
-def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray) -> CSRArrays:
-    """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``."""
+@numba.njit(cache=True)
+def _policy_indptr(indptr, pi, A, out_indptr):
+    # row pointers of the policy's rows (a running sum of their lengths); returns their total
+    out_indptr[0] = 0
+    for s in range(pi.shape[0]):
+        row = s * A + pi[s]
+        out_indptr[s + 1] = out_indptr[s] + indptr[row + 1] - indptr[row]
+    return out_indptr[pi.shape[0]]
+
+
+def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArrays | None = None) -> CSRArrays:
+    """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``.
+
+    ``out``, the arrays of an earlier policy of the same model that nothing reads any more, is
+    overwritten and returned when its rows have room (policy iteration extracts a policy per
+    step: reusing the buffers saves the page faults of 56 MB fresh memory per million states).
+    """
     pi = np.ascontiguousarray(policy, dtype=np.int64)
-    rows = np.arange(arr.n_states, dtype=np.int64) * arr.n_actions + pi
-    counts = arr.indptr[rows + 1] - arr.indptr[rows]
-    out_indptr = np.zeros(arr.n_states + 1, dtype=np.int64)
-    np.cumsum(counts, out=out_indptr[1:])
-    nnz = int(out_indptr[-1])
-    out_indices = np.empty(nnz, dtype=np.int32)
-    out_data = np.empty(nnz)
-    out_reward = np.empty(arr.n_states)
-    kernel = _policy_rows_serial if arr.n_states < PARALLEL_MIN_ROWS else _policy_rows
+    S = arr.n_states
+    reuse = out is not None and out.n_states == S and out.n_actions == 1
+    out_indptr = out.indptr if reuse else np.empty(S + 1, dtype=np.int64)
+    nnz = int(_policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr))
+    if reuse and out.indices.shape[0] == nnz:
+        out_indices, out_data, out_reward = out.indices, out.data, out.reward
+    else:
+        out_indices, out_data, out_reward = np.empty(nnz, dtype=np.int32), np.empty(nnz), np.empty(S)
+    kernel = _policy_rows_serial if S < PARALLEL_MIN_ROWS else _policy_rows
     with _scheduled(per_row=True):
         kernel(arr.indptr, arr.indices, arr.data, arr.reward, pi, arr.n_actions, out_indptr, out_indices, out_data,
                out_reward)
-    return CSRArrays(out_indptr, out_indices, out_data, out_reward, arr.n_states, 1)
+    if reuse and out_indices is out.indices:
+        return out
+    return CSRArrays(out_indptr, out_indices, out_data, out_reward, S, 1)
 
 
 def policy_arrays_from_csr(P_pi: sp.csr_matrix, r_pi: np.ndarray) -> CSRArrays:
@@ -228,109 +245,90 @@ def policy_arrays_from_csr(P_pi: sp.csr_matrix, r_pi: np.ndarray) -> CSRArrays:
     )
 
 
-@numba.njit(cache=True)
-def _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, lo, hi):
-    # V_out[s] = r(s) + gamma P(s) V for s in [lo, hi); returns the largest change
-    m = 0.0
-    for s in range(lo, hi):
-        v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
-        V_out[s] = v
-        d = abs(v - V[s])
-        if d > m:
-            m = d
-    return m
-
-
-@numba.njit(parallel=True, cache=True)
-def _expectation_sweep(indptr, indices, data, reward, V, gamma, V_out, chunk_max, chunk):
-    S = V.shape[0]
-    for c in numba.prange(chunk_max.shape[0]):
-        lo = c * chunk
-        chunk_max[c] = _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, lo, min(S, lo + chunk))
-
-
-@numba.njit(cache=True)
-def _expectation_sweep_serial(indptr, indices, data, reward, V, gamma, V_out):
-    return _expectation_rows(indptr, indices, data, reward, V, gamma, V_out, 0, V.shape[0])
-
-
 def expectation_sweep(pol: CSRArrays, V: np.ndarray, gamma: float, V_out: np.ndarray) -> float:
-    """One synchronous backup ``V_out = r_pi + gamma P_pi V``; returns ``||V_out - V||_inf``."""
-    if pol.n_states < PARALLEL_MIN_ROWS:
-        return float(_expectation_sweep_serial(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out))
-    chunk_max = np.zeros(_n_chunks(pol.n_states))
-    with _scheduled(per_row=False):
-        _expectation_sweep(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma), V_out, chunk_max, CHUNK)
-    return float(chunk_max.max())
+    """One synchronous backup ``V_out = r_pi + gamma P_pi V``; returns ``||V_out - V||_inf``.
 
-
-@numba.njit(cache=True)
-def _gauss_seidel_expectation(indptr, indices, data, reward, V, gamma):
-    S = V.shape[0]
-    m = 0.0
-    for s in range(S):
-        v = reward[s] + gamma * _row_dot(indptr, indices, data, V, s)
-        d = abs(v - V[s])
-        if d > m:
-            m = d
-        V[s] = v
-    return m
+    The optimality sweep of a model with one action a state (the policy's rows).
+    """
+    return optimality_sweep(pol, V, gamma, V_out)
 
 
 def gauss_seidel_expectation(pol: CSRArrays, V: np.ndarray, gamma: float) -> float:
-    """One in-place expectation sweep over states in index order; returns the largest change."""
-    return float(_gauss_seidel_expectation(pol.indptr, pol.indices, pol.data, pol.reward, V, float(gamma)))
+    """One in-place expectation sweep over states in index order; returns the largest change.
+
+    The in-place optimality sweep of a model with one action a state (the policy's rows).
+    """
+    return gauss_seidel_optimality(pol, V, gamma)
+
+
+@numba.njit(cache=True, inline="always")
+def _operator_row(indptr, indices, data, V, gamma, shift, s):
+    # row s of (I - gamma P) (V + shift 1): the shifted values are never materialized, the
+    # row's probability mass (which is below 1 where the chain can terminate) is summed on the way
+    acc = 0.0
+    mass = 0.0
+    for k in range(indptr[s], indptr[s + 1]):
+        acc += data[k] * V[indices[k]]
+        mass += data[k]
+    return V[s] + shift - gamma * (acc + shift * mass)
 
 
 @numba.njit(parallel=True, cache=True)
-def _residual_operator(indptr, indices, data, V, gamma, out):
-    # out = V - gamma * P V   (the matrix I - gamma P_pi applied to V)
-    S = V.shape[0]
-    for s in numba.prange(S):
-        out[s] = V[s] - gamma * _row_dot(indptr, indices, data, V, s)
+def _residual_operator(indptr, indices, data, V, gamma, shift, out):
+    for s in numba.prange(V.shape[0]):
+        out[s] = _operator_row(indptr, indices, data, V, gamma, shift, s)
 
 
 @numba.njit(cache=True)
-def _residual_operator_serial(indptr, indices, data, V, gamma, out):
+def _residual_operator_serial(indptr, indices, data, V, gamma, shift, out):
     for s in range(V.shape[0]):
-        out[s] = V[s] - gamma * _row_dot(indptr, indices, data, V, s)
+        out[s] = _operator_row(indptr, indices, data, V, gamma, shift, s)
 
 
-def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float) -> np.ndarray:
-    """``(I - gamma P_pi) V``, the operator of the policy's linear system."""
-    out = np.empty(pol.n_states)
+def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float, shift: float = 0.0,
+                          out: np.ndarray | None = None) -> np.ndarray:
+    """``(I - gamma P_pi) (V + shift 1)``, the operator of the policy's linear system.
+
+    ``shift`` is GMRES's constant deflation (:func:`krylov.gmres`) applied inside the product,
+    so the shifted vector costs no pass of its own; ``out`` (``(S,)`` float64, not ``V``) is
+    written and returned when given, so a solver's loop allocates nothing.
+    """
+    if out is None:
+        out = np.empty(pol.n_states)
+    V = np.ascontiguousarray(V, dtype=np.float64)
     if pol.n_states < PARALLEL_MIN_ROWS:
-        _residual_operator_serial(pol.indptr, pol.indices, pol.data, np.ascontiguousarray(V, dtype=np.float64),
-                                  float(gamma), out)
+        _residual_operator_serial(pol.indptr, pol.indices, pol.data, V, float(gamma), float(shift), out)
     else:
         with _scheduled(per_row=True):
-            _residual_operator(pol.indptr, pol.indices, pol.data, np.ascontiguousarray(V, dtype=np.float64),
-                               float(gamma), out)
+            _residual_operator(pol.indptr, pol.indices, pol.data, V, float(gamma), float(shift), out)
     return out
 
 
 # ---------------------------------------------------------------------- fused policy improvement
 @numba.njit(cache=True, inline="always")
-def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s):
-    # One pass computes the row of Q (written to Q_out) and its maximum; the choice then reads
-    # Q_out: keep the current action if within atol of the maximum, else the lowest index
-    # within atol (the package's tie rule).
+def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, q, s):
+    # One pass computes the row of Q into the scratch q (and into Q_out when it is not empty)
+    # and its maximum; the choice then keeps the current action if within atol of the maximum,
+    # else takes the lowest index within atol (the package's tie rule).
     best = -np.inf
     for a in range(A):
         row = s * A + a
-        q = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
-        Q_out[row] = q
-        if q > best:
-            best = q
+        qa = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
+        q[a] = qa
+        if qa > best:
+            best = qa
+    if Q_out.shape[0] > 0:
+        for a in range(A):
+            Q_out[s * A + a] = q[a]
     cur = pi_old[s]
     choice = cur
-    if Q_out[s * A + cur] < best - atol:
+    if q[cur] < best - atol:
         for a in range(A):
-            if Q_out[s * A + a] >= best - atol:
+            if q[a] >= best - atol:
                 choice = a
                 break
     pi_new[s] = choice
-    r0[s] = Q_out[s * A + choice] - V[s]
+    r0[s] = q[choice] - V[s]
     return abs(best - V[s]), choice != cur
 
 
@@ -339,8 +337,9 @@ def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_n
     # improve states [lo, hi); returns (largest residual, number of changed actions)
     m = 0.0
     n = 0
+    q = np.empty(A)
     for s in range(lo, hi):
-        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, s)
+        d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, q, s)
         if d > m:
             m = d
         if ch:
@@ -365,20 +364,25 @@ def _improve_serial(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi
                                                    r0, Q_out, 0, V.shape[0])
 
 
-def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float
-            ) -> tuple[np.ndarray, int, float, np.ndarray, np.ndarray]:
+def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, atol: float,
+            out: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
+            ) -> tuple[np.ndarray, int, float, np.ndarray, np.ndarray | None]:
     """Fused lookahead and greedy improvement of a deterministic policy: one pass over the model.
 
     Returns ``(new_policy, n_changed, ||T V - V||_inf, r0, Q)`` where ``Q`` is the ``(S, A)``
     lookahead of ``V`` and ``r0 = Q(s, new(s)) - V(s)`` the residual of ``V`` in the new
     policy's linear system (GMRES's warm start). A state keeps its action unless another beats
-    it by more than ``atol``; ties go to the lowest index.
+    it by more than ``atol``; ties go to the lowest index. ``out``: buffers ``(new_policy, r0,
+    Q)`` (int64 ``(S,)``, float64 ``(S,)`` and ``(S * A,)``, none of them ``policy``) to write
+    instead of fresh arrays, so a solver's loop does not fault in 48 MB per million states a
+    step; ``Q`` None there skips writing Q (a third of the pass's cost) and returns None for it.
     """
     S = arr.n_states
     pi_old = np.ascontiguousarray(policy, dtype=np.int64)
-    pi_new = np.empty(S, dtype=np.int64)
-    r0 = np.empty(S)
-    Q = np.empty(S * arr.n_actions)
+    if out is None:
+        pi_new, r0, Q = np.empty(S, dtype=np.int64), np.empty(S), np.empty(S * arr.n_actions)
+    else:
+        pi_new, r0, Q = out
     chunk = CHUNK if S * arr.n_actions >= PARALLEL_MIN_ROWS else max(S, 1)
     n_chunks = max(1, (S + chunk - 1) // chunk)
     chunk_res = np.zeros(n_chunks)
@@ -386,8 +390,13 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
     kernel = _improve if n_chunks > 1 else _improve_serial
     with _scheduled(per_row=False):
         kernel(arr.indptr, arr.indices, arr.data, arr.reward, np.ascontiguousarray(V, dtype=np.float64), float(gamma),
-               arr.n_actions, pi_old, float(atol), pi_new, r0, Q, chunk_res, chunk_changed, chunk)
-    return pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0, Q.reshape(S, arr.n_actions)
+               arr.n_actions, pi_old, float(atol), pi_new, r0, _NO_Q if Q is None else Q, chunk_res, chunk_changed,
+               chunk)
+    return (pi_new, int(chunk_changed.sum()), float(chunk_res.max()), r0,
+            None if Q is None else Q.reshape(S, arr.n_actions))
+
+
+_NO_Q = np.zeros(0)
 
 
 # ---------------------------------------------------------------------- Krylov basis products
@@ -463,8 +472,8 @@ def subtract_combination(B: np.ndarray, k: int, h: np.ndarray, w: np.ndarray) ->
 
 @numba.njit(cache=True, inline="always")
 def _project_chunk(B, k, h, w, subtract, dots, part, c, lo, hi):
-    # Entries lo..hi-1: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots) and ||w||^2 into
-    # part[c]. The chunk of B the subtraction reads is still in cache for the dot products.
+    # Entries lo..hi-1: w -= h @ B[:k] (if subtract), then B[:k] @ w (if dots), ||w||^2 and
+    # sum(w) into part[c]. The chunk of B the subtraction reads is still in cache for the dots.
     if subtract:
         for i in range(k):
             hc = h[i]
@@ -476,10 +485,9 @@ def _project_chunk(B, k, h, w, subtract, dots, part, c, lo, hi):
             for t in range(lo, hi):
                 acc += B[i, t] * w[t]
             part[c, i] = acc
-    sq = 0.0
-    for t in range(lo, hi):
-        sq += w[t] * w[t]
+    sq, _, sm = _norms_range(w, lo, hi)
     part[c, k] = sq
+    part[c, k + 1] = sm
 
 
 @numba.njit(parallel=True, cache=True)
@@ -496,16 +504,17 @@ def _project_serial(B, k, h, w, subtract, dots, part, chunk):
         _project_chunk(B, k, h, w, subtract, dots, part, c, c * chunk, min(n, (c + 1) * chunk))
 
 
-def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, dots: bool = True
-            ) -> tuple[np.ndarray, float]:
+def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, dots: bool = True,
+            ) -> tuple[np.ndarray, float, float]:
     """One pass of Gram-Schmidt against the rows ``B[:k]``: ``w -= h @ B[:k]`` in place (when ``h``
-    is given), then the coefficients ``B[:k] @ w`` (when ``dots``) and ``||w||_2``.
+    is given), then the coefficients ``B[:k] @ w`` (when ``dots``), ``||w||_2`` and ``sum(w)``
+    (GMRES's deflation needs the mean of each basis vector).
 
     Fused so that a GMRES step reads its basis three times (coefficients; subtraction and the
     re-orthogonalization's coefficients; subtraction and the norm) in three parallel regions,
     where separate products read it four times in five regions.
     """
-    part = np.zeros((_n_chunks(w.shape[0]), k + 1))
+    part = np.zeros((_n_chunks(w.shape[0]), k + 2))
     hv = np.zeros(max(k, 1)) if h is None else np.ascontiguousarray(h, dtype=np.float64)
     if w.shape[0] >= PARALLEL_MIN_ROWS:
         with _scheduled(per_row=False):
@@ -513,7 +522,7 @@ def project(B: np.ndarray, k: int, w: np.ndarray, h: np.ndarray | None = None, d
     else:
         _project_serial(B, k, hv, w, h is not None, dots, part, CHUNK)
     sums = part.sum(axis=0)
-    return sums[:k], float(np.sqrt(sums[k]))
+    return sums[:k], float(np.sqrt(sums[k])), float(sums[k + 1])
 
 
 def warm_up() -> None:
@@ -536,5 +545,7 @@ def warm_up() -> None:
     gauss_seidel_expectation(pol, V.copy(), 0.5)
     apply_I_minus_gamma_P(pol, V, 0.5)
     improve(arr, V, 0.5, np.array([0, 1]), 1e-12)
+    improve(arr, V, 0.5, np.array([0, 1]), 1e-12, out=(np.empty(2, dtype=np.int64), np.empty(2), None))
     norms(V)
     project(np.ones((2, 2)), 1, V.copy(), np.ones(1))
+    apply_I_minus_gamma_P(pol, V, 0.5, 1.0, out)
