@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -167,6 +168,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny budgets (checks that everything runs)")
     ap.add_argument("--sb3-seeds", type=int, default=10,
                     help="SB3 seeds for the DQN CartPole evaluation goal (default 10; the first is the timed peer)")
+    ap.add_argument("--sb3-cache", metavar="DIR",
+                    help="keep (and reuse) the untimed SB3 models of the evaluation goal in DIR: a seed's model "
+                         "is the same file whichever run trains it, so a long evaluation can be prepared ahead")
     ap.add_argument("--json", metavar="PATH", help="write the rows (and keep other cases' rows of that file)")
     args = ap.parse_args(argv)
     cases = args.only.split(",") if args.only else list(CASES)
@@ -205,7 +209,12 @@ def main(argv: list[str] | None = None) -> int:
             s = ours("dqn", "CartPole-v1", cart_dqn, k10, tmp / "dqn10")
             s_cpu = last_cpu()
             ev = eval_ours(tmp / "dqn10")
-            sb = sb3_seeds("dqn", "CartPole-v1", cart_dqn, list(range(min(args.sb3_seeds, k10) if q else args.sb3_seeds)), tmp)
+            eval_dir = Path(args.sb3_cache) if args.sb3_cache else tmp
+            eval_dir.mkdir(parents=True, exist_ok=True)
+            if not (eval_dir / "sb3-dqn-CartPole-v1-0.zip").exists():
+                shutil.copy(tmp / "sb3-dqn-CartPole-v1-0.zip", eval_dir)
+            sb = sb3_seeds("dqn", "CartPole-v1", cart_dqn, list(range(min(args.sb3_seeds, k10) if q else args.sb3_seeds)),
+                           eval_dir)
             m, ci = _interval(ev)
             ms, cis = _interval(sb)
             rec.add(**row("dqn-cartpole-10", f"DQN CartPole {cart_dqn // 1000}k: {k10} seeds <= 1 SB3 seed", s, "SB3 1 seed",
