@@ -58,15 +58,15 @@ def test_env_model_is_make_mdp_model(env_id):
     assert np.array_equal(a.terminal, b.terminal) and np.array_equal(a.initial, b.initial)
 
 
-def test_unknown_id_names_close_matches():
-    with pytest.raises(UnknownEnvironmentError, match="FrozenLake-v0"):
-        make("bellmanrl/FrozenLak-v0")
-    with pytest.raises(UnknownEnvironmentError, match="did you mean"):
-        make_mdp("bellmanrl/SutonGrid4x4-v0")
-    with pytest.raises(UnknownEnvironmentError, match="Weather"):
-        make_chain("wether")
-    with pytest.raises(UnknownEnvironmentError):
-        make_parallel("bellmanrl/NoSuchThing-v0")
+@pytest.mark.parametrize("maker, env_id, match", [
+    (make, "bellmanrl/FrozenLak-v0", "FrozenLake-v0"),
+    (make_mdp, "bellmanrl/SutonGrid4x4-v0", "did you mean"),
+    (make_chain, "wether", "Weather"),
+    (make_parallel, "bellmanrl/NoSuchThing-v0", "NoSuchThing"),
+], ids=["make", "make_mdp", "make_chain", "make_parallel"])
+def test_unknown_id_names_close_matches(maker, env_id, match):
+    with pytest.raises(UnknownEnvironmentError, match=match):
+        maker(env_id)
 
 
 def test_parallel_registry_round_trip():

@@ -9,17 +9,8 @@ from bellmanrl.errors import ConfigError
 from bellmanrl.tabular import TabularConfig
 from bellmanrl.tabular import exploration as ex
 from bellmanrl.tabular import schedules as sc
-from bellmanrl.tabular.updates import (
-    discounted_returns,
-    double_q_update,
-    expected_sarsa_update,
-    first_visit_flags,
-    mc_update,
-    q_learning_update,
-    sarsa_update,
-    td0_update,
-    td_target,
-)
+from bellmanrl.tabular.updates import (discounted_returns, double_q_update, expected_sarsa_update, first_visit_flags,
+                                       mc_update, q_learning_update, sarsa_update, td0_update, td_target)
 
 
 def test_sarsa_update_of_the_issue():
