@@ -22,6 +22,7 @@ from collections import deque
 
 import numpy as np
 
+from bellmanrl.deep.value_targets import n_step_return
 from bellmanrl.errors import CheckpointError, ConfigError
 
 
@@ -427,10 +428,7 @@ class NStepWindows:
             done = bool(terminated[i]) or bool(truncated[i])
             if len(q) == self.n or done:
                 while q:
-                    G = 0.0
-                    for (_, _, r) in reversed(q):
-                        G = r + g * G
-                    disc = 0.0 if terminated[i] else g ** len(q)
+                    G, disc = n_step_return([r for (_, _, r) in q], g, bool(terminated[i]))
                     o0, a0, _ = q.popleft()
                     out_o.append(o0)
                     out_a.append(a0)
