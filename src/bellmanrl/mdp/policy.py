@@ -18,15 +18,7 @@ import numpy as np
 from bellmanrl.errors import PolicyError
 from bellmanrl.mdp.model import TabularMDP, policy_matrix
 
-__all__ = [
-    "ARROWS",
-    "epsilon_greedy",
-    "format_policy",
-    "greedy",
-    "parse_policy",
-    "policy_matrix",
-    "uniform_random",
-]
+__all__ = ["ARROWS", "epsilon_greedy", "format_policy", "greedy", "parse_policy", "policy_matrix", "uniform_random"]
 
 #: Letters and arrows accepted for grid moves, keyed by canonical direction name.
 ARROWS = {
