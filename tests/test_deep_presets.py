@@ -52,7 +52,8 @@ def _small(config) -> dict:
     if "learning_starts" in names:
         small["learning_starts"] = min(config.learning_starts, 64)
         small["train_freq"] = min(config.train_freq, 64)
-        small["gradient_steps"] = 4 if config.gradient_steps > 4 else config.gradient_steps
+        # -1 (as many gradient steps as environment steps, the zoo's QR-DQN tables) counts as more than 4
+        small["gradient_steps"] = 4 if config.gradient_steps > 4 or config.gradient_steps < 0 else config.gradient_steps
     if "batch_episodes" in names:
         small["batch_episodes"] = min(config.batch_episodes, 2)
         small["total_timesteps"] = 1
