@@ -123,8 +123,6 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
 
     def __init__(self, env, *, noop_max: int = 30, frame_skip: int = 4, screen_size: int = 84,
                  frame_stack: int = FRAME_STACK):
-        import cv2  # the atari extra's; AtariPreprocessing resizes with it too
-
         gymnasium.utils.RecordConstructorArgs.__init__(self, noop_max=noop_max, frame_skip=frame_skip,
                                                        screen_size=screen_size, frame_stack=frame_stack)
         gymnasium.Wrapper.__init__(self, env)
@@ -146,15 +144,32 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         self.stack = np.zeros((frame_stack, screen_size, screen_size), dtype=np.uint8)
         self.observation_space = gymnasium.spaces.Box(0, 255, self.stack.shape, np.uint8)
         self.lives = 0
-        self._cv2 = cv2
+        from bellmanrl.envs.area_resize import AreaShrink, supported
 
-    def _frame(self) -> np.ndarray:
-        """The max over the last two screens, resized to 84x84 (``AtariPreprocessing._get_obs``)."""
+        if supported(height, screen_size) and supported(width, screen_size) and not (
+                height % screen_size == 0 and width % screen_size == 0):
+            self._shrink = AreaShrink((height, width), self.size)
+        else:  # enlarging, or integer scales: OpenCV's other paths
+            self._shrink = None
+
+    def _frame(self, out: np.ndarray) -> None:
+        """The max over the last two screens (left in ``screens[0]``), shrunk to 84x84 into ``out``
+        (``AtariPreprocessing._get_obs``); :mod:`bellmanrl.envs.area_resize` gives OpenCV's bytes."""
+        if self._shrink is not None:
+            self._shrink(self.screens[0], self.screens[1], out)
+            return
+        import cv2  # the atari extra's; AtariPreprocessing resizes with it too
+
+        self._pool()
+        out[:] = cv2.resize(self.screens[0], self.size, interpolation=cv2.INTER_AREA)
+
+    def _pool(self) -> None:
+        """The max over the last two screens into ``screens[0]``, as ``AtariPreprocessing._get_obs``
+        leaves it, for a frame nobody reads (a step ended early reuses that buffer)."""
         if self.frame_skip > 1:
             np.maximum(self.screens[0], self.screens[1], out=self.screens[0])
-        return self._cv2.resize(self.screens[0], self.size, interpolation=self._cv2.INTER_AREA)
 
-    def _skip(self, action: int) -> tuple[np.ndarray, float, bool, bool]:
+    def _skip(self, action: int) -> tuple[float, bool, bool]:
         """One agent step: ``frame_skip`` emulator frames, the last two screens kept (``AtariPreprocessing.step``)."""
         ale, a, k = self.ale, self.action_set[action], self.frame_skip
         reward, terminated, truncated = 0.0, False, False
@@ -167,15 +182,16 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
                 ale.getScreenGrayscale(self.screens[1])
             elif t == k - 1:
                 ale.getScreenGrayscale(self.screens[0])
-        return self._frame(), reward, terminated, truncated
+        return reward, terminated, truncated
 
     def _info(self, life_lost: bool) -> dict[str, Any]:
         ale = self.ale
         return {"lives": ale.lives(), "episode_frame_number": ale.getEpisodeFrameNumber(),
                 "frame_number": ale.getFrameNumber(), "life_lost": life_lost}
 
-    def _new_game(self, seed, options) -> np.ndarray:
-        """Reset, then 1 to ``noop_max`` no-ops drawn from the game's generator (``AtariPreprocessing.reset``)."""
+    def _new_game(self, seed, options) -> None:
+        """Reset, then 1 to ``noop_max`` no-ops drawn from the game's generator (``AtariPreprocessing.reset``);
+        the screens hold the game's first frame (its max with the zeroed second screen is itself)."""
         self.env.reset(seed=seed, options=options)
         game, noop = self.env.unwrapped, self.action_set[0]
         noops = game.np_random.integers(1, self.noop_max + 1) if self.noop_max > 0 else 0
@@ -185,29 +201,30 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
                 self.env.reset(seed=seed, options=options)
         self.ale.getScreenGrayscale(self.screens[0])
         self.screens[1].fill(0)
-        return self._frame()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        frame = self._new_game(seed, options)
+        self._new_game(seed, options)  # its frame is the observation only where no FIRE follows
         if self.fire is not None:  # AtariLives.reset: serve the ball
-            frame, _, terminated, truncated = self._skip(self.fire)
+            _, terminated, truncated = self._skip(self.fire)
             if terminated or truncated:
-                frame = self._new_game(seed, options)
+                self._new_game(seed, options)
         self.lives = self.ale.lives()
-        self.stack[:] = frame  # FrameStackObservation pads with the reset frame
+        self._frame(self.stack[-1])
+        self.stack[:-1] = self.stack[-1]  # FrameStackObservation pads with the reset frame
         return self.stack.copy(), self._info(False)
 
     def step(self, action):
-        frame, reward, terminated, truncated = self._skip(int(action))
+        reward, terminated, truncated = self._skip(int(action))
         lives = self.ale.lives()
         lost = lives < self.lives
         self.lives = lives
         if lost and self.fire is not None and not (terminated or truncated):  # AtariLives.step
-            frame, r2, terminated, truncated = self._skip(self.fire)
+            self._pool()  # this step's frame, replaced by FIRE's: only its max stays, in screens[0]
+            r2, terminated, truncated = self._skip(self.fire)
             reward += r2
             self.lives = self.ale.lives()
         self.stack[:-1] = self.stack[1:]
-        self.stack[-1] = frame
+        self._frame(self.stack[-1])
         return self.stack.copy(), reward, terminated, truncated, self._info(bool(lost))
 
 

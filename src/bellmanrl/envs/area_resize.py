@@ -1,0 +1,146 @@
+"""OpenCV's ``INTER_AREA`` shrinking of the max of two screens, as one compiled pass.
+
+DQN's preprocessing (Mnih et al. 2015) takes the pixel-wise max of the last two frames of a skip
+and shrinks it to 84x84 with ``cv2.resize(..., interpolation=cv2.INTER_AREA)``
+(``gymnasium.wrappers.AtariPreprocessing``, Stable-Baselines3's ``WarpFrame``). For a 210x160
+screen that call took 52 of the 536 us of CPU an agent step of Breakout cost (16 Dec 2026);
+:func:`area_max` gives the same bytes in about half of it, with the max folded in.
+
+"The same bytes" is meant to the bit. OpenCV's area resampling (``resizeArea_`` in
+``imgproc/src/resize.cpp``) for a non-integer scale builds, per axis, a table of
+``(destination, source, weight)`` rows (``computeResizeAreaTab``, in double precision, weights
+rounded to float32); each destination pixel is then
+
+    out[dy, dx] = round_half_even( sum_j  beta_j * ( sum_k  alpha_k * src[y_j, x_k] ) )
+
+with the inner (horizontal) sums taken first, both in float32, left to right. :func:`area_tab`
+builds the same tables with the same double arithmetic and :func:`area_max` adds the same
+float32 products in the same order, so the rounding is the same everywhere; ``tests/test_atari.py``
+compares the two on random and on real screens. Integer scales (OpenCV's averaging fast path) and
+enlargements (bilinear in OpenCV) are other algorithms: :func:`supported` says no and the caller
+uses ``cv2.resize``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["AreaShrink", "area_max", "area_tab", "supported"]
+
+
+def supported(src_size: int, dst_size: int) -> bool:
+    """Whether shrinking one axis of ``src_size`` pixels to ``dst_size`` takes OpenCV's general area path."""
+    return 1 <= dst_size <= src_size
+
+
+def area_tab(src_size: int, dst_size: int) -> list[tuple[int, int, np.float32]]:
+    """OpenCV's ``computeResizeAreaTab`` for one channel: ``(destination, source, weight)`` rows in its order.
+
+    Destination pixel ``d`` covers source ``[d * scale, (d + 1) * scale)``; each source pixel it
+    touches gets the share of it that lies inside, divided by the cell's width. The 1e-3
+    thresholds and the float32 rounding of the weights are OpenCV's.
+    """
+    scale = 1.0 / (dst_size / src_size)  # OpenCV: scale_x = 1. / inv_scale_x
+    tab = []
+    for d in range(dst_size):
+        fs1 = d * scale
+        fs2 = fs1 + scale
+        cell = min(scale, src_size - fs1)
+        s1, s2 = math.ceil(fs1), math.floor(fs2)
+        s2 = min(s2, src_size - 1)
+        s1 = min(s1, s2)
+        if s1 - fs1 > 1e-3:
+            tab.append((d, s1 - 1, np.float32((s1 - fs1) / cell)))
+        for s in range(s1, s2):
+            tab.append((d, s, np.float32(1.0 / cell)))
+        if fs2 - s2 > 1e-3:
+            tab.append((d, s2, np.float32(min(min(fs2 - s2, 1.0), cell) / cell)))
+    return tab
+
+
+class AreaShrink:
+    """The tables and scratch arrays of one shrink, ``(height, width) -> (size_h, size_w)``.
+
+    Horizontal rows become ``(slots, size_w)`` arrays of sources and weights (a destination
+    pixel covers at most ``slots`` sources; empty slots weigh 0, which adds an exact 0.0 to a
+    non-negative float32 sum); vertical rows become, per *source* row, the destination rows it
+    feeds with their weight and whether it is that row's first term (OpenCV assigns the first
+    product, adds the rest). Calling it leaves ``max(a, b)`` in ``a`` and writes its shrunk copy into ``out``.
+    """
+
+    def __init__(self, src_shape: tuple[int, int], dst_shape: tuple[int, int]):
+        (h, w), (dh, dw) = src_shape, dst_shape
+        if not (supported(h, dh) and supported(w, dw)) or (h % dh == 0 and w % dw == 0):
+            raise ValueError(f"AreaShrink takes OpenCV's general area path (no enlargement, not both scales "
+                             f"integers): {src_shape} -> {dst_shape}")
+        xtab = area_tab(w, dw)
+        slots = max(np.bincount([d for d, _, _ in xtab]))
+        self.x_src = np.zeros((slots, dw), dtype=np.int64)
+        self.x_w = np.zeros((slots, dw), dtype=np.float32)
+        filled = np.zeros(dw, dtype=np.int64)
+        for d, s, a in xtab:
+            self.x_src[filled[d], d], self.x_w[filled[d], d] = s, a
+            filled[d] += 1
+        ytab = area_tab(h, dh)
+        feeds = max(np.bincount([s for _, s, _ in ytab]))
+        self.y_dst = np.full((h, feeds), -1, dtype=np.int64)
+        self.y_w = np.zeros((h, feeds), dtype=np.float32)
+        self.y_first = np.zeros((h, feeds), dtype=np.bool_)
+        used = np.zeros(h, dtype=np.int64)
+        started = set()
+        for d, s, b in ytab:  # rows in destination order, sources rising: OpenCV's order of terms
+            j = used[s]
+            self.y_dst[s, j], self.y_w[s, j], self.y_first[s, j] = d, b, d not in started
+            started.add(d)
+            used[s] += 1
+        self.src_shape, self.dst_shape = (h, w), (dh, dw)
+        self._row = np.zeros(w, dtype=np.float32)
+        self._h = np.zeros(dw, dtype=np.float32)
+        self._sum = np.zeros((dh, dw), dtype=np.float32)
+
+    def __call__(self, a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+        return area_max(a, b, self.x_src, self.x_w, self.y_dst, self.y_w, self.y_first, self._row, self._h,
+                        self._sum, out)
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def area_max(a, b, x_src, x_w, y_dst, y_w, y_first, row, h, acc, out):
+    """``out = cv2.resize(np.maximum(a, b, out=a), out.shape[::-1], interpolation=cv2.INTER_AREA)``, bit for bit.
+
+    The max is left in ``a``, as ``AtariPreprocessing`` leaves it in its first screen buffer
+    (a step that ends before its last two frames reuses it). One source row at a time: its max
+    as float32 (``row``), its horizontal sums (``h``), added with their weights into the
+    destination rows it feeds (``acc``); rounded half to even and saturated at the end, as
+    OpenCV's ``saturate_cast<uchar>``. Tables from :class:`AreaShrink`.
+    """
+    height, width = a.shape
+    slots, dw = x_w.shape
+    for y in range(height):
+        for c in range(width):
+            m = max(a[y, c], b[y, c])
+            a[y, c] = m
+            row[c] = np.float32(m)
+        for dx in range(dw):
+            s = row[x_src[0, dx]] * x_w[0, dx]
+            for k in range(1, slots):
+                s += row[x_src[k, dx]] * x_w[k, dx]
+            h[dx] = s
+        for j in range(y_dst.shape[1]):
+            dy = y_dst[y, j]
+            if dy < 0:
+                break
+            beta = y_w[y, j]
+            if y_first[y, j]:
+                for dx in range(dw):
+                    acc[dy, dx] = beta * h[dx]
+            else:
+                for dx in range(dw):
+                    acc[dy, dx] += beta * h[dx]
+    for dy in range(acc.shape[0]):
+        for dx in range(dw):
+            v = np.rint(acc[dy, dx])
+            out[dy, dx] = np.uint8(min(max(v, np.float32(0.0)), np.float32(255.0)))
+    return out
