@@ -258,6 +258,53 @@ def test_frames_survive_a_checkpoint_of_the_replay():
         np.testing.assert_array_equal(a, b)
 
 
+# --------------------------------------------------------------------------- the max-pool and shrink of a frame
+
+
+needs_cv2 = pytest.mark.skipif(importlib.util.find_spec("cv2") is None,
+                               reason="opencv-python is not installed (pip install bellmanrl[atari])")
+
+
+@needs_cv2
+@pytest.mark.parametrize("src, dst", [((210, 160), (84, 84)), ((210, 160), (64, 64)), ((250, 160), (84, 84)),
+                                      ((210, 160), (42, 84)), ((37, 23), (5, 7))])
+def test_the_compiled_shrink_gives_opencvs_inter_area_bytes_and_leaves_the_max_in_the_first_screen(src, dst):
+    import cv2
+
+    from bellmanrl.envs.area_resize import AreaShrink
+
+    shrink = AreaShrink(src, dst)
+    rng = np.random.default_rng(0)
+    out = np.zeros(dst, dtype=np.uint8)
+    for i in range(60):
+        if i % 3 == 0:  # noise: every rounding case
+            a, b = rng.integers(0, 256, (2, *src), dtype=np.uint8)
+        elif i % 3 == 1:  # a screen's few flat colours, the second screen blank (a reset)
+            a = rng.choice(np.array([0, 74, 142, 200, 255], dtype=np.uint8), src)
+            b = np.zeros(src, dtype=np.uint8)
+        else:  # one colour, a few pixels of another: sums that fall on .5 and on whole numbers
+            a = np.full(src, rng.integers(256), dtype=np.uint8)
+            b = a.copy()
+            b[rng.integers(src[0], size=9), rng.integers(src[1], size=9)] = rng.integers(256)
+        pooled = np.maximum(a, b)
+        want = cv2.resize(pooled, dst[::-1], interpolation=cv2.INTER_AREA)
+        shrink(a, b, out)
+        np.testing.assert_array_equal(out, want)
+        np.testing.assert_array_equal(a, pooled)  # the max stays in the first screen
+
+
+def test_the_compiled_shrink_refuses_what_opencv_computes_otherwise():
+    from bellmanrl.envs.area_resize import AreaShrink, area_tab
+
+    for src, dst in [((210, 160), (420, 84)), ((168, 160), (84, 80))]:  # an enlargement; both scales integers
+        with pytest.raises(ValueError, match="general area path"):
+            AreaShrink(src, dst)
+    # 5 pixels into 2: cells of 2.5, the middle pixel split in halves, weights over the cell width
+    tab = area_tab(5, 2)
+    assert [(d, s) for d, s, _ in tab] == [(0, 0), (0, 1), (0, 2), (1, 2), (1, 3), (1, 4)]
+    assert [w for _, _, w in tab] == [np.float32(w) for w in (0.4, 0.4, 0.2, 0.2, 0.4, 0.4)]
+
+
 # --------------------------------------------------------------------------- the ALE pipeline
 
 
@@ -321,6 +368,13 @@ def test_the_pipeline_equals_gymnasiums_wrapper_chain_through_lost_lives_and_gam
     # Breakout: FIRE after each lost life, sticky actions, 30 no-ops at random, games lost
     seen = _play_both("ALE/Breakout-v5", 700, seed=3)
     assert seen["lost"] >= 5 and seen["terminated"] >= 1
+
+
+@needs_ale
+def test_the_pipeline_equals_gymnasiums_wrapper_chain_where_opencv_shrinks_the_frames():
+    # 10x10 frames: both scales integers, OpenCV's averaging path, which the pipeline leaves to cv2
+    seen = _play_both("ALE/Breakout-v5", 200, seed=4, screen_size=10)
+    assert seen["lost"] >= 1
 
 
 @needs_ale

@@ -1,10 +1,11 @@
-"""OpenCV's ``INTER_AREA`` shrinking of the max of two screens, as one compiled pass.
+"""OpenCV's ``INTER_AREA`` shrinking of the max of two screens, as one compiled kernel.
 
 DQN's preprocessing (Mnih et al. 2015) takes the pixel-wise max of the last two frames of a skip
 and shrinks it to 84x84 with ``cv2.resize(..., interpolation=cv2.INTER_AREA)``
 (``gymnasium.wrappers.AtariPreprocessing``, Stable-Baselines3's ``WarpFrame``). For a 210x160
 screen that call took 52 of the 536 us of CPU an agent step of Breakout cost (16 Dec 2026);
-:func:`area_max` gives the same bytes in about half of it, with the max folded in.
+:func:`area_max` gives the same bytes with the max folded in, in about 0.6 of the time of
+``np.maximum`` plus ``cv2.resize`` (the two timed alternately in one process).
 
 "The same bytes" is meant to the bit. OpenCV's area resampling (``resizeArea_`` in
 ``imgproc/src/resize.cpp``) for a non-integer scale builds, per axis, a table of
@@ -97,50 +98,54 @@ class AreaShrink:
             started.add(d)
             used[s] += 1
         self.src_shape, self.dst_shape = (h, w), (dh, dw)
-        self._row = np.zeros(w, dtype=np.float32)
-        self._h = np.zeros(dw, dtype=np.float32)
+        self._max = np.zeros((h, w), dtype=np.float32)
+        self._rows = np.zeros((h, dw), dtype=np.float32)
         self._sum = np.zeros((dh, dw), dtype=np.float32)
 
     def __call__(self, a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
-        return area_max(a, b, self.x_src, self.x_w, self.y_dst, self.y_w, self.y_first, self._row, self._h,
+        return area_max(a, b, self.x_src, self.x_w, self.y_dst, self.y_w, self.y_first, self._max, self._rows,
                         self._sum, out)
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def area_max(a, b, x_src, x_w, y_dst, y_w, y_first, row, h, acc, out):
+def area_max(a, b, x_src, x_w, y_dst, y_w, y_first, m, h, acc, out):
     """``out = cv2.resize(np.maximum(a, b, out=a), out.shape[::-1], interpolation=cv2.INTER_AREA)``, bit for bit.
 
     The max is left in ``a``, as ``AtariPreprocessing`` leaves it in its first screen buffer
-    (a step that ends before its last two frames reuses it). One source row at a time: its max
-    as float32 (``row``), its horizontal sums (``h``), added with their weights into the
-    destination rows it feeds (``acc``); rounded half to even and saturated at the end, as
-    OpenCV's ``saturate_cast<uchar>``. Tables from :class:`AreaShrink`.
+    (a step that ends before its last two frames reuses it). Three passes, each a loop the
+    compiler vectorizes or keeps in cache: the max as float32 (``m``); every row's horizontal
+    sums (``h``), a weight slot at a time; those rows added with their weights into the
+    destination rows they feed (``acc``), then rounded half to even and saturated, as OpenCV's
+    ``saturate_cast<uchar>``. Tables and scratch arrays from :class:`AreaShrink`.
     """
-    height, width = a.shape
+    a_flat, b_flat, m_flat = a.ravel(), b.ravel(), m.ravel()
+    for i in range(a_flat.size):
+        v = max(a_flat[i], b_flat[i])
+        a_flat[i] = v
+        m_flat[i] = np.float32(v)
     slots, dw = x_w.shape
-    for y in range(height):
-        for c in range(width):
-            m = max(a[y, c], b[y, c])
-            a[y, c] = m
-            row[c] = np.float32(m)
+    for y in range(m.shape[0]):
+        row, hy = m[y], h[y]
         for dx in range(dw):
-            s = row[x_src[0, dx]] * x_w[0, dx]
-            for k in range(1, slots):
-                s += row[x_src[k, dx]] * x_w[k, dx]
-            h[dx] = s
+            hy[dx] = row[x_src[0, dx]] * x_w[0, dx]
+        for k in range(1, slots):
+            for dx in range(dw):
+                hy[dx] += row[x_src[k, dx]] * x_w[k, dx]
+    for y in range(m.shape[0]):
+        hy = h[y]
         for j in range(y_dst.shape[1]):
             dy = y_dst[y, j]
             if dy < 0:
                 break
-            beta = y_w[y, j]
+            beta, dst = y_w[y, j], acc[dy]
             if y_first[y, j]:
                 for dx in range(dw):
-                    acc[dy, dx] = beta * h[dx]
+                    dst[dx] = beta * hy[dx]
             else:
                 for dx in range(dw):
-                    acc[dy, dx] += beta * h[dx]
-    for dy in range(acc.shape[0]):
-        for dx in range(dw):
-            v = np.rint(acc[dy, dx])
-            out[dy, dx] = np.uint8(min(max(v, np.float32(0.0)), np.float32(255.0)))
+                    dst[dx] += beta * hy[dx]
+    acc_flat, out_flat = acc.ravel(), out.ravel()
+    for i in range(acc_flat.size):
+        v = np.rint(acc_flat[i])
+        out_flat[i] = np.uint8(min(max(v, np.float32(0.0)), np.float32(255.0)))
     return out
