@@ -293,6 +293,51 @@ def test_the_compiled_shrink_gives_opencvs_inter_area_bytes_and_leaves_the_max_i
         np.testing.assert_array_equal(a, pooled)  # the max stays in the first screen
 
 
+class FakeScreen:
+    """An ALE's screen calls: palette indices that change in a few rows a frame, a grayscale palette;
+    ``palette_size`` colours in use, so new indices keep appearing; counts the grayscale reads."""
+
+    def __init__(self, height=210, width=160, palette_size=40, seed=0):
+        self.rng = np.random.default_rng(seed)
+        self.gray_of = self.rng.integers(0, 256, 256).astype(np.uint8)  # not monotonic in the index
+        self.colours = self.rng.choice(np.arange(0, 256, 2), palette_size, replace=False).astype(np.uint8)
+        self.screen = np.full((height, width), self.colours[0], dtype=np.uint8)
+        self.gray_reads = 0
+
+    def getScreenDims(self):
+        return self.screen.shape
+
+    def getScreen(self, out):
+        out[:] = self.screen
+
+    def getScreenGrayscale(self, out):
+        self.gray_reads += 1
+        out[:] = self.gray_of[self.screen]
+
+    def next_frame(self, rows=6, colours=None):
+        pool = self.colours[:colours] if colours else self.colours
+        for y in self.rng.integers(0, self.screen.shape[0], rows):
+            self.screen[y, self.rng.integers(0, self.screen.shape[1], 5)] = self.rng.choice(pool)
+
+
+@pytest.mark.parametrize("width", [160, 84])  # 84: not whole 8-byte words, read whole by the emulator
+def test_grayscale_by_changed_rows_equals_the_emulators_grayscale_screen(width):
+    from bellmanrl.envs.ale_gray import GrayScreen
+
+    ale = FakeScreen(width=width)
+    gray = GrayScreen(ale)
+    out = np.zeros(ale.screen.shape, dtype=np.uint8)
+    for t in range(300):
+        ale.next_frame(colours=5 if t < 100 else None)  # a few colours, then new ones keep coming
+        np.testing.assert_array_equal(gray.read(out), ale.gray_of[ale.screen], err_msg=f"frame {t}")
+        if t == 99 and width % 8 == 0:
+            assert ale.gray_reads <= 5  # the palette learned: screens made by rows and the palette
+    if width % 8 == 0:
+        assert ale.gray_reads < 100  # a grayscale read only where an index was new
+    else:
+        assert ale.gray_reads == 300
+
+
 def test_the_compiled_shrink_refuses_what_opencv_computes_otherwise():
     from bellmanrl.envs.area_resize import AreaShrink, area_tab
 

@@ -144,7 +144,10 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         self.stack = np.zeros((frame_stack, screen_size, screen_size), dtype=np.uint8)
         self.observation_space = gymnasium.spaces.Box(0, 255, self.stack.shape, np.uint8)
         self.lives = 0
+        from bellmanrl.envs.ale_gray import GrayScreen
         from bellmanrl.envs.area_resize import AreaShrink, supported
+
+        self._gray = GrayScreen(self.ale)
 
         if supported(height, screen_size) and supported(width, screen_size) and not (
                 height % screen_size == 0 and width % screen_size == 0):
@@ -179,9 +182,9 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
                 terminated, truncated = ale.game_over(with_truncation=False), ale.game_truncated()
                 break
             if t == k - 2:
-                ale.getScreenGrayscale(self.screens[1])
+                self._gray.read(self.screens[1])
             elif t == k - 1:
-                ale.getScreenGrayscale(self.screens[0])
+                self._gray.read(self.screens[0])
         return reward, terminated, truncated
 
     def _info(self, life_lost: bool) -> dict[str, Any]:
@@ -199,7 +202,7 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
             self.ale.act(noop, 1.0)
             if self.ale.game_over(with_truncation=False) or self.ale.game_truncated():
                 self.env.reset(seed=seed, options=options)
-        self.ale.getScreenGrayscale(self.screens[0])
+        self._gray.read(self.screens[0])
         self.screens[1].fill(0)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
