@@ -6,6 +6,7 @@
 * ``exploration_schedule = "exponential"``: epsilon = max(floor, start decay^episodes) by hand,
   and the logged epsilon follows the number of finished episodes.
 * ``LunarLander-v2`` (the lecture's exercise) trains through the CLI as LunarLander-v3 with a note.
+* Random actions for one environment drawn as scalars are NumPy's sized draws, number for number.
 """
 
 from __future__ import annotations
@@ -72,3 +73,17 @@ def test_lunarlander_v2_trains_as_v3_through_the_cli(tmp_path, capsys):
     assert summary["steps"] == 300 and summary["env_id"] == "LunarLander-v3"
     assert np.isfinite(summary["mean_return_last_20"])
     assert 'env_id = "LunarLander-v3"' in (run_dir / "config.toml").read_text()
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+@pytest.mark.parametrize("n_actions", [2, 4, 18])
+def test_uniform_actions_are_numpys_sized_draw_number_for_number(n_actions, n_envs):
+    from bellmanrl.deep.q_loop import uniform_actions
+
+    ours, numpys = np.random.default_rng(11), np.random.default_rng(11)
+    for _ in range(500):
+        a = uniform_actions(ours, n_actions, n_envs)
+        b = numpys.integers(0, n_actions, size=n_envs)
+        assert a.dtype == b.dtype and a.shape == (n_envs,)
+        np.testing.assert_array_equal(a, b)
+    assert ours.random() == numpys.random()  # the same state afterwards: later draws agree too

@@ -45,7 +45,7 @@ from bellmanrl.deep.flat import FlatAdam, online_and_target, update_target
 from bellmanrl.deep.networks import QNetwork
 from bellmanrl.deep.mlp_backprop import compiled_mlp
 from bellmanrl.deep.q_config import QConfig, epsilon
-from bellmanrl.deep.q_loop import ReplayLoop
+from bellmanrl.deep.q_loop import ReplayLoop, uniform_actions
 from bellmanrl.deep.q_step import td_loss
 from bellmanrl.deep.run import Run, TrainResult, set_torch_threads
 from bellmanrl.deep.value_targets import double_q_target, linear_schedule, q_learning_target
@@ -92,10 +92,10 @@ def epsilon_greedy_actions(q_values_fn, obs: np.ndarray, eps: float, n_actions: 
     n = obs.shape[0]
     explore = rng.random(n) < eps
     if explore.all():
-        return rng.integers(0, n_actions, size=n)
+        return uniform_actions(rng, n_actions, n)
     actions = q_values_fn(obs).argmax(axis=-1)
     if explore.any():
-        actions = np.where(explore, rng.integers(0, n_actions, size=n), actions)
+        actions = np.where(explore, uniform_actions(rng, n_actions, n), actions)
     return actions
 
 

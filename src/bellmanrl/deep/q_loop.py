@@ -32,6 +32,18 @@ def discrete_spaces(envs) -> tuple[tuple[int, ...], int]:
     return tuple(envs.single_observation_space.shape), int(act_space.n)
 
 
+def uniform_actions(rng: np.random.Generator, n_actions: int, n_envs: int) -> np.ndarray:
+    """``rng.integers(0, n_actions, size=n_envs)``, for one environment drawn as a scalar.
+
+    The numbers and the generator's state afterwards are the same (``tests/test_deep_dqn_variants.py``);
+    NumPy's sized draw costs 6 us against 1.3 for a scalar, a sixth of the zoo case's own loop
+    around the Atari emulator before learning starts (16 Dec 2026).
+    """
+    if n_envs == 1:
+        return np.array([rng.integers(0, n_actions)])
+    return rng.integers(0, n_actions, size=n_envs)
+
+
 def check_device(device: str) -> torch.device:
     """``device`` as a torch device; :class:`ConfigError` for CUDA where torch sees none."""
     if device.startswith("cuda") and not torch.cuda.is_available():
@@ -137,7 +149,7 @@ class ReplayLoop:
         obs, step, vec_calls, episodes = self.obs, self.step, self.vec_calls, self.episodes
         for _ in range(c.train_freq):
             if step < c.learning_starts:
-                actions = rng.integers(0, self.n_actions, size=c.n_envs)
+                actions = uniform_actions(rng, self.n_actions, c.n_envs)
             else:
                 actions = act(obs, step, episodes)
             obs, rewards, done = step_into_replay(self.envs, obs, actions, buffer, windows, gamma, obs_dtype)
