@@ -22,7 +22,9 @@ from collections import deque
 
 import numpy as np
 
+from bellmanrl.deep.envs import real_next_obs
 from bellmanrl.deep.value_targets import n_step_return
+from bellmanrl.envs.atari import learning_signal
 from bellmanrl.errors import CheckpointError, ConfigError
 
 
@@ -378,9 +380,6 @@ def step_into_replay(envs, obs: np.ndarray, actions: np.ndarray, buffer: ReplayB
     (:func:`bellmanrl.deep.envs.real_next_obs`), the discount ``gamma (1 - terminated)`` (a
     truncation bootstraps), or the closed n-step windows when ``windows`` is given.
     """
-    from bellmanrl.deep.envs import real_next_obs
-    from bellmanrl.envs.atari import learning_signal
-
     next_obs, rewards, terminated, truncated, info = envs.step(actions)
     next_obs = next_obs.astype(obs_dtype, copy=False)
     real_next = real_next_obs(next_obs, terminated, truncated, info)
