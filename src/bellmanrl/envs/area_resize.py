@@ -5,7 +5,8 @@ and shrinks it to 84x84 with ``cv2.resize(..., interpolation=cv2.INTER_AREA)``
 (``gymnasium.wrappers.AtariPreprocessing``, Stable-Baselines3's ``WarpFrame``). For a 210x160
 screen that call took 52 of the 536 us of CPU an agent step of Breakout cost (16 Dec 2026);
 :func:`area_max` gives the same bytes with the max folded in, in about 0.6 of the time of
-``np.maximum`` plus ``cv2.resize`` (the two timed alternately in one process).
+``np.maximum`` plus ``cv2.resize`` when both are timed alone, about 0.8 inside the pipeline, where
+the emulator's frames have cooled the caches (alternately in one process, 16 Dec 2026).
 
 "The same bytes" is meant to the bit. OpenCV's area resampling (``resizeArea_`` in
 ``imgproc/src/resize.cpp``) for a non-integer scale builds, per axis, a table of
@@ -98,41 +99,41 @@ class AreaShrink:
             started.add(d)
             used[s] += 1
         self.src_shape, self.dst_shape = (h, w), (dh, dw)
-        self._max = np.zeros((h, w), dtype=np.float32)
-        self._rows = np.zeros((h, dw), dtype=np.float32)
+        self._row = np.zeros(w, dtype=np.float32)
+        self._h = np.zeros(dw, dtype=np.float32)
         self._sum = np.zeros((dh, dw), dtype=np.float32)
 
     def __call__(self, a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
-        return area_max(a, b, self.x_src, self.x_w, self.y_dst, self.y_w, self.y_first, self._max, self._rows,
+        return area_max(a, b, self.x_src, self.x_w, self.y_dst, self.y_w, self.y_first, self._row, self._h,
                         self._sum, out)
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def area_max(a, b, x_src, x_w, y_dst, y_w, y_first, m, h, acc, out):
+def area_max(a, b, x_src, x_w, y_dst, y_w, y_first, row, h, acc, out):
     """``out = cv2.resize(np.maximum(a, b, out=a), out.shape[::-1], interpolation=cv2.INTER_AREA)``, bit for bit.
 
     The max is left in ``a``, as ``AtariPreprocessing`` leaves it in its first screen buffer
-    (a step that ends before its last two frames reuses it). Three passes, each a loop the
-    compiler vectorizes or keeps in cache: the max as float32 (``m``); every row's horizontal
-    sums (``h``), a weight slot at a time; those rows added with their weights into the
-    destination rows they feed (``acc``), then rounded half to even and saturated, as OpenCV's
-    ``saturate_cast<uchar>``. Tables and scratch arrays from :class:`AreaShrink`.
+    (a step that ends before its last two frames reuses it). One source row at a time, each
+    inner loop one the compiler vectorizes: the row's max as float32 (``row``); its horizontal
+    sums (``h``), a weight slot at a time; those added with their weights into the destination
+    rows it feeds (``acc``). Then every sum is rounded half to even and saturated, as OpenCV's
+    ``saturate_cast<uchar>``. A row at a time keeps the scratch small (a few hundred bytes
+    besides ``acc``), so little is lost to the caches the emulator's frames have cooled.
+    Tables and scratch arrays from :class:`AreaShrink`.
     """
-    a_flat, b_flat, m_flat = a.ravel(), b.ravel(), m.ravel()
-    for i in range(a_flat.size):
-        v = max(a_flat[i], b_flat[i])
-        a_flat[i] = v
-        m_flat[i] = np.float32(v)
+    height, width = a.shape
     slots, dw = x_w.shape
-    for y in range(m.shape[0]):
-        row, hy = m[y], h[y]
+    for y in range(height):
+        ay, by = a[y], b[y]
+        for c in range(width):
+            v = max(ay[c], by[c])
+            ay[c] = v
+            row[c] = np.float32(v)
         for dx in range(dw):
-            hy[dx] = row[x_src[0, dx]] * x_w[0, dx]
+            h[dx] = row[x_src[0, dx]] * x_w[0, dx]
         for k in range(1, slots):
             for dx in range(dw):
-                hy[dx] += row[x_src[k, dx]] * x_w[k, dx]
-    for y in range(m.shape[0]):
-        hy = h[y]
+                h[dx] += row[x_src[k, dx]] * x_w[k, dx]
         for j in range(y_dst.shape[1]):
             dy = y_dst[y, j]
             if dy < 0:
@@ -140,10 +141,10 @@ def area_max(a, b, x_src, x_w, y_dst, y_w, y_first, m, h, acc, out):
             beta, dst = y_w[y, j], acc[dy]
             if y_first[y, j]:
                 for dx in range(dw):
-                    dst[dx] = beta * hy[dx]
+                    dst[dx] = beta * h[dx]
             else:
                 for dx in range(dw):
-                    dst[dx] += beta * hy[dx]
+                    dst[dx] += beta * h[dx]
     acc_flat, out_flat = acc.ravel(), out.ravel()
     for i in range(acc_flat.size):
         v = np.rint(acc_flat[i])
