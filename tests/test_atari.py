@@ -338,6 +338,28 @@ def test_grayscale_by_changed_rows_equals_the_emulators_grayscale_screen(width):
         assert ale.gray_reads == 300
 
 
+@needs_cv2
+def test_the_compiled_shrink_of_frames_that_change_in_a_few_rows_gives_opencvs_bytes_every_frame():
+    # the rows none of whose sources changed are copied from the last frame: a frame that moves a
+    # few rows, the other screen alternating as a skip's two screens do, a blank second screen now and then
+    import cv2
+
+    from bellmanrl.envs.area_resize import AreaShrink
+
+    shrink = AreaShrink((210, 160), (84, 84))
+    rng = np.random.default_rng(1)
+    screen = rng.choice(np.array([0, 74, 142, 200], dtype=np.uint8), (210, 160))
+    other = screen.copy()
+    out = np.zeros((84, 84), dtype=np.uint8)
+    for t in range(200):
+        for y in rng.integers(0, 210, rng.integers(0, 4)):  # none to three rows change
+            screen[y, rng.integers(0, 160, 6)] = rng.integers(256)
+        a, b = screen.copy(), (np.zeros_like(other) if t % 17 == 0 else other)
+        want = cv2.resize(np.maximum(a, b), (84, 84), interpolation=cv2.INTER_AREA)
+        np.testing.assert_array_equal(shrink(a, b, out), want, err_msg=f"frame {t}")
+        other = screen.copy()
+
+
 def test_the_compiled_shrink_refuses_what_opencv_computes_otherwise():
     from bellmanrl.envs.area_resize import AreaShrink, area_tab
 

@@ -64,13 +64,16 @@ def area_tab(src_size: int, dst_size: int) -> list[tuple[int, int, np.float32]]:
 
 
 class AreaShrink:
-    """The tables and scratch arrays of one shrink, ``(height, width) -> (size_h, size_w)``.
+    """One shrink, ``(height, width) -> (size_h, size_w)``: its tables, its scratch, its last frame.
 
     Horizontal rows become ``(slots, size_w)`` arrays of sources and weights (a destination
     pixel covers at most ``slots`` sources; empty slots weigh 0, which adds an exact 0.0 to a
-    non-negative float32 sum); vertical rows become, per *source* row, the destination rows it
-    feeds with their weight and whether it is that row's first term (OpenCV assigns the first
-    product, adds the rest). Calling it leaves ``max(a, b)`` in ``a`` and writes its shrunk copy into ``out``.
+    non-negative float32 sum); vertical rows become, per destination row, its source rows and
+    weights in OpenCV's order (``y_start`` delimits each row's run). Calling it leaves
+    ``max(a, b)`` in ``a`` and writes its shrunk copy into ``out``. It keeps the last pooled
+    frame and its shrunk copy (both zero at first, which agree): a destination row none of whose
+    source rows changed since the last call is copied from it, not summed again. Consecutive
+    Atari frames differ in a few rows, so most of a frame is a copy.
     """
 
     def __init__(self, src_shape: tuple[int, int], dst_shape: tuple[int, int]):
@@ -86,67 +89,75 @@ class AreaShrink:
         for d, s, a in xtab:
             self.x_src[filled[d], d], self.x_w[filled[d], d] = s, a
             filled[d] += 1
-        ytab = area_tab(h, dh)
-        feeds = max(np.bincount([s for _, s, _ in ytab]))
-        self.y_dst = np.full((h, feeds), -1, dtype=np.int64)
-        self.y_w = np.zeros((h, feeds), dtype=np.float32)
-        self.y_first = np.zeros((h, feeds), dtype=np.bool_)
-        used = np.zeros(h, dtype=np.int64)
-        started = set()
-        for d, s, b in ytab:  # rows in destination order, sources rising: OpenCV's order of terms
-            j = used[s]
-            self.y_dst[s, j], self.y_w[s, j], self.y_first[s, j] = d, b, d not in started
-            started.add(d)
-            used[s] += 1
+        ytab = area_tab(h, dh)  # destination rows in order, each one's sources rising: OpenCV's order
+        self.y_start = np.searchsorted([d for d, _, _ in ytab], np.arange(dh + 1)).astype(np.int64)
+        self.y_src = np.array([s for _, s, _ in ytab], dtype=np.int64)
+        self.y_w = np.array([b for _, _, b in ytab], dtype=np.float32)
         self.src_shape, self.dst_shape = (h, w), (dh, dw)
+        self.last = np.zeros((h, w), dtype=np.uint8)
+        self.last_out = np.zeros((dh, dw), dtype=np.uint8)
+        self._changed = np.zeros(h, dtype=np.bool_)
         self._row = np.zeros(w, dtype=np.float32)
         self._h = np.zeros(dw, dtype=np.float32)
-        self._sum = np.zeros((dh, dw), dtype=np.float32)
+        self._sum = np.zeros(dw, dtype=np.float32)
 
     def __call__(self, a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
-        return area_max(a, b, self.x_src, self.x_w, self.y_dst, self.y_w, self.y_first, self._row, self._h,
-                        self._sum, out)
+        return area_max(a, b, self.x_src, self.x_w, self.y_start, self.y_src, self.y_w, self.last, self.last_out,
+                        self._changed, self._row, self._h, self._sum, out)
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def area_max(a, b, x_src, x_w, y_dst, y_w, y_first, row, h, acc, out):
+def area_max(a, b, x_src, x_w, y_start, y_src, y_w, last, last_out, changed, row, h, acc, out):
     """``out = cv2.resize(np.maximum(a, b, out=a), out.shape[::-1], interpolation=cv2.INTER_AREA)``, bit for bit.
 
     The max is left in ``a``, as ``AtariPreprocessing`` leaves it in its first screen buffer
-    (a step that ends before its last two frames reuses it). One source row at a time, each
-    inner loop one the compiler vectorizes: the row's max as float32 (``row``); its horizontal
-    sums (``h``), a weight slot at a time; those added with their weights into the destination
-    rows it feeds (``acc``). Then every sum is rounded half to even and saturated, as OpenCV's
-    ``saturate_cast<uchar>``. A row at a time keeps the scratch small (a few hundred bytes
-    besides ``acc``), so little is lost to the caches the emulator's frames have cooled.
-    Tables and scratch arrays from :class:`AreaShrink`.
+    (a step that ends before its last two frames reuses it), and compared row by row with the
+    last call's (``last``, then updated). A destination row fed only by unchanged rows is the
+    last call's (``last_out``); any other is summed as OpenCV sums it: for each of its source
+    rows in order, the row as float32 (``row``), its horizontal sums a weight slot at a time
+    (``h``), added with the row's weight (``acc``; the first assigned); then rounded half to
+    even and saturated, as ``saturate_cast<uchar>``. Tables and scratch from :class:`AreaShrink`.
     """
     height, width = a.shape
     slots, dw = x_w.shape
     for y in range(height):
-        ay, by = a[y], b[y]
+        ay, by, ly = a[y], b[y], last[y]
+        diff = 0
         for c in range(width):
             v = max(ay[c], by[c])
             ay[c] = v
-            row[c] = np.float32(v)
-        for dx in range(dw):
-            h[dx] = row[x_src[0, dx]] * x_w[0, dx]
-        for k in range(1, slots):
+            diff |= v ^ ly[c]
+        changed[y] = diff != 0
+        if diff != 0:
+            for c in range(width):
+                ly[c] = ay[c]
+    for dy in range(out.shape[0]):
+        j0, j1 = y_start[dy], y_start[dy + 1]
+        redo = False
+        for j in range(j0, j1):
+            redo |= changed[y_src[j]]
+        if not redo:
             for dx in range(dw):
-                h[dx] += row[x_src[k, dx]] * x_w[k, dx]
-        for j in range(y_dst.shape[1]):
-            dy = y_dst[y, j]
-            if dy < 0:
-                break
-            beta, dst = y_w[y, j], acc[dy]
-            if y_first[y, j]:
+                out[dy, dx] = last_out[dy, dx]
+            continue
+        for j in range(j0, j1):
+            src = last[y_src[j]]
+            for c in range(width):
+                row[c] = np.float32(src[c])
+            for dx in range(dw):
+                h[dx] = row[x_src[0, dx]] * x_w[0, dx]
+            for k in range(1, slots):
                 for dx in range(dw):
-                    dst[dx] = beta * h[dx]
+                    h[dx] += row[x_src[k, dx]] * x_w[k, dx]
+            beta = y_w[j]
+            if j == j0:
+                for dx in range(dw):
+                    acc[dx] = beta * h[dx]
             else:
                 for dx in range(dw):
-                    dst[dx] += beta * h[dx]
-    acc_flat, out_flat = acc.ravel(), out.ravel()
-    for i in range(acc_flat.size):
-        v = np.rint(acc_flat[i])
-        out_flat[i] = np.uint8(min(max(v, np.float32(0.0)), np.float32(255.0)))
+                    acc[dx] += beta * h[dx]
+        for dx in range(dw):
+            v = np.uint8(min(max(np.rint(acc[dx]), np.float32(0.0)), np.float32(255.0)))
+            out[dy, dx] = v
+            last_out[dy, dx] = v
     return out
