@@ -26,21 +26,18 @@ class GrayScreen:
     """Reads ``ale``'s screen as grayscale into a ``(height, width)`` uint8 array (:meth:`read`).
 
     Rows are compared and copied as 8-byte words (a width that is a multiple of 8, as the
-    2600's 160 is; :meth:`read` falls back to ``getScreenGrayscale`` otherwise).
+    2600's 160 is; :meth:`read` falls back to ``getScreenGrayscale`` otherwise). ``screens``
+    holds the indices just read, those of the last read and its gray values; ``palette`` the
+    gray value of each index and, in its second row, whether it is known yet.
     """
 
     def __init__(self, ale):
         self.ale = ale
         height, width = ale.getScreenDims()
-        self.indices = np.zeros((height, width), dtype=np.uint8)
-        self.last_indices = np.zeros((height, width), dtype=np.uint8)
-        self.last_gray = np.zeros((height, width), dtype=np.uint8)
-        self.palette = np.zeros(256, dtype=np.uint8)
-        self.known = np.zeros(256, dtype=np.bool_)
+        self.screens = np.zeros((3, height, width), dtype=np.uint8)
+        self.indices = self.screens[0]
+        self.palette = np.zeros((2, 256), dtype=np.uint8)
         self.words = width % 8 == 0
-        if self.words:
-            self._views = (self.indices.view(np.uint64), self.last_indices.view(np.uint64),
-                           self.last_gray.view(np.uint64))
         self.fresh = True  # no screen read yet: nothing to reuse
 
     def read(self, out: np.ndarray) -> np.ndarray:
@@ -49,51 +46,55 @@ class GrayScreen:
             self.ale.getScreenGrayscale(out)
             return out
         self.ale.getScreen(self.indices)
-        if self.fresh or not gray_rows(self.indices, self.last_indices, self.last_gray, self.palette, self.known,
-                                       out, *self._views, out.view(np.uint64)):
+        if self.fresh or not gray_rows(self.screens, self.palette, out):
             self.ale.getScreenGrayscale(out)  # an index not seen before: learn it from the emulator
-            learn(self.indices, out, self.last_indices, self.last_gray, self.palette, self.known)
+            learn(self.screens, self.palette, out)
             self.fresh = False
         return out
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def gray_rows(indices, last_indices, last_gray, palette, known, out, indices_w, last_indices_w, last_gray_w, out_w):
-    """Gray ``out`` from ``indices``: rows equal to ``last_indices`` copied from ``last_gray``, the others
-    mapped through ``palette``; ``last_*`` then hold this screen. False (nothing kept) at an unknown index.
-    The ``*_w`` arguments are the same arrays seen as 8-byte words, for comparing and copying rows."""
+def gray_rows(screens, palette, out):
+    """Gray ``out`` from the indices ``screens[0]``: rows equal to the last read's (``screens[1]``)
+    copied from its gray ``screens[2]``, the others mapped through ``palette``; ``screens[1:]``
+    then hold this read. False (nothing kept) at an index not known yet."""
+    indices, last_indices, last_gray = screens[0], screens[1], screens[2]
+    words = screens.view(np.uint64)
+    indices_w, last_indices_w, last_gray_w = words[0], words[1], words[2]
+    out_w = out.view(np.uint64)
+    gray_of, known = palette[0], palette[1]
     height, width = indices.shape
-    n_words = indices_w.shape[1]
     for y in range(height):
         same = True
-        for w in range(n_words):
+        for w in range(indices_w.shape[1]):
             if indices_w[y, w] != last_indices_w[y, w]:
                 same = False
                 break
         if same:
-            for w in range(n_words):
+            for w in range(indices_w.shape[1]):
                 out_w[y, w] = last_gray_w[y, w]
             continue
         for x in range(width):
             if not known[indices[y, x]]:
                 return False
         for x in range(width):
-            g = palette[indices[y, x]]
+            g = gray_of[indices[y, x]]
             out[y, x] = g
             last_gray[y, x] = g
-        for w in range(n_words):
+        for w in range(indices_w.shape[1]):
             last_indices_w[y, w] = indices_w[y, w]
     return True
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def learn(indices, gray, last_indices, last_gray, palette, known):
-    """Record the gray value of every index on a screen read whole; it becomes the last read."""
+def learn(screens, palette, gray):
+    """Record the gray value of every index on a screen read whole (``gray``); it becomes the last read."""
+    indices = screens[0]
     height, width = indices.shape
     for y in range(height):
         for x in range(width):
             v = indices[y, x]
-            palette[v] = gray[y, x]
-            known[v] = True
-            last_indices[y, x] = v
-            last_gray[y, x] = gray[y, x]
+            palette[0, v] = gray[y, x]
+            palette[1, v] = 1
+            screens[1, y, x] = v
+            screens[2, y, x] = gray[y, x]
