@@ -392,7 +392,7 @@ def step_into_replay(envs, obs: np.ndarray, actions: np.ndarray, buffer: ReplayB
         if not store.synced:
             store.start(np.arange(len(obs)), obs)
         obs, real_next = store.cur.copy(), store.advance(real_next)
-        if done.any():
+        if np.count_nonzero(done):  # a third of ndarray.any's cost on a few flags, once a step
             store.start(done, next_obs[done])
     if windows is None:
         buffer.add(obs, actions, r_learn, np.float32(gamma) * (1.0 - term_learn), real_next)
