@@ -213,3 +213,106 @@ def test_deflated_gmres_with_reused_buffers_solves_the_policy_system(gamma):
         assert np.max(np.abs(x - exact)) <= 1e-10 / (1 - gamma) * 1.01
         assert used < 60  # deflated: the constant direction does not cost 1 / (1 - gamma) products
 
+
+
+@pytest.mark.parametrize("n", [50, 3000])  # the serial kernel, and (with the threshold lowered) the parallel one
+def test_fused_policy_residual_equals_the_product_and_its_norms(n, monkeypatch):
+    from bellmanrl.planning import kernels
+    from bellmanrl.planning.random_models import random_sparse_mdp
+
+    if n > 50:
+        monkeypatch.setattr(kernels, "PARALLEL_MIN_ROWS", 100)  # several chunks of states
+    mdp = random_sparse_mdp(n, seed=8)
+    pi = np.random.default_rng(9).integers(0, 4, size=n)
+    pol = kernels.deterministic_policy_arrays(kernels.effective_arrays(mdp), pi)
+    x = np.random.default_rng(10).random(n) * 50
+    b = np.random.default_rng(11).random(n)
+    ref = b - kernels.apply_I_minus_gamma_P(pol, x, mdp.gamma)
+    out = np.full(n, np.nan)
+    norm2, norm_inf, total = kernels.policy_residual(pol, x, mdp.gamma, b, out)
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-13)
+    assert norm2 == pytest.approx(np.linalg.norm(ref), rel=1e-12)
+    assert norm_inf == pytest.approx(np.max(np.abs(ref)), rel=1e-12)
+    assert total == pytest.approx(ref.sum(), rel=1e-9, abs=1e-12)
+    y = x.copy()
+    kernels.add_shifted(y, out, 0.25)
+    np.testing.assert_allclose(y, x + ref + 0.25, rtol=0, atol=1e-13)
+
+
+def test_policy_rows_rewritten_where_the_action_changed():
+    # Rows of unequal length (a grid's moves merge at the walls): a change between rows of one
+    # length is rewritten in place, a change to a row of another length rebuilds the whole arrays.
+    from bellmanrl.envs import gridworld_mdp
+    from bellmanrl.planning import kernels
+
+    mdp = gridworld_mdp(success_prob=0.8)
+    arr = kernels.effective_arrays(mdp)
+    S, A = mdp.n_states, mdp.n_actions
+    lengths = np.diff(arr.indptr).reshape(S, A)
+    rng = np.random.default_rng(12)
+    pi1 = rng.integers(0, A, size=S)
+    same = [s for s in range(S) if any(a != pi1[s] and lengths[s, a] == lengths[s, pi1[s]] for a in range(A))]
+    other = [s for s in range(S) if any(lengths[s, a] != lengths[s, pi1[s]] for a in range(A))]
+    assert same and other
+    pi2 = pi1.copy()
+    for s in same[:3]:
+        pi2[s] = next(a for a in range(A) if a != pi1[s] and lengths[s, a] == lengths[s, pi1[s]])
+    pi3 = pi2.copy()
+    s = other[0]
+    pi3[s] = next(a for a in range(A) if lengths[s, a] != lengths[s, pi2[s]])
+    for old, new in ((pi1, pi2), (pi2, pi3)):
+        out = kernels.deterministic_policy_arrays(arr, old)
+        got = kernels.deterministic_policy_arrays(arr, new, out=out, out_policy=old)
+        fresh = kernels.deterministic_policy_arrays(arr, new)
+        for name in ("indptr", "indices", "data", "reward"):
+            assert np.array_equal(getattr(got, name), getattr(fresh, name)), name
+
+
+@pytest.mark.parametrize("gamma", [0.9, 0.999])
+def test_deflated_richardson_solves_a_well_mixing_policy_system(gamma):
+    # A random model's chain mixes fast: Richardson with the constant deflation needs no GMRES,
+    # and its residual is the true one of the returned x.
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from bellmanrl.planning import kernels, krylov
+    from bellmanrl.planning.random_models import random_sparse_mdp
+
+    S = 3000
+    mdp = random_sparse_mdp(S, seed=5, gamma=gamma)
+    pi = np.random.default_rng(6).integers(0, 4, size=S)
+    pol = kernels.deterministic_policy_arrays(kernels.effective_arrays(mdp), pi)
+    exact = spla.spsolve((sp.identity(S, format="csc") - gamma * mdp.P_csr[np.arange(S) * 4 + pi]).tocsc(), pol.reward)
+    work = krylov.GmresWork(S)
+    x, r, res, used, slow = krylov.richardson(lambda v, out: kernels.policy_residual(pol, v, gamma, pol.reward, out),
+                                              np.zeros(S), 1e-10, deflation=krylov.constant_deflation_coefficient(gamma),
+                                              work=work)
+    assert not slow and not work.richardson_slow and res <= 1e-10
+    np.testing.assert_allclose(r, pol.reward - kernels.apply_I_minus_gamma_P(pol, x, gamma), rtol=0, atol=1e-14)
+    assert np.max(np.abs(r)) == res
+    assert np.max(np.abs(x - exact)) <= 1e-10 / (1 - gamma) * 1.01
+    assert used < 60  # about 0.6 a product: the constant direction (eigenvalue 1 - gamma) is deflated
+
+
+def test_slowly_mixing_chain_hands_over_to_gmres():
+    # A random walk on a ring: its second eigenvalue is close to 1, so Richardson's residual shrinks
+    # by nearly gamma a step; it must stop within a few products and GMRES must finish the solve.
+    from bellmanrl.mdp import TabularMDP
+    from bellmanrl.planning import evaluate_exact, kernels, krylov
+
+    S, gamma = 3000, 0.999
+    P = np.zeros((S, 1, S))
+    idx = np.arange(S)
+    P[idx, 0, (idx + 1) % S] = 0.5
+    P[idx, 0, (idx - 1) % S] = 0.5
+    R = np.sin(2 * np.pi * idx / S)[:, None]  # a slow mode: the hard direction for Richardson
+    mdp = TabularMDP(P, R, gamma)
+    pol = kernels.deterministic_policy_arrays(kernels.effective_arrays(mdp), np.zeros(S, dtype=np.int64))
+    work = krylov.GmresWork(S)
+    x, r, res, used, slow = krylov.richardson(lambda v, out: kernels.policy_residual(pol, v, gamma, pol.reward, out),
+                                              np.zeros(S), 1e-9, deflation=krylov.constant_deflation_coefficient(gamma),
+                                              work=work)
+    assert slow and work.richardson_slow and res > 1e-9 and used <= 4
+    V = evaluate_exact(mdp, np.zeros(S, dtype=np.int64), method="krylov", tol=1e-9)
+    V_lu = evaluate_exact(mdp, np.zeros(S, dtype=np.int64), method="direct")
+    assert np.max(np.abs(V - V_lu)) <= 1e-9 / (1 - gamma) * 1.01

@@ -394,18 +394,26 @@ def solve_policy_system(
 
 def _krylov(pol: kernels.CSRArrays, gamma: float, tol: float, x0: np.ndarray, loop: np.ndarray,
             r0: np.ndarray | None = None, work: krylov.GmresWork | None = None) -> tuple[np.ndarray, float, int]:
-    """GMRES (:mod:`bellmanrl.planning.krylov`) on ``(I - gamma P_pi) v = r_pi``, sup-norm checked."""
+    """Deflated Richardson, then GMRES where it contracts too slowly (:mod:`bellmanrl.planning.krylov`),
+    on ``(I - gamma P_pi) v = r_pi``, sup-norm checked."""
     if loop.any():
         b = pol.reward.copy()
         b[loop] = 0.0
     else:
         b = pol.reward
     deflation = krylov.constant_deflation_coefficient(gamma) if not loop.any() else 0.0
-    x, res, used = krylov.gmres(lambda v, shift, out: kernels.apply_I_minus_gamma_P(pol, v, gamma, shift, out),
-                                b, x0, tol, r0=r0, deflation=deflation, work=work)
+    used, budget, slow = 0, 3000, True
+    if work is None or not work.richardson_slow:  # (a slow phase on these buffers: the last policy's chain mixed slowly)
+        x0, r0, res, used, slow = krylov.richardson(lambda x, out: kernels.policy_residual(pol, x, gamma, b, out),
+                                                    x0, tol, max_matvecs=budget, r0=r0, deflation=deflation, work=work)
+    if slow:
+        x0, res, more = krylov.gmres(lambda v, shift, out: kernels.apply_I_minus_gamma_P(pol, v, gamma, shift, out),
+                                     b, x0, tol, r0=r0, deflation=deflation, work=work,
+                                     max_matvecs=budget - used)
+        used += more
     if loop.any():  # states of zero-reward loops are pinned at 0 (their rows are r = 0, v = P v)
-        x[loop] = 0.0
-    return x, res, used
+        x0[loop] = 0.0
+    return x0, res, used
 
 
 def start_values(mdp: TabularMDP, V0: np.ndarray | None) -> np.ndarray:

@@ -85,8 +85,9 @@ def _state_max(indptr, indices, data, reward, V, gamma, A, s):
     for a in range(A):
         row = s * A + a
         q = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
-        if q > best or a == 0:  # (the first action is taken as is: a one-action row gives its value, NaN too)
-            best = q
+        # (the first action is taken as is: a one-action row gives its value, NaN too). A select,
+        # not a branch: which action wins is random, and a mispredicted branch stalls the gathers
+        best = q if (q > best or a == 0) else best
     return best
 
 
@@ -98,8 +99,7 @@ def _optimality_rows(indptr, indices, data, reward, V, gamma, A, V_out, lo, hi):
         best = _state_max(indptr, indices, data, reward, V, gamma, A, s)
         V_out[s] = best
         d = abs(best - V[s])
-        if d > m:
-            m = d
+        m = d if d > m else m
     return m
 
 
@@ -206,16 +206,60 @@ def _policy_indptr(indptr, pi, A, out_indptr):
     return out_indptr[pi.shape[0]]
 
 
-def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArrays | None = None) -> CSRArrays:
+@numba.njit(cache=True)
+def _changed_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, out_indices, out_data, out_reward, lo, hi):
+    # rewrite the rows of states [lo, hi) whose action changed from prev to pi, where the new row
+    # has the old one's length; returns how many changed rows did not fit
+    misfits = 0
+    for s in range(lo, hi):
+        if pi[s] != prev[s]:
+            row = s * A + pi[s]
+            if indptr[row + 1] - indptr[row] == out_indptr[s + 1] - out_indptr[s]:
+                _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s)
+            else:
+                misfits += 1
+    return misfits
+
+
+@numba.njit(parallel=True, cache=True)
+def _update_policy_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, out_indices, out_data, out_reward,
+                        chunk_misfits, chunk):
+    S = pi.shape[0]
+    for c in numba.prange(chunk_misfits.shape[0]):
+        lo = c * chunk
+        chunk_misfits[c] = _changed_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, out_indices, out_data,
+                                         out_reward, lo, min(S, lo + chunk))
+
+
+def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArrays | None = None,
+                                out_policy: np.ndarray | None = None) -> CSRArrays:
     """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``.
 
     ``out``, the arrays of an earlier policy of the same model that nothing reads any more, is
     overwritten and returned when its rows have room (policy iteration extracts a policy per
     step: reusing the buffers saves the page faults of 56 MB fresh memory per million states).
+    ``out_policy``, the policy whose rows ``out`` holds, lets only the rows of the states whose
+    action changed be rewritten, in place where each new row has the old one's length (else
+    all rows are rebuilt): after its first steps policy iteration changes a few thousand of a
+    million actions, and this pass then reads two action arrays instead of copying 4M
+    transitions (about 2 ms against 30).
     """
     pi = np.ascontiguousarray(policy, dtype=np.int64)
     S = arr.n_states
     reuse = out is not None and out.n_states == S and out.n_actions == 1
+    if reuse and out_policy is not None and out.indptr.shape[0] == S + 1:
+        prev = np.ascontiguousarray(out_policy, dtype=np.int64)
+        n_chunks = _n_chunks(S)
+        misfits = np.zeros(n_chunks, dtype=np.int64)
+        if S < PARALLEL_MIN_ROWS:
+            misfits[0] = _changed_rows(arr.indptr, arr.indices, arr.data, arr.reward, pi, prev, arr.n_actions,
+                                       out.indptr, out.indices, out.data, out.reward, 0, S)
+        else:
+            with _scheduled(per_row=False):
+                _update_policy_rows(arr.indptr, arr.indices, arr.data, arr.reward, pi, prev, arr.n_actions, out.indptr,
+                                    out.indices, out.data, out.reward, misfits, CHUNK)
+        if not misfits.any():
+            return out
     out_indptr = out.indptr if reuse else np.empty(S + 1, dtype=np.int64)
     nnz = int(_policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr))
     if reuse and out.indices.shape[0] == nnz:
@@ -304,6 +348,70 @@ def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float, shift: fl
     return out
 
 
+@numba.njit(cache=True)
+def _residual_rows(indptr, indices, data, b, x, gamma, r, lo, hi):
+    # r[s] = b[s] - row s of (I - gamma P) x for s in [lo, hi); returns (sum r^2, max |r|, sum r),
+    # taken in a second loop over the chunk (in cache), so the gathering loop is the product's own
+    for s in range(lo, hi):
+        r[s] = b[s] - _operator_row(indptr, indices, data, x, gamma, 0.0, s)
+    return _norms_range(r, lo, hi)
+
+
+@numba.njit(parallel=True, cache=True)
+def _residual(indptr, indices, data, b, x, gamma, r, chunk_sq, chunk_max, chunk_sum, chunk):
+    n = x.shape[0]
+    for c in numba.prange(chunk_sq.shape[0]):
+        lo = c * chunk
+        chunk_sq[c], chunk_max[c], chunk_sum[c] = _residual_rows(indptr, indices, data, b, x, gamma, r, lo,
+                                                                 min(n, lo + chunk))
+
+
+@numba.njit(cache=True)
+def _residual_serial(indptr, indices, data, b, x, gamma, r):
+    return _residual_rows(indptr, indices, data, b, x, gamma, r, 0, x.shape[0])
+
+
+def policy_residual(pol: CSRArrays, x: np.ndarray, gamma: float, b: np.ndarray, out: np.ndarray
+                    ) -> tuple[float, float, float]:
+    """``out = b - (I - gamma P_pi) x`` and its ``(||.||_2, ||.||_inf, sum)``, in one pass.
+
+    The true residual of a linear solve's iterate with the norms its stopping test and the
+    deflation's mean need, so a step of :func:`krylov.richardson` is this pass and one update.
+    ``out`` (``(S,)`` float64) must not be ``x`` (its entries are gathered while ``out`` is written).
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    n = pol.n_states
+    if n < PARALLEL_MIN_ROWS:
+        sq, mx, sm = _residual_serial(pol.indptr, pol.indices, pol.data, b, x, float(gamma), out)
+        return float(np.sqrt(sq)), float(mx), float(sm)
+    k = _n_chunks(n)
+    sq, mx, sm = np.zeros(k), np.zeros(k), np.zeros(k)
+    with _scheduled(per_row=False):
+        _residual(pol.indptr, pol.indices, pol.data, b, x, float(gamma), out, sq, mx, sm, CHUNK)
+    return float(np.sqrt(sq.sum())), float(mx.max()), float(sm.sum())
+
+
+@numba.njit(parallel=True, cache=True)
+def _add_shifted(x, r, shift):
+    for i in numba.prange(x.shape[0]):
+        x[i] += r[i] + shift
+
+
+@numba.njit(cache=True)
+def _add_shifted_serial(x, r, shift):
+    for i in range(x.shape[0]):
+        x[i] += r[i] + shift
+
+
+def add_shifted(x: np.ndarray, r: np.ndarray, shift: float) -> None:
+    """``x += r + shift`` in place (Numba threads for long vectors)."""
+    if x.shape[0] < PARALLEL_MIN_ROWS:
+        _add_shifted_serial(x, r, float(shift))
+    else:
+        _add_shifted(x, r, float(shift))
+
+
 # ---------------------------------------------------------------------- fused policy improvement
 @numba.njit(cache=True, inline="always")
 def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, q, s):
@@ -315,8 +423,7 @@ def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_
         row = s * A + a
         qa = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
         q[a] = qa
-        if qa > best:
-            best = qa
+        best = max(best, qa)  # (qa if qa > best): a branch here, mispredicted at random, stalls the gathers
     if Q_out.shape[0] > 0:
         for a in range(A):
             Q_out[s * A + a] = q[a]
@@ -340,10 +447,8 @@ def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_n
     q = np.empty(A)
     for s in range(lo, hi):
         d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, q, s)
-        if d > m:
-            m = d
-        if ch:
-            n += 1
+        m = max(m, d)
+        n += ch
     return m, n
 
 
@@ -541,6 +646,8 @@ def warm_up() -> None:
     q_values(arr, V, 0.5)
     gauss_seidel_optimality(arr, V.copy(), 0.5)
     pol = deterministic_policy_arrays(arr, np.array([0, 1]))
+    deterministic_policy_arrays(arr, np.array([1, 1]), out=deterministic_policy_arrays(arr, np.array([0, 1])),
+                                out_policy=np.array([0, 1]))
     expectation_sweep(pol, V, 0.5, out)
     gauss_seidel_expectation(pol, V.copy(), 0.5)
     apply_I_minus_gamma_P(pol, V, 0.5)
@@ -549,3 +656,5 @@ def warm_up() -> None:
     norms(V)
     project(np.ones((2, 2)), 1, V.copy(), np.ones(1))
     apply_I_minus_gamma_P(pol, V, 0.5, 1.0, out)
+    policy_residual(pol, V, 0.5, pol.reward, out)
+    add_shifted(V.copy(), out, 1.0)

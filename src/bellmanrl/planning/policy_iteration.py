@@ -52,6 +52,12 @@ EVALUATIONS = ("auto", "direct", "krylov")
 #: improvement passes against 10 each, GMRES products 91, 99, 92 against 93, 96, 92 (a pass
 #: costs about five products); 0.001 and 0.03 did worse. At 10,000 states 0.01 needs fewer.
 INEXACT_FACTOR = 3e-3
+#: An inexact solve asked for less than this many times the final tolerance is solved to the final
+#: tolerance: the difference costs a few products (a factor 10 is about four Richardson steps on a
+#: random model), while stopping short leaves a stable policy uncertified and costs one more
+#: improvement pass (about five products) and solve. On the random 1,000,000-state model of
+#: seed 0 it saves the ninth evaluation.
+TIGHTEN_WITHIN = 10.0
 
 
 @dataclass(frozen=True)
@@ -179,8 +185,10 @@ def policy_iteration(
     while True:
         k += 1
         tol_k = final_tol if (tight or cfg.evaluation == "direct") else max(final_tol, INEXACT_FACTOR * prev_res)
+        if tol_k <= TIGHTEN_WITHIN * final_tol:  # nearly there: a few more products may save a whole step
+            tol_k = final_tol
         if pol_of is not policy:
-            pol, pol_of = kernels.deterministic_policy_arrays(arr, policy, out=pol), policy
+            pol, pol_of = kernels.deterministic_policy_arrays(arr, policy, out=pol, out_policy=pol_of), policy
         try:
             V, info = solve_policy_system(mdp, pol, method=cfg.evaluation, tol=tol_k, V0=V, r0=r0, work=work)
         except ImproperPolicyError as exc:
