@@ -13,9 +13,10 @@ Part 1 (S = 10,000, run second) runs bellmanrl and pymdptoolbox in the same proc
 - pymdptoolbox's input check (``mdptoolbox.util.check``) is timed apart: on current NumPy it
   densifies each sparse (S, S) matrix (a sparse-minus-dense broadcast) and warns on ``>= 0``.
 
-Part 2 (S = 1,000,000, 16 million transitions, run first so its peak memory is its own): bellmanrl's policy iteration (GMRES
-evaluation, compiled parallel kernels) to epsilon = 1e-6, with memory and effective bandwidth,
-beside plain SciPy value iteration measured for a few sweeps and extrapolated.
+Part 2 (S = 1,000,000, 16 million transitions, run first so its peak memory is its own): bellmanrl's policy iteration (Krylov
+evaluation: deflated Richardson, GMRES where it would contract slowly; compiled parallel kernels)
+to epsilon = 1e-6, with memory and effective bandwidth, beside plain SciPy value iteration
+measured for a few sweeps and extrapolated.
 
 Run: ``.venv/bin/python benchmarks/bench_planning.py`` (``--quick`` for a small run;
 ``--skip-peer`` for part 2 alone, the S = 1,000,000 goal line, in about a minute).
@@ -73,7 +74,7 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int, record: BenchmarkRecord) 
     value_iteration(random_sparse_mdp(64, seed=seed + 1))
 
     ours = {}
-    for name, kw in [("policy iteration (GMRES)", dict(fn=policy_iteration, evaluation="krylov")),
+    for name, kw in [("policy iteration (Krylov)", dict(fn=policy_iteration, evaluation="krylov")),
                      ("policy iteration (auto)", dict(fn=policy_iteration)),
                      ("value iteration (Gauss-Seidel)", dict(fn=value_iteration, method="gauss-seidel")),
                      ("value iteration (Jacobi)", dict(fn=value_iteration, method="jacobi"))]:
@@ -88,7 +89,7 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int, record: BenchmarkRecord) 
               f"||TV-V|| = {r:.2e} ({'PASS' if r <= thr else 'FAIL'})  converged={res.converged}")
         record.add(states=S, solver=f"bellmanrl {name}", seconds=round(best, 4), iterations=res.iterations,
                    residual=float(f"{r:.2e}"), check="PASS" if r <= thr else "FAIL")
-    V_star = ours["policy iteration (GMRES)"][1].V
+    V_star = ours["policy iteration (Krylov)"][1].V
     jacobi_sweeps = ours["value iteration (Jacobi)"][1].iterations
 
     try:
@@ -141,7 +142,7 @@ def versus_pymdptoolbox(S: int, eps: float, seed: int, record: BenchmarkRecord) 
           f"||TV-V|| = {r2:.2e} ({'PASS' if r2 <= thr else 'FAIL'})")
     record.add(states=S, solver="pymdptoolbox value iteration to the residual test", seconds=round(t_full, 4),
                iterations=vi2.iter, residual=float(f"{r2:.2e}"), check="PASS" if r2 <= thr else "FAIL")
-    t_ours = ours["policy iteration (GMRES)"][0]
+    t_ours = ours["policy iteration (Krylov)"][0]
     print(f"RATIO time to epsilon-optimal V, pymdptoolbox VI run / bellmanrl PI: {t_full / t_ours:8.1f}x "
           f"({t_full:.3f} s vs {t_ours:.4f} s)")
     print(f"RATIO including pymdptoolbox's constructor (check + bound):      {(t_full + t_build) / t_ours:8.1f}x")
@@ -187,28 +188,31 @@ def million(S: int, eps: float, seed: int, scipy_sweeps: int, record: BenchmarkR
     matvecs = res.extra["krylov_iterations"]
     passes = res.iterations  # one improvement pass per evaluation (the last one gives the final Q)
     nnz, nnz_pi = arr.data.size, S * 4
-    bytes_moved = passes * (nnz * (8 + 4 + 8) + S * 4 * 8) + matvecs * (nnz_pi * (8 + 4 + 8) + S * 16)
-    print(f"bellmanrl policy iteration (GMRES): {dt:.2f} s  evaluations {res.iterations}  GMRES products {matvecs}  "
+    # a product reads per transition its probability, index and the gathered value; per state the
+    # row pointer, the state's own value and reward, and writes the residual
+    bytes_moved = passes * (nnz * (8 + 4 + 8) + S * 4 * 8) + matvecs * (nnz_pi * (8 + 4 + 8) + S * 32)
+    print(f"bellmanrl policy iteration (Krylov): {dt:.2f} s  evaluations {res.iterations}  products {matvecs}  "
           f"||TV-V|| = {r:.2e} ({'PASS' if r <= thr else 'FAIL'}, threshold {thr:.3g})  converged={res.converged}")
     print(f"  memory: peak RSS {rss_gib():.2f} GiB; effective bandwidth {bytes_moved / dt / 1e9:.1f} GB/s "
           f"({bytes_moved / 1e9:.1f} GB of CSR data, indices and gathered values touched)")
-    record.add(states=S, solver="bellmanrl policy iteration (GMRES)", seconds=round(dt, 2), iterations=res.iterations,
+    record.add(states=S, solver="bellmanrl policy iteration (Krylov)", seconds=round(dt, 2), iterations=res.iterations,
                residual=float(f"{r:.2e}"), check="PASS" if r <= thr else "FAIL", peak_rss_gib=round(rss_gib(), 2))
 
-    # Where the time goes: the solve's products and sweeps at their own measured cost (the
-    # improvement pass also fills the next policy's rows, so only the start policy's rows are
-    # extracted in a pass of their own).
+    # Where the time goes: the solve's products and sweeps at their own measured cost. A product
+    # is a Richardson step's residual pass (the residual and its norms in one pass); the policy's
+    # rows are extracted in full once (the start policy), later only where an action changed.
     pol = kernels.deterministic_policy_arrays(arr, pol_choice(res, S))
     Vw = np.asarray(res.V, dtype=np.float64)
     out = np.empty(S)
     t_sweep = min(timed(kernels.optimality_sweep, arr, Vw, mdp.gamma, out)[1] for _ in range(3))
-    t_prod = min(timed(kernels.apply_I_minus_gamma_P, pol, Vw, mdp.gamma, 1.0, out)[1] for _ in range(5))
+    t_prod = min(timed(kernels.policy_residual, pol, Vw, mdp.gamma, pol.reward, out)[1] for _ in range(5))
     t_rows = min(timed(kernels.deterministic_policy_arrays, arr, pol_choice(res, S), pol)[1] for _ in range(3))
     floor = matvecs * t_prod + passes * t_sweep
     print(f"  where the time goes: a full Bellman sweep {t_sweep * 1e3:.0f} ms x {passes} (improvement passes) + "
-          f"a policy product {t_prod * 1e3:.1f} ms x {matvecs} (GMRES) = {floor:.2f} s; the start policy's rows "
-          f"{t_rows * 1e3:.0f} ms; the rest ({max(dt - floor - t_rows, 0):.2f} s) "
-          f"is GMRES's basis passes, vector bookkeeping and waiting for a shared core")
+          f"a policy product {t_prod * 1e3:.1f} ms x {matvecs} (Richardson's residual passes; GMRES's products "
+          f"where it took over) = {floor:.2f} s; the start policy's rows {t_rows * 1e3:.0f} ms; the rest "
+          f"({max(dt - floor - t_rows, 0):.2f} s) is the changed rows, the Richardson updates, vector bookkeeping "
+          f"and waiting for a shared core")
     record.add(states=S, solver="of which: Bellman sweeps + policy products at their measured cost",
                seconds=round(floor, 2), sweep_ms=round(t_sweep * 1e3, 1), product_ms=round(t_prod * 1e3, 1),
                sweeps=passes, products=matvecs)

@@ -240,8 +240,12 @@ def test_fused_policy_residual_equals_the_product_and_its_norms(n, monkeypatch):
 
 
 def test_policy_rows_rewritten_where_the_action_changed():
-    # Rows of unequal length (a grid's moves merge at the walls): a change between rows of one
-    # length is rewritten in place, a change to a row of another length rebuilds the whole arrays.
+    # Rows of unequal length (a slippery grid's moves merge at the walls; moves into a terminal
+    # are cut). A changed row that fits the state's slot is rewritten in place (a shorter one
+    # padded with zero-probability self-transitions); a longer one rebuilds the arrays, unless
+    # they were built padded to the longest row of each state.
+    import scipy.sparse as sp
+
     from bellmanrl.envs import gridworld_mdp
     from bellmanrl.planning import kernels
 
@@ -249,23 +253,33 @@ def test_policy_rows_rewritten_where_the_action_changed():
     arr = kernels.effective_arrays(mdp)
     S, A = mdp.n_states, mdp.n_actions
     lengths = np.diff(arr.indptr).reshape(S, A)
-    rng = np.random.default_rng(12)
-    pi1 = rng.integers(0, A, size=S)
-    same = [s for s in range(S) if any(a != pi1[s] and lengths[s, a] == lengths[s, pi1[s]] for a in range(A))]
-    other = [s for s in range(S) if any(lengths[s, a] != lengths[s, pi1[s]] for a in range(A))]
-    assert same and other
+
+    def dense(pol):
+        return sp.csr_matrix((pol.data, pol.indices, pol.indptr), shape=(S, S)).toarray()
+
+    def expected(pi):
+        return mdp.P_csr[np.arange(S) * A + pi].toarray() * ~mdp.terminal[None, :], arr.reward[np.arange(S) * A + pi]
+
+    pi1 = np.argmin(lengths, axis=1)  # the shortest row of every state
+    grow = np.flatnonzero(lengths.max(axis=1) > lengths.min(axis=1))
+    assert grow.size >= 2
     pi2 = pi1.copy()
-    for s in same[:3]:
-        pi2[s] = next(a for a in range(A) if a != pi1[s] and lengths[s, a] == lengths[s, pi1[s]])
-    pi3 = pi2.copy()
-    s = other[0]
-    pi3[s] = next(a for a in range(A) if lengths[s, a] != lengths[s, pi2[s]])
-    for old, new in ((pi1, pi2), (pi2, pi3)):
-        out = kernels.deterministic_policy_arrays(arr, old)
-        got = kernels.deterministic_policy_arrays(arr, new, out=out, out_policy=old)
-        fresh = kernels.deterministic_policy_arrays(arr, new)
-        for name in ("indptr", "indices", "data", "reward"):
-            assert np.array_equal(getattr(got, name), getattr(fresh, name)), name
+    pi2[grow] = np.argmax(lengths[grow], axis=1)  # longer rows: no room unless padded
+    for padded in (False, True):
+        for old, new in ((pi1, pi2), (pi2, pi1)):
+            out = kernels.deterministic_policy_arrays(arr, old, padded=padded)
+            nnz = out.indices.shape[0]
+            got = kernels.deterministic_policy_arrays(arr, new, out=out, out_policy=old)
+            P, r = expected(new)
+            np.testing.assert_array_equal(dense(got), P)
+            np.testing.assert_array_equal(got.reward, r)
+            if padded or old is pi2:  # shrinking rows always fit; growing ones only padded
+                assert got is out and got.indices.shape[0] == nnz
+            else:  # rebuilt to the new rows' own lengths
+                np.testing.assert_array_equal(np.diff(got.indptr), lengths[np.arange(S), new])
+    padded = kernels.deterministic_policy_arrays(arr, pi1, padded=True)
+    np.testing.assert_array_equal(np.diff(padded.indptr), lengths.max(axis=1))
+    np.testing.assert_array_equal(dense(padded), expected(pi1)[0])
 
 
 @pytest.mark.parametrize("gamma", [0.9, 0.999])

@@ -174,13 +174,17 @@ def gauss_seidel_optimality(arr: CSRArrays, V: np.ndarray, gamma: float) -> floa
 # ---------------------------------------------------------------------- policy (A = 1) kernels
 @numba.njit(cache=True)
 def _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s):
-    # copy row (s, pi[s]) of the model into row s of the policy's arrays
+    # copy row (s, pi[s]) of the model into row s of the policy's arrays; the room left in a
+    # longer slot gets zero-probability transitions to s itself (they add exactly 0 to a product)
     row = s * A + pi[s]
     lo = indptr[row]
     dst = out_indptr[s]
     for k in range(lo, indptr[row + 1]):
         out_indices[dst + k - lo] = indices[k]
         out_data[dst + k - lo] = data[k]
+    for k in range(dst + indptr[row + 1] - lo, out_indptr[s + 1]):
+        out_indices[k] = s
+        out_data[k] = 0.0
     out_reward[s] = reward[row]
 
 
@@ -197,24 +201,30 @@ def _policy_rows_serial(indptr, indices, data, reward, pi, A, out_indptr, out_in
 
 
 @numba.njit(cache=True)
-def _policy_indptr(indptr, pi, A, out_indptr):
-    # row pointers of the policy's rows (a running sum of their lengths); returns their total
+def _policy_indptr(indptr, pi, A, out_indptr, padded):
+    # row pointers of the policy's rows (a running sum of their lengths, or with padded of the
+    # longest row of each state's actions); returns their total
     out_indptr[0] = 0
     for s in range(pi.shape[0]):
-        row = s * A + pi[s]
-        out_indptr[s + 1] = out_indptr[s] + indptr[row + 1] - indptr[row]
+        if padded:
+            n = 0
+            for a in range(A):
+                n = max(n, indptr[s * A + a + 1] - indptr[s * A + a])
+        else:
+            n = indptr[s * A + pi[s] + 1] - indptr[s * A + pi[s]]
+        out_indptr[s + 1] = out_indptr[s] + n
     return out_indptr[pi.shape[0]]
 
 
 @numba.njit(cache=True)
 def _changed_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, out_indices, out_data, out_reward, lo, hi):
     # rewrite the rows of states [lo, hi) whose action changed from prev to pi, where the new row
-    # has the old one's length; returns how many changed rows did not fit
+    # fits the state's slot; returns how many changed rows did not fit
     misfits = 0
     for s in range(lo, hi):
         if pi[s] != prev[s]:
             row = s * A + pi[s]
-            if indptr[row + 1] - indptr[row] == out_indptr[s + 1] - out_indptr[s]:
+            if indptr[row + 1] - indptr[row] <= out_indptr[s + 1] - out_indptr[s]:
                 _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s)
             else:
                 misfits += 1
@@ -232,17 +242,22 @@ def _update_policy_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, 
 
 
 def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArrays | None = None,
-                                out_policy: np.ndarray | None = None) -> CSRArrays:
+                                out_policy: np.ndarray | None = None, padded: bool = False) -> CSRArrays:
     """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``.
 
     ``out``, the arrays of an earlier policy of the same model that nothing reads any more, is
     overwritten and returned when its rows have room (policy iteration extracts a policy per
     step: reusing the buffers saves the page faults of 56 MB fresh memory per million states).
     ``out_policy``, the policy whose rows ``out`` holds, lets only the rows of the states whose
-    action changed be rewritten, in place where each new row has the old one's length (else
-    all rows are rebuilt): after its first steps policy iteration changes a few thousand of a
+    action changed be rewritten, in place where each new row fits the state's slot (else all
+    rows are rebuilt): after its first steps policy iteration changes a few thousand of a
     million actions, and this pass then reads two action arrays instead of copying 4M
-    transitions (about 2 ms against 30).
+    transitions (about 2 ms against 30). ``padded`` (for a new build) makes each state's slot
+    as long as the longest row of its actions, so that every later policy fits: a random
+    model merges repeated successors, its rows have 3 or 4 entries, and without the room a
+    change to a longer row rebuilt the whole arrays (4 of 8 extractions at a million states).
+    The room holds zero-probability transitions to the state itself, which add exactly 0 to
+    the products, the row sums and the reachability of the policy's chain.
     """
     pi = np.ascontiguousarray(policy, dtype=np.int64)
     S = arr.n_states
@@ -261,7 +276,7 @@ def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArra
         if not misfits.any():
             return out
     out_indptr = out.indptr if reuse else np.empty(S + 1, dtype=np.int64)
-    nnz = int(_policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr))
+    nnz = int(_policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr, bool(padded)))
     if reuse and out.indices.shape[0] == nnz:
         out_indices, out_data, out_reward = out.indices, out.data, out.reward
     else:

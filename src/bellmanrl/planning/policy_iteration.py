@@ -188,7 +188,7 @@ def policy_iteration(
         if tol_k <= TIGHTEN_WITHIN * final_tol:  # nearly there: a few more products may save a whole step
             tol_k = final_tol
         if pol_of is not policy:
-            pol, pol_of = kernels.deterministic_policy_arrays(arr, policy, out=pol, out_policy=pol_of), policy
+            pol, pol_of = kernels.deterministic_policy_arrays(arr, policy, out=pol, out_policy=pol_of, padded=True), policy
         try:
             V, info = solve_policy_system(mdp, pol, method=cfg.evaluation, tol=tol_k, V0=V, r0=r0, work=work)
         except ImproperPolicyError as exc:
