@@ -7,7 +7,8 @@ two arrays, so ``v_k`` are the lecture's tables; the in-place version (Gauss-Sei
 states in index order and reads the values already updated in the same sweep.
 
 Exact evaluation solves ``(I - gamma P_pi) v = r_pi``: a sparse LU factorization for small
-models, a Krylov solver (GMRES, warm-started, residual-checked) for large ones.
+models, a Krylov solver for large ones (deflated Richardson, GMRES where it contracts slowly;
+warm-started, residual-checked).
 
 Under ``gamma = 1`` a policy can be *improper*: from some states it never reaches a terminal
 state. Its values are finite only when it collects no reward where it loops forever; then
@@ -35,7 +36,7 @@ from bellmanrl.mdp.policy import greedy
 from bellmanrl.planning import kernels, krylov
 from bellmanrl.planning.result import SolverResult, solver_result, utility_view, value_error_bound
 
-#: Models with at most this many states are evaluated exactly by sparse LU, larger ones by GMRES.
+#: Models with at most this many states are evaluated exactly by sparse LU, larger ones by the Krylov solve.
 DIRECT_MAX_STATES = 2000
 #: Default sweep budget of iterative evaluation.
 DEFAULT_MAX_SWEEPS = 100_000
@@ -236,7 +237,8 @@ def evaluate_exact(
     policy : array_like
         ``(S,)`` actions or ``(S, A)`` action probabilities.
     method : {"auto", "direct", "krylov"}
-        Sparse LU (SuperLU) or GMRES; ``"auto"`` takes LU up to ``DIRECT_MAX_STATES`` states.
+        Sparse LU (SuperLU) or the Krylov solve (deflated Richardson, GMRES where it contracts
+        slowly); ``"auto"`` takes LU up to ``DIRECT_MAX_STATES`` states.
     tol : float
         Largest accepted ``||r_pi + gamma P_pi v - v||_inf`` for the Krylov solve (also checked
         after LU).
@@ -347,8 +349,9 @@ def solve_policy_system(
 
     ``info`` holds ``method``, ``krylov_iterations`` and the checked sup-norm ``residual``
     ``||r_pi + gamma P_pi v - v||_inf`` (of the solution before any NaN is set). ``r0``, the
-    residual of ``V0`` if known, saves GMRES a product. ``improper`` as in :func:`evaluate_exact`.
-    ``work``: GMRES's buffers, for a caller that solves many systems of this size.
+    residual of ``V0`` if known, saves the Krylov solve a product. ``improper`` as in
+    :func:`evaluate_exact`. ``work``: the Krylov buffers, for a caller that solves many systems
+    of this size (they also remember that Richardson was too slow on the last of them).
     """
     gamma = mdp.gamma if gamma is None else float(gamma)
     if method not in ("auto", "direct", "krylov"):
@@ -384,7 +387,7 @@ def solve_policy_system(
         residual = kernels.expectation_sweep(pol, V, gamma, np.empty(S))
     info["residual"] = residual
     if method == "krylov" and residual > tol:
-        raise ConvergenceError(f"GMRES reached residual {residual:.3g}, above the asked {tol:.3g}")
+        raise ConvergenceError(f"the Krylov solve reached residual {residual:.3g}, above the asked {tol:.3g}")
     if loop.any():
         rewarding = loop & (np.abs(pol.reward) > 0.0)  # empty unless improper="nan"
         if rewarding.any():

@@ -491,7 +491,7 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
 
     Returns ``(new_policy, n_changed, ||T V - V||_inf, r0, Q)`` where ``Q`` is the ``(S, A)``
     lookahead of ``V`` and ``r0 = Q(s, new(s)) - V(s)`` the residual of ``V`` in the new
-    policy's linear system (GMRES's warm start). A state keeps its action unless another beats
+    policy's linear system (the Krylov solve's warm start). A state keeps its action unless another beats
     it by more than ``atol``; ties go to the lowest index. ``out``: buffers ``(new_policy, r0,
     Q)`` (int64 ``(S,)``, float64 ``(S,)`` and ``(S * A,)``, none of them ``policy``) to write
     instead of fresh arrays, so a solver's loop does not fault in 48 MB per million states a

@@ -1,10 +1,12 @@
 """Policy iteration: evaluate the policy exactly, improve it greedily, until it is stable.
 
 Howard's algorithm (Sutton & Barto, section 4.3). Evaluation solves ``(I - gamma P_pi) v = r_pi``
-by sparse LU on small models and by GMRES warm-started from the previous values on large ones
-(``evaluation="auto"``); each solve is checked in the sup norm. While the policy still changes,
-a GMRES solve stops at 0.3% of the last Bellman residual (inexact policy iteration: early policies
-need no exact values); once the policy is stable it is solved to the certificate's accuracy.
+by sparse LU on small models and on large ones by a Krylov solve warm-started from the previous
+values (``evaluation="auto"``): deflated Richardson steps, GMRES where the policy's chain mixes
+too slowly for them (:mod:`bellmanrl.planning.krylov`); each solve is checked in the sup norm.
+While the policy still changes, a Krylov solve stops at 0.3% of the last Bellman residual (inexact
+policy iteration: early policies need no exact values); once the policy is stable it is solved
+to the certificate's accuracy.
 Improvement runs as one compiled pass over the model (:func:`kernels.improve`). It keeps an action
 unless another is better by more than a tolerance tied to the evaluation accuracy, so the loop
 ends on a stable policy (it cannot cycle on ties or on solver noise).
@@ -23,6 +25,7 @@ Evaluating an improper policy with reward on its loop raises
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -51,6 +54,8 @@ EVALUATIONS = ("auto", "direct", "krylov")
 #: Counted on random 1,000,000-state models (seeds 0, 1, 2), 0.003 against 0.01: 8, 9, 9
 #: improvement passes against 10 each, GMRES products 91, 99, 92 against 93, 96, 92 (a pass
 #: costs about five products); 0.001 and 0.03 did worse. At 10,000 states 0.01 needs fewer.
+#: Recounted with Richardson evaluation (same seeds): 8, 9, 9 passes and 71, 75, 73 products
+#: against 10 passes and 68, 68, 66 products at 0.01, the same cost within 5%; kept.
 INEXACT_FACTOR = 3e-3
 #: An inexact solve asked for less than this many times the final tolerance is solved to the final
 #: tolerance: the difference costs a few products (a factor 10 is about four Richardson steps on a
@@ -69,7 +74,7 @@ class PolicyIterationConfig(Validated):
     max_iter: int = 1000
     """Budget of improvement steps."""
     evaluation: str = "auto"
-    """"direct" (sparse LU), "krylov" (GMRES) or "auto" (LU up to 2,000 states)."""
+    """"direct" (sparse LU), "krylov" (Richardson, GMRES where slow) or "auto" (LU up to 2,000 states)."""
 
     def __post_init__(self) -> None:
         need = self.need
@@ -168,13 +173,14 @@ def policy_iteration(
     # Inexact evaluation: while the policy still changes, each solve only needs to be accurate
     # relative to how far the last values were from optimal (Bellman residual `prev_res`);
     # once the policy is stable it is solved to the certificate's accuracy.
-    prev_res = float(np.max(np.abs(mdp.r_sa.max(axis=1)))) if S else 0.0
+    # (max over actions column by column: NumPy's max along a short last axis is 3x slower)
+    prev_res = float(np.max(np.abs(functools.reduce(np.maximum, mdp.r_sa.T)))) if S else 0.0
     final_tol = lin_tol
     tight = False
     r0 = None
     Q, Q_of = None, None
     evaluated = policy
-    # Buffers reused by every step (a fresh 1M-state step faulted in ~300 MB): GMRES's basis,
+    # Buffers reused by every step (a fresh 1M-state step faulted in ~300 MB): the Krylov buffers,
     # the policy's rows, Q, and two sets of the new policy and its r0 (one is read while the
     # other is written).
     work = None if cfg.evaluation == "direct" else krylov.GmresWork(S)  # (untouched pages cost nothing)
@@ -250,7 +256,9 @@ def policy_iteration(
 
     if Q is None or Q_of is not V:  # Q of the returned V (the last pass computed it, unless a solve failed)
         Q = kernels.q_values(arr, V, gamma)
-    certificate = optimality_residual(Q, V)
+        certificate = optimality_residual(Q, V)
+    else:  # that pass's ||T V - V||_inf: the same maximum over the same Q of this V, in float64
+        certificate = residuals[-1]
     V, Q = utility_view(mdp, V, Q)
     return solver_result(
         V, Q, evaluated, k, residuals, converged, reason, t0, history=history, algo="policy iteration",
