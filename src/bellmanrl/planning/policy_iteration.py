@@ -211,7 +211,7 @@ def policy_iteration(
         evaluated = policy  # V is this policy's value
         if history is not None:
             history.append(V.copy())
-        scale = max(1.0, float(np.max(np.abs(V))) if S else 1.0)
+        scale = max(1.0, kernels.norms(V)[1] if S else 1.0)  # (||V||_inf in one threaded pass, no temporary)
         atol = min(thr / 4.0, 1e-9 * scale) if gamma < 1.0 else 1e-12 * scale
         if not tight:
             atol = max(atol, min(tol_k, prev_res))  # changes smaller than the solve's error are noise
