@@ -162,6 +162,47 @@ def test_noisy_linear_eval_mode_is_the_mean_layer_and_train_mode_is_noisy_and_se
     torch.testing.assert_close(a(x), mean)
 
 
+def test_noisy_linear_reuses_its_weights_only_while_noise_and_parameters_stand():
+    """Forwards without a gradient reuse the last noisy weights; a new draw, a compiled Adam step
+    (written through NumPy), a target copy, ``load_state_dict`` and ``.to`` each rebuild them."""
+    from bellmanrl.deep.flat import update_target
+
+    def fresh(layer, x):  # the noisy layer written out, nothing cached
+        eps_w, eps_b = layer.noise()
+        return torch.nn.functional.linear(x, layer.weight_mu + layer.weight_sigma * eps_w,
+                                          layer.bias_mu + layer.bias_sigma * eps_b)
+
+    x = torch.randn(6, 5)
+    net = torch.nn.Sequential(NoisyLinear(5, 4, generator=torch.Generator().manual_seed(1)))
+    layer = net[0]
+    flat = FlatParams(net)
+    opt = FlatAdam(flat, 0.1)
+    y = net(x)  # in the graph: its weights are cached
+    y.sum().backward()
+    assert layer.weight_sigma.grad.abs().sum() > 0  # the graph reaches sigma
+    with torch.no_grad():
+        torch.testing.assert_close(net(x), fresh(layer, x), rtol=0, atol=0)
+        opt.step()
+        torch.testing.assert_close(net(x), fresh(layer, x), rtol=0, atol=0)  # after the step
+        layer.reset_noise()
+        torch.testing.assert_close(net(x), fresh(layer, x), rtol=0, atol=0)  # after a new draw
+    with torch.inference_mode():
+        torch.testing.assert_close(net(x), fresh(layer, x), rtol=0, atol=0)
+    target = torch.nn.Sequential(NoisyLinear(5, 4, generator=torch.Generator().manual_seed(1)))
+    flat_target = FlatParams(target, grad=False)
+    with torch.no_grad():
+        before = target(x).clone()
+        update_target(flat_target, flat, 1.0)
+        after = target(x)
+        assert not torch.equal(before, after)
+        torch.testing.assert_close(after, fresh(target[0], x), rtol=0, atol=0)
+        other = NoisyLinear(5, 4, generator=torch.Generator().manual_seed(9))
+        layer.load_state_dict(other.state_dict())
+        torch.testing.assert_close(net(x), fresh(layer, x), rtol=0, atol=0)
+        net.double()
+        torch.testing.assert_close(net(x.double()), fresh(layer, x.double()), rtol=0, atol=0)
+
+
 def test_distributional_network_shapes_and_dueling_mean_zero_advantage():
     net = DistributionalQNetwork((4,), 3, 7, (16,), dueling=True, noisy=True, generator=torch.Generator().manual_seed(0))
     assert net(torch.randn(5, 4)).shape == (5, 3, 7)

@@ -82,6 +82,25 @@ def test_replay_wraps_around_and_keeps_the_newest():
     assert idx.shape == (3, 8) and idx.min() >= 0 and idx.max() < 4
 
 
+def test_sum_tree_updates_keep_every_node_the_sum_of_its_children():
+    """Batches of priority updates (repeated slots included: the last one wins) leave each inner
+    node exactly the sum of its two children, as a level-by-level recomputation does."""
+    rng = np.random.default_rng(3)
+    buf = PrioritizedReplayBuffer(37, (1,), np.random.default_rng(0))
+    leaves = np.zeros(buf.leaf0)
+    for _ in range(50):
+        slots = rng.integers(0, 37, size=int(rng.integers(1, 12)))
+        pr = rng.random(len(slots))
+        buf._set(slots, pr)
+        for s_, p_ in zip(slots, pr):
+            leaves[s_] = p_
+    ref = np.zeros(2 * buf.leaf0)
+    ref[buf.leaf0:] = leaves
+    for node in range(buf.leaf0 - 1, 0, -1):
+        ref[node] = ref[2 * node] + ref[2 * node + 1]
+    np.testing.assert_array_equal(buf.tree, ref)
+
+
 def test_prioritized_replay_samples_in_proportion_to_priority():
     buf = PrioritizedReplayBuffer(5, (1,), np.random.default_rng(1), alpha=1.0, eps=0.0)
     obs = np.arange(4, dtype=np.float32)[:, None]

@@ -122,12 +122,12 @@ def train(config: DistributionalConfig, head: Head, name: str, run: Run | None =
             reset_noise(net)
             if has_target:
                 reset_noise(target_net)
+        out = net(o)  # first: its noisy weights, built in the graph, serve net(o2) below
         with torch.no_grad():
             next_out = target_net(o2)
             select = net(o2) if (c.double and has_target) else next_out
             a_star = head.expected_q(select).argmax(dim=-1)
             y = head.target(next_out[rows, a_star], r, d)
-        out = net(o)
         per = head.loss_fn(out[rows, a], y)
         loss = per.mean() if w is None else (w * per).mean()
         flat.grad.zero_()

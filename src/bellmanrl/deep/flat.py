@@ -49,6 +49,16 @@ class FlatParams:
                 p.grad = self.grad[off:off + k].view_as(p)
             off += k
 
+    def mark_changed(self) -> None:
+        """Advance each parameter's version counter after ``data`` was written in place.
+
+        A parameter re-homed by ``p.data = view`` keeps its own counter, so writes to ``data``
+        (a compiled kernel through NumPy, a target copy) are invisible to it: this tells torch,
+        as an in-place op on the parameter would, for autograd's saved-tensor check and for
+        caches keyed on versions (:class:`~bellmanrl.deep.networks.NoisyLinear`'s weights).
+        """
+        torch.autograd.graph.increment_version(self.params)
+
     def numpy_views(self) -> list[np.ndarray]:
         """NumPy arrays sharing memory with each parameter (CPU only): they see every update."""
         return [p.detach().numpy() for p in self.params]
@@ -74,6 +84,7 @@ def update_target(target: FlatParams, online: FlatParams, tau: float) -> None:
         target.data.copy_(online.data)
     else:
         target.data.lerp_(online.data, tau)
+    target.mark_changed()
 
 
 def clip_grad_norm_flat(grad: torch.Tensor, max_norm: float) -> torch.Tensor:
@@ -172,6 +183,7 @@ class FlatAdam:
         self.t += 1
         if self._arrays is not None:
             _clip_adam_kernel(*self._arrays, float(max_grad_norm), self.lr, b1, b2, self.eps, float(self.t))
+            self.flat.mark_changed()  # written through NumPy, unseen by torch
             return
         g = self.flat.grad
         if max_grad_norm > 0:
@@ -180,6 +192,7 @@ class FlatAdam:
         self.exp_avg_sq.mul_(b2).addcmul_(g, g, value=1.0 - b2)
         denom = (self.exp_avg_sq.sqrt() / math.sqrt(1.0 - b2 ** self.t)).add_(self.eps)
         self.flat.data.addcdiv_(self.exp_avg, denom, value=-self.lr / (1.0 - b1 ** self.t))
+        self.flat.mark_changed()
 
     def state_dict(self) -> dict:
         """Moments and step count as plain tensors (weights-only loadable)."""

@@ -195,6 +195,13 @@ class NoisyLinear(nn.Module):
     ``sigma0 / sqrt(p)``. The noise is redrawn by :meth:`reset_noise` from ``generator`` (an
     explicit, seeded CPU ``torch.Generator``); in eval mode (``module.eval()``) the layer is the
     deterministic mean layer ``mu_W x + mu_b``, which is what evaluation acts with.
+
+    The noisy weight ``mu_W + sigma_W * eps_W`` is built once per noise draw and parameter
+    update and reused by the forwards that record no gradient (acting between updates, the
+    targets of an update): on a 256 x 256 layer building it costs as much as the product.
+    A forward that records a gradient builds it in the graph and leaves its values for the
+    others; the cache is keyed on the version counters of the parameters and the noise, which
+    every in-place change (an optimizer step, a target copy, ``load_state_dict``) advances.
     """
 
     def __init__(self, in_features: int, out_features: int, sigma0: float = 0.5,
@@ -211,6 +218,7 @@ class NoisyLinear(nn.Module):
         self.bias_sigma = nn.Parameter(torch.full((out_features,), sigma0 * bound))
         self.register_buffer("eps_in", torch.zeros(in_features), persistent=False)
         self.register_buffer("eps_out", torch.zeros(out_features), persistent=False)
+        self._noisy: tuple | None = None  # (versions, weight, bias) of the last built noisy layer
         self.reset_noise()
 
     @staticmethod
@@ -227,11 +235,24 @@ class NoisyLinear(nn.Module):
         """The current ``(eps_W, eps_b)``."""
         return torch.outer(self.eps_out, self.eps_in), self.eps_out
 
+    def _versions(self) -> tuple:
+        return tuple((id(t), t._version) for t in (self.weight_mu, self.weight_sigma, self.bias_mu,
+                                                   self.bias_sigma, self.eps_in, self.eps_out))
+
+    def _apply(self, fn, *args, **kwargs):  # .to(device), .double(), ...: new tensors, forget the cache
+        self._noisy = None
+        return super()._apply(fn, *args, **kwargs)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training:
             return nn.functional.linear(x, self.weight_mu, self.bias_mu)
+        versions = self._versions()
+        if not torch.is_grad_enabled() and self._noisy is not None and self._noisy[0] == versions:
+            return nn.functional.linear(x, self._noisy[1], self._noisy[2])
         eps_w, eps_b = self.noise()
-        return nn.functional.linear(x, self.weight_mu + self.weight_sigma * eps_w, self.bias_mu + self.bias_sigma * eps_b)
+        weight, bias = self.weight_mu + self.weight_sigma * eps_w, self.bias_mu + self.bias_sigma * eps_b
+        self._noisy = (versions, weight.detach(), bias.detach())
+        return nn.functional.linear(x, weight, bias)
 
 
 def reset_noise(module: nn.Module) -> None:

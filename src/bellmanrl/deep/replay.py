@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from numba import njit
 
 from bellmanrl.deep.value_targets import n_step_return
 from bellmanrl.errors import CheckpointError, ConfigError
@@ -276,6 +277,26 @@ def frame_store_size(capacity: int, n_envs: int, stack: int) -> int:
     return int(capacity) + int(capacity) // 8 + 4 * stack * int(n_envs) + 64
 
 
+@njit(cache=True)
+def _sum_tree_set(tree: np.ndarray, leaf0: int, slots: np.ndarray, priorities: np.ndarray) -> None:
+    """Set leaves ``leaf0 + slots`` to ``priorities`` and recompute their ancestors' sums.
+
+    Slot by slot, each walk up to the root: a parent shared by several slots is summed again
+    after each of its children has its final value, so every node ends as the sum of its two
+    children (the same additions as a level-by-level pass; a repeated slot keeps its last
+    priority). Compiled because a gradient step updates a batch of priorities, about 17 levels
+    each at 100k transitions: as NumPy calls (one ``np.unique`` a level) that cost ~0.4 ms a
+    step, a tenth of a small network's whole update.
+    """
+    for i in range(slots.shape[0]):
+        node = leaf0 + slots[i]
+        tree[node] = priorities[i]
+        node //= 2
+        while node >= 1:
+            tree[node] = tree[2 * node] + tree[2 * node + 1]
+            node //= 2
+
+
 class PrioritizedReplayBuffer(ReplayBuffer):
     """Proportional prioritized replay (Schaul et al. 2016): P(i) = p_i^alpha / sum_k p_k^alpha.
 
@@ -298,14 +319,8 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         self.max_priority = 1.0
 
     def _set(self, slots: np.ndarray, priorities: np.ndarray) -> None:
-        nodes = np.asarray(slots, dtype=np.int64) + self.leaf0
-        self.tree[nodes] = priorities
-        nodes = np.unique(nodes // 2)
-        while nodes[0] >= 1:
-            self.tree[nodes] = self.tree[2 * nodes] + self.tree[2 * nodes + 1]
-            if nodes[0] == 1:
-                break
-            nodes = np.unique(nodes // 2)
+        _sum_tree_set(self.tree, self.leaf0, np.asarray(slots, dtype=np.int64),
+                      np.asarray(priorities, dtype=np.float64))
 
     def add(self, obs, actions, rewards, discounts, next_obs) -> np.ndarray:
         slots = super().add(obs, actions, rewards, discounts, next_obs)
