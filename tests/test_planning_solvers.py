@@ -81,6 +81,9 @@ def test_large_model_uses_parallel_kernels_and_krylov(monkeypatch):
     mdp = random_sparse_mdp(6000, gamma=0.99, seed=1)
     res = policy_iteration(mdp, evaluation="krylov", epsilon=1e-6)
     assert res.converged and res.residual <= res.threshold and res.extra["krylov_iterations"] > 0
+    # the certificate (taken from the last improvement pass) is the residual of an independent backup
+    assert res.residual == pytest.approx(float(np.max(np.abs(mdp.q_from_v(res.V).max(axis=1) - res.V))),
+                                         rel=1e-9, abs=1e-13)
     vi = value_iteration(mdp, epsilon=1e-2)
     assert vi.converged and np.max(np.abs(vi.V - res.V)) < 1e-2 / 2
     gs = value_iteration(mdp, epsilon=1e-2, method="gauss-seidel")
