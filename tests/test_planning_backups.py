@@ -239,7 +239,7 @@ def test_fused_policy_residual_equals_the_product_and_its_norms(n, monkeypatch):
     np.testing.assert_allclose(y, x + ref + 0.25, rtol=0, atol=1e-13)
 
 
-def test_policy_rows_rewritten_where_the_action_changed():
+def test_policy_rows_rewritten_where_the_action_changed(monkeypatch):
     # Rows of unequal length (a slippery grid's moves merge at the walls; moves into a terminal
     # are cut). A changed row that fits the state's slot is rewritten in place (a shorter one
     # padded with zero-probability self-transitions); a longer one rebuilds the arrays, unless
@@ -265,6 +265,12 @@ def test_policy_rows_rewritten_where_the_action_changed():
     assert grow.size >= 2
     pi2 = pi1.copy()
     pi2[grow] = np.argmax(lengths[grow], axis=1)  # longer rows: no room unless padded
+    # this grid's longest rows hold more than 5% more entries than its shortest: padding them
+    # is refused by default (every product would read the room), allowed when the limit is lifted
+    assert lengths.max(axis=1).sum() > kernels.PADDING_MAX * lengths.min(axis=1).sum()
+    refused = kernels.deterministic_policy_arrays(arr, pi1, padded=True)
+    np.testing.assert_array_equal(np.diff(refused.indptr), lengths.min(axis=1))
+    monkeypatch.setattr(kernels, "PADDING_MAX", np.inf)
     for padded in (False, True):
         for old, new in ((pi1, pi2), (pi2, pi1)):
             out = kernels.deterministic_policy_arrays(arr, old, padded=padded)

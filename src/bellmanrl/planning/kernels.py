@@ -203,17 +203,17 @@ def _policy_rows_serial(indptr, indices, data, reward, pi, A, out_indptr, out_in
 @numba.njit(cache=True)
 def _policy_indptr(indptr, pi, A, out_indptr, padded):
     # row pointers of the policy's rows (a running sum of their lengths, or with padded of the
-    # longest row of each state's actions); returns their total
+    # longest row of each state's actions); returns their total and the policy's own rows' total
     out_indptr[0] = 0
+    own = 0
     for s in range(pi.shape[0]):
+        n = indptr[s * A + pi[s] + 1] - indptr[s * A + pi[s]]
+        own += n
         if padded:
-            n = 0
             for a in range(A):
                 n = max(n, indptr[s * A + a + 1] - indptr[s * A + a])
-        else:
-            n = indptr[s * A + pi[s] + 1] - indptr[s * A + pi[s]]
         out_indptr[s + 1] = out_indptr[s] + n
-    return out_indptr[pi.shape[0]]
+    return out_indptr[pi.shape[0]], own
 
 
 @numba.njit(cache=True)
@@ -241,6 +241,11 @@ def _update_policy_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, 
                                          out_reward, lo, min(S, lo + chunk))
 
 
+#: Padded policy rows (:func:`deterministic_policy_arrays`) may hold at most this many times the
+#: policy's own entries.
+PADDING_MAX = 1.05
+
+
 def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArrays | None = None,
                                 out_policy: np.ndarray | None = None, padded: bool = False) -> CSRArrays:
     """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``.
@@ -257,7 +262,9 @@ def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArra
     model merges repeated successors, its rows have 3 or 4 entries, and without the room a
     change to a longer row rebuilt the whole arrays (4 of 8 extractions at a million states).
     The room holds zero-probability transitions to the state itself, which add exactly 0 to
-    the products, the row sums and the reachability of the policy's chain.
+    the products, the row sums and the reachability of the policy's chain. It is left out when
+    it would exceed ``PADDING_MAX`` times the policy's own entries (a model whose actions' rows
+    differ much, a reset to every state beside local moves: every product would read the room).
     """
     pi = np.ascontiguousarray(policy, dtype=np.int64)
     S = arr.n_states
@@ -276,7 +283,10 @@ def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArra
         if not misfits.any():
             return out
     out_indptr = out.indptr if reuse else np.empty(S + 1, dtype=np.int64)
-    nnz = int(_policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr, bool(padded)))
+    nnz, own = _policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr, bool(padded))
+    if nnz > PADDING_MAX * own:  # the room would slow every product: the policy's own rows
+        nnz, own = _policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr, False)
+    nnz = int(nnz)
     if reuse and out.indices.shape[0] == nnz:
         out_indices, out_data, out_reward = out.indices, out.data, out.reward
     else:
