@@ -85,8 +85,9 @@ def _state_max(indptr, indices, data, reward, V, gamma, A, s):
     for a in range(A):
         row = s * A + a
         q = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
-        if q > best or a == 0:  # (the first action is taken as is: a one-action row gives its value, NaN too)
-            best = q
+        # (the first action is taken as is: a one-action row gives its value, NaN too). A select,
+        # not a branch: which action wins is random, and a mispredicted branch stalls the gathers
+        best = q if (q > best or a == 0) else best
     return best
 
 
@@ -98,8 +99,7 @@ def _optimality_rows(indptr, indices, data, reward, V, gamma, A, V_out, lo, hi):
         best = _state_max(indptr, indices, data, reward, V, gamma, A, s)
         V_out[s] = best
         d = abs(best - V[s])
-        if d > m:
-            m = d
+        m = d if d > m else m
     return m
 
 
@@ -174,13 +174,17 @@ def gauss_seidel_optimality(arr: CSRArrays, V: np.ndarray, gamma: float) -> floa
 # ---------------------------------------------------------------------- policy (A = 1) kernels
 @numba.njit(cache=True)
 def _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s):
-    # copy row (s, pi[s]) of the model into row s of the policy's arrays
+    # copy row (s, pi[s]) of the model into row s of the policy's arrays; the room left in a
+    # longer slot gets zero-probability transitions to s itself (they add exactly 0 to a product)
     row = s * A + pi[s]
     lo = indptr[row]
     dst = out_indptr[s]
     for k in range(lo, indptr[row + 1]):
         out_indices[dst + k - lo] = indices[k]
         out_data[dst + k - lo] = data[k]
+    for k in range(dst + indptr[row + 1] - lo, out_indptr[s + 1]):
+        out_indices[k] = s
+        out_data[k] = 0.0
     out_reward[s] = reward[row]
 
 
@@ -197,27 +201,92 @@ def _policy_rows_serial(indptr, indices, data, reward, pi, A, out_indptr, out_in
 
 
 @numba.njit(cache=True)
-def _policy_indptr(indptr, pi, A, out_indptr):
-    # row pointers of the policy's rows (a running sum of their lengths); returns their total
+def _policy_indptr(indptr, pi, A, out_indptr, padded):
+    # row pointers of the policy's rows (a running sum of their lengths, or with padded of the
+    # longest row of each state's actions); returns their total and the policy's own rows' total
     out_indptr[0] = 0
+    own = 0
     for s in range(pi.shape[0]):
-        row = s * A + pi[s]
-        out_indptr[s + 1] = out_indptr[s] + indptr[row + 1] - indptr[row]
-    return out_indptr[pi.shape[0]]
+        n = indptr[s * A + pi[s] + 1] - indptr[s * A + pi[s]]
+        own += n
+        if padded:
+            for a in range(A):
+                n = max(n, indptr[s * A + a + 1] - indptr[s * A + a])
+        out_indptr[s + 1] = out_indptr[s] + n
+    return out_indptr[pi.shape[0]], own
 
 
-def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArrays | None = None) -> CSRArrays:
+@numba.njit(cache=True)
+def _changed_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, out_indices, out_data, out_reward, lo, hi):
+    # rewrite the rows of states [lo, hi) whose action changed from prev to pi, where the new row
+    # fits the state's slot; returns how many changed rows did not fit
+    misfits = 0
+    for s in range(lo, hi):
+        if pi[s] != prev[s]:
+            row = s * A + pi[s]
+            if indptr[row + 1] - indptr[row] <= out_indptr[s + 1] - out_indptr[s]:
+                _policy_row(indptr, indices, data, reward, pi, A, out_indptr, out_indices, out_data, out_reward, s)
+            else:
+                misfits += 1
+    return misfits
+
+
+@numba.njit(parallel=True, cache=True)
+def _update_policy_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, out_indices, out_data, out_reward,
+                        chunk_misfits, chunk):
+    S = pi.shape[0]
+    for c in numba.prange(chunk_misfits.shape[0]):
+        lo = c * chunk
+        chunk_misfits[c] = _changed_rows(indptr, indices, data, reward, pi, prev, A, out_indptr, out_indices, out_data,
+                                         out_reward, lo, min(S, lo + chunk))
+
+
+#: Padded policy rows (:func:`deterministic_policy_arrays`) may hold at most this many times the
+#: policy's own entries.
+PADDING_MAX = 1.05
+
+
+def deterministic_policy_arrays(arr: CSRArrays, policy: np.ndarray, out: CSRArrays | None = None,
+                                out_policy: np.ndarray | None = None, padded: bool = False) -> CSRArrays:
     """The rows of a deterministic policy: ``P_pi`` (``S x S`` CSR) and ``r_pi``.
 
     ``out``, the arrays of an earlier policy of the same model that nothing reads any more, is
     overwritten and returned when its rows have room (policy iteration extracts a policy per
     step: reusing the buffers saves the page faults of 56 MB fresh memory per million states).
+    ``out_policy``, the policy whose rows ``out`` holds, lets only the rows of the states whose
+    action changed be rewritten, in place where each new row fits the state's slot (else all
+    rows are rebuilt): after its first steps policy iteration changes a few thousand of a
+    million actions, and this pass then reads two action arrays instead of copying 4M
+    transitions (about 2 ms against 30). ``padded`` (for a new build) makes each state's slot
+    as long as the longest row of its actions, so that every later policy fits: a random
+    model merges repeated successors, its rows have 3 or 4 entries, and without the room a
+    change to a longer row rebuilt the whole arrays (4 of 8 extractions at a million states).
+    The room holds zero-probability transitions to the state itself, which add exactly 0 to
+    the products, the row sums and the reachability of the policy's chain. It is left out when
+    it would exceed ``PADDING_MAX`` times the policy's own entries (a model whose actions' rows
+    differ much, a reset to every state beside local moves: every product would read the room).
     """
     pi = np.ascontiguousarray(policy, dtype=np.int64)
     S = arr.n_states
     reuse = out is not None and out.n_states == S and out.n_actions == 1
+    if reuse and out_policy is not None and out.indptr.shape[0] == S + 1:
+        prev = np.ascontiguousarray(out_policy, dtype=np.int64)
+        n_chunks = _n_chunks(S)
+        misfits = np.zeros(n_chunks, dtype=np.int64)
+        if S < PARALLEL_MIN_ROWS:
+            misfits[0] = _changed_rows(arr.indptr, arr.indices, arr.data, arr.reward, pi, prev, arr.n_actions,
+                                       out.indptr, out.indices, out.data, out.reward, 0, S)
+        else:
+            with _scheduled(per_row=False):
+                _update_policy_rows(arr.indptr, arr.indices, arr.data, arr.reward, pi, prev, arr.n_actions, out.indptr,
+                                    out.indices, out.data, out.reward, misfits, CHUNK)
+        if not misfits.any():
+            return out
     out_indptr = out.indptr if reuse else np.empty(S + 1, dtype=np.int64)
-    nnz = int(_policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr))
+    nnz, own = _policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr, bool(padded))
+    if nnz > PADDING_MAX * own:  # the room would slow every product: the policy's own rows
+        nnz, own = _policy_indptr(arr.indptr, pi, arr.n_actions, out_indptr, False)
+    nnz = int(nnz)
     if reuse and out.indices.shape[0] == nnz:
         out_indices, out_data, out_reward = out.indices, out.data, out.reward
     else:
@@ -304,6 +373,70 @@ def apply_I_minus_gamma_P(pol: CSRArrays, V: np.ndarray, gamma: float, shift: fl
     return out
 
 
+@numba.njit(cache=True)
+def _residual_rows(indptr, indices, data, b, x, gamma, r, lo, hi):
+    # r[s] = b[s] - row s of (I - gamma P) x for s in [lo, hi); returns (sum r^2, max |r|, sum r),
+    # taken in a second loop over the chunk (in cache), so the gathering loop is the product's own
+    for s in range(lo, hi):
+        r[s] = b[s] - _operator_row(indptr, indices, data, x, gamma, 0.0, s)
+    return _norms_range(r, lo, hi)
+
+
+@numba.njit(parallel=True, cache=True)
+def _residual(indptr, indices, data, b, x, gamma, r, chunk_sq, chunk_max, chunk_sum, chunk):
+    n = x.shape[0]
+    for c in numba.prange(chunk_sq.shape[0]):
+        lo = c * chunk
+        chunk_sq[c], chunk_max[c], chunk_sum[c] = _residual_rows(indptr, indices, data, b, x, gamma, r, lo,
+                                                                 min(n, lo + chunk))
+
+
+@numba.njit(cache=True)
+def _residual_serial(indptr, indices, data, b, x, gamma, r):
+    return _residual_rows(indptr, indices, data, b, x, gamma, r, 0, x.shape[0])
+
+
+def policy_residual(pol: CSRArrays, x: np.ndarray, gamma: float, b: np.ndarray, out: np.ndarray
+                    ) -> tuple[float, float, float]:
+    """``out = b - (I - gamma P_pi) x`` and its ``(||.||_2, ||.||_inf, sum)``, in one pass.
+
+    The true residual of a linear solve's iterate with the norms its stopping test and the
+    deflation's mean need, so a step of :func:`krylov.richardson` is this pass and one update.
+    ``out`` (``(S,)`` float64) must not be ``x`` (its entries are gathered while ``out`` is written).
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    n = pol.n_states
+    if n < PARALLEL_MIN_ROWS:
+        sq, mx, sm = _residual_serial(pol.indptr, pol.indices, pol.data, b, x, float(gamma), out)
+        return float(np.sqrt(sq)), float(mx), float(sm)
+    k = _n_chunks(n)
+    sq, mx, sm = np.zeros(k), np.zeros(k), np.zeros(k)
+    with _scheduled(per_row=False):
+        _residual(pol.indptr, pol.indices, pol.data, b, x, float(gamma), out, sq, mx, sm, CHUNK)
+    return float(np.sqrt(sq.sum())), float(mx.max()), float(sm.sum())
+
+
+@numba.njit(parallel=True, cache=True)
+def _add_shifted(x, r, shift):
+    for i in numba.prange(x.shape[0]):
+        x[i] += r[i] + shift
+
+
+@numba.njit(cache=True)
+def _add_shifted_serial(x, r, shift):
+    for i in range(x.shape[0]):
+        x[i] += r[i] + shift
+
+
+def add_shifted(x: np.ndarray, r: np.ndarray, shift: float) -> None:
+    """``x += r + shift`` in place (Numba threads for long vectors)."""
+    if x.shape[0] < PARALLEL_MIN_ROWS:
+        _add_shifted_serial(x, r, float(shift))
+    else:
+        _add_shifted(x, r, float(shift))
+
+
 # ---------------------------------------------------------------------- fused policy improvement
 @numba.njit(cache=True, inline="always")
 def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, q, s):
@@ -315,8 +448,7 @@ def _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_
         row = s * A + a
         qa = reward[row] + gamma * _row_dot(indptr, indices, data, V, row)
         q[a] = qa
-        if qa > best:
-            best = qa
+        best = max(best, qa)  # (qa if qa > best): a branch here, mispredicted at random, stalls the gathers
     if Q_out.shape[0] > 0:
         for a in range(A):
             Q_out[s * A + a] = q[a]
@@ -340,10 +472,8 @@ def _improve_rows(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_n
     q = np.empty(A)
     for s in range(lo, hi):
         d, ch = _improve_state(indptr, indices, data, reward, V, gamma, A, pi_old, atol, pi_new, r0, Q_out, q, s)
-        if d > m:
-            m = d
-        if ch:
-            n += 1
+        m = max(m, d)
+        n += ch
     return m, n
 
 
@@ -371,7 +501,7 @@ def improve(arr: CSRArrays, V: np.ndarray, gamma: float, policy: np.ndarray, ato
 
     Returns ``(new_policy, n_changed, ||T V - V||_inf, r0, Q)`` where ``Q`` is the ``(S, A)``
     lookahead of ``V`` and ``r0 = Q(s, new(s)) - V(s)`` the residual of ``V`` in the new
-    policy's linear system (GMRES's warm start). A state keeps its action unless another beats
+    policy's linear system (the Krylov solve's warm start). A state keeps its action unless another beats
     it by more than ``atol``; ties go to the lowest index. ``out``: buffers ``(new_policy, r0,
     Q)`` (int64 ``(S,)``, float64 ``(S,)`` and ``(S * A,)``, none of them ``policy``) to write
     instead of fresh arrays, so a solver's loop does not fault in 48 MB per million states a
@@ -541,6 +671,8 @@ def warm_up() -> None:
     q_values(arr, V, 0.5)
     gauss_seidel_optimality(arr, V.copy(), 0.5)
     pol = deterministic_policy_arrays(arr, np.array([0, 1]))
+    deterministic_policy_arrays(arr, np.array([1, 1]), out=deterministic_policy_arrays(arr, np.array([0, 1])),
+                                out_policy=np.array([0, 1]))
     expectation_sweep(pol, V, 0.5, out)
     gauss_seidel_expectation(pol, V.copy(), 0.5)
     apply_I_minus_gamma_P(pol, V, 0.5)
@@ -549,3 +681,5 @@ def warm_up() -> None:
     norms(V)
     project(np.ones((2, 2)), 1, V.copy(), np.ones(1))
     apply_I_minus_gamma_P(pol, V, 0.5, 1.0, out)
+    policy_residual(pol, V, 0.5, pol.reward, out)
+    add_shifted(V.copy(), out, 1.0)
