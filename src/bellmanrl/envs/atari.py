@@ -111,6 +111,10 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
     used. This wrapper calls ``ale.act`` four times per agent step, reads the grayscale screen
     only where ``AtariPreprocessing`` reads it, and keeps the stack itself: 474 against 642 us
     of CPU a random step of Breakout, 381 against 546 of Pong (16 Dec 2026, loaded machine).
+    The screen read and the max-pool plus 84x84 shrink are compiled kernels that give
+    ``getScreenGrayscale``'s and ``cv2.resize``'s bytes while redoing only the rows that changed
+    since the last frame (:mod:`bellmanrl.envs.ale_gray`, :mod:`bellmanrl.envs.area_resize`):
+    inside the pipeline the shrink took 13 us a step against cv2's 59, measured alternately.
     It draws the same random numbers (the no-op count from the game's ``np_random``, sticky
     actions inside the emulator) in the same order, so it returns the same observations,
     rewards, ends and lives as the wrapper chain, step for step (``tests/test_atari.py``
