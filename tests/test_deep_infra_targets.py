@@ -12,7 +12,7 @@ import torch
 
 from bellmanrl.deep import value_targets as vt
 from bellmanrl.deep.registry import config_from_dict, get_algorithm, preset_values, resolve_config
-from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer
+from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer, lazy_zeros
 from bellmanrl.errors import ConfigError, UnknownAlgorithmError
 
 
@@ -80,6 +80,15 @@ def test_replay_wraps_around_and_keeps_the_newest():
     np.testing.assert_array_equal(buf.next_obs[:, 0], [104, 105, 102, 103])
     idx = buf.sample_indices(8, n_batches=3)
     assert idx.shape == (3, 8) and idx.min() >= 0 and idx.max() < 4
+
+
+def test_lazy_zeros_is_a_private_writable_zeroed_array():
+    a = lazy_zeros((3, 5, 7), np.uint8)
+    assert a.shape == (3, 5, 7) and a.dtype == np.uint8 and a.flags.writeable and not a.any()
+    b = lazy_zeros((3, 5, 7), np.uint8)
+    a[1, 2] = 9  # each call its own memory
+    assert int(a.sum()) == 9 * 7 and not b.any()
+    assert lazy_zeros((0, 4), np.int64).shape == (0, 4)
 
 
 def test_sum_tree_updates_keep_every_node_the_sum_of_its_children():

@@ -18,6 +18,7 @@ keeps the frames' positions, from which :meth:`ReplayBuffer.take` rebuilds both 
 
 from __future__ import annotations
 
+import mmap
 from collections import deque
 
 import numpy as np
@@ -59,8 +60,8 @@ class ReplayBuffer:
             self.frames = FrameStore(frame_store_size(capacity, frame_envs, stack), tuple(obs_shape[1:]), frame_envs,
                                      stack, obs_dtype)
             stored_shape, stored_dtype = (stack,), np.int64
-        self.obs = np.zeros((capacity, *stored_shape), dtype=stored_dtype)
-        self.next_obs = np.zeros((capacity, *stored_shape), dtype=stored_dtype)
+        self.obs = lazy_zeros((capacity, *stored_shape), stored_dtype)
+        self.next_obs = lazy_zeros((capacity, *stored_shape), stored_dtype)
         self.actions = np.zeros((capacity, *action_shape), dtype=action_dtype)
         self.rewards = np.zeros(capacity, dtype=np.float32)
         self.discounts = np.zeros(capacity, dtype=np.float32)
@@ -166,7 +167,7 @@ class FrameStore:
     def __init__(self, n_frames: int, frame_shape: tuple[int, ...], n_envs: int, stack: int, dtype=np.uint8):
         self.n_frames = int(n_frames)
         self.stack = int(stack)
-        self.frames = np.zeros((self.n_frames, *frame_shape), dtype=dtype)
+        self.frames = lazy_zeros((self.n_frames, *frame_shape), dtype)
         self.pushed = 0
         self.cur = np.zeros((n_envs, self.stack), dtype=np.int64)
         self.synced = False  # False until :meth:`start` has seen the environments' observations
@@ -253,6 +254,29 @@ class FrameStore:
         self.frames[:] = state["frames"].numpy()
         self.pushed = int(state["pushed"])
         self.synced = False  # the environments restart: their first observations are pushed again
+
+
+def lazy_zeros(shape: tuple[int, ...], dtype) -> np.ndarray:
+    """``np.zeros(shape, dtype)`` in an anonymous private mapping, with no huge-page advice.
+
+    NumPy advises huge pages (``madvise(MADV_HUGEPAGE)``) on every array of 4 MiB or more; where
+    the kernel's ``transparent_hugepage/defrag`` is ``madvise`` (the kernel's default)
+    each first write to such memory then tries to compact a huge page first, and on this
+    machine (a Firecracker VM, none granted) writing 84x84 frames into a fresh ``np.zeros`` store
+    took 22.6 us a frame against 4.4 in a plain mapping (1.0 once touched; 16 Dec 2026): 18 of
+    the zoo case's per-step microseconds, a replay being filled for its first ``buffer_size``
+    steps. The pages are the kernel's default kind (huge where its policy is ``always``), still
+    given on first touch, so memory is taken as the buffer fills, as with ``np.zeros``.
+    """
+    dtype = np.dtype(dtype)
+    nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    if nbytes == 0:
+        return np.zeros(shape, dtype=dtype)
+    if hasattr(mmap, "MAP_PRIVATE"):  # POSIX: private, so a forked worker does not share it
+        buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    else:
+        buf = mmap.mmap(-1, nbytes)
+    return np.frombuffer(buf, dtype=dtype).reshape(shape)
 
 
 def replay_bytes(capacity: int, obs_shape, obs_dtype=np.float32, action_shape=(), action_dtype=np.int64,
