@@ -164,8 +164,16 @@ def train(config: Config, run: Run | None = None, *, resume_state: dict | None =
     def act(obs: np.ndarray, step: int, episodes: int) -> np.ndarray:
         return epsilon_greedy_actions(act_np, obs, epsilon(c, step, episodes), n_actions, loop.rng_explore)
 
+    synced_at = None  # n_updates at the last copy into the target (None: the target may differ)
+
     def sync_target() -> None:
+        # A copy (tau = 1) with no gradient step since the last one would write the same weights:
+        # skipped, as in the zoo's 100k random steps (a 6.7 MB copy every 1000 steps).
+        nonlocal synced_at
+        if c.tau >= 1.0 and synced_at == loop.n_updates:
+            return
         update_target(flat_target, flat, c.tau)
+        synced_at = loop.n_updates
 
     def autograd_step(o, a, target, td_out, weights=None) -> None:
         """One step by autograd (dueling heads, CNNs, ``hand_gradients = false``)."""
