@@ -12,7 +12,7 @@ import torch
 
 from bellmanrl.deep import value_targets as vt
 from bellmanrl.deep.registry import config_from_dict, get_algorithm, preset_values, resolve_config
-from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer, lazy_zeros
+from bellmanrl.deep.replay import NStepWindows, PrioritizedReplayBuffer, ReplayBuffer, anonymous_zeros
 from bellmanrl.errors import ConfigError, UnknownAlgorithmError
 
 
@@ -82,13 +82,15 @@ def test_replay_wraps_around_and_keeps_the_newest():
     assert idx.shape == (3, 8) and idx.min() >= 0 and idx.max() < 4
 
 
-def test_lazy_zeros_is_a_private_writable_zeroed_array():
-    a = lazy_zeros((3, 5, 7), np.uint8)
+def test_anonymous_zeros_is_a_private_writable_zeroed_array():
+    a, mapping = anonymous_zeros((3, 5, 7), np.uint8)
     assert a.shape == (3, 5, 7) and a.dtype == np.uint8 and a.flags.writeable and not a.any()
-    b = lazy_zeros((3, 5, 7), np.uint8)
+    assert len(mapping) == a.nbytes
+    b, _ = anonymous_zeros((3, 5, 7), np.uint8)
     a[1, 2] = 9  # each call its own memory
     assert int(a.sum()) == 9 * 7 and not b.any()
-    assert lazy_zeros((0, 4), np.int64).shape == (0, 4)
+    empty, none = anonymous_zeros((0, 4), np.int64)
+    assert empty.shape == (0, 4) and none is None
 
 
 def test_sum_tree_updates_keep_every_node_the_sum_of_its_children():
@@ -184,3 +186,19 @@ def test_networks_shapes_and_the_dueling_identity():
     assert img.shape == (2, 6)
     with pytest.raises(ConfigError, match="unknown activation"):
         MLP(4, 2, (8,), act="sigmoidish")
+
+
+def test_frame_store_asks_for_its_pages_ahead_of_the_first_pass(monkeypatch):
+    """Pushes one at a time and in batches across several populate chunks (shrunk to one page
+    here): every frame reads back, the pages asked for always cover the frames written, and
+    after the first pass the whole ring is covered (a wrap asks for nothing more)."""
+    from bellmanrl.deep import replay
+
+    monkeypatch.setattr(replay, "_POPULATE_CHUNK", 4096)
+    store = replay.FrameStore(700, (6, 6), 1, 4)
+    frames = np.random.default_rng(0).integers(0, 255, (900, 6, 6), dtype=np.uint8)
+    ptrs = [store._push_one(frames[i]) for i in range(300)]
+    assert store._ready >= 300 * 36 and store._ready % 4096 == 0
+    ptrs += list(store._push(frames[300:900]))  # past the end of the ring: wraps
+    assert ptrs == list(range(900)) and store._ready == store.frames.nbytes
+    np.testing.assert_array_equal(store.gather(np.arange(200, 900)), frames[200:900])

@@ -19,6 +19,7 @@ keeps the frames' positions, from which :meth:`ReplayBuffer.take` rebuilds both 
 from __future__ import annotations
 
 import mmap
+import sys
 from collections import deque
 
 import numpy as np
@@ -28,6 +29,12 @@ from bellmanrl.deep.envs import real_next_obs
 from bellmanrl.deep.value_targets import n_step_return
 from bellmanrl.envs.atari import learning_signal
 from bellmanrl.errors import CheckpointError, ConfigError
+
+
+#: ``madvise``'s MADV_POPULATE_WRITE (Linux only: its value 23 where Python does not name it),
+#: and how much of a frame store it asks for at once.
+_MADV_POPULATE_WRITE = getattr(mmap, "MADV_POPULATE_WRITE", 23) if sys.platform.startswith("linux") else None
+_POPULATE_CHUNK = 1 << 20
 
 
 class ReplayBuffer:
@@ -60,8 +67,8 @@ class ReplayBuffer:
             self.frames = FrameStore(frame_store_size(capacity, frame_envs, stack), tuple(obs_shape[1:]), frame_envs,
                                      stack, obs_dtype)
             stored_shape, stored_dtype = (stack,), np.int64
-        self.obs = lazy_zeros((capacity, *stored_shape), stored_dtype)
-        self.next_obs = lazy_zeros((capacity, *stored_shape), stored_dtype)
+        self.obs = anonymous_zeros((capacity, *stored_shape), stored_dtype)[0]
+        self.next_obs = anonymous_zeros((capacity, *stored_shape), stored_dtype)[0]
         self.actions = np.zeros((capacity, *action_shape), dtype=action_dtype)
         self.rewards = np.zeros(capacity, dtype=np.float32)
         self.discounts = np.zeros(capacity, dtype=np.float32)
@@ -167,7 +174,11 @@ class FrameStore:
     def __init__(self, n_frames: int, frame_shape: tuple[int, ...], n_envs: int, stack: int, dtype=np.uint8):
         self.n_frames = int(n_frames)
         self.stack = int(stack)
-        self.frames = lazy_zeros((self.n_frames, *frame_shape), dtype)
+        self.frames, self._map = anonymous_zeros((self.n_frames, *frame_shape), dtype)
+        self._frame_bytes = self.frames[0].nbytes if self.n_frames else 0
+        # Bytes of the ring whose pages were asked for (:meth:`_populate_to`); all of them where
+        # that cannot be done, the first touches then fault the pages in one at a time.
+        self._ready = 0 if self._map is not None and _MADV_POPULATE_WRITE is not None else self.frames.nbytes
         self.pushed = 0
         self.cur = np.zeros((n_envs, self.stack), dtype=np.int64)
         self.synced = False  # False until :meth:`start` has seen the environments' observations
@@ -179,6 +190,9 @@ class FrameStore:
 
     def _push(self, frames: np.ndarray) -> np.ndarray:
         n = len(frames)
+        end = min(self.pushed + n, self.n_frames) * self._frame_bytes  # the first pass's end
+        if end > self._ready:
+            self._populate_to(end)
         ptrs = self.pushed + np.arange(n, dtype=np.int64)
         self.frames[ptrs % self.n_frames] = frames
         self.pushed += n
@@ -224,9 +238,26 @@ class FrameStore:
 
     def _push_one(self, frame: np.ndarray) -> int:
         p = self.pushed
+        if (p + 1) * self._frame_bytes > self._ready and p < self.n_frames:
+            self._populate_to((p + 1) * self._frame_bytes)
         self.frames[p % self.n_frames] = frame
         self.pushed = p + 1
         return p
+
+    def _populate_to(self, end: int) -> None:
+        """Ask the kernel for the ring's pages up to byte ``end``, a MiB at a time, before the first
+        pass of pushes writes them (``MADV_POPULATE_WRITE``, Linux 5.14): one call a MiB instead of a
+        page fault every 4 KiB, 2.5 us a first frame write against 4.4-7.2 here (16 Dec 2026). The
+        pages are the ones the writes would fault in, at most a MiB ahead of them."""
+        total = self.frames.nbytes
+        while self._ready < end:
+            length = min(_POPULATE_CHUNK, total - self._ready)
+            try:
+                self._map.madvise(_MADV_POPULATE_WRITE, self._ready, length)
+            except (OSError, ValueError):  # an older kernel: the writes fault the pages in
+                self._ready = total
+                return
+            self._ready += length
 
     def _holds(self, ptrs: np.ndarray, frames: np.ndarray) -> bool:
         """Whether the frames at pointers ``ptrs`` hold ``frames``'s bytes; a slice, not a gather,
@@ -252,31 +283,32 @@ class FrameStore:
         if tuple(state["frames"].shape) != self.frames.shape:
             raise CheckpointError("the frame store in the checkpoint does not fit this config")
         self.frames[:] = state["frames"].numpy()
+        self._ready = self.frames.nbytes  # every page written
         self.pushed = int(state["pushed"])
         self.synced = False  # the environments restart: their first observations are pushed again
 
 
-def lazy_zeros(shape: tuple[int, ...], dtype) -> np.ndarray:
-    """``np.zeros(shape, dtype)`` in an anonymous private mapping, with no huge-page advice.
+def anonymous_zeros(shape: tuple[int, ...], dtype) -> tuple[np.ndarray, "mmap.mmap | None"]:
+    """``np.zeros(shape, dtype)`` in an anonymous private mapping with no huge-page advice, and the mapping.
 
     NumPy advises huge pages (``madvise(MADV_HUGEPAGE)``) on every array of 4 MiB or more; where
-    the kernel's ``transparent_hugepage/defrag`` is ``madvise`` (the kernel's default)
-    each first write to such memory then tries to compact a huge page first, and on this
-    machine (a Firecracker VM, none granted) writing 84x84 frames into a fresh ``np.zeros`` store
-    took 22.6 us a frame against 4.4 in a plain mapping (1.0 once touched; 16 Dec 2026): 18 of
-    the zoo case's per-step microseconds, a replay being filled for its first ``buffer_size``
-    steps. The pages are the kernel's default kind (huge where its policy is ``always``), still
-    given on first touch, so memory is taken as the buffer fills, as with ``np.zeros``.
+    the kernel's ``transparent_hugepage/defrag`` is ``madvise`` (the kernel's default) each
+    first write to such memory then tries to compact a huge page first, and on this machine (a
+    Firecracker VM, none granted) writing 84x84 frames into a fresh ``np.zeros`` store took
+    22.6 us a frame against 4.4 in a plain mapping (1.0 once touched; 16 Dec 2026), a replay
+    being filled for its first ``buffer_size`` steps. The pages are the kernel's default kind
+    (huge where its policy is ``always``), given on first touch as with ``np.zeros``; the
+    mapping (None for an empty array) lets :class:`FrameStore` ask for them ahead.
     """
     dtype = np.dtype(dtype)
     nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
     if nbytes == 0:
-        return np.zeros(shape, dtype=dtype)
+        return np.zeros(shape, dtype=dtype), None
     if hasattr(mmap, "MAP_PRIVATE"):  # POSIX: private, so a forked worker does not share it
         buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
     else:
         buf = mmap.mmap(-1, nbytes)
-    return np.frombuffer(buf, dtype=dtype).reshape(shape)
+    return np.frombuffer(buf, dtype=dtype).reshape(shape), buf
 
 
 def replay_bytes(capacity: int, obs_shape, obs_dtype=np.float32, action_shape=(), action_dtype=np.int64,
