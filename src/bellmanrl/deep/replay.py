@@ -6,7 +6,8 @@ and n-step transitions, terminations and truncations all use the same target
 ``reward + discount * v(next_obs)`` (see :mod:`bellmanrl.deep.value_targets`). ``next_obs``
 is the *real* last observation (``final_obs`` for a finished episode), never the reset one.
 
-Storage is preallocated NumPy; sampling draws indices from an explicit
+Storage is preallocated NumPy (the large arrays in anonymous mappings, :func:`anonymous_zeros`,
+so that first writes do not pay for huge-page attempts); sampling draws indices from an explicit
 ``np.random.Generator`` and hands NumPy views that ``torch.from_numpy`` wraps without copying.
 
 Stacked frames (Atari's ``(4, 84, 84)`` uint8 observations) are stored once each in a
