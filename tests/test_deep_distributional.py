@@ -299,7 +299,7 @@ SLOW_SEED = {"c51": 1, "rainbow": 0}
 def test_shipped_preset_reaches_475_on_cartpole(module):
     """The tuned CartPole-v1 preset: mean of 20 greedy episodes >= 475 within 100k steps.
 
-    One seed per algorithm (measured: C51 80 s, Rainbow 145 s on a lightly loaded two-core CPU,
+    One seed per algorithm (measured: C51 49 s, Rainbow 119 s on an idle two-core CPU,
     up to 11 min under heavy load); the 4-of-5-seed
     figures are measured in the docs, since five seeds do not fit the suite's time.
     """

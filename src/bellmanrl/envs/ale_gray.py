@@ -58,7 +58,7 @@ def gray_rows(screens, palette, out):
     """Gray ``out`` from the indices ``screens[0]``: rows equal to the last read's (``screens[1]``)
     copied from its gray ``screens[2]``, the others mapped through ``palette``; ``screens[1:]``
     then hold this read. False (nothing kept) at an index not known yet."""
-    indices, last_indices, last_gray = screens[0], screens[1], screens[2]
+    indices, last_gray = screens[0], screens[2]
     words = screens.view(np.uint64)
     indices_w, last_indices_w, last_gray_w = words[0], words[1], words[2]
     out_w = out.view(np.uint64)
