@@ -28,15 +28,17 @@ class GrayScreen:
     Rows are compared and copied as 8-byte words (a width that is a multiple of 8, as the
     2600's 160 is; :meth:`read` falls back to ``getScreenGrayscale`` otherwise). ``screens``
     holds the indices just read, those of the last read and its gray values; ``palette`` the
-    gray value of each index and, in its second row, whether it is known yet.
+    gray value of each index and, in its second row, whether it is known yet (pass one to share
+    what is learned with another reader of the same emulator, as :class:`AtariPipeline
+    <bellmanrl.envs.atari.AtariPipeline>` does with :mod:`bellmanrl.envs.ale_frame`).
     """
 
-    def __init__(self, ale):
+    def __init__(self, ale, palette: np.ndarray | None = None):
         self.ale = ale
         height, width = ale.getScreenDims()
         self.screens = np.zeros((3, height, width), dtype=np.uint8)
         self.indices = self.screens[0]
-        self.palette = np.zeros((2, 256), dtype=np.uint8)
+        self.palette = np.zeros((2, 256), dtype=np.uint8) if palette is None else palette
         self.words = width % 8 == 0
         self.fresh = True  # no screen read yet: nothing to reuse
 
@@ -48,7 +50,8 @@ class GrayScreen:
         self.ale.getScreen(self.indices)
         if self.fresh or not gray_rows(self.screens, self.palette, out):
             self.ale.getScreenGrayscale(out)  # an index not seen before: learn it from the emulator
-            learn(self.screens, self.palette, out)
+            learn(self.indices, out, self.palette)
+            self.screens[1], self.screens[2] = self.indices, out  # this read becomes the last
             self.fresh = False
         return out
 
@@ -87,14 +90,11 @@ def gray_rows(screens, palette, out):
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def learn(screens, palette, gray):
-    """Record the gray value of every index on a screen read whole (``gray``); it becomes the last read."""
-    indices = screens[0]
+def learn(indices, gray, palette):
+    """Record the gray value of every index on a screen read whole: ``indices`` and the emulator's ``gray``."""
     height, width = indices.shape
     for y in range(height):
         for x in range(width):
             v = indices[y, x]
             palette[0, v] = gray[y, x]
             palette[1, v] = 1
-            screens[1, y, x] = v
-            screens[2, y, x] = gray[y, x]

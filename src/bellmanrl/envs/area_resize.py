@@ -30,7 +30,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["AreaShrink", "area_max", "area_tab", "supported"]
+__all__ = ["AreaShrink", "add_weighted", "area_max", "area_tab", "horizontal_sums", "round_row", "shrink_row",
+           "supported"]
 
 
 def supported(src_size: int, dst_size: int) -> bool:
@@ -113,10 +114,8 @@ def area_max(a, b, x_src, x_w, y_start, y_src, y_w, last, last_out, changed, row
     The max is left in ``a``, as ``AtariPreprocessing`` leaves it in its first screen buffer
     (a step that ends before its last two frames reuses it), and compared row by row with the
     last call's (``last``, then updated). A destination row fed only by unchanged rows is the
-    last call's (``last_out``); any other is summed as OpenCV sums it: for each of its source
-    rows in order, the row as float32 (``row``), its horizontal sums a weight slot at a time
-    (``h``), added with the row's weight (``acc``; the first assigned); then rounded half to
-    even and saturated, as ``saturate_cast<uchar>``. Tables and scratch from :class:`AreaShrink`.
+    last call's (``last_out``); any other is summed as OpenCV sums it (:func:`shrink_row`).
+    Tables and scratch from :class:`AreaShrink`.
     """
     height, width = a.shape
     slots, dw = x_w.shape
@@ -132,32 +131,57 @@ def area_max(a, b, x_src, x_w, y_start, y_src, y_w, last, last_out, changed, row
             for c in range(width):
                 ly[c] = ay[c]
     for dy in range(out.shape[0]):
-        j0, j1 = y_start[dy], y_start[dy + 1]
         redo = False
-        for j in range(j0, j1):
+        for j in range(y_start[dy], y_start[dy + 1]):
             redo |= changed[y_src[j]]
         if not redo:
             for dx in range(dw):
                 out[dy, dx] = last_out[dy, dx]
             continue
-        for j in range(j0, j1):
-            src = last[y_src[j]]
-            for c in range(width):
-                row[c] = np.float32(src[c])
-            for dx in range(dw):
-                h[dx] = row[x_src[0, dx]] * x_w[0, dx]
-            for k in range(1, slots):
-                for dx in range(dw):
-                    h[dx] += row[x_src[k, dx]] * x_w[k, dx]
-            beta = y_w[j]
-            if j == j0:
-                for dx in range(dw):
-                    acc[dx] = beta * h[dx]
-            else:
-                for dx in range(dw):
-                    acc[dx] += beta * h[dx]
+        shrink_row(last, dy, x_src, x_w, y_start, y_src, y_w, row, h, acc, out[dy])
         for dx in range(dw):
-            v = np.uint8(min(max(np.rint(acc[dx]), np.float32(0.0)), np.float32(255.0)))
-            out[dy, dx] = v
-            last_out[dy, dx] = v
+            last_out[dy, dx] = out[dy, dx]
     return out
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def shrink_row(src, dy, x_src, x_w, y_start, y_src, y_w, row, h, acc, out_row):
+    """Destination row ``dy`` of the ``INTER_AREA`` shrink of ``src`` into ``out_row``, summed as OpenCV sums it:
+    the horizontal sums of each of its source rows in order (:func:`horizontal_sums`), added with
+    the row's weight (:func:`add_weighted`), then rounded (:func:`round_row`)."""
+    j0, j1 = y_start[dy], y_start[dy + 1]
+    for j in range(j0, j1):
+        horizontal_sums(src[y_src[j]], x_src, x_w, row, h)
+        add_weighted(acc, y_w[j], h, j == j0)
+    round_row(acc, out_row)
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def horizontal_sums(line, x_src, x_w, row, h):
+    """One source row's horizontal sums into ``h``: the row as float32 (``row``), then a weight slot at a time."""
+    slots, dw = x_w.shape
+    for c in range(line.shape[0]):
+        row[c] = np.float32(line[c])
+    for dx in range(dw):
+        h[dx] = row[x_src[0, dx]] * x_w[0, dx]
+    for k in range(1, slots):
+        for dx in range(dw):
+            h[dx] += row[x_src[k, dx]] * x_w[k, dx]
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def add_weighted(acc, beta, h, first):
+    """``acc += beta * h`` in float32 (``acc = beta * h`` for a destination row's first source row)."""
+    if first:
+        for dx in range(h.shape[0]):
+            acc[dx] = beta * h[dx]
+    else:
+        for dx in range(h.shape[0]):
+            acc[dx] += beta * h[dx]
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def round_row(acc, out_row):
+    """Round half to even and saturate to uint8, as ``saturate_cast<uchar>``."""
+    for dx in range(acc.shape[0]):
+        out_row[dx] = np.uint8(min(max(np.rint(acc[dx]), np.float32(0.0)), np.float32(255.0)))

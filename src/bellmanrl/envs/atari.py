@@ -144,26 +144,46 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         self.fire = meanings.index("FIRE") if "FIRE" in meanings else None
         self.noop_max, self.frame_skip, self.size = int(noop_max), int(frame_skip), (int(screen_size), int(screen_size))
         height, width = self.ale.getScreenDims()
-        self.screens = np.zeros((2, height, width), dtype=np.uint8)  # the last two frames of a skip
-        self.stack = np.zeros((frame_stack, screen_size, screen_size), dtype=np.uint8)
-        self.observation_space = gymnasium.spaces.Box(0, 255, self.stack.shape, np.uint8)
         self.lives = 0
+        from bellmanrl.envs.ale_frame import IndexFrames
         from bellmanrl.envs.ale_gray import GrayScreen
         from bellmanrl.envs.area_resize import AreaShrink, supported
-
-        self._gray = GrayScreen(self.ale)
 
         if supported(height, screen_size) and supported(width, screen_size) and not (
                 height % screen_size == 0 and width % screen_size == 0):
             self._shrink = AreaShrink((height, width), self.size)
         else:  # enlarging, or integer scales: OpenCV's other paths
             self._shrink = None
+        if self._shrink is not None and width % 8 == 0:  # a whole skip's frame in two compiled calls
+            self._fast = IndexFrames(self.ale, self._shrink, frame_stack)
+            self.screens, self.stack = self._fast.screens, self._fast.stack
+            self._reads = self._fast.read_second_last, self._fast.read_last
+        else:
+            self._fast = None
+            self.screens = np.zeros((2, height, width), dtype=np.uint8)  # the last two frames of a skip
+            self.stack = np.zeros((frame_stack, screen_size, screen_size), dtype=np.uint8)
+            self._reads = (lambda: self._gray.read(self.screens[1])), (lambda: self._gray.read(self.screens[0]))
+        self._gray = GrayScreen(self.ale, palette=None if self._fast is None else self._fast.palette)
+        self.observation_space = gymnasium.spaces.Box(0, 255, self.stack.shape, np.uint8)
 
-    def _frame(self, out: np.ndarray) -> None:
-        """The max over the last two screens (left in ``screens[0]``), shrunk to 84x84 into ``out``
-        (``AtariPreprocessing._get_obs``); :mod:`bellmanrl.envs.area_resize` gives OpenCV's bytes."""
+    def _frame(self, whole_skip: bool, shift: bool) -> None:
+        """The stack shifted by one (``shift``), the max over the last two screens (left in
+        ``screens[0]``) shrunk to 84x84 into its newest slot (``AtariPreprocessing._get_obs``).
+
+        After a skip that read both screens (``whole_skip``) :mod:`bellmanrl.envs.ale_frame` does
+        it all; otherwise (a skip ended early, a new game without FIRE) :mod:`bellmanrl.envs.area_resize`
+        gives OpenCV's bytes, or OpenCV itself for the shapes it computes another way.
+        """
+        if whole_skip and self._fast is not None:
+            self._fast.frame(shift)
+            return
+        if shift:
+            self.stack[:-1] = self.stack[1:]
+        out = self.stack[-1]
         if self._shrink is not None:
             self._shrink(self.screens[0], self.screens[1], out)
+            if self._fast is not None:
+                self._fast.written_elsewhere()
             return
         import cv2  # the atari extra's; AtariPreprocessing resizes with it too
 
@@ -171,14 +191,17 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         out[:] = cv2.resize(self.screens[0], self.size, interpolation=cv2.INTER_AREA)
 
     def _pool(self) -> None:
-        """The max over the last two screens into ``screens[0]``, as ``AtariPreprocessing._get_obs``
+        """The max over the last two screens of a skip into ``screens[0]``, as ``AtariPreprocessing._get_obs``
         leaves it, for a frame nobody reads (a step ended early reuses that buffer)."""
-        if self.frame_skip > 1:
+        if self._fast is not None:
+            self._fast.pool()
+        elif self.frame_skip > 1:
             np.maximum(self.screens[0], self.screens[1], out=self.screens[0])
 
     def _skip(self, action: int) -> tuple[float, bool, bool]:
         """One agent step: ``frame_skip`` emulator frames, the last two screens kept (``AtariPreprocessing.step``)."""
         ale, a, k = self.ale, self.action_set[action], self.frame_skip
+        read_second_last, read_last = self._reads
         reward, terminated, truncated = 0.0, False, False
         for t in range(k):
             reward += ale.act(a, 1.0)
@@ -186,9 +209,9 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
                 terminated, truncated = ale.game_over(with_truncation=False), ale.game_truncated()
                 break
             if t == k - 2:
-                self._gray.read(self.screens[1])
+                read_second_last()
             elif t == k - 1:
-                self._gray.read(self.screens[0])
+                read_last()
         return reward, terminated, truncated
 
     def _info(self, life_lost: bool) -> dict[str, Any]:
@@ -208,15 +231,19 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
                 self.env.reset(seed=seed, options=options)
         self._gray.read(self.screens[0])
         self.screens[1].fill(0)
+        if self._fast is not None:
+            self._fast.written_elsewhere()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self._new_game(seed, options)  # its frame is the observation only where no FIRE follows
+        whole_skip = False
         if self.fire is not None:  # AtariLives.reset: serve the ball
             _, terminated, truncated = self._skip(self.fire)
-            if terminated or truncated:
+            whole_skip = not (terminated or truncated)
+            if not whole_skip:
                 self._new_game(seed, options)
         self.lives = self.ale.lives()
-        self._frame(self.stack[-1])
+        self._frame(whole_skip, shift=False)
         self.stack[:-1] = self.stack[-1]  # FrameStackObservation pads with the reset frame
         return self.stack.copy(), self._info(False)
 
@@ -230,8 +257,7 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
             r2, terminated, truncated = self._skip(self.fire)
             reward += r2
             self.lives = self.ale.lives()
-        self.stack[:-1] = self.stack[1:]
-        self._frame(self.stack[-1])
+        self._frame(not (terminated or truncated), shift=True)
         return self.stack.copy(), reward, terminated, truncated, self._info(bool(lost))
 
 
