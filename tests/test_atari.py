@@ -604,3 +604,120 @@ def test_dqn_and_c51_train_on_pong_on_cuda():
         cfg = module.Config(env_id="ALE/Pong-v5", total_timesteps=200, learning_starts=100, buffer_size=1000,
                             device="cuda")
         assert module.train(cfg).steps == 200
+
+
+# --------------------------------------------------------------------------- a whole skip's frame from palette indices
+
+
+def _learned_at_most_once_an_index(ale, seen):
+    """Each grayscale read of the emulator learns every index on its screen, one never seen among them."""
+    assert 1 <= ale.gray_reads <= len(seen)
+
+
+@needs_cv2
+@pytest.mark.parametrize("shape, size", [((210, 160), (84, 84)), ((37, 24), (5, 7))])
+def test_the_frame_from_palette_indices_equals_the_gray_max_and_opencvs_shrink_after_every_kind_of_step(shape, size):
+    # steps whose screens change in a few rows, in none, in all; colours never seen before coming
+    # in the second-to-last screen only and in the last; frames nobody reads (a lost life's FIRE
+    # follows) and new games written by other code in between: every frame checked
+    import cv2
+
+    from bellmanrl.envs.ale_frame import IndexFrames
+    from bellmanrl.envs.area_resize import AreaShrink
+
+    ale = FakeScreen(*shape, palette_size=60, seed=2)
+    frames = IndexFrames(ale, AreaShrink(shape, size), 4)
+    with pytest.raises(ValueError, match="8-byte words"):
+        IndexFrames(FakeScreen(210, 84), AreaShrink((210, 84), (84, 84)), 4)
+    rng = np.random.default_rng(3)
+    stack = np.zeros((4, *size), dtype=np.uint8)
+    seen = set()
+    shrink = lambda pooled: cv2.resize(pooled, size[::-1], interpolation=cv2.INTER_AREA)  # noqa: E731
+
+    def next_screen(t):
+        if t % 11 == 3:  # every row changes
+            ale.screen[:] = rng.choice(ale.colours[:12], shape)
+        elif t % 7 != 0:  # a few rows (none every 7th step)
+            ale.next_frame(rows=rng.integers(1, 8), colours=8 if t < 120 else None)
+        seen.update(np.unique(ale.screen).tolist())
+
+    for t in range(300):
+        next_screen(t)
+        if t == 60:  # a colour never seen, in the second-to-last screen only
+            ale.screen[5, :3] = ale.colours[-1]
+            seen.add(int(ale.colours[-1]))
+        frames.read_second_last()
+        second = ale.gray_of[ale.screen]
+        if t == 60:
+            ale.screen[5, :3] = ale.screen[5, 3]
+        next_screen(t + 1000)
+        frames.read_last()
+        pooled = np.maximum(second, ale.gray_of[ale.screen])
+        if t % 23 == 9:  # a frame nobody reads: only the max, kept for the next frame's shrink
+            frames.pool()
+        elif t % 37 == 20:  # a new game: the screens and the newest frame written by other code
+            next_screen(t + 2000)
+            frames.screens[0] = pooled = ale.gray_of[ale.screen]
+            frames.screens[1] = second = 0
+            frames.stack[-1] = stack[-1] = shrink(pooled)
+            frames.written_elsewhere()
+        else:
+            shift = t % 5 != 4
+            frames.frame(shift)
+            if shift:
+                stack[:-1] = stack[1:].copy()
+            stack[-1] = shrink(pooled)
+        np.testing.assert_array_equal(frames.screens[0], pooled, err_msg=f"step {t}: the max")
+        np.testing.assert_array_equal(frames.screens[1], second, err_msg=f"step {t}: the second-to-last screen")
+        np.testing.assert_array_equal(frames.stack, stack, err_msg=f"step {t}: the stack")
+    _learned_at_most_once_an_index(ale, seen)
+
+
+@needs_ale
+@needs_cv2
+@pytest.mark.parametrize("game", ["ALE/Breakout-v5", "ALE/Pong-v5"])
+def test_the_frame_from_palette_indices_equals_the_gray_max_and_opencvs_shrink_on_real_games(game):
+    import cv2
+
+    from bellmanrl.envs.ale_frame import IndexFrames
+    from bellmanrl.envs.area_resize import AreaShrink
+    from bellmanrl.envs.atari import register_ale
+
+    register_ale()
+    env = gym.make(game, frameskip=1)
+    env.reset(seed=0)
+    ale, actions = env.unwrapped.ale, env.unwrapped._action_set
+    frames = IndexFrames(ale, AreaShrink((210, 160), (84, 84)), 4)
+    gray = np.zeros((2, 210, 160), dtype=np.uint8)
+    rng = np.random.default_rng(0)
+    for t in range(250):
+        a = actions[rng.integers(len(actions))]
+        ale.act(a, 1.0)
+        ale.act(a, 1.0)
+        ale.act(a, 1.0)
+        frames.read_second_last()
+        ale.getScreenGrayscale(gray[1])
+        ale.act(a, 1.0)
+        frames.read_last()
+        ale.getScreenGrayscale(gray[0])
+        frames.frame(shift=True)
+        np.testing.assert_array_equal(frames.screens[1], gray[1], err_msg=f"step {t}")
+        np.testing.assert_array_equal(frames.screens[0], np.maximum(gray[0], gray[1]), err_msg=f"step {t}")
+        want = cv2.resize(np.maximum(gray[0], gray[1]), (84, 84), interpolation=cv2.INTER_AREA)
+        np.testing.assert_array_equal(frames.stack[-1], want, err_msg=f"step {t}")
+        if ale.game_over():
+            env.reset()
+            ale.getScreenGrayscale(frames.screens[0])
+            frames.screens[1] = 0
+            frames.stack[-1] = cv2.resize(frames.screens[0], (84, 84), interpolation=cv2.INTER_AREA)
+            frames.written_elsewhere()
+    assert frames.palette[1].sum() >= 4  # the game's colours were learned from the emulator
+    env.close()
+
+
+@needs_ale
+@pytest.mark.parametrize("frame_skip", [1, 2])
+def test_the_pipeline_equals_gymnasiums_wrapper_chain_with_short_frame_skips(frame_skip):
+    # the second-to-last frame is the first of the skip (2), or there is none (1: no max)
+    seen = _play_both("ALE/Breakout-v5", 300, seed=6, frame_skip=frame_skip)
+    assert seen["lost"] >= 1
