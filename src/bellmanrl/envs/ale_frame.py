@@ -50,7 +50,8 @@ def frame_record(height: int, width: int, shrink: AreaShrink, frame_stack: int) 
         ("indices", np.uint8, (4, height, width)),  # last, second-to-last; the last step's last, second-to-last
         ("screens", np.uint8, (2, height, width)),  # AtariPreprocessing's buffers: the pooled max, the 2nd-to-last
         ("stack", np.uint8, (frame_stack, dh, dw)),
-        ("rows", np.uint8, (2, height)),  # second-to-last row changed; pooled row not shrunk since it changed
+        ("words", np.uint8, (height, width // 8)),  # the second-to-last's 8-pixel words that changed
+        ("rows", np.uint8, (2, height)),  # a row of such words; a pooled row not shrunk since it changed
         ("palette", np.uint8, (2, 256)),  # gray value of each index; whether it is known
         ("stale", np.int64),  # 1: every row redone (the screens were written elsewhere)
         ("x_src", np.int64, (slots, dw)), ("x_w", np.float32, (slots, dw)),
@@ -131,64 +132,81 @@ def _row_differs(words, i, j, y):
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _known(indices, palette):
-    """Whether the gray value of every index of a row is known."""
+def _known(indices, palette, x0, x1):
+    """Whether the gray value of every index in ``indices[x0:x1]`` is known."""
     ok = np.uint8(1)
-    for x in range(indices.shape[0]):
+    for x in range(x0, x1):
         ok &= palette[1, indices[x]]
     return ok != 0
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
 def second_last(state):
-    """Map the second-to-last screen's changed rows (``indices[1]`` against ``indices[3]``) to gray
-    into ``screens[1]`` and mark them in ``rows[0]``; all rows where ``stale``. False, at a row
-    holding an index not known yet, with the rows before it done (a second call goes on)."""
+    """Map the second-to-last screen's changed words (``indices[1]`` against ``indices[3]``) to gray
+    into ``screens[1]``, marking them in ``words`` and their rows in ``rows[0]``; every row where
+    ``stale``. False, at a word holding an index not known yet, with the words before it done
+    (a second call goes on)."""
     s = state[0]
-    indices, gray, changed, palette = s.indices, s.screens[1], s.rows[0], s.palette
+    indices, gray, palette, marks, changed = s.indices, s.screens[1], s.palette, s.words, s.rows[0]
     words = indices.view(np.uint64)
     for y in range(indices.shape[1]):
-        if s.stale == 0 and not _row_differs(words, 1, 3, y):
+        if s.stale:  # screens[1] was written elsewhere: the whole row (last_frame redoes all rows)
+            if not _known(indices[1, y], palette, 0, indices.shape[2]):
+                return False
+            for x in range(indices.shape[2]):
+                gray[y, x] = palette[0, indices[1, y, x]]
+            words[3, y] = words[1, y]
             continue
-        if not _known(indices[1, y], palette):
-            return False
-        for x in range(indices.shape[2]):
-            gray[y, x] = palette[0, indices[1, y, x]]
-        words[3, y] = words[1, y]
+        if not _row_differs(words, 1, 3, y):
+            continue
+        for w in range(words.shape[2]):
+            if words[1, y, w] == words[3, y, w]:
+                continue
+            if not _known(indices[1, y], palette, 8 * w, 8 * w + 8):
+                return False
+            for x in range(8 * w, 8 * w + 8):
+                gray[y, x] = palette[0, indices[1, y, x]]
+            words[3, y, w] = words[1, y, w]
+            marks[y, w] = 1
         changed[y] = 1
     return True
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
 def last_frame(state, mode):
-    """``screens[0] = max(screens[1], gray(indices[0]))`` by the rows that changed, then the stack.
+    """``screens[0] = max(screens[1], gray(indices[0]))`` by the words that changed, then the stack.
 
-    A row is redone where the last screen's indices differ from the last step's
-    (``indices[2]``), where the second-to-last's changed (``rows[0]``), or everywhere where
-    ``stale``; a redone row that differs from the pooled one marks ``rows[1]``. With ``SHIFT``
-    the stack moves up a frame; with ``SHRINK`` each destination row fed by a marked row is
-    summed into the newest slot (:func:`~bellmanrl.envs.area_resize.shrink_row`) and the marks
-    are cleared. False, with nothing shifted or shrunk, at an index not known yet (learn it,
-    call again: the rows done stay done).
+    A word is redone where the last screen's indices differ from the last step's
+    (``indices[2]``) or where the second-to-last's changed (``words``), every word where
+    ``stale``; a row whose max changed is marked in ``rows[1]``. With ``SHIFT`` the stack moves
+    up a frame; with ``SHRINK`` the marked rows' horizontal sums are redone (``sums``), and the
+    destination rows they feed are summed into the newest slot (OpenCV's arithmetic,
+    :mod:`bellmanrl.envs.area_resize`), the marks cleared. False, with nothing shifted or
+    shrunk, at an index not known yet (learn it, call again: the words done stay done).
     """
     s = state[0]
-    indices, pooled, second, palette = s.indices, s.screens[0], s.screens[1], s.palette
+    indices, pooled, second, palette, marks = s.indices, s.screens[0], s.screens[1], s.palette, s.words
     changed, unshrunk = s.rows[0], s.rows[1]
     words = indices.view(np.uint64)
     height, width = pooled.shape
     for y in range(height):
-        moved = _row_differs(words, 0, 2, y)
-        if not (moved or changed[y] or s.stale):
+        if not (s.stale or changed[y] or _row_differs(words, 0, 2, y)):
             continue
-        if not _known(indices[0, y], palette):
-            return False
         diff = np.uint8(0)
-        for x in range(width):
-            v = max(second[y, x], palette[0, indices[0, y, x]])
-            diff |= v ^ pooled[y, x]
-            pooled[y, x] = v
-        if moved:
-            words[2, y] = words[0, y]
+        for w in range(words.shape[2]):
+            moved = words[0, y, w] != words[2, y, w]
+            if not (moved or marks[y, w] or s.stale):
+                continue
+            if (moved or s.stale) and not _known(indices[0, y], palette, 8 * w, 8 * w + 8):
+                if diff != 0:
+                    unshrunk[y] = 1
+                return False
+            for x in range(8 * w, 8 * w + 8):
+                v = max(second[y, x], palette[0, indices[0, y, x]])
+                diff |= v ^ pooled[y, x]
+                pooled[y, x] = v
+            words[2, y, w] = words[0, y, w]
+            marks[y, w] = 0
         changed[y] = 0
         if diff != 0:
             unshrunk[y] = 1

@@ -216,7 +216,7 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
 
     def _info(self, life_lost: bool) -> dict[str, Any]:
         ale = self.ale
-        return {"lives": ale.lives(), "episode_frame_number": ale.getEpisodeFrameNumber(),
+        return {"lives": self.lives, "episode_frame_number": ale.getEpisodeFrameNumber(),
                 "frame_number": ale.getFrameNumber(), "life_lost": life_lost}
 
     def _new_game(self, seed, options) -> None:
