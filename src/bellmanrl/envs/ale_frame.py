@@ -2,31 +2,34 @@
 
 DQN's preprocessing (``gymnasium.wrappers.AtariPreprocessing``) reads the grayscale screen of the
 last two frames of a skip, takes their max and shrinks it with OpenCV's ``INTER_AREA``.
-:mod:`bellmanrl.envs.ale_gray` and :mod:`bellmanrl.envs.area_resize` give those bytes from the
-rows that changed, but as three calls a step (14 arrays to one of them; Numba's dispatch costs
-about 65 ns an array argument here) and with passes over whole screens in between: the copy of
-the unchanged gray rows, the max, its comparison with the last max. :class:`IndexFrames` keeps
-everything an agent step needs in one NumPy record (one argument) and does the work where it
-can change something:
+:class:`~bellmanrl.envs.ale_gray.GrayScreen` and :class:`~bellmanrl.envs.area_resize.AreaShrink`
+give those bytes from the rows that changed, but as three compiled calls a step (14 arrays to one
+of them: Numba's dispatch cost about 270 ns a call and 65 ns an array argument here) with passes
+over whole screens in between (the copy of the unchanged gray rows, the max, its comparison with
+the last max). :class:`IndexFrames` keeps everything a step needs in one NumPy record, one
+argument whose fields the kernels name, and works only where something can have changed:
 
 1. at the second-to-last frame, ``ale.getScreen`` (the palette indices) and :func:`second_last`:
-   the rows whose indices differ from that frame's of the last step are mapped to gray and
-   marked (it cannot wait for the last frame: an index never seen is learned from
-   ``getScreenGrayscale``, which only the current frame can answer);
-2. at the last frame, ``ale.getScreen`` and :func:`last_frame`: the rows whose indices changed,
-   or whose second-to-last row changed, are mapped and maxed into the pooled screen; a pooled
-   row that changed marks the destination rows it feeds, and only those are summed, OpenCV's
-   way (:func:`bellmanrl.envs.area_resize.shrink_row`), into the stack's newest slot after the
-   stack shifted by one. Unchanged destination rows stay as they are: the newest slot held the
+   the 8-pixel words whose indices differ from that frame's of the last step are mapped to gray
+   into ``screens[1]`` and marked. This cannot wait for the last frame: an index never seen is
+   learned from ``getScreenGrayscale``, which only the current frame can answer;
+2. at the last frame, ``ale.getScreen`` and :func:`last_frame`: the words whose indices changed
+   since the last step, or whose second-to-last word did, are mapped, maxed into the pooled
+   screen ``screens[0]`` and compared with it; a pooled row that changed gets its horizontal
+   sums redone (kept a row, ``sums``), and only the destination rows it feeds are summed,
+   OpenCV's way (:mod:`bellmanrl.envs.area_resize`), into the stack's newest slot after the stack
+   shifted by one. The other destination rows are left as they are: the newest slot held the
    shrink of the last pooled screen.
 
-Rows are compared as 8-byte words (an OR of XORs the compiler vectorizes), so the width must be
-a multiple of 8 (the 2600's is 160). Inside the pipeline a random Breakout step's frame work
-fell from 30 to 15 us of CPU with this (17 Dec 2026, see :class:`bellmanrl.envs.atari.AtariPipeline`).
-The uncommon steps (one that ends before its last two frames, a reset, the frame a lost life's
-FIRE replaces) stay on :class:`~bellmanrl.envs.ale_gray.GrayScreen` and
-:class:`~bellmanrl.envs.area_resize.AreaShrink`; :meth:`IndexFrames.pooled_elsewhere` and
-:meth:`IndexFrames.new_screens` tell the record what they changed.
+Rows are compared as 8-byte words (an OR of XORs the compiler vectorizes), so the width must be a
+multiple of 8 (the 2600's is 160). The uncommon steps (one that ends before its last two frames,
+a new game, the frame a lost life's FIRE replaces) keep :class:`AtariPipeline
+<bellmanrl.envs.atari.AtariPipeline>`'s NumPy and :class:`~bellmanrl.envs.area_resize.AreaShrink`
+code on the same buffers, and :meth:`IndexFrames.written_elsewhere` makes the next frame redo
+every row. Inside the pipeline (random Breakout steps, 17 Dec 2026, load 1.4-1.6, timers
+included) ``getScreen`` took 1.6-3.2 us a call, :func:`second_last` 2.8-4.3 us and
+:func:`last_frame` 5.8-8.0 us, where the two grayscale reads and the max-pool with the shrink
+had taken 12 and 11 us.
 """
 
 from __future__ import annotations
@@ -82,7 +85,7 @@ class IndexFrames:
             field(name)[...] = getattr(shrink, name)
         self.indices, self.screens, self.stack = field("indices"), field("screens"), field("stack")
         self.rows, self.palette = field("rows"), field("palette")
-        self.state["stale"] = 1
+        self.written_elsewhere()  # nothing read yet
         self._gray = np.zeros((height, width), dtype=np.uint8)  # the emulator's gray screen, to learn from
 
     def read_second_last(self) -> None:
@@ -143,8 +146,8 @@ def _known(indices, palette, x0, x1):
 @njit(cache=True, nogil=True, boundscheck=False)
 def second_last(state):
     """Map the second-to-last screen's changed words (``indices[1]`` against ``indices[3]``) to gray
-    into ``screens[1]``, marking them in ``words`` and their rows in ``rows[0]``; every row where
-    ``stale``. False, at a word holding an index not known yet, with the words before it done
+    into ``screens[1]``, marking them in ``words`` and their rows in ``rows[0]``; every whole row
+    where ``stale``. False, at a word holding an index not known yet, with the words before it done
     (a second call goes on)."""
     s = state[0]
     indices, gray, palette, marks, changed = s.indices, s.screens[1], s.palette, s.words, s.rows[0]

@@ -11,7 +11,10 @@ emulator itself: the first time an index is seen, the whole screen is read with
 ``getScreenGrayscale`` (the frame is still the current one) and every index on it recorded. A
 pixel's gray value is a function of its palette index alone (ALE's ``ColourPalette``), so the
 result equals ``getScreenGrayscale`` byte for byte; ``tests/test_atari.py`` checks it on games
-played with both.
+played with both. Since 17 Dec 2026 the pipeline reads the two screens of a whole skip through
+:mod:`bellmanrl.envs.ale_frame` (the same idea, word by word, fused with the max and the
+shrink); :class:`GrayScreen` reads a new game's first screen, sharing its palette, and every
+screen where that module does not apply.
 """
 
 from __future__ import annotations

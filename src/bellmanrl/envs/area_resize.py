@@ -6,7 +6,10 @@ and shrinks it to 84x84 with ``cv2.resize(..., interpolation=cv2.INTER_AREA)``
 screen that call took 52 of the 536 us of CPU an agent step of Breakout cost (16 Dec 2026);
 :func:`area_max` gives the same bytes with the max folded in, in about 0.6 of the time of
 ``np.maximum`` plus ``cv2.resize`` when both are timed alone, about 0.8 inside the pipeline, where
-the emulator's frames have cooled the caches (alternately in one process, 16 Dec 2026).
+the emulator's frames have cooled the caches (alternately in one process, 16 Dec 2026). Its
+row arithmetic (:func:`horizontal_sums`, :func:`add_weighted`, :func:`round_row`) is shared with
+:mod:`bellmanrl.envs.ale_frame`, which shrinks the frames of whole skips; :func:`area_max` does
+the other steps' frames (a game's last step, a new game's first frame).
 
 "The same bytes" is meant to the bit. OpenCV's area resampling (``resizeArea_`` in
 ``imgproc/src/resize.cpp``) for a non-integer scale builds, per axis, a table of
