@@ -721,3 +721,13 @@ def test_the_pipeline_equals_gymnasiums_wrapper_chain_with_short_frame_skips(fra
     # the second-to-last frame is the first of the skip (2), or there is none (1: no max)
     seen = _play_both("ALE/Breakout-v5", 300, seed=6, frame_skip=frame_skip)
     assert seen["lost"] >= 1
+
+
+def test_each_source_column_names_the_destination_columns_it_feeds():
+    from bellmanrl.envs.area_resize import AreaShrink
+
+    # 5 columns into 2 (cells of 2.5): columns 0-1 feed column 0, the split column 2 both, 3-4 column 1
+    np.testing.assert_array_equal(AreaShrink((5, 5), (2, 2)).x_span, [[0, 0, 0, 1, 1], [0, 0, 1, 1, 1]])
+    span = AreaShrink((210, 160), (84, 84)).x_span
+    assert span[0, 0] == 0 and span[1, -1] == 83 and (np.diff(span, axis=1) >= 0).all()
+    assert (span[1] - span[0] <= 1).all()  # a column feeds at most two (cells wider than a pixel)

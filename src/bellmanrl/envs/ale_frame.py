@@ -15,11 +15,14 @@ argument whose fields the kernels name, and works only where something can have 
    learned from ``getScreenGrayscale``, which only the current frame can answer;
 2. at the last frame, ``ale.getScreen`` and :func:`last_frame`: the words whose indices changed
    since the last step, or whose second-to-last word did, are mapped, maxed into the pooled
-   screen ``screens[0]`` and compared with it; a pooled row that changed gets its horizontal
-   sums redone (kept a row, ``sums``), and only the destination rows it feeds are summed,
-   OpenCV's way (:mod:`bellmanrl.envs.area_resize`), into the stack's newest slot after the stack
-   shifted by one. The other destination rows are left as they are: the newest slot held the
-   shrink of the last pooled screen.
+   screen ``screens[0]`` and compared with it; where a pooled row changed, the horizontal sums
+   of the destination columns its changed span of columns feeds are redone (kept a row,
+   ``sums``), and only those columns of the destination rows it feeds are summed, OpenCV's way
+   (:mod:`bellmanrl.envs.area_resize`), into the stack's newest slot after the stack shifted by
+   one. The rest is left as it is: the newest slot held the shrink of the last pooled screen.
+   Spans matter in Pong, whose paddles change many rows a few columns wide: 25.3 against 29.2 us
+   a step outside the emulator with and without them, 31.4 against 36.3 in a second run
+   (Breakout 19.9 against 20.3; 17 Dec 2026, load 1.9, alternately in one process).
 
 Rows are compared as 8-byte words (an OR of XORs the compiler vectorizes), so the width must be a
 multiple of 8 (the 2600's is 160). The uncommon steps (one that ends before its last two frames,
@@ -54,10 +57,11 @@ def frame_record(height: int, width: int, shrink: AreaShrink, frame_stack: int) 
         ("screens", np.uint8, (2, height, width)),  # AtariPreprocessing's buffers: the pooled max, the 2nd-to-last
         ("stack", np.uint8, (frame_stack, dh, dw)),
         ("words", np.uint8, (height, width // 8)),  # the second-to-last's 8-pixel words that changed
-        ("rows", np.uint8, (2, height)),  # a row of such words; a pooled row not shrunk since it changed
+        ("rows", np.uint8, (height,)),  # a row of such words
+        ("span", np.int64, (2, height)),  # first and last column of a pooled row changed since it was shrunk
         ("palette", np.uint8, (2, 256)),  # gray value of each index; whether it is known
         ("stale", np.int64),  # 1: every row redone (the screens were written elsewhere)
-        ("x_src", np.int64, (slots, dw)), ("x_w", np.float32, (slots, dw)),
+        ("x_src", np.int64, (slots, dw)), ("x_w", np.float32, (slots, dw)), ("x_span", np.int64, (2, width)),
         ("y_start", np.int64, (dh + 1,)), ("y_src", np.int64, shrink.y_src.shape), ("y_w", np.float32, shrink.y_w.shape),
         ("sums", np.float32, (height, dw)),  # each pooled row's horizontal sums, redone where it changed
         ("row", np.float32, (width,)), ("acc", np.float32, (dw,)),
@@ -81,10 +85,10 @@ class IndexFrames:
         self.ale = ale
         self.state = np.zeros(1, dtype=frame_record(height, width, shrink, frame_stack))
         field = lambda name: self.state[name][0]  # noqa: E731 - a view of the record's field
-        for name in ("x_src", "x_w", "y_start", "y_src", "y_w"):
+        for name in ("x_src", "x_w", "x_span", "y_start", "y_src", "y_w"):
             field(name)[...] = getattr(shrink, name)
         self.indices, self.screens, self.stack = field("indices"), field("screens"), field("stack")
-        self.rows, self.palette = field("rows"), field("palette")
+        self.span, self.palette = field("span"), field("palette")
         self.written_elsewhere()  # nothing read yet
         self._gray = np.zeros((height, width), dtype=np.uint8)  # the emulator's gray screen, to learn from
 
@@ -111,7 +115,7 @@ class IndexFrames:
     def written_elsewhere(self) -> None:
         """``screens`` or the newest stacked frame were written by other code (a new game, a skip
         ended early): every row is redone at the next frame, its horizontal sums with it."""
-        self.rows[1] = 1
+        self.span[0], self.span[1] = 0, self.screens.shape[2] - 1  # every column
         self.state["stale"] = 1
 
     def _last_frame(self, mode: int) -> None:
@@ -146,11 +150,11 @@ def _known(indices, palette, x0, x1):
 @njit(cache=True, nogil=True, boundscheck=False)
 def second_last(state):
     """Map the second-to-last screen's changed words (``indices[1]`` against ``indices[3]``) to gray
-    into ``screens[1]``, marking them in ``words`` and their rows in ``rows[0]``; every whole row
+    into ``screens[1]``, marking them in ``words`` and their rows in ``rows``; every whole row
     where ``stale``. False, at a word holding an index not known yet, with the words before it done
     (a second call goes on)."""
     s = state[0]
-    indices, gray, palette, marks, changed = s.indices, s.screens[1], s.palette, s.words, s.rows[0]
+    indices, gray, palette, marks, changed = s.indices, s.screens[1], s.palette, s.words, s.rows
     words = indices.view(np.uint64)
     for y in range(indices.shape[1]):
         if s.stale:  # screens[1] was written elsewhere: the whole row (last_frame redoes all rows)
@@ -181,57 +185,67 @@ def last_frame(state, mode):
 
     A word is redone where the last screen's indices differ from the last step's
     (``indices[2]``) or where the second-to-last's changed (``words``), every word where
-    ``stale``; a row whose max changed is marked in ``rows[1]``. With ``SHIFT`` the stack moves
-    up a frame; with ``SHRINK`` the marked rows' horizontal sums are redone (``sums``), and the
-    destination rows they feed are summed into the newest slot (OpenCV's arithmetic,
-    :mod:`bellmanrl.envs.area_resize`), the marks cleared. False, with nothing shifted or
-    shrunk, at an index not known yet (learn it, call again: the words done stay done).
+    ``stale``; the words whose max changed widen their row's ``span``. With ``SHIFT`` the stack
+    moves up a frame; with ``SHRINK`` the spans are shrunk into its newest slot
+    (:func:`_shrink_spans`). False, with nothing shifted or shrunk, at an index not known yet
+    (learn it, call again: the words done stay done).
     """
     s = state[0]
     indices, pooled, second, palette, marks = s.indices, s.screens[0], s.screens[1], s.palette, s.words
-    changed, unshrunk = s.rows[0], s.rows[1]
+    changed, span = s.rows, s.span
     words = indices.view(np.uint64)
     height, width = pooled.shape
     for y in range(height):
         if not (s.stale or changed[y] or _row_differs(words, 0, 2, y)):
             continue
-        diff = np.uint8(0)
         for w in range(words.shape[2]):
             moved = words[0, y, w] != words[2, y, w]
             if not (moved or marks[y, w] or s.stale):
                 continue
             if (moved or s.stale) and not _known(indices[0, y], palette, 8 * w, 8 * w + 8):
-                if diff != 0:
-                    unshrunk[y] = 1
                 return False
+            diff = np.uint8(0)
             for x in range(8 * w, 8 * w + 8):
                 v = max(second[y, x], palette[0, indices[0, y, x]])
                 diff |= v ^ pooled[y, x]
                 pooled[y, x] = v
+            if diff != 0:
+                span[0, y] = min(span[0, y], 8 * w)
+                span[1, y] = max(span[1, y], 8 * w + 7)
             words[2, y, w] = words[0, y, w]
             marks[y, w] = 0
         changed[y] = 0
-        if diff != 0:
-            unshrunk[y] = 1
     s.stale = 0
     stack = s.stack
     if mode & SHIFT:
         for i in range(stack.shape[0] - 1):
             stack[i] = stack[i + 1]
     if mode & SHRINK:
-        sums, y_start, y_src, y_w = s.sums, s.y_start, s.y_src, s.y_w
-        for y in range(height):
-            if unshrunk[y]:
-                horizontal_sums(pooled[y], s.x_src, s.x_w, s.row, sums[y])
-        newest = stack[stack.shape[0] - 1]
-        for dy in range(newest.shape[0]):
-            j0, j1 = y_start[dy], y_start[dy + 1]
-            redo = np.uint8(0)
-            for j in range(j0, j1):
-                redo |= unshrunk[y_src[j]]
-            if redo:
-                for j in range(j0, j1):
-                    add_weighted(s.acc, y_w[j], sums[y_src[j]], j == j0)
-                round_row(s.acc, newest[dy])
-        unshrunk[:] = 0
+        _shrink_spans(s, pooled, stack[stack.shape[0] - 1])
     return True
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _shrink_spans(s, pooled, newest):
+    """The horizontal sums of each pooled row's changed span redone, then in each destination row
+    the columns they feed (OpenCV's float32 arithmetic, :mod:`bellmanrl.envs.area_resize`); the
+    spans emptied."""
+    span, x_span, sums, y_start, y_src, y_w = s.span, s.x_span, s.sums, s.y_start, s.y_src, s.y_w
+    height, dw = sums.shape
+    for y in range(height):
+        if span[0, y] <= span[1, y]:
+            horizontal_sums(pooled[y], s.x_src, s.x_w, s.row, sums[y], x_span[0, span[0, y]], x_span[1, span[1, y]] + 1)
+    for dy in range(newest.shape[0]):
+        j0, j1 = y_start[dy], y_start[dy + 1]
+        d0, d1 = dw, 0
+        for j in range(j0, j1):
+            y = y_src[j]
+            if span[0, y] <= span[1, y]:
+                d0 = min(d0, x_span[0, span[0, y]])
+                d1 = max(d1, x_span[1, span[1, y]] + 1)
+        if d0 < d1:
+            for j in range(j0, j1):
+                add_weighted(s.acc, y_w[j], sums[y_src[j]], j == j0, d0, d1)
+            round_row(s.acc, newest[dy], d0, d1)
+    span[0, :] = pooled.shape[1]
+    span[1, :] = -1

@@ -73,7 +73,8 @@ class AreaShrink:
     Horizontal rows become ``(slots, size_w)`` arrays of sources and weights (a destination
     pixel covers at most ``slots`` sources; empty slots weigh 0, which adds an exact 0.0 to a
     non-negative float32 sum); vertical rows become, per destination row, its source rows and
-    weights in OpenCV's order (``y_start`` delimits each row's run). Calling it leaves
+    weights in OpenCV's order (``y_start`` delimits each row's run); ``x_span`` holds the first
+    and last destination column each source column feeds. Calling it leaves
     ``max(a, b)`` in ``a`` and writes its shrunk copy into ``out``. It keeps the last pooled
     frame and its shrunk copy (both zero at first, which agree): a destination row none of whose
     source rows changed since the last call is copied from it, not summed again. Consecutive
@@ -93,6 +94,8 @@ class AreaShrink:
         for d, s, a in xtab:
             self.x_src[filled[d], d], self.x_w[filled[d], d] = s, a
             filled[d] += 1
+        self.x_span = np.array([[min(d for d, s, _ in xtab if s == c) for c in range(w)],
+                                [max(d for d, s, _ in xtab if s == c) for c in range(w)]], dtype=np.int64)
         ytab = area_tab(h, dh)  # destination rows in order, each one's sources rising: OpenCV's order
         self.y_start = np.searchsorted([d for d, _, _ in ytab], np.arange(dh + 1)).astype(np.int64)
         self.y_src = np.array([s for _, s, _ in ytab], dtype=np.int64)
@@ -153,38 +156,43 @@ def shrink_row(src, dy, x_src, x_w, y_start, y_src, y_w, row, h, acc, out_row):
     the horizontal sums of each of its source rows in order (:func:`horizontal_sums`), added with
     the row's weight (:func:`add_weighted`), then rounded (:func:`round_row`)."""
     j0, j1 = y_start[dy], y_start[dy + 1]
+    dw = out_row.shape[0]
     for j in range(j0, j1):
-        horizontal_sums(src[y_src[j]], x_src, x_w, row, h)
-        add_weighted(acc, y_w[j], h, j == j0)
-    round_row(acc, out_row)
+        horizontal_sums(src[y_src[j]], x_src, x_w, row, h, 0, dw)
+        add_weighted(acc, y_w[j], h, j == j0, 0, dw)
+    round_row(acc, out_row, 0, dw)
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def horizontal_sums(line, x_src, x_w, row, h):
-    """One source row's horizontal sums into ``h``: the row as float32 (``row``), then a weight slot at a time."""
-    slots, dw = x_w.shape
+def horizontal_sums(line, x_src, x_w, row, h, d0, d1):
+    """One source row's horizontal sums ``h[d0:d1]``: the row as float32 (``row``), then a weight slot at a time.
+
+    A destination column's sums depend on its own source columns only (:attr:`AreaShrink.x_span`),
+    so a caller may redo the columns fed by the pixels that changed and keep the others.
+    """
+    slots = x_w.shape[0]
     for c in range(line.shape[0]):
         row[c] = np.float32(line[c])
-    for dx in range(dw):
+    for dx in range(d0, d1):
         h[dx] = row[x_src[0, dx]] * x_w[0, dx]
     for k in range(1, slots):
-        for dx in range(dw):
+        for dx in range(d0, d1):
             h[dx] += row[x_src[k, dx]] * x_w[k, dx]
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def add_weighted(acc, beta, h, first):
-    """``acc += beta * h`` in float32 (``acc = beta * h`` for a destination row's first source row)."""
+def add_weighted(acc, beta, h, first, d0, d1):
+    """``acc += beta * h`` in float32 over columns ``d0:d1`` (``acc = beta * h`` for a destination row's first source row)."""
     if first:
-        for dx in range(h.shape[0]):
+        for dx in range(d0, d1):
             acc[dx] = beta * h[dx]
     else:
-        for dx in range(h.shape[0]):
+        for dx in range(d0, d1):
             acc[dx] += beta * h[dx]
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def round_row(acc, out_row):
-    """Round half to even and saturate to uint8, as ``saturate_cast<uchar>``."""
-    for dx in range(acc.shape[0]):
+def round_row(acc, out_row, d0, d1):
+    """Round half to even and saturate to uint8 (columns ``d0:d1``), as ``saturate_cast<uchar>``."""
+    for dx in range(d0, d1):
         out_row[dx] = np.uint8(min(max(np.rint(acc[dx]), np.float32(0.0)), np.float32(255.0)))
