@@ -105,12 +105,15 @@ class IndexFrames:
 
     def frame(self, shift: bool) -> None:
         """After a whole skip: the pooled max into ``screens[0]``, the stack shifted (``shift``), its newest slot."""
-        self._last_frame(SHRINK | SHIFT if shift else SHRINK)
+        mode = SHRINK | SHIFT if shift else SHRINK
+        if not last_frame(self.state, mode):
+            self._learn_last(mode)
 
     def pool(self) -> None:
         """After a whole skip whose frame nobody reads: only the pooled max into ``screens[0]``
         (``AtariPreprocessing._get_obs``, the frame a lost life's FIRE replaces)."""
-        self._last_frame(0)
+        if not last_frame(self.state, 0):
+            self._learn_last(0)
 
     def written_elsewhere(self) -> None:
         """``screens`` or the newest stacked frame were written by other code (a new game, a skip
@@ -118,10 +121,9 @@ class IndexFrames:
         self.span[0], self.span[1] = 0, self.screens.shape[2] - 1  # every column
         self.state["stale"] = 1
 
-    def _last_frame(self, mode: int) -> None:
-        if not last_frame(self.state, mode):
-            self._learn(self.indices[0])
-            last_frame(self.state, mode)
+    def _learn_last(self, mode: int) -> None:
+        self._learn(self.indices[0])
+        last_frame(self.state, mode)
 
     def _learn(self, indices: np.ndarray) -> None:
         """An index never seen is on the current screen: learn the gray of all of its indices from the emulator."""
