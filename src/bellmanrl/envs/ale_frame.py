@@ -29,9 +29,9 @@ multiple of 8 (the 2600's is 160). The uncommon steps (one that ends before its 
 a new game, the frame a lost life's FIRE replaces) keep :class:`AtariPipeline
 <bellmanrl.envs.atari.AtariPipeline>`'s NumPy and :class:`~bellmanrl.envs.area_resize.AreaShrink`
 code on the same buffers, and :meth:`IndexFrames.written_elsewhere` makes the next frame redo
-every row. Inside the pipeline (random Breakout steps, 17 Dec 2026, load 1.4-1.6, timers
-included) ``getScreen`` took 1.6-3.2 us a call, :func:`second_last` 2.8-4.3 us and
-:func:`last_frame` 5.8-8.0 us, where the two grayscale reads and the max-pool with the shrink
+every row. Inside the pipeline (random Breakout steps, 17 Dec 2026, load 1.2-1.7, timers
+included, four runs) ``getScreen`` took 1.4-3.2 us a call, :func:`second_last` 2.5-4.3 us and
+:func:`last_frame` 5.6-8.0 us, where the two grayscale reads and the max-pool with the shrink
 had taken 12 and 11 us.
 """
 
