@@ -25,9 +25,10 @@ argument whose fields the kernels name, and works only where something can have 
    (Breakout 19.9 against 20.3; 17 Dec 2026, load 1.9, alternately in one process).
 
 Rows are compared as 8-byte words (an OR of XORs the compiler vectorizes), so the width must be a
-multiple of 8 (the 2600's is 160). The uncommon steps (one that ends before its last two frames,
-a new game, the frame a lost life's FIRE replaces) keep :class:`AtariPipeline
-<bellmanrl.envs.atari.AtariPipeline>`'s NumPy and :class:`~bellmanrl.envs.area_resize.AreaShrink`
+multiple of 8 (the 2600's is 160). The frame a lost life's FIRE replaces is only pooled
+(:meth:`IndexFrames.pool`); the uncommon steps (one that ends before its last two frames, a new
+game's first screen) keep :class:`AtariPipeline <bellmanrl.envs.atari.AtariPipeline>`'s
+:class:`~bellmanrl.envs.ale_gray.GrayScreen` and :class:`~bellmanrl.envs.area_resize.AreaShrink`
 code on the same buffers, and :meth:`IndexFrames.written_elsewhere` makes the next frame redo
 every row. Inside the pipeline (random Breakout steps, 17 Dec 2026, load 1.2-1.7, timers
 included, four runs) ``getScreen`` took 1.4-3.2 us a call, :func:`second_last` 2.5-4.3 us and
