@@ -28,12 +28,15 @@ Usage::
     python benchmarks/bench_atari.py --cases learning --learning-starts 10000   # the learning case only
     python benchmarks/bench_atari.py --learning-steps 5000 --learning-starts 1000  # a shorter learning case
     python benchmarks/bench_atari.py --quick                  # 2k steps (learning from 1k): checks that it runs
+    python benchmarks/bench_atari.py --cases zoo --repeats 3  # three pairs of runs a game, judged on the median
 
 The goal is at least 2x SB3's steps per second. Each run reports agent steps per second of
 wall-clock time and per second of the process's CPU time: on a shared machine the wall clock
 measures the neighbours' load as much as the code, so the goal is judged on CPU time (one torch
 thread each, so CPU time is the work done). Each line prints both ratios, the load average and
-whether the goal was met. ``--json PATH`` writes the rows with date, machine and load
+whether the goal was met; with ``--repeats N`` each game runs N pairs (ours, then SB3, in turn)
+and the goal is judged on the pair with the median CPU ratio, since a single pair moves by 5-10%
+from run to run on a shared machine. ``--json PATH`` writes the rows with date, machine and load
 (``_record.py``), rewritten after each row so that an interrupted run keeps what it measured.
 """
 
@@ -95,6 +98,15 @@ def run_sb3(env_id: str, z: dict, seed: int) -> tuple[float, float, int]:
     return seconds, cpu, episodes
 
 
+def figures(steps: int, ours_s: float, ours_cpu: float, sb3_s: float, sb3_cpu: float) -> dict:
+    """One pair of runs as a row: steps per CPU second and per second on each side, their ratios, the goal."""
+    cpu_ratio = sb3_cpu / ours_cpu
+    return dict(bellmanrl_steps_per_cpu_s=round(steps / ours_cpu, 1), sb3_steps_per_cpu_s=round(steps / sb3_cpu, 1),
+                cpu_ratio=round(cpu_ratio, 2), bellmanrl_steps_per_s=round(steps / ours_s, 1),
+                sb3_steps_per_s=round(steps / sb3_s, 1), ratio=round(sb3_s / ours_s, 2),
+                goal_met="yes" if cpu_ratio >= GOAL else "no")
+
+
 def case_name(learning_starts: int) -> str:
     """``zoo`` for the zoo's own learning_starts, else ``learning``."""
     return "zoo" if learning_starts == ZOO_STARTS else "learning"
@@ -109,10 +121,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--learning-starts", type=int, default=10_000, help="where the learning case starts learning")
     ap.add_argument("--cases", default="zoo,learning", help="comma-separated: zoo (learning from 100k), learning")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="pairs of runs (ours, then SB3) per game and case; the goal is judged on the median pair")
     ap.add_argument("--quick", action="store_true", help="2k steps, learning from 1k (a smoke run, figures meaningless)")
     ap.add_argument("--json", metavar="PATH", help="also write the rows, with date and machine, as JSON")
     args = ap.parse_args(argv)
     chosen = args.cases.split(",")
+    if args.repeats < 1:
+        ap.error(f"--repeats must be at least 1, got {args.repeats}")
     if set(chosen) - {"zoo", "learning"}:
         ap.error(f"--cases takes zoo and learning, got {args.cases!r}")
     learning_steps = args.learning_steps or args.steps
@@ -130,24 +146,29 @@ def main(argv: list[str] | None = None) -> int:
         z = zoo(steps, starts)
         gradient_steps = max(steps - starts, 0) // z["train_freq"]
         for env_id in args.games.split(","):
-            load = os.getloadavg()[0]
-            ours_s, ours_cpu, ours_eps = run_ours(env_id, z, args.seed)
-            sb3_s, sb3_cpu, sb3_eps = run_sb3(env_id, z, args.seed)
-            ratio, cpu_ratio = sb3_s / ours_s, sb3_cpu / ours_cpu
-            ratios.append(cpu_ratio)
-            load = round((load + os.getloadavg()[0]) / 2, 1)
-            record.add(case=case_name(starts), game=env_id, steps=steps, learning_starts=starts,
-                       gradient_steps=gradient_steps, load=load,
-                       bellmanrl_steps_per_cpu_s=round(steps / ours_cpu, 1), sb3_steps_per_cpu_s=round(steps / sb3_cpu, 1),
-                       cpu_ratio=round(cpu_ratio, 2), bellmanrl_steps_per_s=round(steps / ours_s, 1),
-                       sb3_steps_per_s=round(steps / sb3_s, 1), ratio=round(ratio, 2),
-                       goal_met="yes" if cpu_ratio >= GOAL else "no")
-            print(f"{case_name(starts):8s} {env_id:16s} bellmanrl {steps / ours_s:6.1f} steps/s, {steps / ours_cpu:6.1f} "
-                  f"per CPU s ({ours_eps} games) | SB3 {steps / sb3_s:6.1f} steps/s, {steps / sb3_cpu:6.1f} per CPU s | "
-                  f"ratio {ratio:.2f}x wall, {cpu_ratio:.2f}x CPU (goal {GOAL:.0f}x: "
-                  f"{'met' if cpu_ratio >= GOAL else 'not met'}) | load {load:.1f}", flush=True)
-            if args.json:
-                record.write(args.json)
+            pairs = []
+            for repeat in range(1, args.repeats + 1):
+                load = os.getloadavg()[0]
+                ours_s, ours_cpu, ours_eps = run_ours(env_id, z, args.seed)
+                sb3_s, sb3_cpu, sb3_eps = run_sb3(env_id, z, args.seed)
+                load = round((load + os.getloadavg()[0]) / 2, 1)
+                row = record.add(case=case_name(starts), game=env_id, repeat=repeat, steps=steps,
+                                 learning_starts=starts, gradient_steps=gradient_steps, load=load,
+                                 **figures(steps, ours_s, ours_cpu, sb3_s, sb3_cpu))
+                pairs.append(row)
+                print(f"{case_name(starts):8s} {env_id:16s} bellmanrl {steps / ours_s:6.1f} steps/s, {steps / ours_cpu:6.1f} "
+                      f"per CPU s ({ours_eps} games) | SB3 {steps / sb3_s:6.1f} steps/s, {steps / sb3_cpu:6.1f} per CPU s | "
+                      f"ratio {row['ratio']:.2f}x wall, {row['cpu_ratio']:.2f}x CPU (goal {GOAL:.0f}x: "
+                      f"{'met' if row['cpu_ratio'] >= GOAL else 'not met'}) | load {load:.1f}", flush=True)
+                if args.json:
+                    record.write(args.json)
+            if len(pairs) > 1:  # the median pair (the lower middle one of an even count) judges the goal
+                mid = sorted(pairs, key=lambda r: r["cpu_ratio"])[(len(pairs) - 1) // 2]
+                record.add(**{**mid, "repeat": f"median of {len(pairs)}"})
+                each = ", ".join(f"{r['cpu_ratio']:.2f}x" for r in pairs)
+                print(f"{case_name(starts):8s} {env_id:16s} median of {len(pairs)} pairs: {mid['cpu_ratio']:.2f}x CPU "
+                      f"(goal {GOAL:.0f}x: {'met' if mid['cpu_ratio'] >= GOAL else 'not met'}); pairs {each}", flush=True)
+            ratios.append(sorted(r["cpu_ratio"] for r in pairs)[(len(pairs) - 1) // 2])
     print(f"load average at end {os.getloadavg()[0]:.2f}")
     if args.json:
         print(f"wrote {record.write(args.json)}")
