@@ -731,3 +731,12 @@ def test_each_source_column_names_the_destination_columns_it_feeds():
     span = AreaShrink((210, 160), (84, 84)).x_span
     assert span[0, 0] == 0 and span[1, -1] == 83 and (np.diff(span, axis=1) >= 0).all()
     assert (span[1] - span[0] <= 1).all()  # a column feeds at most two (cells wider than a pixel)
+
+
+@needs_ale
+@pytest.mark.parametrize("env_id", ["ALE/SpaceInvaders-v5", "ALE/MsPacman-v5"])
+def test_the_pipeline_equals_gymnasiums_wrapper_chain_in_games_that_flicker_and_change_colours(env_id):
+    # Space Invaders draws its sprites on alternate frames (what the max over two screens is for);
+    # Ms. Pac-Man changes many colours and its maze's palette between levels
+    seen = _play_both(env_id, 250, seed=7)  # asserts every step equal
+    assert seen["lost"] >= 1  # through a lost life (no FIRE in either game: the skip goes on)
