@@ -739,4 +739,4 @@ def test_the_pipeline_equals_gymnasiums_wrapper_chain_in_games_that_flicker_and_
     # Space Invaders draws its sprites on alternate frames (what the max over two screens is for);
     # Ms. Pac-Man changes many colours and its maze's palette between levels
     seen = _play_both(env_id, 250, seed=7)  # asserts every step equal
-    assert seen["lost"] >= 1  # through a lost life (no FIRE in either game: the skip goes on)
+    assert seen["lost"] >= 1  # through a lost life (FIRE after it in Space Invaders: the frame only pooled)
