@@ -117,10 +117,10 @@ class AtariPipeline(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
     inside the pipeline the shrink took 13 us a step against cv2's 59, measured alternately.
     A skip that reads both screens (all but a game's last step) reads them as palette indices
     and builds its frame in two compiled calls over one record (:mod:`bellmanrl.envs.ale_frame`):
-    the wrapper's own CPU a random step, all but ``ale.act`` and ``game_over``, fell from 34.1
-    and 42.6 to 18.6 and 21.8 us in Breakout, from 36.2 and 43.8 to 17.7 and 21.2 in Pong (17 Dec
-    2026, two runs a game, the two versions stepped alternately in blocks of 1000 steps in one
-    process, 20k steps each, load 1.7-1.8).
+    the wrapper's own CPU a random step, all but ``ale.act`` and ``game_over``, fell from 34.1-42.6
+    to 17.7-21.8 us in Breakout and from 36.2-45.9 to 17.7-22.0 in Pong (17 Dec 2026, three runs a
+    game, the two versions stepped alternately in blocks of 1000 steps in one process, 20k steps
+    each, load 0.8-1.8; medians of the blocks 16.2-19.3 against 31.8-37.6 in Breakout).
     It draws the same random numbers (the no-op count from the game's ``np_random``, sticky
     actions inside the emulator) in the same order, so it returns the same observations,
     rewards, ends and lives as the wrapper chain, step for step (``tests/test_atari.py``
