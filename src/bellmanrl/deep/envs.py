@@ -147,7 +147,8 @@ class SameStepVectorEnv:
     leaves out is the merging of every step's info dicts into arrays, which none of the
     learners reads: a vector step of one CartPole took 8.2 us against gymnasium's 16.4 us,
     of eight 57.9 us against 68.0 us (measured here, 20k random steps). ``copy = False``
-    returns the internal observation array (overwritten by the next step) instead of a copy.
+    returns the internal observation array (overwritten by the next step) instead of a fresh
+    one; :meth:`step_one` is the step of a vector of one with scalars for the reward and ends.
     """
 
     def __init__(self, env_fns: list[Callable]):
@@ -181,20 +182,42 @@ class SameStepVectorEnv:
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         info: dict[str, Any] = {}
-        lives = self.life_lost
-        for i, env in enumerate(self.envs):
-            o, r, te, tr, inf = env.step(actions[i])
-            if lives is not None:
-                lives[i] = inf.get("life_lost", False)
-            if te or tr:
-                if not info:
-                    info = {"final_obs": np.full(n, None, dtype=object), "_final_obs": np.zeros(n, dtype=bool)}
-                info["final_obs"][i] = o
-                info["_final_obs"][i] = True
-                o, _ = env.reset()
-            self._obs[i] = o
-            rewards[i], terminated[i], truncated[i] = r, te, tr
-        return (self._obs.copy() if self.copy else self._obs), rewards, terminated, truncated, info
+        out = self._out()
+        for i in range(n):
+            out[i], rewards[i], terminated[i], truncated[i], info = self._step_env(i, actions[i], info)
+        return out, rewards, terminated, truncated, info
+
+    def step_one(self, action):
+        """:meth:`step` of a one-environment vector with the reward and ends as Python scalars:
+        ``obs (1, ...), reward, terminated, truncated, info``.
+
+        For the loops that step one environment: three arrays of one element built and read
+        back again cost more than the learner's own bookkeeping of that step.
+        """
+        out = self._out()
+        out[0], reward, terminated, truncated, info = self._step_env(0, action, {})
+        return out, reward, terminated, truncated, info
+
+    def _out(self) -> np.ndarray:
+        """Where a step's observations go: a fresh array (copied there once, not into :attr:`_obs`
+        and then out of it), or :attr:`_obs` itself when ``copy`` is False."""
+        return np.empty_like(self._obs) if self.copy else self._obs
+
+    def _step_env(self, i: int, action, info: dict):
+        """Env ``i``'s step, reset at once when its episode ended (its last observation put in
+        ``info``, made on the first end of the vector step); its life lost noted."""
+        env = self.envs[i]
+        o, r, te, tr, inf = env.step(action)
+        if self.life_lost is not None:
+            self.life_lost[i] = inf.get("life_lost", False)
+        if te or tr:
+            if not info:
+                n = self.num_envs
+                info = {"final_obs": np.full(n, None, dtype=object), "_final_obs": np.zeros(n, dtype=bool)}
+            info["final_obs"][i] = o
+            info["_final_obs"][i] = True
+            o, _ = env.reset()
+        return o, r, te, tr, info
 
     def close(self) -> None:
         for env in self.envs:
@@ -245,6 +268,21 @@ class EpisodeStats:
         self.returns[idx] = 0.0
         self.lengths[idx] = 0
         return ended
+
+    def update_one(self, reward: float, done: bool) -> tuple[tuple[float, int], ...]:
+        """:meth:`update` for one env, from a scalar reward and end: the ended episode, or ``()``.
+
+        The same sums (float64) as :meth:`update` without its four array operations, which took
+        2.5 us a step of the zoo case before learning starts against 0.5 here (17 Dec 2026).
+        """
+        returns, lengths = self.returns, self.lengths
+        returns[0] += reward
+        lengths[0] += 1
+        if not done:
+            return ()
+        ended = float(returns[0]), int(lengths[0])
+        returns[0], lengths[0] = 0.0, 0
+        return (ended,)
 
     def reset(self) -> None:
         self.returns[:] = 0.0

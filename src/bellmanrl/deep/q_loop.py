@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from bellmanrl.deep import envs as envs_mod
-from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay
+from bellmanrl.deep.replay import NStepWindows, make_replay, step_into_replay, step_one_into_replay
 from bellmanrl.deep.run import Run, capture_rng, restore_rng, set_torch_threads
 from bellmanrl.errors import CheckpointError, ConfigError
 
@@ -81,6 +81,9 @@ class ReplayLoop:
         self.buffer = make_replay(c, self.obs_shape, self.rng_replay, self.obs_dtype)
         self.windows = NStepWindows(c.n_envs, c.n_step, c.gamma) if c.n_step > 1 else None
         self.gamma = np.float32(c.gamma)
+        #: One environment, frames stored once, one-step transitions (the learners on one Atari
+        #: game): :meth:`collect` steps it with :func:`step_one_into_replay`, the same transitions.
+        self.one_env_frames = c.n_envs == 1 and self.windows is None and self.buffer.frames is not None
         self.stats = envs_mod.EpisodeStats(c.n_envs)
         self.step, self.vec_calls, self.n_updates, self.episodes = 0, 0, 0, 0
         self.obs: np.ndarray | None = None
@@ -146,16 +149,22 @@ class ReplayLoop:
         c, run, stats = self.config, self.run, self.stats
         target_every = max(c.target_update_interval // c.n_envs, 1)
         rng, buffer, windows, gamma, obs_dtype = self.rng_explore, self.buffer, self.windows, self.gamma, self.obs_dtype
+        one_env_frames = self.one_env_frames
         obs, step, vec_calls, episodes = self.obs, self.step, self.vec_calls, self.episodes
         for _ in range(c.train_freq):
             if step < c.learning_starts:
                 actions = uniform_actions(rng, self.n_actions, c.n_envs)
             else:
                 actions = act(obs, step, episodes)
-            obs, rewards, done = step_into_replay(self.envs, obs, actions, buffer, windows, gamma, obs_dtype)
+            if one_env_frames:
+                obs, reward, done = step_one_into_replay(self.envs, obs, actions[0], buffer, gamma, obs_dtype)
+                ended = stats.update_one(reward, done)
+            else:
+                obs, rewards, done = step_into_replay(self.envs, obs, actions, buffer, windows, gamma, obs_dtype)
+                ended = stats.update(rewards, done)
             step += c.n_envs
             vec_calls += 1
-            for ret, length in stats.update(rewards, done):
+            for ret, length in ended:
                 run.log_episode(step, ret, length)
                 episodes += 1
             if sync_target is not None and vec_calls % target_every == 0:

@@ -99,6 +99,26 @@ class ReplayBuffer:
         self.size = min(self.size + n, self.capacity)
         return slots
 
+    def add_frame_step(self, next_stack: np.ndarray, action, reward: float, clip: bool, terminal: bool,
+                       gamma: float) -> int:
+        """One environment's transition into a frame store: :meth:`FrameStore.advance` on
+        ``next_stack`` and :meth:`add` of ``(current pointers, action, sign(reward) if clip else
+        reward, 0 if terminal else gamma, next pointers)`` in one compiled call; returns its slot.
+
+        The same stores as those two calls (``tests/test_replay_fast_path.py``) for the loop of
+        one Atari game (:func:`step_one_into_replay`), where their array operations cost
+        about 10 us a step against about 2 here (17 Dec 2026).
+        """
+        store, pos = self.frames, self.pos
+        store.reserve(store.stack)  # the most a step pushes: a stack that is not a shift
+        store.pushed = _frame_transition(store.frames, store.pushed, store.cur[0], next_stack, self.obs, self.next_obs,
+                                         self.actions, self.rewards, self.discounts, pos, action, reward, clip,
+                                         terminal, gamma)
+        self.pos = pos + 1 if pos + 1 < self.capacity else 0
+        if self.size < self.capacity:
+            self.size += 1
+        return pos
+
     def sample_indices(self, batch_size: int, n_batches: int | None = None) -> np.ndarray:
         """Uniform indices, shape ``(batch_size,)`` or ``(n_batches, batch_size)``."""
         shape = batch_size if n_batches is None else (n_batches, batch_size)
@@ -191,9 +211,7 @@ class FrameStore:
 
     def _push(self, frames: np.ndarray) -> np.ndarray:
         n = len(frames)
-        end = min(self.pushed + n, self.n_frames) * self._frame_bytes  # the first pass's end
-        if end > self._ready:
-            self._populate_to(end)
+        self.reserve(n)
         ptrs = self.pushed + np.arange(n, dtype=np.int64)
         self.frames[ptrs % self.n_frames] = frames
         self.pushed += n
@@ -244,6 +262,12 @@ class FrameStore:
         self.frames[p % self.n_frames] = frame
         self.pushed = p + 1
         return p
+
+    def reserve(self, n: int) -> None:
+        """Have the pages of the next ``n`` pushes asked for (:meth:`_populate_to`), on the first pass."""
+        end = min(self.pushed + n, self.n_frames) * self._frame_bytes  # the first pass's end
+        if end > self._ready:
+            self._populate_to(end)
 
     def _populate_to(self, end: int) -> None:
         """Ask the kernel for the ring's pages up to byte ``end``, a MiB at a time, before the first
@@ -337,6 +361,70 @@ def frame_store_size(capacity: int, n_envs: int, stack: int) -> int:
 
 
 @njit(cache=True)
+def _frame_transition(frames, pushed, cur, next_stack, obs, next_obs, actions, rewards, discounts, pos, action,
+                      reward, clip, terminal, gamma):
+    """:meth:`ReplayBuffer.add_frame_step`'s work; returns the store's new count of pushed frames.
+
+    ``cur`` is the environment's row of pointers (advanced in place by :func:`_advance_row`),
+    ``next_stack`` its next observation. The reward is clipped as ``np.sign`` does (0 stays 0,
+    also -0.0; NaN stays NaN), the discount is ``gamma`` or 0 at a terminal step.
+    """
+    k = cur.shape[0]
+    for j in range(k):
+        obs[pos, j] = cur[j]
+    ring = frames.reshape((frames.shape[0], -1))
+    new = next_stack.reshape((k, -1))
+    if ring.shape[1] * frames.itemsize % 8 == 0:  # as 64-bit words: three frames compared in 0.7 us, 4.8 as bytes
+        pushed = _advance_row(ring.view(np.uint64), new.view(np.uint64), cur, pushed)
+    else:
+        pushed = _advance_row(ring, new, cur, pushed)
+    for j in range(k):
+        next_obs[pos, j] = cur[j]
+    actions[pos] = action
+    if clip:
+        if reward > 0.0:
+            reward = 1.0
+        elif reward < 0.0:
+            reward = -1.0
+        elif reward == 0.0:
+            reward = 0.0
+    rewards[pos] = reward
+    discounts[pos] = 0.0 if terminal else gamma
+    return pushed
+
+
+@njit(cache=True)
+def _advance_row(ring, new, cur, pushed):
+    """:meth:`FrameStore.advance` of one row of pointers ``cur`` to the stack ``new`` (frames as rows
+    of ``ring``'s words); returns the new count of pushed frames.
+
+    The frames ``cur[1:]`` point to are compared with ``new[:-1]`` as :meth:`FrameStore._holds`
+    does: a shift pushes the newest frame only, anything else the whole stack. Element loops
+    without an early exit, which LLVM vectorizes: numba's row assignment took 2.2 us a frame.
+    """
+    n_frames, k, m = ring.shape[0], cur.shape[0], ring.shape[1]
+    shift = True
+    for j in range(1, k if m else 1):  # (frames of no bytes are all equal)
+        held, want = ring[cur[j] % n_frames], new[j - 1]
+        diff = held[0] ^ want[0]
+        for b in range(1, m):
+            diff |= held[b] ^ want[b]
+        if diff:
+            shift = False
+            break
+    first = k - 1 if shift else 0  # the frames pushed: the newest, or all
+    for j in range(first):
+        cur[j] = cur[j + 1]
+    for j in range(first, k):
+        dest, src = ring[pushed % n_frames], new[j]
+        for b in range(m):
+            dest[b] = src[b]
+        cur[j] = pushed
+        pushed += 1
+    return pushed
+
+
+@njit(cache=True)
 def _sum_tree_set(tree: np.ndarray, leaf0: int, slots: np.ndarray, priorities: np.ndarray) -> None:
     """Set leaves ``leaf0 + slots`` to ``priorities`` and recompute their ancestors' sums.
 
@@ -386,6 +474,11 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         if len(slots):
             self._set(slots, np.full(len(slots), self.max_priority ** self.alpha))
         return slots
+
+    def add_frame_step(self, next_stack, action, reward, clip, terminal, gamma) -> int:
+        slot = super().add_frame_step(next_stack, action, reward, clip, terminal, gamma)
+        self._set(np.array([slot]), np.array([self.max_priority ** self.alpha]))
+        return slot
 
     def sample(self, batch_size: int, beta: float) -> tuple[np.ndarray, np.ndarray]:
         """Indices drawn in proportion to priority and their importance weights."""
@@ -473,6 +566,33 @@ def step_into_replay(envs, obs: np.ndarray, actions: np.ndarray, buffer: ReplayB
         if ready is not None:
             buffer.add(*ready)
     return next_obs, rewards, done
+
+
+def step_one_into_replay(envs, obs: np.ndarray, action, buffer: ReplayBuffer, gamma: float,
+                         obs_dtype=np.uint8) -> tuple[np.ndarray, float, bool]:
+    """:func:`step_into_replay` for one environment whose frames ``buffer`` stores once, without
+    n-step windows (the value-based learners on one Atari game): returns ``(next_obs, reward,
+    done)``, the true reward and end as Python scalars.
+
+    The same transitions as :func:`step_into_replay`, stored by one compiled call
+    (:meth:`ReplayBuffer.add_frame_step`) and stepped by :meth:`SameStepVectorEnv.step_one`:
+    about 4 us a step here against 20 there, for the zoo case before learning starts (17 Dec 2026).
+    """
+    next_obs, reward, terminated, truncated, info = envs.step_one(action)
+    next_obs, reward = next_obs.astype(obs_dtype, copy=False), float(reward)
+    store = buffer.frames
+    if not store.synced:
+        store.start(np.arange(1), obs)
+    done = bool(terminated or truncated)
+    real_next = next_obs
+    if done:
+        real_next = real_next_obs(next_obs, np.array([terminated]), np.array([truncated]), info)
+    lost = getattr(envs, "life_lost", None)  # as learning_signal: rewards clipped, a lost life terminal
+    terminal = bool(terminated) or (lost is not None and bool(lost[0]))
+    buffer.add_frame_step(real_next[0], action, reward, lost is not None, terminal, gamma)
+    if done:
+        store.start(np.arange(1), next_obs)
+    return next_obs, reward, done
 
 
 class NStepWindows:
