@@ -170,11 +170,14 @@ def _vec(lives=True):
 
 @pytest.mark.parametrize("lives", [True, False])
 @pytest.mark.parametrize("prioritized", [False, True])
-def test_the_one_env_step_stores_and_returns_what_the_vector_step_does(lives, prioritized):
-    """200 steps (episodes that end and are cut, lost lives; replay of 64 wrapping), same actions."""
+@pytest.mark.parametrize("copy", [True, False])
+def test_the_one_env_step_stores_and_returns_what_the_vector_step_does(lives, prioritized, copy):
+    """200 steps (episodes that end and are cut, lost lives; replay of 64 wrapping), same actions;
+    with ``copy`` False the observations are the environment's own arrays, as in ``ReplayLoop``."""
     fast, general = _buffers(64, (6, 6), prioritized)
     envs_f, obs_f = _vec(lives)
     envs_g, obs_g = _vec(lives)
+    envs_f.copy = copy
     stats_f, stats_g = EpisodeStats(1), EpisodeStats(1)
     ended_f, ended_g = [], []
     actions = np.random.default_rng(2).integers(0, 3, 200)
@@ -182,6 +185,8 @@ def test_the_one_env_step_stores_and_returns_what_the_vector_step_does(lives, pr
         obs_f, r_f, done_f = step_one_into_replay(envs_f, obs_f, a, fast, np.float32(0.9))
         obs_g, r_g, done_g = step_into_replay(envs_g, obs_g, np.array([a]), general, None, np.float32(0.9), np.uint8)
         np.testing.assert_array_equal(obs_f, obs_g)
+        assert obs_f.shape == (1, 4, 6, 6) and obs_f.dtype == np.uint8
+        assert (obs_f.base is None) == copy  # a fresh array, or a view of the environment's own
         assert (r_f, done_f) == (r_g[0], done_g[0])
         ended_f += stats_f.update_one(r_f, done_f)
         ended_g += stats_g.update(r_g, done_g)
@@ -224,7 +229,7 @@ def test_dqn_on_breakout_ends_as_on_the_general_path(monkeypatch):
     def general_init(self, *args, **kwargs):
         init(self, *args, **kwargs)
         paths.append(self.one_env_frames)
-        self.one_env_frames = False
+        self.one_env_frames, self.envs.copy = False, True
 
     fast = dqn.train(cfg, Run(None, algo="dqn", config=cfg, save_replay=True))
     monkeypatch.setattr(q_loop.ReplayLoop, "__init__", general_init)

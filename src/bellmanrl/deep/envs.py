@@ -192,10 +192,18 @@ class SameStepVectorEnv:
         ``obs (1, ...), reward, terminated, truncated, info``.
 
         For the loops that step one environment: three arrays of one element built and read
-        back again cost more than the learner's own bookkeeping of that step.
+        back again cost more than the learner's own bookkeeping of that step. With ``copy``
+        False the observation is the environment's own array (with a leading axis, valid until
+        its next step) where it has the space's dtype and shape and is contiguous: no copy at
+        all, 28 KB an Atari step.
         """
+        o, reward, terminated, truncated, info = self._step_env(0, action, {})
+        like = self._obs
+        if not self.copy and type(o) is np.ndarray and o.dtype == like.dtype and o.shape == like.shape[1:] \
+                and o.flags.c_contiguous:
+            return o[np.newaxis], reward, terminated, truncated, info
         out = self._out()
-        out[0], reward, terminated, truncated, info = self._step_env(0, action, {})
+        out[0] = o
         return out, reward, terminated, truncated, info
 
     def _out(self) -> np.ndarray:

@@ -84,6 +84,8 @@ class ReplayLoop:
         #: One environment, frames stored once, one-step transitions (the learners on one Atari
         #: game): :meth:`collect` steps it with :func:`step_one_into_replay`, the same transitions.
         self.one_env_frames = c.n_envs == 1 and self.windows is None and self.buffer.frames is not None
+        if self.one_env_frames:  # each observation is read before the next step only (act, the store's start)
+            self.envs.copy = False
         self.stats = envs_mod.EpisodeStats(c.n_envs)
         self.step, self.vec_calls, self.n_updates, self.episodes = 0, 0, 0, 0
         self.obs: np.ndarray | None = None

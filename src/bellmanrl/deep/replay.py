@@ -111,7 +111,7 @@ class ReplayBuffer:
         """
         store, pos = self.frames, self.pos
         store.reserve(store.stack)  # the most a step pushes: a stack that is not a shift
-        store.pushed = _frame_transition(store.frames, store.pushed, store.cur[0], next_stack, self.obs, self.next_obs,
+        store.pushed = _frame_transition(store.frames, store.pushed, store.cur, next_stack, self.obs, self.next_obs,
                                          self.actions, self.rewards, self.discounts, pos, action, reward, clip,
                                          terminal, gamma)
         self.pos = pos + 1 if pos + 1 < self.capacity else 0
@@ -365,10 +365,11 @@ def _frame_transition(frames, pushed, cur, next_stack, obs, next_obs, actions, r
                       reward, clip, terminal, gamma):
     """:meth:`ReplayBuffer.add_frame_step`'s work; returns the store's new count of pushed frames.
 
-    ``cur`` is the environment's row of pointers (advanced in place by :func:`_advance_row`),
+    ``cur[0]`` is the environment's row of pointers (advanced in place by :func:`_advance_row`),
     ``next_stack`` its next observation. The reward is clipped as ``np.sign`` does (0 stays 0,
     also -0.0; NaN stays NaN), the discount is ``gamma`` or 0 at a terminal step.
     """
+    cur = cur[0]
     k = cur.shape[0]
     for j in range(k):
         obs[pos, j] = cur[j]
@@ -572,17 +573,18 @@ def step_one_into_replay(envs, obs: np.ndarray, action, buffer: ReplayBuffer, ga
                          obs_dtype=np.uint8) -> tuple[np.ndarray, float, bool]:
     """:func:`step_into_replay` for one environment whose frames ``buffer`` stores once, without
     n-step windows (the value-based learners on one Atari game): returns ``(next_obs, reward,
-    done)``, the true reward and end as Python scalars.
+    done)``, the true reward and end as Python scalars. ``obs`` is read before the step only, so
+    ``envs.copy`` may be False.
 
     The same transitions as :func:`step_into_replay`, stored by one compiled call
     (:meth:`ReplayBuffer.add_frame_step`) and stepped by :meth:`SameStepVectorEnv.step_one`:
     about 4 us a step here against 20 there, for the zoo case before learning starts (17 Dec 2026).
     """
+    store = buffer.frames
+    if not store.synced:  # before the step: ``obs`` may be the environment's array, which it overwrites
+        store.start(np.arange(1), obs)
     next_obs, reward, terminated, truncated, info = envs.step_one(action)
     next_obs, reward = next_obs.astype(obs_dtype, copy=False), float(reward)
-    store = buffer.frames
-    if not store.synced:
-        store.start(np.arange(1), obs)
     done = bool(terminated or truncated)
     real_next = next_obs
     if done:
