@@ -280,8 +280,8 @@ class EpisodeStats:
     def update_one(self, reward: float, done: bool) -> tuple[tuple[float, int], ...]:
         """:meth:`update` for one env, from a scalar reward and end: the ended episode, or ``()``.
 
-        The same sums (float64) as :meth:`update` without its four array operations, which took
-        2.5 us a step of the zoo case before learning starts against 0.5 here (17 Dec 2026).
+        The same sums (float64) as :meth:`update` without its four array operations: 0.3 us a
+        step against 2.3 (17 Dec 2026, warm caches).
         """
         returns, lengths = self.returns, self.lengths
         returns[0] += reward

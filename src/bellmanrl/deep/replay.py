@@ -105,9 +105,8 @@ class ReplayBuffer:
         ``next_stack`` and :meth:`add` of ``(current pointers, action, sign(reward) if clip else
         reward, 0 if terminal else gamma, next pointers)`` in one compiled call; returns its slot.
 
-        The same stores as those two calls (``tests/test_replay_fast_path.py``) for the loop of
-        one Atari game (:func:`step_one_into_replay`), where their array operations cost
-        about 10 us a step against about 2 here (17 Dec 2026).
+        The same stores as those calls (``tests/test_replay_fast_path.py``), without their dozen
+        NumPy calls on arrays of one row: for the loop of one Atari game (:func:`step_one_into_replay`).
         """
         store, pos = self.frames, self.pos
         store.reserve(store.stack)  # the most a step pushes: a stack that is not a shift
@@ -477,6 +476,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         return slots
 
     def add_frame_step(self, next_stack, action, reward, clip, terminal, gamma) -> int:
+        """:meth:`ReplayBuffer.add_frame_step`, the new transition given the largest priority (as :meth:`add`)."""
         slot = super().add_frame_step(next_stack, action, reward, clip, terminal, gamma)
         self._set(np.array([slot]), np.array([self.max_priority ** self.alpha]))
         return slot
@@ -576,9 +576,12 @@ def step_one_into_replay(envs, obs: np.ndarray, action, buffer: ReplayBuffer, ga
     done)``, the true reward and end as Python scalars. ``obs`` is read before the step only, so
     ``envs.copy`` may be False.
 
-    The same transitions as :func:`step_into_replay`, stored by one compiled call
-    (:meth:`ReplayBuffer.add_frame_step`) and stepped by :meth:`SameStepVectorEnv.step_one`:
-    about 4 us a step here against 20 there, for the zoo case before learning starts (17 Dec 2026).
+    The same transitions as :func:`step_into_replay` (``tests/test_replay_fast_path.py``), stored
+    by one compiled call (:meth:`ReplayBuffer.add_frame_step`) after a step of
+    :meth:`SameStepVectorEnv.step_one`. In the zoo's Breakout case before learning starts this
+    replay work took 12-13 us a step against 22-24 for :func:`step_into_replay`, of which 2.5 us
+    are the first writes into the frame store's fresh pages (timers around the calls, 17 Dec 2026,
+    load average 0.9-1.7).
     """
     store = buffer.frames
     if not store.synced:  # before the step: ``obs`` may be the environment's array, which it overwrites
