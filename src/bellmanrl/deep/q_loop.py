@@ -151,18 +151,17 @@ class ReplayLoop:
         c, run, stats = self.config, self.run, self.stats
         target_every = max(c.target_update_interval // c.n_envs, 1)
         rng, buffer, windows, gamma, obs_dtype = self.rng_explore, self.buffer, self.windows, self.gamma, self.obs_dtype
-        one_env_frames = self.one_env_frames
+        envs, n_actions, one_env_frames = self.envs, self.n_actions, self.one_env_frames
         obs, step, vec_calls, episodes = self.obs, self.step, self.vec_calls, self.episodes
         for _ in range(c.train_freq):
-            if step < c.learning_starts:
-                actions = uniform_actions(rng, self.n_actions, c.n_envs)
-            else:
-                actions = act(obs, step, episodes)
-            if one_env_frames:
-                obs, reward, done = step_one_into_replay(self.envs, obs, actions[0], buffer, gamma, obs_dtype)
+            if one_env_frames:  # scalars throughout; the uniform draw is uniform_actions' for one env
+                action = rng.integers(0, n_actions) if step < c.learning_starts else act(obs, step, episodes)[0]
+                obs, reward, done = step_one_into_replay(envs, obs, action, buffer, gamma, obs_dtype)
                 ended = stats.update_one(reward, done)
             else:
-                obs, rewards, done = step_into_replay(self.envs, obs, actions, buffer, windows, gamma, obs_dtype)
+                actions = (uniform_actions(rng, n_actions, c.n_envs) if step < c.learning_starts
+                           else act(obs, step, episodes))
+                obs, rewards, done = step_into_replay(envs, obs, actions, buffer, windows, gamma, obs_dtype)
                 ended = stats.update(rewards, done)
             step += c.n_envs
             vec_calls += 1
