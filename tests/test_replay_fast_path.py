@@ -3,8 +3,8 @@
 :meth:`ReplayBuffer.add_frame_step` (one compiled call) against :meth:`FrameStore.advance` plus
 :meth:`ReplayBuffer.add` on hand-made stacks (shifts and not, episode starts, both rings
 wrapping, frames overwritten, clipped rewards and terminal steps); :func:`step_one_into_replay`
-against :func:`step_into_replay` on a fake game with lives; and a DQN run on Breakout whose
-replay, episodes and network end equal to the general path's (slow).
+against :func:`step_into_replay` on a fake game with lives; and a DQN run on Breakout, saved and
+resumed, whose replay, episodes and network end equal to the general path's (slow).
 """
 
 from __future__ import annotations
@@ -213,37 +213,46 @@ needs_ale = pytest.mark.skipif(importlib.util.find_spec("ale_py") is None,
 
 @needs_ale
 @pytest.mark.slow
-def test_dqn_on_breakout_ends_as_on_the_general_path(monkeypatch):
-    """1500 steps of the zoo preset, learning from step 1000 (125 gradient steps), a replay of
-    1200 (it wraps): the same episodes, replay, frames and network on both paths."""
+def test_dqn_on_breakout_saves_resumes_and_ends_as_on_the_general_path(monkeypatch, tmp_path):
+    """The zoo preset for 1100 steps, learning from step 1000, a replay of 1200 saved in the
+    checkpoint, then resumed to 1500 (it wraps; 125 gradient steps in all): the same episodes,
+    checkpoints, replay, frames, random streams and network on both paths."""
     from bellmanrl.deep import dqn, q_loop
     from bellmanrl.deep.registry import resolve_config
     from bellmanrl.deep.run import Run
 
     _, zoo = resolve_config("dqn", "ALE/Breakout-v5", preset="zoo")
-    cfg = dataclasses.replace(zoo, total_timesteps=1500, learning_starts=1000, buffer_size=1200, batch_size=32,
+    cfg = dataclasses.replace(zoo, total_timesteps=1100, learning_starts=1000, buffer_size=1200, batch_size=32,
                               torch_threads=1, seed=5)
-    paths = []
     init = q_loop.ReplayLoop.__init__
+    paths = []
 
     def general_init(self, *args, **kwargs):
         init(self, *args, **kwargs)
         paths.append(self.one_env_frames)
         self.one_env_frames, self.envs.copy = False, True
 
-    fast = dqn.train(cfg, Run(None, algo="dqn", config=cfg, save_replay=True))
+    def run_both_legs(name):
+        first = dqn.train(cfg, Run(tmp_path / name, algo="dqn", config=cfg, tensorboard=False, save_replay=True))
+        run, state, _, config = Run.resume(tmp_path / name, tensorboard=False, save_replay=True)
+        run.config = config = dataclasses.replace(config, total_timesteps=1500)
+        return first, dqn.train(config, run, resume_state=state)
+
+    fast = run_both_legs("fast")
     monkeypatch.setattr(q_loop.ReplayLoop, "__init__", general_init)
-    general = dqn.train(cfg, Run(None, algo="dqn", config=cfg, save_replay=True))
-    assert paths == [True]  # the first run took the one-env path, the second was forced off it
-    np.testing.assert_array_equal(fast.episode_returns, general.episode_returns)
-    np.testing.assert_array_equal(fast.episode_lengths, general.episode_lengths)
-    assert len(fast.episode_returns) >= 3
-    for key in ("obs", "next_obs", "actions", "rewards", "discounts", "pos", "size"):
-        a, b = fast.state["replay"][key], general.state["replay"][key]
-        assert torch.equal(a, b) if torch.is_tensor(a) else a == b, key
-    assert torch.equal(fast.state["replay"]["frames"]["frames"], general.state["replay"]["frames"]["frames"])
-    for key, value in fast.state["model"].items():
-        assert torch.equal(value, general.state["model"][key]), key
-    assert fast.state["rng"]["numpy"] == general.state["rng"]["numpy"]  # the same draws, in the same order
-    assert torch.equal(fast.state["rng"]["torch"], general.state["rng"]["torch"])
-    assert fast.state["n_updates"] == general.state["n_updates"] > 100
+    general = run_both_legs("general")
+    assert paths == [True, True]  # both legs of the second run were forced off the one-env path
+    for f, g in zip(fast, general):
+        np.testing.assert_array_equal(f.episode_returns, g.episode_returns)
+        np.testing.assert_array_equal(f.episode_lengths, g.episode_lengths)
+        for key in ("obs", "next_obs", "actions", "rewards", "discounts", "pos", "size"):
+            a, b = f.state["replay"][key], g.state["replay"][key]
+            assert torch.equal(a, b) if torch.is_tensor(a) else a == b, key
+        assert torch.equal(f.state["replay"]["frames"]["frames"], g.state["replay"]["frames"]["frames"])
+        for key, value in f.state["model"].items():
+            assert torch.equal(value, g.state["model"][key]), key
+        assert f.state["rng"]["numpy"] == g.state["rng"]["numpy"]  # the same draws, in the same order
+        assert torch.equal(f.state["rng"]["torch"], g.state["rng"]["torch"])
+        assert f.state["n_updates"] == g.state["n_updates"]
+    assert len(fast[1].episode_returns) >= 3 and fast[1].state["n_updates"] > 100
+    assert fast[1].state["replay"]["size"] == 1200  # the replay wrapped
