@@ -579,9 +579,9 @@ def step_one_into_replay(envs, obs: np.ndarray, action, buffer: ReplayBuffer, ga
     The same transitions as :func:`step_into_replay` (``tests/test_replay_fast_path.py``), stored
     by one compiled call (:meth:`ReplayBuffer.add_frame_step`) after a step of
     :meth:`SameStepVectorEnv.step_one`. In the zoo's Breakout case before learning starts this
-    replay work took 12-13 us a step against 22-24 for :func:`step_into_replay`, of which 2.5 us
-    are the first writes into the frame store's fresh pages (timers around the calls, 17 Dec 2026,
-    load average 0.9-1.7).
+    replay work took 12-14 us a step against 22-26 for :func:`step_into_replay`, of which 2.5 us
+    are the first writes into the frame store's fresh pages (timers around the calls, three 30k-step
+    runs of each in turn, 17 Dec 2026, load average 1.3-1.6).
     """
     store = buffer.frames
     if not store.synced:  # before the step: ``obs`` may be the environment's array, which it overwrites
