@@ -164,13 +164,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bench_atari: torch {torch.__version__}, 1 thread, {os.cpu_count()} CPUs, cases "
           f"{', '.join(f'{case_name(s)} ({n} steps, learning from {s})' for n, s in cases)}, "
           f"load average at start {os.getloadavg()[0]:.2f}", flush=True)
-    ratios = []
+    ratios, warmed = [], set()
     for steps, starts in cases:
         z = zoo(steps, starts)
         gradient_steps = max(steps - starts, 0) // z["train_freq"]
         for env_id in args.games.split(","):
-            print(f"{env_id}: Numba's cache filled in a child process ({warm_cache(env_id):.1f} s, kernels compiled "
-                  f"only if the cache lacked them)", flush=True)
+            if env_id not in warmed:  # once a game: the learning run compiles what both cases use
+                warmed.add(env_id)
+                print(f"{env_id}: Numba's cache filled in a child process ({warm_cache(env_id):.1f} s, kernels "
+                      f"compiled only if the cache lacked them)", flush=True)
             pairs = []
             for repeat in range(1, args.repeats + 1):
                 load = os.getloadavg()[0]
